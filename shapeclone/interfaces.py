@@ -1,0 +1,244 @@
+"""The core interfaces of shapeclone.
+
+Data flows through them in this order (see docs/architecture.md)::
+
+    Source.load()                       -> Population (parents: shapes, no DNA yet)
+    Descriptor.compute(shape)           -> one row of the DNA table per shape
+    Sampler.fit(dna).sample(n, rng)     -> target descriptor values for n clones
+    Embryo.fit(parents).grow(t, rng)    -> a raw clone Shape for one target row t
+    Polisher.polish(shape, t, rng)      -> the clone moved towards its target roundness
+    QualityControl.check(shape, t, rng) -> Verdict: keep or reject the clone
+    Simulator.run(population, rng)      -> SimulationResult (mechanical test)
+
+Conventions shared by every implementation (scikit-learn style):
+
+* The constructor only stores parameters. Parameters are declared as a pydantic model in the
+  nested class ``Params``; ``Plugin(**params)`` validates them and keeps them in ``self.params``.
+  Unknown or out-of-range parameters raise :class:`shapeclone.errors.ConfigError`.
+* ``fit(...)`` learns from parents and returns ``self``; produce-methods take a
+  ``numpy.random.Generator`` that the caller passes in (never a global seed). Calling a
+  produce-method before ``fit`` raises :class:`shapeclone.errors.NotFittedError`.
+* Lengths are in the physical unit of the parents (e.g. mm, or voxels when no voxel size is given).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, ClassVar, Mapping
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+from .errors import ConfigError, NotFittedError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .population import DNA, Population
+    from .shape import Shape
+
+
+class Params(BaseModel):
+    """Base class of every plugin's parameter model: unknown keys are errors."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Plugin:
+    """A registered, parameterised implementation of one interface.
+
+    Subclasses declare ``Params`` (a :class:`Params` model). The registry sets ``name`` to the
+    entry-point name it was found under.
+    """
+
+    kind: ClassVar[str] = "plugin"
+    name: ClassVar[str] = ""
+
+    class Params(Params):
+        pass
+
+    def __init__(self, **params: Any) -> None:
+        try:
+            self.params = self.Params(**params)
+        except ValidationError as exc:
+            label = self.name or type(self).__name__
+            raise ConfigError.from_validation(exc, prefix=label) from None
+
+    def get_params(self) -> dict[str, Any]:
+        return self.params.model_dump()
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        return f"{type(self).__name__}({args})"
+
+    # -- helpers for fitted state -------------------------------------------------------
+    _fitted: bool = False
+
+    def _require_fitted(self) -> None:
+        if not self._fitted:
+            raise NotFittedError(
+                f"{type(self).__name__} is not fitted yet: call .fit(...) on the parents first"
+            )
+
+
+class Source(Plugin):
+    """Where parents come from (a CT scan, a labelled volume, meshes, a store).
+
+    ``load()`` returns a :class:`Population` of shapes (no DNA yet) whose ``report`` dict says
+    what was found, kept and dropped and why. Raises :class:`shapeclone.errors.InputError`
+    naming the file or value when the input is unusable.
+    """
+
+    kind = "source"
+
+    def load(self) -> "Population":  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+class Descriptor(Plugin):
+    """One morphological measurement of a shape (a few columns of the DNA table).
+
+    ``columns`` maps each produced column to its unit: ``"-"`` for dimensionless, ``"L"`` for a
+    length, ``"L^2"``/``"L^3"`` for area/volume (the DNA table writes the physical unit).
+    ``compute(shape)`` returns a dict with exactly those keys (floats). A descriptor that
+    produces a per-shape vector (e.g. radii on the spherical mesh) lists it in ``vectors``
+    instead and returns a 1-D array under that key.
+    ``summarize(dna)`` may add population-level figures (e.g. the gradation curve).
+    Raises :class:`shapeclone.errors.ShapeError` for a shape it cannot measure.
+    """
+
+    kind = "descriptor"
+    columns: ClassVar[Mapping[str, str]] = {}
+    vectors: ClassVar[Mapping[str, str]] = {}
+
+    def compute(self, shape: "Shape") -> dict[str, Any]:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def summarize(self, dna: "DNA") -> dict[str, float]:
+        return {}
+
+
+class Sampler(Plugin):
+    """Learns the joint distribution of the parents' DNA and draws clone targets.
+
+    ``fit(dna)`` -> self. ``sample(n, rng)`` returns a dict of column -> array of length n with
+    target values for n clones. ``sample_given(given, rng)`` draws the remaining columns
+    conditioned on known values (dict of column -> array). ``acceptance_rates`` reports the
+    acceptance rate of every Monte Carlo draw it made.
+    """
+
+    kind = "sampler"
+
+    def fit(self, dna: "DNA") -> "Sampler":  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def sample(self, n: int, rng: np.random.Generator) -> dict[str, np.ndarray]:  # pragma: no cover
+        raise NotImplementedError
+
+    def sample_given(
+        self, given: Mapping[str, np.ndarray], rng: np.random.Generator
+    ) -> dict[str, np.ndarray]:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    @property
+    def acceptance_rates(self) -> dict[str, float]:
+        return {}
+
+
+class Embryo(Plugin):
+    """Grows a raw clone from one row of targets.
+
+    ``fit(parents)`` learns what it needs from the parent Population (e.g. per-node radii).
+    ``grow(targets, rng)`` returns a new :class:`Shape` (a mesh; a level set on demand).
+    """
+
+    kind = "embryo"
+
+    def fit(self, parents: "Population") -> "Embryo":  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def grow(self, targets: Mapping[str, float], rng: np.random.Generator) -> "Shape":  # pragma: no cover
+        raise NotImplementedError
+
+
+class Polisher(Plugin):
+    """Moves a raw clone towards its target (e.g. roundness) without changing its identity.
+
+    ``polish(shape, targets, rng)`` returns a :class:`PolishResult`.
+    """
+
+    kind = "polisher"
+
+    def fit(self, parents: "Population") -> "Polisher":
+        self._fitted = True
+        return self
+
+    def polish(self, shape: "Shape", targets: Mapping[str, float], rng: np.random.Generator) -> "PolishResult":  # pragma: no cover
+        raise NotImplementedError
+
+
+class QualityControl(Plugin):
+    """Accepts or rejects a finished clone against its targets.
+
+    ``fit(parents, sampler)`` -> self; ``check(shape, targets, rng)`` returns a :class:`Verdict`.
+    A QC may draw its own reference value from the fitted sampler (conditioned on the clone).
+    """
+
+    kind = "quality_control"
+
+    def fit(self, parents: "Population", sampler: Sampler) -> "QualityControl":
+        self._fitted = True
+        return self
+
+    def check(self, shape: "Shape", targets: Mapping[str, float], rng: np.random.Generator) -> "Verdict":  # pragma: no cover
+        raise NotImplementedError
+
+
+class Simulator(Plugin):
+    """A mechanical (or other) test of a population, e.g. a DEM triaxial test.
+
+    ``run(population, rng, workdir)`` returns a :class:`SimulationResult`. Raises
+    :class:`shapeclone.errors.SimulationError` naming the phase and step when the run fails.
+    """
+
+    kind = "simulator"
+
+    def run(self, population: "Population", rng: np.random.Generator, workdir: str | None = None) -> "SimulationResult":  # pragma: no cover
+        raise NotImplementedError
+
+
+@dataclass
+class PolishResult:
+    shape: "Shape"
+    reached: bool
+    iterations: int
+    measured: dict[str, float] = field(default_factory=dict)
+    message: str = ""
+
+
+@dataclass
+class Verdict:
+    accepted: bool
+    check: str
+    measured: dict[str, float] = field(default_factory=dict)
+    reference: dict[str, float] = field(default_factory=dict)
+    reason: str = ""
+
+
+@dataclass
+class SimulationResult:
+    """Scalars (e.g. peak friction angle), time series (name -> array) and files written."""
+
+    scalars: dict[str, float] = field(default_factory=dict)
+    series: dict[str, np.ndarray] = field(default_factory=dict)
+    files: dict[str, str] = field(default_factory=dict)
+    log: str = ""
+
+
+#: the interface class of every plugin kind, keyed by the entry-point group suffix
+KINDS: dict[str, type[Plugin]] = {
+    "sources": Source,
+    "descriptors": Descriptor,
+    "samplers": Sampler,
+    "embryos": Embryo,
+    "polishers": Polisher,
+    "quality_controls": QualityControl,
+    "simulators": Simulator,
+}

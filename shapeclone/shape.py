@@ -1,0 +1,252 @@
+"""`Shape`: one closed 3-D object, as a triangle mesh and/or a signed-distance level set."""
+from __future__ import annotations
+
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+
+from .errors import InputError, ShapeError
+from .geometry.inertia import PrincipalFrame, principal_frame
+from .geometry.levelset import LevelSet, levelset_to_mesh, mesh_to_levelset
+
+MESH_SUFFIXES = (".stl", ".ply", ".obj")
+
+
+class Shape:
+    """One closed 3-D object.
+
+    Built from a mesh (``Shape(mesh=...)``), a level set (``Shape(levelset=...)``) or both. The
+    missing representation is derived on first use: SDF -> mesh by marching cubes, mesh -> SDF by
+    exact signed distance on a ``levelset_resolution``³ grid. Derived quantities are cached
+    properties computed from the mesh (trimesh's exact mass properties of the closed surface).
+
+    ``meta`` holds provenance (source file, label, seed, targets, ...). A Shape is treated as
+    immutable: transforms return new shapes.
+    """
+
+    def __init__(
+        self,
+        mesh: trimesh.Trimesh | None = None,
+        levelset: LevelSet | None = None,
+        meta: dict[str, Any] | None = None,
+        levelset_resolution: int = 45,
+        levelset_padding: int = 2,
+        validate: bool = True,
+    ) -> None:
+        if mesh is None and levelset is None:
+            raise ShapeError("a Shape needs a mesh or a level set")
+        if mesh is not None:
+            if not isinstance(mesh, trimesh.Trimesh):
+                raise ShapeError(f"mesh must be a trimesh.Trimesh, got {type(mesh).__name__}")
+            self.__dict__["mesh"] = mesh
+            if validate:
+                check_mesh(mesh)
+        if levelset is not None:
+            self.__dict__["levelset"] = levelset
+        self.meta: dict[str, Any] = dict(meta or {})
+        self.levelset_resolution = int(levelset_resolution)
+        self.levelset_padding = int(levelset_padding)
+
+    # -- constructors -------------------------------------------------------------------
+    @classmethod
+    def from_mesh(cls, vertices: np.ndarray, faces: np.ndarray, **kw: Any) -> "Shape":
+        return cls(mesh=trimesh.Trimesh(np.asarray(vertices, float), np.asarray(faces, np.int64), process=True), **kw)
+
+    @classmethod
+    def from_levelset(cls, values: np.ndarray, origin=(0.0, 0.0, 0.0), spacing: float = 1.0, **kw: Any) -> "Shape":
+        return cls(levelset=LevelSet(values, np.asarray(origin, float), spacing), **kw)
+
+    @classmethod
+    def load(cls, path: str | Path, repair: bool = False, **kw: Any) -> "Shape":
+        """Load an STL/PLY/OBJ mesh. Invalid meshes raise ShapeError naming the file unless
+        ``repair=True`` (manifold3d), which is recorded in ``meta['repaired']``."""
+        path = Path(path)
+        if path.suffix.lower() not in MESH_SUFFIXES:
+            raise InputError(f"{path}: unsupported mesh format {path.suffix!r}; use one of {', '.join(MESH_SUFFIXES)}")
+        if not path.exists():
+            raise InputError(f"{path}: no such file")
+        try:
+            mesh = trimesh.load(path, force="mesh", process=True)
+        except Exception as exc:  # trimesh raises many types for broken files
+            raise InputError(f"{path}: cannot read mesh ({exc})") from exc
+        meta = {"source": str(path)}
+        try:
+            check_mesh(mesh)
+        except ShapeError as exc:
+            if not repair:
+                raise ShapeError(f"{path}: {exc} (load with repair=True to repair it with manifold3d)") from None
+            mesh = repair_mesh(mesh)
+            check_mesh(mesh)
+            meta["repaired"] = str(exc)
+        return cls(mesh=mesh, meta=meta, validate=False, **kw)
+
+    def save(self, path: str | Path) -> Path:
+        path = Path(path)
+        if path.suffix.lower() not in MESH_SUFFIXES:
+            raise InputError(f"{path}: unsupported mesh format {path.suffix!r}; use one of {', '.join(MESH_SUFFIXES)}")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.mesh.export(path)
+        return path
+
+    # -- representations ----------------------------------------------------------------
+    @cached_property
+    def mesh(self) -> trimesh.Trimesh:
+        return levelset_to_mesh(self.__dict__["levelset"])
+
+    @cached_property
+    def levelset(self) -> LevelSet:
+        return mesh_to_levelset(self.mesh, self.levelset_resolution, self.levelset_padding)
+
+    @property
+    def has_mesh(self) -> bool:
+        return "mesh" in self.__dict__
+
+    @property
+    def has_levelset(self) -> bool:
+        return "levelset" in self.__dict__
+
+    # -- derived quantities -------------------------------------------------------------
+    @cached_property
+    def _mass(self) -> dict[str, Any]:
+        mp = self.mesh.mass_properties  # unit density: mass == volume
+        return {"volume": float(mp["volume"]), "centroid": np.asarray(mp["center_mass"], float), "inertia": np.asarray(mp["inertia"], float)}
+
+    @property
+    def volume(self) -> float:
+        return self._mass["volume"]
+
+    @cached_property
+    def area(self) -> float:
+        return float(self.mesh.area)
+
+    @property
+    def centroid(self) -> np.ndarray:
+        return self._mass["centroid"]
+
+    @property
+    def inertia(self) -> np.ndarray:
+        """Inertia tensor about the centroid, unit density (mass = volume)."""
+        return self._mass["inertia"]
+
+    @cached_property
+    def principal_frame(self) -> PrincipalFrame:
+        return principal_frame(self.inertia, self.centroid)
+
+    @cached_property
+    def hull_volume(self) -> float:
+        return float(self.mesh.convex_hull.volume)
+
+    @property
+    def bounds(self) -> np.ndarray:
+        return np.asarray(self.mesh.bounds)
+
+    # -- transforms ---------------------------------------------------------------------
+    def transformed(self, matrix: np.ndarray) -> "Shape":
+        """Apply a 4x4 homogeneous transform (rigid or affine) to the mesh."""
+        m = self.mesh.copy()
+        m.apply_transform(np.asarray(matrix, float))
+        return Shape(mesh=m, meta=dict(self.meta), levelset_resolution=self.levelset_resolution, levelset_padding=self.levelset_padding, validate=False)
+
+    def translated(self, offset) -> "Shape":
+        T = np.eye(4)
+        T[:3, 3] = offset
+        return self.transformed(T)
+
+    def rotated(self, rotation: np.ndarray, about=None) -> "Shape":
+        about = self.centroid if about is None else np.asarray(about, float)
+        T = np.eye(4)
+        T[:3, :3] = rotation
+        T[:3, 3] = about - rotation @ about
+        return self.transformed(T)
+
+    def scaled(self, factor: float | np.ndarray) -> "Shape":
+        T = np.eye(4)
+        T[:3, :3] = np.diag(np.broadcast_to(np.asarray(factor, float), (3,)))
+        return self.transformed(T)
+
+    def in_principal_frame(self) -> "Shape":
+        """This shape moved so its centroid is the origin and its principal axes are x, y, z
+        (x the longest dimension, z the shortest)."""
+        f = self.principal_frame
+        T = np.eye(4)
+        T[:3, :3] = f.axes
+        T[:3, 3] = -f.axes @ f.centroid
+        return self.transformed(T)
+
+    def with_levelset(self, resolution: int | None = None, padding: int | None = None, spacing: float | None = None) -> "Shape":
+        """A copy whose level set is recomputed from the mesh at the given resolution."""
+        res = resolution or self.levelset_resolution
+        pad = self.levelset_padding if padding is None else padding
+        ls = mesh_to_levelset(self.mesh, res, pad, spacing=spacing)
+        return Shape(mesh=self.mesh, levelset=ls, meta=dict(self.meta), levelset_resolution=res, levelset_padding=pad, validate=False)
+
+    def __repr__(self) -> str:
+        parts = []
+        if self.has_mesh:
+            parts.append(f"mesh={len(self.mesh.faces)} faces")
+        if self.has_levelset:
+            parts.append(f"levelset={self.levelset.shape}")
+        return f"Shape({', '.join(parts)})"
+
+
+def check_mesh(mesh: trimesh.Trimesh) -> None:
+    """Raise ShapeError unless the mesh is a closed, consistently wound, positive-volume surface
+    without self-intersections (checked with manifold3d)."""
+    if len(mesh.faces) < 4:
+        raise ShapeError(f"mesh has {len(mesh.faces)} faces; a closed surface needs at least 4")
+    if not mesh.is_watertight:
+        raise ShapeError("mesh is not watertight (it has open edges or non-manifold edges)")
+    if not mesh.is_winding_consistent:
+        raise ShapeError("mesh winding is inconsistent (some faces point inwards)")
+    vol = float(mesh.volume)
+    if not np.isfinite(vol) or abs(vol) < 1e-12 * max(float(np.ptp(mesh.vertices)), 1e-300) ** 3:
+        raise ShapeError(f"mesh has zero volume ({vol:g})")
+    if vol < 0:
+        raise ShapeError("mesh is inside-out (negative volume): its faces point inwards")
+    if _self_intersects(mesh):
+        raise ShapeError("mesh intersects itself")
+
+
+def _self_intersects(mesh: trimesh.Trimesh) -> bool:
+    """A self-intersecting surface has a different volume once manifold3d resolves it into a
+    proper solid (union of the mesh with nothing), or manifold3d refuses it outright."""
+    import manifold3d as m3d
+
+    mm = m3d.Mesh(vert_properties=np.asarray(mesh.vertices, np.float32), tri_verts=np.asarray(mesh.faces, np.uint32))
+    solid = m3d.Manifold(mm)
+    if solid.status() != m3d.Error.NoError:
+        return True
+    # Boolean union with a far-away speck forces manifold3d to resolve self-overlaps.
+    lo = np.asarray(mesh.bounds[0]) - 10 * float(np.ptp(mesh.vertices)) - 1.0
+    speck = m3d.Manifold.cube([1e-6] * 3).translate(tuple(lo))
+    resolved = (solid + speck).volume() - speck.volume()
+    return abs(resolved - float(mesh.volume)) > 1e-4 * abs(float(mesh.volume))
+
+
+def repair_mesh(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """Explicit repair: fill holes and fix winding (trimesh), then let manifold3d rebuild a
+    valid solid (resolving self-intersections by union)."""
+    import manifold3d as m3d
+
+    m = mesh.copy()
+    m.merge_vertices()
+    m.update_faces(m.nondegenerate_faces())
+    m.remove_unreferenced_vertices()
+    trimesh.repair.fix_winding(m)
+    trimesh.repair.fill_holes(m)
+    trimesh.repair.fix_inversion(m)
+    mm = m3d.Mesh(vert_properties=np.asarray(m.vertices, np.float32), tri_verts=np.asarray(m.faces, np.uint32))
+    solid = m3d.Manifold(mm)
+    if solid.status() != m3d.Error.NoError:
+        hull = m.convex_hull
+        raise ShapeError(f"mesh could not be repaired by manifold3d ({solid.status()}); its convex hull has volume {hull.volume:g}")
+    lo = np.asarray(m.bounds[0]) - 10 * float(np.ptp(m.vertices)) - 1.0
+    speck = m3d.Manifold.cube([1e-6] * 3).translate(tuple(lo))
+    solid = solid + speck
+    parts = solid.decompose()
+    solid = max(parts, key=lambda p: p.volume())
+    out = solid.to_mesh()
+    return trimesh.Trimesh(np.asarray(out.vert_properties)[:, :3], np.asarray(out.tri_verts), process=True)
