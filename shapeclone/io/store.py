@@ -232,13 +232,6 @@ def read_config(path: str | Path) -> str:
 
 def store_dna(path: str | Path):
     """The DNA table stored with the shapes (their measured descriptors)."""
-    from ..population import DNA
+    from ..cloning import dna_from_meta
 
-    shapes = read_shapes(path)
-    names: list[str] = []
-    for s in shapes:
-        for k in s.meta.get("descriptors", {}):
-            if k not in names:
-                names.append(k)
-    cols = {k: [s.meta["descriptors"].get(k, np.nan) for s in shapes] for k in names}
-    return DNA(cols, ids=[s.meta.get("id", str(i)) for i, s in enumerate(shapes)])
+    return dna_from_meta(read_shapes(path))
