@@ -203,6 +203,31 @@ class Simulator(Plugin):
     def run(self, population: "Population", rng: np.random.Generator, workdir: str | None = None) -> "SimulationResult":  # pragma: no cover
         raise NotImplementedError
 
+    def run_many(self, populations: Mapping[str, "Population"], packings: int = 8, seed: int = 0, workers: int = 2,
+                 out_dir: str | None = None) -> dict[str, Any]:
+        """Several independent runs (seeds) per population, ``workers`` at a time, and a table of
+        means with 95 % confidence intervals; with two populations, their difference.
+
+        The default runs ``self.run`` in threads (a simulator that drives an external engine as a
+        subprocess releases the GIL while it waits); a plugin may override it."""
+        from concurrent.futures import ThreadPoolExecutor
+        from pathlib import Path
+
+        from .mechanics import summarize_runs
+
+        root = np.random.SeedSequence(seed)
+        jobs = []
+        for p, (name, pop) in enumerate(populations.items()):
+            for k, child in enumerate(root.spawn(packings)):
+                wd = str(Path(out_dir) / name / f"packing-{k:02d}") if out_dir else None
+                jobs.append((name, k, pop, child, wd))
+        with ThreadPoolExecutor(max_workers=workers) as ex:
+            futures = [ex.submit(self.run, pop, np.random.default_rng(child), wd) for name, k, pop, child, wd in jobs]
+            results: dict[str, list[SimulationResult]] = {}
+            for (name, *_), fut in zip(jobs, futures):
+                results.setdefault(name, []).append(fut.result())
+        return summarize_runs(results, out_dir)
+
 
 @dataclass
 class PolishResult:

@@ -1,0 +1,3 @@
+from shapeclone.cli import main
+import sys
+sys.exit(main())

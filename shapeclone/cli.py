@@ -1,0 +1,199 @@
+"""The ``shapeclone`` command line (argparse)."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import textwrap
+from pathlib import Path
+from typing import Sequence
+
+from .errors import ConfigError, InputError, ShapeCloneError
+
+EPILOG_MAIN = """\
+examples:
+  shapeclone run                      # the embedded default: clone the bundled real CT scan
+  shapeclone run my.yaml --set clone.count=1000 --set clone.workers=2
+  shapeclone extract my.yaml          # parents -> store, DNA table, correlations, summary
+  shapeclone compare runA/clones.h5 runB/clones.h5 -o cmp/
+  shapeclone plugins                  # every registered implementation and its parameters
+"""
+
+
+def _add_config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("config", nargs="?", help="YAML run configuration (default: the embedded default run)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config value, e.g. --set clone.count=100 --set embryo.azimuthal_zones=32")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="shapeclone",
+        description="Clone 3-D shapes: learn the morphological DNA of real parents (grains from a CT scan, level sets, "
+                    "meshes), generate clones with matching joint statistics, store them as level sets and meshes, "
+                    "prove the match with a report and mechanically with a DEM triaxial test.",
+        epilog=EPILOG_MAIN, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("run", help="run the steps of a config (extract, clone, compare, simulate)",
+                       description="Run every step listed in the config's `steps:` (default: extract, clone, compare) and print where the results are.",
+                       epilog="example:\n  shapeclone run examples/snow.yaml --set clone.count=500\n  shapeclone run            # embedded default",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    _add_config_args(p)
+    p = sub.add_parser("extract", help="parents -> store, DNA table (CSV), correlation matrices, summary",
+                       description="Load the parents named in the config, measure their DNA and write parents.h5, parents_dna.csv, "
+                                   "parents_correlation_{pearson,spearman}.csv and parents_summary.json; print the summary.",
+                       epilog="example:\n  shapeclone extract my.yaml --set parents.path=scan.tif --set parents.voxel_size=0.012",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    _add_config_args(p)
+    p = sub.add_parser("clone", help="extract, then clone: accepted clones to clones.h5 and clones_dna.csv",
+                       description="Extract the parents, fit the sampler/embryo/polisher/QC and write the requested number of accepted clones.",
+                       epilog="example:\n  shapeclone clone my.yaml --set clone.count=2000 --set clone.workers=2",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    _add_config_args(p)
+    p = sub.add_parser("simulate", help="mechanical twin test (DEM triaxial) of parents and/or clones",
+                       description="Extract (and clone when the clones are simulated), then run the configured Simulator on several packings per population "
+                                   "and write a table of means with confidence intervals.",
+                       epilog="example:\n  shapeclone simulate my.yaml --set simulate.packings=8 --set simulate.simulator.fidelity=clumps",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    _add_config_args(p)
+    p = sub.add_parser("compare", help="compare two stores or DNA tables and write the likeness report",
+                       description="Compare A (reference, e.g. parents) with B (e.g. clones). Each may be a shapeclone store (.h5), "
+                                   "a DNA table (CSV written by shapeclone) or a Sand Atlas table (CSV).",
+                       epilog="example:\n  shapeclone compare results/parents.h5 results/clones.h5 -o results/cmp",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("a", help="reference population (store .h5 or table .csv)")
+    p.add_argument("b", help="population compared with it")
+    p.add_argument("-o", "--output", default="shapeclone-compare", help="output folder (default: shapeclone-compare)")
+    p.add_argument("--labels", nargs=2, default=None, metavar=("A", "B"), help="names shown in the report")
+    p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
+    p = sub.add_parser("plugins", help="list every registered implementation by kind, with its package and parameters",
+                       description="List the plugins found through entry points (groups shapeclone.<kind>).",
+                       epilog="example:\n  shapeclone plugins\n  shapeclone plugins --kind descriptors --json",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--kind", default=None, help="only this kind (sources, descriptors, samplers, embryos, polishers, quality_controls, simulators)")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    return parser
+
+
+def _load_population_table(path: str):
+    """A DNA table from a store, a shapeclone DNA CSV or a Sand Atlas CSV (and shapes if a store)."""
+    from .population import DNA
+
+    p = Path(path)
+    if not p.exists() and not Path(str(p) + ".parts").exists():
+        raise InputError(f"{p}: no such file")
+    if p.suffix == ".h5":
+        from .cloning import dna_from_meta
+        from .io.store import read_shapes
+
+        shapes = read_shapes(p)
+        return dna_from_meta(shapes), shapes
+    head = p.read_text(errors="replace").splitlines()[:1]
+    if head and head[0].startswith("Particle ID"):
+        from .io.sand_atlas import load_sand_atlas
+
+        dna, report = load_sand_atlas(p)
+        return dna, None
+    return DNA.from_csv(p), None
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .report import compare, write_report
+
+    a, shapes_a = _load_population_table(args.a)
+    b, shapes_b = _load_population_table(args.b)
+    labels = tuple(args.labels) if args.labels else (Path(args.a).stem, Path(args.b).stem)
+    comp = compare(a, b, labels=labels, rng=np.random.default_rng(args.seed))
+    index = write_report(comp, Path(args.output), shapes_a=shapes_a[:5] if shapes_a else None,
+                         shapes_b=shapes_b[:5] if shapes_b else None, seed=args.seed)
+    print(f"report: {index}")
+    return 0
+
+
+def cmd_plugins(args: argparse.Namespace) -> int:
+    from .registry import list_plugins
+
+    rows = list_plugins()
+    if args.kind:
+        rows = [r for r in rows if r["kind"] == args.kind]
+        if not rows:
+            from .registry import _check_kind
+
+            _check_kind(args.kind)
+    if args.json:
+        print(json.dumps(rows, indent=2, default=str))
+        return 0
+    kind = None
+    for r in rows:
+        if r["kind"] != kind:
+            kind = r["kind"]
+            print(f"\n{kind}:")
+        print(f"  {r['name']:<22} {r['package']} {r['version']}  ({r['value']})")
+        if "error" in r:
+            print(f"      ERROR: {r['error']}")
+            continue
+        if r.get("summary"):
+            print(textwrap.indent(textwrap.fill(r["summary"], 90), "      "))
+        for prm in r.get("params", []):
+            cons = f" [{', '.join(prm['constraints'])}]" if prm["constraints"] else ""
+            default = "required" if prm["required"] else f"default {prm['default']!r}"
+            desc = f" - {prm['description']}" if prm["description"] else ""
+            print(f"      {prm['name']}: {prm['type']}{cons}, {default}{desc}")
+    return 0
+
+
+def cmd_run(args: argparse.Namespace, steps: Sequence[str] | None) -> int:
+    from . import config
+    from .pipeline import Pipeline
+
+    run = config.load(args.config, args.overrides)  # validates everything before anything is written
+    out = Path(run.config.output)
+    if steps is None:
+        steps = run.config.steps
+    guard = out / "run.json"
+    if guard.exists() and not run.config.overwrite:
+        raise ConfigError(f"output: {out} already holds a run (run.json); pass --set overwrite=true or choose another output")
+    pipe = Pipeline.from_config(run, progress=not args.no_progress)
+    ctx = pipe.run(steps)
+    print("\nresults:")
+    for k, v in ctx.files.items():
+        print(f"  {k:<28} {v}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    try:
+        if args.command == "plugins":
+            return cmd_plugins(args)
+        if args.command == "compare":
+            return cmd_compare(args)
+        steps = {"run": None, "extract": ["extract"], "clone": ["extract", "clone"], "simulate": ["extract", "simulate"]}[args.command]
+        if args.command == "simulate":
+            from . import config as _cfg
+
+            run = _cfg.load(args.config, args.overrides)
+            if run.config.simulate and "clones" in run.config.simulate.populations:
+                steps = ["extract", "clone", "simulate"]
+        return cmd_run(args, steps)
+    except ConfigError as exc:
+        print(f"shapeclone: configuration error:\n{exc}", file=sys.stderr)
+        return 2
+    except InputError as exc:
+        print(f"shapeclone: input error: {exc}", file=sys.stderr)
+        return 2
+    except ShapeCloneError as exc:
+        print(f"shapeclone: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

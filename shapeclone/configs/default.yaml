@@ -1,0 +1,46 @@
+# shapeclone's embedded default run: clone the grains of the bundled real micro-CT scan (snow.tif,
+# from the spam package, GPL-3.0-or-later; see shapeclone/data/snow/README.md).
+name: snow-default
+seed: 20180501
+output: shapeclone-results/snow-default
+steps: [extract, clone, compare]
+
+parents:
+  name: xrct            # bundled scan when no path is given
+  voxel_size: 1.0
+  length_unit: voxel
+
+descriptors:
+  - principal_lengths
+  - equivalent_ellipsoid
+  - volume_surface
+  - diameters
+  - convexity
+  - star_shapedness
+  - roundness
+  - node_radii
+
+sampler:
+  name: gaussian_copula
+
+embryo:
+  name: spherical_mesh
+  azimuthal_zones: 28
+  polar_zones: 18
+
+polisher:
+  name: laplacian
+
+quality_control:
+  - name: volume_surface
+    tolerance: 0.01
+
+clone:
+  count: 300
+  workers: 2
+  levelset_resolution: 45
+  levelset_padding: 2
+
+report:
+  enabled: true
+  gallery: 5

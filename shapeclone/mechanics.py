@@ -1,0 +1,57 @@
+"""Aggregation of repeated simulations: means with confidence intervals and differences."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+from scipy import stats
+
+
+def mean_ci(values: Sequence[float], level: float = 0.95) -> dict[str, float]:
+    """Mean, sample std and the Student-t confidence interval of the mean."""
+    v = np.asarray([x for x in values if np.isfinite(x)], float)
+    n = len(v)
+    if n == 0:
+        return {"n": 0, "mean": float("nan"), "std": float("nan"), "ci_low": float("nan"), "ci_high": float("nan")}
+    m = float(v.mean())
+    sd = float(v.std(ddof=1)) if n > 1 else float("nan")
+    half = float(stats.t.ppf(0.5 + level / 2, n - 1) * sd / np.sqrt(n)) if n > 1 else float("nan")
+    return {"n": n, "mean": m, "std": sd, "ci_low": m - half, "ci_high": m + half}
+
+
+def difference_ci(a: Sequence[float], b: Sequence[float], level: float = 0.95) -> dict[str, float]:
+    """b - a with Welch's confidence interval (unequal variances)."""
+    a = np.asarray([x for x in a if np.isfinite(x)], float)
+    b = np.asarray([x for x in b if np.isfinite(x)], float)
+    if len(a) < 2 or len(b) < 2:
+        d = float(np.mean(b) - np.mean(a)) if len(a) and len(b) else float("nan")
+        return {"difference": d, "ci_low": float("nan"), "ci_high": float("nan"), "relative_percent": float("nan")}
+    va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
+    se = np.sqrt(va + vb)
+    dof = (va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1)) if se > 0 else len(a) + len(b) - 2
+    d = float(b.mean() - a.mean())
+    half = float(stats.t.ppf(0.5 + level / 2, dof) * se)
+    return {"difference": d, "ci_low": d - half, "ci_high": d + half,
+            "relative_percent": 100.0 * d / abs(a.mean()) if a.mean() != 0 else float("nan")}
+
+
+def summarize_runs(results: Mapping[str, Sequence[Any]], out_dir: str | None = None) -> dict[str, Any]:
+    """``results``: population name -> list of SimulationResult. Scalars are aggregated."""
+    table: dict[str, dict[str, Any]] = {}
+    for name, runs in results.items():
+        keys = sorted({k for r in runs for k in r.scalars})
+        table[name] = {k: mean_ci([r.scalars.get(k, np.nan) for r in runs]) for k in keys}
+    out: dict[str, Any] = {"populations": table}
+    names = list(results)
+    if len(names) == 2:
+        a, b = names
+        keys = sorted(set(table[a]) & set(table[b]))
+        out["difference"] = {"of": f"{b} - {a}", **{k: difference_ci([r.scalars.get(k, np.nan) for r in results[a]],
+                                                                     [r.scalars.get(k, np.nan) for r in results[b]]) for k in keys}}
+    out["runs"] = {name: [r.scalars for r in runs] for name, runs in results.items()}
+    if out_dir:
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        (Path(out_dir) / "mechanics_summary.json").write_text(json.dumps(out, indent=2, default=float))
+    return out

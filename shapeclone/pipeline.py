@@ -1,0 +1,304 @@
+"""`Pipeline`: the whole run as a plain, readable list of stages, each doing one thing.
+
+    load parents -> measure parents -> store parents -> fit -> clone -> compare -> simulate
+
+Build it in Python from stage instances, or from YAML (`Pipeline.from_config`). Every stage reads
+and writes the shared :class:`RunContext`; `Pipeline.run()` runs the stages of the chosen steps
+in order and returns the context.
+"""
+from __future__ import annotations
+
+import json
+import platform
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from .cloning import CloneRun, CloneSettings, Cloner
+from .errors import ConfigError
+from .interfaces import Descriptor, Embryo, Polisher, QualityControl, Sampler, Simulator, Source
+from .io.store import StoreWriter
+from .population import DNA, Population
+
+SUMMARY_COLUMNS = ("aspect_ratio", "roundness", "volume_surface_ratio", "c", "equivalent_diameter", "sphericity", "convexity")
+
+
+@dataclass
+class RunContext:
+    pipeline: "Pipeline"
+    output: Path
+    parents: Population | None = None
+    clone_run: CloneRun | None = None
+    comparison: Any = None
+    mechanics: dict[str, Any] | None = None
+    files: dict[str, str] = field(default_factory=dict)
+    timings: dict[str, float] = field(default_factory=dict)
+    log: Callable[[str], None] = print
+
+    @property
+    def clones(self) -> Population | None:
+        return self.clone_run.population if self.clone_run else None
+
+
+@dataclass
+class Stage:
+    name: str
+    step: str
+    run: Callable[[RunContext], None]
+
+
+# -- the stages ------------------------------------------------------------------------------
+def load_parents(ctx: RunContext) -> None:
+    pop = ctx.pipeline.source.load()
+    ctx.parents = pop
+    rep = pop.report
+    ctx.log(f"parents: {len(pop)} shapes from {ctx.pipeline.source.name or type(ctx.pipeline.source).__name__}"
+            + (f" ({_fmt_report(rep)})" if rep else ""))
+
+
+def measure_parents(ctx: RunContext) -> None:
+    assert ctx.parents is not None
+    dna = ctx.parents.measure(ctx.pipeline.descriptors, progress=ctx.pipeline.progress)
+    for s, i in zip(ctx.parents.shapes, range(len(dna))):
+        s.meta["descriptors"] = {k: float(v[i]) for k, v in dna.columns.items()}
+        s.meta["vectors"] = {k: v[i] for k, v in dna.vectors.items()}
+
+
+def store_parents(ctx: RunContext) -> None:
+    """Parents to the store; their DNA table, correlations and summary beside it."""
+    assert ctx.parents is not None and ctx.parents.dna is not None
+    out = ctx.output
+    pipe = ctx.pipeline
+    with StoreWriter(out / "parents.h5", config_text=pipe.config_text, length_unit=ctx.parents.length_unit, overwrite=True,
+                     attrs={"population": "parents", "report": ctx.parents.report}) as w:
+        for s in ctx.parents.shapes:
+            w.append(s)
+    ctx.files["parents_store"] = str(out / "parents.h5")
+    dna = ctx.parents.dna
+    ctx.files["parents_dna"] = str(dna.to_csv(out / "parents_dna.csv", ctx.parents.length_unit))
+    summary = dna_summary(dna, ctx.parents, pipe.descriptors)
+    (out / "parents_summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    ctx.files["parents_summary"] = str(out / "parents_summary.json")
+    for method in ("pearson", "spearman"):
+        path = out / f"parents_correlation_{method}.csv"
+        write_matrix(path, dna.names, dna.correlation(method=method))
+        ctx.files[f"parents_correlation_{method}"] = str(path)
+    ctx.log(format_summary(summary, dna))
+
+
+def fit_cloner(ctx: RunContext) -> None:
+    assert ctx.parents is not None
+    pipe = ctx.pipeline
+    if pipe.sampler is None or pipe.embryo is None:
+        raise ConfigError("sampler and embryo are required to clone")
+    pipe.cloner = Cloner(pipe.sampler, pipe.embryo, pipe.polisher, pipe.quality_controls, pipe.descriptors, pipe.clone_settings)
+    pipe.cloner.fit(ctx.parents)
+
+
+def clone(ctx: RunContext) -> None:
+    pipe = ctx.pipeline
+    assert pipe.cloner is not None
+    writer = StoreWriter(ctx.output / "clones.h5", config_text=pipe.config_text, length_unit=ctx.parents.length_unit if ctx.parents else "",
+                         with_mesh=pipe.store_meshes, overwrite=True, attrs={"population": "clones", "seed": pipe.seed})
+
+    def commit(shape: Any) -> None:
+        writer.append(shape, index=int(shape.meta["id"].rsplit("-", 1)[-1]))
+
+    try:
+        run = pipe.cloner.clone(pipe.clone_settings.count, seed=pipe.seed, workers=pipe.workers, scheduler=pipe.scheduler,
+                                on_clone=commit, progress=pipe.progress)
+    finally:
+        writer.close()  # every committed clone stays readable even when the run fails
+    ctx.clone_run = run
+    ctx.files["clones_store"] = str(ctx.output / "clones.h5")
+    ctx.files["clones_dna"] = str(run.population.dna.to_csv(ctx.output / "clones_dna.csv", ctx.parents.length_unit if ctx.parents else ""))
+    summ = run.summary()
+    (ctx.output / "clone_run.json").write_text(json.dumps(summ, indent=2, default=float))
+    ctx.log(f"clones: {summ['clones']} accepted of {summ['attempts']} candidates (acceptance {summ['acceptance_rate']:.1%}), "
+            f"{summ['ms_per_clone']:.1f} ms per clone, {summ['clones_per_second']:.1f} clones/s with {pipe.workers} worker(s)")
+
+
+def compare_stage(ctx: RunContext) -> None:
+    from .report import compare, write_report
+
+    assert ctx.parents is not None and ctx.clones is not None
+    pipe = ctx.pipeline
+    comp = compare(ctx.parents.dna, ctx.clones.dna, labels=("parents", "clones"), n_boot=pipe.report_bootstrap,
+                   rng=np.random.default_rng(pipe.seed))
+    ctx.comparison = comp
+    n = pipe.report_gallery
+    index = write_report(comp, ctx.output / "report", shapes_a=ctx.parents.shapes[:n] if n else None,
+                         shapes_b=ctx.clones.shapes[:n] if n else None, config=pipe.config_text, seed=pipe.seed,
+                         timings=ctx.timings, formats=tuple(pipe.report_formats),
+                         extra_sections=_mechanics_section(ctx))
+    ctx.files["report"] = str(index)
+
+
+def simulate_stage(ctx: RunContext) -> None:
+    pipe = ctx.pipeline
+    if pipe.simulator is None:
+        raise ConfigError("simulate: no simulator configured")
+    pops = {}
+    for name in pipe.simulate_populations:
+        pop = ctx.parents if name == "parents" else ctx.clones
+        if pop is None:
+            raise ConfigError(f"simulate.populations: {name!r} is not available in this run (add the step that makes it)")
+        pops[name] = pop
+    result = pipe.simulator.run_many(pops, packings=pipe.simulate_packings, seed=pipe.seed, workers=pipe.simulate_workers,
+                                     out_dir=str(ctx.output / "mechanics"))
+    ctx.mechanics = result
+    ctx.files["mechanics"] = str(ctx.output / "mechanics")
+
+
+STAGES: list[Stage] = [
+    Stage("load parents", "extract", load_parents),
+    Stage("measure parents", "extract", measure_parents),
+    Stage("store parents", "extract", store_parents),
+    Stage("fit sampler, embryo, polisher, QC", "clone", fit_cloner),
+    Stage("clone", "clone", clone),
+    Stage("simulate", "simulate", simulate_stage),
+    Stage("compare and report", "compare", compare_stage),
+]
+
+
+class Pipeline:
+    """parents -> DNA -> fitted sampler/embryo -> clone -> polish -> QC -> store -> compare -> simulate."""
+
+    def __init__(self, source: Source, descriptors: Sequence[Descriptor], sampler: Sampler | None = None, embryo: Embryo | None = None,
+                 polisher: Polisher | None = None, quality_controls: Sequence[QualityControl] = (), simulator: Simulator | None = None,
+                 clone: CloneSettings = CloneSettings(), seed: int = 0, output: str | Path = "shapeclone-results",
+                 workers: int = 1, scheduler: str | None = None, store_meshes: bool = True, progress: bool = True,
+                 report_gallery: int = 5, report_bootstrap: int = 2000, report_formats: Sequence[str] = ("png", "svg"),
+                 simulate_packings: int = 8, simulate_workers: int = 2, simulate_populations: Sequence[str] = ("parents", "clones"),
+                 config_text: str = "", name: str = "shapeclone-run") -> None:
+        self.source = source
+        self.descriptors = list(descriptors)
+        self.sampler, self.embryo, self.polisher = sampler, embryo, polisher
+        self.quality_controls = list(quality_controls)
+        self.simulator = simulator
+        self.clone_settings = clone
+        self.seed = int(seed)
+        self.output = Path(output)
+        self.workers, self.scheduler = int(workers), scheduler
+        self.store_meshes, self.progress = store_meshes, progress
+        self.report_gallery, self.report_bootstrap, self.report_formats = report_gallery, report_bootstrap, list(report_formats)
+        self.simulate_packings, self.simulate_workers = simulate_packings, simulate_workers
+        self.simulate_populations = list(simulate_populations)
+        self.config_text = config_text
+        self.name = name
+        self.cloner: Cloner | None = None
+
+    @classmethod
+    def from_config(cls, run: Any, progress: bool = True) -> "Pipeline":
+        """From a :class:`shapeclone.config.ValidatedRun`."""
+        c, s = run.config, run.stages
+        sim = c.simulate
+        return cls(
+            source=s["source"], descriptors=s["descriptors"], sampler=s["sampler"], embryo=s["embryo"], polisher=s["polisher"],
+            quality_controls=s["quality_controls"], simulator=s["simulator"],
+            clone=CloneSettings(count=c.clone.count, max_attempts_per_clone=c.clone.max_attempts_per_clone,
+                                levelset_resolution=c.clone.levelset_resolution, levelset_padding=c.clone.levelset_padding,
+                                measure_vectors=c.clone.measure_vectors),
+            seed=c.seed, output=c.output, workers=c.clone.workers, scheduler=c.clone.scheduler, store_meshes=c.clone.store_meshes,
+            progress=progress, report_gallery=c.report.gallery, report_bootstrap=c.report.bootstrap, report_formats=c.report.formats,
+            simulate_packings=sim.packings if sim else 8, simulate_workers=sim.workers if sim else 2,
+            simulate_populations=sim.populations if sim else ("parents", "clones"), config_text=run.yaml_text, name=c.name)
+
+    def run(self, steps: Sequence[str] = ("extract", "clone", "compare"), log: Callable[[str], None] = print) -> RunContext:
+        steps = list(steps)
+        if ("clone" in steps or "compare" in steps or "simulate" in steps) and "extract" not in steps:
+            steps.insert(0, "extract")  # the later steps need the parents and their DNA
+        if "compare" in steps and "clone" not in steps:
+            raise ConfigError("steps: 'compare' needs 'clone' in the same run (or use `shapeclone compare A B` on stored results)")
+        self.output.mkdir(parents=True, exist_ok=True)
+        ctx = RunContext(self, self.output, log=log)
+        for stage in STAGES:
+            if stage.step not in steps:
+                continue
+            t0 = time.perf_counter()
+            stage.run(ctx)
+            ctx.timings[stage.name] = time.perf_counter() - t0
+        meta = {"name": self.name, "seed": self.seed, "steps": steps, "files": ctx.files, "timings_s": ctx.timings,
+                "versions": versions(), "machine": machine()}
+        (self.output / "run.json").write_text(json.dumps(meta, indent=2, default=str))
+        ctx.files["run"] = str(self.output / "run.json")
+        return ctx
+
+
+# -- helpers ----------------------------------------------------------------------------------
+def _mechanics_section(ctx: RunContext) -> Any:
+    return {"mechanics": ctx.mechanics} if ctx.mechanics else None
+
+
+def _fmt_report(rep: dict[str, Any]) -> str:
+    keys = [k for k in ("labels_found", "kept", "dropped_border", "dropped_small", "dropped_invalid") if k in rep]
+    return ", ".join(f"{k.replace('_', ' ')}: {len(rep[k]) if isinstance(rep[k], (list, dict)) else rep[k]}" for k in keys)
+
+
+def dna_summary(dna: DNA, pop: Population, descriptors: Sequence[Descriptor]) -> dict[str, Any]:
+    summary: dict[str, Any] = {"count": len(dna), "length_unit": pop.length_unit, "source_report": pop.report, "columns": {}}
+    for name in dna.names:
+        v = dna[name]
+        summary["columns"][name] = {"unit": dna.units.get(name, "-"), "mean": float(np.nanmean(v)), "std": float(np.nanstd(v, ddof=1)) if len(v) > 1 else 0.0,
+                                    "min": float(np.nanmin(v)), "median": float(np.nanmedian(v)), "max": float(np.nanmax(v))}
+    for d in descriptors:
+        extra = d.summarize(dna)
+        if extra:
+            summary.setdefault("population", {}).update(extra)
+    if "star_shapedness" in dna:
+        star = dna["star_shapedness"]
+        summary["not_star_shaped"] = int(np.sum(star < 1.0))
+    return summary
+
+
+def format_summary(summary: dict[str, Any], dna: DNA) -> str:
+    lines = [f"DNA of {summary['count']} parents (lengths in {summary['length_unit'] or 'model units'}):",
+             f"  {'descriptor':<24}{'mean':>11}{'std':>11}{'min':>11}{'max':>11}"]
+    for name, s in summary["columns"].items():
+        lines.append(f"  {name:<24}{s['mean']:>11.4g}{s['std']:>11.4g}{s['min']:>11.4g}{s['max']:>11.4g}")
+    if "population" in summary:
+        lines.append("  population: " + ", ".join(f"{k} = {v:.4g}" for k, v in summary["population"].items() if isinstance(v, (int, float))))
+    if "not_star_shaped" in summary:
+        lines.append(f"  {summary['not_star_shaped']} of {summary['count']} parents are not star-shaped from their centroid "
+                     "(some rays leave the surface more than once); their node radii take the outermost crossing")
+    cols = [c for c in SUMMARY_COLUMNS if c in dna]
+    if len(cols) >= 2 and len(dna) > 2:
+        corr = dna.correlation(cols)
+        w = max(len(c) for c in cols) + 2
+        lines.append("  Pearson correlation (cf. thesis Table 1):")
+        lines.append("  " + " " * w + "".join(f"{c[:10]:>11}" for c in cols))
+        for i, c in enumerate(cols):
+            lines.append("  " + f"{c:<{w}}" + "".join(f"{corr[i, j]:>11.2f}" for j in range(len(cols))))
+    return "\n".join(lines)
+
+
+def write_matrix(path: Path, names: Sequence[str], M: np.ndarray) -> None:
+    import csv
+
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow([""] + list(names))
+        for n, row in zip(names, np.atleast_2d(M)):
+            w.writerow([n] + [f"{x:.6f}" for x in row])
+
+
+def versions() -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": sys.version.split()[0]}
+    for pkg in ("shapeclone", "numpy", "scipy", "trimesh", "manifold3d", "h5py", "scikit-image", "pydantic", "dask", "matplotlib"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            pass
+    return out
+
+
+def machine() -> dict[str, Any]:
+    import os
+
+    return {"platform": platform.platform(), "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count()}
