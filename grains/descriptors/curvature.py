@@ -1,0 +1,137 @@
+"""Per-vertex principal curvatures of a triangle mesh, vectorised.
+
+Why a hand-written kernel: trimesh only offers ball-integral *measures* of mean and Gaussian
+curvature (``trimesh.curvature.discrete_*_curvature_measure``), which need a ball radius and a
+proximity query per vertex (tens of ms to seconds on a 2500-vertex mesh, see
+benchmarks/descriptor_speed.py) — far too slow for the polisher's bisection loop. Here, as in
+Taubin (1995) / Meyer et al. (2003), each edge (i -> j) gives the normal curvature of the circle
+through v_j tangent to the surface at v_i,
+
+    kappa_ij = 2 n_i . (v_i - v_j) / |v_i - v_j|^2,
+
+and Euler's formula kappa(theta) = A cos² + 2B cos sin + C sin² is fitted per vertex by least
+squares over its edges (tangent-plane angle theta). The eigenvalues of [[A, B], [B, C]] are the
+principal curvatures. Positive = convex (outward normals). Tested against analytic spheres,
+cylinders and ellipsoids (tests/test_descriptors.py).
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import trimesh
+
+
+def vertex_adjacency_matrix(n_vertices: int, edges: np.ndarray) -> sp.csr_matrix:
+    """Symmetric 0/1 adjacency of the undirected ``edges`` (m, 2)."""
+    i = np.concatenate([edges[:, 0], edges[:, 1]])
+    j = np.concatenate([edges[:, 1], edges[:, 0]])
+    return sp.csr_matrix((np.ones(len(i)), (i, j)), shape=(n_vertices, n_vertices))
+
+
+def principal_curvatures(mesh: trimesh.Trimesh, smoothing_rings: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(k1, k2) per vertex, k1 >= k2, by per-vertex least-squares fit of Euler's formula.
+
+    ``smoothing_rings`` > 0 averages the fitted curvature tensor components over that many rings
+    of neighbours (area-weighted), which damps the staircase noise of marching-cubes meshes.
+    Vertices with fewer than three distinct edge directions get the mean of their neighbours.
+    """
+    V = np.asarray(mesh.vertices, float)
+    N = np.asarray(mesh.vertex_normals, float)
+    E = np.asarray(mesh.edges_unique, np.int64)
+    n = len(V)
+    # both directions of every edge
+    src = np.concatenate([E[:, 0], E[:, 1]])
+    dst = np.concatenate([E[:, 1], E[:, 0]])
+    e = V[dst] - V[src]
+    ns = N[src]
+    len2 = np.einsum("ij,ij->i", e, e)
+    len2 = np.where(len2 > 0, len2, np.inf)
+    kappa = -2.0 * np.einsum("ij,ij->i", ns, e) / len2
+    # a tangent basis (u, w) per vertex: u = normalised projection of a fixed helper axis
+    helper = np.where(np.abs(N[:, [0]]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+    u = helper - np.einsum("ij,ij->i", helper, N)[:, None] * N
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    w = np.cross(N, u)
+    t = e - np.einsum("ij,ij->i", e, ns)[:, None] * ns
+    tl = np.linalg.norm(t, axis=1)
+    ok = tl > 1e-12 * np.sqrt(np.where(np.isfinite(len2), len2, 0.0)).max()
+    c = np.where(ok, np.einsum("ij,ij->i", t, u[src]) / np.where(ok, tl, 1.0), 0.0)
+    s = np.where(ok, np.einsum("ij,ij->i", t, w[src]) / np.where(ok, tl, 1.0), 0.0)
+    basis = np.column_stack([c * c, 2 * c * s, s * s]) * ok[:, None]
+    kappa = np.where(ok & np.isfinite(kappa), kappa, 0.0)
+    # normal equations per vertex: M (n,3,3), rhs (n,3)
+    outer = basis[:, :, None] * basis[:, None, :]
+    M = np.zeros((n, 3, 3))
+    np.add.at(M, src, outer)
+    rhs = np.zeros((n, 3))
+    np.add.at(rhs, src, basis * kappa[:, None])
+    det = np.linalg.det(M)
+    scale = np.einsum("nii->n", M) ** 3
+    good = det > 1e-6 * np.maximum(scale, 1e-300)
+    coef = np.zeros((n, 3))
+    coef[good] = np.linalg.solve(M[good], rhs[good][:, :, None])[:, :, 0]
+    adjacency = vertex_adjacency_matrix(n, E)
+    if not good.all():  # too few directions: take the neighbours' mean tensor
+        A = adjacency[~good][:, good]
+        cnt = np.asarray(A.sum(axis=1)).ravel()
+        coef[~good] = (A @ coef[good]) / np.maximum(cnt, 1)[:, None]
+    if smoothing_rings > 0:
+        # the tensors live in different tangent bases; average the basis-free invariants
+        # (mean curvature H and the squared anisotropy) instead of A, B, C
+        H = 0.5 * (coef[:, 0] + coef[:, 2])
+        D2 = (0.5 * (coef[:, 0] - coef[:, 2])) ** 2 + coef[:, 1] ** 2
+        area = np.asarray(mesh.area_faces)
+        varea = np.bincount(np.asarray(mesh.faces).ravel(), np.repeat(area / 3.0, 3), minlength=n)
+        W = adjacency + sp.identity(n, format="csr")
+        for _ in range(smoothing_rings):
+            norm = W @ varea
+            H = (W @ (H * varea)) / norm
+            D2 = (W @ (D2 * varea)) / norm
+        D = np.sqrt(np.clip(D2, 0.0, None))
+        return H + D, H - D
+    H = 0.5 * (coef[:, 0] + coef[:, 2])
+    D = np.sqrt((0.5 * (coef[:, 0] - coef[:, 2])) ** 2 + coef[:, 1] ** 2)
+    return H + D, H - D
+
+
+def vertex_areas(mesh: trimesh.Trimesh) -> np.ndarray:
+    """Barycentric vertex areas (a third of each incident face's area)."""
+    area = np.asarray(mesh.area_faces)
+    return np.bincount(np.asarray(mesh.faces).ravel(), np.repeat(area / 3.0, 3), minlength=len(mesh.vertices))
+
+
+def levelset_principal_curvatures(values: np.ndarray, origin: np.ndarray, spacing: float, points: np.ndarray,
+                                  sigma: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """(k1, k2) at ``points`` from a signed-distance grid (phi < 0 inside): the eigenvalues of the
+    shape operator P H P / |grad phi| (P = I - n n^T, H the Hessian of phi), with gradient and
+    Hessian by central differences of the field Gaussian-smoothed by ``sigma`` voxels (scipy),
+    trilinearly interpolated to the points (scipy map_coordinates).
+
+    Far more robust than mesh-based estimates on marching-cubes meshes, whose vertex normals carry
+    staircase noise that short edges amplify into spurious curvature.
+    """
+    from scipy import ndimage
+
+    phi = np.asarray(values, float)
+    if sigma > 0:
+        phi = ndimage.gaussian_filter(phi, sigma, mode="nearest")
+    g = np.gradient(phi, spacing)
+    coords = ((np.asarray(points, float) - origin) / spacing).T
+    grad = np.column_stack([ndimage.map_coordinates(gi, coords, order=1, mode="nearest") for gi in g])
+    H = np.zeros((len(grad), 3, 3))
+    for i in range(3):
+        gi = np.gradient(g[i], spacing, axis=tuple(range(i, 3)))
+        gi = [gi] if isinstance(gi, np.ndarray) else list(gi)
+        for j, gij in zip(range(i, 3), gi):
+            H[:, i, j] = H[:, j, i] = ndimage.map_coordinates(gij, coords, order=1, mode="nearest")
+    norm = np.linalg.norm(grad, axis=1)
+    norm = np.where(norm > 1e-12, norm, 1.0)
+    n = grad / norm[:, None]
+    P = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
+    S = P @ H @ P / norm[:, None, None]
+    # drop the eigenvalue belonging to the normal direction (the one with eigenvector ~ n)
+    w, vecs = np.linalg.eigh(0.5 * (S + np.transpose(S, (0, 2, 1))))
+    along = np.abs(np.einsum("nij,ni->nj", vecs, n))  # |v_j . n|
+    keep = np.argsort(along, axis=1)[:, :2]
+    kk = np.take_along_axis(w, keep, axis=1)
+    return kk.max(axis=1), kk.min(axis=1)

@@ -1,0 +1,153 @@
+"""3-D Wadell roundness: mean radius of curvature of the corners over the maximum inscribed radius.
+
+Algorithm (``wadell_roundness``), on the shape's surface mesh (a level-set-only shape is meshed
+by marching cubes):
+
+1. Maximum inscribed radius R: the largest distance from an interior point to the surface. For a
+   level-set shape it is -min(phi) refined by a parabola through the minimum's neighbours; for a
+   mesh, a coarse grid of candidate centres inside the bounding box is scored by the distance to
+   the nearest surface sample (vertices + face centroids, scipy cKDTree; inside = on the inner side
+   of the nearest vertex normal), then two finer grids around the best centre refine it.
+2. Principal curvatures k1 >= k2 per vertex (``curvature.principal_curvatures``: Euler-formula fit
+   to the edge normal curvatures, then ``smoothing_rings`` of area-weighted averaging).
+3. Corners: vertices whose largest curvature k1 exceeds the inscribed sphere's, 1/R. Their radius
+   of curvature is 1/k1 (the sharpest direction: 1/k1 = r on a cylindrical edge of radius r, where
+   the mean curvature would give 2r).
+4. roundness = area-weighted mean over corner vertices of (1/k1) / R, in (0, 1]; 1 when there is no
+   corner (a sphere: k1 = 1/R everywhere, noise puts about half its vertices just above 1/R, all
+   with radius ~R, so it still gives ~1).
+
+For a cube of half-side L with edges rounded to radius r this gives r/L; for a sphere 1.
+Resolution: the curvature of a corner of radius r is resolved when r spans >= ~3 mesh edges (or
+voxels); sharper corners are measured at about the mesh/voxel scale, so roundness of sharp grains
+is biased upwards at coarse resolution (see docs/descriptors.md).
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from pydantic import Field
+from scipy.spatial import cKDTree
+
+from shapeclone.errors import ShapeError
+from shapeclone.geometry.levelset import LevelSet
+from shapeclone.interfaces import Descriptor, Params
+from shapeclone.shape import Shape
+
+from .curvature import levelset_principal_curvatures, principal_curvatures, vertex_areas
+
+
+def levelset_inscribed_radius(ls: LevelSet) -> tuple[float, np.ndarray]:
+    """(R, centre) of the deepest interior point of a signed-distance grid; sub-voxel by fitting
+    a parabola along each axis through the minimum and its two neighbours."""
+    v = ls.values
+    idx = np.array(np.unravel_index(int(np.argmin(v)), v.shape))
+    depth = -float(v[tuple(idx)])
+    if depth <= 0:
+        raise ShapeError("level set has no interior point (min phi >= 0)")
+    offset = np.zeros(3)
+    gain = 0.0
+    for d in range(3):
+        if 0 < idx[d] < v.shape[d] - 1:
+            lo = idx.copy(); lo[d] -= 1
+            hi = idx.copy(); hi[d] += 1
+            fm, f0, fp = float(v[tuple(lo)]), float(v[tuple(idx)]), float(v[tuple(hi)])
+            curv = fm - 2 * f0 + fp
+            if curv > 1e-12:
+                offset[d] = np.clip(0.5 * (fm - fp) / curv, -0.5, 0.5)
+                gain += 0.5 * curv * offset[d] ** 2  # parabola's drop below the sample
+    centre = ls.origin + ls.spacing * (idx + offset)
+    return depth + gain, centre
+
+
+def mesh_inscribed_radius(vertices: np.ndarray, faces: np.ndarray, vertex_normals: np.ndarray,
+                          grid: int = 9, refinements: int = 2) -> tuple[float, np.ndarray]:
+    """(R, centre) of the largest sphere inside a closed mesh, by grid search on the distance to
+    surface samples (vertices and face centroids) then ``refinements`` zoomed grids."""
+    V = np.asarray(vertices, float)
+    F = np.asarray(faces, np.int64)
+    samples = np.vstack([V, V[F].mean(axis=1)])
+    tree = cKDTree(samples)
+    vtree_n = len(V)
+    lo, hi = V.min(axis=0), V.max(axis=0)
+    best_r, best_c = -np.inf, 0.5 * (lo + hi)
+    half = 0.5 * (hi - lo)
+    centre = 0.5 * (lo + hi)
+    for level in range(refinements + 1):
+        axes = [np.linspace(centre[d] - half[d], centre[d] + half[d], grid) for d in range(3)]
+        P = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        dist, nearest = tree.query(P)
+        # inside test: the offset from the nearest vertex points against its outward normal
+        vid = np.where(nearest < vtree_n, nearest, F[np.clip(nearest - vtree_n, 0, len(F) - 1), 0])
+        inside = np.einsum("ij,ij->i", P - V[vid], vertex_normals[vid]) < 0
+        if inside.any():
+            k = int(np.argmax(np.where(inside, dist, -np.inf)))
+            if dist[k] > best_r:
+                best_r, best_c = float(dist[k]), P[k]
+        centre = best_c
+        half = 2.0 * half / (grid - 1)  # next grid spans two cells of this one around the best
+    if not np.isfinite(best_r) or best_r <= 0:
+        raise ShapeError("no interior point found for the inscribed sphere: is the mesh closed and outward-wound?")
+    return best_r, np.asarray(best_c)
+
+
+def inscribed_radius(shape: Shape, grid: int = 9, refinements: int = 2) -> float:
+    """Radius of the maximum inscribed sphere, from the surface mesh (marching cubes for a level
+    set). The mesh search is used for level sets too: -min(phi) on the grid misses the true
+    centre by up to half a cell, and the SDF is a cone there so a parabola cannot refine it
+    (a 30-point sphere of radius 1 gave 0.949 from the grid, 0.997 from the mesh)."""
+    m = shape.mesh
+    return mesh_inscribed_radius(m.vertices, m.faces, m.vertex_normals, grid, refinements)[0]
+
+
+def surface_curvatures(shape: Shape, smoothing_rings: int = 1, sigma: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """(k1, k2) at the mesh vertices: from the level set's Hessian when the shape has a level set
+    (robust on marching-cubes meshes), else from the mesh (Euler-formula fit)."""
+    if shape.has_levelset:
+        ls = shape.levelset
+        return levelset_principal_curvatures(ls.values, ls.origin, ls.spacing, shape.mesh.vertices, sigma)
+    return principal_curvatures(shape.mesh, smoothing_rings=smoothing_rings)
+
+
+def wadell_roundness_details(shape: Shape, smoothing_rings: int = 1, grid: int = 9, refinements: int = 2,
+                             sigma: float = 1.0) -> dict[str, float]:
+    """roundness, inscribed_radius, corner_fraction (area fraction of the surface that is corner)."""
+    R = inscribed_radius(shape, grid, refinements)
+    mesh = shape.mesh
+    k1, _k2 = surface_curvatures(shape, smoothing_rings, sigma)
+    area = vertex_areas(mesh)
+    corner = np.isfinite(k1) & (k1 > 1.0 / R)
+    if not corner.any() or area[corner].sum() <= 0:
+        return {"roundness": 1.0, "inscribed_radius": R, "corner_fraction": 0.0}
+    ratio = np.minimum(1.0 / (k1[corner] * R), 1.0)
+    w = area[corner]
+    roundness = float(np.sum(ratio * w) / np.sum(w))
+    return {"roundness": roundness, "inscribed_radius": R, "corner_fraction": float(w.sum() / area.sum())}
+
+
+def wadell_roundness(shape: Shape, smoothing_rings: int = 1, grid: int = 9, refinements: int = 2, sigma: float = 1.0) -> float:
+    """3-D Wadell roundness of any Shape (mesh or level set) in (0, 1]; see the module docstring."""
+    return wadell_roundness_details(shape, smoothing_rings, grid, refinements, sigma)["roundness"]
+
+
+class WadellRoundness(Descriptor):
+    """3-D Wadell roundness = area-weighted mean radius of curvature 1/k1 of the corners (surface
+    vertices whose largest principal curvature k1 exceeds 1/R) divided by R, the radius of the
+    maximum inscribed sphere; 1 for a sphere, r/L for a cube of half-side L with edges rounded to
+    radius r. Curvatures by a per-vertex Euler-formula fit on the surface mesh (marching cubes for
+    level sets) smoothed over ``smoothing_rings`` rings; R from -min(phi) of the level set or a
+    zoomed grid search on the mesh. Columns: roundness [-], inscribed_radius [L]."""
+
+    columns = {"roundness": "-", "inscribed_radius": "L"}
+
+    class Params(Params):
+        smoothing_rings: int = Field(1, ge=0, le=5, description="rings of area-weighted averaging of the curvature (damps marching-cubes staircase noise)")
+        grid: int = Field(9, ge=3, le=41, description="candidate centres per axis for the mesh inscribed-sphere search")
+        refinements: int = Field(2, ge=0, le=6, description="zoomed grid refinements of the inscribed-sphere centre")
+        sigma: float = Field(1.0, ge=0.0, le=4.0, description="Gaussian smoothing (voxels) of the level set before its Hessian is taken (level-set shapes only)")
+
+    def compute(self, shape: Shape) -> dict[str, Any]:
+        p = self.params
+        d = wadell_roundness_details(shape, p.smoothing_rings, p.grid, p.refinements, p.sigma)
+        return {"roundness": d["roundness"], "inscribed_radius": d["inscribed_radius"]}
