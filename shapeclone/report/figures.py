@@ -1,0 +1,142 @@
+"""Matplotlib figures of a `Comparison` (thesis Figs 8-12), built without pyplot's global state.
+
+Each function returns a ``matplotlib.figure.Figure`` of a fixed size (inches) so that the saved
+PNG is exactly ``size * DPI`` pixels; ``save_figure`` writes it in every requested format.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+from matplotlib.figure import Figure
+from scipy import stats
+
+from .stats import Comparison
+
+DPI = 100
+COLORS = ("#1f77b4", "#d62728")  # a (parents), b (clones)
+HISTOGRAM_SIZE = (6.4, 4.0)
+GRADATION_SIZE = (6.4, 4.4)
+MAX_HISTOGRAM_BINS = 40
+MAX_SCATTER_PAIRS = 12
+
+
+def save_figure(fig: Figure, stem: Path, formats: Sequence[str] = ("png", "svg")) -> dict[str, Path]:
+    """Write ``fig`` as ``stem.<fmt>`` for each format at ``DPI``; returns format -> path."""
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    out = {}
+    for fmt in formats:
+        path = stem.with_suffix(f".{fmt}")
+        # no bbox_inches="tight": the pixel size must stay figsize * DPI
+        fig.savefig(path, format=fmt, dpi=DPI)
+        out[fmt] = path
+    return out
+
+
+def _axis_label(name: str, unit: str) -> str:
+    return name.replace("_", " ") + ("" if unit in ("-", "") else f" [{unit}]")
+
+
+def histogram_figure(comp: Comparison, column: str) -> Figure:
+    """Overlaid density histograms and Gaussian KDEs of one descriptor (thesis Figs 8-11)."""
+    x, y = comp.values[column]
+    row = comp.descriptors[column]
+    fig = Figure(figsize=HISTOGRAM_SIZE, layout="constrained")
+    ax = fig.add_subplot()
+    both = np.concatenate([x, y])
+    edges = np.histogram_bin_edges(both, bins="auto")
+    if len(edges) - 1 > MAX_HISTOGRAM_BINS:
+        edges = np.histogram_bin_edges(both, bins=MAX_HISTOGRAM_BINS)
+    grid = np.linspace(edges[0], edges[-1], 256)
+    for data, label, color in ((x, comp.labels[0], COLORS[0]), (y, comp.labels[1], COLORS[1])):
+        ax.hist(data, bins=edges, density=True, alpha=0.35, color=color, label=f"{label} (n={data.size})")
+        if data.size > 2 and np.ptp(data) > 0:
+            try:
+                ax.plot(grid, stats.gaussian_kde(data)(grid), color=color, lw=1.8)
+            except np.linalg.LinAlgError:  # degenerate (e.g. two distinct values): histogram only
+                pass
+        ax.axvline(np.mean(data), color=color, ls="--", lw=1)
+    ax.set_xlabel(_axis_label(column, comp.units.get(column, "-")))
+    ax.set_ylabel("probability density")
+    ax.set_title(f"{column.replace('_', ' ')}: mean error {row['mean_error_pct']:+.2f} %, "
+                 f"std error {row['std_error_pct']:+.2f} %, KS {row['ks_statistic']:.3f} (p={row['ks_pvalue']:.2g})",
+                 fontsize=9)
+    ax.legend(fontsize=8)
+    return fig
+
+
+def gradation_figure(comp: Comparison, column: str) -> Figure:
+    """Percentage passing against log diameter with D10/D30/D60 marked (thesis Fig. 12)."""
+    g = comp.gradation[column]
+    fig = Figure(figsize=GRADATION_SIZE, layout="constrained")
+    ax = fig.add_subplot()
+    for side, label, color in (("a", comp.labels[0], COLORS[0]), ("b", comp.labels[1], COLORS[1])):
+        gr = g[side]
+        ax.step(gr.diameters, gr.percent_passing, where="post", color=color,
+                label=f"{label}: Cu={gr.cu:.3f}, Cc={gr.cc:.3f}")
+        for key in ("D10", "D30", "D60"):
+            ax.plot([gr.d[key]], [float(key[1:])], "o", color=color, ms=4)
+    for p in (10, 30, 60):
+        ax.axhline(p, color="0.7", lw=0.6, ls=":")
+    ax.set_xscale("log")
+    ax.set_ylim(0, 100)
+    ax.set_xlabel(_axis_label(column, comp.units.get(column, "-")) + " (log scale)")
+    ax.set_ylabel(f"percentage passing by {comp.gradation_weighting} [%]")
+    e = g["errors_pct"]
+    ax.set_title(f"gradation of {column.replace('_', ' ')}: Cu error {e['Cu']:+.2f} %, Cc error {e['Cc']:+.2f} %", fontsize=9)
+    ax.legend(fontsize=8, loc="lower right")
+    return fig
+
+
+def correlation_figure(comp: Comparison, method: str = "pearson") -> Figure:
+    """Heat maps of a's and b's correlation matrices and of their difference b - a."""
+    mats = comp.correlation[method]
+    cols = comp.correlation_columns
+    k = len(cols)
+    side = max(3.2, 0.32 * k + 1.6)
+    fig = Figure(figsize=(3 * side, side + 0.6), layout="constrained")
+    axes = fig.subplots(1, 3)
+    names = [c.replace("_", " ") for c in cols]
+    diff_max = max(0.1, float(np.nanmax(np.abs(mats["difference"]))))
+    panels = ((mats["a"], comp.labels[0], 1.0), (mats["b"], comp.labels[1], 1.0),
+              (mats["difference"], f"{comp.labels[1]} - {comp.labels[0]}", diff_max))
+    for ax, (m, title, vmax) in zip(axes, panels):
+        im = ax.imshow(m, cmap="RdBu_r", vmin=-vmax, vmax=vmax)
+        ax.set_xticks(range(k), names, rotation=90, fontsize=7)
+        ax.set_yticks(range(k), names if ax is axes[0] else [""] * k, fontsize=7)
+        ax.set_title(f"{method} {title}", fontsize=9)
+        if k <= 10:
+            for i in range(k):
+                for j in range(k):
+                    if np.isfinite(m[i, j]):
+                        ax.text(j, i, f"{m[i, j]:.2f}", ha="center", va="center", fontsize=6)
+        fig.colorbar(im, ax=ax, shrink=0.7)
+    return fig
+
+
+def scatter_figure(comp: Comparison, threshold: float = 0.3, method: str = "pearson") -> Figure | None:
+    """Scatter of each pair correlated with |r| > threshold in a (strongest first), a and b overlaid."""
+    pairs = comp.correlated_pairs(threshold, method)[:MAX_SCATTER_PAIRS]
+    if not pairs:
+        return None
+    ncol = min(4, len(pairs))
+    nrow = math.ceil(len(pairs) / ncol)
+    fig = Figure(figsize=(3.2 * ncol, 3.0 * nrow), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(nrow, ncol)).ravel()
+    Xa, Xb = comp.correlated_values
+    cols = comp.correlation_columns
+    rb = comp.correlation[method]["b"]
+    for ax, (c1, c2, r) in zip(axes, pairs):
+        i, j = cols.index(c1), cols.index(c2)
+        for X, label, color in ((Xa, comp.labels[0], COLORS[0]), (Xb, comp.labels[1], COLORS[1])):
+            ax.scatter(X[:, i], X[:, j], s=4, alpha=0.4, color=color, label=label, rasterized=True)
+        ax.set_xlabel(_axis_label(c1, comp.units.get(c1, "-")), fontsize=8)
+        ax.set_ylabel(_axis_label(c2, comp.units.get(c2, "-")), fontsize=8)
+        ax.set_title(f"r: {r:+.2f} vs {rb[i, j]:+.2f}", fontsize=8)
+        ax.tick_params(labelsize=7)
+    axes[0].legend(fontsize=7, markerscale=3)
+    for ax in axes[len(pairs):]:
+        ax.set_visible(False)
+    return fig
