@@ -1,0 +1,34 @@
+"""Helpers shared by the samplers: column checks and derived ratio columns."""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from shapeclone.errors import InputError
+
+
+def require_columns(dna, columns: Sequence[str], who: str) -> np.ndarray:
+    """The (n, k) matrix of ``columns`` from ``dna``, or InputError naming the missing ones."""
+    missing = [c for c in columns if c not in dna.columns]
+    if missing:
+        raise InputError(f"{who}: the parents' DNA has no column(s) {', '.join(map(repr, missing))}; it has "
+                         f"{', '.join(dna.columns) or 'none'}. Add the descriptor that measures them or pass "
+                         f"{who}.columns without them")
+    if len(dna) == 0:
+        raise InputError(f"{who}: the parents' DNA table is empty")
+    X = dna.matrix(list(columns))
+    bad = ~np.all(np.isfinite(X), axis=0)
+    if bad.any():
+        raise InputError(f"{who}: column(s) {', '.join(c for c, b in zip(columns, bad) if b)} contain NaN or infinity")
+    return X
+
+
+def add_derived_ratios(out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """When a, b, c were drawn, set aspect_ratio = c/a, elongation = b/a, flatness = c/b from them
+    so the targets are consistent with each other."""
+    if all(k in out for k in ("a", "b", "c")):
+        out["aspect_ratio"] = out["c"] / out["a"]
+        out["elongation"] = out["b"] / out["a"]
+        out["flatness"] = out["c"] / out["b"]
+    return out

@@ -1,0 +1,104 @@
+"""A Gaussian-copula sampler: every chosen DNA column jointly, every pairwise dependence kept."""
+from __future__ import annotations
+
+from typing import Mapping
+
+import numpy as np
+from pydantic import Field
+from scipy import stats
+
+from shapeclone.errors import InputError
+from shapeclone.interfaces import Params, Sampler
+
+from ._common import add_derived_ratios, require_columns
+from .pdf import cdf_function, normal_scores, quantile_function
+
+COPULA_COLUMNS = ["a", "b", "c", "roundness", "volume_surface_ratio", "equivalent_diameter"]
+
+
+def gaussian_conditional(R: np.ndarray, given_idx: list[int], z_given: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """Mean (m, k) and covariance (k, k) of the other standard-normal scores given ``z_given``
+    (m, g) for a correlation matrix ``R``; the pseudo-inverse copes with singular blocks."""
+    other = [i for i in range(len(R)) if i not in given_idx]
+    Rgg = R[np.ix_(given_idx, given_idx)]
+    Rog = R[np.ix_(other, given_idx)]
+    K = Rog @ np.linalg.pinv(Rgg)
+    mean = z_given @ K.T
+    cov = R[np.ix_(other, other)] - K @ Rog.T
+    return mean, 0.5 * (cov + cov.T), other
+
+
+def correlated_normals(cov: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """(n, k) normal draws with covariance ``cov`` (symmetric square root, so a semi-definite
+    matrix from degenerate columns is fine)."""
+    w, V = np.linalg.eigh(cov)
+    root = V * np.sqrt(np.clip(w, 0.0, None))
+    return rng.standard_normal((n, len(cov))) @ root.T
+
+
+class GaussianCopulaSampler(Sampler):
+    """Gaussian copula of the parents' DNA over ``columns`` (a shapeclone extension of GSC 2.0).
+
+    Marginals: the empirical quantile function of each column (monotone PCHIP through the order
+    statistics at Hazen plotting positions (i - 1/2)/n, scipy.interpolate.PchipInterpolator), so
+    draws reproduce each marginal and stay within the parents' range. Dependence: the correlation
+    matrix R of the van der Waerden normal scores Phi^-1(rank/(n+1)) (a constant column is
+    independent of the rest). ``sample``: z ~ N(0, R), x_j = Q_j(Phi(z_j)) — every pairwise
+    (rank) correlation is kept, not only the few pairs of the histogram sampler, with no
+    rejection. ``sample_given``: the given values are mapped to scores through the interpolated
+    empirical CDF and the other scores are drawn from the conditional Gaussian.
+    When a, b, c are drawn the ratios aspect_ratio, elongation and flatness are derived from them.
+    """
+
+    class Params(Params):
+        columns: list[str] = Field(default_factory=lambda: list(COPULA_COLUMNS), min_length=1,
+                                   description="DNA columns drawn jointly")
+
+    def fit(self, dna) -> "GaussianCopulaSampler":
+        cols = list(dict.fromkeys(self.params.columns))
+        X = require_columns(dna, cols, self.name or "gaussian_copula")
+        self.columns_ = cols
+        self.quantiles_ = [quantile_function(X[:, j]) for j in range(len(cols))]
+        self.cdfs_ = [cdf_function(X[:, j]) for j in range(len(cols))]
+        Z = normal_scores(X) if len(X) > 1 else np.zeros_like(X)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            R = np.atleast_2d(np.corrcoef(Z, rowvar=False)) if len(X) > 1 else np.eye(len(cols))
+        R = np.nan_to_num(R)  # constant columns: no dependence
+        np.fill_diagonal(R, 1.0)
+        self.correlation_ = R
+        self._fitted = True
+        return self
+
+    def _to_values(self, Z: np.ndarray, idx: list[int]) -> dict[str, np.ndarray]:
+        U = stats.norm.cdf(Z)
+        return {self.columns_[j]: self.quantiles_[j](U[:, k]) for k, j in enumerate(idx)}
+
+    def sample(self, n: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        self._require_fitted()
+        Z = correlated_normals(self.correlation_, int(n), rng)
+        return add_derived_ratios(self._to_values(Z, list(range(len(self.columns_)))))
+
+    def sample_given(self, given: Mapping[str, np.ndarray], rng: np.random.Generator) -> dict[str, np.ndarray]:
+        self._require_fitted()
+        given = {k: np.atleast_1d(np.asarray(v, float)) for k, v in given.items()}
+        unknown = [k for k in given if k not in self.columns_]
+        if unknown:
+            raise InputError(f"{self.name or 'gaussian_copula'}.sample_given: {', '.join(map(repr, unknown))} not among the "
+                             f"fitted columns {', '.join(self.columns_)}")
+        if not given:
+            return self.sample(1, rng)
+        gidx = [self.columns_.index(k) for k in given]
+        n = len(next(iter(given.values())))
+        p = len(self.columns_)
+        zg = np.column_stack([stats.norm.ppf(np.clip(self.cdfs_[j](given[self.columns_[j]]), 0.5 / max(n, 1) * 1e-3, 1 - 1e-6))
+                              for j in gidx])
+        mean, cov, other = gaussian_conditional(self.correlation_, gidx, zg)
+        out = dict(given)
+        if other:
+            Z = mean + correlated_normals(cov, n, rng)
+            out.update(self._to_values(Z, other))
+        return out
+
+    @property
+    def acceptance_rates(self) -> dict[str, float]:
+        return {"copula": 1.0} if self._fitted else {}
