@@ -1,0 +1,214 @@
+"""Grains from volumes: CT segmentation (threshold + watershed) and labels -> Shapes.
+
+Plain functions on arrays; the Source plugins in this package call them.
+
+Axis convention: a volume array ``v[i, j, k]`` has its voxel centre at
+``origin + voxel_size * (i, j, k)`` (the first array axis is x). For a TIFF stack read by
+tifffile the first axis is the slice index, so "x" here is the stacking direction.
+"""
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+import trimesh
+from scipy import ndimage
+
+from shapeclone.errors import InputError, ShapeError
+from shapeclone.geometry.levelset import mesh_to_levelset
+from shapeclone.shape import Shape, check_mesh
+
+
+# -- binarisation and watershed ---------------------------------------------------------------
+
+def smooth_volume(volume: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian smoothing (in voxels) as float32; sigma 0 returns a float copy."""
+    v = np.asarray(volume, dtype=np.float32)
+    return ndimage.gaussian_filter(v, sigma) if sigma > 0 else v.copy()
+
+
+def threshold_value(volume: np.ndarray, threshold: str | float = "otsu") -> float:
+    """The grey value separating pores from grains: Otsu's (scikit-image) or a given number."""
+    if isinstance(threshold, str):
+        if threshold != "otsu":
+            raise InputError(f"threshold must be 'otsu' or a number, got {threshold!r}")
+        from skimage.filters import threshold_otsu
+
+        return float(threshold_otsu(volume))
+    return float(threshold)
+
+
+def binarize(volume: np.ndarray, smoothing_sigma: float = 1.0, threshold: str | float = "otsu",
+             fill_holes: bool = True, bright_grains: bool = True) -> tuple[np.ndarray, float]:
+    """Solid mask of a grey-level volume and the threshold used.
+
+    Smoothing first removes voxel noise that would otherwise speckle the mask; ``fill_holes``
+    closes internal voids (pores sealed inside a grain) that would break the distance transform.
+    """
+    smoothed = smooth_volume(volume, smoothing_sigma)
+    t = threshold_value(smoothed, threshold)
+    mask = smoothed > t if bright_grains else smoothed < t
+    if fill_holes:
+        mask = ndimage.binary_fill_holes(mask)
+    return mask, t
+
+
+def watershed_split(mask: np.ndarray, min_distance: int = 4, distance_sigma: float = 0.0,
+                    h: float = 0.0, compactness: float = 0.0) -> np.ndarray:
+    """Split touching grains: watershed of the negated Euclidean distance transform of the mask,
+    seeded by its local maxima.
+
+    ``min_distance`` (voxels) is the smallest allowed distance between two grain centres
+    (skimage.feature.peak_local_max). ``distance_sigma`` smooths the distance map before picking
+    peaks and ``h`` keeps only maxima at least ``h`` voxels above their surroundings
+    (skimage.morphology.h_maxima): both suppress the spurious peaks of elongated or rough grains
+    that cause over-segmentation. Returns int32 labels (0 = background, 1..n grains).
+    """
+    from skimage.feature import peak_local_max
+    from skimage.segmentation import watershed
+
+    mask = np.asarray(mask, dtype=bool)
+    if not mask.any():
+        return np.zeros(mask.shape, np.int32)
+    distance = ndimage.distance_transform_edt(mask).astype(np.float32)
+    peaks_of = ndimage.gaussian_filter(distance, distance_sigma) if distance_sigma > 0 else distance
+    if h > 0:
+        from skimage.morphology import h_maxima
+
+        # h_maxima works on integer-like plateaus; scale to tenths of a voxel to keep precision.
+        candidates = h_maxima(np.round(peaks_of * 10).astype(np.int32), int(round(h * 10))).astype(bool)
+        candidate_labels, _ = ndimage.label(candidates)
+        coords = peak_local_max(peaks_of, min_distance=min_distance, labels=candidate_labels * mask,
+                                exclude_border=False)
+    else:
+        coords = peak_local_max(peaks_of, min_distance=min_distance, labels=mask.astype(np.int32),
+                                exclude_border=False)
+    markers = np.zeros(mask.shape, np.int32)
+    markers[tuple(coords.T)] = np.arange(1, len(coords) + 1, dtype=np.int32)
+    labels = watershed(-distance, markers, mask=mask, compactness=compactness)
+    return labels.astype(np.int32)
+
+
+def segment(volume: np.ndarray, smoothing_sigma: float = 1.0, threshold: str | float = "otsu",
+            fill_holes: bool = True, min_distance: int = 4, distance_sigma: float = 0.0, h: float = 0.0,
+            compactness: float = 0.0, bright_grains: bool = True) -> np.ndarray:
+    """Label the grains of a grey-level CT volume: smooth, threshold (Otsu by default), fill
+    holes, then distance-transform watershed (see :func:`binarize`, :func:`watershed_split`)."""
+    mask, _ = binarize(volume, smoothing_sigma, threshold, fill_holes, bright_grains)
+    return watershed_split(mask, min_distance, distance_sigma, h, compactness)
+
+
+# -- labels -> shapes ---------------------------------------------------------------------------
+
+def touches_border(bbox: tuple[slice, ...], shape: Sequence[int]) -> bool:
+    """True when a bounding box (from ndimage.find_objects) reaches any face of the volume."""
+    return any(s.start == 0 or s.stop == n for s, n in zip(bbox, shape))
+
+
+def mask_to_mesh(mask: np.ndarray, voxel_size: float = 1.0, origin=(0.0, 0.0, 0.0),
+                 surface_sigma: float = 0.7, pad: int = 3) -> trimesh.Trimesh:
+    """Watertight surface of one grain's binary mask (voxel centres at ``origin + voxel_size*idx``).
+
+    The mask is padded (so the surface closes), its 0/1 indicator Gaussian-smoothed by
+    ``surface_sigma`` voxels (removes the staircase of the voxels; 0 meshes the raw voxels) and the
+    0.5 level extracted by scikit-image's marching cubes (Lewiner), in physical units.
+    """
+    from skimage.measure import marching_cubes
+
+    m = np.pad(np.asarray(mask, dtype=np.float32), pad)
+    field = ndimage.gaussian_filter(m, surface_sigma) if surface_sigma > 0 else m
+    if field.max() <= 0.5:
+        raise ShapeError(f"grain too thin for surface smoothing sigma {surface_sigma}: nothing above the 0.5 level")
+    verts, faces, _n, _v = marching_cubes(field, level=0.5, spacing=(voxel_size,) * 3, allow_degenerate=False)
+    verts = verts + np.asarray(origin, float) - pad * voxel_size
+    mesh = trimesh.Trimesh(verts, faces, process=True)
+    if mesh.volume < 0:  # orient outwards whatever winding marching cubes chose
+        mesh.invert()
+    return mesh
+
+
+def largest_component(mask: np.ndarray) -> tuple[np.ndarray, int]:
+    """The largest 26-connected component of a mask and the number of components it had."""
+    comp, n = ndimage.label(mask, structure=np.ones((3, 3, 3), bool))
+    if n <= 1:
+        return mask, n
+    sizes = np.bincount(comp.ravel())[1:]
+    return comp == (int(np.argmax(sizes)) + 1), n
+
+
+def labels_to_shapes(labels: np.ndarray, voxel_size: float = 1.0, origin=(0.0, 0.0, 0.0),
+                     drop_border: bool = True, min_voxels: int = 100, surface_sigma: float = 0.7,
+                     levelset_padding: int = 2, id_prefix: str = "grain", source: str = "",
+                     ) -> tuple[list[Shape], dict[str, Any]]:
+    """One :class:`Shape` per label of an integer label volume (0 = background).
+
+    Grains whose bounding box reaches a face of the volume are cut by the field of view: with
+    ``drop_border`` they are excluded and counted. Labels with fewer than ``min_voxels`` voxels are
+    dropped and counted. Each kept grain gets a watertight mesh (:func:`mask_to_mesh`) and a level
+    set at native resolution (spacing = voxel_size) that is the exact signed distance of that same
+    mesh. Grains whose mesh fails validation are dropped with the reason.
+
+    Returns ``(shapes, report)``; report keys: labels_found, kept, dropped_border, dropped_small,
+    dropped_invalid (counts) and border_labels, small_labels, invalid (label -> reason).
+    """
+    labels = np.asarray(labels)
+    if labels.ndim != 3:
+        raise InputError(f"label volume must be 3-D, got shape {labels.shape}")
+    if not np.issubdtype(labels.dtype, np.integer):
+        raise InputError(f"label volume must have an integer dtype, got {labels.dtype}")
+    if labels.min() < 0:
+        raise InputError(f"label volume has negative labels (min {labels.min()}); use 0 for background and 1..n for grains")
+    origin = np.asarray(origin, float).reshape(3)
+    objects = ndimage.find_objects(labels)
+    present = [lab for lab, sl in enumerate(objects, start=1) if sl is not None]
+    counts = np.bincount(labels.ravel())
+    shapes: list[Shape] = []
+    border_labels: list[int] = []
+    small_labels: list[int] = []
+    invalid: dict[int, str] = {}
+    for lab in present:
+        bbox = objects[lab - 1]
+        if drop_border and touches_border(bbox, labels.shape):
+            border_labels.append(lab)
+            continue
+        n_vox = int(counts[lab])
+        if n_vox < min_voxels:
+            small_labels.append(lab)
+            continue
+        grain = labels[bbox] == lab
+        grain, n_parts = largest_component(grain)
+        corner = origin + voxel_size * np.array([s.start for s in bbox], float)
+        try:
+            mesh = mask_to_mesh(grain, voxel_size, corner, surface_sigma)
+            check_mesh(mesh)
+            levelset = mesh_to_levelset(mesh, spacing=voxel_size, padding=levelset_padding)
+        except ShapeError as exc:
+            invalid[lab] = str(exc)
+            continue
+        meta = {
+            "id": f"{id_prefix}-{lab:04d}",
+            "label": lab,
+            "source": source,
+            "voxels": n_vox,
+            "bbox": [[int(s.start), int(s.stop)] for s in bbox],
+            "voxel_size": float(voxel_size),
+        }
+        if n_parts > 1:
+            meta["disconnected_parts_dropped"] = n_parts - 1
+        shapes.append(Shape(mesh=mesh, levelset=levelset, meta=meta, validate=False))
+    report = {
+        "labels_found": len(present),
+        "kept": len(shapes),
+        "dropped_border": len(border_labels),
+        "dropped_small": len(small_labels),
+        "dropped_invalid": len(invalid),
+        "border_labels": border_labels,
+        "small_labels": small_labels,
+        "invalid": invalid,
+    }
+    return shapes, report
+
+
+def equivalent_diameter(voxels: np.ndarray | float) -> np.ndarray:
+    """Diameter of the sphere with the same volume (same unit as the cube root of ``voxels``)."""
+    return np.cbrt(6.0 * np.asarray(voxels, float) / np.pi)

@@ -1,0 +1,121 @@
+"""`XRCTSource`: parent grains segmented from a grey-level X-ray CT volume."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+import shapeclone
+from shapeclone.errors import InputError
+from shapeclone.interfaces import Params, Source
+from shapeclone.population import Population
+
+from .segmentation import binarize, equivalent_diameter, labels_to_shapes, watershed_split
+
+TIFF_SUFFIXES = (".tif", ".tiff")
+
+
+def bundled_scan() -> Path:
+    """The real 100³ snow micro-CT scan shipped with shapeclone (see its README for attribution)."""
+    return Path(shapeclone.__file__).resolve().parent / "data" / "snow" / "snow.tif"
+
+
+def read_volume(path: str | Path) -> np.ndarray:
+    """A 3-D grey-level volume from a 3-D TIFF (or multi-page stack) or a folder of 2-D TIFF
+    slices (sorted by file name). Raises InputError naming the file when it is not 3-D."""
+    import tifffile
+
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: no such file or folder; pass path= a 3-D TIFF, a folder of 2-D TIFF slices, or leave it empty for the bundled scan")
+    if path.is_dir():
+        slices = sorted(p for p in path.iterdir() if p.suffix.lower() in TIFF_SUFFIXES)
+        if not slices:
+            raise InputError(f"{path}: folder holds no .tif/.tiff slices")
+        try:
+            volume = tifffile.imread([str(p) for p in slices])
+        except Exception as exc:  # tifffile raises ValueError/TiffFileError for mismatched pages
+            raise InputError(f"{path}: cannot stack its {len(slices)} TIFF slices ({exc}); they must all be 2-D of one size") from exc
+    else:
+        if path.suffix.lower() not in TIFF_SUFFIXES:
+            raise InputError(f"{path}: not a TIFF file (suffix {path.suffix!r}); pass a .tif/.tiff volume or a folder of slices")
+        try:
+            volume = tifffile.imread(str(path))
+        except Exception as exc:
+            raise InputError(f"{path}: cannot read TIFF ({exc})") from exc
+    volume = np.squeeze(np.asarray(volume))
+    if volume.ndim != 3:
+        raise InputError(f"{path}: expected a 3-D volume, got an array of shape {volume.shape}")
+    if min(volume.shape) < 3:
+        raise InputError(f"{path}: volume of shape {volume.shape} is too thin to hold whole grains")
+    return volume
+
+
+class XRCTSource(Source):
+    """Parents segmented from an X-ray CT volume (bright grains in dark pores).
+
+    Algorithm: Gaussian smoothing (``smoothing_sigma`` voxels) -> threshold (Otsu's by default)
+    -> fill enclosed voids -> Euclidean distance transform -> markers at the distance map's local
+    maxima at least ``min_distance`` voxels apart (optionally smoothed / h-maxima filtered) ->
+    marker-controlled watershed of the negated distance (scikit-image). Grains touching a face of
+    the volume are cut by the field of view and are excluded (counted in the report), as are
+    labels under ``min_voxels``. Each grain becomes a Shape with a watertight marching-cubes mesh
+    of its lightly smoothed indicator and an exact signed-distance level set at the scan's
+    resolution (spacing = ``voxel_size``). Lengths are in ``length_unit``.
+    Defaults are tuned on the bundled snow scan (~100 whole grains, 10-24 voxels across).
+    """
+
+    class Params(Params):
+        path: str | None = Field(None, description="3-D TIFF, multi-page TIFF stack or folder of 2-D TIFF slices; empty: the bundled snow.tif scan")
+        voxel_size: float = Field(1.0, gt=0, description="edge of one voxel in length_unit")
+        length_unit: str = Field("voxel", min_length=1, description="physical unit of lengths (e.g. mm); 'voxel' when voxel_size is 1")
+        smoothing_sigma: float = Field(1.0, ge=0, le=10, description="Gaussian smoothing of the grey levels before thresholding [voxels]")
+        threshold: float | Literal["otsu"] = Field("otsu", description="'otsu' or a grey value separating pores (below) from grains (above)")
+        bright_grains: bool = Field(True, description="grains are brighter than pores (False for inverted scans)")
+        fill_holes: bool = Field(True, description="fill voids enclosed in the solid before the watershed")
+        min_distance: int = Field(6, ge=1, le=100, description="smallest distance between two grain centres (watershed markers) [voxels]")
+        distance_sigma: float = Field(0.0, ge=0, le=10, description="Gaussian smoothing of the distance map before picking markers [voxels]")
+        h: float = Field(0.0, ge=0, le=50, description="keep only distance maxima at least h above their surroundings [voxels]; 0 disables")
+        compactness: float = Field(0.0, ge=0, description="compact watershed parameter (scikit-image); 0 = classic watershed")
+        min_voxels: int = Field(100, ge=1, description="labels with fewer voxels are dropped as debris")
+        drop_border: bool = Field(True, description="exclude grains touching a face of the volume (cut by the field of view)")
+        surface_sigma: float = Field(0.7, ge=0, le=3, description="Gaussian smoothing of each grain's indicator before marching cubes [voxels]")
+        id_prefix: str = Field("", description="prefix of shape ids ('<prefix>-0042'); empty: the file's stem")
+
+    def load(self) -> Population:
+        p = self.params
+        path = Path(p.path) if p.path else bundled_scan()
+        t0 = time.perf_counter()
+        volume = read_volume(path)
+        lo, hi = float(volume.min()), float(volume.max())
+        if not hi > lo:
+            raise InputError(f"{path}: volume is constant (all voxels {lo:g}); nothing to segment")
+        mask, t = binarize(volume, p.smoothing_sigma, p.threshold, p.fill_holes, p.bright_grains)
+        solid = float(mask.mean())
+        if solid == 0.0 or solid == 1.0:
+            side = "below" if solid == 0.0 else "above"
+            raise InputError(f"{path}: every voxel is {side} the threshold {t:g} (grey range {lo:g}..{hi:g}); pass threshold= a value inside that range")
+        labels = watershed_split(mask, p.min_distance, p.distance_sigma, p.h, p.compactness)
+        t_seg = time.perf_counter()
+        shapes, report = labels_to_shapes(labels, p.voxel_size, (0.0, 0.0, 0.0), p.drop_border, p.min_voxels,
+                                          p.surface_sigma, id_prefix=p.id_prefix or path.stem, source=str(path))
+        t_end = time.perf_counter()
+        if not shapes:
+            raise InputError(
+                f"{path}: no whole grains found ({report['labels_found']} labels: {report['dropped_border']} touch the border, "
+                f"{report['dropped_small']} under min_voxels={p.min_voxels}, {report['dropped_invalid']} invalid); "
+                "check threshold, bright_grains, min_distance and min_voxels")
+        voxels = np.array([s.meta["voxels"] for s in shapes], float)
+        report.update({
+            "file": str(path),
+            "volume_shape": list(volume.shape),
+            "threshold": t,
+            "solid_fraction": solid,
+            "mean_equivalent_diameter_voxels": float(equivalent_diameter(voxels).mean()),
+            "seconds_segmentation": t_seg - t0,
+            "seconds_meshing": t_end - t_seg,
+        })
+        return Population(shapes=shapes, name=path.stem, length_unit=p.length_unit, report=report)
