@@ -1,0 +1,100 @@
+"""`LabelledVolumeSource`: parents from an integer label volume made by another tool."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from pydantic import Field
+
+from shapeclone.errors import InputError
+from shapeclone.interfaces import Params, Source
+from shapeclone.population import Population
+
+from .segmentation import equivalent_diameter, labels_to_shapes
+
+LABEL_SUFFIXES = (".tif", ".tiff", ".npy", ".npz")
+
+
+def read_labels(path: str | Path, key: str = "") -> np.ndarray:
+    """An integer 3-D label volume from a TIFF, a .npy, or one array of a .npz (``key``, or its
+    only array). Raises InputError naming the file for anything else."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such label volume file; pass path= a .tif, .npy or .npz of integer labels")
+    suffix = path.suffix.lower()
+    if suffix not in LABEL_SUFFIXES:
+        raise InputError(f"{path}: unsupported label volume format {path.suffix!r}; use one of {', '.join(LABEL_SUFFIXES)}")
+    try:
+        if suffix in (".tif", ".tiff"):
+            import tifffile
+
+            labels = tifffile.imread(str(path))
+        elif suffix == ".npy":
+            labels = np.load(path, allow_pickle=False)
+        else:
+            with np.load(path, allow_pickle=False) as archive:
+                names = list(archive.files)
+                if key:
+                    if key not in names:
+                        raise InputError(f"{path}: no array {key!r} in the archive; it holds {', '.join(names)}")
+                    labels = archive[key]
+                elif len(names) == 1:
+                    labels = archive[names[0]]
+                else:
+                    raise InputError(f"{path}: the archive holds {len(names)} arrays ({', '.join(names)}); pass key= the label array's name")
+    except InputError:
+        raise
+    except Exception as exc:
+        raise InputError(f"{path}: cannot read label volume ({exc})") from exc
+    labels = np.squeeze(np.asarray(labels))
+    if labels.ndim != 3:
+        raise InputError(f"{path}: expected a 3-D label volume, got shape {labels.shape}")
+    if not np.issubdtype(labels.dtype, np.integer):
+        if np.issubdtype(labels.dtype, np.floating) and np.all(np.isfinite(labels)) and np.all(labels == np.round(labels)):
+            labels = labels.astype(np.int64)  # whole-number floats (some tools save labels so)
+        else:
+            raise InputError(f"{path}: label volume has non-integer values (dtype {labels.dtype}); labels must be whole numbers, 0 = background")
+    if labels.min() < 0:
+        raise InputError(f"{path}: label volume has negative labels (min {labels.min()}); use 0 for background and 1..n for grains")
+    if labels.max() == 0:
+        raise InputError(f"{path}: label volume holds only background (0); no grains to load")
+    return labels
+
+
+class LabelledVolumeSource(Source):
+    """Parents from an integer label volume (0 = background, each grain one positive label),
+    e.g. segmented by another tool.
+
+    Every label becomes one Shape as in the CT source: grains touching a face of the volume are
+    excluded and counted, labels under ``min_voxels`` are dropped, and each kept grain gets a
+    watertight marching-cubes mesh of its lightly smoothed indicator plus an exact signed-distance
+    level set at the volume's resolution (spacing = ``voxel_size``).
+    """
+
+    class Params(Params):
+        path: str = Field(..., min_length=1, description="label volume: .tif/.tiff, .npy or .npz (integer labels, 0 = background)")
+        key: str = Field("", description="array name inside a .npz holding several arrays")
+        voxel_size: float = Field(1.0, gt=0, description="edge of one voxel in length_unit")
+        length_unit: str = Field("voxel", min_length=1, description="physical unit of lengths (e.g. mm)")
+        min_voxels: int = Field(100, ge=1, description="labels with fewer voxels are dropped as debris")
+        drop_border: bool = Field(True, description="exclude grains touching a face of the volume (cut by the field of view)")
+        surface_sigma: float = Field(0.7, ge=0, le=3, description="Gaussian smoothing of each grain's indicator before marching cubes [voxels]")
+        id_prefix: str = Field("", description="prefix of shape ids ('<prefix>-0042'); empty: the file's stem")
+
+    def load(self) -> Population:
+        p = self.params
+        path = Path(p.path)
+        labels = read_labels(path, p.key)
+        shapes, report = labels_to_shapes(labels, p.voxel_size, (0.0, 0.0, 0.0), p.drop_border, p.min_voxels,
+                                          p.surface_sigma, id_prefix=p.id_prefix or path.stem, source=str(path))
+        if not shapes:
+            raise InputError(
+                f"{path}: no usable grains ({report['labels_found']} labels: {report['dropped_border']} touch the border, "
+                f"{report['dropped_small']} under min_voxels={p.min_voxels}, {report['dropped_invalid']} invalid); "
+                "lower min_voxels or pass drop_border=false")
+        report.update({
+            "file": str(path),
+            "volume_shape": list(labels.shape),
+            "mean_equivalent_diameter_voxels": float(equivalent_diameter([s.meta["voxels"] for s in shapes]).mean()),
+        })
+        return Population(shapes=shapes, name=path.stem, length_unit=p.length_unit, report=report)
