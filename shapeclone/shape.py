@@ -210,20 +210,31 @@ def check_mesh(mesh: trimesh.Trimesh) -> None:
         raise ShapeError("mesh intersects itself")
 
 
-def _self_intersects(mesh: trimesh.Trimesh) -> bool:
-    """A self-intersecting surface has a different volume once manifold3d resolves it into a
-    proper solid (union of the mesh with nothing), or manifold3d refuses it outright."""
+def _to_manifold(mesh: trimesh.Trimesh):
     import manifold3d as m3d
 
     mm = m3d.Mesh(vert_properties=np.asarray(mesh.vertices, np.float32), tri_verts=np.asarray(mesh.faces, np.uint32))
-    solid = m3d.Manifold(mm)
+    return m3d.Manifold(mm)
+
+
+def _self_intersects(mesh: trimesh.Trimesh) -> bool:
+    """True when manifold3d refuses the surface, or when two of its connected parts overlap
+    (their boolean intersection has volume). A surface folded through itself within a single part
+    is not detected by this check."""
+    import manifold3d as m3d
+
+    solid = _to_manifold(mesh)
     if solid.status() != m3d.Error.NoError:
         return True
-    # Boolean union with a far-away speck forces manifold3d to resolve self-overlaps.
-    lo = np.asarray(mesh.bounds[0]) - 10 * float(np.ptp(mesh.vertices)) - 1.0
-    speck = m3d.Manifold.cube([1e-6] * 3).translate(tuple(lo))
-    resolved = (solid + speck).volume() - speck.volume()
-    return abs(resolved - float(mesh.volume)) > 1e-4 * abs(float(mesh.volume))
+    parts = solid.decompose()
+    if len(parts) < 2:
+        return False
+    tol = 1e-9 * max(abs(float(mesh.volume)), 1e-300)
+    for i in range(len(parts)):
+        for j in range(i + 1, len(parts)):
+            if (parts[i] ^ parts[j]).volume() > tol:
+                return True
+    return False
 
 
 def repair_mesh(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
@@ -238,15 +249,11 @@ def repair_mesh(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
     trimesh.repair.fix_winding(m)
     trimesh.repair.fill_holes(m)
     trimesh.repair.fix_inversion(m)
-    mm = m3d.Mesh(vert_properties=np.asarray(m.vertices, np.float32), tri_verts=np.asarray(m.faces, np.uint32))
-    solid = m3d.Manifold(mm)
+    solid = _to_manifold(m)
     if solid.status() != m3d.Error.NoError:
-        hull = m.convex_hull
-        raise ShapeError(f"mesh could not be repaired by manifold3d ({solid.status()}); its convex hull has volume {hull.volume:g}")
-    lo = np.asarray(m.bounds[0]) - 10 * float(np.ptp(m.vertices)) - 1.0
-    speck = m3d.Manifold.cube([1e-6] * 3).translate(tuple(lo))
-    solid = solid + speck
-    parts = solid.decompose()
-    solid = max(parts, key=lambda p: p.volume())
+        raise ShapeError(f"mesh could not be repaired by manifold3d ({solid.status()})")
+    # overlapping parts are merged by a boolean union; the largest resulting solid is kept
+    solid = m3d.Manifold.batch_boolean(solid.decompose(), m3d.OpType.Add)
+    solid = max(solid.decompose(), key=lambda p: p.volume())
     out = solid.to_mesh()
     return trimesh.Trimesh(np.asarray(out.vert_properties)[:, :3], np.asarray(out.tri_verts), process=True)

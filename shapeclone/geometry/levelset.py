@@ -136,8 +136,16 @@ def levelset_to_mesh(ls: LevelSet, level: float = 0.0) -> trimesh.Trimesh:
         origin = ls.origin - ls.spacing
     else:
         origin = ls.origin
-    verts, faces, _normals, _ = marching_cubes(v, level=level, spacing=(ls.spacing,) * 3, allow_degenerate=False)
+    # Grid values at (or within 1e-3 spacing of) the level make marching cubes emit zero-area triangles whose
+    # removal would open holes: nudge them off the level, keep degenerate triangles and let
+    # trimesh merge the duplicate vertices.
+    eps = 1e-3 * ls.spacing
+    v = np.where(np.abs(v - level) < eps, level + eps, v)
+    verts, faces, _normals, _ = marching_cubes(v, level=level, spacing=(ls.spacing,) * 3, allow_degenerate=True)
     mesh = trimesh.Trimesh(verts + origin, faces[:, ::-1], process=True)
+    if not mesh.is_watertight:
+        mesh.update_faces(mesh.nondegenerate_faces())
+        mesh.remove_unreferenced_vertices()
     if mesh.volume < 0:
         mesh.invert()
     return mesh

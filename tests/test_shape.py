@@ -1,0 +1,126 @@
+"""Mesh <-> level set round trips on analytic shapes, at two resolutions with tightening tolerances."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.special import ellipeinc, ellipkinc
+from scipy.spatial.transform import Rotation
+
+from shapeclone import Shape, ShapeError
+from shapeclone.geometry.levelset import LevelSet, levelset_to_mesh, mesh_to_levelset
+
+
+def ellipsoid_area(a: float, b: float, c: float) -> float:
+    """Exact surface area of an ellipsoid with semi-axes a >= b >= c (Legendre's form)."""
+    a, b, c = sorted([a, b, c], reverse=True)
+    phi = np.arccos(c / a)
+    m = (a * a * (b * b - c * c)) / (b * b * (a * a - c * c))
+    return float(2 * np.pi * c * c + 2 * np.pi * a * b / np.sin(phi) * (ellipeinc(phi, m) * np.sin(phi) ** 2 + ellipkinc(phi, m) * np.cos(phi) ** 2))
+
+
+# (mesh, exact volume, exact area); the icosphere's own error (~1e-4) is far below the tolerances.
+SPHERE = (lambda: trimesh.creation.icosphere(5, 1.0), 4 / 3 * np.pi, 4 * np.pi)
+ELLIPSOID = (lambda: trimesh.creation.icosphere(5, 1.0).apply_scale([3, 2, 1]), 4 / 3 * np.pi * 6, ellipsoid_area(3, 2, 1))
+CUBE = (lambda: trimesh.creation.box([2, 2, 2]), 8.0, 24.0)
+
+# Relative tolerances measured once (errors shrink ~ h^2; the cube's marching-cubes edge
+# edges are chamfered by about one cell: an O(h^2) volume loss but an O(h) area loss, halving
+# with the spacing): coarse grid 24^3, fine grid 48^3.
+CASES = [
+    ("sphere", SPHERE, 24, 0.010, 0.006),
+    ("sphere", SPHERE, 48, 0.003, 0.002),
+    ("ellipsoid 3:2:1", ELLIPSOID, 24, 0.030, 0.018),
+    ("ellipsoid 3:2:1", ELLIPSOID, 48, 0.007, 0.004),
+    ("cube", CUBE, 24, 0.020, 0.070),
+    ("cube", CUBE, 48, 0.005, 0.035),
+]
+
+
+@pytest.mark.parametrize("name,case,resolution,vol_tol,area_tol", CASES, ids=[f"{c[0]}-{c[2]}" for c in CASES])
+def test_mesh_levelset_mesh_round_trip(name, case, resolution, vol_tol, area_tol):
+    make, volume, area = case
+    ls = mesh_to_levelset(make(), resolution=resolution, padding=2)
+    assert ls.shape == (resolution,) * 3
+    back = Shape(levelset=ls)
+    assert back.mesh.is_watertight
+    assert abs(back.volume / volume - 1) < vol_tol
+    assert abs(back.area / area - 1) < area_tol
+    # a signed distance: |grad phi| ~ 1 near the surface, negative inside
+    g = ls.gradient_norm_near_surface()
+    assert abs(np.median(g) - 1) < 0.02
+    assert ls.values[resolution // 2, resolution // 2, resolution // 2] < 0
+
+
+def test_sphere_levelset_values_are_distances():
+    ls = mesh_to_levelset(trimesh.creation.icosphere(5, 1.0), resolution=32)
+    pts = ls.grid_points()
+    exact = np.linalg.norm(pts, axis=1) - 1.0
+    assert np.max(np.abs(ls.values.ravel() - exact)) < 0.01
+
+
+def test_ellipsoid_principal_frame_recovered():
+    rot = Rotation.from_euler("zyx", [30, 20, 50], degrees=True).as_matrix()
+    shape = Shape(mesh=trimesh.creation.icosphere(5, 1.0).apply_scale([3, 2, 1])).rotated(rot).translated([5.0, -2.0, 1.0])
+    back = Shape(levelset=shape.with_levelset(48).levelset)
+    frame = back.principal_frame
+    for i in range(3):  # axis i of the frame is the i-th column of the rotation, up to sign
+        assert abs(abs(frame.axes[i] @ rot[:, i]) - 1) < 1e-3
+    assert np.allclose(back.centroid, [5.0, -2.0, 1.0], atol=0.01)
+    local = back.in_principal_frame()
+    ext = np.ptp(local.mesh.vertices, axis=0)
+    assert np.allclose(ext, [6, 4, 2], rtol=0.01)
+    # analytic inertia of a solid ellipsoid (unit density): I_x = V (b^2 + c^2) / 5
+    V = 4 / 3 * np.pi * 6
+    assert np.allclose(frame.moments, sorted([V * (4 + 1) / 5, V * (9 + 1) / 5, V * (9 + 4) / 5]), rtol=0.01)
+
+
+def test_invalid_meshes_are_errors_not_numbers(tmp_path):
+    box = trimesh.creation.box([1, 1, 1])
+    open_box = trimesh.Trimesh(box.vertices, box.faces[:-2], process=False)
+    with pytest.raises(ShapeError, match="not watertight"):
+        Shape(mesh=open_box)
+    inverted = box.copy()
+    inverted.invert()
+    with pytest.raises(ShapeError, match="inside-out"):
+        Shape(mesh=inverted)
+    flat = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], [[0, 1, 2], [1, 3, 2], [0, 2, 1], [1, 2, 3]], process=False)
+    with pytest.raises(ShapeError):
+        Shape(mesh=flat)
+    # two overlapping boxes in one mesh: closed and consistently wound, but self-intersecting
+    overlap = trimesh.util.concatenate([box, box.copy().apply_translation([0.5, 0, 0])])
+    with pytest.raises(ShapeError, match="intersects itself"):
+        Shape(mesh=overlap)
+    path = tmp_path / "overlap.stl"
+    overlap.export(path)
+    with pytest.raises(ShapeError, match="overlap.stl"):
+        Shape.load(path)
+    repaired = Shape.load(path, repair=True)  # explicit repair: manifold3d's union, 1.5 x 1 x 1
+    assert abs(repaired.volume - 1.5) < 1e-6
+    assert "repaired" in repaired.meta
+
+
+@pytest.mark.parametrize("suffix", [".stl", ".ply", ".obj"])
+def test_mesh_files_round_trip(tmp_path, suffix):
+    shape = Shape(mesh=trimesh.creation.icosphere(3, 2.0))
+    path = shape.save(tmp_path / f"s{suffix}")
+    back = Shape.load(path)
+    assert abs(back.volume - shape.volume) < 1e-4 * shape.volume
+    assert abs(back.area - shape.area) < 1e-4 * shape.area
+
+
+def test_levelset_rejects_bad_grids():
+    with pytest.raises(ShapeError, match="spacing"):
+        LevelSet(np.ones((4, 4, 4)), np.zeros(3), 0.0)
+    with pytest.raises(ShapeError, match="NaN"):
+        LevelSet(np.full((4, 4, 4), np.nan), np.zeros(3), 1.0)
+    with pytest.raises(ShapeError, match="no zero crossing"):
+        levelset_to_mesh(LevelSet(np.ones((4, 4, 4)), np.zeros(3), 1.0))
+
+
+def test_shape_touching_grid_border_is_closed():
+    # a level set whose inside reaches the grid border still meshes to a closed surface
+    x = np.linspace(-1, 1, 21)
+    X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
+    ls = LevelSet(np.sqrt(X**2 + Y**2 + Z**2) - 1.05, [-1, -1, -1], 0.1)
+    assert levelset_to_mesh(ls).is_watertight
