@@ -258,3 +258,44 @@ def test_report_tables_as_csv_and_json_round_trip(report):
         csv_rows = {r["descriptor"]: r for r in csv.DictReader(fh)}
     assert float(csv_rows["volume"]["mean_b"]) == comp.descriptors["volume"]["mean_b"]
     assert {p.stem for p in (out / "tables").glob("*.csv")} >= set(comp.tables)
+
+
+# -- real data -------------------------------------------------------------------------------
+SAND_ATLAS_COLUMNS = {"Volume (µm³)": ("volume", "L^3"), "Equivalent Diameter (µm)": ("equivalent_diameter", "L"),
+                      "True Sphericity (-)": ("sphericity", "-"), "Convexity (-)": ("convexity", "-"),
+                      "Flatness (-)": ("flatness", "-"), "Elongation (-)": ("elongation", "-")}
+
+
+def load_sand_atlas(path: Path) -> DNA:
+    """A sand-atlas per-grain table as DNA (unparsable cells become nan, which compare drops)."""
+    with open(path, newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+
+    def number(text):
+        try:
+            return float(text)
+        except (TypeError, ValueError):
+            return np.nan
+
+    return DNA({name: [number(r.get(head)) for r in rows] for head, (name, _) in SAND_ATLAS_COLUMNS.items()},
+               {name: unit for name, unit in SAND_ATLAS_COLUMNS.values()}, ids=[r["Particle ID"] for r in rows])
+
+
+def test_real_sand_halves_are_within_noise_and_two_sands_are_not(shared_data):
+    ottawa = load_sand_atlas(shared_data / "sand-atlas" / "ottawa-0000009.csv")
+    hostun = load_sand_atlas(shared_data / "sand-atlas" / "hostun-0000005.csv")
+    assert len(ottawa) == 3367
+    order = np.random.default_rng(0).permutation(len(ottawa))
+    halves = compare(ottawa.subset(order[::2]), ottawa.subset(order[1::2]), n_boot=500, rng=np.random.default_rng(1))
+    # two random halves of one sand are one population: measured once (seeds 0/1), every mean and std
+    # error lies inside its sampling-noise band (largest: volume mean +1.1 % vs a ~1.8 % band)
+    for c, row in halves.descriptors.items():
+        assert row["mean_within_noise"] and row["std_within_noise"], c
+    assert abs(halves.gradation["equivalent_diameter"]["errors_pct"]["Cu"]) < 2.0  # measured 0.40 %
+    # rounded Ottawa against angular Hostun: the sphericity and convexity distributions barely overlap
+    # (measured KS 0.945 and 0.955, p ~ 1e-65); hostun grains are also ~31 % smaller in equivalent diameter
+    two = compare(ottawa, hostun, labels=("ottawa", "hostun"), n_boot=100, rng=np.random.default_rng(1))
+    for c in ("sphericity", "convexity"):
+        assert two.descriptors[c]["ks_statistic"] > 0.9 and two.descriptors[c]["ks_pvalue"] < 1e-50
+    assert two.descriptors["equivalent_diameter"]["mean_error_pct"] == pytest.approx(-31.4, abs=0.5)
+    assert not two.descriptors["equivalent_diameter"]["mean_within_noise"]

@@ -58,8 +58,8 @@ def html_table(table_id: str, rows: list[dict[str, Any]], caption: str = "") -> 
     head = "".join(f"<th>{html.escape(c)}</th>" for c in cols)
     body = "".join("<tr>" + "".join(f"<td>{_cell(r.get(c, ''))}</td>" for c in cols) + "</tr>" for r in rows)
     cap = f"<caption>{html.escape(caption)}</caption>" if caption else ""
-    return (f'<table id="table-{html.escape(table_id)}" class="report-table" data-rows="{len(rows)}">{cap}'
-            f"<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
+    return (f'<div class="table-scroll"><table id="table-{html.escape(table_id)}" class="report-table" data-rows="{len(rows)}">{cap}'
+            f"<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table></div>")
 
 
 def data_uri(path: Path) -> str:
@@ -115,7 +115,7 @@ body{font-family:sans-serif;max-width:1300px;margin:1em auto;padding:0 1em;color
 table.report-table{border-collapse:collapse;font-size:12px;margin:0.5em 0 1.5em 0}
 table.report-table td,table.report-table th{border:1px solid #bbb;padding:2px 6px;text-align:right}
 table.report-table th{background:#eee}caption{text-align:left;font-weight:bold;padding:4px 0}
-figure{display:inline-block;margin:0.5em}img{max-width:100%}pre{background:#f6f6f6;padding:0.5em}
+.table-scroll{overflow-x:auto}figure{display:inline-block;margin:0.5em}img{max-width:100%}pre{background:#f6f6f6;padding:0.5em}
 """
 
 _CHECK_SCRIPT = """<script>
