@@ -28,7 +28,10 @@ class PluginInfo:
 
     def load(self) -> type[Plugin]:
         ep = EntryPoint(name=self.name, value=self.value, group=GROUP_PREFIX + self.kind)
-        cls = ep.load()
+        try:
+            cls = ep.load()
+        except (ImportError, AttributeError) as exc:
+            raise ConfigError(f"plugin {self.kind}.{self.name} from {self.package} cannot be loaded ({self.value}): {exc}") from exc
         base = KINDS[self.kind]
         if not (isinstance(cls, type) and issubclass(cls, base)):
             raise ConfigError(f"plugin {self.kind}.{self.name} ({self.value}) from {self.package} is not a {base.__name__} subclass")

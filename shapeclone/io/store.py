@@ -60,11 +60,10 @@ def _write_shape(group: h5py.Group, shape: Shape, index: int, with_mesh: bool) -
     targets = meta.pop("targets", {}) or {}
     vectors = meta.pop("vectors", {}) or {}
     group.attrs["provenance"] = _json(meta)
-    if shape.has_levelset or not with_mesh:
-        ls = shape.levelset
-        d = group.create_dataset("levelset", data=ls.values, compression="gzip", compression_opts=4, shuffle=True)
-        d.attrs["origin"] = ls.origin
-        d.attrs["spacing"] = ls.spacing
+    ls = shape.levelset  # always stored; computed now if the shape has none yet
+    d = group.create_dataset("levelset", data=ls.values, compression="gzip", compression_opts=4, shuffle=True)
+    d.attrs["origin"] = ls.origin
+    d.attrs["spacing"] = ls.spacing
     if with_mesh:
         m = group.create_group("mesh")
         m.create_dataset("vertices", data=np.asarray(shape.mesh.vertices, float), compression="gzip")

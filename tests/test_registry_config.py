@@ -1,0 +1,118 @@
+"""Plugin discovery through real entry points; YAML validation errors with exact messages."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+import shapeclone
+from shapeclone import registry
+from shapeclone.config import apply_overrides, default_config_path, validate
+from shapeclone.errors import ConfigError, UnknownPluginError
+from shapeclone.interfaces import KINDS, Descriptor
+
+
+def test_every_declared_grain_plugin_is_discovered_with_its_package():
+    found = {k: registry.available(k) for k in KINDS}
+    assert {"xrct", "labelled", "mesh_folder", "store"} <= set(found["sources"])
+    assert {"principal_lengths", "roundness", "node_radii", "volume_surface"} <= set(found["descriptors"])
+    assert {"gsc_histogram", "gaussian_copula"} <= set(found["samplers"])
+    assert "spherical_mesh" in found["embryos"] and "laplacian" in found["polishers"]
+    assert {"volume_surface", "diameter"} <= set(found["quality_controls"])
+    assert "yade_triaxial" in found["simulators"]
+    assert found["descriptors"]["roundness"].package == "shapeclone"
+
+
+def test_plugin_from_plugins_folder_is_found_and_works():
+    info = registry.available("descriptors")["compactness"]
+    assert info.package == "shapeclone-compactness"
+    cls = registry.get("descriptors", "compactness")
+    assert issubclass(cls, Descriptor)
+    import trimesh
+
+    sphere = shapeclone.Shape(mesh=trimesh.creation.icosphere(5, 1.0))
+    assert abs(cls().compute(sphere)["compactness"] - 1.0) < 2e-3  # 36 pi V^2 / A^3 = 1 for a sphere
+    assert abs(shapeclone.create("descriptors", "compactness", power=3).compute(sphere)["compactness"] - 1.0) < 1e-3
+
+
+def test_misspelt_name_lists_close_matches():
+    with pytest.raises(UnknownPluginError) as exc:
+        registry.get("descriptors", "roundnes", path="descriptors.3")
+    assert str(exc.value) == "descriptors.3: unknown descriptor 'roundnes'; did you mean 'roundness'?"
+
+
+def test_core_does_not_import_grains():
+    code = "import sys, shapeclone, shapeclone.pipeline, shapeclone.cli, shapeclone.cloning, shapeclone.io.store; print('grains' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert out == "False"
+
+
+def test_plugins_command_lists_params(capsys):
+    from shapeclone.cli import main
+
+    assert main(["plugins", "--kind", "embryos"]) == 0
+    out = capsys.readouterr().out
+    assert "spherical_mesh" in out and "azimuthal_zones" in out
+
+
+def _default() -> dict:
+    return yaml.safe_load(default_config_path().read_text())
+
+
+def test_default_config_validates():
+    run = validate(_default())
+    assert run.stages["embryo"].params.azimuthal_zones == 28
+    assert len(run.stages["descriptors"]) == 8
+
+
+@pytest.mark.parametrize("override,message", [
+    ("embryo.azimuthal_zones=2", "embryo.azimuthal_zones: must be >= 4, got 2"),
+    ("clone.count=0", "clone.count: must be >= 1, got 0"),
+    ("clone.colour=red", "clone.colour: unknown key"),
+    ("embryo.polar_zones=many", "embryo.polar_zones: Input should be a valid integer, unable to parse string as an integer, got 'many'"),
+    ("sampler.name=gaussian_copla", "sampler: unknown sampler 'gaussian_copla'; did you mean 'gaussian_copula'?"),
+])
+def test_validation_errors_name_the_path(override, message):
+    with pytest.raises(ConfigError) as exc:
+        validate(apply_overrides(_default(), [override]))
+    assert message in exc.value.problems
+
+
+def test_cli_bad_config_exits_2_and_writes_nothing(tmp_path):
+    cfg = _default()
+    cfg["output"] = str(tmp_path / "out")
+    cfg["embryo"]["azimuthal_zones"] = 2
+    cfg["unknown_section"] = 1
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    proc = subprocess.run([sys.executable, "-m", "shapeclone", "run", str(path)], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "unknown_section: unknown key" in proc.stderr
+    assert not (tmp_path / "out").exists()
+    cfg.pop("unknown_section")
+    path.write_text(yaml.safe_dump(cfg))
+    proc = subprocess.run([sys.executable, "-m", "shapeclone", "run", str(path)], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "embryo.azimuthal_zones: must be >= 4, got 2" in proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_yaml_values_are_never_code(tmp_path):
+    path = tmp_path / "evil.yaml"
+    path.write_text("parents: !!python/object/apply:os.system ['echo pwned']\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        from shapeclone.config import read_yaml
+
+        read_yaml(path)
+    with pytest.raises(UnknownPluginError):  # stages are chosen by registered name only
+        validate(apply_overrides(_default(), ["parents.name=os:system"]))
+
+
+def test_every_subcommand_help_has_an_example():
+    for cmd in ([], ["run"], ["extract"], ["clone"], ["compare"], ["simulate"], ["plugins"]):
+        out = subprocess.run([sys.executable, "-m", "shapeclone", *cmd, "--help"], capture_output=True, text=True)
+        assert out.returncode == 0
+        assert "example" in out.stdout
