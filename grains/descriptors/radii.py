@@ -1,0 +1,64 @@
+"""Radii of a shape on the embryo's spherical mesh (in the principal frame)."""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import trimesh
+from pydantic import Field
+
+from shapeclone.errors import ShapeError
+from shapeclone.geometry.sphere_mesh import SphereMesh, sphere_mesh
+from shapeclone.interfaces import Descriptor, Params
+from shapeclone.shape import Shape
+
+from .rays import first_hit_distance
+
+
+def node_radii(shape: Shape, mesh: SphereMesh) -> np.ndarray:
+    """Distance from the centroid to the OUTERMOST surface crossing along each node direction of
+    ``mesh``, the directions taken in the shape's principal frame (node direction d_local maps to
+    world d_local @ axes). The outermost crossing is found by casting the ray back towards the
+    centroid from outside the shape; for a star-shaped shape it is the only crossing. A
+    direction along which the line never meets the shape gets radius 0."""
+    f = shape.principal_frame
+    world = mesh.directions @ f.axes
+    reach = 2.0 * float(np.linalg.norm(np.ptp(shape.mesh.vertices, axis=0))) + 1.0
+    starts = f.centroid + reach * world
+    t = first_hit_distance(shape.mesh, starts, -world)
+    if not np.any(np.isfinite(t)):
+        raise ShapeError(f"all {len(t)} node rays missed the surface: is the mesh closed and non-empty?")
+    # a line that never meets the shape (e.g. through a torus' hole) has no material: radius 0
+    return np.where(np.isfinite(t), reach - t, 0.0)
+
+
+def star_mesh(radii: np.ndarray, mesh: SphereMesh) -> trimesh.Trimesh:
+    """The star-shaped surface r_i * d_i on the spherical mesh (principal frame, centroid at 0)."""
+    return trimesh.Trimesh(mesh.directions * np.asarray(radii, float)[:, None], mesh.faces, process=False)
+
+
+def radii_volume_error(shape: Shape, radii: np.ndarray, mesh: SphereMesh) -> float:
+    """(V_reconstruction - V) / V for the star-shaped reconstruction from the radii. It mixes two
+    errors: the polyhedral discretisation (-0.7% for a sphere on the 28 x 18 mesh: chords cut
+    inside) and, for non-star shapes, the volume the outermost crossing adds (cavities filled)."""
+    return float(star_mesh(radii, mesh).volume / shape.volume - 1.0)
+
+
+class NodeRadii(Descriptor):
+    """node_radii: for each node of the spherical embryo mesh (``sphere_mesh(azimuthal_zones,
+    polar_zones)``, node directions in the shape's principal frame: +x longest, +z shortest), the
+    distance from the centroid to the OUTERMOST surface crossing along that direction (open3d
+    ray cast from outside back to the centroid). radii_volume_error = V(star reconstruction)/V - 1
+    measures what the star-shaped reconstruction from these radii gets wrong."""
+
+    columns = {"radii_volume_error": "-"}
+    vectors = {"node_radii": "L"}
+
+    class Params(Params):
+        azimuthal_zones: int = Field(28, ge=4, le=720, description="azimuthal nodes per ring of the spherical mesh")
+        polar_zones: int = Field(18, ge=2, le=360, description="rings between the poles of the spherical mesh")
+
+    def compute(self, shape: Shape) -> dict[str, Any]:
+        sm = sphere_mesh(self.params.azimuthal_zones, self.params.polar_zones)
+        r = node_radii(shape, sm)
+        return {"node_radii": r, "radii_volume_error": radii_volume_error(shape, r, sm)}

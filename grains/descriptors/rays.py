@@ -1,0 +1,64 @@
+"""Ray casting against a shape's surface: open3d's RaycastingScene (Embree BVH, C++), falling
+back to trimesh's pure-numpy ray/triangle intersector when open3d is not importable."""
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+
+def _open3d():
+    try:
+        import open3d
+
+        return open3d
+    except Exception:  # ImportError, or OSError for a missing libusb
+        return None
+
+
+def _scene(mesh: trimesh.Trimesh):
+    o3d = _open3d()
+    if o3d is None:
+        return None
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)), o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)))
+    return scene
+
+
+def count_crossings(mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """Number of surface crossings of each half-line origin + t*direction, t > 0."""
+    origins = np.broadcast_to(np.asarray(origins, float), np.shape(directions))
+    directions = np.asarray(directions, float)
+    scene = _scene(mesh)
+    if scene is not None:
+        import open3d as o3d
+
+        rays = o3d.core.Tensor(np.hstack([origins, directions]).astype(np.float32))
+        return scene.count_intersections(rays).numpy().astype(np.int64)
+    _loc, idx_ray, _tri = mesh.ray.intersects_location(origins, directions, multiple_hits=True)
+    return np.bincount(idx_ray, minlength=len(directions)).astype(np.int64)
+
+
+def first_hit_distance(mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """Distance t to the first surface hit of each ray (unit directions); inf where it misses."""
+    origins = np.broadcast_to(np.asarray(origins, float), np.shape(directions))
+    directions = np.asarray(directions, float)
+    scene = _scene(mesh)
+    if scene is not None:
+        import open3d as o3d
+
+        rays = o3d.core.Tensor(np.hstack([origins, directions]).astype(np.float32))
+        return scene.cast_rays(rays)["t_hit"].numpy().astype(float)
+    loc, idx_ray, _tri = mesh.ray.intersects_location(origins, directions, multiple_hits=True)
+    t = np.full(len(directions), np.inf)
+    dist = np.einsum("ij,ij->i", loc - origins[idx_ray], directions[idx_ray])
+    np.minimum.at(t, idx_ray, dist)
+    return t
+
+
+def fibonacci_directions(n: int) -> np.ndarray:
+    """n quasi-uniform unit vectors on the sphere (golden-angle spiral)."""
+    i = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * i / n
+    r = np.sqrt(1.0 - z * z)
+    phi = np.pi * (3.0 - np.sqrt(5.0)) * i
+    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])

@@ -1,0 +1,251 @@
+"""Descriptors proven on analytic shapes at two resolutions (tolerances tighten with resolution),
+on invariances, and on the real snow scan."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.special import ellipeinc, ellipkinc
+from scipy.spatial.transform import Rotation
+
+from grains.descriptors.convexity import Convexity
+from grains.descriptors.curvature import principal_curvatures
+from grains.descriptors.diameters import Diameters, gradation_curve, gradation_figures
+from grains.descriptors.principal import EquivalentEllipsoid, PrincipalLengths, principal_lengths
+from grains.descriptors.radii import NodeRadii, node_radii
+from grains.descriptors.roundness import WadellRoundness, wadell_roundness
+from grains.descriptors.star import StarShapedness, ray_exits
+from grains.descriptors.volume_surface import VolumeSurface, volume_surface_ratio
+from shapeclone.geometry.sphere_mesh import sphere_mesh
+from shapeclone.shape import Shape
+
+ALL = [PrincipalLengths, EquivalentEllipsoid, VolumeSurface, Diameters, Convexity, StarShapedness, WadellRoundness, NodeRadii]
+
+
+def grid(n: int, half: float) -> tuple[np.ndarray, float, float]:
+    x = np.linspace(-half, half, n)
+    return np.stack(np.meshgrid(x, x, x, indexing="ij"), axis=-1), x[0], x[1] - x[0]
+
+
+def levelset_shape(sdf, n: int, half: float) -> tuple[Shape, float]:
+    P, lo, h = grid(n, half)
+    return Shape.from_levelset(sdf(P), origin=(lo,) * 3, spacing=h), h
+
+
+def sphere_sdf(R):
+    return lambda P: np.linalg.norm(P, axis=-1) - R
+
+
+def rounded_box_sdf(L, r):
+    """Exact SDF of the cube [-L, L]³ with edges and corners rounded to radius r."""
+    def f(P):
+        q = np.abs(P) - (L - r)
+        return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0) - r
+    return f
+
+
+def ellipsoid_area(a, b, c):
+    """Exact surface area of the ellipsoid with semi-axes a > b > c (Legendre's form)."""
+    phi = np.arccos(c / a)
+    k2 = a * a * (b * b - c * c) / (b * b * (a * a - c * c))
+    s = np.sin(phi)
+    return 2 * np.pi * c * c + 2 * np.pi * a * b / s * (ellipeinc(phi, k2) * s * s + ellipkinc(phi, k2) * np.cos(phi) ** 2)
+
+
+def ellipsoid_mesh(a, b, c, subdivisions):
+    m = trimesh.creation.icosphere(subdivisions)
+    m.apply_scale([a, b, c])
+    return Shape(mesh=m)
+
+
+def test_ellipsoid_area_formula_reduces_to_sphere():
+    assert ellipsoid_area(1.0 + 1e-9, 1.0, 1.0 - 1e-9) == pytest.approx(4 * np.pi, rel=1e-6)
+
+
+# -- sphere --------------------------------------------------------------------------------
+@pytest.mark.parametrize("n,tol", [(24, 0.04), (48, 0.015)])
+def test_sphere_levelset(n, tol):
+    R = 1.0
+    s, h = levelset_shape(sphere_sdf(R), n, 1.25)
+    vs = VolumeSurface().compute(s)
+    assert vs["volume"] == pytest.approx(4 / 3 * np.pi, rel=tol)
+    assert vs["sphericity"] == pytest.approx(1.0, abs=tol)
+    assert vs["volume_surface_ratio"] == pytest.approx(R / 3, rel=tol)
+    w = WadellRoundness().compute(s)
+    assert w["roundness"] == pytest.approx(1.0, abs=tol)
+    assert w["inscribed_radius"] == pytest.approx(R, rel=tol)
+    r = node_radii(s, sphere_mesh())
+    assert np.abs(r - R).max() < tol * R
+    assert StarShapedness().compute(s)["star_shapedness"] == 1.0
+    assert Convexity().compute(s)["convexity"] == pytest.approx(1.0, abs=tol)
+    d = Diameters().compute(s)
+    assert d["equivalent_diameter"] == pytest.approx(2 * R, rel=tol)
+    assert d["sieve_diameter"] == pytest.approx(2 * R, rel=tol)
+
+
+@pytest.mark.parametrize("sub,tol", [(3, 0.01), (5, 0.003)])
+def test_sphere_mesh_path(sub, tol):
+    """A regular (icosphere) mesh without a level set: the mesh curvature path."""
+    s = Shape(mesh=trimesh.creation.icosphere(sub, radius=2.0))
+    assert wadell_roundness(s) == pytest.approx(1.0, abs=tol)
+    k1, k2 = principal_curvatures(s.mesh)
+    assert np.median(k1) == pytest.approx(0.5, rel=tol) and np.median(k2) == pytest.approx(0.5, rel=tol)
+    assert volume_surface_ratio(s) == pytest.approx(2.0 / 3.0, rel=3 * tol)
+
+
+# -- ellipsoid -----------------------------------------------------------------------------
+@pytest.mark.parametrize("sub,tol", [(3, 0.01), (5, 0.001)])
+def test_ellipsoid_mesh(sub, tol):
+    a, b, c = 3.0, 2.0, 1.0
+    s = ellipsoid_mesh(a, b, c, sub)
+    np.testing.assert_allclose(principal_lengths(s), [2 * a, 2 * b, 2 * c], rtol=1e-9)  # vertices lie on the axes' tips
+    pl = PrincipalLengths().compute(s)
+    assert pl["aspect_ratio"] == pytest.approx(c / a) and pl["elongation"] == pytest.approx(b / a) and pl["flatness"] == pytest.approx(c / b)
+    vs = VolumeSurface().compute(s)
+    assert vs["volume"] == pytest.approx(4 / 3 * np.pi * a * b * c, rel=3 * tol)
+    assert vs["area"] == pytest.approx(ellipsoid_area(a, b, c), rel=3 * tol)
+    ee = EquivalentEllipsoid().compute(s)
+    np.testing.assert_allclose([ee["ellipsoid_a"], ee["ellipsoid_b"], ee["ellipsoid_c"]], [2 * a, 2 * b, 2 * c], rtol=3 * tol)
+    # node radii: analytic distance to an ellipsoid along unit direction u: 1/sqrt(sum (u/axes)²)
+    sm = sphere_mesh()
+    expected = 1.0 / np.sqrt(((sm.directions / np.array([a, b, c])) ** 2).sum(axis=1))
+    assert np.abs(node_radii(s, sm) / expected - 1).max() < 3 * tol
+    # principal curvatures at the tip (a, 0, 0): a/b² and a/c²
+    k1, k2 = principal_curvatures(s.mesh)
+    tip = int(np.argmax(s.mesh.vertices[:, 0]))
+    assert k1[tip] == pytest.approx(a / c**2, rel=30 * tol) and k2[tip] == pytest.approx(a / b**2, rel=30 * tol)
+
+
+@pytest.mark.parametrize("n,tol", [(30, 0.03), (60, 0.012)])
+def test_ellipsoid_levelset(n, tol):
+    a, b, c = 1.2, 0.8, 0.5
+    s, h = levelset_shape(lambda P: c * (np.sqrt(((P / np.array([a, b, c])) ** 2).sum(axis=-1)) - 1.0), n, 1.35)
+    np.testing.assert_allclose(principal_lengths(s), [2 * a, 2 * b, 2 * c], rtol=tol)
+    vs = VolumeSurface().compute(s)
+    assert vs["volume"] == pytest.approx(4 / 3 * np.pi * a * b * c, rel=tol)
+    assert vs["area"] == pytest.approx(ellipsoid_area(a, b, c), rel=tol)
+
+
+# -- cubes ---------------------------------------------------------------------------------
+@pytest.mark.parametrize("r", [0.3, 0.6])
+@pytest.mark.parametrize("n", [40, 64])
+def test_rounded_cube_roundness(n, r):
+    """Cube of half-side L = 1 with edges rounded to r: roundness = r / L. The level-set Hessian is
+    smoothed by sigma = 1 voxel and the corner set includes the face/edge transition band where
+    k1 ramps up from 1/R, both of which bias the corner radius upwards by 1-2.5 spacings
+    (measured r = 0.3: 0.395 at 40 points, 0.399 at 64, 0.337 at 80; r = 0.6: 0.646, 0.619,
+    0.625), so the tolerance is 3 spacings and tightens with n."""
+    L = 1.0
+    s, h = levelset_shape(rounded_box_sdf(L, r), n, 1.3)
+    w = WadellRoundness().compute(s)
+    assert w["inscribed_radius"] == pytest.approx(L, abs=h)
+    assert abs(w["roundness"] - r / L) < 3.0 * h / L
+
+
+def test_sharp_cube_is_angular():
+    s, h = levelset_shape(rounded_box_sdf(1.0, 1e-6), 64, 1.3)
+    # true value 0; measured 0.27 at 64 points: the smoothing (1 voxel) and the transition band give
+    # the sharp edges an apparent radius of ~6 spacings (see docs/descriptors.md, resolution)
+    assert wadell_roundness(s) < 0.3
+    assert VolumeSurface().compute(s)["sphericity"] == pytest.approx((np.pi / 6) ** (1 / 3), rel=0.03)  # 0.806 for a cube
+    assert Convexity().compute(s)["convexity"] == pytest.approx(1.0, abs=1e-3)
+
+
+# -- invariances ---------------------------------------------------------------------------
+def scalar_row(shape):
+    row = {}
+    for D in ALL:
+        row.update({k: v for k, v in D().compute(shape).items() if np.ndim(v) == 0})
+    return row
+
+
+def test_rigid_motion_and_scale_invariance():
+    base = ellipsoid_mesh(3.0, 2.0, 1.2, 4)
+    ref = scalar_row(base)
+    R = Rotation.from_euler("xyz", [30, -50, 110], degrees=True).as_matrix()
+    moved = scalar_row(base.rotated(R).translated([5.0, -3.0, 2.0]))
+    for k, v in ref.items():
+        assert moved[k] == pytest.approx(v, rel=2e-3, abs=1e-6), k
+    k = 2.5
+    scaled = scalar_row(base.scaled(k))
+    units = {c: u for D in ALL for c, u in D.columns.items()}
+    power = {"-": 0, "L": 1, "L^2": 2, "L^3": 3}
+    for c, v in ref.items():
+        assert scaled[c] == pytest.approx(v * k ** power[units[c]], rel=2e-3, abs=1e-6), c
+    r0 = node_radii(base, sphere_mesh())
+    np.testing.assert_allclose(node_radii(base.rotated(R), sphere_mesh()), r0, rtol=1e-4)
+
+
+# -- star-shapedness -----------------------------------------------------------------------
+def c_shape() -> Shape:
+    """A slab with a through-slot off-centre: the centroid stays in the solid, but rays towards
+    the slot leave the solid, cross the slot and re-enter (3 crossings)."""
+    import manifold3d as m3d
+
+    body = m3d.Manifold.cube([4.0, 4.0, 2.0], center=True)
+    slot = m3d.Manifold.cube([1.0, 1.2, 3.0], center=True).translate((1.0, 0.0, 0.0))
+    out = (body - slot).to_mesh()
+    return Shape.from_mesh(np.asarray(out.vert_properties)[:, :3], np.asarray(out.tri_verts))
+
+
+def test_star_shapedness_of_non_star_and_convex():
+    s = c_shape()
+    st = StarShapedness().compute(s)["star_shapedness"]
+    assert 0.2 < st < 0.95
+    # off-axis directions: an exact axis ray hits triangle edges, which ray casters may count twice
+    towards_slot, away = np.array([[1.0, 0.05, 0.03]]), np.array([[-1.0, 0.05, 0.03]])
+    assert ray_exits(s, towards_slot)[0] == 3  # leaves the solid, crosses the slot, re-enters, leaves
+    assert ray_exits(s, away)[0] == 1
+    nr = NodeRadii().compute(s)
+    assert nr["radii_volume_error"] > 0.05  # the outermost crossing fills the slot
+    assert StarShapedness().compute(ellipsoid_mesh(3, 2, 1, 3))["star_shapedness"] == 1.0
+
+
+# -- gradation -----------------------------------------------------------------------------
+def test_gradation_figures_by_mass_and_count():
+    d = np.array([1.0, 2.0, 3.0, 4.0])
+    ds, p = gradation_curve(d, np.ones(4))
+    np.testing.assert_allclose(p, [25, 50, 75, 100])
+    f = gradation_figures(d, np.ones(4))
+    assert f["D60"] == pytest.approx(2.4) and f["D10"] == pytest.approx(1.0)
+    _, pm = gradation_curve(d)  # by mass: weights d³ = 1, 8, 27, 64 (sum 100)
+    np.testing.assert_allclose(pm, [1, 9, 36, 100])
+    fm = gradation_figures(d)
+    assert fm["Cu"] == pytest.approx(fm["D60"] / fm["D10"]) and fm["Cc"] == pytest.approx(fm["D30"] ** 2 / (fm["D60"] * fm["D10"]))
+
+
+# -- the real scan -------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def snow_dna():
+    from grains.sources.xrct import XRCTSource
+
+    pop = XRCTSource().load()
+    dna = pop.measure([D() for D in ALL])
+    return pop, dna
+
+
+def test_real_snow_grains(snow_dna):
+    """Figures measured once on the bundled snow.tif (106 whole grains after XRCTSource's Otsu +
+    watershed, default parameters), 2025: means a 24.0, b 17.4, c 13.6 voxels, sphericity 0.803,
+    convexity 0.794, roundness 0.715, star_shapedness 0.989 with 57% of grains not fully
+    star-shaped about their centroid (a few % of their directions cross the surface 3 times:
+    snow grains are sintered, branchy). Tolerances are a few % so a segmentation tweak that moves
+    the grain count a little passes, but a broken definition does not."""
+    pop, dna = snow_dna
+    assert 80 <= len(dna) <= 130
+    assert np.mean(dna["a"]) == pytest.approx(24.0, rel=0.08)
+    assert np.mean(dna["c"]) == pytest.approx(13.6, rel=0.08)
+    assert np.all(dna["a"] >= dna["b"]) and np.all(dna["b"] >= dna["c"])
+    assert np.mean(dna["sphericity"]) == pytest.approx(0.803, abs=0.03)
+    assert np.all((dna["sphericity"] > 0) & (dna["sphericity"] < 1))
+    assert np.mean(dna["convexity"]) == pytest.approx(0.794, abs=0.03)
+    assert np.mean(dna["roundness"]) == pytest.approx(0.715, abs=0.05)
+    assert np.all((dna["roundness"] > 0) & (dna["roundness"] <= 1))
+    non_star = np.mean(dna["star_shapedness"] < 1)
+    assert 0.35 < non_star < 0.75
+    assert np.mean(dna["star_shapedness"]) > 0.95
+    # equivalent diameters 9-24 voxels as the data README says
+    assert dna["equivalent_diameter"].min() > 8 and dna["equivalent_diameter"].max() < 26
+    assert dna.vectors["node_radii"].shape == (len(dna), 506)
+    g = Diameters().summarize(dna)
+    assert 1.0 < g["equivalent_diameter_Cu"] < 2.0  # a narrowly graded snow sample (measured 1.35)
