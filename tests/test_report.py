@@ -299,3 +299,17 @@ def test_real_sand_halves_are_within_noise_and_two_sands_are_not(shared_data):
         assert two.descriptors[c]["ks_statistic"] > 0.9 and two.descriptors[c]["ks_pvalue"] < 1e-50
     assert two.descriptors["equivalent_diameter"]["mean_error_pct"] == pytest.approx(-31.4, abs=0.5)
     assert not two.descriptors["equivalent_diameter"]["mean_within_noise"]
+
+
+def test_svg_only_report_embeds_svg_and_bad_formats_are_refused(tmp_path, rng):
+    comp = compare(DNA({"x": rng.normal(size=60), "y": rng.normal(size=60)}),
+                   DNA({"x": rng.normal(size=50), "y": rng.normal(size=50)}), n_boot=50, rng=rng)
+    with pytest.raises(InputError, match="formats must be"):
+        write_report(comp, tmp_path / "bad", formats=("jpg",))
+    index = write_report(comp, tmp_path / "svg", formats=("svg",))
+    p = ReportParser()
+    p.feed(index.read_text())
+    assert set(p.images) == {"histogram_x", "histogram_y", "correlation_pearson", "correlation_spearman"}
+    assert all(src.startswith("data:image/svg+xml;base64,") for src in p.images.values())
+    assert not list((tmp_path / "svg" / "figures").glob("*.png"))
+    assert "gradation" not in p.ids and "gallery" not in p.ids  # no diameter column, no shapes

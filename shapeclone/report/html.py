@@ -1,5 +1,8 @@
 """`write_report`: figures, tables and one self-contained ``index.html`` for a `Comparison`.
 
+Figures are ``matplotlib.figure.Figure`` objects saved through the Agg/SVG canvases, never through
+pyplot, so no display is needed and the caller's pyplot backend is left alone.
+
 Folder layout: ``index.html`` (every figure embedded as a base64 data URI, every table inline),
 ``figures/NAME.{png,svg}``, ``tables/NAME.csv``, ``comparison.json`` and, when given,
 ``config.yaml``. The page carries a tiny script that writes the number of images that failed to
@@ -16,7 +19,6 @@ import platform
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-import matplotlib
 import numpy as np
 import yaml
 
@@ -24,7 +26,6 @@ from ..errors import InputError
 from .stats import Comparison, write_rows_csv
 from .thesis import THESIS_SAMPLE_SIZES
 
-matplotlib.use("Agg", force=False)  # no display needed; the figures never touch pyplot anyway
 
 VERSIONED_PACKAGES = ("shapeclone", "numpy", "scipy", "matplotlib", "trimesh", "manifold3d", "pydantic", "scikit-image")
 IMAGE_MIME = {"png": "image/png", "svg": "image/svg+xml"}
