@@ -313,3 +313,20 @@ def test_svg_only_report_embeds_svg_and_bad_formats_are_refused(tmp_path, rng):
     assert all(src.startswith("data:image/svg+xml;base64,") for src in p.images.values())
     assert not list((tmp_path / "svg" / "figures").glob("*.png"))
     assert "gradation" not in p.ids and "gallery" not in p.ids  # no diameter column, no shapes
+
+
+def test_correlation_matrices_match_scipy(rng):
+    a = synthetic_dna(rng, 300)
+    c = compare(a, synthetic_dna(rng, 200, 0.1), n_boot=50, rng=rng)
+    X = a.matrix(c.correlation_columns)
+    assert np.allclose(c.correlation["pearson"]["a"], np.corrcoef(X, rowvar=False))
+    assert np.allclose(c.correlation["spearman"]["a"], stats.spearmanr(X).statistic)
+    diff = c.correlation["spearman"]["b"] - c.correlation["spearman"]["a"]
+    assert np.array_equal(c.correlation["spearman"]["difference"], diff)
+    # the designed pairs: flatness = 0.8 - 0.3 aspect_ratio + noise, volume a monotone function of diameter
+    pairs = {(p[0], p[1]): p[2] for p in c.correlated_pairs(0.3)}
+    assert pairs[("aspect_ratio", "flatness")] < -0.7
+    assert c.correlation["spearman"]["a"][0, c.correlation_columns.index("volume")] == pytest.approx(1.0)
+    two = compare(DNA({"x": X[:, 0], "y": X[:, 1]}), DNA({"x": X[:, 0], "y": X[:, 1]}), n_boot=20, rng=rng)
+    assert two.correlation["spearman"]["a"].shape == (2, 2)
+    assert two.correlation["spearman"]["a"][0, 1] == pytest.approx(stats.spearmanr(X[:, 0], X[:, 1]).statistic)

@@ -128,6 +128,15 @@ def gradation_noise(d: np.ndarray, volumes: np.ndarray | None, n_new: int, colum
     return {k: noise_band(v, confidence)[2] for k, v in errs.items()}
 
 
+def correlation_matrix(X: np.ndarray, method: str) -> np.ndarray:
+    """(k, k) Pearson or Spearman matrix of the columns of X. Spearman is Pearson of the ranks
+    (scipy.stats.rankdata, ties averaged): scipy.stats.spearmanr returns a scalar, not a matrix,
+    for two columns."""
+    if method == "spearman":
+        X = stats.rankdata(X, axis=0)
+    return np.corrcoef(X, rowvar=False)
+
+
 # -- the comparison --------------------------------------------------------------------------
 @dataclass
 class Comparison:
@@ -342,8 +351,7 @@ def compare(a: DNA, b: DNA, labels: tuple[str, str] = ("parents", "clones"), col
     correlation = {}
     if len(corr_cols) >= 2:
         for m in CORRELATION_METHODS:
-            ca = np.corrcoef(Xa, rowvar=False) if m == "pearson" else np.atleast_2d(stats.spearmanr(Xa).statistic)
-            cb = np.corrcoef(Xb, rowvar=False) if m == "pearson" else np.atleast_2d(stats.spearmanr(Xb).statistic)
+            ca, cb = correlation_matrix(Xa, m), correlation_matrix(Xb, m)
             correlation[m] = {"a": ca, "b": cb, "difference": cb - ca}
     else:
         corr_cols = []
