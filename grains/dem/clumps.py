@@ -1,0 +1,170 @@
+"""Multi-sphere clumps from a level set: medial-axis candidates and overlap-aware max coverage.
+
+A clump is a set of overlapping spheres standing in for one grain in the DEM. Each candidate
+sphere is centred on a point of the grain's medial axis or deep interior (skeleton of the inside
+mask, local maxima of the inner distance field and a regular subsample of the deep interior) with the radius of the largest inscribed sphere there, so no
+sphere pokes out of the grain by more than the grid's discretisation. The spheres are chosen to
+maximise the grain volume covered by their *union* (overlaps count once):
+
+1. greedy max coverage: repeatedly add the candidate that covers most still-uncovered inside
+   grid points (a (1 - 1/e)-approximation of the optimum for this submodular objective), stopping
+   when the next sphere adds less than ``min_gain_fraction`` of the volume;
+2. swap refinement: for each chosen sphere, drop it and put back the candidate that covers most of
+   what the others leave uncovered; repeat sweeps until no swap improves the union.
+
+Measures of fidelity: ``coverage`` (fraction of the grain volume inside the union), ``excess``
+(union volume outside the grain, as a fraction of the grain volume) and the surface error: the
+distance from the grain's surface (marching-cubes vertices) to the union's surface, as a fraction
+of the grain's volume-equivalent diameter (mean and max).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage, sparse
+from scipy.spatial import cKDTree
+
+from shapeclone.errors import ShapeError
+from shapeclone.geometry.levelset import LevelSet, grid_points, levelset_to_mesh
+
+
+@dataclass
+class ClumpFit:
+    """Sphere centres (k, 3) and radii (k,) in the level set's coordinates, plus fit measures."""
+
+    centers: np.ndarray
+    radii: np.ndarray
+    coverage: float
+    excess: float
+    surface_error_mean: float
+    surface_error_max: float
+    union_volume: float
+    grain_volume: float
+    measures: dict = field(default_factory=dict)
+
+    @property
+    def n_spheres(self) -> int:
+        return int(len(self.radii))
+
+
+def medial_candidates(values: np.ndarray, origin: np.ndarray, spacing: float, min_radius_fraction: float = 0.1,
+                      max_candidates: int = 3000) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate sphere centres (skeleton ∪ local maxima of the inner distance ∪ deep interior) and their
+    inscribed radii, largest first."""
+    from skimage.morphology import skeletonize
+
+    inside = values < 0
+    if not inside.any():
+        raise ShapeError("level set has no inside grid point (no value < 0): cannot build a clump")
+    depth = np.where(inside, -values, 0.0).astype(float)
+    skeleton = skeletonize(inside) > 0
+    local_max = (depth == ndimage.maximum_filter(depth, size=3)) & inside
+    deep = inside & (depth >= min_radius_fraction * depth.max())
+    # The voxel skeleton of a smooth convex grain is often only a handful of points, so the
+    # candidates also include a regular subsample of the deep interior (inscribed balls there are
+    # what the medial axis would give after discretisation); the objective discards redundant ones.
+    stride = max(1, int(np.ceil((deep.sum() / max_candidates) ** (1.0 / 3.0))))
+    sub = np.zeros_like(deep)
+    sub[::stride, ::stride, ::stride] = True
+    cand = (skeleton | local_max | sub) & deep
+    idx = np.argwhere(cand)
+    radii = depth[cand]
+    order = np.argsort(-radii, kind="stable")
+    idx, radii = idx[order], radii[order]
+    centers = np.asarray(origin, float) + spacing * idx
+    return centers, radii
+
+
+def coverage_matrix(centers: np.ndarray, radii: np.ndarray, points: np.ndarray) -> sparse.csr_matrix:
+    """Boolean sparse matrix (candidates x points): point j lies in candidate sphere i."""
+    tree = cKDTree(points)
+    rows, cols = [], []
+    for i, hits in enumerate(tree.query_ball_point(centers, radii)):
+        rows.append(np.full(len(hits), i, np.int64))
+        cols.append(np.asarray(hits, np.int64))
+    r = np.concatenate(rows) if rows else np.zeros(0, np.int64)
+    c = np.concatenate(cols) if cols else np.zeros(0, np.int64)
+    return sparse.csr_matrix((np.ones(len(r), np.float64), (r, c)), shape=(len(centers), len(points)))
+
+
+def max_coverage(A: sparse.csr_matrix, n_spheres: int, min_gain_fraction: float = 0.0, refine_sweeps: int = 3) -> list[int]:
+    """Indices of up to ``n_spheres`` rows of A whose union covers most columns (greedy, then
+    swap refinement). Stops adding when a row gains less than ``min_gain_fraction`` of all columns."""
+    n_points = A.shape[1]
+    counts = np.zeros(n_points)
+    chosen: list[int] = []
+    for _ in range(n_spheres):
+        gain = A @ (counts == 0).astype(float)
+        if chosen:
+            gain[chosen] = -1
+        best = int(np.argmax(gain))
+        if gain[best] <= 0 or (chosen and gain[best] < min_gain_fraction * n_points):
+            break
+        chosen.append(best)
+        counts += A[best].toarray().ravel()
+    for _ in range(refine_sweeps):
+        improved = False
+        for slot in range(len(chosen)):
+            row = A[chosen[slot]].toarray().ravel()
+            others = counts - row
+            uncovered = (others == 0).astype(float)
+            gain = A @ uncovered
+            current = float(row @ uncovered)
+            gain[[c for c in chosen if c != chosen[slot]]] = -1
+            best = int(np.argmax(gain))
+            if gain[best] > current + 0.5:  # at least one more grid point covered
+                chosen[slot] = best
+                counts = others + A[best].toarray().ravel()
+                improved = True
+        if not improved:
+            break
+    return chosen
+
+
+def union_signed_distance(points: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """Signed distance of points to the union of spheres (negative inside), exact for a union."""
+    d = np.linalg.norm(points[:, None, :] - centers[None, :, :], axis=2) - radii[None, :]
+    return d.min(axis=1)
+
+
+def clump_from_levelset(ls: LevelSet, n_spheres: int = 10, min_gain_fraction: float = 0.002,
+                        min_radius_fraction: float = 0.1, refine_sweeps: int = 3) -> ClumpFit:
+    """Fit a clump of at most ``n_spheres`` inscribed spheres to a level set (see module doc)."""
+    if n_spheres < 1:
+        raise ShapeError(f"n_spheres must be >= 1, got {n_spheres}")
+    values = np.asarray(ls.values, float)
+    centers_c, radii_c = medial_candidates(values, ls.origin, ls.spacing, min_radius_fraction)
+    pts_all = grid_points(ls.origin, ls.spacing, values.shape)
+    inside = values.ravel() < 0
+    pts_in = pts_all[inside]
+    A = coverage_matrix(centers_c, radii_c, pts_in)
+    chosen = max_coverage(A, n_spheres, min_gain_fraction, refine_sweeps)
+    centers, radii = centers_c[chosen], radii_c[chosen]
+    return measure_clump(ls, centers, radii)
+
+
+def measure_clump(ls: LevelSet, centers: np.ndarray, radii: np.ndarray) -> ClumpFit:
+    """Coverage, excess and surface error of a union of spheres against a level set."""
+    values = np.asarray(ls.values, float)
+    pts_all = grid_points(ls.origin, ls.spacing, values.shape)
+    inside = values.ravel() < 0
+    cell = ls.spacing**3
+    # Only points near some sphere matter for the union: query each sphere's ball.
+    tree = cKDTree(pts_all)
+    in_union = np.zeros(len(pts_all), bool)
+    for hits in tree.query_ball_point(centers, radii):
+        in_union[np.asarray(hits, np.int64)] = True
+    grain_volume = float(inside.sum() * cell)
+    coverage = float((in_union & inside).sum() / max(inside.sum(), 1))
+    excess = float((in_union & ~inside).sum() / max(inside.sum(), 1))
+    surface = np.asarray(levelset_to_mesh(ls).vertices)
+    sd = np.abs(union_signed_distance(surface, centers, radii))
+    d_eq = (6.0 * grain_volume / np.pi) ** (1.0 / 3.0)
+    return ClumpFit(
+        centers=np.asarray(centers, float).reshape(-1, 3), radii=np.asarray(radii, float).ravel(),
+        coverage=coverage, excess=excess,
+        surface_error_mean=float(sd.mean() / d_eq), surface_error_max=float(sd.max() / d_eq),
+        union_volume=float(in_union.sum() * cell), grain_volume=grain_volume,
+        measures={"equivalent_diameter": float(d_eq), "n_candidates_surface_points": int(len(surface))},
+    )

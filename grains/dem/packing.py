@@ -1,0 +1,84 @@
+"""Sampling grains for a DEM scene and placing them without overlaps (plain functions).
+
+The thesis lost more than a thousand runs to packings whose grains were too far apart or
+overlapping. Here every grain sits at a node of a cubic lattice whose cell is the largest
+circumscribed diameter times ``1 + gap``; each grain is jittered inside its cell by at most half the
+free gap, so circumscribed spheres - and therefore grains - cannot overlap. The check
+:func:`check_no_overlap` verifies this on the placed circumscribed spheres (and the Yade script
+checks again that no contact exists after the first step).
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from shapeclone.errors import SimulationError
+
+
+def draw_grains(n_shapes: int, n_grains: int, rng: np.random.Generator) -> np.ndarray:
+    """Indices of the parents to use: all of them (shuffled) when there are enough, else drawn
+    with replacement."""
+    if n_shapes < 1:
+        raise SimulationError("the population has no shapes to pack", phase="sampling")
+    if n_shapes >= n_grains:
+        return rng.permutation(n_shapes)[:n_grains]
+    return rng.integers(0, n_shapes, size=n_grains)
+
+
+def random_rotations(n: int, rng: np.random.Generator) -> Rotation:
+    """n uniformly random 3-D rotations."""
+    return Rotation.random(n, random_state=rng)
+
+
+def lattice_shape(n: int, aspect: float) -> tuple[int, int, int]:
+    """Lattice counts (nx, ny, nz) with nx == ny, nz ~ aspect * nx and nx*ny*nz >= n."""
+    nx = max(1, int(np.floor((n / aspect) ** (1.0 / 3.0))))
+    while True:
+        nz = int(np.ceil(n / (nx * nx)))
+        if nz >= aspect * nx or nx == 1:
+            break
+        nx -= 1
+    nz = int(np.ceil(n / (nx * nx)))
+    return nx, nx, nz
+
+
+def jittered_lattice(circumradii: np.ndarray, aspect: float, gap: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centres for grains with the given circumscribed radii, box min and box max.
+
+    Lattice cell a = 2 r_max (1 + gap); grain i is jittered by up to (a/2 - r_i) per axis, so its
+    circumscribed sphere stays inside its own cell. The box is the lattice's outer faces.
+    """
+    circumradii = np.asarray(circumradii, float)
+    n = len(circumradii)
+    a = 2.0 * float(circumradii.max()) * (1.0 + gap)
+    nx, ny, nz = lattice_shape(n, aspect)
+    cells = np.array([(i, j, k) for k in range(nz) for j in range(ny) for i in range(nx)], float)
+    cells = cells[rng.permutation(len(cells))[:n]]
+    centres = (cells + 0.5) * a
+    free = np.maximum(0.5 * a - circumradii, 0.0)[:, None]
+    # a cube of half-width free/sqrt(3) keeps the jitter inside the cell's inscribed ball
+    centres = centres + rng.uniform(-1.0, 1.0, size=(n, 3)) * free / np.sqrt(3.0)
+    box_min = np.zeros(3)
+    box_max = np.array([nx, ny, nz], float) * a
+    return centres, box_min, box_max
+
+
+def check_no_overlap(centres: np.ndarray, circumradii: np.ndarray, box_min: np.ndarray, box_max: np.ndarray) -> None:
+    """Raise SimulationError (phase 'packing') if two circumscribed spheres overlap or one
+    crosses the box."""
+    centres = np.asarray(centres, float)
+    r = np.asarray(circumradii, float)
+    tree = cKDTree(centres)
+    pairs = tree.query_pairs(2.0 * float(r.max()), output_type="ndarray")
+    if len(pairs):
+        dist = np.linalg.norm(centres[pairs[:, 0]] - centres[pairs[:, 1]], axis=1)
+        bad = dist < r[pairs[:, 0]] + r[pairs[:, 1]]
+        if bad.any():
+            i, j = pairs[bad][0]
+            raise SimulationError(f"packing: circumscribed spheres of grains {i} and {j} overlap "
+                                  f"(distance {dist[bad][0]:.4g} < {r[i] + r[j]:.4g}); raise packing_gap", phase="packing", step=0)
+    out = (centres - r[:, None] < box_min) | (centres + r[:, None] > box_max)
+    if out.any():
+        i = int(np.where(out.any(axis=1))[0][0])
+        raise SimulationError(f"packing: grain {i} crosses the box walls", phase="packing", step=0)

@@ -1,0 +1,369 @@
+"""The `yade_triaxial` simulator: a drained triaxial test of a population on Yade (thesis §5)."""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Literal, Optional
+
+import numpy as np
+from pydantic import Field
+
+from shapeclone.errors import SimulationError
+from shapeclone.interfaces import Params, SimulationResult, Simulator
+
+from . import mechanics
+from .clumps import clump_from_levelset
+from .packing import check_no_overlap, draw_grains, jittered_lattice, random_rotations
+from .yade_run import run_yade_scene
+
+LADDER = ("spheres", "clumps", "levelset")
+
+
+class YadeTriaxial(Simulator):
+    """Drained triaxial compression of N grains on Yade (``yade -j1 -n -x``), thesis §5.
+
+    1. Draw ``n_grains`` grains from the population (parents with replacement in uniformly random
+       orientations when there are fewer), scale them to metres (``length_scale`` or a mean
+       volume-equivalent diameter ``mean_diameter_m``).
+    2. Pack them without overlaps: a cubic lattice of cell 2·r_circ,max·(1+``packing_gap``), each
+       grain jittered inside its cell; box height/width = ``sample_aspect``; checked before Yade
+       and again after Yade's first step (no contact may exist).
+    3. Hydrostatic compression by six servo-controlled plane ``Wall``s (gravity free) to
+       ``confining_pressure_Pa``; stops when the wall pressure is within ``pressure_tol`` AND the
+       porosity has plateaued (and, for spheres/clumps, the unbalanced force is quiet; level-set
+       scenes never get quiet, see docs/dem.md).
+    4. Triaxial compression: the z walls close at a constant rate ε̇ = I/(d·sqrt(ρ/p)) from the
+       target ``inertial_number`` I, the lateral walls hold σ3, up to ``max_axial_strain``.
+    5. Linear contact law (Cundall-Strack): kn = ``young_modulus_Pa``·d_mean, ks = ``shear_ratio``·kn,
+       Coulomb friction ``friction_deg``; dt = ``dt_factor``·sqrt(m_min/kn).
+
+    Grains are modelled at ``fidelity``: equivalent-volume spheres; multi-sphere clumps fitted to
+    each grain's level set (grains.dem.clumps, mass set to the grain's); Yade LevelSet bodies with
+    ``surface_nodes`` boundary nodes; or ``auto``: climb that ladder on a pilot scene until the
+    peak friction angle changes by less than ``auto_tolerance_deg``.
+
+    Health checks every ``check_every`` steps (NaN, grains outside the walls, overlap >
+    ``max_overlap_fraction`` of a diameter, kinetic-energy blow-up) and of Yade's log raise
+    :class:`SimulationError` with the phase, step and a saved state.
+    """
+
+    class Params(Params):
+        n_grains: int = Field(1000, ge=2, description="grains in the sample (thesis: 1000)")
+        fidelity: Literal["spheres", "clumps", "levelset", "auto"] = Field("clumps", description="grain model, or 'auto' to choose on a pilot scene")
+        length_scale: Optional[float] = Field(None, gt=0, description="metres per population length unit; None: scale to mean_diameter_m")
+        mean_diameter_m: float = Field(1e-3, gt=0, description="mean volume-equivalent diameter [m] when length_scale is None")
+        density: float = Field(2650.0, gt=0, description="grain density [kg/m^3] (quartz)")
+        young_modulus_Pa: float = Field(1e8, gt=0, description="contact modulus: kn = E * mean diameter (stiffness level kn/(p d) = 1000 at the defaults)")
+        shear_ratio: float = Field(0.7, ge=0, le=1, description="ks / kn")
+        friction_deg: float = Field(30.0, ge=0, lt=90, description="inter-grain friction angle during triaxial compression [deg]")
+        compaction_friction_deg: Optional[float] = Field(None, ge=0, lt=90, description="friction during hydrostatic compression (lower: denser); None = friction_deg")
+        confining_pressure_Pa: float = Field(100e3, gt=0, description="hydrostatic / lateral confining pressure [Pa] (thesis: 5.1 in its model units; 100 kPa is a standard laboratory value)")
+        sample_aspect: float = Field(2.0, gt=0.2, le=5, description="initial sample height / width (thesis: 2.0-2.1)")
+        packing_gap: float = Field(0.05, ge=0.0, le=2.0, description="lattice cell = largest circumscribed diameter * (1 + gap)")
+        damping: float = Field(0.2, ge=0, lt=1, description="Yade's local non-viscous damping")
+        dt_factor: float = Field(0.2, gt=0, le=50, description="time step as a multiple of sqrt(m_min/kn)")
+        inertial_number: float = Field(1e-3, gt=0, le=0.5, description="target inertial number of triaxial loading (quasi-static <= 1e-3)")
+        compaction_inertial_number: float = Field(1e-2, gt=0, le=1, description="cap of the wall speed during hydrostatic compaction, as an inertial number")
+        max_axial_strain: float = Field(0.20, gt=0, le=0.5, description="axial strain at which the triaxial phase stops (thesis: 20 %)")
+        pressure_tol: float = Field(0.02, gt=0, le=0.5, description="relative tolerance on the mean wall pressure after hydrostatic compression")
+        porosity_plateau_tol: float = Field(2e-4, gt=0, description="max porosity change over plateau_window checks for the plateau")
+        plateau_window: int = Field(5, ge=1, description="checks over which the porosity must plateau")
+        unbalanced_force_tol: float = Field(0.02, gt=0, description="unbalanced force for a quiet sphere/clump packing (not used for level sets)")
+        max_hydrostatic_steps: int = Field(400_000, ge=100, description="step limit of the hydrostatic phase")
+        servo_gain: float = Field(0.5, gt=0, le=1, description="fraction of the wall-force error corrected per servo period")
+        servo_every: int = Field(10, ge=1, description="steps between servo updates")
+        check_every: int = Field(200, ge=10, description="steps between health checks")
+        record_every: int = Field(100, ge=10, description="steps between recorded samples of the time series")
+        clump_spheres: int = Field(10, ge=1, le=200, description="max spheres per clump")
+        clump_min_gain: float = Field(0.002, ge=0, le=0.5, description="stop adding spheres when one covers less than this volume fraction")
+        clump_resolution: int = Field(30, ge=8, le=120, description="level-set grid points per axis used to fit clumps")
+        clump_discretization: int = Field(10, ge=0, description="Yade's grid for the clump mass of overlapping spheres")
+        levelset_resolution: int = Field(25, ge=8, le=120, description="grid points per axis of each Yade LevelSet body")
+        surface_nodes: int = Field(200, ge=10, description="surface nodes of each LevelSet body (thesis/issue: 200)")
+        levelset_volume_tolerance: float = Field(0.05, gt=0, description="max relative difference of Yade's level-set volume from the grain's")
+        check_levelsets: bool = Field(True, description="validate level sets in Python before Yade sees them")
+        max_overlap_fraction: float = Field(0.10, gt=0, description="blow-up: largest overlap / smaller diameter")
+        max_kinetic_energy_ratio: float = Field(0.01, gt=0, description="blow-up: kinetic energy / (p * sample volume)")
+        auto_tolerance_deg: float = Field(1.0, gt=0, description="auto: stop climbing when the peak friction angle changes by less [deg]")
+        auto_pilot_grains: int = Field(64, ge=8, description="auto: grains in the pilot scene")
+        allowed_warnings: tuple[str, ...] = Field((), description="substrings of Yade WARNING lines to accept")
+        timeout_s: float = Field(7200.0, gt=0, description="wall-clock limit of one Yade run [s]")
+        niceness: int = Field(0, ge=0, le=19, description="run Yade under nice -n")
+        keep_files: bool = Field(True, description="keep the work directory (scene, log, series, figure)")
+
+    # ------------------------------------------------------------------ public
+    def run(self, population, rng: np.random.Generator, workdir: str | None = None) -> SimulationResult:
+        P = self.params
+        root = Path(workdir) if workdir else Path(tempfile.mkdtemp(prefix="yade_triaxial_"))
+        root.mkdir(parents=True, exist_ok=True)
+        if P.fidelity != "auto":
+            return self._run_level(population, P.fidelity, P.n_grains, rng, root)
+        seed = int(rng.integers(2**63))
+        ladder, chosen, why = [], None, ""
+        for level in LADDER:
+            res = self._run_level(population, level, min(P.auto_pilot_grains, P.n_grains), np.random.default_rng(seed), root / f"pilot_{level}")
+            ladder.append({"fidelity": level, "peak_friction_angle_deg": res.scalars["peak_friction_angle_deg"], "wall_time_s": res.scalars["wall_time_s"]})
+            if len(ladder) >= 2:
+                change = abs(ladder[-1]["peak_friction_angle_deg"] - ladder[-2]["peak_friction_angle_deg"])
+                ladder[-1]["change_deg"] = change
+                if change < P.auto_tolerance_deg:
+                    chosen = ladder[-2]["fidelity"]
+                    why = (f"peak friction angle changed by {change:.2f} deg (< {P.auto_tolerance_deg} deg) from {chosen} to {level} "
+                           f"on a {min(P.auto_pilot_grains, P.n_grains)}-grain pilot, so {chosen} is fine enough")
+                    break
+        if chosen is None:
+            chosen = LADDER[-1]
+            why = f"peak friction angle still changed by more than {P.auto_tolerance_deg} deg at each step: using the finest level"
+        (root / "auto_ladder.json").write_text(json.dumps({"ladder": ladder, "chosen": chosen, "reason": why}, indent=1))
+        result = self._run_level(population, chosen, P.n_grains, rng, root / f"run_{chosen}")
+        result.scalars["auto_level_index"] = float(LADDER.index(chosen))
+        result.files["auto_ladder"] = str(root / "auto_ladder.json")
+        result.log = f"auto fidelity: chose {chosen}: {why}\n" + result.log
+        return result
+
+    # ------------------------------------------------------------------ scene
+    def build_scene(self, population, fidelity: str, n_grains: int, rng: np.random.Generator) -> tuple[dict, dict]:
+        """Scene parameters (JSON-able) and arrays (npz) for the Yade script."""
+        P = self.params
+        shapes = list(population.shapes)
+        index = draw_grains(len(shapes), n_grains, rng)
+        rot = random_rotations(n_grains, rng)
+        unique = np.unique(index)
+        d_eq_units = {int(u): (6.0 * shapes[u].volume / np.pi) ** (1.0 / 3.0) for u in unique}
+        scale = P.length_scale or P.mean_diameter_m / float(np.mean([d_eq_units[int(i)] for i in index]))
+        local = {}
+        for u in unique:
+            s = shapes[int(u)].in_principal_frame().scaled(scale)
+            info = {"volume": float(s.volume), "d_eq": (6.0 * s.volume / np.pi) ** (1.0 / 3.0),
+                    "r_circ": float(np.linalg.norm(np.asarray(s.mesh.vertices), axis=1).max())}
+            if fidelity == "clumps":
+                fit = clump_from_levelset(s.with_levelset(P.clump_resolution).levelset, P.clump_spheres, P.clump_min_gain)
+                info.update(clump_centers=fit.centers, clump_radii=fit.radii, clump_union=fit.union_volume,
+                            clump_coverage=fit.coverage, clump_surface_error=fit.surface_error_mean)
+                info["r_circ"] = max(info["r_circ"], float((np.linalg.norm(fit.centers, axis=1) + fit.radii).max()))
+            elif fidelity == "levelset":
+                ls = s.with_levelset(P.levelset_resolution).levelset
+                if P.check_levelsets:
+                    check_levelset(ls, int(u))
+                info.update(ls=ls)
+            local[int(u)] = info
+        r_circ = np.array([local[int(i)]["r_circ"] for i in index])
+        centres, box_min, box_max = jittered_lattice(r_circ, P.sample_aspect, P.packing_gap, rng)
+        check_no_overlap(centres, r_circ, box_min, box_max)
+        q = rot.as_quat()  # scipy: (x, y, z, w)
+        arrays = {"positions": centres, "quaternions": np.column_stack([q[:, 3], q[:, :3]]),
+                  "volumes": np.array([local[int(i)]["volume"] for i in index]),
+                  "diameters": np.array([local[int(i)]["d_eq"] for i in index]), "parent_index": index.astype(np.int64)}
+        if fidelity == "clumps":
+            cs = [local[int(i)] for i in index]
+            arrays["clump_centers"] = np.concatenate([c["clump_centers"] for c in cs])
+            arrays["clump_radii"] = np.concatenate([c["clump_radii"] for c in cs])
+            arrays["clump_offsets"] = np.concatenate([[0], np.cumsum([len(c["clump_radii"]) for c in cs])]).astype(np.int64)
+            arrays["clump_union_volumes"] = np.array([c["clump_union"] for c in cs])
+        elif fidelity == "levelset":
+            lss = [local[int(i)]["ls"] for i in index]
+            arrays["ls_values"] = np.concatenate([ls.values.ravel() for ls in lss]).astype(np.float64)
+            arrays["ls_shapes"] = np.array([ls.shape for ls in lss], np.int64)
+            arrays["ls_origins"] = np.array([ls.origin for ls in lss])
+            arrays["ls_spacings"] = np.array([ls.spacing for ls in lss])
+            arrays["ls_offsets"] = np.concatenate([[0], np.cumsum([ls.values.size for ls in lss])]).astype(np.int64)
+        d_mean = float(arrays["diameters"].mean())
+        kn = P.young_modulus_Pa * d_mean
+        strain_rate = P.inertial_number / (d_mean * np.sqrt(P.density / P.confining_pressure_Pa))
+        compaction_rate = P.compaction_inertial_number / (d_mean * np.sqrt(P.density / P.confining_pressure_Pa))
+        scene = {
+            "fidelity": fidelity, "density": P.density, "kn": kn, "ks": P.shear_ratio * kn,
+            "friction_deg": P.friction_deg,
+            "compaction_friction_deg": P.friction_deg if P.compaction_friction_deg is None else P.compaction_friction_deg,
+            "confining_pressure": P.confining_pressure_Pa, "damping": P.damping, "dt_factor": P.dt_factor,
+            "strain_rate": float(strain_rate), "max_wall_speed": 0.5 * compaction_rate * float(box_max[2] - box_min[2]),
+            "max_axial_strain": P.max_axial_strain, "pressure_tol": P.pressure_tol,
+            "porosity_plateau_tol": P.porosity_plateau_tol, "plateau_window": P.plateau_window,
+            "unbalanced_force_tol": P.unbalanced_force_tol, "max_hydrostatic_steps": P.max_hydrostatic_steps,
+            "servo_gain": P.servo_gain, "servo_every": P.servo_every, "check_every": P.check_every,
+            "record_every": P.record_every, "clump_discretization": P.clump_discretization,
+            "surface_nodes": P.surface_nodes, "levelset_volume_tolerance": P.levelset_volume_tolerance,
+            "max_overlap_fraction": P.max_overlap_fraction, "max_kinetic_energy_ratio": P.max_kinetic_energy_ratio,
+            "box_min": box_min.tolist(), "box_max": box_max.tolist(),
+            "length_scale_m": scale, "mean_diameter_m": d_mean,
+            "inertial_number": mechanics.inertial_number(strain_rate, d_mean, P.density, P.confining_pressure_Pa),
+        }
+        if fidelity == "clumps":
+            scene["clump_mean_spheres"] = float(np.mean([len(local[int(i)]["clump_radii"]) for i in index]))
+            scene["clump_mean_coverage"] = float(np.mean([local[int(i)]["clump_coverage"] for i in index]))
+            scene["clump_mean_surface_error"] = float(np.mean([local[int(i)]["clump_surface_error"] for i in index]))
+        return scene, arrays
+
+    def _run_level(self, population, fidelity: str, n_grains: int, rng: np.random.Generator, workdir: Path) -> SimulationResult:
+        P = self.params
+        workdir.mkdir(parents=True, exist_ok=True)
+        for stale in ("result.json", "series.npz", "failed_state.yade.gz"):
+            (workdir / stale).unlink(missing_ok=True)
+        t0 = time.perf_counter()
+        scene, arrays = self.build_scene(population, fidelity, n_grains, rng)
+        (workdir / "scene.json").write_text(json.dumps(scene, indent=1))
+        np.savez(workdir / "scene.npz", **arrays)
+        t_build = time.perf_counter() - t0
+        result, series, log = run_yade_scene(workdir, P.timeout_s, tuple(P.allowed_warnings), P.niceness)
+        series = {k: v for k, v in series.items()}
+        series["friction_angle_deg"] = mechanics.mobilised_friction_angle(series["sigma1_Pa"], series["sigma3_Pa"])
+        health_check_series(series, workdir)
+        scalars = {k: float(v) for k, v in result.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+        sigma_h = np.asarray(result["hydro_stress_tensor_Pa"])
+        inv = mechanics.stress_invariants(sigma_h)
+        scalars.update({"hydro_p_Pa": inv["p"], "hydro_J2_Pa2": inv["J2"], "hydro_q_Pa": inv["q"],
+                        "inertial_number": float(scene["inertial_number"]), "strain_rate_per_s": float(scene["strain_rate"]),
+                        "mean_diameter_m": scene["mean_diameter_m"], "length_scale_m": scene["length_scale_m"],
+                        "build_time_s": t_build, "wall_time_s": time.perf_counter() - t0,
+                        "fidelity_index": float(LADDER.index(fidelity))})
+        for k in ("clump_mean_spheres", "clump_mean_coverage", "clump_mean_surface_error"):
+            if k in scene:
+                scalars[k] = scene[k]
+        for i, name in enumerate("xyz"):
+            for j, name2 in enumerate("xyz"):
+                scalars[f"hydro_sigma_{name}{name2}_Pa"] = float(sigma_h[i, j])
+        scalars.update(mechanics.peak(series["axial_strain"], series["friction_angle_deg"], series["sigma1_Pa"]))
+        files = {"scene": str(workdir / "scene.json"), "log": str(workdir / "yade.log"), "series": str(workdir / "series.npz"),
+                 "result": str(workdir / "result.json")}
+        fig = workdir / "friction_mobilisation.png"
+        plot_mobilisation({fidelity: [series]}, fig, title=f"{n_grains} grains, {fidelity}")
+        files["figure"] = str(fig)
+        return SimulationResult(scalars=scalars, series=series, files=files,
+                                log=f"{fidelity}: {n_grains} grains, I = {scene['inertial_number']:.2g}, dt = {result['dt_s']:.3g} s, "
+                                    f"{result['total_steps']} steps in {result['wall_time_s']:.1f} s\n")
+
+
+def check_levelset(ls, label: int | str) -> None:
+    """Raise SimulationError (phase 'setup') for a level set Yade would mis-handle silently."""
+    v = ls.values
+    if not (v < 0).any():
+        raise SimulationError(f"grain {label}: level set has no inside point (all values >= 0); pass a signed distance, negative inside",
+                              phase="setup", step=0)
+    if ls.inside_fraction_at_border() > 0:
+        raise SimulationError(f"grain {label}: level set is inside (< 0) on the grid border; pad the grid (levelset_padding >= 2)",
+                              phase="setup", step=0)
+    g = ls.gradient_norm_near_surface()
+    if len(g) == 0 or not (0.7 < float(np.median(g)) < 1.3):
+        raise SimulationError(f"grain {label}: level set is not a signed distance (median |grad phi| near the surface "
+                              f"{float(np.median(g)) if len(g) else float('nan'):.2f}, expected ~1)", phase="setup", step=0)
+
+
+def health_check_series(series: dict[str, np.ndarray], workdir: Path) -> None:
+    """The run finished: check the series themselves make sense."""
+    for k, v in series.items():
+        if not np.all(np.isfinite(v)):
+            raise SimulationError(f"series {k} of {workdir} has NaN values", phase="triaxial")
+    if len(series["axial_strain"]) < 3:
+        raise SimulationError(f"only {len(series['axial_strain'])} samples were recorded in {workdir}; lower record_every", phase="triaxial")
+
+
+# ---------------------------------------------------------------------- figure
+def plot_mobilisation(curves: dict[str, list[dict[str, np.ndarray]]], path: str | Path, title: str = "") -> Path:
+    """Mobilised friction angle vs axial strain (thesis Fig 15): one colour per population, the
+    mean over packings as a line and the min-max spread over packings as a band."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
+    for k, (name, runs) in enumerate(curves.items()):
+        colour = f"C{k}"
+        top = min(float(np.max(r["axial_strain"])) for r in runs)
+        grid = np.linspace(0.0, top, 200)
+        ys = np.array([np.interp(grid, r["axial_strain"], r["friction_angle_deg"]) for r in runs])
+        ax.plot(100 * grid, ys.mean(axis=0), color=colour, label=f"{name} (n={len(runs)})")
+        if len(runs) > 1:
+            ax.fill_between(100 * grid, ys.min(axis=0), ys.max(axis=0), color=colour, alpha=0.25, lw=0)
+    ax.set_xlabel("axial strain [%]")
+    ax.set_ylabel("mobilised friction angle [deg]")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+# ---------------------------------------------------------------------- comparison
+COMPARED = ("peak_friction_angle_deg", "axial_strain_at_peak", "sigma1_at_peak_Pa", "hydro_porosity", "hydro_p_Pa", "hydro_J2_Pa2",
+            "hydro_coordination", "hydro_height_m")
+
+
+def _one_packing(args):
+    simulator, population, seed, workdir = args
+    res = simulator.run(population, np.random.default_rng(seed), workdir)
+    return res.scalars, {k: res.series[k] for k in ("axial_strain", "friction_angle_deg")}
+
+
+def compare_mechanics(populations: dict, simulator: Simulator, packings: int = 8, seed: int = 0, workers: int = 2,
+                      out_dir: str | Path = "mechanics") -> dict:
+    """Run ``packings`` independent packings (seeds) of each population, in ``workers`` processes
+    (each an independent Yade subprocess), and compare them.
+
+    Returns {"table": {population: {metric: {"mean", "ci_low", "ci_high", "values"}}},
+    "differences": {"B-A": {metric: {"mean", "ci_low", "ci_high"}}}, "files": {...}} where the
+    difference is each population against the first (e.g. clones - parents) with Welch's 95 %
+    interval. Writes mechanics.json, mechanics.csv and friction_mobilisation.png to ``out_dir``.
+    """
+    from concurrent.futures import ProcessPoolExecutor
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    seeds = np.random.SeedSequence(seed).spawn(len(populations) * packings)
+    jobs, keys = [], []
+    for p_i, (name, pop) in enumerate(populations.items()):
+        for k in range(packings):
+            s = int(seeds[p_i * packings + k].generate_state(1)[0])
+            jobs.append((simulator, pop, s, str(out / f"{name}_packing{k}")))
+            keys.append(name)
+    if workers > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            results = list(pool.map(_one_packing, jobs))
+    else:
+        results = [_one_packing(j) for j in jobs]
+    per_pop: dict[str, list] = {name: [] for name in populations}
+    for name, r in zip(keys, results):
+        per_pop[name].append(r)
+    table = {}
+    for name, runs in per_pop.items():
+        table[name] = {}
+        for m in COMPARED:
+            vals = np.array([r[0].get(m, np.nan) for r in runs])
+            mean, lo, hi = mechanics.mean_ci(vals)
+            table[name][m] = {"mean": mean, "ci_low": lo, "ci_high": hi, "values": vals.tolist()}
+    names = list(populations)
+    differences = {}
+    for other in names[1:]:
+        key = f"{other}-{names[0]}"
+        differences[key] = {}
+        for m in COMPARED:
+            a = np.array(table[names[0]][m]["values"])
+            b = np.array(table[other][m]["values"])
+            d, lo, hi = mechanics.difference_ci(a, b)
+            differences[key][m] = {"mean": d, "ci_low": lo, "ci_high": hi,
+                                   "relative": d / table[names[0]][m]["mean"] if table[names[0]][m]["mean"] else float("nan")}
+    fig = plot_mobilisation({name: [r[1] for r in runs] for name, runs in per_pop.items()}, out / "friction_mobilisation.png",
+                            title=f"{simulator.params.n_grains} grains, {packings} packings each")
+    files = {"json": str(out / "mechanics.json"), "csv": str(out / "mechanics.csv"), "figure": str(fig)}
+    report = {"table": table, "differences": differences, "files": files, "packings": packings, "seed": seed,
+              "simulator": simulator.get_params()}
+    (out / "mechanics.json").write_text(json.dumps(report, indent=1, default=float))
+    import csv
+
+    with open(out / "mechanics.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["population", "metric", "mean", "ci95_low", "ci95_high", "n"])
+        for name in names:
+            for m in COMPARED:
+                t = table[name][m]
+                w.writerow([name, m, t["mean"], t["ci_low"], t["ci_high"], len(t["values"])])
+        for key, diffs in differences.items():
+            for m, t in diffs.items():
+                w.writerow([key, m, t["mean"], t["ci_low"], t["ci_high"], packings])
+    return report

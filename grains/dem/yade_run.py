@@ -1,0 +1,82 @@
+"""Running a Yade batch script as a checked subprocess and reading its results back."""
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from shapeclone.errors import SimulationError
+
+SCRIPTS = Path(__file__).resolve().parent / "yade_scripts"
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+#: Yade log lines that mean the scene is broken even though Yade carries on
+_FATAL_PATTERNS = ("ERROR", "did not create a boundary node", "boundary nodes instead of")
+
+
+def yade_executable() -> str:
+    exe = shutil.which("yade")
+    if exe is None:
+        raise SimulationError("the Yade DEM engine is not on PATH: install it (apt-get install yade) to run yade_triaxial", phase="setup")
+    return exe
+
+
+def check_log(log: str, allowed_warnings: tuple[str, ...] = ()) -> list[str]:
+    """Return the WARNING lines that are allowed; raise SimulationError for ERROR lines and for
+    warnings that are neither allowed nor benign."""
+    clean = _ANSI.sub("", log)
+    warnings, fatal = [], []
+    for line in clean.splitlines():
+        if any(p in line for p in _FATAL_PATTERNS):
+            fatal.append(line.strip())
+        elif "WARNING" in line or "WARN " in line:
+            if any(a in line for a in allowed_warnings):
+                warnings.append(line.strip())
+            else:
+                fatal.append(line.strip())
+    if fatal:
+        shown = "\n  ".join(fatal[:5]) + (f"\n  ... and {len(fatal) - 5} more" if len(fatal) > 5 else "")
+        raise SimulationError(f"Yade logged {len(fatal)} error/warning line(s) (pass allowed_warnings to accept a benign one):\n  {shown}",
+                              phase="setup")
+    return warnings
+
+
+def run_yade_scene(workdir: Path, timeout_s: float, allowed_warnings: tuple[str, ...] = (), niceness: int = 0,
+                   script: str = "triaxial_scene.py") -> tuple[dict, dict[str, np.ndarray], str]:
+    """Run ``yade -j1 -n -x SCRIPT WORKDIR`` and return (result.json, series.npz arrays, log).
+
+    Raises SimulationError naming the phase and step the script reported, for a non-zero exit,
+    a missing result, or fatal log lines.
+    """
+    exe = yade_executable()
+    cmd = [exe, "-j1", "-n", "-x", str(SCRIPTS / script), str(workdir)]
+    if niceness:
+        cmd = ["nice", "-n", str(int(niceness))] + cmd
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    try:
+        proc = subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, timeout=timeout_s, env=env)
+    except subprocess.TimeoutExpired as exc:
+        log = (exc.stdout or "") + (exc.stderr or "") if isinstance(exc.stdout, str) else ""
+        (workdir / "yade.log").write_text(log)
+        raise SimulationError(f"Yade ran past the {timeout_s:.0f} s timeout in {workdir}; raise timeout_s or make the scene smaller",
+                              phase="timeout") from None
+    log = proc.stdout + proc.stderr
+    (workdir / "yade.log").write_text(log)
+    result_file = workdir / "result.json"
+    result = json.loads(result_file.read_text()) if result_file.exists() else None
+    if result is not None and result.get("status") == "failed":
+        raise SimulationError(f"Yade {result['phase']} phase failed at step {result['step']}: {result['reason']} "
+                              f"(state saved in {result.get('state_file') or 'nothing'}; log {workdir / 'yade.log'})",
+                              phase=result["phase"], step=int(result["step"]), state_file=result.get("state_file") or None)
+    if proc.returncode != 0 or result is None:
+        tail = "\n".join(_ANSI.sub("", log).splitlines()[-15:])
+        raise SimulationError(f"Yade exited with code {proc.returncode} without a result in {workdir}; last log lines:\n{tail}",
+                              phase="yade")
+    check_log(log, allowed_warnings)
+    with np.load(workdir / "series.npz") as z:
+        series = {k: np.asarray(z[k]) for k in z.files}
+    return result, series, log

@@ -1,0 +1,401 @@
+# Run by Yade (its own Python 3.11, numpy but no h5py):  yade -j1 -n -x triaxial_scene.py WORKDIR
+#
+# Reads WORKDIR/scene.json (parameters) and WORKDIR/scene.npz (grains), builds the grains as
+# spheres, clumps or level-set bodies inside six servo-controlled plane Walls, runs
+#   1. hydrostatic compression to the confining pressure (stop: pressure within tolerance AND a
+#      porosity plateau; plus a quiet unbalanced force for sphere/clump scenes),
+#   2. triaxial compression at constant lateral stress to the target axial strain,
+# and writes WORKDIR/result.json (scalars, status) and WORKDIR/series.npz (time series).
+# Health checks every `check_every` steps: NaN, grains outside the walls, overlap > a fraction of
+# a diameter, kinetic-energy blow-up. On failure it writes result.json with status "failed",
+# the phase, the step and the reason, saves the scene to WORKDIR/failed_state.yade.gz and exits 3.
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+from yade import *  # noqa: F401,F403  (O, Wall, FrictMat, engines, ...)
+from yade import utils
+
+WORKDIR = sys.argv[1]
+with open(os.path.join(WORKDIR, "scene.json")) as fh:
+    P = json.load(fh)
+G = np.load(os.path.join(WORKDIR, "scene.npz"))
+
+FIDELITY = P["fidelity"]
+N = int(len(G["positions"]))
+RHO = float(P["density"])
+KN = float(P["kn"])
+KS = float(P["ks"])
+PRESSURE = float(P["confining_pressure"])
+T_START = time.time()
+PHASE = ["setup"]
+
+
+def write_result(payload):
+    with open(os.path.join(WORKDIR, "result.json"), "w") as fh:
+        json.dump(payload, fh, indent=1, default=float)
+
+
+def fail(reason, step=None):
+    state = os.path.join(WORKDIR, "failed_state.yade.gz")
+    try:
+        O.save(state)
+    except Exception as exc:  # a broken scene may not serialise; say so
+        state = ""
+        reason += f" (state not saved: {exc})"
+    write_result({"status": "failed", "phase": PHASE[0], "step": int(O.iter if step is None else step),
+                  "reason": reason, "state_file": state, "wall_time_s": time.time() - T_START})
+    print(f"SHAPECLONE_FAILED phase={PHASE[0]} step={O.iter} reason={reason}", flush=True)
+    sys.stdout.flush()
+    os._exit(3)
+
+
+# ---------------------------------------------------------------- materials, grains, walls
+grain_mat = O.materials.append(FrictMat(density=RHO, young=1.0, poisson=1.0,
+                                        frictionAngle=math.radians(P["compaction_friction_deg"]), label="grains"))
+wall_mat = O.materials.append(FrictMat(density=RHO, young=1.0, poisson=1.0, frictionAngle=0.0, label="walls"))
+
+positions = G["positions"]
+quats = G["quaternions"]  # (w, x, y, z)
+volumes = G["volumes"]
+diameters = G["diameters"]  # volume-equivalent diameters
+grain_body = []  # body id of each grain (the clump body for clumps)
+body_to_grain = {}  # any body id (clump members included) -> grain index
+solid_volume = np.array(volumes, float)
+
+try:
+    if FIDELITY == "spheres":
+        for g in range(N):
+            bid = O.bodies.append(utils.sphere(tuple(positions[g]), float(diameters[g]) / 2.0, material=grain_mat))
+            grain_body.append(bid)
+            body_to_grain[bid] = g
+    elif FIDELITY == "clumps":
+        offs = G["clump_offsets"]
+        for g in range(N):
+            c_local = G["clump_centers"][offs[g]:offs[g + 1]]
+            r = G["clump_radii"][offs[g]:offs[g + 1]]
+            q = Quaternion(*[float(v) for v in quats[g]])
+            spheres = [utils.sphere(tuple(Vector3(*positions[g]) + q * Vector3(*[float(x) for x in c])), float(rr), material=grain_mat)
+                       for c, rr in zip(c_local, r)]
+            if len(spheres) == 1:
+                bid = O.bodies.append(spheres[0])
+                members = [bid]
+            else:
+                bid, members = O.bodies.appendClumped(spheres, discretization=int(P["clump_discretization"]))
+            b = O.bodies[bid]
+            # The union of inscribed spheres is lighter than the grain; give the clump the grain's
+            # mass (inertia scaled alike) so the fidelity ladder compares geometry, not mass.
+            scale = RHO * float(volumes[g]) / b.state.mass
+            b.state.mass *= scale
+            b.state.inertia = b.state.inertia * scale
+            solid_volume[g] = float(G["clump_union_volumes"][g])
+            grain_body.append(bid)
+            body_to_grain[bid] = g
+            for m in members:
+                body_to_grain[m] = g
+    elif FIDELITY == "levelset":
+        offs = G["ls_offsets"]
+        for g in range(N):
+            shape = tuple(int(v) for v in G["ls_shapes"][g])
+            vals = G["ls_values"][offs[g]:offs[g + 1]].reshape(shape)
+            grid = RegularGrid(min=Vector3(*[float(v) for v in G["ls_origins"][g]]), nGP=Vector3i(*shape), spacing=float(G["ls_spacings"][g]))
+            b = levelSetBody(grid=grid, distField=vals.tolist(), nSurfNodes=int(P["surface_nodes"]), nodesPath=2,
+                             center=tuple(positions[g]), orientation=Quaternion(*[float(v) for v in quats[g]]), material=grain_mat)
+            vol_yade = b.shape.volume()
+            solid_volume[g] = vol_yade
+            rel = abs(vol_yade - float(volumes[g])) / float(volumes[g])
+            if not (rel <= P["levelset_volume_tolerance"]):
+                fail(f"grain {g}: Yade's level-set volume {vol_yade:.6g} differs from the project's {float(volumes[g]):.6g} "
+                     f"by {100 * rel:.2f}% (> {100 * P['levelset_volume_tolerance']:.1f}%): invalid or too coarse level set")
+            n_nodes = len(b.shape.surfNodes)
+            if n_nodes < 0.9 * int(P["surface_nodes"]):
+                fail(f"grain {g}: ray tracing gave {n_nodes} surface nodes of {P['surface_nodes']} asked for: invalid level set")
+            # Yade 2023.02a reports the level-set centroid biased by +spacing/2 on each axis (its
+            # cell-centred integration; measured on a centred sphere), so compare against that.
+            h = float(G["ls_spacings"][g])
+            centre_off = np.linalg.norm(np.array(b.shape.center()) - 0.5 * h * np.ones(3))
+            if centre_off > 0.05 * float(diameters[g]):
+                fail(f"grain {g}: level-set centroid is {centre_off:.3g} from its local origin: the grid must be in the principal frame")
+            bid = O.bodies.append(b)
+            grain_body.append(bid)
+            body_to_grain[bid] = g
+    else:
+        fail(f"unknown fidelity {FIDELITY!r}")
+except SystemExit:
+    raise
+except Exception as exc:
+    fail(f"building grains failed: {type(exc).__name__}: {exc}")
+
+lo = np.array(P["box_min"], float)
+hi = np.array(P["box_max"], float)
+walls = {}
+for axis in range(3):
+    walls[(axis, 0)] = O.bodies.append(utils.wall(float(lo[axis]), axis=axis, sense=1, material=wall_mat))
+    walls[(axis, 1)] = O.bodies.append(utils.wall(float(hi[axis]), axis=axis, sense=-1, material=wall_mat))
+WALL_IDS = set(walls.values())
+
+bounders = [Bo1_Sphere_Aabb(), Bo1_Wall_Aabb()]
+geoms = [Ig2_Sphere_Sphere_ScGeom(), Ig2_Wall_Sphere_ScGeom()]
+if FIDELITY == "levelset":
+    bounders = [Bo1_LevelSet_Aabb(), Bo1_Wall_Aabb()]
+    geoms = [Ig2_LevelSet_LevelSet_ScGeom(), Ig2_Wall_LevelSet_ScGeom()]
+O.engines = [
+    ForceResetter(),
+    InsertionSortCollider(bounders, verletDist=0 if FIDELITY == "levelset" else -0.1, label="collider"),
+    InteractionLoop(geoms, [Ip2_FrictMat_FrictMat_FrictPhys(kn=MatchMaker(algo="val", val=KN), ks=MatchMaker(algo="val", val=KS))],
+                    [Law2_ScGeom_FrictPhys_CundallStrack(sphericalBodies=FIDELITY != "levelset")]),
+    NewtonIntegrator(damping=float(P["damping"]), gravity=(0, 0, 0), label="newton"),
+    # Python-side servo every servo_every steps (O.run() in small chunks costs ~40 ms per call)
+    PyRunner(command="servo_hook()", iterPeriod=int(P["servo_every"]), label="servoRunner"),
+]
+
+masses = np.array([O.bodies[b].state.mass for b in grain_body])
+DT_CRIT = math.sqrt(masses.min() / KN)
+O.dt = float(P["dt_factor"]) * DT_CRIT
+
+
+# ---------------------------------------------------------------- measurements
+def box():
+    lo_now = np.array([O.bodies[walls[(a, 0)]].state.pos[a] for a in range(3)])
+    hi_now = np.array([O.bodies[walls[(a, 1)]].state.pos[a] for a in range(3)])
+    return lo_now, hi_now
+
+
+def wall_stresses():
+    """Compressive normal stress on each axis (mean of the two opposite walls)."""
+    lo_now, hi_now = box()
+    L = hi_now - lo_now
+    area = np.array([L[1] * L[2], L[0] * L[2], L[0] * L[1]])
+    s = np.zeros(3)
+    for a in range(3):
+        f0 = O.forces.f(walls[(a, 0)])[a]  # force on the min wall points towards -axis when pushed
+        f1 = O.forces.f(walls[(a, 1)])[a]
+        s[a] = 0.5 * (-f0 + f1) / area[a]
+    return s, L
+
+
+def porosity(L):
+    return 1.0 - solid_volume.sum() / float(np.prod(L))
+
+
+def grain_contacts():
+    """(grain_i, grain_j, force on j (3,), branch i->j (3,), overlap) for each real grain-grain contact."""
+    out = []
+    for i in O.interactions:
+        if not i.isReal:
+            continue
+        if i.id1 in WALL_IDS or i.id2 in WALL_IDS:
+            continue
+        g1, g2 = body_to_grain.get(i.id1), body_to_grain.get(i.id2)
+        if g1 is None or g2 is None or g1 == g2:
+            continue
+        out.append((g1, g2, i.phys.normalForce + i.phys.shearForce, i.geom.penetrationDepth))
+    return out
+
+
+def coordination(contacts):
+    pairs = {(min(a, b), max(a, b)) for a, b, _f, _d in contacts}
+    return 2.0 * len(pairs) / N
+
+
+def love_stress(L):
+    """Average stress of the sample, compression positive: -(1/V) sum over grains and their
+    contacts (walls included) of f_on_grain (x) (contact point - grain centre); for grains in
+    equilibrium this equals the boundary traction average (Love-Weber)."""
+    sigma = np.zeros((3, 3))
+    for i in O.interactions:
+        if not i.isReal:
+            continue
+        f2 = np.array(i.phys.normalForce + i.phys.shearForce)  # force on id2 (id1 gets -f2)
+        c = np.array(i.geom.contactPoint)
+        for bid, f in ((i.id1, -f2), (i.id2, f2)):
+            g = body_to_grain.get(bid)
+            if g is None:
+                continue
+            sigma -= np.outer(f, c - np.array(O.bodies[grain_body[g]].state.pos))
+    return 0.5 * (sigma + sigma.T) / float(np.prod(L))
+
+
+def kinetic_energy():
+    e = 0.0
+    for b in grain_body:
+        st = O.bodies[b].state
+        e += 0.5 * st.mass * st.vel.squaredNorm()
+    return e
+
+
+KE_PREV = [None]
+
+
+def health_check():
+    lo_now, hi_now = box()
+    L = hi_now - lo_now
+    pos = np.array([O.bodies[b].state.pos for b in grain_body])
+    vel = np.array([O.bodies[b].state.vel for b in grain_body])
+    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
+        bad = int(np.where(~np.isfinite(pos).all(axis=1) | ~np.isfinite(vel).all(axis=1))[0][0])
+        fail(f"NaN position or velocity of grain {bad} (time step {O.dt:.3g} s = {O.dt / DT_CRIT:.3g} x sqrt(m_min/kn))")
+    margin = 0.5 * diameters
+    outside = np.where(((pos < lo_now - margin[:, None]) | (pos > hi_now + margin[:, None])).any(axis=1))[0]
+    if len(outside):
+        g = int(outside[0])
+        fail(f"{len(outside)} grains left the walls (grain {g} at {pos[g].round(6).tolist()}, box {lo_now.round(6).tolist()}..{hi_now.round(6).tolist()})")
+    worst, worst_pair = 0.0, None
+    for g1, g2, _f, depth in grain_contacts():
+        rel = depth / min(diameters[g1], diameters[g2])
+        if rel > worst:
+            worst, worst_pair = rel, (g1, g2)
+    if worst > P["max_overlap_fraction"]:
+        fail(f"overlap of grains {worst_pair} is {100 * worst:.1f}% of a diameter (> {100 * P['max_overlap_fraction']:.0f}%): "
+             f"time step or stiffness too large for the loading rate")
+    ke = kinetic_energy()
+    scale = PRESSURE * float(np.prod(L))  # work of the confining pressure on the whole sample
+    if not math.isfinite(ke) or ke > P["max_kinetic_energy_ratio"] * scale:
+        fail(f"kinetic energy {ke:.3g} J exceeds {P['max_kinetic_energy_ratio']:g} x p*V = {P['max_kinetic_energy_ratio'] * scale:.3g} J (blow-up)")
+    if KE_PREV[0] is not None and ke > 1e-3 * scale and ke > 1e3 * max(KE_PREV[0], 1e-300):
+        fail(f"kinetic energy grew {ke / KE_PREV[0]:.3g}-fold in {P['check_every']} steps to {ke:.3g} J (blow-up)")
+    KE_PREV[0] = ke
+    return worst
+
+
+# ---------------------------------------------------------------- servo walls
+D_MEAN = float(np.mean(diameters))
+V_MAX = float(P["max_wall_speed"])
+GAIN = float(P["servo_gain"])
+SERVO_EVERY = int(P["servo_every"])
+
+
+def servo(targets, axes_servo, axial_velocity=None):
+    """Set each wall's velocity: servo walls move by GAIN*(F_target - F)/k_eff per step (capped at
+    V_MAX); with axial_velocity, the z walls approach each other at that speed each."""
+    lo_now, hi_now = box()
+    L = hi_now - lo_now
+    area = np.array([L[1] * L[2], L[0] * L[2], L[0] * L[1]])
+    n_wall_contacts = {w: 0 for w in WALL_IDS}
+    for i in O.interactions:
+        if i.isReal:
+            if i.id1 in n_wall_contacts:
+                n_wall_contacts[i.id1] += 1
+            elif i.id2 in n_wall_contacts:
+                n_wall_contacts[i.id2] += 1
+    for a in range(3):
+        for side in (0, 1):
+            w = walls[(a, side)]
+            inward = 1.0 if side == 0 else -1.0
+            if a in axes_servo:
+                f = O.forces.f(w)[a] * inward * -1.0  # compressive force on this wall (>= 0)
+                k_eff = KN * max(n_wall_contacts[w], 1)
+                step = GAIN * (f - targets[a] * area[a]) / k_eff  # > 0: too much force, move out
+                v = -step / (O.dt * SERVO_EVERY)  # the velocity holds for SERVO_EVERY steps
+                v = max(-V_MAX, min(V_MAX, v))
+                O.bodies[w].state.vel = Vector3(*[inward * v if k == a else 0.0 for k in range(3)])
+            elif axial_velocity is not None:
+                O.bodies[w].state.vel = Vector3(*[inward * axial_velocity if k == a else 0.0 for k in range(3)])
+
+
+SERVO_STATE = {"targets": np.full(3, PRESSURE), "axes": (), "axial_velocity": None}
+
+
+def servo_hook():
+    if SERVO_STATE["axes"] or SERVO_STATE["axial_velocity"] is not None:
+        servo(SERVO_STATE["targets"], SERVO_STATE["axes"], SERVO_STATE["axial_velocity"])
+
+
+# ---------------------------------------------------------------- phase 0: initial overlaps
+PHASE[0] = "packing"
+O.step()
+initial = grain_contacts()
+if initial:
+    worst = max(d / min(diameters[a], diameters[b]) for a, b, _f, d in initial)
+    fail(f"{len(initial)} grain pairs overlap in the initial packing (worst {100 * worst:.2f}% of a diameter): the lattice spacing is too small")
+
+# ---------------------------------------------------------------- phase 1: hydrostatic
+PHASE[0] = "hydrostatic"
+O.materials[grain_mat].frictionAngle = math.radians(P["compaction_friction_deg"])
+target = np.full(3, PRESSURE)
+servo_every = int(P["servo_every"])
+check_every = int(P["check_every"])
+poro_hist = []
+converged = False
+step_limit = int(P["max_hydrostatic_steps"])
+while O.iter < step_limit:
+    SERVO_STATE.update(targets=target, axes=(0, 1, 2), axial_velocity=None)
+    O.run(check_every, True)
+    health_check()
+    s, L = wall_stresses()
+    poro_hist.append(porosity(L))
+    p = float(s.mean())
+    window = int(P["plateau_window"])
+    plateau = len(poro_hist) > window and abs(poro_hist[-1] - poro_hist[-1 - window]) < P["porosity_plateau_tol"]
+    pressure_ok = abs(p - PRESSURE) <= P["pressure_tol"] * PRESSURE and np.all(np.abs(s - PRESSURE) <= 2 * P["pressure_tol"] * PRESSURE)
+    quiet = FIDELITY == "levelset" or utils.unbalancedForce() < P["unbalanced_force_tol"]
+    if pressure_ok and plateau and quiet:
+        converged = True
+        break
+if not converged:
+    s, L = wall_stresses()
+    fail(f"hydrostatic compression did not converge in {step_limit} steps: p = {s.mean():.4g} Pa (target {PRESSURE:.4g}), "
+         f"porosity change over the last window {abs(poro_hist[-1] - poro_hist[-1 - min(len(poro_hist) - 1, int(P['plateau_window']))]):.2g}, "
+         f"unbalanced force {utils.unbalancedForce():.3g}; raise max_hydrostatic_steps or the pressure tolerance")
+
+s_h, L_h = wall_stresses()
+love_h = love_stress(L_h)
+contacts_h = grain_contacts()
+hydro = {
+    "hydro_steps": O.iter, "hydro_pressure_walls_Pa": float(s_h.mean()), "hydro_porosity": porosity(L_h),
+    "hydro_height_m": float(L_h[2]), "hydro_width_m": float(0.5 * (L_h[0] + L_h[1])),
+    "hydro_coordination": coordination(contacts_h), "hydro_unbalanced_force": float(utils.unbalancedForce()),
+    "hydro_wall_stress_Pa": s_h.tolist(), "hydro_stress_tensor_Pa": love_h.tolist(),
+}
+
+# ---------------------------------------------------------------- phase 2: triaxial
+PHASE[0] = "triaxial"
+O.materials[grain_mat].frictionAngle = math.radians(P["friction_deg"])
+for i in O.interactions:  # existing contacts keep the friction they were created with
+    if i.isReal and hasattr(i.phys, "tangensOfFrictionAngle"):
+        g1, g2 = i.id1 in WALL_IDS, i.id2 in WALL_IDS
+        i.phys.tangensOfFrictionAngle = 0.0 if (g1 or g2) else math.tan(math.radians(P["friction_deg"]))
+H0 = float(L_h[2])
+V0 = float(np.prod(L_h))
+strain_rate = float(P["strain_rate"])
+v_axial = 0.5 * strain_rate * H0
+target_strain = float(P["max_axial_strain"])
+record_every = int(P["record_every"])
+series = {k: [] for k in ("time_s", "step", "axial_strain", "volumetric_strain", "sigma1_Pa", "sigma3_Pa",
+                          "friction_angle_deg", "coordination", "porosity", "unbalanced_force")}
+triax_steps_est = target_strain / strain_rate / O.dt
+step0 = O.iter
+t0 = O.time
+while True:
+    SERVO_STATE.update(targets=target, axes=(0, 1), axial_velocity=v_axial)
+    O.run(record_every, True)
+    if (O.iter - step0) % check_every < record_every:
+        health_check()
+    s, L = wall_stresses()
+    eps_a = (H0 - L[2]) / H0
+    sig1, sig3 = float(s[2]), float(0.5 * (s[0] + s[1]))
+    series["time_s"].append(O.time - t0)
+    series["step"].append(O.iter)
+    series["axial_strain"].append(eps_a)
+    series["volumetric_strain"].append((V0 - float(np.prod(L))) / V0)
+    series["sigma1_Pa"].append(sig1)
+    series["sigma3_Pa"].append(sig3)
+    series["friction_angle_deg"].append(math.degrees(math.asin(max(-1.0, min(1.0, (sig1 - sig3) / (sig1 + sig3))))) if sig1 + sig3 > 0 else float("nan"))
+    series["coordination"].append(coordination(grain_contacts()))
+    series["porosity"].append(porosity(L))
+    series["unbalanced_force"].append(float(utils.unbalancedForce()))
+    if eps_a >= target_strain:
+        break
+    if O.iter - step0 > 3 * triax_steps_est + 1000:
+        fail(f"triaxial compression reached only {100 * eps_a:.2f}% axial strain in {O.iter - step0} steps")
+
+np.savez(os.path.join(WORKDIR, "series.npz"), **{k: np.asarray(v, float) for k, v in series.items()})
+out = {"status": "ok", "n_grains": N, "fidelity": FIDELITY, "dt_s": O.dt, "dt_critical_s": DT_CRIT,
+       "triaxial_steps": O.iter - step0, "total_steps": O.iter, "wall_time_s": time.time() - T_START,
+       "solid_volume_m3": float(solid_volume.sum()), "n_bodies": len(O.bodies)}
+out.update(hydro)
+write_result(out)
+print("SHAPECLONE_DONE", flush=True)
