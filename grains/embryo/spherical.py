@@ -1,0 +1,168 @@
+"""The GSC embryo: a radius field on the spherical mesh, scaled to the sampled principal lengths."""
+from __future__ import annotations
+
+from functools import cached_property
+from typing import Literal, Mapping
+
+import numpy as np
+import trimesh
+from pydantic import Field
+
+from shapeclone.errors import InputError, ShapeError
+from shapeclone.geometry.levelset import LevelSet
+from shapeclone.geometry.sphere_mesh import sphere_mesh
+from shapeclone.interfaces import Embryo, Params
+from shapeclone.shape import Shape
+
+from .radii import ellipsoid_radius, gaussian_radii, node_correlations, normalised_radii, thesis_radii
+from .star_sdf import fast_levelset
+
+
+class CloneShape(Shape):
+    """A clone mesh whose level set uses the banded fast kernel (grains.embryo.star_sdf):
+    exact open3d distance within 2 spacings of the surface, exact sign everywhere, distance through
+    the nearest band point beyond; honours ``levelset_resolution`` and ``levelset_padding``."""
+
+    @cached_property
+    def levelset(self) -> LevelSet:
+        return fast_levelset(self.mesh.vertices, self.mesh.faces, self.levelset_resolution, self.levelset_padding)
+
+    def with_vertices(self, vertices: np.ndarray, meta: dict | None = None) -> "CloneShape":
+        """Same topology, new vertex positions (no re-validation: callers keep the star shape)."""
+        mesh = trimesh.Trimesh(np.asarray(vertices, float), self.mesh.faces, process=False)
+        return CloneShape(mesh=mesh, meta=dict(self.meta if meta is None else meta), levelset_resolution=self.levelset_resolution,
+                          levelset_padding=self.levelset_padding, validate=False)
+
+
+def target_lengths(targets: Mapping[str, float], intermediate_fraction: float) -> np.ndarray:
+    """(a, b, c) from the targets: a, b, c when given; else a = c / aspect_ratio and
+    b = elongation * a, or c / flatness, or c + f (a - c) with f the parents' median fraction."""
+    if "c" not in targets:
+        raise InputError(f"embryo targets need 'c' (the shortest principal length); got {', '.join(targets)}: add 'c' to the "
+                         f"sampler's columns")
+    c = float(targets["c"])
+    if "a" in targets:
+        a = float(targets["a"])
+    elif "aspect_ratio" in targets:
+        a = c / float(targets["aspect_ratio"])
+    else:
+        raise InputError(f"embryo targets need 'a' or 'aspect_ratio'; got {', '.join(targets)}")
+    if "b" in targets:
+        b = float(targets["b"])
+    elif "elongation" in targets:
+        b = float(targets["elongation"]) * a
+    elif "flatness" in targets:
+        b = c / float(targets["flatness"])
+    else:
+        b = c + intermediate_fraction * (a - c)
+    L = np.array([a, b, c])
+    if not np.all(np.isfinite(L)) or L.min() <= 0:
+        raise ShapeError(f"target principal lengths {L} are not positive")
+    return L
+
+
+def is_star_shaped(vertices: np.ndarray, faces: np.ndarray, centre: np.ndarray) -> bool:
+    """True when every triangle faces away from ``centre`` (positive orientation seen from it):
+    then the radial projection of the closed spherical-topology mesh is one-to-one."""
+    t = np.asarray(vertices)[faces] - centre
+    return bool(np.all(np.einsum("ij,ij->i", np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), t[:, 0]) > 0))
+
+
+class SphericalMeshEmbryo(Embryo):
+    """GSC spherical-mesh embryo (thesis section 2.3), made exact.
+
+    Fit: each parent's node radii (DNA vector ``node_radii``, measured in its principal frame
+    along the nodes of the ``azimuthal`` x (``polar`` + 2) mesh) are divided by the radius of the
+    ellipsoid of its own principal lengths a, b, c, so shape and size separate; the node-neighbour
+    correlations of these normalised radii (thesis Table 2) are measured.
+    Grow: a normalised field is drawn (``radii_mode``: ``thesis`` = per-node independent draws
+    then the correlation-weighted average with the 4 grid neighbours; ``gaussian`` = one
+    correlated draw of the whole field with the parents' exact node covariance), multiplied by
+    the ellipsoid of the target lengths (a, b, c, or a = c / aspect_ratio and b from elongation /
+    flatness / the parents' median (b - c)/(a - c)), and meshed on the fixed spherical topology
+    (closed, star-shaped). With ``match_lengths`` the mesh is then stretched along its own
+    principal axes so its principal lengths equal the targets exactly (``length_iterations``
+    fixed-point passes). Returns a :class:`CloneShape` (fast level set).
+    """
+
+    class Params(Params):
+        azimuthal_zones: int = Field(28, ge=4, le=512, description="nodes per ring (thesis 2.0: 28)")
+        polar_zones: int = Field(18, ge=1, le=512, description="rings between the poles (thesis 2.0: 18)")
+        radii_mode: Literal["thesis", "gaussian"] = Field("gaussian", description="how the normalised radius field is drawn")
+        match_lengths: bool = Field(True, description="stretch along the principal axes so a, b, c hit the targets")
+        length_iterations: int = Field(2, ge=1, le=10, description="fixed-point passes of the length matching")
+        min_radius_fraction: float = Field(0.05, gt=0.0, lt=1.0, description="floor of a normalised radius (keeps the mesh star-shaped)")
+
+    def fit(self, parents) -> "SphericalMeshEmbryo":
+        dna = parents.dna
+        who = self.name or "spherical_mesh"
+        if dna is None or "node_radii" not in dna.vectors:
+            raise InputError(f"{who}: the parents' DNA has no 'node_radii' vector; measure the parents with the node_radii descriptor")
+        for col in ("a", "b", "c"):
+            if col not in dna.columns:
+                raise InputError(f"{who}: the parents' DNA has no column {col!r}; add the principal_lengths descriptor")
+        self.mesh_ = sphere_mesh(self.params.azimuthal_zones, self.params.polar_zones)
+        R = np.asarray(dna.vectors["node_radii"], float)
+        if R.shape[1] != self.mesh_.n_nodes:
+            raise InputError(f"{who}: node_radii has {R.shape[1]} nodes per parent but the {self.params.azimuthal_zones} x "
+                             f"({self.params.polar_zones} + 2) mesh has {self.mesh_.n_nodes}; measure node_radii on the same mesh "
+                             f"or set azimuthal_zones/polar_zones to match")
+        L = dna.matrix(["a", "b", "c"])
+        self.rho_ = normalised_radii(R, L, self.mesh_.directions)
+        if not np.all(np.isfinite(self.rho_)) or self.rho_.min() <= 0:
+            raise InputError(f"{who}: node_radii contain non-positive or non-finite values")
+        self.neighbours_ = self.mesh_.grid_neighbours()
+        self.weights_ = node_correlations(self.rho_, self.neighbours_)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            frac = (L[:, 1] - L[:, 2]) / (L[:, 0] - L[:, 2])
+        frac = frac[np.isfinite(frac)]
+        self.intermediate_fraction_ = float(np.median(frac)) if len(frac) else 0.5
+        self._fitted = True
+        return self
+
+    def radius_field(self, rng: np.random.Generator) -> np.ndarray:
+        self._require_fitted()
+        if self.params.radii_mode == "thesis":
+            rho = thesis_radii(self.rho_, self.neighbours_, self.weights_, rng)
+        else:
+            rho = gaussian_radii(self.rho_, rng)
+        return np.maximum(rho, self.params.min_radius_fraction)
+
+    def grow(self, targets: Mapping[str, float], rng: np.random.Generator) -> CloneShape:
+        self._require_fitted()
+        L = target_lengths(targets, self.intermediate_fraction_)
+        d = self.mesh_.directions
+        r = self.radius_field(rng) * ellipsoid_radius(d, L)
+        verts = d * r[:, None]
+        faces = self.mesh_.faces
+        if self.params.match_lengths:
+            verts = match_principal_lengths(verts, faces, L, self.params.length_iterations)
+        mesh = trimesh.Trimesh(verts, faces, process=False)
+        if not is_star_shaped(verts, faces, mesh.center_mass):
+            raise ShapeError("the embryo is not star-shaped about its centroid")
+        return CloneShape(mesh=mesh, meta={"targets": dict(targets), "embryo": "spherical_mesh"}, validate=False)
+
+
+def principal_axes_of(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(centroid, axes rows ordered longest-first) of the closed mesh, from its inertia."""
+    from shapeclone.geometry.inertia import principal_frame
+
+    mp = trimesh.Trimesh(vertices, faces, process=False).mass_properties
+    f = principal_frame(mp["inertia"], mp["center_mass"])
+    return f.centroid, f.axes
+
+
+def match_principal_lengths(vertices: np.ndarray, faces: np.ndarray, target: np.ndarray, iterations: int = 2) -> np.ndarray:
+    """Stretch the mesh along its own principal axes until its principal extents (max - min along
+    each axis, as grains.descriptors.principal.principal_lengths measures) equal ``target``
+    (a >= b >= c); the affine map keeps the surface closed and star-shaped."""
+    v = np.asarray(vertices, float)
+    for _ in range(iterations):
+        centroid, axes = principal_axes_of(v, faces)
+        local = (v - centroid) @ axes.T
+        ext = np.ptp(local, axis=0)
+        order = np.argsort(-ext)  # longest first, as the targets
+        scale = np.ones(3)
+        scale[order] = np.asarray(target, float) / ext[order]
+        v = (local * scale) @ axes
+    return v
