@@ -75,7 +75,7 @@ class DNA:
         if method == "pearson":
             return np.corrcoef(X, rowvar=False)
         if method == "spearman":
-            return np.atleast_2d(stats.spearmanr(X).statistic)
+            return np.corrcoef(stats.rankdata(X, axis=0), rowvar=False)
         raise ValueError(f"correlation method must be 'pearson' or 'spearman', got {method!r}")
 
     # -- I/O --------------------------------------------------------------------------------
