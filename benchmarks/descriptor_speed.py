@@ -1,0 +1,87 @@
+"""Per-grain time of each descriptor (median over grains), single process.
+
+Grains: the bundled snow.tif through XRCTSource (native resolution: mesh + SDF at the voxel
+spacing), and the same grains re-meshed from a 45³ level set. Also the polisher's case: wadell_roundness
+on the 506-node / 1008-face embryo mesh (mesh path), and trimesh's ball-measure mean curvature
+(the library alternative to our curvature kernel) on the same mesh.
+Run: nice .venv/bin/python benchmarks/descriptor_speed.py [n_grains]
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from grains.descriptors.convexity import Convexity
+from grains.descriptors.diameters import Diameters
+from grains.descriptors.principal import EquivalentEllipsoid, PrincipalLengths
+from grains.descriptors.radii import NodeRadii
+from grains.descriptors.roundness import WadellRoundness, wadell_roundness
+from grains.descriptors.star import StarShapedness
+from grains.descriptors.volume_surface import VolumeSurface
+from grains.sources.xrct import XRCTSource
+from shapeclone.geometry.sphere_mesh import sphere_mesh
+from shapeclone.shape import Shape
+
+DESCRIPTORS = [PrincipalLengths, EquivalentEllipsoid, VolumeSurface, Diameters, Convexity, StarShapedness, WadellRoundness, NodeRadii]
+
+
+def fresh(shape: Shape) -> Shape:
+    """Same geometry, empty caches, so each descriptor pays for what it derives itself."""
+    return Shape(mesh=shape.mesh, levelset=shape.levelset if shape.has_levelset else None, validate=False)
+
+
+def time_descriptors(shapes: list[Shape]) -> dict[str, float]:
+    out = {}
+    for D in DESCRIPTORS:
+        d = D()
+        ts = []
+        for s in shapes:
+            s = fresh(s)
+            _ = s.principal_frame  # mass properties are shared by all descriptors; not timed
+            t = time.perf_counter()
+            d.compute(s)
+            ts.append(time.perf_counter() - t)
+        out[D.__name__] = 1e3 * float(np.median(ts))
+    return out
+
+
+def main(n_grains: int = 30) -> dict:
+    pop = XRCTSource().load()
+    native = pop.shapes[:n_grains]
+    at45 = [Shape(levelset=s.with_levelset(45).levelset) for s in native]
+    res = {"native": time_descriptors(native), "45": time_descriptors(at45)}
+    sm = sphere_mesh()
+    embryo = Shape(mesh=trimesh.Trimesh(sm.directions * np.array([1.6, 1.2, 1.0]), sm.faces), validate=False)
+    ts = []
+    for _ in range(50):
+        e = Shape(mesh=embryo.mesh.copy(), validate=False)
+        t = time.perf_counter(); wadell_roundness(e); ts.append(time.perf_counter() - t)
+    t = time.perf_counter()
+    trimesh.curvature.discrete_mean_curvature_measure(embryo.mesh, embryo.mesh.vertices, 0.2)
+    trimesh_ms = 1e3 * (time.perf_counter() - t)
+    faces = {"native": float(np.median([len(s.mesh.faces) for s in native])), "45": float(np.median([len(s.mesh.faces) for s in at45]))}
+    print(f"{'descriptor':22s} {'native ms':>10s} {'45^3 ms':>10s}")
+    for k in res["native"]:
+        print(f"{k:22s} {res['native'][k]:10.2f} {res['45'][k]:10.2f}")
+    print(f"median faces: native {faces['native']:.0f}, 45^3 {faces['45']:.0f}")
+    print(f"wadell_roundness on the 1008-face embryo mesh: {1e3 * np.median(ts):.2f} ms; trimesh mean-curvature measure: {trimesh_ms:.1f} ms")
+    flat = {f"ms_per_grain_{k}_{r}": v for r, d in res.items() for k, v in d.items()}
+    flat.update({"ms_wadell_roundness_embryo_1008_faces": 1e3 * float(np.median(ts)), "ms_trimesh_mean_curvature_measure_embryo": trimesh_ms,
+                 "faces_median_native": faces["native"], "faces_median_45": faces["45"],
+                 "config_n_grains": len(native), "config_scan": "shapeclone/data/snow/snow.tif",
+                 "machine": f"{platform.machine()} {platform.processor()} {os.cpu_count()} cpus, python {platform.python_version()}"})
+    out = Path(__file__).resolve().parent / "results" / "descriptor_speed.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(flat, indent=2))
+    return flat
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 30)
