@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 import tifffile
 import trimesh
+from scipy import ndimage
 
 from grains.sources.labelled import LabelledVolumeSource
 from grains.sources.meshes import MeshFolderSource
-from grains.sources.segmentation import equivalent_diameter, labels_to_shapes, segment
+from grains.sources.segmentation import binarize, equivalent_diameter, labels_to_shapes, neck_ratios, segment, watershed_split
 from grains.sources.store import StoreSource
 from grains.sources.xrct import XRCTSource
 from shapeclone.errors import ConfigError, InputError, ShapeError
@@ -69,9 +70,12 @@ def test_xrct_synthetic_spheres(synthetic_ct):
         centre = 0.5 * np.array(c, float)
         shape = min(pop.shapes, key=lambda s: np.linalg.norm(s.centroid - centre))
         assert np.linalg.norm(shape.centroid - centre) < 0.5  # within one voxel
-        # Voxelised spheres of radius 7-9 voxels smoothed by 1 voxel, thresholded and meshed:
-        # measured volume errors are within 4 %; the watershed plane of the touching pair is flat.
-        assert shape.volume == pytest.approx(sphere_volume(0.5 * rad), rel=0.06)
+        # Voxelised spheres of radius 7-9 voxels, noisy, grey-smoothed, thresholded and meshed
+        # from a 0.7-voxel-smoothed indicator: the mesh is systematically a little small (the
+        # digital ball has ~1-2 % fewer voxels than the analytic one and the smoothing shaves
+        # ~3 % off convex surfaces); measured errors -1.0 % (r 9) to -5.5 % (r 7).
+        error = shape.volume / sphere_volume(0.5 * rad) - 1.0
+        assert -0.07 < error < 0.0
         assert shape.mesh.is_watertight
         ls = shape.levelset
         assert ls.spacing == 0.5
@@ -93,6 +97,33 @@ def test_segment_splits_touching_pair():
     assert len(at_centres) == len(INTERIOR) and 0 not in at_centres
 
 
+def test_marker_methods_and_neck_ratio():
+    # Two balls of radius 8 whose centres are 6 apart: one peanut-shaped grain with a neck of
+    # radius sqrt(8² - 3²) = 7.4, ratio 0.93 of the inscribed radius. A too-small min_distance
+    # cuts it (high neck ratio); h-maxima markers with h 0.9 do not (the neck is ~0.6 lower).
+    peanut = sphere_labels([((24, 32, 32), 8.0), ((30, 32, 32), 8.0)], (56, 64, 64)) > 0
+    cut = watershed_split(peanut, markers="peak_local_max", min_distance=3, distance_sigma=0.0)
+    assert cut.max() >= 2
+    ratios = neck_ratios(cut, ndimage.distance_transform_edt(peanut))
+    assert max(ratios.values()) > 0.8
+    assert watershed_split(peanut, markers="h_maxima", h=0.9).max() == 1
+    # two balls touching at one point (centres 16 apart) are two grains with a thin neck
+    pair = sphere_labels([((20, 32, 32), 8.0), ((36, 32, 32), 8.0)], (56, 64, 64)) > 0
+    split = watershed_split(pair)
+    assert split.max() == 2
+    assert max(neck_ratios(split, ndimage.distance_transform_edt(pair)).values()) < 0.3
+
+
+def test_binarize_fills_enclosed_voids():
+    grey = (sphere_labels([((16, 16, 16), 9.0)], (32, 32, 32)) > 0).astype(float)
+    grey[14:18, 14:18, 14:18] = 0.0  # a sealed pore inside the grain
+    filled, t = binarize(grey, smoothing_sigma=0.0, threshold="otsu")
+    assert 0.0 < t < 1.0 and filled[15, 15, 15]
+    hollow, _ = binarize(grey, smoothing_sigma=0.0, threshold=0.5, fill_holes=False)
+    assert not hollow[15, 15, 15]
+    assert filled.sum() - hollow.sum() == 64
+
+
 def test_labels_to_shapes_report_and_levelset_matches_mesh():
     labels = sphere_labels(INTERIOR + BORDER)
     labels[60:62, 2:4, 30:32] = 9  # an 8-voxel speck: debris
@@ -103,9 +134,10 @@ def test_labels_to_shapes_report_and_levelset_matches_mesh():
     assert report["small_labels"] == [9]
     for s in shapes:
         (c, rad) = INTERIOR[s.meta["label"] - 1]
-        # exact voxel count of the digital sphere, and the mesh volume within 4 % of it
+        # exact voxel count of the digital sphere, and the mesh volume 2-4 % below it (measured
+        # -2.3 % to -3.9 %: the 0.7-voxel surface smoothing shaves convex surfaces)
         assert s.meta["voxels"] == int((labels == s.meta["label"]).sum())
-        assert s.volume == pytest.approx(s.meta["voxels"], rel=0.04)
+        assert -0.05 < s.volume / s.meta["voxels"] - 1.0 < -0.01
         # the level set is the signed distance of that mesh: phi at the centre ~ -radius
         ls = s.levelset
         ijk = np.round((np.array(c, float) - ls.origin) / ls.spacing).astype(int)
@@ -125,7 +157,7 @@ def test_labelled_source_npy_npz_tif(tmp_path):
         assert pop.report["kept"] == len(INTERIOR) and pop.report["dropped_border"] == 1
         vols = sorted(s.volume for s in pop)
         expect = sorted(8.0 * (labels == i + 1).sum() for i in range(len(INTERIOR)))  # 2³ per voxel
-        np.testing.assert_allclose(vols, expect, rtol=0.04)
+        np.testing.assert_allclose(vols, expect, rtol=0.05)  # smoothing shaves 2-4 %, see above
     with pytest.raises(InputError, match="lab.npz.*key="):
         LabelledVolumeSource(path=str(tmp_path / "lab.npz")).load()
     np.save(tmp_path / "flat.npy", labels[0])
@@ -235,21 +267,31 @@ def snow():
 
 def test_real_scan_counts(snow):
     r = snow.report
-    # Measured once on the bundled 100³ snow.tif with the default parameters (sigma 1, Otsu,
-    # min_distance 6): 302 watershed labels, 196 touching a face (a 100-voxel field of view cut
-    # by grains ~16 voxels across: about 2/3 of the labels reach a face), none debris, none invalid.
-    assert r["labels_found"] == 302
-    assert r["dropped_border"] == 196
+    # Measured once on the bundled 100³ snow.tif with the default parameters (grey sigma 1, Otsu,
+    # extended-maxima markers h 0.9 on the 0.5-smoothed distance map): 277 watershed labels, 188
+    # touching a face (a 100-voxel field of view cut by grains ~16 voxels across: about 2/3 of the
+    # labels reach a face), none debris, none invalid -> 89 whole grains. Over h 0.75-0.95 the
+    # count goes 99 -> 84 with the largest grain unchanged (24.4 voxels across); h 1.0 starts
+    # merging real pairs (largest 25.5) and h 0.5 cuts grains (23 cuts with neck ratio > 0.8).
+    assert r["labels_found"] == 277
+    assert r["dropped_border"] == 188
     assert r["dropped_small"] == 0 and r["dropped_invalid"] == 0
-    assert r["kept"] == 106 == len(snow)
+    assert r["kept"] == 89 == len(snow)
     assert r["threshold"] == pytest.approx(23394.1, abs=1.0)  # between the pore (11.5k) and grain (32.8k) peaks
+    # no watershed cut is nearly as thick as the grain it splits (the over-segmentation symptom;
+    # with peak_local_max markers min_distance 6 there were 49 such cuts over 0.8)
+    assert r["necks"]["ratio_over_0.8"] == 0
 
 
 def test_real_scan_grain_sizes(snow):
     d = equivalent_diameter([s.meta["voxels"] for s in snow])
-    # whole grains are 9-24 voxels across (visual check of slices); measured mean 15.7
-    assert 14.0 < d.mean() < 17.5
-    assert d.min() > 8.0 and d.max() < 26.0
+    # whole grains are 8-24 voxels across (slices checked by eye); measured mean 16.1, min 8.2, max 24.4
+    assert 15.0 < d.mean() < 17.0
+    assert d.min() > 7.5 and d.max() < 25.0
+    # surface smoothing (sigma 0.7 voxel) shaves convex corners: mesh volume / voxel count was
+    # measured between 0.87 (smallest, roughest grains) and 0.98, median 0.96
+    ratio = np.array([s.volume / s.meta["voxels"] for s in snow])
+    assert 0.84 < ratio.min() and ratio.max() < 1.0 and 0.93 < np.median(ratio) < 0.98
     for s in snow.shapes[:5]:
         assert s.mesh.is_watertight and s.levelset.spacing == 1.0
-        assert s.volume == pytest.approx(s.meta["voxels"], rel=0.1)
+        assert np.median(s.levelset.gradient_norm_near_surface()) == pytest.approx(1.0, abs=0.05)

@@ -53,49 +53,94 @@ def binarize(volume: np.ndarray, smoothing_sigma: float = 1.0, threshold: str | 
     return mask, t
 
 
-def watershed_split(mask: np.ndarray, min_distance: int = 4, distance_sigma: float = 0.0,
-                    h: float = 0.0, compactness: float = 0.0) -> np.ndarray:
-    """Split touching grains: watershed of the negated Euclidean distance transform of the mask,
-    seeded by its local maxima.
+def watershed_markers(distance: np.ndarray, mask: np.ndarray, method: str = "h_maxima", h: float = 0.9,
+                      min_distance: int = 6, distance_sigma: float = 0.5) -> np.ndarray:
+    """Seeds of the watershed, one labelled blob per grain, from the distance map of the solid.
 
-    ``min_distance`` (voxels) is the smallest allowed distance between two grain centres
-    (skimage.feature.peak_local_max). ``distance_sigma`` smooths the distance map before picking
-    peaks and ``h`` keeps only maxima at least ``h`` voxels above their surroundings
-    (skimage.morphology.h_maxima): both suppress the spurious peaks of elongated or rough grains
-    that cause over-segmentation. Returns int32 labels (0 = background, 1..n grains).
+    ``method="h_maxima"`` keeps the extended maxima of the (``distance_sigma``-smoothed) distance
+    map: the maxima that rise more than ``h`` voxels above the saddle joining them to another
+    maximum (h-dome reconstruction, skimage.morphology.reconstruction); a grain is split only
+    where its inscribed-sphere radius dips by more than ``h`` between two centres, which
+    suppresses the spurious peaks of elongated or rough grains. ``method="peak_local_max"`` keeps local maxima at least ``min_distance`` voxels
+    apart (skimage.feature.peak_local_max) instead.
     """
-    from skimage.feature import peak_local_max
+    peaks_of = ndimage.gaussian_filter(distance, distance_sigma) if distance_sigma > 0 else distance
+    if method == "h_maxima":
+        from skimage.morphology import local_maxima, reconstruction
+
+        # Extended maxima: the regional maxima of the h-dome reconstruction (the distance map
+        # lowered by h, dilated back under itself). Unlike skimage's h_maxima, which keeps only the
+        # top points, two equal peaks joined by a shallow saddle form ONE plateau here -> one seed.
+        peaks_of = peaks_of.astype(np.float64)
+        domes = reconstruction(peaks_of - h, peaks_of, method="dilation")
+        plateaus = local_maxima(domes, connectivity=3, allow_borders=True) & mask
+        markers, _ = ndimage.label(plateaus, structure=np.ones((3, 3, 3), bool))
+        return markers.astype(np.int32)
+    if method == "peak_local_max":
+        from skimage.feature import peak_local_max
+
+        coords = peak_local_max(peaks_of, min_distance=min_distance, labels=mask.astype(np.int32), exclude_border=False)
+        markers = np.zeros(mask.shape, np.int32)
+        markers[tuple(coords.T)] = np.arange(1, len(coords) + 1, dtype=np.int32)
+        return markers
+    raise InputError(f"marker method must be 'h_maxima' or 'peak_local_max', got {method!r}")
+
+
+def watershed_split(mask: np.ndarray, markers: str = "h_maxima", h: float = 0.9, min_distance: int = 6,
+                    distance_sigma: float = 0.5, compactness: float = 0.0) -> np.ndarray:
+    """Split touching grains: marker-controlled watershed (scikit-image) of the negated Euclidean
+    distance transform of the solid mask, seeded by :func:`watershed_markers`.
+
+    Returns int32 labels (0 = background, 1..n grains).
+    """
     from skimage.segmentation import watershed
 
     mask = np.asarray(mask, dtype=bool)
     if not mask.any():
         return np.zeros(mask.shape, np.int32)
     distance = ndimage.distance_transform_edt(mask).astype(np.float32)
-    peaks_of = ndimage.gaussian_filter(distance, distance_sigma) if distance_sigma > 0 else distance
-    if h > 0:
-        from skimage.morphology import h_maxima
-
-        # h_maxima works on integer-like plateaus; scale to tenths of a voxel to keep precision.
-        candidates = h_maxima(np.round(peaks_of * 10).astype(np.int32), int(round(h * 10))).astype(bool)
-        candidate_labels, _ = ndimage.label(candidates)
-        coords = peak_local_max(peaks_of, min_distance=min_distance, labels=candidate_labels * mask,
-                                exclude_border=False)
-    else:
-        coords = peak_local_max(peaks_of, min_distance=min_distance, labels=mask.astype(np.int32),
-                                exclude_border=False)
-    markers = np.zeros(mask.shape, np.int32)
-    markers[tuple(coords.T)] = np.arange(1, len(coords) + 1, dtype=np.int32)
-    labels = watershed(-distance, markers, mask=mask, compactness=compactness)
+    seeds = watershed_markers(distance, mask, markers, h, min_distance, distance_sigma)
+    labels = watershed(-distance, seeds, mask=mask, compactness=compactness)
     return labels.astype(np.int32)
 
 
+def neck_ratios(labels: np.ndarray, distance: np.ndarray) -> dict[tuple[int, int], float]:
+    """For every pair of face-adjacent labels: the thickest point of their shared boundary (the
+    distance map there) over the smaller of the two grains' inscribed radii (their distance-map
+    maxima). Real contacts between grains are thin necks (ratio well below 1); a ratio near 1
+    means the watershed cut through one grain (over-segmentation)."""
+    n = int(labels.max())
+    if n == 0:
+        return {}
+    radius = np.asarray(ndimage.maximum(distance, labels, index=np.arange(1, n + 1)), float)
+    keys, values = [], []
+    for axis in range(labels.ndim):
+        a = np.moveaxis(labels, axis, 0)
+        d = np.moveaxis(distance, axis, 0)
+        la, lb = a[:-1].ravel(), a[1:].ravel()
+        sel = (la > 0) & (lb > 0) & (la != lb)
+        lo, hi = np.minimum(la[sel], lb[sel]).astype(np.int64), np.maximum(la[sel], lb[sel]).astype(np.int64)
+        keys.append(lo * (n + 1) + hi)
+        values.append(np.minimum(d[:-1].ravel()[sel], d[1:].ravel()[sel]))
+    if not keys or not sum(len(k) for k in keys):
+        return {}
+    key = np.concatenate(keys)
+    val = np.concatenate(values)
+    uniq, inv = np.unique(key, return_inverse=True)
+    neck = np.zeros(len(uniq))
+    np.maximum.at(neck, inv, val)
+    a, b = uniq // (n + 1), uniq % (n + 1)
+    ratio = neck / np.minimum(radius[a - 1], radius[b - 1])
+    return {(int(i), int(j)): float(r) for i, j, r in zip(a, b, ratio)}
+
+
 def segment(volume: np.ndarray, smoothing_sigma: float = 1.0, threshold: str | float = "otsu",
-            fill_holes: bool = True, min_distance: int = 4, distance_sigma: float = 0.0, h: float = 0.0,
-            compactness: float = 0.0, bright_grains: bool = True) -> np.ndarray:
+            fill_holes: bool = True, markers: str = "h_maxima", h: float = 0.9, min_distance: int = 6,
+            distance_sigma: float = 0.5, compactness: float = 0.0, bright_grains: bool = True) -> np.ndarray:
     """Label the grains of a grey-level CT volume: smooth, threshold (Otsu by default), fill
     holes, then distance-transform watershed (see :func:`binarize`, :func:`watershed_split`)."""
     mask, _ = binarize(volume, smoothing_sigma, threshold, fill_holes, bright_grains)
-    return watershed_split(mask, min_distance, distance_sigma, h, compactness)
+    return watershed_split(mask, markers, h, min_distance, distance_sigma, compactness)
 
 
 # -- labels -> shapes ---------------------------------------------------------------------------

@@ -7,13 +7,14 @@ from typing import Literal
 
 import numpy as np
 from pydantic import Field
+from scipy import ndimage
 
 import shapeclone
 from shapeclone.errors import InputError
 from shapeclone.interfaces import Params, Source
 from shapeclone.population import Population
 
-from .segmentation import binarize, equivalent_diameter, labels_to_shapes, watershed_split
+from .segmentation import binarize, equivalent_diameter, labels_to_shapes, neck_ratios, watershed_split
 
 TIFF_SUFFIXES = (".tif", ".tiff")
 
@@ -58,14 +59,17 @@ class XRCTSource(Source):
     """Parents segmented from an X-ray CT volume (bright grains in dark pores).
 
     Algorithm: Gaussian smoothing (``smoothing_sigma`` voxels) -> threshold (Otsu's by default)
-    -> fill enclosed voids -> Euclidean distance transform -> markers at the distance map's local
-    maxima at least ``min_distance`` voxels apart (optionally smoothed / h-maxima filtered) ->
-    marker-controlled watershed of the negated distance (scikit-image). Grains touching a face of
+    -> fill enclosed voids -> Euclidean distance transform -> one marker per h-maximum of the
+    (lightly smoothed) distance map, i.e. per inscribed-sphere centre that rises ``h`` voxels
+    above its saddle (or per local maximum ``min_distance`` apart with
+    ``markers="peak_local_max"``) -> marker-controlled watershed of the negated distance
+    (scikit-image). Grains touching a face of
     the volume are cut by the field of view and are excluded (counted in the report), as are
     labels under ``min_voxels``. Each grain becomes a Shape with a watertight marching-cubes mesh
     of its lightly smoothed indicator and an exact signed-distance level set at the scan's
     resolution (spacing = ``voxel_size``). Lengths are in ``length_unit``.
-    Defaults are tuned on the bundled snow scan (~100 whole grains, 10-24 voxels across).
+    Defaults are tuned on the bundled snow scan: 90 whole grains, 8-24 voxels across, and no
+    watershed cut thicker than 0.9 of the smaller grain's inscribed radius (see report['necks']).
     """
 
     class Params(Params):
@@ -76,9 +80,10 @@ class XRCTSource(Source):
         threshold: float | Literal["otsu"] = Field("otsu", description="'otsu' or a grey value separating pores (below) from grains (above)")
         bright_grains: bool = Field(True, description="grains are brighter than pores (False for inverted scans)")
         fill_holes: bool = Field(True, description="fill voids enclosed in the solid before the watershed")
-        min_distance: int = Field(6, ge=1, le=100, description="smallest distance between two grain centres (watershed markers) [voxels]")
-        distance_sigma: float = Field(0.0, ge=0, le=10, description="Gaussian smoothing of the distance map before picking markers [voxels]")
-        h: float = Field(0.0, ge=0, le=50, description="keep only distance maxima at least h above their surroundings [voxels]; 0 disables")
+        markers: Literal["h_maxima", "peak_local_max"] = Field("h_maxima", description="watershed seeds: h-maxima of the distance map, or local maxima min_distance apart")
+        h: float = Field(0.9, gt=0, le=50, description="h_maxima markers: a grain is split only where its inscribed radius dips by more than h between two centres [voxels]; larger merges more")
+        min_distance: int = Field(6, ge=1, le=100, description="peak_local_max markers: smallest distance between two grain centres [voxels]")
+        distance_sigma: float = Field(0.5, ge=0, le=10, description="Gaussian smoothing of the distance map before picking markers [voxels]")
         compactness: float = Field(0.0, ge=0, description="compact watershed parameter (scikit-image); 0 = classic watershed")
         min_voxels: int = Field(100, ge=1, description="labels with fewer voxels are dropped as debris")
         drop_border: bool = Field(True, description="exclude grains touching a face of the volume (cut by the field of view)")
@@ -98,7 +103,7 @@ class XRCTSource(Source):
         if solid == 0.0 or solid == 1.0:
             side = "below" if solid == 0.0 else "above"
             raise InputError(f"{path}: every voxel is {side} the threshold {t:g} (grey range {lo:g}..{hi:g}); pass threshold= a value inside that range")
-        labels = watershed_split(mask, p.min_distance, p.distance_sigma, p.h, p.compactness)
+        labels = watershed_split(mask, p.markers, p.h, p.min_distance, p.distance_sigma, p.compactness)
         t_seg = time.perf_counter()
         shapes, report = labels_to_shapes(labels, p.voxel_size, (0.0, 0.0, 0.0), p.drop_border, p.min_voxels,
                                           p.surface_sigma, id_prefix=p.id_prefix or path.stem, source=str(path))
@@ -107,14 +112,17 @@ class XRCTSource(Source):
             raise InputError(
                 f"{path}: no whole grains found ({report['labels_found']} labels: {report['dropped_border']} touch the border, "
                 f"{report['dropped_small']} under min_voxels={p.min_voxels}, {report['dropped_invalid']} invalid); "
-                "check threshold, bright_grains, min_distance and min_voxels")
+                "check threshold, bright_grains, h (or min_distance) and min_voxels")
         voxels = np.array([s.meta["voxels"] for s in shapes], float)
+        ratios = np.array(list(neck_ratios(labels, ndimage.distance_transform_edt(mask)).values()))
         report.update({
             "file": str(path),
             "volume_shape": list(volume.shape),
             "threshold": t,
             "solid_fraction": solid,
             "mean_equivalent_diameter_voxels": float(equivalent_diameter(voxels).mean()),
+            # over-segmentation check: cuts nearly as thick as the grain they split
+            "necks": {"pairs": int(ratios.size), "ratio_over_0.8": int(np.sum(ratios > 0.8)), "ratio_over_0.9": int(np.sum(ratios > 0.9))},
             "seconds_segmentation": t_seg - t0,
             "seconds_meshing": t_end - t_seg,
         })
