@@ -5,18 +5,11 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-
-def _open3d():
-    try:
-        import open3d
-
-        return open3d
-    except Exception:  # ImportError, or OSError for a missing libusb
-        return None
+from shapeclone.geometry.levelset import open3d_or_none
 
 
 def _scene(mesh: trimesh.Trimesh):
-    o3d = _open3d()
+    o3d = open3d_or_none()
     if o3d is None:
         return None
     scene = o3d.t.geometry.RaycastingScene()

@@ -86,7 +86,8 @@ def fit_grid(bounds: np.ndarray, resolution: int = 45, padding: int = 2) -> tupl
     return origin, spacing, (resolution, resolution, resolution)
 
 
-def _open3d():
+def open3d_or_none():
+    """The open3d module, or None where it cannot be imported (it needs libusb-1.0)."""
     try:
         import open3d  # noqa: F401
         return open3d
@@ -109,7 +110,7 @@ def mesh_to_levelset(mesh: trimesh.Trimesh, resolution: int = 45, padding: int =
         origin = 0.5 * (lo + hi) - spacing * (n - 1) / 2.0
         shape = tuple(int(x) for x in n)
     pts = grid_points(origin, spacing, shape)
-    o3d = _open3d()
+    o3d = open3d_or_none()
     if o3d is not None:
         scene = o3d.t.geometry.RaycastingScene()
         scene.add_triangles(
