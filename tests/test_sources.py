@@ -254,6 +254,13 @@ def test_store_round_trip(tmp_path):
         assert b.volume == pytest.approx(a.volume, rel=1e-9)
         np.testing.assert_array_equal(b.levelset.values, a.levelset.values)
     assert len(StoreSource(path=str(path), limit=2).load()) == 2
+    # a writer killed before close() leaves only its committed shards: they are read back
+    killed = tmp_path / "killed.h5"
+    w = StoreWriter(killed)
+    for s in shapes[:3]:
+        w.append(s)
+    pop = StoreSource(path=str(killed)).load()
+    assert [s.meta["id"] for s in pop] == [s.meta["id"] for s in shapes[:3]]
     with pytest.raises(InputError, match="missing.h5"):
         StoreSource(path=str(tmp_path / "missing.h5")).load()
 

@@ -62,9 +62,9 @@ def read_labels(path: str | Path, key: str = "") -> np.ndarray:
 
 
 class LabelledVolumeSource(Source):
-    """Parents from an integer label volume (0 = background, each grain one positive label),
-    e.g. segmented by another tool.
+    """Parents from an integer label volume (0 = background, one positive label per grain).
 
+    The volume typically comes from another segmentation tool (TIFF, .npy or .npz).
     Every label becomes one Shape as in the CT source: grains touching a face of the volume are
     excluded and counted, labels under ``min_voxels`` are dropped, and each kept grain gets a
     watertight marching-cubes mesh of its lightly smoothed indicator plus an exact signed-distance

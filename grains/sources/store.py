@@ -25,9 +25,10 @@ def store_length_unit(path: Path) -> str:
 
 
 class StoreSource(Source):
-    """Shapes read back from an HDF5 store written by ``shapeclone.io.store`` (a compacted
-    ``NAME.h5`` plus any complete shards a killed writer left in ``NAME.h5.parts/``).
+    """Shapes read back from an HDF5 store written by shapeclone (``shapeclone.io.store``).
 
+    Reads the compacted ``NAME.h5`` plus any complete shards a killed writer left in
+    ``NAME.h5.parts/``.
     Each stored shape keeps its level set, mesh (when stored) and provenance; the measured
     descriptors stay in ``meta['descriptors']``. ``limit`` keeps the first shapes by index.
     """
