@@ -32,15 +32,16 @@ def random_rotations(n: int, rng: np.random.Generator) -> Rotation:
 
 
 def lattice_shape(n: int, aspect: float) -> tuple[int, int, int]:
-    """Lattice counts (nx, ny, nz) with nx == ny, nz ~ aspect * nx and nx*ny*nz >= n."""
-    nx = max(1, int(np.floor((n / aspect) ** (1.0 / 3.0))))
-    while True:
+    """Lattice counts (nx, nx, nz) holding n grains whose height/width nz/nx is closest to
+    ``aspect`` (log scale), with fewer empty cells breaking ties."""
+    best, best_score = (1, 1, n), np.inf
+    for nx in range(1, int(np.ceil(n ** (1.0 / 3.0))) + 2):
         nz = int(np.ceil(n / (nx * nx)))
-        if nz >= aspect * nx or nx == 1:
-            break
-        nx -= 1
-    nz = int(np.ceil(n / (nx * nx)))
-    return nx, nx, nz
+        empty = (nx * nx * nz - n) / (nx * nx * nz)
+        score = abs(np.log(nz / nx / aspect)) + 0.5 * empty
+        if score < best_score:
+            best, best_score = (nx, nx, nz), score
+    return best
 
 
 def jittered_lattice(circumradii: np.ndarray, aspect: float, gap: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

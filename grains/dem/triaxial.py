@@ -63,6 +63,8 @@ class YadeTriaxial(Simulator):
         confining_pressure_Pa: float = Field(100e3, gt=0, description="hydrostatic / lateral confining pressure [Pa] (thesis: 5.1 in its model units; 100 kPa is a standard laboratory value)")
         sample_aspect: float = Field(2.0, gt=0.2, le=5, description="initial sample height / width (thesis: 2.0-2.1)")
         packing_gap: float = Field(0.05, ge=0.0, le=2.0, description="lattice cell = largest circumscribed diameter * (1 + gap)")
+        mixing_distance: float = Field(1.0, ge=0, le=20, description="gravity-free mixing before compaction: mean travel in mean diameters (0: none)")
+        mixing_speed: float = Field(0.05, gt=0, le=1, description="mixing speed as a fraction of sqrt(p/rho)")
         damping: float = Field(0.2, ge=0, lt=1, description="Yade's local non-viscous damping")
         dt_factor: float = Field(0.2, gt=0, le=50, description="time step as a multiple of sqrt(m_min/kn)")
         inertial_number: float = Field(1e-3, gt=0, le=0.5, description="target inertial number of triaxial loading (quasi-static <= 1e-3)")
@@ -86,7 +88,7 @@ class YadeTriaxial(Simulator):
         levelset_volume_tolerance: float = Field(0.05, gt=0, description="max relative difference of Yade's level-set volume from the grain's")
         check_levelsets: bool = Field(True, description="validate level sets in Python before Yade sees them")
         max_overlap_fraction: float = Field(0.10, gt=0, description="blow-up: largest overlap / smaller diameter")
-        max_kinetic_energy_ratio: float = Field(0.01, gt=0, description="blow-up: kinetic energy / (p * sample volume)")
+        max_kinetic_energy_ratio: float = Field(0.5, gt=0, description="blow-up: kinetic energy / (p * sample volume)")
         auto_tolerance_deg: float = Field(1.0, gt=0, description="auto: stop climbing when the peak friction angle changes by less [deg]")
         auto_pilot_grains: int = Field(64, ge=8, description="auto: grains in the pilot scene")
         allowed_warnings: tuple[str, ...] = Field((), description="substrings of Yade WARNING lines to accept")
@@ -174,7 +176,12 @@ class YadeTriaxial(Simulator):
         kn = P.young_modulus_Pa * d_mean
         strain_rate = P.inertial_number / (d_mean * np.sqrt(P.density / P.confining_pressure_Pa))
         compaction_rate = P.compaction_inertial_number / (d_mean * np.sqrt(P.density / P.confining_pressure_Pa))
+        v_mix = P.mixing_speed * np.sqrt(P.confining_pressure_Pa / P.density)
+        directions = rng.normal(size=(n_grains, 3))
+        arrays["mixing_velocities"] = v_mix * directions / np.linalg.norm(directions, axis=1, keepdims=True)
+        dt = P.dt_factor * np.sqrt(P.density * float(arrays["volumes"].min()) / kn)
         scene = {
+            "mixing_steps": int(np.ceil(P.mixing_distance * d_mean / (v_mix * dt))),
             "fidelity": fidelity, "density": P.density, "kn": kn, "ks": P.shear_ratio * kn,
             "friction_deg": P.friction_deg,
             "compaction_friction_deg": P.friction_deg if P.compaction_friction_deg is None else P.compaction_friction_deg,

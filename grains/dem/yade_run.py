@@ -80,3 +80,14 @@ def run_yade_scene(workdir: Path, timeout_s: float, allowed_warnings: tuple[str,
     with np.load(workdir / "series.npz") as z:
         series = {k: np.asarray(z[k]) for k in z.files}
     return result, series, log
+
+
+def yade_levelset_properties(ls, workdir: Path, surface_nodes: int = 200, timeout_s: float = 120.0) -> dict:
+    """Volume, principal inertia (unit density) and centroid of the Yade LevelSet body built from
+    ``ls`` (a shapeclone LevelSet expressed in the grain's principal frame)."""
+    workdir = Path(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    np.savez(workdir / "levelset.npz", values=np.asarray(ls.values, float), origin=np.asarray(ls.origin, float),
+             spacing=float(ls.spacing), surface_nodes=int(surface_nodes))
+    result, _series, _log = run_yade_scene(workdir, timeout_s, script="levelset_props.py")
+    return result

@@ -312,6 +312,27 @@ if initial:
     worst = max(d / min(diameters[a], diameters[b]) for a, b, _f, d in initial)
     fail(f"{len(initial)} grain pairs overlap in the initial packing (worst {100 * worst:.2f}% of a diameter): the lattice spacing is too small")
 
+# Gravity-free mixing: every grain gets a random velocity (drawn in Python from the run's
+# Generator) and the undamped gas of grains moves ~mixing_distance diameters inside the fixed box,
+# so the lattice's order does not survive into the compacted packing (a compressed jittered
+# lattice of similar grains otherwise keeps simple-cubic columns, porosity ~0.48).
+mix_steps = int(P["mixing_steps"])
+if mix_steps > 0:
+    newton.damping = 0.0
+    for g, b in enumerate(grain_body):
+        O.bodies[b].state.vel = Vector3(*[float(v) for v in G["mixing_velocities"][g]])
+    done = 0
+    while done < mix_steps:
+        chunk = min(check_every_mix := int(P["check_every"]), mix_steps - done)
+        O.run(chunk, True)
+        done += chunk
+        health_check()
+    for b in grain_body:
+        O.bodies[b].state.vel = Vector3.Zero
+        O.bodies[b].state.angVel = Vector3.Zero
+    newton.damping = float(P["damping"])
+KE_PREV[0] = None
+
 # ---------------------------------------------------------------- phase 1: hydrostatic
 PHASE[0] = "hydrostatic"
 O.materials[grain_mat].frictionAngle = math.radians(P["compaction_friction_deg"])

@@ -1,0 +1,181 @@
+"""Tests of grains/dem: clump generator, packing, mechanics and real (small) Yade runs."""
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+import trimesh
+
+from shapeclone.errors import SimulationError
+from shapeclone.population import Population
+from shapeclone.shape import Shape
+
+from grains.dem import mechanics
+from grains.dem.clumps import clump_from_levelset
+from grains.dem.packing import check_no_overlap, jittered_lattice
+from grains.dem.triaxial import YadeTriaxial, check_levelset
+from grains.dem.yade_run import check_log, run_yade_scene, yade_levelset_properties
+
+yade = pytest.mark.skipif(shutil.which("yade") is None, reason="yade is not installed")
+
+
+def ellipsoid(axes=(2.0, 1.0, 1.0), res=30) -> Shape:
+    m = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
+    m.apply_scale(axes)
+    return Shape(mesh=m, levelset_resolution=res)
+
+
+# ---------------------------------------------------------------- clumps (no Yade)
+def test_clump_of_sphere_is_one_sphere():
+    s = Shape(mesh=trimesh.creation.icosphere(subdivisions=3, radius=1.0), levelset_resolution=25)
+    fit = clump_from_levelset(s.levelset, n_spheres=10)
+    assert fit.n_spheres == 1
+    h = s.levelset.spacing
+    assert np.linalg.norm(fit.centers[0]) <= h
+    assert abs(fit.radii[0] - 1.0) <= h
+    assert fit.coverage > 0.97
+    assert fit.surface_error_mean < 0.01
+
+
+def test_clump_of_ellipsoid_improves_with_spheres():
+    e = ellipsoid((2.0, 1.0, 1.0))
+    fits = [clump_from_levelset(e.levelset, n_spheres=n) for n in (1, 4, 16)]
+    cov = [f.coverage for f in fits]
+    err = [f.surface_error_mean for f in fits]
+    # one inscribed sphere of radius r fills r^3/(a b c) = r^3/2 of a 2:1:1 spheroid (r is below
+    # b = 1 because no grid point sits on the centre); 16 spheres were measured at 0.92
+    # coverage, 1.8 % surface error.
+    assert fits[0].radii[0] == pytest.approx(0.88, abs=0.03)
+    assert cov[0] == pytest.approx(fits[0].radii[0] ** 3 / 2.0, abs=0.03)
+    assert cov[0] < cov[1] < cov[2] and cov[2] > 0.88
+    assert err[0] > err[1] > err[2] and err[2] < 0.03
+    assert all(f.excess < 0.01 for f in fits)  # inscribed spheres do not poke out
+
+
+# ---------------------------------------------------------------- packing and mechanics
+def test_lattice_packing_has_no_overlaps_and_check_catches_one(rng):
+    r = rng.uniform(0.5, 1.0, size=100)
+    c, lo, hi = jittered_lattice(r, aspect=2.0, gap=0.05, rng=rng)
+    check_no_overlap(c, r, lo, hi)
+    assert (hi[2] - lo[2]) / (hi[0] - lo[0]) == pytest.approx(2.0, rel=0.35)
+    c[1] = c[0] + 0.1
+    with pytest.raises(SimulationError, match="overlap") as exc:
+        check_no_overlap(c, r, lo - 10, hi + 10)
+    assert exc.value.phase == "packing"
+
+
+def test_thesis_stress_invariants():
+    # thesis §5: parents' stress after hydrostatic compression -> p = 4.11, J2 = 1.41
+    inv = mechanics.stress_invariants(np.diag([3.39, 3.46, 5.49]))
+    assert inv["p"] == pytest.approx(4.113, abs=1e-3)
+    # the thesis rounds s to two decimals before J2 = s:s/2 (1.41; exact 1.4226)
+    assert inv["J2"] == pytest.approx(1.41, abs=0.015)
+    assert mechanics.stress_invariants(np.diag([-0.72, -0.65, 1.37]))["J2"] == pytest.approx(1.41, abs=2e-3)
+    # clones: diag(4.78, 3.74, 3.56) -> p = 4.03, J2 = 0.44
+    clones = mechanics.stress_invariants(np.diag([4.78, 3.74, 3.56]))
+    assert clones["p"] == pytest.approx(4.03, abs=0.005) and clones["J2"] == pytest.approx(0.44, abs=0.01)
+    assert mechanics.mobilised_friction_angle(np.array([3.0]), np.array([1.0]))[0] == pytest.approx(30.0)
+
+
+def test_log_check_rejects_errors_and_unknown_warnings():
+    with pytest.raises(SimulationError, match="ERROR"):
+        check_log("ok\n<\x1b[31mERROR\x1b[0m> LevelSet:348 0 voxels inside\n")
+    with pytest.raises(SimulationError, match="WARNING"):
+        check_log("<WARNING> something odd\n")
+    assert check_log("<WARNING> benign thing\n", allowed_warnings=("benign",)) == ["<WARNING> benign thing"]
+
+
+def test_invalid_levelset_is_rejected_before_yade():
+    e = ellipsoid(res=20)
+    ls = e.levelset
+    flipped = type(ls)(np.abs(ls.values) + 0.1, ls.origin, ls.spacing)
+    with pytest.raises(SimulationError, match="no inside point") as exc:
+        check_levelset(flipped, 7)
+    assert exc.value.phase == "setup"
+
+
+# ---------------------------------------------------------------- real Yade runs
+FAST = dict(max_axial_strain=0.05, inertial_number=5e-3, record_every=100)
+
+
+@pytest.fixture(scope="module")
+def spheres_pop() -> Population:
+    # polydisperse spheres (radius 0.7-1.2): monodisperse ones crystallise in a small box
+    return Population(shapes=[Shape(mesh=trimesh.creation.icosphere(subdivisions=2, radius=r), levelset_resolution=20)
+                              for r in (0.7, 0.85, 1.0, 1.2)])
+
+
+@yade
+@pytest.mark.yade
+def test_sphere_packing_reaches_target_pressure_and_friction_matters(spheres_pop, tmp_path):
+    fast = dict(FAST, max_axial_strain=0.08, packing_gap=0.2)
+    frictional = YadeTriaxial(n_grains=125, fidelity="spheres", friction_deg=30.0, **fast)
+    res = frictional.run(spheres_pop, np.random.default_rng(3), str(tmp_path / "mu30"))
+    s = res.scalars
+    assert s["hydro_pressure_walls_Pa"] == pytest.approx(100e3, rel=0.02)
+    # the contact (Love-Weber) stress with the wall contacts equals the wall pressure
+    assert s["hydro_p_Pa"] == pytest.approx(100e3, rel=0.03)
+    # 125 grains in a 4x4x8 box: the wall layers keep the porosity high (measured 0.47-0.49)
+    assert 0.35 < s["hydro_porosity"] < 0.55
+    assert s["inertial_number"] == pytest.approx(5e-3)
+    assert res.series["axial_strain"][-1] >= 0.08
+    assert set(res.series) >= {"sigma1_Pa", "sigma3_Pa", "volumetric_strain", "friction_angle_deg", "coordination", "porosity"}
+    frictionless = YadeTriaxial(n_grains=125, fidelity="spheres", friction_deg=0.0, **fast)
+    res0 = frictionless.run(spheres_pop, np.random.default_rng(3), str(tmp_path / "mu0"))
+    # measured: frictionless 11.8 deg (noisy, small box), frictional 20.3 deg
+    assert res0.scalars["peak_friction_angle_deg"] < 15.0
+    assert s["peak_friction_angle_deg"] > res0.scalars["peak_friction_angle_deg"] + 5.0
+    assert (tmp_path / "mu30" / "friction_mobilisation.png").stat().st_size > 1000
+
+
+@yade
+@pytest.mark.yade
+def test_clump_scene_runs_with_mass_kept(tmp_path):
+    pop = Population(shapes=[ellipsoid((1.6, 1.0, 0.8), res=25)])
+    sim = YadeTriaxial(n_grains=27, fidelity="clumps", clump_spheres=6, **FAST)
+    res = sim.run(pop, np.random.default_rng(1), str(tmp_path))
+    assert res.scalars["clump_mean_spheres"] == 6
+    assert res.scalars["hydro_pressure_walls_Pa"] == pytest.approx(100e3, rel=0.02)
+    assert 0.0 < res.scalars["peak_friction_angle_deg"] < 60.0
+
+
+@yade
+@pytest.mark.yade
+def test_yade_levelset_body_matches_project_volume_and_inertia(tmp_path):
+    e = ellipsoid((1.5, 1.0, 0.7), res=40).in_principal_frame()
+    e = e.with_levelset(40)
+    props = yade_levelset_properties(e.levelset, tmp_path, surface_nodes=100)
+    assert props["volume"] == pytest.approx(e.volume, rel=0.01)
+    assert np.sort(props["inertia"]) == pytest.approx(np.sort(e.principal_frame.moments), rel=0.01)
+    assert props["surface_nodes"] == 100
+
+
+@yade
+@pytest.mark.yade
+def test_too_large_time_step_blows_up_with_clear_error(spheres_pop, tmp_path):
+    sim = YadeTriaxial(n_grains=27, fidelity="spheres", dt_factor=4.0, **FAST)
+    with pytest.raises(SimulationError) as exc:
+        sim.run(spheres_pop, np.random.default_rng(2), str(tmp_path))
+    err = exc.value
+    assert err.phase in ("hydrostatic", "packing", "triaxial")
+    assert err.step is not None and err.step > 0
+    assert any(w in str(err) for w in ("NaN", "overlap", "kinetic energy", "left the walls"))
+    assert err.state_file and (tmp_path / "failed_state.yade.gz").exists()
+
+
+@yade
+@pytest.mark.yade
+def test_inside_out_levelset_is_caught_in_yade(tmp_path):
+    pop = Population(shapes=[ellipsoid((1.3, 1.0, 0.9), res=20)])
+    sim = YadeTriaxial(n_grains=8, fidelity="levelset", levelset_resolution=16, surface_nodes=50, **FAST)
+    scene, arrays = sim.build_scene(pop, "levelset", 8, np.random.default_rng(0))
+    arrays["ls_values"] = -arrays["ls_values"]  # negative outside: what a sign slip upstream gives
+    import json
+
+    (tmp_path / "scene.json").write_text(json.dumps(scene))
+    np.savez(tmp_path / "scene.npz", **arrays)
+    with pytest.raises(SimulationError) as exc:
+        run_yade_scene(tmp_path, timeout_s=120)
+    assert exc.value.phase == "setup"
+    assert "level" in str(exc.value).lower()
