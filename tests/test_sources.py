@@ -128,6 +128,10 @@ def test_labels_to_shapes_report_and_levelset_matches_mesh():
     labels = sphere_labels(INTERIOR + BORDER)
     labels[60:62, 2:4, 30:32] = 9  # an 8-voxel speck: debris
     shapes, report = labels_to_shapes(labels, voxel_size=1.0, min_voxels=50, id_prefix="t")
+    hollow = sphere_labels([((16, 16, 16), 9.0)], (32, 32, 32))
+    hollow[15:18, 15:18, 15:18] = 0  # a 27-voxel sealed cavity
+    (solid,), _ = labels_to_shapes(hollow)
+    assert solid.meta["cavity_voxels_filled"] == 27 and solid.mesh.body_count == 1
     assert report["labels_found"] == len(INTERIOR) + len(BORDER) + 1
     assert report["kept"] == len(INTERIOR)
     assert report["border_labels"] == [5]
@@ -299,6 +303,9 @@ def test_real_scan_grain_sizes(snow):
     # measured between 0.87 (smallest, roughest grains) and 0.98, median 0.96
     ratio = np.array([s.volume / s.meta["voxels"] for s in snow])
     assert 0.84 < ratio.min() and ratio.max() < 1.0 and 0.93 < np.median(ratio) < 0.98
+    # every grain is one closed surface (label 132 has a narrow pocket that the surface smoothing
+    # sealed into a 0.7-voxel³ bubble before mask_to_mesh filled such bubbles)
+    assert all(s.mesh.body_count == 1 for s in snow)
     for s in snow.shapes[:5]:
         assert s.mesh.is_watertight and s.levelset.spacing == 1.0
         assert np.median(s.levelset.gradient_norm_near_surface()) == pytest.approx(1.0, abs=0.05)

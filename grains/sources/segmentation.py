@@ -164,6 +164,11 @@ def mask_to_mesh(mask: np.ndarray, voxel_size: float = 1.0, origin=(0.0, 0.0, 0.
     field = ndimage.gaussian_filter(m, surface_sigma) if surface_sigma > 0 else m
     if field.max() <= 0.5:
         raise ShapeError(f"grain too thin for surface smoothing sigma {surface_sigma}: nothing above the 0.5 level")
+    # Smoothing can seal the mouth of a narrow pocket, leaving an air bubble below the 0.5 level
+    # inside the solid: raise such sealed grid points so the mesh is one closed outer surface.
+    sealed = ndimage.binary_fill_holes(field > 0.5) & (field <= 0.5)
+    if sealed.any():
+        field = np.where(sealed, 1.0, field).astype(np.float32)
     verts, faces, _n, _v = marching_cubes(field, level=0.5, spacing=(voxel_size,) * 3, allow_degenerate=False)
     verts = verts + np.asarray(origin, float) - pad * voxel_size
     mesh = trimesh.Trimesh(verts, faces, process=True)
@@ -189,7 +194,8 @@ def labels_to_shapes(labels: np.ndarray, voxel_size: float = 1.0, origin=(0.0, 0
 
     Grains whose bounding box reaches a face of the volume are cut by the field of view: with
     ``drop_border`` they are excluded and counted. Labels with fewer than ``min_voxels`` voxels are
-    dropped and counted. Each kept grain gets a watertight mesh (:func:`mask_to_mesh`) and a level
+    dropped and counted. A kept grain is its label's largest 26-connected part with any sealed
+    cavity filled (recorded in meta). Each kept grain gets a watertight mesh (:func:`mask_to_mesh`) and a level
     set at native resolution (spacing = voxel_size) that is the exact signed distance of that same
     mesh. Grains whose mesh fails validation are dropped with the reason.
 
@@ -222,6 +228,11 @@ def labels_to_shapes(labels: np.ndarray, voxel_size: float = 1.0, origin=(0.0, 0
             continue
         grain = labels[bbox] == lab
         grain, n_parts = largest_component(grain)
+        # A grain is a solid: a cavity sealed inside its label (e.g. a pocket the watershed gave
+        # to a neighbour) would add an inner surface to the mesh. Pad so the crop's edge is open.
+        filled = ndimage.binary_fill_holes(np.pad(grain, 1))[1:-1, 1:-1, 1:-1]
+        cavity_voxels = int(filled.sum() - grain.sum())
+        grain = filled
         corner = origin + voxel_size * np.array([s.start for s in bbox], float)
         try:
             mesh = mask_to_mesh(grain, voxel_size, corner, surface_sigma)
@@ -240,6 +251,8 @@ def labels_to_shapes(labels: np.ndarray, voxel_size: float = 1.0, origin=(0.0, 0
         }
         if n_parts > 1:
             meta["disconnected_parts_dropped"] = n_parts - 1
+        if cavity_voxels:
+            meta["cavity_voxels_filled"] = cavity_voxels
         shapes.append(Shape(mesh=mesh, levelset=levelset, meta=meta, validate=False))
     report = {
         "labels_found": len(present),
