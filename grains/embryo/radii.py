@@ -40,12 +40,57 @@ def thesis_radii(rho: np.ndarray, neighbours: np.ndarray, weights: np.ndarray, r
     return (draw + np.sum(w * draw[neighbours], axis=1)) / (1.0 + w.sum(axis=1))
 
 
-def gaussian_radii(rho: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def gaussian_radii(rho: np.ndarray, rng: np.random.Generator, k: int | None = None) -> np.ndarray:
     """A correlated draw of the whole normalised radius field with the parents' mean and exact
-    sample covariance: mean + Xc.T g / sqrt(n - 1), Xc the centred data matrix, g ~ N(0, I_n)."""
+    sample covariance: mean + Xc.T g / sqrt(n - 1), Xc the centred data matrix, g ~ N(0, I_n).
+    With ``k``, k independent fields (k, n_nodes)."""
     n = len(rho)
     mean = rho.mean(axis=0)
     if n < 2:
-        return mean.copy()
+        return mean.copy() if k is None else np.repeat(mean[None], k, axis=0)
     Xc = rho - mean
-    return mean + Xc.T @ rng.standard_normal(n) / np.sqrt(n - 1)
+    g = rng.standard_normal(n if k is None else (k, n))
+    return mean + (g @ Xc) / np.sqrt(n - 1)
+
+
+def loop_subdivision_operator(n_vertices: int, faces: np.ndarray, iterations: int) -> tuple[object, np.ndarray]:
+    """Loop subdivision (trimesh.remesh.subdivide_loop) is linear in the vertex positions for a
+    fixed topology: returns the sparse (n_fine, n_vertices) matrix S with fine = S @ coarse and
+    the fine faces, found by subdividing the coordinate basis once (cache it per topology)."""
+    import scipy.sparse as sp
+    from trimesh.remesh import subdivide_loop
+
+    cols = []
+    fine_faces = None
+    for s0 in range(0, n_vertices, 3):
+        basis = np.zeros((n_vertices, 3))
+        for k in range(3):
+            if s0 + k < n_vertices:
+                basis[s0 + k, k] = 1.0
+        fv, fine_faces = subdivide_loop(basis, np.asarray(faces), iterations=iterations)
+        for k in range(3):
+            if s0 + k < n_vertices:
+                cols.append(sp.csc_matrix(fv[:, k:k + 1]))
+    S = sp.hstack(cols).tocsr()
+    S.data[np.abs(S.data) < 1e-14] = 0.0
+    S.eliminate_zeros()
+    return S, np.asarray(fine_faces, np.int64)
+
+
+def batch_volume_area(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Volume (divergence theorem) and area of a batch of closed meshes (m, n, 3) on one topology."""
+    v = np.asarray(vertices)
+    p0, p1, p2 = v[:, faces[:, 0]], v[:, faces[:, 1]], v[:, faces[:, 2]]
+    cr = np.cross(p1 - p0, p2 - p0)
+    return np.einsum("mfj,mfj->m", cr, p0) / 6.0, 0.5 * np.linalg.norm(cr, axis=2).sum(axis=1)
+
+
+def star_volume_area(radii: np.ndarray, directions: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Volume and area of the star meshes r_k * d_k for a batch of radius fields (m, n_nodes):
+    divergence theorem (sum of det/6 over faces) and the sum of triangle areas."""
+    v = np.asarray(radii)[..., None] * directions  # (m, n, 3)
+    p0, p1, p2 = v[:, faces[:, 0]], v[:, faces[:, 1]], v[:, faces[:, 2]]
+    cr = np.cross(p1 - p0, p2 - p0)
+    vol = np.einsum("mfj,mfj->m", cr, p0) / 6.0
+    area = 0.5 * np.linalg.norm(cr, axis=2).sum(axis=1)
+    return vol, area

@@ -1,7 +1,7 @@
 """The GSC embryo: a radius field on the spherical mesh, scaled to the sampled principal lengths."""
 from __future__ import annotations
 
-from functools import cached_property
+from functools import cached_property, lru_cache
 from typing import Literal, Mapping
 
 import numpy as np
@@ -14,14 +14,20 @@ from shapeclone.geometry.sphere_mesh import sphere_mesh
 from shapeclone.interfaces import Embryo, Params
 from shapeclone.shape import Shape
 
-from .radii import ellipsoid_radius, gaussian_radii, node_correlations, normalised_radii, thesis_radii
+from .radii import (batch_volume_area, ellipsoid_radius, gaussian_radii, loop_subdivision_operator, node_correlations,
+                    normalised_radii, thesis_radii)
 from .star_sdf import fast_levelset
 
 
 class CloneShape(Shape):
     """A clone mesh whose level set uses the banded fast kernel (grains.embryo.star_sdf):
     exact open3d distance within 2 spacings of the surface, exact sign everywhere, distance through
-    the nearest band point beyond; honours ``levelset_resolution`` and ``levelset_padding``."""
+    the nearest band point beyond; honours ``levelset_resolution`` and ``levelset_padding``.
+
+    ``alternatives`` (k, n_vertices, 3), when set by the embryo, holds sibling surfaces on the same
+    topology grown for the same targets (row 0 is this mesh); a polisher may pick among them."""
+
+    alternatives: np.ndarray | None = None
 
     @cached_property
     def levelset(self) -> LevelSet:
@@ -82,7 +88,11 @@ class SphericalMeshEmbryo(Embryo):
     flatness / the parents' median (b - c)/(a - c)), and meshed on the fixed spherical topology
     (closed, star-shaped). With ``match_lengths`` the mesh is then stretched along its own
     principal axes so its principal lengths equal the targets exactly (``length_iterations``
-    fixed-point passes). Returns a :class:`CloneShape` (fast level set).
+    fixed-point passes). With ``candidates`` > 1, that many fields are drawn and the one whose
+    star mesh has the V/A and equivalent diameter nearest the targets is kept (a cheap,
+    vectorised conditioning of the field on the sampled V/A and size, which the thesis left to
+    rejection by its quality control); all candidates are kept on the clone as ``alternatives``
+    so the polisher can re-select after smoothing. Returns a :class:`CloneShape` (fast level set).
     """
 
     class Params(Params):
@@ -91,6 +101,12 @@ class SphericalMeshEmbryo(Embryo):
         radii_mode: Literal["thesis", "gaussian"] = Field("gaussian", description="how the normalised radius field is drawn")
         match_lengths: bool = Field(True, description="stretch along the principal axes so a, b, c hit the targets")
         length_iterations: int = Field(2, ge=1, le=10, description="fixed-point passes of the length matching")
+        subdivisions: int = Field(1, ge=0, le=3, description="Loop subdivisions of the node mesh (smooth limit surface; 0 = "
+                                  "the faceted node mesh of the thesis)")
+        candidates: int = Field(32, ge=1, le=4096, description="radius fields drawn per grow; the one whose V/A and volume best "
+                                "match the targets is kept (1 = the thesis: a single draw)")
+        volume_surface_bias: float = Field(0.0, ge=-0.5, le=0.5, description="relative V/A the polisher is expected to add; the "
+                                           "selection aims at target / (1 + bias)")
         min_radius_fraction: float = Field(0.05, gt=0.0, lt=1.0, description="floor of a normalised radius (keeps the mesh star-shaped)")
 
     def fit(self, parents) -> "SphericalMeshEmbryo":
@@ -112,6 +128,10 @@ class SphericalMeshEmbryo(Embryo):
         if not np.all(np.isfinite(self.rho_)) or self.rho_.min() <= 0:
             raise InputError(f"{who}: node_radii contain non-positive or non-finite values")
         self.neighbours_ = self.mesh_.grid_neighbours()
+        if self.params.subdivisions:
+            self.subdivision_, self.faces_ = _subdivision(self.params.azimuthal_zones, self.params.polar_zones, self.params.subdivisions)
+        else:
+            self.faces_ = self.mesh_.faces
         self.weights_ = node_correlations(self.rho_, self.neighbours_)
         with np.errstate(invalid="ignore", divide="ignore"):
             frac = (L[:, 1] - L[:, 2]) / (L[:, 0] - L[:, 2])
@@ -120,27 +140,68 @@ class SphericalMeshEmbryo(Embryo):
         self._fitted = True
         return self
 
-    def radius_field(self, rng: np.random.Generator) -> np.ndarray:
+    def radius_fields(self, rng: np.random.Generator, k: int = 1) -> np.ndarray:
+        """(k, n_nodes) normalised radius fields."""
         self._require_fitted()
         if self.params.radii_mode == "thesis":
-            rho = thesis_radii(self.rho_, self.neighbours_, self.weights_, rng)
+            rho = np.vstack([thesis_radii(self.rho_, self.neighbours_, self.weights_, rng) for _ in range(k)])
         else:
-            rho = gaussian_radii(self.rho_, rng)
+            rho = gaussian_radii(self.rho_, rng, k)
         return np.maximum(rho, self.params.min_radius_fraction)
+
+    def surface(self, node_vertices: np.ndarray) -> np.ndarray:
+        """Fine surface vertices (batch (k, n, 3) or one (n, 3)) from node positions."""
+        if self.params.subdivisions == 0:
+            return node_vertices
+        S = self.subdivision_
+        if node_vertices.ndim == 2:
+            return S @ node_vertices
+        k, n, _ = node_vertices.shape
+        return (S @ node_vertices.transpose(1, 0, 2).reshape(n, -1)).reshape(S.shape[0], k, 3).transpose(1, 0, 2)
+
+    def select(self, verts: np.ndarray, targets: Mapping[str, float]) -> int:
+        """Index of the candidate surface (k, n, 3) whose V/A and equivalent diameter are closest
+        (sum of squared log ratios) to the targets present; 0 when neither is a target."""
+        if len(verts) == 1:
+            return 0
+        vol, area = batch_volume_area(verts, self.faces_)
+        cost = np.zeros(len(verts))
+        used = False
+        if "volume_surface_ratio" in targets:
+            aim = float(targets["volume_surface_ratio"]) / (1.0 + self.params.volume_surface_bias)
+            cost += np.log((vol / area) / aim) ** 2
+            used = True
+        if "equivalent_diameter" in targets:
+            d = np.cbrt(6.0 * np.clip(vol, 1e-300, None) / np.pi)
+            cost += np.log(d / float(targets["equivalent_diameter"])) ** 2
+            used = True
+        return int(np.argmin(cost)) if used else 0
 
     def grow(self, targets: Mapping[str, float], rng: np.random.Generator) -> CloneShape:
         self._require_fitted()
         L = target_lengths(targets, self.intermediate_fraction_)
         d = self.mesh_.directions
-        r = self.radius_field(rng) * ellipsoid_radius(d, L)
-        verts = d * r[:, None]
-        faces = self.mesh_.faces
+        radii = self.radius_fields(rng, self.params.candidates) * ellipsoid_radius(d, L)[None]
+        fine = self.surface(radii[..., None] * d[None])
+        faces = self.faces_
         if self.params.match_lengths:
-            verts = match_principal_lengths(verts, faces, L, self.params.length_iterations)
+            fine = np.stack([match_principal_lengths(v, faces, L, self.params.length_iterations) for v in fine])
+        best = self.select(fine, targets)
+        order = np.r_[best, np.delete(np.arange(len(fine)), best)]
+        fine = fine[order]  # the best raw candidate first
+        verts = fine[0]
         mesh = trimesh.Trimesh(verts, faces, process=False)
         if not is_star_shaped(verts, faces, mesh.center_mass):
             raise ShapeError("the embryo is not star-shaped about its centroid")
-        return CloneShape(mesh=mesh, meta={"targets": dict(targets), "embryo": "spherical_mesh"}, validate=False)
+        shape = CloneShape(mesh=mesh, meta={"targets": dict(targets), "embryo": "spherical_mesh"}, validate=False)
+        shape.alternatives = fine if len(fine) > 1 else None
+        return shape
+
+
+@lru_cache(maxsize=8)
+def _subdivision(azimuthal: int, polar: int, iterations: int):
+    m = sphere_mesh(azimuthal, polar)
+    return loop_subdivision_operator(m.n_nodes, m.faces, iterations)
 
 
 def principal_axes_of(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

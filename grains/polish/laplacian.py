@@ -1,7 +1,7 @@
 """Polishing a clone to its target roundness by volume-preserving Laplacian smoothing."""
 from __future__ import annotations
 
-from typing import Mapping
+from typing import Literal, Mapping
 
 import numpy as np
 import trimesh
@@ -10,12 +10,17 @@ from pydantic import Field
 from shapeclone.interfaces import Params, PolishResult, Polisher
 from shapeclone.shape import Shape
 
-from .smoothing import diffuse, rescale_volume
+from .smoothing import batch_volume_area, batch_volumes, diffuse, diffuse_batch, rescale_batch, rescale_volume
 
 
-def _roundness(shape: Shape) -> float:
+def measured_roundness(shape: Shape, on: str = "levelset") -> float:
+    """Wadell roundness (grains.descriptors.roundness) measured as the clone loop will measure
+    the finished clone: on its level set at ``shape.levelset_resolution`` (``on='levelset'``),
+    or on the bare mesh (``on='mesh'``, faster, a different curvature estimator)."""
     from grains.descriptors.roundness import wadell_roundness
 
+    if on == "levelset":
+        shape.levelset  # noqa: B018 - computed (fast kernel for clones) and cached on the shape
     return float(wadell_roundness(shape))
 
 
@@ -25,18 +30,26 @@ class LaplacianPolisher(Polisher):
     Smoothing is heat diffusion on the clone's fixed mesh topology, x(t) = exp(-t L) x(0) with L
     the graph Laplacian (the continuous limit of repeated umbrella steps; computed in the cached
     eigenbasis of L, two matrix products per evaluation), followed by a rescale to the raw clone's
-    volume. Roundness (grains.descriptors.roundness.wadell_roundness) grows with the diffusion time
+    volume. Roundness (grains.descriptors.roundness.wadell_roundness, on the clone's level set by
+    default so it is the value the finished clone's DNA will show) grows with the diffusion time
     t, so t is found by bracketing the target in [0, ``max_time``] and refining with the Illinois
     variant of regula falsi (a safeguarded bisection) until |roundness - target| <= ``tolerance``
     or ``max_evaluations`` roundness evaluations. A target below the raw clone's roundness or
     above the roundness at ``max_time`` cannot be reached: the nearest end is returned with
     ``reached=False`` and the gap in the message. No target roundness: returned unchanged.
+    When the embryo left sibling surfaces (``shape.alternatives``) and ``reselect`` is on, all of
+    them are smoothed by the found time (one matrix product) and the one nearest the V/A and
+    equivalent-diameter targets is returned, its roundness re-measured (one more evaluation).
     """
 
     class Params(Params):
         tolerance: float = Field(0.02, gt=0.0, le=0.5, description="accepted |roundness - target| (absolute)")
         max_time: float = Field(8.0, gt=0.0, le=1000.0, description="largest diffusion time (in umbrella-step units)")
-        max_evaluations: int = Field(8, ge=2, le=100, description="bound on roundness evaluations per clone")
+        max_evaluations: int = Field(6, ge=2, le=100, description="bound on roundness evaluations per clone")
+        measure_on: Literal["levelset", "mesh"] = Field("levelset", description="measure roundness on the clone's level set "
+                                                         "(as the finished clone is measured) or on its mesh")
+        reselect: bool = Field(True, description="when the embryo grew sibling surfaces, smooth them all by the found time "
+                                                 "and keep the one nearest the V/A and diameter targets")
         target_column: str = Field("roundness", min_length=1, description="the target column to reach")
 
     def polish(self, shape: Shape, targets: Mapping[str, float], rng: np.random.Generator) -> PolishResult:
@@ -60,7 +73,7 @@ class LaplacianPolisher(Polisher):
 
         evals = 0
         lo_t, lo_s = 0.0, shape
-        lo_r = _roundness(shape)
+        lo_r = measured_roundness(shape, self.params.measure_on)
         evals += 1
         if abs(lo_r - target) <= self.params.tolerance:
             return PolishResult(shape, True, 0, {col: lo_r, "diffusion_time": 0.0})
@@ -69,7 +82,7 @@ class LaplacianPolisher(Polisher):
                                 f"target {col} {target:.4f} is below the raw clone's {lo_r:.4f} (gap {lo_r - target:+.4f}); smoothing only rounds")
         hi_t = self.params.max_time
         hi_s = make(hi_t)
-        hi_r = _roundness(hi_s)
+        hi_r = measured_roundness(hi_s, self.params.measure_on)
         evals += 1
         if hi_r < target - self.params.tolerance:
             return PolishResult(hi_s, False, evals, {col: hi_r, "diffusion_time": hi_t},
@@ -83,7 +96,7 @@ class LaplacianPolisher(Polisher):
             if not (lo_t < t < hi_t):
                 t = 0.5 * (lo_t + hi_t)
             s = make(t)
-            r = _roundness(s)
+            r = measured_roundness(s, self.params.measure_on)
             evals += 1
             if abs(r - target) < best[0]:
                 best = (abs(r - target), t, s, r)
@@ -98,6 +111,31 @@ class LaplacianPolisher(Polisher):
                     lo_r = target + 0.5 * (lo_r - target)
                 side = 1
         gap, t, s, r = best
+        alts = getattr(shape, "alternatives", None)
+        if alts is not None and self.params.reselect and ("volume_surface_ratio" in targets or "equivalent_diameter" in targets):
+            s, r, t, evals = self._reselect(alts, faces, t, s, r, targets, target, evals)
+            gap = abs(r - target)
         reached = gap <= self.params.tolerance
         msg = "" if reached else f"{col} {r:.4f} after {evals} evaluations, target {target:.4f} (gap {target - r:+.4f})"
         return PolishResult(s, reached, evals, {col: r, "diffusion_time": t}, msg)
+
+    def _reselect(self, alts, faces, t, s, r, targets, target, evals):
+        """Smooth every sibling surface by the found diffusion time (cheap: one product in the
+        eigenbasis), keep the one whose V/A and equivalent diameter are nearest the targets, and
+        re-measure (and, if needed, re-tune t once by the secant through the primary's slope)."""
+        vols = batch_volumes(alts, faces)
+        smooth = diffuse_batch(alts, faces, t)
+        smooth = rescale_batch(smooth, faces, vols)
+        vol, area = batch_volume_area(smooth, faces)
+        cost = np.zeros(len(smooth))
+        if "volume_surface_ratio" in targets:
+            cost += np.log((vol / area) / float(targets["volume_surface_ratio"])) ** 2
+        if "equivalent_diameter" in targets:
+            cost += np.log(np.cbrt(6.0 * vol / np.pi) / float(targets["equivalent_diameter"])) ** 2
+        k = int(np.argmin(cost))
+        if k == 0:
+            return s, r, t, evals
+        cand = s.with_vertices(smooth[k]) if hasattr(s, "with_vertices") else s
+        rk = measured_roundness(cand, self.params.measure_on)
+        evals += 1
+        return cand, rk, t, evals

@@ -51,3 +51,34 @@ def rescale_volume(vertices: np.ndarray, faces: np.ndarray, volume: float) -> np
         return v
     c = v.mean(axis=0)
     return c + (v - c) * (volume / cur) ** (1.0 / 3.0)
+
+
+def diffuse_batch(vertices: np.ndarray, faces: np.ndarray, time: float) -> np.ndarray:
+    """:func:`diffuse` for a batch (k, n, 3) of surfaces on one topology."""
+    v = np.asarray(vertices, float)
+    k, n, _ = v.shape
+    w, U = laplacian_eigenbasis(n, faces)
+    X = v.transpose(1, 0, 2).reshape(n, -1)
+    Y = U @ (np.exp(-float(time) * w)[:, None] * (U.T @ X))
+    return Y.reshape(n, k, 3).transpose(1, 0, 2)
+
+
+def batch_volume_area(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Volume (divergence theorem) and area of a batch of closed meshes (k, n, 3) on one topology."""
+    v = np.asarray(vertices)
+    f = np.asarray(faces)
+    p0, p1, p2 = v[:, f[:, 0]], v[:, f[:, 1]], v[:, f[:, 2]]
+    cr = np.cross(p1 - p0, p2 - p0)
+    return np.einsum("kfj,kfj->k", cr, p0) / 6.0, 0.5 * np.linalg.norm(cr, axis=2).sum(axis=1)
+
+
+def batch_volumes(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    return batch_volume_area(vertices, faces)[0]
+
+
+def rescale_batch(vertices: np.ndarray, faces: np.ndarray, volumes: np.ndarray) -> np.ndarray:
+    """Scale each surface about its vertex centroid to enclose its entry of ``volumes``."""
+    v = np.asarray(vertices, float)
+    cur = batch_volumes(v, faces)
+    c = v.mean(axis=1, keepdims=True)
+    return c + (v - c) * np.cbrt(np.asarray(volumes) / cur)[:, None, None]
