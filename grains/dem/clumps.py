@@ -68,12 +68,36 @@ def medial_candidates(values: np.ndarray, origin: np.ndarray, spacing: float, mi
     sub = np.zeros_like(deep)
     sub[::stride, ::stride, ::stride] = True
     cand = (skeleton | local_max | sub) & deep
-    idx = np.argwhere(cand)
+    idx = np.argwhere(cand).astype(float)
     radii = depth[cand]
+    # Local maxima sit up to half a cell off the true medial point, which costs a shell of
+    # ~0.9 cells of uncovered volume (and spurious extra spheres): move each to the maximum of the
+    # cubic-spline interpolated depth within its cell.
+    lm = local_max[cand]
+    if lm.any():
+        idx[lm], radii[lm] = refine_maxima(depth, idx[lm], radii[lm])
     order = np.argsort(-radii, kind="stable")
     idx, radii = idx[order], radii[order]
     centers = np.asarray(origin, float) + spacing * idx
     return centers, radii
+
+
+def refine_maxima(depth: np.ndarray, idx: np.ndarray, radii: np.ndarray, max_points: int = 64) -> tuple[np.ndarray, np.ndarray]:
+    """Sub-cell maxima of the depth field: the cubic-spline interpolated depth is evaluated on a
+    1/8-cell lattice within +-0.75 cell of each grid-point maximum ``idx`` (float grid indices) and
+    the deepest point kept; returns refined indices and depths (only the ``max_points`` deepest
+    maxima are refined: they are the ones the coverage objective picks)."""
+    coeffs = ndimage.spline_filter(depth, order=3)
+    ticks = np.arange(-0.75, 0.75 + 1e-9, 0.125)
+    offsets = np.stack(np.meshgrid(ticks, ticks, ticks, indexing="ij"), -1).reshape(-1, 3)
+    out_idx, out_r = idx.copy(), radii.copy()
+    for k in np.argsort(-radii)[:max_points]:
+        pts = idx[k] + offsets
+        vals = ndimage.map_coordinates(coeffs, pts.T, order=3, prefilter=False, mode="nearest")
+        best = int(np.argmax(vals))
+        if vals[best] > radii[k]:
+            out_idx[k], out_r[k] = pts[best], float(vals[best])
+    return out_idx, out_r
 
 
 def coverage_matrix(centers: np.ndarray, radii: np.ndarray, points: np.ndarray) -> sparse.csr_matrix:
