@@ -1,0 +1,124 @@
+"""Samplers: a known bivariate distribution is reproduced (KS, correlation), conditional draws
+match the analytic conditional, and the edges where the methods break are handled."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from grains.sampling.copula import GaussianCopulaSampler
+from grains.sampling.histogram import HistogramPDFSampler
+from grains.sampling.pdf import histogram_pdf, rejection_sample
+from shapeclone.errors import ConfigError, InputError, NotFittedError
+from shapeclone.population import DNA
+
+RHO = 0.7
+
+
+def bivariate(n: int, rng: np.random.Generator) -> DNA:
+    """x log-normal (skewed), y normal, Gaussian dependence rho = 0.7 between log x and y, and an
+    independent uniform w."""
+    z = rng.multivariate_normal([0.0, 0.0], [[1.0, RHO], [RHO, 1.0]], n)
+    return DNA({"x": np.exp(0.2 * z[:, 0]), "y": 5.0 + z[:, 1], "w": rng.random(n)})
+
+
+@pytest.fixture(scope="module")
+def parents() -> DNA:
+    return bivariate(3000, np.random.default_rng(7))
+
+
+@pytest.mark.parametrize("method,bins", [("linear", 50), ("cubic", 50), ("biharmonic", 20), ("thin_plate_spline", 20)])
+def test_histogram_sampler_reproduces_a_known_bivariate(parents, method, bins):
+    rng = np.random.default_rng(1)
+    s = HistogramPDFSampler(columns=["x", "y", "w"], method=method, bins=bins, pairs=[]).fit(parents)
+    assert s.joint_pairs_ == [("x", "y")]  # the only pair above the 0.3 threshold
+    d = s.sample(4000, rng)
+    # the two-sample KS test must not tell clones from parents (p > 0.01) ...
+    for c in ("x", "y", "w"):
+        assert stats.ks_2samp(d[c], parents[c]).pvalue > 0.01, c
+    # ... and the correlation is kept: sd of a correlation estimate at n = 3000 is ~0.01
+    assert abs(np.corrcoef(d["x"], d["y"])[0, 1] - np.corrcoef(parents["x"], parents["y"])[0, 1]) < 0.05
+    rates = s.acceptance_rates
+    assert set(rates) == {"x|y", "w"} and all(0.0 < r <= 1.0 for r in rates.values())
+    # a uniform's PDF fills most of its box; the correlated pair's much less
+    assert rates["w"] > 0.5 and rates["x|y"] < 0.5
+
+
+def test_histogram_conditional_draw_matches_the_analytic_conditional():
+    # 20000 parents, 30 bins: ~700 parents in the slice around x0, so the slice's mean is known
+    # to ~0.03 (sd 0.71 / sqrt(700)) and the cubic interpolation over neighbouring columns halves it
+    big = bivariate(20000, np.random.default_rng(8))
+    s = HistogramPDFSampler(columns=["x", "y"], pairs=[], bins=30).fit(big)
+    x0 = 1.2
+    y = s.sample_given({"x": np.full(3000, x0)}, np.random.default_rng(2))["y"]
+    # y | log x = u ~ N(5 + rho u / 0.2, 1 - rho²): mean 5.638, sd 0.714; bin width and the
+    # spline widen it a little
+    assert y.mean() == pytest.approx(5.0 + RHO * np.log(x0) / 0.2, abs=0.06)
+    assert y.std() == pytest.approx(np.sqrt(1 - RHO**2), rel=0.12)
+
+
+def test_copula_keeps_marginals_and_every_correlation(parents):
+    rng = np.random.default_rng(3)
+    s = GaussianCopulaSampler(columns=["x", "y", "w"]).fit(parents)
+    d = s.sample(4000, rng)
+    for c in ("x", "y", "w"):
+        assert stats.ks_2samp(d[c], parents[c]).pvalue > 0.01
+    sim = stats.spearmanr(np.column_stack([d["x"], d["y"], d["w"]])).statistic
+    ref = stats.spearmanr(np.column_stack([parents["x"], parents["y"], parents["w"]])).statistic
+    assert np.max(np.abs(sim - ref)) < 0.05
+    g = s.sample_given({"x": np.full(3000, 1.2)}, rng)
+    assert g["y"].mean() == pytest.approx(5.0 + RHO * np.log(1.2) / 0.2, abs=0.06)
+    assert g["y"].std() == pytest.approx(np.sqrt(1 - RHO**2), rel=0.08)
+    assert s.acceptance_rates == {"copula": 1.0}
+
+
+def test_copula_derives_ratios_from_lengths():
+    rng = np.random.default_rng(4)
+    a = 10 + rng.random(200)
+    dna = DNA({"a": a, "b": 0.8 * a, "c": 0.5 * a})
+    d = GaussianCopulaSampler(columns=["a", "b", "c"]).fit(dna).sample(50, rng)
+    np.testing.assert_allclose(d["aspect_ratio"], d["c"] / d["a"])
+    np.testing.assert_allclose(d["flatness"], d["c"] / d["b"])
+
+
+def test_edges_one_parent_constant_column_and_more_bins_than_samples():
+    rng = np.random.default_rng(5)
+    one = DNA({"x": [2.0], "y": [3.0]})
+    for s in (HistogramPDFSampler(columns=["x", "y"]), GaussianCopulaSampler(columns=["x", "y"])):
+        d = s.fit(one).sample(10, rng)
+        np.testing.assert_allclose(d["x"], 2.0)
+        np.testing.assert_allclose(d["y"], 3.0)
+    const = DNA({"x": rng.normal(size=100), "k": np.full(100, 7.0)})
+    for s in (HistogramPDFSampler(columns=["x", "k"]), GaussianCopulaSampler(columns=["x", "k"])):
+        d = s.fit(const).sample(100, rng)
+        np.testing.assert_allclose(d["k"], 7.0)
+        assert d["x"].std() > 0.5
+    few = DNA({"x": rng.normal(size=12)})
+    d = HistogramPDFSampler(columns=["x"], bins=200).fit(few).sample(500, rng)
+    assert d["x"].min() >= few["x"].min() - 0.02 * np.ptp(few["x"]) and d["x"].max() <= few["x"].max() + 0.02 * np.ptp(few["x"])
+
+
+def test_errors_name_the_column_and_the_fix(parents):
+    with pytest.raises(InputError, match="'roundness'"):
+        HistogramPDFSampler(columns=["x", "roundness"]).fit(parents)
+    with pytest.raises(InputError, match="'volume'"):
+        GaussianCopulaSampler(columns=["volume"]).fit(parents)
+    with pytest.raises(NotFittedError):
+        GaussianCopulaSampler().sample(1, np.random.default_rng(0))
+    with pytest.raises(ConfigError, match="bins"):
+        HistogramPDFSampler(bins=1)
+    with pytest.raises(ConfigError, match="method"):
+        HistogramPDFSampler(method="nearest")
+
+
+def test_pdf_of_a_uniform_is_flat_and_normalised():
+    x = np.random.default_rng(6).random((20000, 1))
+    t = histogram_pdf(x, bins=20, method="linear")
+    assert np.trapezoid(t.values, t.axes[0]) == pytest.approx(1.0, abs=1e-9)
+    inner = (t.axes[0] > 0.1) & (t.axes[0] < 0.9)
+    assert np.all(np.abs(t.values[inner] - 1.0) < 0.15)
+    d = rejection_sample(t, 5000, np.random.default_rng(7))
+    # the histogram PDF ramps to zero over half a bin (0.025) past each edge: that moves the CDF by
+    # about w/8 = 0.006; KS sampling noise at n = 5000 is ~0.019 (95 %)
+    assert stats.kstest(d[:, 0], "uniform").statistic < 0.03
+    assert d.min() > -0.05 and d.max() < 1.05
