@@ -185,10 +185,16 @@ class SphericalMeshEmbryo(Embryo):
         fine = self.surface(radii[..., None] * d[None])
         faces = self.faces_
         if self.params.match_lengths:
-            fine = np.stack([match_principal_lengths(v, faces, L, self.params.length_iterations) for v in fine])
+            # cheap batch pass along the embryo's axes (its x, y, z are the principal directions
+            # to within the field's asymmetry), then the exact pass on the chosen surface
+            ext = np.ptp(fine, axis=1)
+            centre = 0.5 * (fine.max(axis=1) + fine.min(axis=1))
+            fine = centre[:, None] + (fine - centre[:, None]) * (L / ext)[:, None, :]
         best = self.select(fine, targets)
         order = np.r_[best, np.delete(np.arange(len(fine)), best)]
         fine = fine[order]  # the best raw candidate first
+        if self.params.match_lengths:
+            fine[0] = match_principal_lengths(fine[0], faces, L, self.params.length_iterations)
         verts = fine[0]
         mesh = trimesh.Trimesh(verts, faces, process=False)
         if not is_star_shaped(verts, faces, mesh.center_mass):

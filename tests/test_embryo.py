@@ -1,0 +1,131 @@
+"""Embryo: an all-identical ellipsoid population is cloned back exactly, seeds reproduce, the fast
+level-set kernel agrees with open3d's exact signed distance."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from grains.embryo.radii import ellipsoid_radius, gaussian_radii, node_correlations
+from grains.embryo.spherical import CloneShape, SphericalMeshEmbryo, is_star_shaped, target_lengths
+from grains.embryo.star_sdf import banded_signed_distance, fast_levelset
+from shapeclone.errors import ConfigError, InputError
+from shapeclone.geometry.levelset import mesh_to_levelset
+from shapeclone.geometry.sphere_mesh import sphere_mesh
+from shapeclone.population import DNA, Population
+
+pytest.importorskip("open3d")
+
+AXES = np.array([12.0, 8.0, 5.0])  # full principal lengths a, b, c
+
+
+def ellipsoid_parents(n: int, lengths=AXES, noise: float = 0.0, seed: int = 0) -> Population:
+    """DNA of n parents whose node radii are those of one ellipsoid (times optional noise)."""
+    sm = sphere_mesh(28, 18)
+    rng = np.random.default_rng(seed)
+    r = ellipsoid_radius(sm.directions, lengths)[None] * (1.0 + noise * rng.standard_normal((n, sm.n_nodes)))
+    cols = {"a": np.full(n, lengths[0]), "b": np.full(n, lengths[1]), "c": np.full(n, lengths[2])}
+    return Population(dna=DNA(cols, vectors={"node_radii": r}))
+
+
+def principal_lengths(shape) -> np.ndarray:
+    from grains.descriptors.principal import principal_lengths as pl
+
+    return pl(shape)
+
+
+@pytest.mark.parametrize("mode", ["gaussian", "thesis"])
+def test_identical_ellipsoids_are_cloned_back(mode):
+    emb = SphericalMeshEmbryo(radii_mode=mode).fit(ellipsoid_parents(5))
+    np.testing.assert_allclose(emb.rho_, 1.0)
+    np.testing.assert_allclose(emb.weights_, 0.0)  # constant radii: correlations undefined -> 0
+    shape = emb.grow({"a": 12.0, "b": 8.0, "c": 5.0}, np.random.default_rng(0))
+    assert isinstance(shape, CloneShape) and shape.mesh.is_watertight and shape.mesh.is_winding_consistent
+    np.testing.assert_allclose(principal_lengths(shape), AXES, rtol=1e-6)  # matched exactly
+    # the Loop-subdivided 28 x (18+2) ellipsoid encloses the analytic volume to < 1 %
+    assert shape.volume == pytest.approx(np.pi / 6 * AXES.prod(), rel=0.01)
+    assert is_star_shaped(shape.mesh.vertices, shape.mesh.faces, shape.centroid)
+
+
+def test_targets_from_aspect_ratio_and_c_scale_the_ellipsoid():
+    emb = SphericalMeshEmbryo().fit(ellipsoid_parents(3))
+    assert emb.intermediate_fraction_ == pytest.approx((8 - 5) / (12 - 5))
+    shape = emb.grow({"aspect_ratio": 0.25, "c": 4.0}, np.random.default_rng(1))
+    a, b, c = principal_lengths(shape)
+    assert (a, c) == (pytest.approx(16.0), pytest.approx(4.0))
+    assert b == pytest.approx(4.0 + (3 / 7) * 12.0)
+    with pytest.raises(InputError, match="'c'"):
+        target_lengths({"a": 1.0}, 0.5)
+
+
+def test_same_seed_same_clone_and_different_seeds_differ():
+    emb = SphericalMeshEmbryo().fit(ellipsoid_parents(40, noise=0.05))
+    t = {"a": 12.0, "b": 8.0, "c": 5.0, "volume_surface_ratio": 1.2}
+    v1 = emb.grow(t, np.random.default_rng(42)).mesh.vertices
+    v2 = emb.grow(t, np.random.default_rng(42)).mesh.vertices
+    v3 = emb.grow(t, np.random.default_rng(43)).mesh.vertices
+    np.testing.assert_array_equal(v1, v2)
+    assert np.abs(v1 - v3).max() > 1e-3
+
+
+def test_gaussian_radii_keep_the_parents_covariance():
+    rng = np.random.default_rng(2)
+    rho = 1.0 + 0.1 * rng.standard_normal((30, 6)) @ rng.standard_normal((6, 6))
+    draws = gaussian_radii(rho, rng, 40000)
+    np.testing.assert_allclose(draws.mean(axis=0), rho.mean(axis=0), atol=0.005)
+    np.testing.assert_allclose(np.cov(draws, rowvar=False), np.cov(rho, rowvar=False), atol=0.004)
+
+
+def test_node_correlations_of_a_smooth_field_are_high():
+    sm = sphere_mesh(28, 18)
+    rng = np.random.default_rng(3)
+    # radii varying only with a random smooth (degree-1) function of the direction: neighbours agree
+    g = rng.standard_normal((200, 3))
+    rho = 1.0 + 0.1 * g @ sm.directions.T
+    w = node_correlations(rho, sm.grid_neighbours())
+    assert np.median(w) > 0.95
+
+
+def test_fast_levelset_matches_open3d():
+    emb = SphericalMeshEmbryo().fit(ellipsoid_parents(40, noise=0.06, seed=4))
+    shape = emb.grow({"a": 20.0, "b": 14.0, "c": 9.0}, np.random.default_rng(5))
+    ref = mesh_to_levelset(shape.mesh, 45, 2)
+    shape.levelset_resolution, shape.levelset_padding = 45, 2
+    fast = shape.levelset
+    assert fast.shape == (45, 45, 45)
+    np.testing.assert_allclose(fast.origin, ref.origin)
+    assert fast.spacing == pytest.approx(ref.spacing)
+    assert np.array_equal(fast.values < 0, ref.values < 0)  # the sign everywhere
+    near = np.abs(ref.values) < 1.5 * ref.spacing
+    assert np.abs(fast.values - ref.values)[near].max() < 1e-3 * ref.spacing  # exact in the band
+    # beyond the band: an upper bound through the nearest band point; measured max 1.2 spacings
+    # (deep inside, where the closest surface point turns away from the band point's)
+    assert np.all(np.abs(fast.values) >= np.abs(ref.values) - 1e-4)
+    assert np.abs(fast.values - ref.values).max() < 1.5 * ref.spacing
+    assert np.abs(fast.values - ref.values).mean() < 0.2 * ref.spacing
+    g = fast.gradient_norm_near_surface()
+    assert np.median(g) == pytest.approx(1.0, abs=0.05)
+    # honours resolution and padding
+    other = fast_levelset(shape.mesh.vertices, shape.mesh.faces, 30, 3)
+    assert other.shape == (30, 30, 30) and other.inside_fraction_at_border() == 0.0
+
+
+def test_banded_distance_seeds_sub_voxel_spikes():
+    # a thin spike no grid point falls inside must still get exact distances around it
+    sm = sphere_mesh(28, 18)
+    r = np.full(sm.n_nodes, 5.0)
+    r[sm.node(9, 3)] = 9.0
+    m = trimesh.Trimesh(sm.directions * r[:, None], sm.faces, process=False)
+    ref = mesh_to_levelset(m, 45, 2)
+    phi = banded_signed_distance(m.vertices, m.faces, ref.origin, ref.spacing, ref.shape)
+    near = np.abs(ref.values) < 1.5 * ref.spacing
+    assert np.abs(phi - ref.values)[near].max() < 1e-3 * ref.spacing
+
+
+def test_config_and_input_errors():
+    with pytest.raises(ConfigError, match="azimuthal_zones: must be >= 4"):
+        SphericalMeshEmbryo(azimuthal_zones=3)
+    with pytest.raises(InputError, match="node_radii"):
+        SphericalMeshEmbryo().fit(Population(dna=DNA({"a": [1.0], "b": [1.0], "c": [1.0]})))
+    with pytest.raises(InputError, match="506"):
+        SphericalMeshEmbryo(azimuthal_zones=16, polar_zones=8).fit(ellipsoid_parents(2))
