@@ -1,0 +1,97 @@
+"""Polisher reaches reachable roundness targets and reports unreachable ones; the quality
+controls accept and reject exactly at their tolerance."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from grains.descriptors.volume_surface import volume_surface_ratio
+from grains.embryo.spherical import SphericalMeshEmbryo
+from grains.polish.laplacian import LaplacianPolisher, measured_roundness
+from grains.polish.smoothing import diffuse, graph_laplacian
+from grains.quality.checks import DiameterCheck, VolumeSurfaceCheck
+from grains.sampling.copula import GaussianCopulaSampler
+from shapeclone.errors import InputError
+from shapeclone.geometry.sphere_mesh import sphere_mesh
+from shapeclone.population import DNA, Population
+from test_embryo import ellipsoid_parents
+
+pytest.importorskip("open3d")
+
+
+@pytest.fixture(scope="module")
+def rough_clone():
+    emb = SphericalMeshEmbryo(candidates=1).fit(ellipsoid_parents(40, noise=0.08, seed=11))
+    return emb.grow({"a": 20.0, "b": 14.0, "c": 10.0}, np.random.default_rng(12))
+
+
+def test_diffusion_is_laplacian_smoothing():
+    sm = sphere_mesh(12, 6)
+    x = np.random.default_rng(0).standard_normal((sm.n_nodes, 3))
+    L = graph_laplacian(sm.n_nodes, sm.faces)
+    # small time: one explicit umbrella step x - t L x, up to the t² L² x / 2 term (~2e-6 here)
+    np.testing.assert_allclose(diffuse(x, sm.faces, 1e-4), x - 1e-4 * (L @ x), atol=1e-5)
+    assert np.abs(diffuse(x, sm.faces, 1e-4) - x).max() > 1e-4  # and the step itself is resolved
+    # it conserves the mean (L has the constant null vector) and tends to it
+    np.testing.assert_allclose(diffuse(x, sm.faces, 1e3), np.broadcast_to(x.mean(axis=0), x.shape), atol=1e-8)
+
+
+def test_polisher_reaches_a_reachable_target(rough_clone):
+    raw = measured_roundness(rough_clone)
+    target = raw + 0.1
+    res = LaplacianPolisher(tolerance=0.02).polish(rough_clone, {"roundness": target}, np.random.default_rng(0))
+    assert res.reached, res.message
+    assert abs(res.measured["roundness"] - target) <= 0.02
+    assert abs(measured_roundness(res.shape) - target) <= 0.02
+    assert res.shape.volume == pytest.approx(rough_clone.volume, rel=1e-9)  # volume-preserving
+    assert 0 < res.measured["diffusion_time"] < 8.0 and 1 <= res.iterations <= 6
+
+
+def test_polisher_reports_unreachable_targets(rough_clone):
+    pol = LaplacianPolisher()
+    raw = measured_roundness(rough_clone)
+    low = pol.polish(rough_clone, {"roundness": raw - 0.2}, np.random.default_rng(0))
+    assert not low.reached and "below" in low.message and low.shape is rough_clone
+    high = pol.polish(rough_clone, {"roundness": 1.5}, np.random.default_rng(0))
+    assert not high.reached and "gap" in high.message
+    assert high.measured["diffusion_time"] == 8.0
+    same = pol.polish(rough_clone, {"c": 3.0}, np.random.default_rng(0))
+    assert same.reached and same.shape is rough_clone
+
+
+@pytest.fixture(scope="module")
+def sphere_clone():
+    sm = sphere_mesh(28, 18)
+    r = np.full((3, sm.n_nodes), 5.0)
+    pop = Population(dna=DNA({"a": [10.0] * 3, "b": [10.0] * 3, "c": [10.0] * 3}, vectors={"node_radii": r}))
+    return SphericalMeshEmbryo().fit(pop).grow({"a": 10.0, "b": 10.0, "c": 10.0}, np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("err,accepted", [(0.0099, True), (0.0101, False)])
+def test_volume_surface_check_at_the_tolerance_edge(sphere_clone, err, accepted):
+    m = volume_surface_ratio(sphere_clone)
+    qc = VolumeSurfaceCheck(tolerance=0.01).fit(None, None)
+    v = qc.check(sphere_clone, {"volume_surface_ratio": m / (1.0 + err)}, np.random.default_rng(0))
+    assert v.accepted is accepted
+    assert v.measured["relative_error"] == pytest.approx(err, rel=1e-9)
+    assert (v.reason == "") is accepted
+
+
+def test_conditional_volume_surface_check_draws_given_c(sphere_clone):
+    # parents are spheres: V/A = c/6 exactly, so V/A | c is degenerate and the reference is c/6
+    c = np.linspace(6.0, 14.0, 200)
+    sampler = GaussianCopulaSampler(columns=["c", "volume_surface_ratio"]).fit(DNA({"c": c, "volume_surface_ratio": c / 6.0}))
+    qc = VolumeSurfaceCheck(mode="conditional", tolerance=0.01).fit(None, sampler)
+    v = qc.check(sphere_clone, {}, np.random.default_rng(1))
+    assert v.reference["volume_surface_ratio"] == pytest.approx(10.0 / 6.0, rel=1e-3)
+    # the 2018-vertex polyhedron's V/A is 0.5 % below the sphere's R/3
+    assert v.accepted and v.measured["relative_error"] < 0.01
+
+
+def test_diameter_check_and_missing_target(sphere_clone):
+    d = (6 * sphere_clone.volume / np.pi) ** (1 / 3)
+    qc = DiameterCheck(tolerance=0.02).fit(None, None)
+    assert qc.check(sphere_clone, {"equivalent_diameter": d / 1.019}, np.random.default_rng(0)).accepted
+    assert not qc.check(sphere_clone, {"equivalent_diameter": d / 1.021}, np.random.default_rng(0)).accepted
+    with pytest.raises(InputError, match="equivalent_diameter"):
+        qc.check(sphere_clone, {"c": 1.0}, np.random.default_rng(0))
