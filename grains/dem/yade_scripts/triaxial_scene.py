@@ -323,7 +323,7 @@ if mix_steps > 0:
         O.bodies[b].state.vel = Vector3(*[float(v) for v in G["mixing_velocities"][g]])
     done = 0
     while done < mix_steps:
-        chunk = min(check_every_mix := int(P["check_every"]), mix_steps - done)
+        chunk = min(int(P["check_every"]), mix_steps - done)
         O.run(chunk, True)
         done += chunk
         health_check()

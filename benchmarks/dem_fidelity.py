@@ -1,0 +1,130 @@
+"""Speed-accuracy chart of the yade_triaxial fidelity ladder.
+
+For each level (spheres, clumps, level sets) one hydrostatic + triaxial run of the same grains in
+the same packing seed: wall time vs the peak-friction-angle difference to the finest level.
+Prints a table, writes benchmarks/results/dem_fidelity.json (flat unit-suffixed keys, config,
+machine) and benchmarks/results/dem_fidelity.png.
+
+    nice -n 10 .venv/bin/python benchmarks/dem_fidelity.py --grains 125
+    nice -n 10 .venv/bin/python benchmarks/dem_fidelity.py --grains 64 --strain 0.1 --inertial 2.5e-3  # small
+
+Targets (issue): 1000 grains hydrostatic+triaxial <= 2 min at clump fidelity on 2 cores;
+125 level-set grains <= 10 min.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from grains.dem.triaxial import LADDER, YadeTriaxial
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def load_population(kind: str):
+    """The real snow grains (bundled micro-CT scan, 89 grains), or analytic ellipsoids."""
+    if kind == "snow":
+        from grains.sources.xrct import XRCTSource
+
+        return XRCTSource().load()
+    import trimesh
+
+    from shapeclone.population import Population
+    from shapeclone.shape import Shape
+
+    shapes = []
+    for axes in [(1.6, 1.0, 0.8), (1.3, 1.0, 0.9), (2.0, 1.0, 1.0), (1.2, 1.1, 0.7)]:
+        m = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
+        m.apply_scale(axes)
+        shapes.append(Shape(mesh=m))
+    return Population(shapes=shapes, name="ellipsoids")
+
+
+def machine() -> dict:
+    try:
+        yade_version = subprocess.run(["yade", "--version"], capture_output=True, text=True, timeout=60).stdout.strip().splitlines()[-1]
+    except Exception:  # yade missing: the run below fails with a clear SimulationError anyway
+        yade_version = "unknown"
+    return {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(), "python": platform.python_version(),
+            "yade": yade_version, "load_avg_1min": os.getloadavg()[0]}
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--grains", type=int, default=125, help="grains per scene")
+    ap.add_argument("--strain", type=float, default=0.20, help="final axial strain")
+    ap.add_argument("--inertial", type=float, default=1e-3, help="inertial number of the triaxial loading")
+    ap.add_argument("--clump-spheres", type=int, default=10)
+    ap.add_argument("--surface-nodes", type=int, default=200)
+    ap.add_argument("--levels", nargs="+", default=list(LADDER), choices=list(LADDER))
+    ap.add_argument("--population", choices=["snow", "ellipsoids"], default="snow")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--workdir", default=None)
+    ap.add_argument("--out", default=str(RESULTS / "dem_fidelity.json"))
+    args = ap.parse_args(argv)
+
+    pop = load_population(args.population)
+    work = Path(args.workdir or tempfile.mkdtemp(prefix="dem_fidelity_"))
+    rows = {}
+    for level in args.levels:
+        sim = YadeTriaxial(n_grains=args.grains, fidelity=level, max_axial_strain=args.strain, inertial_number=args.inertial,
+                           clump_spheres=args.clump_spheres, surface_nodes=args.surface_nodes)
+        t0 = time.perf_counter()
+        res = sim.run(pop, np.random.default_rng(args.seed), str(work / level))
+        wall = time.perf_counter() - t0
+        s = res.scalars
+        rows[level] = {"wall_s": wall, "yade_s": s["wall_time_s"] - s["build_time_s"], "build_s": s["build_time_s"],
+                       "peak_friction_deg": s["peak_friction_angle_deg"], "strain_at_peak": s["axial_strain_at_peak"],
+                       "hydro_porosity": s["hydro_porosity"], "steps": s["total_steps"]}
+        print(f"{level:9s} wall {wall:8.1f} s   peak phi {s['peak_friction_angle_deg']:6.2f} deg at {100 * s['axial_strain_at_peak']:5.2f} %"
+              f"   porosity {s['hydro_porosity']:.3f}   steps {int(s['total_steps'])}", flush=True)
+    finest = args.levels[-1]
+    out = {}
+    for level, r in rows.items():
+        r["peak_diff_to_finest_deg"] = abs(r["peak_friction_deg"] - rows[finest]["peak_friction_deg"])
+        n = args.grains
+        out[f"wall_s_{level}_{n}"] = r["wall_s"]
+        out[f"yade_s_{level}_{n}"] = r["yade_s"]
+        out[f"peak_friction_deg_{level}_{n}"] = r["peak_friction_deg"]
+        out[f"peak_diff_to_{finest}_deg_{level}_{n}"] = r["peak_diff_to_finest_deg"]
+        out[f"hydro_porosity_{level}_{n}"] = r["hydro_porosity"]
+        out[f"speedup_vs_{finest}_{level}_{n}"] = rows[finest]["wall_s"] / r["wall_s"]
+    print("\nlevel      wall [s]  speed-up  |d peak phi| to " + finest + " [deg]")
+    for level, r in rows.items():
+        print(f"{level:9s} {r['wall_s']:9.1f} {rows[finest]['wall_s'] / r['wall_s']:9.1f} {r['peak_diff_to_finest_deg']:12.2f}")
+    report = dict(out)
+    report["config"] = {k: v for k, v in vars(args).items() if k not in ("out", "workdir")}
+    report["config"]["note"] = "one run per level (same packing seed): differences include packing noise"
+    report["machine"] = machine()
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(report, indent=1))
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.5), dpi=120)
+    for level, r in rows.items():
+        ax.scatter(r["wall_s"], r["peak_diff_to_finest_deg"], s=40)
+        ax.annotate(level, (r["wall_s"], r["peak_diff_to_finest_deg"]), textcoords="offset points", xytext=(5, 5))
+    ax.set_xscale("log")
+    ax.set_xlabel("wall time [s] (hydrostatic + triaxial)")
+    ax.set_ylabel(f"|peak friction angle - {finest}| [deg]")
+    ax.set_title(f"{args.grains} {args.population} grains, {100 * args.strain:.0f} % strain")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(Path(args.out).with_suffix(".png"))
+    return report
+
+
+if __name__ == "__main__":
+    main()
