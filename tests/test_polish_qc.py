@@ -37,8 +37,12 @@ def test_diffusion_is_laplacian_smoothing():
 
 
 def test_polisher_reaches_a_reachable_target(rough_clone):
-    raw = measured_roundness(rough_clone)
-    target = raw + 0.1
+    # a target the smoothing provably attains: the roundness after diffusion time 1
+    from grains.polish.smoothing import rescale_volume
+
+    v = rescale_volume(diffuse(rough_clone.mesh.vertices, rough_clone.mesh.faces, 1.0), rough_clone.mesh.faces, rough_clone.volume)
+    target = measured_roundness(rough_clone.with_vertices(v))
+    assert target > measured_roundness(rough_clone) + 0.05
     res = LaplacianPolisher(tolerance=0.02).polish(rough_clone, {"roundness": target}, np.random.default_rng(0))
     assert res.reached, res.message
     assert abs(res.measured["roundness"] - target) <= 0.02

@@ -101,8 +101,8 @@ class SphericalMeshEmbryo(Embryo):
         radii_mode: Literal["thesis", "gaussian"] = Field("gaussian", description="how the normalised radius field is drawn")
         match_lengths: bool = Field(True, description="stretch along the principal axes so a, b, c hit the targets")
         length_iterations: int = Field(2, ge=1, le=10, description="fixed-point passes of the length matching")
-        subdivisions: int = Field(1, ge=0, le=3, description="Loop subdivisions of the node mesh (smooth limit surface; 0 = "
-                                  "the faceted node mesh of the thesis)")
+        subdivisions: int = Field(0, ge=0, le=3, description="Loop subdivisions of the node mesh (a smoother, finer surface; "
+                                  "0 = the faceted node mesh of the thesis, which matches the snow parents' V/A and roundness best)")
         candidates: int = Field(32, ge=1, le=4096, description="radius fields drawn per grow; the one whose V/A and volume best "
                                 "match the targets is kept (1 = the thesis: a single draw)")
         volume_surface_bias: float = Field(0.0, ge=-0.5, le=0.5, description="relative V/A the polisher is expected to add; the "
@@ -193,12 +193,15 @@ class SphericalMeshEmbryo(Embryo):
         best = self.select(fine, targets)
         order = np.r_[best, np.delete(np.arange(len(fine)), best)]
         fine = fine[order]  # the best raw candidate first
+        star_centre = centre[order[0]] * (1.0 - L / ext[order[0]]) if self.params.match_lengths else np.zeros(3)
         if self.params.match_lengths:
-            fine[0] = match_principal_lengths(fine[0], faces, L, self.params.length_iterations)
+            # the radii's origin rides along as an unreferenced extra vertex (it is inside)
+            both = match_principal_lengths(np.vstack([fine[0], star_centre]), faces, L, self.params.length_iterations)
+            fine[0], star_centre = both[:-1], both[-1]
         verts = fine[0]
         mesh = trimesh.Trimesh(verts, faces, process=False)
-        if not is_star_shaped(verts, faces, mesh.center_mass):
-            raise ShapeError("the embryo is not star-shaped about its centroid")
+        if not is_star_shaped(verts, faces, star_centre):
+            raise ShapeError("the embryo is not star-shaped about the origin of its radii")
         shape = CloneShape(mesh=mesh, meta={"targets": dict(targets), "embryo": "spherical_mesh"}, validate=False)
         shape.alternatives = fine if len(fine) > 1 else None
         return shape
