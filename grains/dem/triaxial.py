@@ -16,7 +16,7 @@ from shapeclone.interfaces import Params, SimulationResult, Simulator
 from . import mechanics
 from .clumps import clump_from_levelset
 from .packing import check_no_overlap, draw_grains, jittered_lattice, random_rotations
-from .yade_run import run_yade_scene
+from .yade_run import check_log, run_yade_scene
 
 LADDER = ("spheres", "clumps", "levelset")
 
@@ -237,9 +237,13 @@ class YadeTriaxial(Simulator):
         fig = workdir / "friction_mobilisation.png"
         plot_mobilisation({fidelity: [series]}, fig, title=f"{n_grains} grains, {fidelity}")
         files["figure"] = str(fig)
-        return SimulationResult(scalars=scalars, series=series, files=files,
-                                log=f"{fidelity}: {n_grains} grains, I = {scene['inertial_number']:.2g}, dt = {result['dt_s']:.3g} s, "
-                                    f"{result['total_steps']} steps in {result['wall_time_s']:.1f} s\n")
+        warnings = check_log(log, tuple(P.allowed_warnings))
+        scalars["yade_warnings"] = float(len(warnings))
+        text = (f"{fidelity}: {n_grains} grains, I = {scene['inertial_number']:.2g}, dt = {result['dt_s']:.3g} s, "
+                f"{result['total_steps']} steps in {result['wall_time_s']:.1f} s\n")
+        if warnings:
+            text += f"{len(warnings)} Yade warning(s) recorded (level-set ray tracing on non-convex grains), e.g. {warnings[0]}\n"
+        return SimulationResult(scalars=scalars, series=series, files=files, log=text)
 
 
 def check_levelset(ls, label: int | str) -> None:

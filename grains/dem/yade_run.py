@@ -15,7 +15,11 @@ from shapeclone.errors import SimulationError
 SCRIPTS = Path(__file__).resolve().parent / "yade_scripts"
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")
 #: Yade log lines that mean the scene is broken even though Yade carries on
-_FATAL_PATTERNS = ("ERROR", "did not create a boundary node", "boundary nodes instead of")
+_FATAL_PATTERNS = ("ERROR",)
+#: LevelSet ray-tracing notes: a non-convex grain gives a few nodes more or fewer than asked for
+#: (a ray crossing the surface several times, or missing a concavity). The Yade script itself
+#: fails a body with fewer than 90 % of the asked nodes, so these are recorded, not fatal.
+_RECORDED_PATTERNS = ("did not create a boundary node", "boundary nodes instead of")
 
 
 def yade_executable() -> str:
@@ -33,6 +37,8 @@ def check_log(log: str, allowed_warnings: tuple[str, ...] = ()) -> list[str]:
     for line in clean.splitlines():
         if any(p in line for p in _FATAL_PATTERNS):
             fatal.append(line.strip())
+        elif any(p in line for p in _RECORDED_PATTERNS):
+            warnings.append(line.strip())
         elif "WARNING" in line or "WARN " in line:
             if any(a in line for a in allowed_warnings):
                 warnings.append(line.strip())
@@ -40,7 +46,7 @@ def check_log(log: str, allowed_warnings: tuple[str, ...] = ()) -> list[str]:
                 fatal.append(line.strip())
     if fatal:
         shown = "\n  ".join(fatal[:5]) + (f"\n  ... and {len(fatal) - 5} more" if len(fatal) > 5 else "")
-        raise SimulationError(f"Yade logged {len(fatal)} error/warning line(s) (pass allowed_warnings to accept a benign one):\n  {shown}",
+        raise SimulationError(f"Yade logged {len(fatal)} ERROR or unexpected WARNING line(s) (pass allowed_warnings to accept a benign one):\n  {shown}",
                               phase="setup")
     return warnings
 
