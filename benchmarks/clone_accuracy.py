@@ -1,0 +1,132 @@
+"""Morphological matching of clones to parents, thesis-style (GSC 2.0 section 4, Tables 4-5).
+
+For (i) the real snow.tif parents and (ii) a synthetic spherical-harmonic population (not grown
+by the embryo, so the test is not circular), it clones, then per descriptor reports parents' and
+clones' mean and std, their errors in %, the two-sample KS statistic and p-value
+(scipy.stats.ks_2samp) and the largest change of any Pearson correlation between descriptors.
+Each figure comes with its 95 % sampling-noise band: the same figure between the parents and
+``--resamples`` bootstrap samples of the parents of the clones' size (what a perfect cloner,
+drawing parents themselves, would show).
+
+Parents are measured on the clones' 45³ grid (see _clonebench.at_clone_resolution).
+Run (full): nice .venv/bin/python benchmarks/clone_accuracy.py --synthetic-parents 2000 --clones 10000
+Run (small): nice .venv/bin/python benchmarks/clone_accuracy.py --snow-clones 90 --synthetic-parents 200 --clones 200
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+import _clonebench as cb
+
+THESIS = {  # GSC 2.0 (thesis section 4): |error| in % of mean and std, clones vs parents
+    "aspect_ratio": (5.64, 10.17), "roundness": (5.16, 13.35), "equivalent_diameter": (10.41, 38.69),
+    "volume_surface_ratio": (2.42, 30.12)}
+
+
+def figures(p: np.ndarray, c: np.ndarray) -> dict[str, float]:
+    mp, mc, sp, sc = p.mean(), c.mean(), p.std(ddof=1), c.std(ddof=1)
+    ks = stats.ks_2samp(p, c)
+    return {"mean_err_pct": 100 * abs(mc - mp) / abs(mp), "std_err_pct": 100 * abs(sc - sp) / sp if sp > 0 else 0.0,
+            "ks": float(ks.statistic), "ks_p": float(ks.pvalue)}
+
+
+def corr_diff(P: np.ndarray, C: np.ndarray) -> float:
+    return float(np.nanmax(np.abs(np.corrcoef(P, rowvar=False) - np.corrcoef(C, rowvar=False))))
+
+
+def compare(parents_dna, clones_dna, columns, resamples: int, rng: np.random.Generator) -> dict:
+    cols = [c for c in columns if c in parents_dna.columns and c in clones_dna.columns]
+    P = parents_dna.matrix(cols)
+    C = clones_dna.matrix(cols)
+    out = {"columns": cols, "rows": {}}
+    boot = []
+    for _ in range(resamples):
+        B = P[rng.integers(0, len(P), len(C))]
+        boot.append([figures(P[:, j], B[:, j]) for j in range(len(cols))] + [corr_diff(P, B)])
+    for j, c in enumerate(cols):
+        f = figures(P[:, j], C[:, j])
+        band = {k: float(np.percentile([b[j][k] for b in boot], 95)) for k in ("mean_err_pct", "std_err_pct", "ks")}
+        out["rows"][c] = {"parents_mean": float(P[:, j].mean()), "parents_std": float(P[:, j].std(ddof=1)),
+                          "clones_mean": float(C[:, j].mean()), "clones_std": float(C[:, j].std(ddof=1)), **f,
+                          **{f"noise95_{k}": v for k, v in band.items()}}
+    out["max_corr_diff"] = corr_diff(P, C)
+    out["noise95_max_corr_diff"] = float(np.percentile([b[-1] for b in boot], 95))
+    return out
+
+
+def print_table(title: str, res: dict) -> None:
+    print(f"\n== {title} ==")
+    print(f"{'descriptor':22s} {'parents':>17s} {'clones':>17s} {'mean err %':>15s} {'std err %':>15s} {'KS (noise95)':>14s} {'KS p':>8s}  thesis mean/std %")
+    for c, r in res["rows"].items():
+        th = THESIS.get(c)
+        print(f"{c:22s} {r['parents_mean']:8.4f}±{r['parents_std']:<8.4f} {r['clones_mean']:8.4f}±{r['clones_std']:<8.4f} "
+              f"{r['mean_err_pct']:6.2f} ({r['noise95_mean_err_pct']:5.2f}) {r['std_err_pct']:6.2f} ({r['noise95_std_err_pct']:5.2f}) "
+              f"{r['ks']:6.3f} ({r['noise95_ks']:5.3f}) {r['ks_p']:8.3g}  {'' if th is None else f'{th[0]:.2f} / {th[1]:.2f}'}")
+    print(f"max |corr(clones) - corr(parents)| = {res['max_corr_diff']:.3f}  (noise95 {res['noise95_max_corr_diff']:.3f})")
+    print(f"clones {res['n_clones']}, acceptance {res['acceptance_rate']:.1%}, {res['ms_per_clone']:.0f} ms/clone wall with {res['workers']} worker(s)")
+
+
+def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
+    t = time.perf_counter()
+    parents = cb.at_clone_resolution(parents)
+    cb.measure(parents)
+    t_measure = time.perf_counter() - t
+    cl = cb.chain(args.sampler, args.qc_mode, args.tolerance, n_clones).fit(parents)
+    run = cl.clone(n_clones, seed=args.seed, workers=args.workers, progress=not args.quiet)
+    res = compare(parents.dna, run.population.dna, cb.COMPARED, args.resamples, rng)
+    s = run.summary()
+    res.update({"n_parents": len(parents), "n_clones": len(run.population), "acceptance_rate": s["acceptance_rate"],
+                "ms_per_clone": s["ms_per_clone"], "workers": args.workers, "measure_parents_s": t_measure,
+                "polish_target_unreached": s["polish_target_unreached"], "rejections": s["rejections"]})
+    print_table(name, res)
+    return res
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--snow-clones", type=int, default=300, help="clones of the real snow.tif parents (0: skip)")
+    ap.add_argument("--synthetic-parents", type=int, default=2000, help="synthetic parents (0: skip the synthetic case)")
+    ap.add_argument("--clones", type=int, default=10000, help="clones of the synthetic parents")
+    ap.add_argument("--sampler", default="gaussian_copula", choices=["gaussian_copula", "gsc_histogram"])
+    ap.add_argument("--qc-mode", default="target", choices=["target", "conditional"])
+    ap.add_argument("--tolerance", type=float, default=0.01)
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--resamples", type=int, default=300)
+    ap.add_argument("--seed", type=int, default=2018)
+    ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--output", default=str(Path(__file__).parent / "results" / "clone_accuracy.json"))
+    args = ap.parse_args()
+    rng = np.random.default_rng(args.seed)
+    out: dict = {"config_sampler": args.sampler, "config_qc_mode": args.qc_mode, "config_qc_tolerance": args.tolerance,
+                 "config_mesh": "28x(18+2)", "config_levelset_resolution": 45, "config_seed": args.seed,
+                 "config_resamples": args.resamples, "config_workers": args.workers, **cb.machine()}
+    cases = {}
+    if args.snow_clones:
+        cases["snow"] = run_case("real parents: snow.tif", cb.snow_parents(), args.snow_clones, args, rng)
+    if args.synthetic_parents:
+        cases["synthetic"] = run_case(f"synthetic spherical-harmonic parents ({args.synthetic_parents})",
+                                      cb.synthetic_parents(args.synthetic_parents, args.seed), args.clones, args, rng)
+    for case, res in cases.items():  # flat keys with units
+        out[f"{case}_n_parents"] = res["n_parents"]
+        out[f"{case}_n_clones"] = res["n_clones"]
+        out[f"{case}_acceptance_rate"] = res["acceptance_rate"]
+        out[f"{case}_ms_per_clone"] = res["ms_per_clone"]
+        out[f"{case}_max_corr_diff"] = res["max_corr_diff"]
+        out[f"{case}_noise95_max_corr_diff"] = res["noise95_max_corr_diff"]
+        out[f"{case}_polish_target_unreached"] = res["polish_target_unreached"]
+        for c, r in res["rows"].items():
+            for k, v in r.items():
+                out[f"{case}_{c}_{k}"] = v
+    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.output).write_text(json.dumps(out, indent=1, sort_keys=True))
+    print(f"\nwrote {args.output}")
+
+
+if __name__ == "__main__":
+    main()
