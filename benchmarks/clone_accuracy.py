@@ -8,7 +8,7 @@ Each figure comes with its 95 % sampling-noise band: the same figure between the
 ``--resamples`` bootstrap samples of the parents of the clones' size (what a perfect cloner,
 drawing parents themselves, would show).
 
-Parents are measured on the clones' 45³ grid (see _clonebench.at_clone_resolution).
+Parents are measured on the clones' 45³ grid (see at_clone_resolution).
 Run (full): nice .venv/bin/python benchmarks/clone_accuracy.py --synthetic-parents 2000 --clones 10000
 Run (small): nice .venv/bin/python benchmarks/clone_accuracy.py --snow-clones 90 --synthetic-parents 200 --clones 200
 """
@@ -16,19 +16,86 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import platform
+import resource
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 from scipy import stats
 
-import _clonebench as cb
+from shapeclone import registry
+from shapeclone.cloning import Cloner, CloneSettings
+from shapeclone.population import Population
 
 THESIS = {  # GSC 2.0 (thesis section 4): |error| in % of mean and std, clones vs parents
     "aspect_ratio": (5.64, 10.17), "roundness": (5.16, 13.35), "equivalent_diameter": (10.41, 38.69),
     "volume_surface_ratio": (2.42, 30.12)}
 
 
+# -- shared with clone_throughput.py -------------------------------------------------------
+PARENT_DESCRIPTORS = ["principal_lengths", "volume_surface", "diameters", "roundness", "node_radii"]
+CLONE_DESCRIPTORS = ["principal_lengths", "volume_surface", "diameters", "roundness"]
+COMPARED = ["a", "b", "c", "aspect_ratio", "elongation", "flatness", "roundness", "volume_surface_ratio",
+            "equivalent_diameter", "sphericity"]
+
+
+def at_clone_resolution(parents: Population, resolution: int = 45, padding: int = 2) -> Population:
+    """The parents with their level set recomputed on the clones' grid (45³), so parents and clones
+    are measured the same way (roundness depends strongly on the grid: on the snow grains at their
+    native 1-voxel spacing it reads ~0.1 higher than at 45³)."""
+    shapes = []
+    for s in parents.shapes:
+        t = s.with_levelset(resolution, padding)
+        t.meta = dict(s.meta)
+        shapes.append(t)
+    return Population(shapes=shapes, name=parents.name, length_unit=parents.length_unit, report=dict(parents.report))
+
+
+def snow_parents() -> Population:
+    return registry.create("sources", "xrct", {}).load()
+
+
+def synthetic_parents(n: int, seed: int) -> Population:
+    from grains.synthetic import SphericalHarmonicParticles
+
+    return SphericalHarmonicParticles().population(n, np.random.default_rng(seed))
+
+
+def measure(parents: Population, names=PARENT_DESCRIPTORS) -> None:
+    parents.measure([registry.create("descriptors", n, {}) for n in names])
+
+
+def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: float = 0.01, count: int = 100,
+          radii_mode: str = "gaussian", candidates: int = 32) -> Cloner:
+    """28 x (18 + 2) embryo, 45³ level sets, V/A QC at ``tolerance`` (thesis: 1 %)."""
+    s_params = {} if sampler == "gaussian_copula" else {"columns": ["aspect_ratio", "c", "roundness", "volume_surface_ratio"]}
+    return Cloner(
+        registry.create("samplers", sampler, s_params),
+        registry.create("embryos", "spherical_mesh", {"azimuthal_zones": 28, "polar_zones": 18, "radii_mode": radii_mode,
+                                                      "candidates": candidates}),
+        registry.create("polishers", "laplacian", {}),
+        [registry.create("quality_controls", "volume_surface", {"tolerance": tolerance, "mode": qc_mode})],
+        [registry.create("descriptors", n, {}) for n in CLONE_DESCRIPTORS],
+        CloneSettings(count=count, max_attempts_per_clone=1000, levelset_resolution=45, levelset_padding=2),
+    )
+
+
+def machine() -> dict:
+    return {"machine_python": sys.version.split()[0], "machine_platform": platform.platform(), "machine_cpu_count": os.cpu_count(),
+            "machine_processor": platform.processor() or platform.machine(),
+            "machine_load_1min": os.getloadavg()[0]}
+
+
+def peak_rss_mib() -> float:
+    self_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    child_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return max(self_kb, child_kb) / 1024.0
+
+
+# -- accuracy figures ----------------------------------------------------------------------
 def figures(p: np.ndarray, c: np.ndarray) -> dict[str, float]:
     mp, mc, sp, sc = p.mean(), c.mean(), p.std(ddof=1), c.std(ddof=1)
     ks = stats.ks_2samp(p, c)
@@ -74,12 +141,12 @@ def print_table(title: str, res: dict) -> None:
 
 def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
     t = time.perf_counter()
-    parents = cb.at_clone_resolution(parents)
-    cb.measure(parents)
+    parents = at_clone_resolution(parents)
+    measure(parents)
     t_measure = time.perf_counter() - t
-    cl = cb.chain(args.sampler, args.qc_mode, args.tolerance, n_clones).fit(parents)
+    cl = chain(args.sampler, args.qc_mode, args.tolerance, n_clones).fit(parents)
     run = cl.clone(n_clones, seed=args.seed, workers=args.workers, progress=not args.quiet)
-    res = compare(parents.dna, run.population.dna, cb.COMPARED, args.resamples, rng)
+    res = compare(parents.dna, run.population.dna, COMPARED, args.resamples, rng)
     s = run.summary()
     res.update({"n_parents": len(parents), "n_clones": len(run.population), "acceptance_rate": s["acceptance_rate"],
                 "ms_per_clone": s["ms_per_clone"], "workers": args.workers, "measure_parents_s": t_measure,
@@ -105,13 +172,13 @@ def main() -> None:
     rng = np.random.default_rng(args.seed)
     out: dict = {"config_sampler": args.sampler, "config_qc_mode": args.qc_mode, "config_qc_tolerance": args.tolerance,
                  "config_mesh": "28x(18+2)", "config_levelset_resolution": 45, "config_seed": args.seed,
-                 "config_resamples": args.resamples, "config_workers": args.workers, **cb.machine()}
+                 "config_resamples": args.resamples, "config_workers": args.workers, **machine()}
     cases = {}
     if args.snow_clones:
-        cases["snow"] = run_case("real parents: snow.tif", cb.snow_parents(), args.snow_clones, args, rng)
+        cases["snow"] = run_case("real parents: snow.tif", snow_parents(), args.snow_clones, args, rng)
     if args.synthetic_parents:
         cases["synthetic"] = run_case(f"synthetic spherical-harmonic parents ({args.synthetic_parents})",
-                                      cb.synthetic_parents(args.synthetic_parents, args.seed), args.clones, args, rng)
+                                      synthetic_parents(args.synthetic_parents, args.seed), args.clones, args, rng)
     for case, res in cases.items():  # flat keys with units
         out[f"{case}_n_parents"] = res["n_parents"]
         out[f"{case}_n_clones"] = res["n_clones"]

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-import _clonebench as cb
+import clone_accuracy as cb
 
 CHAINS = {
     "copula": dict(sampler="gaussian_copula", qc_mode="target", radii_mode="gaussian", candidates=32),
