@@ -78,12 +78,25 @@ def test_thesis_stress_invariants():
     assert mechanics.mobilised_friction_angle(np.array([3.0]), np.array([1.0]))[0] == pytest.approx(30.0)
 
 
+def test_peak_smoothing_ignores_one_flickering_sample():
+    eps = np.linspace(0.0, 0.1, 201)
+    phi = 30.0 * np.exp(-(((eps - 0.03) / 0.02) ** 2))
+    phi[150] = 80.0  # one sample where a wall lost its contacts, as seen in level-set runs
+    p = mechanics.peak(eps, phi, 1e5 * (1 + phi / 30.0), window_strain=0.005)
+    assert p["axial_strain_at_peak"] == pytest.approx(0.03, abs=1e-3)
+    assert p["peak_friction_angle_deg"] == pytest.approx(30.0, abs=0.5)  # the 5-sample mean shaves 0.2 deg
+    assert p["peak_friction_angle_raw_deg"] == 80.0
+    assert mechanics.peak(eps, phi, phi)["axial_strain_at_peak"] == pytest.approx(0.075)
+
+
 def test_log_check_rejects_errors_and_unknown_warnings():
     with pytest.raises(SimulationError, match="ERROR"):
         check_log("ok\n<\x1b[31mERROR\x1b[0m> LevelSet:348 0 voxels inside\n")
     with pytest.raises(SimulationError, match="WARNING"):
         check_log("<WARNING> something odd\n")
     assert check_log("<WARNING> benign thing\n", allowed_warnings=("benign",)) == ["<WARNING> benign thing"]
+    # level-set ray-tracing notes of non-convex grains are recorded; the script checks node counts
+    assert len(check_log("<WARNING> LevelSet:294 Ray tracing gave 204 boundary nodes instead of 200 asked for\n")) == 1
 
 
 def test_invalid_levelset_is_rejected_before_yade():

@@ -69,6 +69,7 @@ class YadeTriaxial(Simulator):
         inertial_number: float = Field(1e-3, gt=0, le=0.5, description="target inertial number of triaxial loading (quasi-static <= 1e-3)")
         compaction_inertial_number: float = Field(1e-2, gt=0, le=1, description="cap of the wall speed during hydrostatic compaction, as an inertial number")
         max_axial_strain: float = Field(0.20, gt=0, le=0.5, description="axial strain at which the triaxial phase stops (thesis: 20 %)")
+        peak_window_strain: float = Field(0.005, ge=0, le=0.05, description="moving-average window (axial strain) before taking the peak; 0: raw maximum")
         pressure_tol: float = Field(0.02, gt=0, le=0.5, description="relative tolerance on the mean wall pressure after hydrostatic compression")
         porosity_plateau_tol: float = Field(2e-4, gt=0, description="max porosity change over plateau_window checks for the plateau")
         plateau_window: int = Field(5, ge=1, description="checks over which the porosity must plateau")
@@ -93,7 +94,6 @@ class YadeTriaxial(Simulator):
         allowed_warnings: tuple[str, ...] = Field((), description="substrings of Yade WARNING lines to accept")
         timeout_s: float = Field(7200.0, gt=0, description="wall-clock limit of one Yade run [s]")
         niceness: int = Field(0, ge=0, le=19, description="run Yade under nice -n")
-        keep_files: bool = Field(True, description="keep the work directory (scene, log, series, figure)")
 
     # ------------------------------------------------------------------ public
     def run(self, population, rng: np.random.Generator, workdir: str | None = None) -> SimulationResult:
@@ -231,7 +231,7 @@ class YadeTriaxial(Simulator):
         for i, name in enumerate("xyz"):
             for j, name2 in enumerate("xyz"):
                 scalars[f"hydro_sigma_{name}{name2}_Pa"] = float(sigma_h[i, j])
-        scalars.update(mechanics.peak(series["axial_strain"], series["friction_angle_deg"], series["sigma1_Pa"]))
+        scalars.update(mechanics.peak(series["axial_strain"], series["friction_angle_deg"], series["sigma1_Pa"], P.peak_window_strain))
         files = {"scene": str(workdir / "scene.json"), "log": str(workdir / "yade.log"), "series": str(workdir / "series.npz"),
                  "result": str(workdir / "result.json")}
         fig = workdir / "friction_mobilisation.png"

@@ -302,6 +302,10 @@ SERVO_STATE = {"targets": np.full(3, PRESSURE), "axes": (), "axial_velocity": No
 def servo_hook():
     if SERVO_STATE["axes"] or SERVO_STATE["axial_velocity"] is not None:
         servo(SERVO_STATE["targets"], SERVO_STATE["axes"], SERVO_STATE["axial_velocity"])
+    if SERVO_STATE.get("accumulate"):
+        # wall stresses averaged over each recording interval: instantaneous wall forces of
+        # level-set (and loose) packings flicker as single contacts open and close
+        SERVO_STATE["acc"].append(wall_stresses()[0])
 
 
 # ---------------------------------------------------------------- phase 0: initial overlaps
@@ -391,11 +395,13 @@ triax_steps_est = target_strain / strain_rate / O.dt
 step0 = O.iter
 t0 = O.time
 while True:
-    SERVO_STATE.update(targets=target, axes=(0, 1), axial_velocity=v_axial)
+    SERVO_STATE.update(targets=target, axes=(0, 1), axial_velocity=v_axial, accumulate=True, acc=[])
     O.run(record_every, True)
     if (O.iter - step0) % check_every < record_every:
         health_check()
     s, L = wall_stresses()
+    if SERVO_STATE["acc"]:
+        s = np.mean(SERVO_STATE["acc"], axis=0)
     eps_a = (H0 - L[2]) / H0
     sig1, sig3 = float(s[2]), float(0.5 * (s[0] + s[1]))
     series["time_s"].append(O.time - t0)
