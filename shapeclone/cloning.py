@@ -148,7 +148,13 @@ class Cloner:
         return CloneOutcome(index, None, self.settings.max_attempts_per_clone, dict(rejections), time.perf_counter() - t0)
 
     def _batch(self, indices: Sequence[int], seeds: Sequence[np.random.SeedSequence]) -> list[CloneOutcome]:
-        return [self.clone_one(i, s) for i, s in zip(indices, seeds)]
+        # One BLAS thread everywhere: multi-threaded BLAS reductions round differently from
+        # single-threaded ones (Dask workers run single-threaded), which would break the
+        # bit-for-bit equality of clones across worker counts.
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=1):
+            return [self.clone_one(i, s) for i, s in zip(indices, seeds)]
 
     # -- many clones ------------------------------------------------------------------------
     def iter_clones(self, n: int, seed: int | np.random.SeedSequence = 0, workers: int = 1, scheduler: str | None = None,
