@@ -72,7 +72,7 @@ class LaplacianPolisher(Polisher):
                          levelset_padding=shape.levelset_padding, validate=False)
 
         evals = 0
-        lo_t, lo_s = 0.0, shape
+        lo_t = 0.0
         lo_r = measured_roundness(shape, self.params.measure_on)
         evals += 1
         if abs(lo_r - target) <= self.params.tolerance:

@@ -89,8 +89,7 @@ class GaussianCopulaSampler(Sampler):
             return self.sample(1, rng)
         gidx = [self.columns_.index(k) for k in given]
         n = len(next(iter(given.values())))
-        p = len(self.columns_)
-        zg = np.column_stack([stats.norm.ppf(np.clip(self.cdfs_[j](given[self.columns_[j]]), 0.5 / max(n, 1) * 1e-3, 1 - 1e-6))
+        zg = np.column_stack([stats.norm.ppf(np.clip(self.cdfs_[j](given[self.columns_[j]]), 1e-9, 1 - 1e-9))
                               for j in gidx])
         mean, cov, other = gaussian_conditional(self.correlation_, gidx, zg)
         out = dict(given)

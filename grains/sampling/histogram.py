@@ -7,7 +7,7 @@ from typing import Literal, Mapping
 import numpy as np
 from pydantic import Field
 
-from shapeclone.errors import InputError, NotFittedError
+from shapeclone.errors import InputError
 from shapeclone.interfaces import Params, Sampler
 
 from ._common import add_derived_ratios, require_columns
