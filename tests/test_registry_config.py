@@ -107,7 +107,7 @@ def test_yaml_values_are_never_code(tmp_path):
         from shapeclone.config import read_yaml
 
         read_yaml(path)
-    with pytest.raises(UnknownPluginError):  # stages are chosen by registered name only
+    with pytest.raises(ConfigError, match="parents: unknown source 'os:system'"):  # stages are chosen by registered name only
         validate(apply_overrides(_default(), ["parents.name=os:system"]))
 
 
