@@ -32,7 +32,8 @@ class LaplacianPolisher(Polisher):
     eigenbasis of L, two matrix products per evaluation), followed by a rescale to the raw clone's
     volume. Roundness (grains.descriptors.roundness.wadell_roundness, on the clone's level set by
     default so it is the value the finished clone's DNA will show) grows with the diffusion time
-    t, so t is found by bracketing the target in [0, ``max_time``] and refining with the Illinois
+    t, so t is found by bracketing the target (from ``initial_time``, x4 per step, up to ``max_time``)
+    and refining with the Illinois
     variant of regula falsi (a safeguarded bisection) until |roundness - target| <= ``tolerance``
     or ``max_evaluations`` roundness evaluations. A target below the raw clone's roundness or
     above the roundness at ``max_time`` cannot be reached: the nearest end is returned with
@@ -45,6 +46,7 @@ class LaplacianPolisher(Polisher):
     class Params(Params):
         tolerance: float = Field(0.02, gt=0.0, le=0.5, description="accepted |roundness - target| (absolute)")
         max_time: float = Field(8.0, gt=0.0, le=1000.0, description="largest diffusion time (in umbrella-step units)")
+        initial_time: float = Field(0.5, gt=0.0, le=1000.0, description="first diffusion time tried when bracketing the target")
         max_evaluations: int = Field(6, ge=2, le=100, description="bound on roundness evaluations per clone")
         measure_on: Literal["levelset", "mesh"] = Field("levelset", description="measure roundness on the clone's level set "
                                                          "(as the finished clone is measured) or on its mesh")
@@ -80,11 +82,18 @@ class LaplacianPolisher(Polisher):
         if lo_r > target:
             return PolishResult(shape, False, 0, {col: lo_r, "diffusion_time": 0.0},
                                 f"target {col} {target:.4f} is below the raw clone's {lo_r:.4f} (gap {lo_r - target:+.4f}); smoothing only rounds")
-        hi_t = self.params.max_time
-        hi_s = make(hi_t)
-        hi_r = measured_roundness(hi_s, self.params.measure_on)
-        evals += 1
-        if hi_r < target - self.params.tolerance:
+        # bracket: from initial_time, growing 4x per step up to max_time (most targets bracket at
+        # the first step, which saves the max_time evaluation)
+        hi_t = min(self.params.initial_time, self.params.max_time)
+        while True:
+            hi_s = make(hi_t)
+            hi_r = measured_roundness(hi_s, self.params.measure_on)
+            evals += 1
+            if hi_r >= target - self.params.tolerance or hi_t >= self.params.max_time or evals >= self.params.max_evaluations:
+                break
+            lo_t, lo_r = hi_t, hi_r
+            hi_t = min(4.0 * hi_t, self.params.max_time)
+        if hi_r < target - self.params.tolerance and hi_t >= self.params.max_time:
             return PolishResult(hi_s, False, evals, {col: hi_r, "diffusion_time": hi_t},
                                 f"target {col} {target:.4f} is above {hi_r:.4f} reached at diffusion time {hi_t} (gap {target - hi_r:+.4f})")
         best = (abs(hi_r - target), hi_t, hi_s, hi_r)
