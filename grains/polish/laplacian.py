@@ -59,6 +59,11 @@ class LaplacianPolisher(Polisher):
         if col not in targets:
             return PolishResult(shape, True, 0, {}, f"no {col!r} target: not polished")
         target = float(targets[col])
+        # take the embryo's sibling surfaces off the clone (they would otherwise travel with it
+        # to the store and between workers: 32 x 506 x 3 floats each)
+        alts = getattr(shape, "alternatives", None)
+        if alts is not None:
+            shape.alternatives = None
         v0 = np.asarray(shape.mesh.vertices, float)
         faces = np.asarray(shape.mesh.faces)
         vol0 = float(shape.volume)
@@ -120,7 +125,6 @@ class LaplacianPolisher(Polisher):
                     lo_r = target + 0.5 * (lo_r - target)
                 side = 1
         gap, t, s, r = best
-        alts = getattr(shape, "alternatives", None)
         if alts is not None and self.params.reselect and ("volume_surface_ratio" in targets or "equivalent_diameter" in targets):
             s, r, t, evals = self._reselect(alts, faces, t, s, r, targets, target, evals)
             gap = abs(r - target)
