@@ -33,6 +33,7 @@ class CloneSection(_Strict):
     levelset_padding: int = Field(2, ge=1, le=16, description="empty cells between the clone and the grid border")
     store_meshes: bool = Field(True, description="store each clone's mesh beside its level set")
     measure_vectors: bool = Field(False, description="also measure vector descriptors (node radii) of clones")
+    measure_parents_on_clone_grid: bool = Field(True, description="measure the parents on level sets at the clones' resolution, so both are measured alike")
 
 
 class ReportSection(_Strict):

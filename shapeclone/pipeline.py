@@ -32,6 +32,7 @@ class RunContext:
     pipeline: "Pipeline"
     output: Path
     parents: Population | None = None
+    measured_parents: Population | None = None  # the parents as measured (on the clones' grid)
     clone_run: CloneRun | None = None
     comparison: Any = None
     mechanics: dict[str, Any] | None = None
@@ -61,8 +62,15 @@ def load_parents(ctx: RunContext) -> None:
 
 
 def measure_parents(ctx: RunContext) -> None:
+    """The parents' DNA, measured on level sets at the clones' resolution (``measure_grid``) so
+    that parents and clones are measured the same way; the stored parents keep their native grid."""
     assert ctx.parents is not None
-    dna = ctx.parents.measure(ctx.pipeline.descriptors, progress=ctx.pipeline.progress)
+    pipe = ctx.pipeline
+    measured = ctx.parents.on_grid(pipe.measure_grid, pipe.clone_settings.levelset_padding) if pipe.measure_grid else ctx.parents
+    dna = measured.measure(pipe.descriptors, progress=pipe.progress)
+    ctx.parents.dna = dna
+    ctx.measured_parents = measured
+    ctx.parents.report["measured_on_grid"] = pipe.measure_grid or "native"
     for s, i in zip(ctx.parents.shapes, range(len(dna))):
         s.meta["descriptors"] = {k: float(v[i]) for k, v in dna.columns.items()}
         s.meta["vectors"] = {k: v[i] for k, v in dna.vectors.items()}
@@ -96,7 +104,9 @@ def fit_cloner(ctx: RunContext) -> None:
     if pipe.sampler is None or pipe.embryo is None:
         raise ConfigError("sampler and embryo are required to clone")
     pipe.cloner = Cloner(pipe.sampler, pipe.embryo, pipe.polisher, pipe.quality_controls, pipe.descriptors, pipe.clone_settings)
-    pipe.cloner.fit(ctx.parents)
+    measured = ctx.measured_parents or ctx.parents
+    measured.dna = ctx.parents.dna
+    pipe.cloner.fit(measured)
 
 
 def clone(ctx: RunContext) -> None:
@@ -174,7 +184,7 @@ class Pipeline:
                  workers: int = 1, scheduler: str | None = None, store_meshes: bool = True, progress: bool = True,
                  report_gallery: int = 5, report_bootstrap: int = 2000, report_formats: Sequence[str] = ("png", "svg"),
                  simulate_packings: int = 8, simulate_workers: int = 2, simulate_populations: Sequence[str] = ("parents", "clones"),
-                 config_text: str = "", name: str = "shapeclone-run") -> None:
+                 config_text: str = "", name: str = "shapeclone-run", measure_grid: int | None = 45) -> None:
         self.source = source
         self.descriptors = list(descriptors)
         self.sampler, self.embryo, self.polisher = sampler, embryo, polisher
@@ -191,6 +201,7 @@ class Pipeline:
         self.config_text = config_text
         self.name = name
         self.cloner: Cloner | None = None
+        self.measure_grid = measure_grid
 
     @classmethod
     def from_config(cls, run: Any, progress: bool = True) -> "Pipeline":
@@ -206,7 +217,8 @@ class Pipeline:
             seed=c.seed, output=c.output, workers=c.clone.workers, scheduler=c.clone.scheduler, store_meshes=c.clone.store_meshes,
             progress=progress, report_gallery=c.report.gallery, report_bootstrap=c.report.bootstrap, report_formats=c.report.formats,
             simulate_packings=sim.packings if sim else 8, simulate_workers=sim.workers if sim else 2,
-            simulate_populations=sim.populations if sim else ("parents", "clones"), config_text=run.yaml_text, name=c.name)
+            simulate_populations=sim.populations if sim else ("parents", "clones"), config_text=run.yaml_text, name=c.name,
+            measure_grid=c.clone.levelset_resolution if c.clone.measure_parents_on_clone_grid else None)
 
     def run(self, steps: Sequence[str] = ("extract", "clone", "compare"), log: Callable[[str], None] = print) -> RunContext:
         steps = list(steps)

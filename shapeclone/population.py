@@ -143,6 +143,17 @@ class Population:
     def __iter__(self) -> Iterator["Shape"]:
         return iter(self.shapes)
 
+    def on_grid(self, resolution: int = 45, padding: int = 2) -> "Population":
+        """The same shapes with their level sets recomputed on a ``resolution``³ grid (from the
+        mesh), e.g. to measure parents exactly as clones are measured: curvature-based
+        descriptors such as roundness depend on the grid (see docs/descriptors.md)."""
+        shapes = []
+        for s in self.shapes:
+            t = s.with_levelset(resolution, padding)
+            t.meta = dict(s.meta)
+            shapes.append(t)
+        return Population(shapes=shapes, name=self.name, length_unit=self.length_unit, report=dict(self.report))
+
     def measure(self, descriptors: Iterable["Descriptor"], progress: bool = False) -> DNA:
         """Compute every descriptor for every shape; sets and returns ``self.dna``."""
         descriptors = list(descriptors)

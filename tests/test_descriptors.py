@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from grains.descriptors.convexity import Convexity
 from grains.descriptors.curvature import principal_curvatures
-from grains.descriptors.diameters import Diameters, gradation_curve, gradation_figures
+from grains.descriptors.diameters import Diameters
 from grains.descriptors.principal import EquivalentEllipsoid, PrincipalLengths, principal_lengths
 from grains.descriptors.radii import NodeRadii, node_radii
 from grains.descriptors.roundness import WadellRoundness, wadell_roundness
@@ -204,16 +204,22 @@ def test_star_shapedness_of_non_star_and_convex():
 
 
 # -- gradation -----------------------------------------------------------------------------
-def test_gradation_figures_by_mass_and_count():
+def test_gradation_summary_is_the_core_gradation_by_mass():
+    from shapeclone import DNA
+    from shapeclone.report.gradation import percent_passing_curve
+
     d = np.array([1.0, 2.0, 3.0, 4.0])
-    ds, p = gradation_curve(d, np.ones(4))
-    np.testing.assert_allclose(p, [25, 50, 75, 100])
-    f = gradation_figures(d, np.ones(4))
-    assert f["D60"] == pytest.approx(2.4) and f["D10"] == pytest.approx(1.0)
-    _, pm = gradation_curve(d)  # by mass: weights d³ = 1, 8, 27, 64 (sum 100)
-    np.testing.assert_allclose(pm, [1, 9, 36, 100])
-    fm = gradation_figures(d)
-    assert fm["Cu"] == pytest.approx(fm["D60"] / fm["D10"]) and fm["Cc"] == pytest.approx(fm["D30"] ** 2 / (fm["D60"] * fm["D10"]))
+    _, p = percent_passing_curve(d)  # by count, Hazen positions (i - 1/2) / n
+    np.testing.assert_allclose(p, [12.5, 37.5, 62.5, 87.5])
+    s = Diameters().summarize(DNA({"equivalent_diameter": d, "sieve_diameter": d, "volume": d**3}))
+    # by mass: weights 1, 8, 27, 64 -> Hazen positions 0.5, 5, 22.5, 68 %; D60 interpolated in log d
+    d60 = 3.0 * (4.0 / 3.0) ** ((60 - 22.5) / (68 - 22.5))
+    d30 = 3.0 * (4.0 / 3.0) ** ((30 - 22.5) / (68 - 22.5))
+    d10 = 2.0 * (3.0 / 2.0) ** ((10 - 5) / (22.5 - 5))
+    assert s["equivalent_diameter_D60"] == pytest.approx(d60)
+    assert s["equivalent_diameter_D10"] == pytest.approx(d10)
+    assert s["equivalent_diameter_Cu"] == pytest.approx(d60 / d10)
+    assert s["equivalent_diameter_Cc"] == pytest.approx(d30**2 / (d60 * d10))  # not D30/(D60 D10)
 
 
 # -- the real scan -------------------------------------------------------------------------
