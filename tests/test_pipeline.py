@@ -67,6 +67,7 @@ def test_yaml_run_writes_store_tables_and_report(tmp_path):
     assert "volume_surface_ratio [voxel]" in header and "aspect_ratio [-]" in header
     summary = json.loads((out / "parents_summary.json").read_text())
     assert summary["count"] == len(parents)
+    assert summary["source_report"]["measured_on_grid"] == 45  # parents measured like the clones
     assert (out / "parents_correlation_spearman.csv").exists()
     run = json.loads((out / "run.json").read_text())
     assert set(run["steps"]) == {"extract", "clone", "compare"}

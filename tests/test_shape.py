@@ -124,3 +124,13 @@ def test_shape_touching_grid_border_is_closed():
     X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
     ls = LevelSet(np.sqrt(X**2 + Y**2 + Z**2) - 1.05, [-1, -1, -1], 0.1)
     assert levelset_to_mesh(ls).is_watertight
+
+
+def test_population_on_grid_keeps_meta_and_mesh():
+    from shapeclone import Population
+
+    pop = Population([Shape(mesh=trimesh.creation.icosphere(3, 1.0), meta={"id": "s1"})], name="p", length_unit="mm")
+    grid = pop.on_grid(24, 2)
+    assert grid.shapes[0].levelset.shape == (24, 24, 24)
+    assert grid.shapes[0].meta == {"id": "s1"} and grid.length_unit == "mm"
+    assert grid.shapes[0].mesh is pop.shapes[0].mesh
