@@ -36,28 +36,27 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=EPILOG_MAIN, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
-    p = sub.add_parser("run", help="run the steps of a config (extract, clone, compare, simulate)",
-                       description="Run every step listed in the config's `steps:` (default: extract, clone, compare) and print where the results are.",
-                       epilog="example:\n  shapeclone run examples/snow.yaml --set clone.count=500\n  shapeclone run            # embedded default",
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
-    _add_config_args(p)
-    p = sub.add_parser("extract", help="parents -> store, DNA table (CSV), correlation matrices, summary",
-                       description="Load the parents named in the config, measure their DNA and write parents.h5, parents_dna.csv, "
-                                   "parents_correlation_{pearson,spearman}.csv and parents_summary.json; print the summary.",
-                       epilog="example:\n  shapeclone extract my.yaml --set parents.path=scan.tif --set parents.voxel_size=0.012",
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
-    _add_config_args(p)
-    p = sub.add_parser("clone", help="extract, then clone: accepted clones to clones.h5 and clones_dna.csv",
-                       description="Extract the parents, fit the sampler/embryo/polisher/QC and write the requested number of accepted clones.",
-                       epilog="example:\n  shapeclone clone my.yaml --set clone.count=2000 --set clone.workers=2",
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
-    _add_config_args(p)
-    p = sub.add_parser("simulate", help="mechanical twin test (DEM triaxial) of parents and/or clones",
-                       description="Extract (and clone when the clones are simulated), then run the configured Simulator on several packings per population "
-                                   "and write a table of means with confidence intervals.",
-                       epilog="example:\n  shapeclone simulate my.yaml --set simulate.packings=8 --set simulate.simulator.fidelity=clumps",
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
-    _add_config_args(p)
+    # (name, one-line help, description, examples) of the subcommands that read a run config
+    config_commands = [
+        ("run", "run the steps of a config (extract, clone, compare, simulate)",
+         "Run every step listed in the config's `steps:` (default: extract, clone, compare) and print where the results are.",
+         "shapeclone run examples/snow.yaml --set clone.count=500\n  shapeclone run            # embedded default"),
+        ("extract", "parents -> store, DNA table (CSV), correlation matrices, summary",
+         "Load the parents named in the config, measure their DNA and write parents.h5, parents_dna.csv, "
+         "parents_correlation_{pearson,spearman}.csv and parents_summary.json; print the summary.",
+         "shapeclone extract my.yaml --set parents.path=scan.tif --set parents.voxel_size=0.012"),
+        ("clone", "extract, then clone: accepted clones to clones.h5 and clones_dna.csv",
+         "Extract the parents, fit the sampler/embryo/polisher/QC and write the requested number of accepted clones.",
+         "shapeclone clone my.yaml --set clone.count=2000 --set clone.workers=2"),
+        ("simulate", "mechanical twin test (DEM triaxial) of parents and/or clones",
+         "Extract (and clone when the clones are simulated), then run the configured Simulator on several packings per population "
+         "and write a table of means with confidence intervals.",
+         "shapeclone simulate my.yaml --set simulate.packings=8 --set simulate.simulator.fidelity=clumps"),
+    ]
+    for name, help_, description, example in config_commands:
+        p = sub.add_parser(name, help=help_, description=description, epilog=f"example:\n  {example}",
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        _add_config_args(p)
     p = sub.add_parser("compare", help="compare two stores or DNA tables and write the likeness report",
                        description="Compare A (reference, e.g. parents) with B (e.g. clones). Each may be a shapeclone store (.h5), "
                                    "a DNA table (CSV written by shapeclone) or a Sand Atlas table (CSV).",
