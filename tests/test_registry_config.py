@@ -116,3 +116,11 @@ def test_every_subcommand_help_has_an_example():
         out = subprocess.run([sys.executable, "-m", "shapeclone", *cmd, "--help"], capture_output=True, text=True)
         assert out.returncode == 0
         assert "example" in out.stdout
+
+
+def test_example_configs_validate():
+    examples = sorted((Path(__file__).resolve().parents[1] / "examples").glob("*.yaml"))
+    assert examples, "examples/*.yaml are missing"
+    for path in examples:
+        run = validate(yaml.safe_load(path.read_text()))
+        assert run.stages["source"] is not None, path
