@@ -1,8 +1,10 @@
-"""Soil-mechanics figures from triaxial time series and stress tensors (plain functions)."""
+"""Soil-mechanics figures from triaxial time series and stress tensors (plain functions).
+
+Confidence intervals over repeated runs (mean_ci, difference_ci) are the core's
+(:mod:`shapeclone.mechanics`); this module holds only what is specific to a triaxial test."""
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
 
 
 def mobilised_friction_angle(sigma1: np.ndarray, sigma3: np.ndarray) -> np.ndarray:
@@ -43,25 +45,3 @@ def peak(axial_strain: np.ndarray, friction_deg: np.ndarray, sigma1: np.ndarray,
 def inertial_number(strain_rate: float, diameter: float, density: float, pressure: float) -> float:
     """I = ε̇ d sqrt(ρ / p): quasi-static below ~1e-3."""
     return float(strain_rate * diameter * np.sqrt(density / pressure))
-
-
-def mean_ci(values: np.ndarray, level: float = 0.95) -> tuple[float, float, float]:
-    """Mean and the Student-t confidence interval (low, high) of the mean."""
-    v = np.asarray(values, float)
-    v = v[np.isfinite(v)]
-    m = float(v.mean()) if len(v) else float("nan")
-    if len(v) < 2:
-        return m, float("nan"), float("nan")
-    lo, hi = stats.t.interval(level, len(v) - 1, loc=m, scale=stats.sem(v))
-    return m, float(lo), float(hi)
-
-
-def difference_ci(a: np.ndarray, b: np.ndarray, level: float = 0.95) -> tuple[float, float, float]:
-    """Difference of means b - a with Welch's confidence interval (scipy's ttest_ind)."""
-    a = np.asarray(a, float)[np.isfinite(a)]
-    b = np.asarray(b, float)[np.isfinite(b)]
-    d = float(b.mean() - a.mean()) if len(a) and len(b) else float("nan")
-    if len(a) < 2 or len(b) < 2:
-        return d, float("nan"), float("nan")
-    ci = stats.ttest_ind(b, a, equal_var=False).confidence_interval(level)
-    return d, float(ci.low), float(ci.high)

@@ -125,6 +125,13 @@ class YadeTriaxial(Simulator):
         result.log = f"auto fidelity: chose {chosen}: {why}\n" + result.log
         return result
 
+    def run_many(self, populations, packings: int = 8, seed: int = 0, workers: int = 2, out_dir: str | None = None) -> dict:
+        """``packings`` packings per population in ``workers`` processes, compared by
+        :func:`compare_mechanics` (table, CSV, JSON and the friction-mobilisation figure in
+        ``out_dir``); the return value is a superset of the core's ``summarize_runs``."""
+        out = out_dir or tempfile.mkdtemp(prefix="yade_mechanics_")
+        return compare_mechanics(dict(populations), self, packings=packings, seed=seed, workers=workers, out_dir=out)
+
     # ------------------------------------------------------------------ scene
     def build_scene(self, population, fidelity: str, n_grains: int, rng: np.random.Generator) -> tuple[dict, dict]:
         """Scene parameters (JSON-able) and arrays (npz) for the Yade script."""
@@ -316,12 +323,18 @@ def compare_mechanics(populations: dict, simulator: Simulator, packings: int = 8
     """Run ``packings`` independent packings (seeds) of each population, in ``workers`` processes
     (each an independent Yade subprocess), and compare them.
 
-    Returns {"table": {population: {metric: {"mean", "ci_low", "ci_high", "values"}}},
-    "differences": {"B-A": {metric: {"mean", "ci_low", "ci_high"}}}, "files": {...}} where the
-    difference is each population against the first (e.g. clones - parents) with Welch's 95 %
-    interval. Writes mechanics.json, mechanics.csv and friction_mobilisation.png to ``out_dir``.
+    Returns the core's :func:`shapeclone.mechanics.summarize_runs` shape ("populations": name ->
+    scalar -> {n, mean, std, ci_low, ci_high}; "difference" for two populations; "runs") plus
+    "table": {population: {metric: {n, mean, std, ci_low, ci_high, values}}} for the compared
+    metrics, "differences": {"B-A": {metric: {mean, ci_low, ci_high, relative}}} (each population
+    against the first, e.g. clones - parents, Welch's 95 % interval), "files", and "text" /
+    "tables" / "figures" that the likeness report shows as its mechanics section. Writes
+    mechanics.json, mechanics.csv, mechanics_summary.json and friction_mobilisation.png to
+    ``out_dir``.
     """
     from concurrent.futures import ProcessPoolExecutor
+
+    from shapeclone.mechanics import difference_ci, mean_ci, summarize_runs
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -332,48 +345,51 @@ def compare_mechanics(populations: dict, simulator: Simulator, packings: int = 8
             s = int(seeds[p_i * packings + k].generate_state(1)[0])
             jobs.append((simulator, pop, s, str(out / f"{name}_packing{k}")))
             keys.append(name)
-    if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+    if workers > 1 and len(jobs) > 1:
+        with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
             results = list(pool.map(_one_packing, jobs))
     else:
         results = [_one_packing(j) for j in jobs]
     per_pop: dict[str, list] = {name: [] for name in populations}
     for name, r in zip(keys, results):
         per_pop[name].append(r)
+    summary = summarize_runs({name: [SimulationResult(scalars=r[0]) for r in runs] for name, runs in per_pop.items()}, str(out))
     table = {}
     for name, runs in per_pop.items():
         table[name] = {}
         for m in COMPARED:
             vals = np.array([r[0].get(m, np.nan) for r in runs])
-            mean, lo, hi = mechanics.mean_ci(vals)
-            table[name][m] = {"mean": mean, "ci_low": lo, "ci_high": hi, "values": vals.tolist()}
+            table[name][m] = {**mean_ci(vals), "values": vals.tolist()}
     names = list(populations)
     differences = {}
     for other in names[1:]:
         key = f"{other}-{names[0]}"
         differences[key] = {}
         for m in COMPARED:
-            a = np.array(table[names[0]][m]["values"])
-            b = np.array(table[other][m]["values"])
-            d, lo, hi = mechanics.difference_ci(a, b)
-            differences[key][m] = {"mean": d, "ci_low": lo, "ci_high": hi,
-                                   "relative": d / table[names[0]][m]["mean"] if table[names[0]][m]["mean"] else float("nan")}
+            d = difference_ci(table[names[0]][m]["values"], table[other][m]["values"])
+            differences[key][m] = {"mean": d["difference"], "ci_low": d["ci_low"], "ci_high": d["ci_high"],
+                                   "relative": d["relative_percent"] / 100.0}
     fig = plot_mobilisation({name: [r[1] for r in runs] for name, runs in per_pop.items()}, out / "friction_mobilisation.png",
                             title=f"{simulator.params.n_grains} grains, {packings} packings each")
-    files = {"json": str(out / "mechanics.json"), "csv": str(out / "mechanics.csv"), "figure": str(fig)}
-    report = {"table": table, "differences": differences, "files": files, "packings": packings, "seed": seed,
-              "simulator": simulator.get_params()}
+    files = {"json": str(out / "mechanics.json"), "csv": str(out / "mechanics.csv"), "summary": str(out / "mechanics_summary.json"),
+             "figure": str(fig)}
+    rows = [{"population": name, "metric": m, "mean": table[name][m]["mean"], "ci95_low": table[name][m]["ci_low"],
+             "ci95_high": table[name][m]["ci_high"], "n": table[name][m]["n"]} for name in names for m in COMPARED]
+    rows += [{"population": key, "metric": m, "mean": t["mean"], "ci95_low": t["ci_low"], "ci95_high": t["ci_high"], "n": packings}
+             for key, diffs in differences.items() for m, t in diffs.items()]
+    P = simulator.params
+    text = (f"Drained triaxial test on Yade ({P.fidelity}, {P.n_grains} grains, {packings} packings per population, "
+            f"confining pressure {P.confining_pressure_Pa:g} Pa, to {100 * P.max_axial_strain:g} % axial strain): means with "
+            f"Student-t 95 % intervals over packings; differences against {names[0]} with Welch's 95 % interval.")
+    report = {**summary, "table": table, "differences": differences, "files": files, "packings": packings, "seed": seed,
+              "simulator": simulator.get_params(), "text": text, "tables": {"mechanics": rows},
+              "figures": {"friction mobilisation (mean, min-max band over packings)": str(fig)}}
     (out / "mechanics.json").write_text(json.dumps(report, indent=1, default=float))
     import csv
 
     with open(out / "mechanics.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["population", "metric", "mean", "ci95_low", "ci95_high", "n"])
-        for name in names:
-            for m in COMPARED:
-                t = table[name][m]
-                w.writerow([name, m, t["mean"], t["ci_low"], t["ci_high"], len(t["values"])])
-        for key, diffs in differences.items():
-            for m, t in diffs.items():
-                w.writerow([key, m, t["mean"], t["ci_low"], t["ci_high"], packings])
+        for r in rows:
+            w.writerow([r["population"], r["metric"], r["mean"], r["ci95_low"], r["ci95_high"], r["n"]])
     return report
