@@ -129,7 +129,8 @@ def clone(ctx: RunContext) -> None:
     summ = run.summary()
     (ctx.output / "clone_run.json").write_text(json.dumps(summ, indent=2, default=float))
     ctx.log(f"clones: {summ['clones']} accepted of {summ['attempts']} candidates (acceptance {summ['acceptance_rate']:.1%}), "
-            f"{summ['ms_per_clone']:.1f} ms per clone, {summ['clones_per_second']:.1f} clones/s with {pipe.workers} worker(s)")
+            f"{summ['ms_per_clone']:.1f} ms per clone, {summ['clones_per_second']:.1f} clones/s with {pipe.workers} worker(s)"
+            + ("; sampler acceptance " + ", ".join(f"{k} {v:.1%}" for k, v in summ["sampler_acceptance"].items()) if summ["sampler_acceptance"] else ""))
 
 
 def compare_stage(ctx: RunContext) -> None:

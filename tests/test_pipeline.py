@@ -88,3 +88,14 @@ def test_python_pipeline_equals_yaml_pipeline(parents, tmp_path):
     ctx2 = yaml_pipe.run(["extract", "clone"], log=lambda m: None)
     for a, b in zip(ctx.clones.shapes, ctx2.clones.shapes):
         assert np.array_equal(a.mesh.vertices, b.mesh.vertices)
+
+
+def test_attempt_bound_is_a_clear_error_with_the_acceptance_rate(parents):
+    from shapeclone.errors import SamplingError
+
+    run, pop = parents
+    s = config.validate(config.apply_overrides(run.raw, ["quality_control.0.tolerance=1e-9"])).stages
+    cloner = Cloner(s["sampler"], s["embryo"], s["polisher"], s["quality_controls"], s["descriptors"],
+                    CloneSettings(count=1, max_attempts_per_clone=2)).fit(pop)
+    with pytest.raises(SamplingError, match=r"rejected 2 times .*acceptance rate so far 0\.00%.*volume_surface"):
+        cloner.clone(1, seed=1, progress=False)
