@@ -85,10 +85,10 @@ def _load_population_table(path: str):
         raise InputError(f"{p}: no such file")
     if p.suffix == ".h5":
         from .cloning import dna_from_meta
-        from .io.store import read_shapes
+        from .io.store import read_attrs, read_shapes
 
         shapes = read_shapes(p)
-        return dna_from_meta(shapes), shapes
+        return dna_from_meta(shapes, units=read_attrs(p).get("units") or None), shapes
     head = p.read_text(errors="replace").splitlines()[:1]
     if head and head[0].startswith("Particle ID"):
         from .io.sand_atlas import load_sand_atlas

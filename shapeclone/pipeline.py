@@ -82,7 +82,7 @@ def store_parents(ctx: RunContext) -> None:
     out = ctx.output
     pipe = ctx.pipeline
     with StoreWriter(out / "parents.h5", config_text=pipe.config_text, length_unit=ctx.parents.length_unit, overwrite=True,
-                     attrs={"population": "parents", "report": ctx.parents.report}) as w:
+                     attrs={"population": "parents", "report": ctx.parents.report, "units": ctx.parents.dna.units}) as w:
         for s in ctx.parents.shapes:
             w.append(s)
     ctx.files["parents_store"] = str(out / "parents.h5")
@@ -113,7 +113,8 @@ def clone(ctx: RunContext) -> None:
     pipe = ctx.pipeline
     assert pipe.cloner is not None
     writer = StoreWriter(ctx.output / "clones.h5", config_text=pipe.config_text, length_unit=ctx.parents.length_unit if ctx.parents else "",
-                         with_mesh=pipe.store_meshes, overwrite=True, attrs={"population": "clones", "seed": pipe.seed})
+                         with_mesh=pipe.store_meshes, overwrite=True, attrs={"population": "clones", "seed": pipe.seed,
+                                "units": {c: u for d in pipe.descriptors for c, u in d.columns.items()}})
 
     def commit(shape: Any) -> None:
         writer.append(shape, index=int(shape.meta["id"].rsplit("-", 1)[-1]))

@@ -26,7 +26,7 @@ def _shape(i: int) -> Shape:
 def test_round_trip(tmp_path):
     path = tmp_path / "s.h5"
     shapes = [_shape(i) for i in range(4)]
-    with StoreWriter(path, config_text="seed: 3\n", length_unit="mm") as w:
+    with StoreWriter(path, config_text="seed: 3\n", length_unit="mm", attrs={"units": {"volume": "L^3"}}) as w:
         for s in shapes:
             w.append(s)
     assert not (tmp_path / "s.h5.parts").exists()
@@ -41,7 +41,9 @@ def test_round_trip(tmp_path):
         assert np.array_equal(b.meta["vectors"]["node_radii"], a.meta["vectors"]["node_radii"])
         assert abs(b.volume - a.volume) < 1e-9
     assert read_config(path) == "seed: 3\n"
-    assert np.allclose(store_dna(path)["volume"], [1, 2, 3, 4])
+    dna = store_dna(path)
+    assert np.allclose(dna["volume"], [1, 2, 3, 4])
+    assert dna.units["volume"] == "L^3"
 
 
 def test_existing_store_is_not_overwritten(tmp_path):

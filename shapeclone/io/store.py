@@ -229,8 +229,30 @@ def read_config(path: str | Path) -> str:
     return ""
 
 
+def read_attrs(path: str | Path) -> dict[str, Any]:
+    """The store's run-level attributes (JSON values decoded), e.g. ``units``, ``population``."""
+    path = Path(path)
+    for fp in _files(path):
+        if fp.suffix == ".h5":
+            with h5py.File(fp, "r") as f:
+                _check_format(f, fp)
+                out: dict[str, Any] = {}
+                for k, v in f.attrs.items():
+                    if isinstance(v, bytes):
+                        v = v.decode()
+                    if isinstance(v, str) and v[:1] in "{[":
+                        try:
+                            v = json.loads(v)
+                        except ValueError:
+                            pass
+                    out[k] = v
+                return out
+    return {}
+
+
 def store_dna(path: str | Path):
-    """The DNA table stored with the shapes (their measured descriptors)."""
+    """The DNA table stored with the shapes (their measured descriptors, with units)."""
     from ..cloning import dna_from_meta
 
-    return dna_from_meta(read_shapes(path))
+    units = read_attrs(path).get("units", {})
+    return dna_from_meta(read_shapes(path), units=units if isinstance(units, dict) else None)
