@@ -179,20 +179,28 @@ class Cloner:
         try:
             remote_self = client.scatter(self, broadcast=True)
             futures = [client.submit(_run_batch, remote_self, b, [seeds[i] for i in b], pure=False) for b in batches]
-            for fut in as_completed(futures):
-                yield from fut.result()
+            pending = as_completed(futures)
+            del futures  # hold each result only until it is yielded: memory stays flat in n
+            for fut in pending:
+                batch = fut.result()
+                fut.release()
+                yield from batch
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
 
     def clone(self, n: int | None = None, seed: int = 0, workers: int = 1, scheduler: str | None = None,
-              on_clone: Callable[[Shape], None] | None = None, progress: bool = True) -> CloneRun:
+              on_clone: Callable[[Shape], None] | None = None, progress: bool = True, keep_shapes: int | None = None) -> CloneRun:
         """Make ``n`` accepted clones. ``on_clone`` receives each clone as it is accepted (e.g. a
-        store writer). Raises SamplingError when a clone hits the attempt bound."""
+        store writer). ``keep_shapes``: None keeps every clone's Shape in the returned population;
+        an integer k keeps only clones 0..k-1 (the DNA table always has every clone), so memory
+        stays flat when the clones go to a store. Raises SamplingError when a clone hits the
+        attempt bound."""
         n = self.settings.count if n is None else int(n)
         t0 = time.perf_counter()
         results: dict[int, Shape] = {}
+        rows: dict[int, Shape] = {}  # every clone's DNA row, as a light Shape-free record
         attempts = 0
         unreached = 0
         rejections: Counter[str] = Counter()
@@ -206,33 +214,42 @@ class Cloner:
                 attempts += out.attempts
                 rejections.update(out.rejections)
                 if out.shape is None:
-                    rate = (len(results)) / max(attempts, 1)
+                    rate = len(rows) / max(attempts, 1)
                     raise SamplingError(
                         f"clone {out.index} was rejected {out.attempts} times (clone.max_attempts_per_clone); overall acceptance rate so far "
                         f"{rate:.2%}; rejections by check: {dict(rejections)}. Loosen the quality-control tolerance or raise the bound.")
                 unreached += 0 if out.polish_reached else 1
-                results[out.index] = out.shape
+                rows[out.index] = _DNARow(out.shape.meta)
+                if keep_shapes is None or out.index < keep_shapes:
+                    results[out.index] = out.shape
                 if on_clone is not None:
                     on_clone(out.shape)
                 if bar is not None:
                     bar.update(1)
-                    bar.set_postfix(accept=f"{len(results) / max(attempts, 1):.1%}")
+                    bar.set_postfix(accept=f"{len(rows) / max(attempts, 1):.1%}")
         finally:
             if bar is not None:
                 bar.close()
         shapes = [results[i] for i in sorted(results)]
         units = {c: u for d in self.descriptors for c, u in d.columns.items()}
-        dna = dna_from_meta(shapes, units=units)
+        dna = dna_from_meta([rows[i] for i in sorted(rows)], units=units)
         pop = Population(shapes=shapes, dna=dna, name="clones", length_unit=getattr(self, "length_unit", ""))
         seconds = time.perf_counter() - t0
         return CloneRun(pop, attempts, dict(rejections), seconds, n / max(attempts, 1), dict(self.sampler.acceptance_rates), unreached)
+
+
+class _DNARow:
+    """What the DNA table needs of an accepted clone (its id and measured descriptors)."""
+
+    def __init__(self, meta: dict[str, Any]) -> None:
+        self.meta = {"id": meta.get("id"), "descriptors": meta.get("descriptors", {})}
 
 
 def _run_batch(cloner: Cloner, indices: Sequence[int], seeds: Sequence[np.random.SeedSequence]) -> list[CloneOutcome]:
     return cloner._batch(indices, seeds)
 
 
-def dna_from_meta(shapes: Iterable[Shape], key: str = "descriptors", units: dict[str, str] | None = None) -> DNA:
+def dna_from_meta(shapes: Iterable[Any], key: str = "descriptors", units: dict[str, str] | None = None) -> DNA:
     """The DNA table of shapes that carry their measured descriptors in ``meta[key]``."""
     shapes = list(shapes)
     names: list[str] = []

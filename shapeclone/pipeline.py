@@ -120,8 +120,9 @@ def clone(ctx: RunContext) -> None:
         writer.append(shape, index=int(shape.meta["id"].rsplit("-", 1)[-1]))
 
     try:
+        # Only the gallery's clones stay in memory; the rest are in the store (memory flat in n).
         run = pipe.cloner.clone(pipe.clone_settings.count, seed=pipe.seed, workers=pipe.workers, scheduler=pipe.scheduler,
-                                on_clone=commit, progress=pipe.progress)
+                                on_clone=commit, progress=pipe.progress, keep_shapes=pipe.report_gallery)
     finally:
         writer.close()  # every committed clone stays readable even when the run fails
     ctx.clone_run = run
@@ -159,6 +160,10 @@ def simulate_stage(ctx: RunContext) -> None:
         pop = ctx.parents if name == "parents" else ctx.clones
         if pop is None:
             raise ConfigError(f"simulate.populations: {name!r} is not available in this run (add the step that makes it)")
+        if name == "clones":  # the clone run keeps only a few shapes in memory: read them all back
+            from .io.store import read_shapes
+
+            pop = Population(shapes=read_shapes(ctx.files["clones_store"]), dna=pop.dna, name="clones", length_unit=pop.length_unit)
         pops[name] = pop
     result = pipe.simulator.run_many(pops, packings=pipe.simulate_packings, seed=pipe.seed, workers=pipe.simulate_workers,
                                      out_dir=str(ctx.output / "mechanics"))

@@ -129,7 +129,10 @@ class DNA:
 
 @dataclass
 class Population:
-    """Shapes and, once measured, their DNA. This is what flows between the stages."""
+    """Shapes and, once measured, their DNA. This is what flows between the stages.
+
+    A clone run's population may hold the DNA of every clone but only the first few shapes
+    (the rest are in the store); ``len`` counts the DNA rows."""
 
     shapes: list["Shape"] = field(default_factory=list)
     dna: DNA | None = None
@@ -138,7 +141,8 @@ class Population:
     report: dict[str, Any] = field(default_factory=dict)
 
     def __len__(self) -> int:
-        return len(self.shapes) if self.shapes else (len(self.dna) if self.dna is not None else 0)
+        # the DNA has every member; ``shapes`` may hold only some (a clone run keeps a few in memory)
+        return len(self.dna) if self.dna is not None else len(self.shapes)
 
     def __iter__(self) -> Iterator["Shape"]:
         return iter(self.shapes)
