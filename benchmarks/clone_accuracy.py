@@ -69,14 +69,17 @@ def measure(parents: Population, names=PARENT_DESCRIPTORS) -> None:
 
 
 def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: float = 0.01, count: int = 100,
-          radii_mode: str = "gaussian", candidates: int = 32) -> Cloner:
-    """28 x (18 + 2) embryo, 45³ level sets, V/A QC at ``tolerance`` (thesis: 1 %)."""
+          radii_mode: str = "gaussian", candidates: int = 32, prune: bool = True) -> Cloner:
+    """28 x (18 + 2) embryo, 45³ level sets, V/A QC at ``tolerance`` (thesis: 1 %). With ``prune``
+    and the QC in mode='target' the polisher stops clones whose V/A cannot pass that QC
+    (``volume_surface_tolerance``; no verdict changes, see tests/test_polish_qc.py)."""
+    polish = {"volume_surface_tolerance": tolerance} if prune and qc_mode == "target" else {}
     s_params = {} if sampler == "gaussian_copula" else {"columns": ["aspect_ratio", "c", "roundness", "volume_surface_ratio"]}
     return Cloner(
         registry.create("samplers", sampler, s_params),
         registry.create("embryos", "spherical_mesh", {"azimuthal_zones": 28, "polar_zones": 18, "radii_mode": radii_mode,
                                                       "candidates": candidates}),
-        registry.create("polishers", "laplacian", {}),
+        registry.create("polishers", "laplacian", polish),
         [registry.create("quality_controls", "volume_surface", {"tolerance": tolerance, "mode": qc_mode})],
         [registry.create("descriptors", n, {}) for n in CLONE_DESCRIPTORS],
         CloneSettings(count=count, max_attempts_per_clone=1000, levelset_resolution=45, levelset_padding=2),
@@ -144,7 +147,7 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
     parents = at_clone_resolution(parents)
     measure(parents)
     t_measure = time.perf_counter() - t
-    cl = chain(args.sampler, args.qc_mode, args.tolerance, n_clones).fit(parents)
+    cl = chain(args.sampler, args.qc_mode, args.tolerance, n_clones, prune=not args.no_prune).fit(parents)
     run = cl.clone(n_clones, seed=args.seed, workers=args.workers, progress=not args.quiet)
     res = compare(parents.dna, run.population.dna, COMPARED, args.resamples, rng)
     s = run.summary()
@@ -163,6 +166,7 @@ def main() -> None:
     ap.add_argument("--sampler", default="gaussian_copula", choices=["gaussian_copula", "gsc_histogram"])
     ap.add_argument("--qc-mode", default="target", choices=["target", "conditional"])
     ap.add_argument("--tolerance", type=float, default=0.01)
+    ap.add_argument("--no-prune", action="store_true", help="polish every clone fully (the polisher before V/A pruning)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--resamples", type=int, default=300)
     ap.add_argument("--seed", type=int, default=2018)
@@ -172,7 +176,8 @@ def main() -> None:
     rng = np.random.default_rng(args.seed)
     out: dict = {"config_sampler": args.sampler, "config_qc_mode": args.qc_mode, "config_qc_tolerance": args.tolerance,
                  "config_mesh": "28x(18+2)", "config_levelset_resolution": 45, "config_seed": args.seed,
-                 "config_resamples": args.resamples, "config_workers": args.workers, **machine()}
+                 "config_resamples": args.resamples, "config_workers": args.workers,
+                 "config_polisher_prune": not args.no_prune, **machine()}
     cases = {}
     if args.snow_clones:
         cases["snow"] = run_case("real parents: snow.tif", snow_parents(), args.snow_clones, args, rng)

@@ -20,6 +20,8 @@ import clone_accuracy as cb
 
 CHAINS = {
     "copula": dict(sampler="gaussian_copula", qc_mode="target", radii_mode="gaussian", candidates=32),
+    # the same chain with the polisher before V/A pruning (for the before/after ratio on one box)
+    "copula_unpruned": dict(sampler="gaussian_copula", qc_mode="target", radii_mode="gaussian", candidates=32, prune=False),
     "thesis": dict(sampler="gsc_histogram", qc_mode="conditional", radii_mode="thesis", candidates=1),
 }
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import trimesh
 
 from grains.descriptors.volume_surface import volume_surface_ratio
 from grains.embryo.spherical import SphericalMeshEmbryo
@@ -99,3 +100,49 @@ def test_diameter_check_and_missing_target(sphere_clone):
     assert not qc.check(sphere_clone, {"equivalent_diameter": d / 1.021}, np.random.default_rng(0)).accepted
     with pytest.raises(InputError, match="equivalent_diameter"):
         qc.check(sphere_clone, {"c": 1.0}, np.random.default_rng(0))
+
+
+def test_batch_volume_surface_after_diffusion_matches_trimesh(rough_clone):
+    from grains.polish.smoothing import batch_volume_area, rescale_volume, volume_surface_after_diffusion
+
+    emb = SphericalMeshEmbryo(candidates=4).fit(ellipsoid_parents(40, noise=0.08, seed=11))
+    sibs = emb.grow({"a": 20.0, "b": 14.0, "c": 10.0}, np.random.default_rng(3)).alternatives
+    faces = rough_clone.mesh.faces
+    vol, area = batch_volume_area(sibs, faces)
+    for k in range(len(sibs)):
+        m = trimesh.Trimesh(sibs[k], faces, process=False)
+        assert vol[k] == pytest.approx(m.volume, rel=1e-12) and area[k] == pytest.approx(m.area, rel=1e-12)
+    times = [0.0, 0.25, 1.0]
+    va = volume_surface_after_diffusion(sibs, faces, times)
+    for i, t in enumerate(times):
+        for k in range(len(sibs)):
+            v = rescale_volume(diffuse(sibs[k], faces, t), faces, trimesh.Trimesh(sibs[k], faces, process=False).volume)
+            m = trimesh.Trimesh(v, faces, process=False)
+            assert va[i, k] == pytest.approx(m.volume / m.area, rel=2e-5)  # float32 products
+
+
+def test_volume_surface_pruning_changes_no_outcome():
+    # the same clones polished with and without pruning: every V/A-check verdict is the same and
+    # accepted clones reach their roundness target as often (pruning may bracket from a different
+    # time, so an accepted surface can differ within the roundness tolerance); pruning spends
+    # fewer roundness evaluations
+    emb = SphericalMeshEmbryo(candidates=8).fit(ellipsoid_parents(40, noise=0.08, seed=11))
+    qc = VolumeSurfaceCheck(tolerance=0.01).fit(None, None)
+    grown = emb.grow({"a": 20.0, "b": 14.0, "c": 10.0}, np.random.default_rng(5))
+    raw_va, raw_r = volume_surface_ratio(grown), measured_roundness(grown)
+    verdicts, evals = {True: [], False: []}, {True: 0, False: 0}
+    for va_factor in (0.97, 1.0, 1.02, 1.05, 1.3):
+        for dr in (0.04, 0.12):
+            t = {"a": 20.0, "b": 14.0, "c": 10.0, "roundness": raw_r + dr, "volume_surface_ratio": raw_va * va_factor}
+            for prune in (True, False):
+                shape = grown.with_vertices(grown.mesh.vertices)
+                shape.alternatives = grown.alternatives
+                res = LaplacianPolisher(volume_surface_tolerance=0.01 if prune else None).polish(shape, t, np.random.default_rng(0))
+                ok = qc.check(res.shape, t, np.random.default_rng(0)).accepted
+                verdicts[prune].append((ok, res.reached if ok else None))
+                evals[prune] += res.iterations
+    for (ok1, reached1), (ok0, reached0) in zip(verdicts[True], verdicts[False]):
+        assert ok1 == ok0 and reached1 == reached0
+    n_ok = sum(ok for ok, _ in verdicts[True])
+    assert 0 < n_ok < len(verdicts[True])
+    assert evals[True] < evals[False]

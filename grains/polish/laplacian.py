@@ -10,7 +10,8 @@ from pydantic import Field
 from shapeclone.interfaces import Params, PolishResult, Polisher
 from shapeclone.shape import Shape
 
-from .smoothing import batch_volume_area, batch_volumes, diffuse, diffuse_batch, rescale_batch, rescale_volume
+from .smoothing import (batch_volume_area, batch_volumes, diffuse, diffuse_batch, rescale_batch, rescale_volume,
+                        volume_surface_after_diffusion, window_intervals)
 
 
 def measured_roundness(shape: Shape, on: str = "levelset") -> float:
@@ -41,6 +42,18 @@ class LaplacianPolisher(Polisher):
     When the embryo left sibling surfaces (``shape.alternatives``) and ``reselect`` is on, all of
     them are smoothed by the found time (one matrix product) and the one nearest the V/A and
     equivalent-diameter targets is returned, its roundness re-measured (one more evaluation).
+
+    Pruning (``volume_surface_tolerance``, off when None): V/A after any diffusion time is cheap
+    (one product in the eigenbasis for all siblings), roundness is not (a 45³ level set). So the
+    V/A of every sibling is computed on a grid of times (0, 1/16, 1/8, ... ``max_time``) and the
+    intervals where some sibling can lie within the tolerance of the target V/A are kept; as
+    roundness is monotone in t, each evaluation narrows the interval that can hold the final time,
+    and when no kept interval meets it the polish stops: the surface returned is smoothed to a
+    time in that interval and its V/A misses the target by more than the tolerance (checked), so
+    a volume_surface check in mode='target' with that tolerance rejects it, exactly as it would
+    have rejected the fully polished clone. Set it to that check's tolerance; with
+    mode='conditional' (reference V/A not the target) leave it None. The chosen sibling's final
+    roundness is not re-measured when its V/A already misses (it is rejected anyway).
     """
 
     class Params(Params):
@@ -53,6 +66,35 @@ class LaplacianPolisher(Polisher):
         reselect: bool = Field(True, description="when the embryo grew sibling surfaces, smooth them all by the found time "
                                                  "and keep the one nearest the V/A and diameter targets")
         target_column: str = Field("roundness", min_length=1, description="the target column to reach")
+        volume_surface_tolerance: float | None = Field(None, gt=0.0, le=1.0, description="relative V/A tolerance of the "
+                                                       "volume_surface check (mode='target'); stop polishing a clone as soon "
+                                                       "as no reachable diffusion time can give any sibling a V/A within it. "
+                                                       "None: never stop early")
+
+    def _feasibility(self, shape: Shape, alts: np.ndarray | None, targets: Mapping[str, float]):
+        """(grid times, per-interval flag: can the surface the polish would return have a V/A within
+        the tolerance there). With siblings that is the one the re-selection picks (V/A and
+        diameter cost; the diameter is fixed since volume is); the primary alone at ``max_time``
+        (an unreachable target returns it unselected) is added to the last interval."""
+        p = self.params
+        times = np.unique(np.r_[0.0, 1.0 / 32, 1.0 / 16, 0.125, 0.25, 0.5, 1.0, 2.0, p.initial_time, p.max_time])
+        times = times[times <= p.max_time]
+        faces = np.asarray(shape.mesh.faces)
+        target_va = float(targets["volume_surface_ratio"])
+        tol = p.volume_surface_tolerance * target_va
+        low, high = target_va - tol, target_va + tol
+        if alts is not None and p.reselect:
+            va = volume_surface_after_diffusion(alts, faces, times)
+            fixed = np.zeros(len(alts))
+            if "equivalent_diameter" in targets:
+                d = np.cbrt(6.0 * batch_volumes(alts, faces) / np.pi)
+                fixed = np.log(d / float(targets["equivalent_diameter"])) ** 2
+            ok = window_intervals(times, va, low, high, fixed, target_va)
+            ok[-1] |= low <= va[-1, 0] <= high
+        else:
+            va = volume_surface_after_diffusion(np.asarray(shape.mesh.vertices, float)[None], faces, times)
+            ok = window_intervals(times, va, low, high)
+        return times, ok
 
     def polish(self, shape: Shape, targets: Mapping[str, float], rng: np.random.Generator) -> PolishResult:
         col = self.params.target_column
@@ -78,8 +120,51 @@ class LaplacianPolisher(Polisher):
             return Shape(mesh=mesh, meta=dict(shape.meta), levelset_resolution=shape.levelset_resolution,
                          levelset_padding=shape.levelset_padding, validate=False)
 
+        # -- pruning by V/A (see the class docstring) -------------------------------------------
+        prune = self.params.volume_surface_tolerance is not None and "volume_surface_ratio" in targets
+        target_va = float(targets.get("volume_surface_ratio", np.nan))
+        if prune:
+            grid, open_interval = self._feasibility(shape, alts, targets)
+
+        def va_misses(s: Shape) -> bool:
+            return abs(float(s.volume / s.area) - target_va) > self.params.volume_surface_tolerance * target_va
+
+        def hopeless(lo: float, hi: float) -> bool:
+            """No sibling can meet the V/A tolerance at any time in [lo, hi]."""
+            if not prune:
+                return False
+            meets = (grid[1:] >= lo) & (grid[:-1] <= hi)
+            return not np.any(open_interval & meets)
+
+        def abandon(t: float, s: Shape | None, r: float, evals: int) -> PolishResult | None:
+            s = make(t) if s is None else s
+            if not va_misses(s):  # never hand back an unfinished surface that would pass
+                return None
+            return PolishResult(s, False, evals, {col: r, "diffusion_time": t},
+                                f"stopped after {evals} evaluations: no diffusion time that can give {col} {target:.4f} gives "
+                                f"a V/A within {self.params.volume_surface_tolerance:.2%} of {target_va:.5g}")
+
         evals = 0
         lo_t = 0.0
+        first_hi = min(self.params.initial_time, self.params.max_time)
+        known: dict[float, tuple[Shape, float]] = {}
+        if prune and va_misses(shape):
+            if hopeless(0.0, self.params.max_time):
+                return abandon(0.0, shape, float("nan"), 0)
+            # the raw clone fails, so only a final time inside the open intervals can pass: when
+            # they all end before the first bracket time, try their end first (one evaluation
+            # settles "too little smoothing there" and otherwise is the bracket's upper end)
+            end = float(grid[np.nonzero(open_interval)[0][-1] + 1])
+            if end < first_hi:
+                end_s = make(end)
+                end_r = measured_roundness(end_s, self.params.measure_on)
+                evals += 1
+                if end_r < target - self.params.tolerance:
+                    res = abandon(end, end_s, end_r, evals)
+                    if res is not None:
+                        return res
+                known[end] = (end_s, end_r)
+                first_hi = end
         lo_r = measured_roundness(shape, self.params.measure_on)
         evals += 1
         if abs(lo_r - target) <= self.params.tolerance:
@@ -87,16 +172,27 @@ class LaplacianPolisher(Polisher):
         if lo_r > target:
             return PolishResult(shape, False, 0, {col: lo_r, "diffusion_time": 0.0},
                                 f"target {col} {target:.4f} is below the raw clone's {lo_r:.4f} (gap {lo_r - target:+.4f}); smoothing only rounds")
+        if hopeless(0.0, self.params.max_time):
+            res = abandon(self.params.max_time, None, lo_r, evals)
+            if res is not None:
+                return res
         # bracket: from initial_time, growing 4x per step up to max_time (most targets bracket at
         # the first step, which saves the max_time evaluation)
-        hi_t = min(self.params.initial_time, self.params.max_time)
+        hi_t = first_hi
         while True:
-            hi_s = make(hi_t)
-            hi_r = measured_roundness(hi_s, self.params.measure_on)
-            evals += 1
+            if hi_t in known:
+                hi_s, hi_r = known.pop(hi_t)
+            else:
+                hi_s = make(hi_t)
+                hi_r = measured_roundness(hi_s, self.params.measure_on)
+                evals += 1
             if hi_r >= target - self.params.tolerance or hi_t >= self.params.max_time or evals >= self.params.max_evaluations:
                 break
             lo_t, lo_r = hi_t, hi_r
+            if hopeless(hi_t, self.params.max_time):  # the final time lies beyond hi_t
+                res = abandon(hi_t, hi_s, hi_r, evals)
+                if res is not None:
+                    return res
             hi_t = min(4.0 * hi_t, self.params.max_time)
         if hi_r < target - self.params.tolerance and hi_t >= self.params.max_time:
             return PolishResult(hi_s, False, evals, {col: hi_r, "diffusion_time": hi_t},
@@ -104,6 +200,11 @@ class LaplacianPolisher(Polisher):
         best = (abs(hi_r - target), hi_t, hi_s, hi_r)
         side = 0
         while evals < self.params.max_evaluations and best[0] > self.params.tolerance:
+            if hopeless(lo_t, hi_t):  # the final time lies in [lo_t, hi_t] (roundness is monotone in t)
+                res = abandon(best[1], best[2], best[3], evals)
+                if res is not None:
+                    return res
+                prune = False  # a grid artefact: finish as without pruning
             # Illinois regula falsi on f(t) = roundness(t) - target, bracketed in [lo_t, hi_t]
             flo, fhi = lo_r - target, hi_r - target
             t = hi_t - fhi * (hi_t - lo_t) / (fhi - flo) if fhi != flo else 0.5 * (lo_t + hi_t)
@@ -126,13 +227,15 @@ class LaplacianPolisher(Polisher):
                 side = 1
         gap, t, s, r = best
         if alts is not None and self.params.reselect and ("volume_surface_ratio" in targets or "equivalent_diameter" in targets):
-            s, r, t, evals = self._reselect(alts, faces, t, s, r, targets, target, evals)
+            s, r, t, evals = self._reselect(alts, faces, t, s, r, targets, target, evals,
+                                            skip_if=va_misses if self.params.volume_surface_tolerance is not None and
+                                            "volume_surface_ratio" in targets else None)
             gap = abs(r - target)
-        reached = gap <= self.params.tolerance
+        reached = bool(gap <= self.params.tolerance)
         msg = "" if reached else f"{col} {r:.4f} after {evals} evaluations, target {target:.4f} (gap {target - r:+.4f})"
         return PolishResult(s, reached, evals, {col: r, "diffusion_time": t}, msg)
 
-    def _reselect(self, alts, faces, t, s, r, targets, target, evals):
+    def _reselect(self, alts, faces, t, s, r, targets, target, evals, skip_if=None):
         """Smooth every sibling surface by the found diffusion time (cheap: one product in the
         eigenbasis), keep the one whose V/A and equivalent diameter are nearest the targets, and
         re-measure (and, if needed, re-tune t once by the secant through the primary's slope)."""
@@ -149,6 +252,8 @@ class LaplacianPolisher(Polisher):
         if k == 0:
             return s, r, t, evals
         cand = s.with_vertices(smooth[k]) if hasattr(s, "with_vertices") else s
+        if skip_if is not None and skip_if(cand):  # its V/A fails the check: its roundness is not needed
+            return cand, float("nan"), t, evals
         rk = measured_roundness(cand, self.params.measure_on)
         evals += 1
         return cand, rk, t, evals
