@@ -147,13 +147,14 @@ class Population:
     def __iter__(self) -> Iterator["Shape"]:
         return iter(self.shapes)
 
-    def on_grid(self, resolution: int = 45, padding: int = 2) -> "Population":
+    def on_grid(self, resolution: int = 45, padding: int = 2, method: str = "banded") -> "Population":
         """The same shapes with their level sets recomputed on a ``resolution``³ grid (from the
         mesh), e.g. to measure parents exactly as clones are measured: curvature-based
-        descriptors such as roundness depend on the grid (see docs/descriptors.md)."""
+        descriptors such as roundness depend on the grid (see docs/descriptors.md). The default
+        banded kernel is the one the clones' level sets use."""
         shapes = []
         for s in self.shapes:
-            t = s.with_levelset(resolution, padding)
+            t = s.with_levelset(resolution, padding, method=method)
             t.meta = dict(s.meta)
             shapes.append(t)
         return Population(shapes=shapes, name=self.name, length_unit=self.length_unit, report=dict(self.report))

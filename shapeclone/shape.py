@@ -176,11 +176,13 @@ class Shape:
         T[:3, 3] = -f.axes @ f.centroid
         return self.transformed(T)
 
-    def with_levelset(self, resolution: int | None = None, padding: int | None = None, spacing: float | None = None) -> "Shape":
-        """A copy whose level set is recomputed from the mesh at the given resolution."""
+    def with_levelset(self, resolution: int | None = None, padding: int | None = None, spacing: float | None = None,
+                      method: str = "exact") -> "Shape":
+        """A copy whose level set is recomputed from the mesh at the given resolution
+        (``method``: "exact" or "banded", see :func:`mesh_to_levelset`)."""
         res = resolution or self.levelset_resolution
         pad = self.levelset_padding if padding is None else padding
-        ls = mesh_to_levelset(self.mesh, res, pad, spacing=spacing)
+        ls = mesh_to_levelset(self.mesh, res, pad, spacing=spacing, method=method)
         return Shape(mesh=self.mesh, levelset=ls, meta=dict(self.meta), levelset_resolution=res, levelset_padding=pad, validate=False)
 
     def __repr__(self) -> str:

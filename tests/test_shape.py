@@ -134,3 +134,21 @@ def test_population_on_grid_keeps_meta_and_mesh():
     assert grid.shapes[0].levelset.shape == (24, 24, 24)
     assert grid.shapes[0].meta == {"id": "s1"} and grid.length_unit == "mm"
     assert grid.shapes[0].mesh is pop.shapes[0].mesh
+
+
+@pytest.mark.parametrize("make", [SPHERE[0], ELLIPSOID[0], CUBE[0]], ids=["sphere", "ellipsoid", "cube"])
+def test_banded_levelset_matches_the_exact_one(make):
+    """The default banded kernel against open3d's exact field on every grid point."""
+    mesh = make()
+    exact = mesh_to_levelset(mesh, 32, 2, method="exact")
+    banded = mesh_to_levelset(mesh, 32, 2, method="banded")
+    h = exact.spacing
+    assert np.array_equal(exact.values < 0, banded.values < 0)  # the same sign everywhere
+    # exact within one spacing of the surface: every grid edge that the surface crosses has both
+    # ends there, so marching cubes sees the exact field (measured: 0 error; up to 1 h beyond,
+    # e.g. diagonally off a cube's edges)
+    near = np.abs(exact.values) < h
+    assert np.max(np.abs(banded.values[near] - exact.values[near])) < 1e-3 * h
+    assert Shape(levelset=banded).volume == pytest.approx(Shape(levelset=exact).volume, rel=1e-6)
+    assert np.all(banded.values[~near] * np.sign(exact.values[~near]) >= np.abs(exact.values[~near]) - 1e-3 * h)  # upper bound
+    assert np.max(np.abs(banded.values - exact.values)) < 1.01 * h

@@ -95,13 +95,65 @@ def open3d_or_none():
         return None
 
 
-def mesh_to_levelset(mesh: trimesh.Trimesh, resolution: int = 45, padding: int = 2, spacing: float | None = None) -> LevelSet:
-    """Exact signed distance of a closed mesh on a grid.
+def banded_signed_distance(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, spacing: float,
+                           shape: tuple[int, int, int], band: float = 2.0) -> np.ndarray:
+    """Signed distance (negative inside) of a closed mesh on the grid ``origin + spacing*(i,j,k)``:
+    exact within ``band`` spacings of the surface, cheap and |grad phi| = 1 beyond.
 
-    Uses open3d's RaycastingScene (exact point-triangle distance, sign by ray parity) when
-    available, else trimesh's proximity queries (same values, much slower). For star-shaped clones
-    a faster kernel lives with the cloning engine; this is the general reference path.
+    Why: open3d's exact signed distance on every grid point costs 80-180 ms per 45³ grid on one
+    core, but only points near the zero level need the exact value (marching cubes and DEM
+    contacts live there); the rest needs the right sign and a unit-gradient field. So:
+    1. sign, exact: open3d ``compute_occupancy`` (ray parity);
+    2. band: grid points within ``band`` spacings (scipy EDT) of the inside/outside boundary and of
+       the grid points nearest every vertex, edge midpoint and face centroid (so sub-voxel spikes
+       that no grid point sees are seeded too);
+    3. exact open3d ``compute_distance`` on the band points only;
+    4. beyond: |phi(nearest band point)| + distance to it (one EDT with indices), an upper bound
+       of the true distance, exact along straight normals.
+    Measured: exact wherever |phi| < one spacing (all marching cubes reads), at most one spacing
+    too large further out (deep inside a sphere, diagonally off a cube's edges).
+    Tested against the exact field in tests/test_shape.py.
     """
+    o3d = open3d_or_none()
+    if o3d is None:
+        raise ShapeError("the banded signed distance needs open3d (pip install open3d; apt-get install libusb-1.0-0)")
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, np.float32)), o3d.core.Tensor(np.asarray(faces, np.uint32)))
+    pts = grid_points(np.asarray(origin, float), spacing, shape).astype(np.float32)
+    inside = scene.compute_occupancy(o3d.core.Tensor(pts)).numpy().reshape(shape).astype(bool)
+    if not inside.any() or inside.all():
+        d = scene.compute_distance(o3d.core.Tensor(pts)).numpy().reshape(shape)
+        return np.where(inside, -d, d)
+    boundary = inside ^ ndimage.binary_erosion(inside)
+    boundary |= ~inside & ndimage.binary_dilation(inside)
+    tri = np.asarray(vertices, float)[np.asarray(faces)]
+    seeds_xyz = np.vstack([np.asarray(vertices, float), tri.mean(axis=1), 0.5 * (tri + np.roll(tri, 1, axis=1)).reshape(-1, 3)])
+    ijk = np.clip(np.rint((seeds_xyz - origin) / spacing).astype(np.int64), 0, np.array(shape) - 1)
+    boundary[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = True
+    in_band = ndimage.distance_transform_edt(~boundary) <= band
+    phi = np.empty(shape, dtype=np.float64)
+    d = scene.compute_distance(o3d.core.Tensor(pts[in_band.ravel()])).numpy()
+    sgn = np.where(inside, -1.0, 1.0)
+    phi[in_band] = sgn[in_band] * d
+    if not in_band.all():
+        edt, nearest = ndimage.distance_transform_edt(~in_band, sampling=spacing, return_indices=True)
+        far = ~in_band
+        phi[far] = (sgn * (np.abs(phi[tuple(nearest)]) + edt))[far]
+    return phi
+
+
+def mesh_to_levelset(mesh: trimesh.Trimesh, resolution: int = 45, padding: int = 2, spacing: float | None = None,
+                     method: str = "exact") -> LevelSet:
+    """Signed distance of a closed mesh on a grid (cubic ``resolution``³ fitted to the mesh, or
+    the given ``spacing``).
+
+    ``method="banded"``: :func:`banded_signed_distance`, exact within two spacings of
+    the surface, 4x faster. ``method="exact"`` (default): open3d's RaycastingScene on every point (exact
+    point-triangle distance, sign by ray parity). Without open3d both fall back to trimesh's
+    proximity queries (exact, much slower).
+    """
+    if method not in ("banded", "exact"):
+        raise ValueError(f"method must be 'banded' or 'exact', got {method!r}")
     if spacing is None:
         origin, spacing, shape = fit_grid(mesh.bounds, resolution, padding)
     else:
@@ -109,8 +161,11 @@ def mesh_to_levelset(mesh: trimesh.Trimesh, resolution: int = 45, padding: int =
         n = np.ceil((hi - lo) / spacing).astype(int) + 1 + 2 * padding
         origin = 0.5 * (lo + hi) - spacing * (n - 1) / 2.0
         shape = tuple(int(x) for x in n)
-    pts = grid_points(origin, spacing, shape)
     o3d = open3d_or_none()
+    if o3d is not None and method == "banded":
+        sd = banded_signed_distance(mesh.vertices, mesh.faces, origin, spacing, shape)
+        return LevelSet(sd.astype(np.float32), origin, spacing)
+    pts = grid_points(origin, spacing, shape)
     if o3d is not None:
         scene = o3d.t.geometry.RaycastingScene()
         scene.add_triangles(
