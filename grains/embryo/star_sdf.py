@@ -1,4 +1,8 @@
-"""A fast signed-distance kernel for closed clone meshes: exact near the surface, cheap far away.
+"""The clones' level set: the core's banded signed distance on the grid fitted to the clone.
+
+(The kernel itself lives in ``shapeclone.geometry.levelset.banded_signed_distance``; its
+rationale is kept here.) A fast signed-distance kernel for closed clone meshes: exact near the
+surface, cheap far away.
 
 Why: open3d's exact ``compute_signed_distance`` on every grid point (the reference path in
 ``shapeclone.geometry.levelset.mesh_to_levelset``) costs 80-180 ms per 45³ grid on one core,
@@ -22,45 +26,8 @@ full open3d field in tests/test_embryo.py (|error| near the surface, sign everyw
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
 
-from shapeclone.geometry.levelset import LevelSet, fit_grid, grid_points
-
-
-def _scene(vertices: np.ndarray, faces: np.ndarray):
-    import open3d as o3d
-
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, np.float32)), o3d.core.Tensor(np.asarray(faces, np.uint32)))
-    return scene, o3d
-
-
-def banded_signed_distance(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, spacing: float,
-                           shape: tuple[int, int, int], band: float = 2.0) -> np.ndarray:
-    """Signed distance (negative inside) of a closed mesh on the grid ``origin + spacing*(i,j,k)``:
-    exact within ``band`` spacings of the surface, |phi(nearest band point)| + distance beyond."""
-    scene, o3d = _scene(vertices, faces)
-    pts = grid_points(np.asarray(origin, float), spacing, shape).astype(np.float32)
-    inside = scene.compute_occupancy(o3d.core.Tensor(pts)).numpy().reshape(shape).astype(bool)
-    if not inside.any() or inside.all():
-        d = scene.compute_distance(o3d.core.Tensor(pts)).numpy().reshape(shape)
-        return np.where(inside, -d, d)
-    boundary = inside ^ ndimage.binary_erosion(inside)
-    boundary |= ~inside & ndimage.binary_dilation(inside)
-    tri = np.asarray(vertices, float)[np.asarray(faces)]
-    seeds_xyz = np.vstack([np.asarray(vertices, float), tri.mean(axis=1), 0.5 * (tri + np.roll(tri, 1, axis=1)).reshape(-1, 3)])
-    ijk = np.clip(np.rint((seeds_xyz - origin) / spacing).astype(np.int64), 0, np.array(shape) - 1)
-    boundary[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = True
-    in_band = ndimage.distance_transform_edt(~boundary) <= band
-    phi = np.empty(shape, dtype=np.float64)
-    d = scene.compute_distance(o3d.core.Tensor(pts[in_band.ravel()])).numpy()
-    sgn = np.where(inside, -1.0, 1.0)
-    phi[in_band] = sgn[in_band] * d
-    if not in_band.all():
-        edt, nearest = ndimage.distance_transform_edt(~in_band, sampling=spacing, return_indices=True)
-        far = ~in_band
-        phi[far] = (sgn * (np.abs(phi[tuple(nearest)]) + edt))[far]
-    return phi
+from shapeclone.geometry.levelset import LevelSet, banded_signed_distance, fit_grid
 
 
 def fast_levelset(vertices: np.ndarray, faces: np.ndarray, resolution: int = 45, padding: int = 2, band: float = 2.0) -> LevelSet:
