@@ -45,13 +45,8 @@ COMPARED = ["a", "b", "c", "aspect_ratio", "elongation", "flatness", "roundness"
 def at_clone_resolution(parents: Population, resolution: int = 45, padding: int = 2) -> Population:
     """The parents with their level set recomputed on the clones' grid (45³), so parents and clones
     are measured the same way (roundness depends strongly on the grid: on the snow grains at their
-    native 1-voxel spacing it reads ~0.1 higher than at 45³)."""
-    shapes = []
-    for s in parents.shapes:
-        t = s.with_levelset(resolution, padding)
-        t.meta = dict(s.meta)
-        shapes.append(t)
-    return Population(shapes=shapes, name=parents.name, length_unit=parents.length_unit, report=dict(parents.report))
+    native 1-voxel spacing it reads ~0.1 higher than at 45³). The pipeline does the same."""
+    return parents.on_grid(resolution, padding)
 
 
 def snow_parents() -> Population:
