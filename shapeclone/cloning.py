@@ -93,6 +93,7 @@ class Cloner:
         self.embryo.fit(parents)
         if self.polisher is not None:
             self.polisher.fit(parents)
+            self.polisher.bind_quality_controls(self.quality_controls)
         for qc in self.quality_controls:
             qc.fit(parents, self.sampler)
         self.length_unit = parents.length_unit

@@ -170,6 +170,11 @@ class Polisher(Plugin):
         self._fitted = True
         return self
 
+    def bind_quality_controls(self, quality_controls: "list[QualityControl]") -> None:
+        """Told by the clone loop which checks will judge its output, so a polisher may stop
+        early on a candidate that cannot pass them (it must never skip the checks themselves)."""
+        self.quality_controls = list(quality_controls)
+
     def polish(self, shape: "Shape", targets: Mapping[str, float], rng: np.random.Generator) -> "PolishResult":  # pragma: no cover
         raise NotImplementedError
 

@@ -146,3 +146,16 @@ def test_volume_surface_pruning_changes_no_outcome():
     n_ok = sum(ok for ok, _ in verdicts[True])
     assert 0 < n_ok < len(verdicts[True])
     assert evals[True] < evals[False]
+
+
+def test_pruning_tolerance_comes_from_the_bound_quality_control():
+    from grains.polish.laplacian import LaplacianPolisher
+    from grains.quality.checks import DiameterCheck, VolumeSurfaceCheck
+
+    pol = LaplacianPolisher()
+    assert pol.va_tolerance is None
+    pol.bind_quality_controls([DiameterCheck(tolerance=0.02), VolumeSurfaceCheck(tolerance=0.015)])
+    assert pol.va_tolerance == 0.015
+    pol.bind_quality_controls([VolumeSurfaceCheck(tolerance=0.015, mode="conditional")])
+    assert pol.va_tolerance is None  # a conditional reference is not the target V/A: no pruning
+    assert LaplacianPolisher(volume_surface_tolerance=0.03).va_tolerance == 0.03

@@ -43,7 +43,9 @@ class LaplacianPolisher(Polisher):
     them are smoothed by the found time (one matrix product) and the one nearest the V/A and
     equivalent-diameter targets is returned, its roundness re-measured (one more evaluation).
 
-    Pruning (``volume_surface_tolerance``, off when None): V/A after any diffusion time is cheap
+    Pruning (``volume_surface_tolerance``; when None, the tolerance of the V/A quality control
+    the clone loop binds to the polisher, if that check uses the clone's own target; off for a
+    conditional reference): V/A after any diffusion time is cheap
     (one product in the eigenbasis for all siblings), roundness is not (a 45³ level set). So the
     V/A of every sibling is computed on a grid of times (0, 1/16, 1/8, ... ``max_time``) and the
     intervals where some sibling can lie within the tolerance of the target V/A are kept; as
@@ -81,7 +83,7 @@ class LaplacianPolisher(Polisher):
         times = times[times <= p.max_time]
         faces = np.asarray(shape.mesh.faces)
         target_va = float(targets["volume_surface_ratio"])
-        tol = p.volume_surface_tolerance * target_va
+        tol = self.va_tolerance * target_va
         low, high = target_va - tol, target_va + tol
         if alts is not None and p.reselect:
             va = volume_surface_after_diffusion(alts, faces, times)
@@ -95,6 +97,19 @@ class LaplacianPolisher(Polisher):
             va = volume_surface_after_diffusion(np.asarray(shape.mesh.vertices, float)[None], faces, times)
             ok = window_intervals(times, va, low, high)
         return times, ok
+
+    @property
+    def va_tolerance(self) -> float | None:
+        """The V/A tolerance used for pruning: ``volume_surface_tolerance`` when set, else that of
+        a bound quality control checking V/A against the clone's own target (``mode='target'``);
+        None (no pruning) for a conditional reference, which is not the target V/A."""
+        if self.params.volume_surface_tolerance is not None:
+            return self.params.volume_surface_tolerance
+        for qc in getattr(self, "quality_controls", ()):
+            prm = getattr(qc, "params", None)
+            if getattr(qc, "column", None) == "volume_surface_ratio" and getattr(prm, "mode", None) == "target":
+                return float(prm.tolerance)
+        return None
 
     def polish(self, shape: Shape, targets: Mapping[str, float], rng: np.random.Generator) -> PolishResult:
         col = self.params.target_column
@@ -121,13 +136,13 @@ class LaplacianPolisher(Polisher):
                          levelset_padding=shape.levelset_padding, validate=False)
 
         # -- pruning by V/A (see the class docstring) -------------------------------------------
-        prune = self.params.volume_surface_tolerance is not None and "volume_surface_ratio" in targets
+        prune = self.va_tolerance is not None and "volume_surface_ratio" in targets
         target_va = float(targets.get("volume_surface_ratio", np.nan))
         if prune:
             grid, open_interval = self._feasibility(shape, alts, targets)
 
         def va_misses(s: Shape) -> bool:
-            return abs(float(s.volume / s.area) - target_va) > self.params.volume_surface_tolerance * target_va
+            return abs(float(s.volume / s.area) - target_va) > self.va_tolerance * target_va
 
         def hopeless(lo: float, hi: float) -> bool:
             """No sibling can meet the V/A tolerance at any time in [lo, hi]."""
@@ -142,7 +157,7 @@ class LaplacianPolisher(Polisher):
                 return None
             return PolishResult(s, False, evals, {col: r, "diffusion_time": t},
                                 f"stopped after {evals} evaluations: no diffusion time that can give {col} {target:.4f} gives "
-                                f"a V/A within {self.params.volume_surface_tolerance:.2%} of {target_va:.5g}")
+                                f"a V/A within {self.va_tolerance:.2%} of {target_va:.5g}")
 
         evals = 0
         lo_t = 0.0
@@ -228,7 +243,7 @@ class LaplacianPolisher(Polisher):
         gap, t, s, r = best
         if alts is not None and self.params.reselect and ("volume_surface_ratio" in targets or "equivalent_diameter" in targets):
             s, r, t, evals = self._reselect(alts, faces, t, s, r, targets, target, evals,
-                                            skip_if=va_misses if self.params.volume_surface_tolerance is not None and
+                                            skip_if=va_misses if self.va_tolerance is not None and
                                             "volume_surface_ratio" in targets else None)
             gap = abs(r - target)
         reached = bool(gap <= self.params.tolerance)
