@@ -233,21 +233,21 @@ def snow_dna():
 
 
 def test_real_snow_grains(snow_dna):
-    """Figures measured once on the bundled snow.tif (106 whole grains after XRCTSource's Otsu +
-    watershed, default parameters), 2025: means a 24.0, b 17.4, c 13.6 voxels, sphericity 0.803,
-    convexity 0.794, roundness 0.715, star_shapedness 0.989 with 57% of grains not fully
-    star-shaped about their centroid (a few % of their directions cross the surface 3 times:
-    snow grains are sintered, branchy). Tolerances are a few % so a segmentation tweak that moves
-    the grain count a little passes, but a broken definition does not."""
+    """Figures measured once on the bundled snow.tif (89 whole grains after XRCTSource's Otsu +
+    h-maxima watershed, default parameters; native resolution): means a 25.5, b 17.6, c 13.6 voxels,
+    sphericity 0.804, convexity 0.802, roundness 0.726, star_shapedness 0.992 with 52 of 89 grains
+    (58 %) not fully star-shaped about their centroid (a few % of their directions cross the
+    surface 3 times: snow grains are sintered, branchy). Tolerances are a few % so a segmentation
+    tweak that moves the grain count a little passes, but a broken definition does not."""
     pop, dna = snow_dna
     assert 80 <= len(dna) <= 130
-    assert np.mean(dna["a"]) == pytest.approx(24.0, rel=0.08)
-    assert np.mean(dna["c"]) == pytest.approx(13.6, rel=0.08)
+    assert np.mean(dna["a"]) == pytest.approx(25.5, rel=0.05)
+    assert np.mean(dna["c"]) == pytest.approx(13.6, rel=0.05)
     assert np.all(dna["a"] >= dna["b"]) and np.all(dna["b"] >= dna["c"])
-    assert np.mean(dna["sphericity"]) == pytest.approx(0.803, abs=0.03)
+    assert np.mean(dna["sphericity"]) == pytest.approx(0.804, abs=0.02)
     assert np.all((dna["sphericity"] > 0) & (dna["sphericity"] < 1))
-    assert np.mean(dna["convexity"]) == pytest.approx(0.794, abs=0.03)
-    assert np.mean(dna["roundness"]) == pytest.approx(0.715, abs=0.05)
+    assert np.mean(dna["convexity"]) == pytest.approx(0.802, abs=0.02)
+    assert np.mean(dna["roundness"]) == pytest.approx(0.726, abs=0.03)
     assert np.all((dna["roundness"] > 0) & (dna["roundness"] <= 1))
     non_star = np.mean(dna["star_shapedness"] < 1)
     assert 0.35 < non_star < 0.75
