@@ -8,8 +8,12 @@ machine) and benchmarks/results/dem_fidelity.png.
     nice -n 10 .venv/bin/python benchmarks/dem_fidelity.py --grains 125
     nice -n 10 .venv/bin/python benchmarks/dem_fidelity.py --grains 64 --strain 0.1 --inertial 2.5e-3  # small
 
+    nice -n 10 .venv/bin/python benchmarks/dem_fidelity.py --target   # 1000 clumps to 20 %, alone
+
 Targets (issue): 1000 grains hydrostatic+triaxial <= 2 min at clump fidelity on 2 cores;
-125 level-set grains <= 10 min.
+125 level-set grains <= 10 min. ``--target`` times that 1000-grain clump case alone (with the
+speed settings below, which it records) and merges its keys into the existing results JSON
+instead of replacing the ladder's.
 """
 from __future__ import annotations
 
@@ -68,22 +72,39 @@ def main(argv=None) -> dict:
     ap.add_argument("--population", choices=["snow", "ellipsoids"], default="snow")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workdir", default=None)
+    ap.add_argument("--target", action="store_true", help="time the 1000-grain clump case alone (20 %% strain); merge into --out")
+    ap.add_argument("--threads", type=int, default=1, help="OpenMP threads of each Yade run")
+    ap.add_argument("--mass-floor", type=float, default=0.0, help="selective mass scaling: mass floor as a fraction of the mean grain mass")
+    ap.add_argument("--clump-coverage", type=float, default=1.0, help="stop adding clump spheres at this coverage")
+    ap.add_argument("--record-strain", type=float, default=0.0, help="axial strain between recorded samples (0: every 100 steps)")
+    ap.add_argument("--compaction-friction", type=float, default=None, help="inter-grain friction during compaction [deg] (None: the default)")
     ap.add_argument("--out", default=str(RESULTS / "dem_fidelity.json"))
     args = ap.parse_args(argv)
+    if args.target:
+        args.grains, args.levels, args.strain = 1000, ["clumps"], 0.20
 
     pop = load_population(args.population)
     work = Path(args.workdir or tempfile.mkdtemp(prefix="dem_fidelity_"))
     rows = {}
     for level in args.levels:
+        extra = {} if args.compaction_friction is None else {"compaction_friction_deg": args.compaction_friction}
         sim = YadeTriaxial(n_grains=args.grains, fidelity=level, max_axial_strain=args.strain, inertial_number=args.inertial,
-                           clump_spheres=args.clump_spheres, surface_nodes=args.surface_nodes)
+                           clump_spheres=args.clump_spheres, surface_nodes=args.surface_nodes, threads=args.threads,
+                           mass_floor_fraction=args.mass_floor, clump_target_coverage=args.clump_coverage,
+                           record_every_strain=args.record_strain, **extra)
+        load_before = os.getloadavg()[0]
         t0 = time.perf_counter()
         res = sim.run(pop, np.random.default_rng(args.seed), str(work / level))
         wall = time.perf_counter() - t0
         s = res.scalars
         rows[level] = {"wall_s": wall, "yade_s": s["wall_time_s"] - s["build_time_s"], "build_s": s["build_time_s"],
                        "peak_friction_deg": s["peak_friction_angle_deg"], "strain_at_peak": s["axial_strain_at_peak"],
-                       "hydro_porosity": s["hydro_porosity"], "steps": s["total_steps"]}
+                       "hydro_porosity": s["hydro_porosity"], "steps": s["total_steps"], "hydro_steps": s["hydro_steps"],
+                       "inertial_number": s["inertial_number"], "inertial_number_max": s["inertial_number_max"],
+                       "dt_s": s["dt_s"], "clump_mean_spheres": s.get("clump_mean_spheres", float("nan")),
+                       "load_avg_1min_before": load_before, "load_avg_1min_after": os.getloadavg()[0]}
+        print(f"   I = {s['inertial_number']:.2g} (max per grain {s['inertial_number_max']:.2g}), dt = {s['dt_s']:.3g} s, "
+              f"{int(s['hydro_steps'])} hydrostatic steps, load {load_before:.1f} -> {os.getloadavg()[0]:.1f}", flush=True)
         print(f"{level:9s} wall {wall:8.1f} s   peak phi {s['peak_friction_angle_deg']:6.2f} deg at {100 * s['axial_strain_at_peak']:5.2f} %"
               f"   porosity {s['hydro_porosity']:.3f}   steps {int(s['total_steps'])}", flush=True)
     finest = args.levels[-1]
@@ -100,8 +121,22 @@ def main(argv=None) -> dict:
     print("\nlevel      wall [s]  speed-up  |d peak phi| to " + finest + " [deg]")
     for level, r in rows.items():
         print(f"{level:9s} {r['wall_s']:9.1f} {rows[finest]['wall_s'] / r['wall_s']:9.1f} {r['peak_diff_to_finest_deg']:12.2f}")
+    config = {k: v for k, v in vars(args).items() if k not in ("out", "workdir")}
+    if args.target:
+        r = rows["clumps"]
+        n = args.grains
+        for key in ("inertial_number", "inertial_number_max", "dt_s", "clump_mean_spheres", "hydro_steps", "steps",
+                    "load_avg_1min_before", "load_avg_1min_after"):
+            out[f"{key}_clumps_{n}"] = r[key]
+        out = {k: v for k, v in out.items() if not k.startswith(("peak_diff_to_", "speedup_vs_"))}
+        report = json.loads(Path(args.out).read_text()) if Path(args.out).exists() else {}
+        report.update(out)
+        report["config_target_clumps_1000"] = config
+        report["machine_target_clumps_1000"] = machine()
+        Path(args.out).write_text(json.dumps(report, indent=1))
+        return report
     report = dict(out)
-    report["config"] = {k: v for k, v in vars(args).items() if k not in ("out", "workdir")}
+    report["config"] = config
     report["config"]["note"] = "one run per level (same packing seed): differences include packing noise"
     report["machine"] = machine()
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

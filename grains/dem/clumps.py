@@ -112,13 +112,17 @@ def coverage_matrix(centers: np.ndarray, radii: np.ndarray, points: np.ndarray) 
     return sparse.csr_matrix((np.ones(len(r), np.float64), (r, c)), shape=(len(centers), len(points)))
 
 
-def max_coverage(A: sparse.csr_matrix, n_spheres: int, min_gain_fraction: float = 0.0, refine_sweeps: int = 3) -> list[int]:
+def max_coverage(A: sparse.csr_matrix, n_spheres: int, min_gain_fraction: float = 0.0, refine_sweeps: int = 3,
+                 target_coverage: float = 1.0) -> list[int]:
     """Indices of up to ``n_spheres`` rows of A whose union covers most columns (greedy, then
-    swap refinement). Stops adding when a row gains less than ``min_gain_fraction`` of all columns."""
+    swap refinement). Stops adding when a row gains less than ``min_gain_fraction`` of all columns
+    or once the union covers ``target_coverage`` of them."""
     n_points = A.shape[1]
     counts = np.zeros(n_points)
     chosen: list[int] = []
     for _ in range(n_spheres):
+        if chosen and np.count_nonzero(counts) >= target_coverage * n_points:
+            break
         gain = A @ (counts == 0).astype(float)
         if chosen:
             gain[chosen] = -1
@@ -153,8 +157,9 @@ def union_signed_distance(points: np.ndarray, centers: np.ndarray, radii: np.nda
 
 
 def clump_from_levelset(ls: LevelSet, n_spheres: int = 10, min_gain_fraction: float = 0.002,
-                        min_radius_fraction: float = 0.1, refine_sweeps: int = 3) -> ClumpFit:
-    """Fit a clump of at most ``n_spheres`` inscribed spheres to a level set (see module doc)."""
+                        min_radius_fraction: float = 0.1, refine_sweeps: int = 3, target_coverage: float = 1.0) -> ClumpFit:
+    """Fit a clump of at most ``n_spheres`` inscribed spheres to a level set (see module doc);
+    fewer when the union already covers ``target_coverage`` of the grain's volume."""
     if n_spheres < 1:
         raise ShapeError(f"n_spheres must be >= 1, got {n_spheres}")
     values = np.asarray(ls.values, float)
@@ -163,7 +168,7 @@ def clump_from_levelset(ls: LevelSet, n_spheres: int = 10, min_gain_fraction: fl
     inside = values.ravel() < 0
     pts_in = pts_all[inside]
     A = coverage_matrix(centers_c, radii_c, pts_in)
-    chosen = max_coverage(A, n_spheres, min_gain_fraction, refine_sweeps)
+    chosen = max_coverage(A, n_spheres, min_gain_fraction, refine_sweeps, target_coverage)
     centers, radii = centers_c[chosen], radii_c[chosen]
     return measure_clump(ls, centers, radii)
 

@@ -58,14 +58,15 @@ class YadeTriaxial(Simulator):
         young_modulus_Pa: float = Field(1e8, gt=0, description="contact modulus: kn = E * mean diameter (stiffness level kn/(p d) = 1000 at the defaults)")
         shear_ratio: float = Field(0.7, ge=0, le=1, description="ks / kn")
         friction_deg: float = Field(30.0, ge=0, lt=90, description="inter-grain friction angle during triaxial compression [deg]")
-        compaction_friction_deg: Optional[float] = Field(None, ge=0, lt=90, description="friction during hydrostatic compression (lower: denser); None = friction_deg")
+        compaction_friction_deg: Optional[float] = Field(0.0, ge=0, lt=90, description="inter-grain friction during hydrostatic compression; 0 (default): frictionless compaction to a dense packing, friction_deg restored on every contact before shearing; None = friction_deg (a loose packing)")
         confining_pressure_Pa: float = Field(100e3, gt=0, description="hydrostatic / lateral confining pressure [Pa] (thesis: 5.1 in its model units; 100 kPa is a standard laboratory value)")
         sample_aspect: float = Field(2.0, gt=0.2, le=5, description="initial sample height / width (thesis: 2.0-2.1)")
         packing_gap: float = Field(0.05, ge=0.0, le=2.0, description="lattice cell = largest circumscribed diameter * (1 + gap)")
         mixing_distance: float = Field(1.0, ge=0, le=20, description="gravity-free mixing before compaction: mean travel in mean diameters (0: none)")
-        mixing_speed: float = Field(0.05, gt=0, le=1, description="mixing speed as a fraction of sqrt(p/rho)")
+        mixing_speed: float = Field(0.2, gt=0, le=1, description="mixing speed as a fraction of sqrt(p/rho)")
         damping: float = Field(0.2, ge=0, lt=1, description="Yade's local non-viscous damping")
         dt_factor: float = Field(0.2, gt=0, le=50, description="time step as a multiple of sqrt(m_min/kn)")
+        mass_floor_fraction: float = Field(0.0, ge=0, le=1, description="selective mass scaling: grains lighter than this fraction of the mean grain mass get mass (and inertia) raised to it, so the smallest grain does not set the time step; the largest resulting per-grain inertial number is reported (inertial_number_max); 0: off")
         inertial_number: float = Field(1e-3, gt=0, le=0.5, description="target inertial number of triaxial loading (quasi-static <= 1e-3)")
         compaction_inertial_number: float = Field(1e-2, gt=0, le=1, description="cap of the wall speed during hydrostatic compaction, as an inertial number")
         max_axial_strain: float = Field(0.20, gt=0, le=0.5, description="axial strain at which the triaxial phase stops (thesis: 20 %)")
@@ -78,9 +79,12 @@ class YadeTriaxial(Simulator):
         servo_gain: float = Field(0.5, gt=0, le=1, description="fraction of the wall-force error corrected per servo period")
         servo_every: int = Field(10, ge=1, description="steps between servo updates")
         check_every: int = Field(200, ge=10, description="steps between health checks")
-        record_every: int = Field(100, ge=10, description="steps between recorded samples of the time series")
+        record_every: int = Field(100, ge=10, description="steps between recorded samples of the time series (when record_every_strain is 0)")
+        record_every_strain: float = Field(0.0005, ge=0, le=0.05, description="axial strain between recorded samples (overrides record_every; 0: use record_every)")
+        threads: int = Field(1, ge=1, le=64, description="OpenMP threads of the Yade run (yade -jN)")
         clump_spheres: int = Field(10, ge=1, le=200, description="max spheres per clump")
         clump_min_gain: float = Field(0.002, ge=0, le=0.5, description="stop adding spheres when one covers less than this volume fraction")
+        clump_target_coverage: float = Field(1.0, gt=0, le=1, description="stop adding spheres once the union covers this fraction of the grain's volume (1: never)")
         clump_resolution: int = Field(25, ge=8, le=120, description="level-set grid points per axis used to fit clumps (odd: a symmetric grain keeps a grid point at its centre)")
         clump_discretization: int = Field(10, ge=0, description="Yade's grid for the clump mass of overlapping spheres")
         levelset_resolution: int = Field(25, ge=8, le=120, description="grid points per axis of each Yade LevelSet body")
@@ -148,7 +152,8 @@ class YadeTriaxial(Simulator):
             info = {"volume": float(s.volume), "d_eq": (6.0 * s.volume / np.pi) ** (1.0 / 3.0),
                     "r_circ": float(np.linalg.norm(np.asarray(s.mesh.vertices), axis=1).max())}
             if fidelity == "clumps":
-                fit = clump_from_levelset(s.with_levelset(P.clump_resolution).levelset, P.clump_spheres, P.clump_min_gain)
+                fit = clump_from_levelset(s.with_levelset(P.clump_resolution).levelset, P.clump_spheres, P.clump_min_gain,
+                                          target_coverage=P.clump_target_coverage)
                 info.update(clump_centers=fit.centers, clump_radii=fit.radii, clump_union=fit.union_volume,
                             clump_coverage=fit.coverage, clump_surface_error=fit.surface_error_mean)
                 info["r_circ"] = max(info["r_circ"], float((np.linalg.norm(fit.centers, axis=1) + fit.radii).max()))
@@ -185,7 +190,13 @@ class YadeTriaxial(Simulator):
         v_mix = P.mixing_speed * np.sqrt(P.confining_pressure_Pa / P.density)
         directions = rng.normal(size=(n_grains, 3))
         arrays["mixing_velocities"] = v_mix * directions / np.linalg.norm(directions, axis=1, keepdims=True)
-        dt = P.dt_factor * np.sqrt(P.density * float(arrays["volumes"].min()) / kn)
+        masses = P.density * arrays["volumes"]
+        mass_floor = P.mass_floor_fraction * float(masses.mean())
+        dt = P.dt_factor * np.sqrt(max(float(masses.min()), mass_floor) / kn)
+        # per-grain inertial number with each grain's (scaled) density: the mass-scaled small
+        # grains are the least quasi-static ones
+        rho_eff = np.maximum(masses, mass_floor) / arrays["volumes"]
+        inertial_max = float(np.max(strain_rate * arrays["diameters"] * np.sqrt(rho_eff / P.confining_pressure_Pa)))
         scene = {
             "mixing_steps": int(np.ceil(P.mixing_distance * d_mean / (v_mix * dt))),
             "fidelity": fidelity, "density": P.density, "kn": kn, "ks": P.shear_ratio * kn,
@@ -197,7 +208,8 @@ class YadeTriaxial(Simulator):
             "porosity_plateau_tol": P.porosity_plateau_tol, "plateau_window": P.plateau_window,
             "unbalanced_force_tol": P.unbalanced_force_tol, "max_hydrostatic_steps": P.max_hydrostatic_steps,
             "servo_gain": P.servo_gain, "servo_every": P.servo_every, "check_every": P.check_every,
-            "record_every": P.record_every, "clump_discretization": P.clump_discretization,
+            "record_every": P.record_every, "record_every_strain": P.record_every_strain,
+            "mass_floor_kg": mass_floor, "inertial_number_max": inertial_max, "clump_discretization": P.clump_discretization,
             "surface_nodes": P.surface_nodes, "levelset_volume_tolerance": P.levelset_volume_tolerance,
             "max_overlap_fraction": P.max_overlap_fraction, "max_kinetic_energy_ratio": P.max_kinetic_energy_ratio,
             "box_min": box_min.tolist(), "box_max": box_max.tolist(),
@@ -213,14 +225,14 @@ class YadeTriaxial(Simulator):
     def _run_level(self, population, fidelity: str, n_grains: int, rng: np.random.Generator, workdir: Path) -> SimulationResult:
         P = self.params
         workdir.mkdir(parents=True, exist_ok=True)
-        for stale in ("result.json", "series.npz", "failed_state.yade.gz"):
+        for stale in ("result.json", "series.npz", "failed_state.yade.gz", "progress.log"):
             (workdir / stale).unlink(missing_ok=True)
         t0 = time.perf_counter()
         scene, arrays = self.build_scene(population, fidelity, n_grains, rng)
         (workdir / "scene.json").write_text(json.dumps(scene, indent=1))
         np.savez(workdir / "scene.npz", **arrays)
         t_build = time.perf_counter() - t0
-        result, series, log = run_yade_scene(workdir, P.timeout_s, tuple(P.allowed_warnings), P.niceness)
+        result, series, log = run_yade_scene(workdir, P.timeout_s, tuple(P.allowed_warnings), P.niceness, threads=P.threads)
         series = {k: v for k, v in series.items()}
         series["friction_angle_deg"] = mechanics.mobilised_friction_angle(series["sigma1_Pa"], series["sigma3_Pa"])
         health_check_series(series, workdir)
@@ -228,7 +240,8 @@ class YadeTriaxial(Simulator):
         sigma_h = np.asarray(result["hydro_stress_tensor_Pa"])
         inv = mechanics.stress_invariants(sigma_h)
         scalars.update({"hydro_p_Pa": inv["p"], "hydro_J2_Pa2": inv["J2"], "hydro_q_Pa": inv["q"],
-                        "inertial_number": float(scene["inertial_number"]), "strain_rate_per_s": float(scene["strain_rate"]),
+                        "inertial_number": float(scene["inertial_number"]), "inertial_number_max": float(scene["inertial_number_max"]),
+                        "mass_floor_fraction": P.mass_floor_fraction, "strain_rate_per_s": float(scene["strain_rate"]),
                         "mean_diameter_m": scene["mean_diameter_m"], "length_scale_m": scene["length_scale_m"],
                         "build_time_s": t_build, "wall_time_s": time.perf_counter() - t0,
                         "fidelity_index": float(LADDER.index(fidelity))})

@@ -52,17 +52,17 @@ def check_log(log: str, allowed_warnings: tuple[str, ...] = ()) -> list[str]:
 
 
 def run_yade_scene(workdir: Path, timeout_s: float, allowed_warnings: tuple[str, ...] = (), niceness: int = 0,
-                   script: str = "triaxial_scene.py") -> tuple[dict, dict[str, np.ndarray], str]:
-    """Run ``yade -j1 -n -x SCRIPT WORKDIR`` and return (result.json, series.npz arrays, log).
+                   script: str = "triaxial_scene.py", threads: int = 1) -> tuple[dict, dict[str, np.ndarray], str]:
+    """Run ``yade -jTHREADS -n -x SCRIPT WORKDIR`` and return (result.json, series.npz arrays, log).
 
     Raises SimulationError naming the phase and step the script reported, for a non-zero exit,
     a missing result, or fatal log lines.
     """
     exe = yade_executable()
-    cmd = [exe, "-j1", "-n", "-x", str(SCRIPTS / script), str(workdir)]
+    cmd = [exe, f"-j{int(threads)}", "-n", "-x", str(SCRIPTS / script), str(workdir)]
     if niceness:
         cmd = ["nice", "-n", str(int(niceness))] + cmd
-    env = dict(os.environ, OMP_NUM_THREADS="1")
+    env = dict(os.environ, OMP_NUM_THREADS=str(int(threads)))
     try:
         proc = subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, timeout=timeout_s, env=env)
     except subprocess.TimeoutExpired as exc:

@@ -152,6 +152,19 @@ O.engines = [
     PyRunner(command="servo_hook()", iterPeriod=int(P["servo_every"]), label="servoRunner"),
 ]
 
+# Selective mass scaling (density scaling of the lightest grains only): a grain lighter than
+# mass_floor gets mass and inertia scaled up to it, so the smallest grain no longer sets the time
+# step. Python reports the resulting largest per-grain inertial number (scene "inertial_number_max").
+MASS_FLOOR = float(P.get("mass_floor_kg", 0.0))
+n_scaled = 0
+if MASS_FLOOR > 0:
+    for b in grain_body:
+        st = O.bodies[b].state
+        if st.mass < MASS_FLOOR:
+            f = MASS_FLOOR / st.mass
+            st.mass = MASS_FLOOR
+            st.inertia = st.inertia * f
+            n_scaled += 1
 masses = np.array([O.bodies[b].state.mass for b in grain_body])
 DT_CRIT = math.sqrt(masses.min() / KN)
 O.dt = float(P["dt_factor"]) * DT_CRIT
@@ -220,6 +233,7 @@ def love_stress(L):
 
 
 def kinetic_energy():
+    """Translational kinetic energy of the grains (clump members carry no mass of their own)."""
     e = 0.0
     for b in grain_body:
         st = O.bodies[b].state
@@ -228,6 +242,12 @@ def kinetic_energy():
 
 
 KE_PREV = [None]
+
+
+def progress(note=""):
+    """One line per health check in WORKDIR/progress.log (a long run is otherwise silent until it ends)."""
+    with open(os.path.join(WORKDIR, "progress.log"), "a") as fh:
+        fh.write(f"{time.time() - T_START:8.1f} s  {PHASE[0]:<11} step {O.iter:>8}  {note}\n")
 
 
 def health_check():
@@ -274,13 +294,9 @@ def servo(targets, axes_servo, axial_velocity=None):
     lo_now, hi_now = box()
     L = hi_now - lo_now
     area = np.array([L[1] * L[2], L[0] * L[2], L[0] * L[1]])
-    n_wall_contacts = {w: 0 for w in WALL_IDS}
-    for i in O.interactions:
-        if i.isReal:
-            if i.id1 in n_wall_contacts:
-                n_wall_contacts[i.id1] += 1
-            elif i.id2 in n_wall_contacts:
-                n_wall_contacts[i.id2] += 1
+    # only the walls' own interactions (a Python loop over all interactions cost ~10 ms per call
+    # at 1000 clumps, i.e. most of the step time with a servo every 10 steps)
+    n_wall_contacts = {w: sum(1 for i in O.interactions.withBody(w) if i.isReal) for w in WALL_IDS}
     for a in range(3):
         for side in (0, 1):
             w = walls[(a, side)]
@@ -339,6 +355,8 @@ KE_PREV[0] = None
 
 # ---------------------------------------------------------------- phase 1: hydrostatic
 PHASE[0] = "hydrostatic"
+T_HYDRO = time.time()
+MIX_STEPS_DONE = O.iter
 O.materials[grain_mat].frictionAngle = math.radians(P["compaction_friction_deg"])
 target = np.full(3, PRESSURE)
 servo_every = int(P["servo_every"])
@@ -357,6 +375,8 @@ while O.iter < step_limit:
     plateau = len(poro_hist) > window and abs(poro_hist[-1] - poro_hist[-1 - window]) < P["porosity_plateau_tol"]
     pressure_ok = abs(p - PRESSURE) <= P["pressure_tol"] * PRESSURE and np.all(np.abs(s - PRESSURE) <= 2 * P["pressure_tol"] * PRESSURE)
     quiet = FIDELITY == "levelset" or utils.unbalancedForce() < P["unbalanced_force_tol"]
+    if len(poro_hist) % 10 == 0:
+        progress(f"p = {p:.4g} Pa, porosity {poro_hist[-1]:.4f}, unbalanced force {utils.unbalancedForce():.3g}")
     if pressure_ok and plateau and quiet:
         converged = True
         break
@@ -371,10 +391,14 @@ love_h = love_stress(L_h)
 contacts_h = grain_contacts()
 hydro = {
     "hydro_steps": O.iter, "hydro_pressure_walls_Pa": float(s_h.mean()), "hydro_porosity": porosity(L_h),
+    # with the grains' own volumes (a clump's union of inscribed spheres is smaller than its grain)
+    "hydro_porosity_grain_volume": 1.0 - float(np.sum(volumes)) / float(np.prod(L_h)),
     "hydro_height_m": float(L_h[2]), "hydro_width_m": float(0.5 * (L_h[0] + L_h[1])),
     "hydro_coordination": coordination(contacts_h), "hydro_unbalanced_force": float(utils.unbalancedForce()),
     "hydro_wall_stress_Pa": s_h.tolist(), "hydro_stress_tensor_Pa": love_h.tolist(),
+    "mixing_wall_time_s": T_HYDRO - T_START, "mixing_steps_done": MIX_STEPS_DONE, "hydro_wall_time_s": time.time() - T_HYDRO,
 }
+T_TRIAX = time.time()
 
 # ---------------------------------------------------------------- phase 2: triaxial
 PHASE[0] = "triaxial"
@@ -389,6 +413,11 @@ strain_rate = float(P["strain_rate"])
 v_axial = 0.5 * strain_rate * H0
 target_strain = float(P["max_axial_strain"])
 record_every = int(P["record_every"])
+if float(P.get("record_every_strain", 0.0)) > 0:
+    # sample by strain, not steps: a 1000-grain run at a small time step would otherwise record
+    # (and count contacts for) thousands of samples; keep a multiple of the servo period
+    per_sample = float(P["record_every_strain"]) / (strain_rate * O.dt)
+    record_every = max(int(P["servo_every"]), int(P["servo_every"]) * int(round(per_sample / int(P["servo_every"]))))
 series = {k: [] for k in ("time_s", "step", "axial_strain", "volumetric_strain", "sigma1_Pa", "sigma3_Pa",
                           "friction_angle_deg", "coordination", "porosity", "unbalanced_force")}
 triax_steps_est = target_strain / strain_rate / O.dt
@@ -414,6 +443,8 @@ while True:
     series["coordination"].append(coordination(grain_contacts()))
     series["porosity"].append(porosity(L))
     series["unbalanced_force"].append(float(utils.unbalancedForce()))
+    if len(series["step"]) % 20 == 0:
+        progress(f"axial strain {100 * eps_a:.2f} %, friction angle {series['friction_angle_deg'][-1]:.2f} deg")
     if eps_a >= target_strain:
         break
     if O.iter - step0 > 3 * triax_steps_est + 1000:
@@ -422,7 +453,9 @@ while True:
 np.savez(os.path.join(WORKDIR, "series.npz"), **{k: np.asarray(v, float) for k, v in series.items()})
 out = {"status": "ok", "n_grains": N, "fidelity": FIDELITY, "dt_s": O.dt, "dt_critical_s": DT_CRIT,
        "triaxial_steps": O.iter - step0, "total_steps": O.iter, "wall_time_s": time.time() - T_START,
-       "solid_volume_m3": float(solid_volume.sum()), "n_bodies": len(O.bodies)}
+       "solid_volume_m3": float(solid_volume.sum()), "n_bodies": len(O.bodies), "mass_scaled_grains": n_scaled,
+       "record_every_steps": record_every, "threads": O.numThreads,
+       "triaxial_wall_time_s": time.time() - T_TRIAX}
 out.update(hydro)
 write_result(out)
 print("SHAPECLONE_DONE", flush=True)
