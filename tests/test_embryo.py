@@ -129,3 +129,67 @@ def test_config_and_input_errors():
         SphericalMeshEmbryo().fit(Population(dna=DNA({"a": [1.0], "b": [1.0], "c": [1.0]})))
     with pytest.raises(InputError, match="506"):
         SphericalMeshEmbryo(azimuthal_zones=16, polar_zones=8).fit(ellipsoid_parents(2))
+
+
+def test_ellipsoid_volume_surface_is_exact():
+    from grains.embryo.radii import ellipsoid_volume_surface
+
+    assert ellipsoid_volume_surface(np.array([6.0, 6.0, 6.0])) == pytest.approx(1.0, rel=1e-12)  # sphere: V/A = D/6
+    # a fine triangulated ellipsoid (icosphere of 10 242 vertices stretched) agrees to 0.1 %
+    m = trimesh.creation.icosphere(subdivisions=5)
+    m.apply_scale(np.asarray(AXES) / 2.0)
+    assert ellipsoid_volume_surface(AXES) == pytest.approx(m.volume / m.area, rel=1e-3)
+
+
+def test_weighted_gaussian_radii_equal_weights_and_concentrated_weights():
+    from grains.embryo.radii import kernel_weights, weighted_gaussian_radii
+
+    rng = np.random.default_rng(3)
+    rho = 1.0 + 0.1 * rng.standard_normal((30, 6))
+    # equal weights: the same draw as gaussian_radii from the same generator state
+    np.testing.assert_allclose(weighted_gaussian_radii(rho, np.full(30, 1 / 30), np.random.default_rng(9), 5),
+                               gaussian_radii(rho, np.random.default_rng(9), 5), rtol=1e-12)
+    # a target at an isolated parent's feature: that parent carries (almost) all the weight
+    features = np.r_[np.zeros(29), 10.0][:, None]
+    w = kernel_weights(features, np.array([10.0]), 0.5)
+    assert w.sum() == pytest.approx(1.0) and w[-1] > 1 - 1e-12
+    draws = weighted_gaussian_radii(rho, w, np.random.default_rng(1), 3)
+    np.testing.assert_allclose(draws, np.broadcast_to(rho[-1], draws.shape), atol=1e-6)
+
+
+def test_conditioned_field_follows_the_target_roughness():
+    # 20 smooth and 20 rough ellipsoid parents with their measured V/A: a V/A target at the rough
+    # parents' fraction of the ellipsoid V/A draws its field from them, so the grown candidates'
+    # V/A sits much nearer the target than without conditioning
+    from grains.embryo.radii import ellipsoid_volume_surface
+    from grains.embryo.spherical import shape_fractions
+
+    sm = sphere_mesh(28, 18)
+    smooth, rough = ellipsoid_parents(20, noise=0.005, seed=1), ellipsoid_parents(20, noise=0.12, seed=2)
+    R = np.vstack([smooth.dna.vectors["node_radii"], rough.dna.vectors["node_radii"]])
+    # each parent's DNA measured on its own star mesh, as real parents are measured
+    from shapeclone.shape import Shape
+
+    meshes = [Shape(mesh=trimesh.Trimesh(r[:, None] * sm.directions, sm.faces, process=False), validate=False) for r in R]
+    va = np.array([m.volume / m.area for m in meshes])
+    L = np.array([principal_lengths(m) for m in meshes])
+    parents = Population(dna=DNA({"a": L[:, 0], "b": L[:, 1], "c": L[:, 2], "volume_surface_ratio": va}, vectors={"node_radii": R}))
+    frac = shape_fractions(L, {"volume_surface_ratio": va})["volume_surface_ratio"]
+    np.testing.assert_allclose(frac, va / ellipsoid_volume_surface(L))
+    assert frac[20:].max() < frac[:20].min()  # the rough half is less compact for its lengths
+    k = 20 + int(np.argsort(frac[20:])[10])  # a typical rough parent gives the target
+    target = {"a": L[k, 0], "b": L[k, 1], "c": L[k, 2], "volume_surface_ratio": float(va[k])}
+    cond = SphericalMeshEmbryo(candidates=16).fit(parents)
+    flat = SphericalMeshEmbryo(candidates=16, condition_on=[]).fit(parents)
+    w = cond.parent_weights(target, L[k])
+    assert w[20:].sum() > 0.95  # measured 1.00: the rough half
+    assert flat.parent_weights(target, L[k]) is None
+
+    def candidate_error(emb):
+        alts = emb.grow(target, np.random.default_rng(4)).alternatives
+        vol = np.array([trimesh.Trimesh(v, emb.faces_, process=False).volume for v in alts])
+        area = np.array([trimesh.Trimesh(v, emb.faces_, process=False).area for v in alts])
+        return np.median(np.abs(vol / area / target["volume_surface_ratio"] - 1))
+
+    # measured: median |V/A / target - 1| of the 16 candidates 6.7 % conditioned vs 30.9 % not
+    assert candidate_error(cond) < 0.5 * candidate_error(flat)

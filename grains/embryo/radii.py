@@ -94,3 +94,46 @@ def star_volume_area(radii: np.ndarray, directions: np.ndarray, faces: np.ndarra
     vol = np.einsum("mfj,mfj->m", cr, p0) / 6.0
     area = 0.5 * np.linalg.norm(cr, axis=2).sum(axis=1)
     return vol, area
+
+
+def ellipsoid_volume_surface(lengths: np.ndarray) -> np.ndarray:
+    """V/A of the solid ellipsoids with full axes ``lengths`` (..., 3): V = pi abc / 6 and the exact
+    area A = 4 pi p q r R_G(1/p², 1/q², 1/r²) (p, q, r the semi-axes; Carlson's symmetric
+    elliptic integral, scipy.special.elliprg)."""
+    from scipy.special import elliprg
+
+    semi = 0.5 * np.asarray(lengths, float)
+    p, q, r = semi[..., 0], semi[..., 1], semi[..., 2]
+    volume = 4.0 / 3.0 * np.pi * p * q * r
+    area = 4.0 * np.pi * p * q * r * elliprg(1.0 / p**2, 1.0 / q**2, 1.0 / r**2)
+    return volume / area
+
+
+def kernel_weights(features: np.ndarray, target: np.ndarray, bandwidth: float) -> np.ndarray:
+    """Normalised Gaussian kernel weights (n,) of the rows of ``features`` (n, m) around ``target``
+    (m,), each feature in units of its standard deviation across the rows times ``bandwidth``
+    (a constant feature is ignored). Far from every row the weights still sum to 1 (the nearest
+    rows dominate), computed stably in log space."""
+    X = np.asarray(features, float)
+    sd = X.std(axis=0)
+    use = sd > 0
+    if not np.any(use):
+        return np.full(len(X), 1.0 / len(X))
+    z = (X[:, use] - np.asarray(target, float)[use]) / (bandwidth * sd[use])
+    logw = -0.5 * np.sum(z * z, axis=1)
+    w = np.exp(logw - logw.max())
+    return w / w.sum()
+
+
+def weighted_gaussian_radii(rho: np.ndarray, weights: np.ndarray, rng: np.random.Generator, k: int | None = None) -> np.ndarray:
+    """:func:`gaussian_radii` with the parents weighted (weights (n,) summing to 1): a draw with
+    the weighted mean and the unbiased weighted covariance sum w_i (x_i - m)(x_i - m)^T / (1 - sum w²),
+    as mean + sum_i g_i sqrt(w_i / (1 - sum w²)) (x_i - m). Equal weights give gaussian_radii's law."""
+    w = np.asarray(weights, float)
+    mean = w @ rho
+    denom = 1.0 - float(np.sum(w * w))
+    if len(rho) < 2 or denom <= 1e-12:
+        return mean.copy() if k is None else np.repeat(mean[None], k, axis=0)
+    Xc = (rho - mean) * np.sqrt(w / denom)[:, None]
+    g = rng.standard_normal(len(rho) if k is None else (k, len(rho)))
+    return mean + g @ Xc

@@ -14,8 +14,27 @@ from shapeclone.geometry.sphere_mesh import sphere_mesh
 from shapeclone.interfaces import Embryo, Params
 from shapeclone.shape import Shape
 
-from .radii import (batch_volume_area, ellipsoid_radius, gaussian_radii, loop_subdivision_operator, node_correlations,
-                    normalised_radii, thesis_radii)
+from .radii import (batch_volume_area, ellipsoid_radius, ellipsoid_volume_surface, gaussian_radii, kernel_weights,
+                    loop_subdivision_operator, node_correlations, normalised_radii, thesis_radii, weighted_gaussian_radii)
+
+CONDITIONING_COLUMNS = ("volume_surface_ratio", "equivalent_diameter", "roundness")
+
+
+def shape_fractions(lengths: np.ndarray, values: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Size-free measures of how a grain departs from the ellipsoid of its principal lengths
+    (lengths (..., 3)): ``volume_surface_ratio`` -> V/A over the ellipsoid's V/A (roughness: lower
+    for rougher, less compact grains), ``equivalent_diameter`` -> V over the ellipsoid's volume,
+    (D / (abc)^(1/3))³; ``roundness`` (already size-free) as it is. Only the columns present in
+    ``values`` are returned."""
+    L = np.asarray(lengths, float)
+    out = {}
+    if "volume_surface_ratio" in values:
+        out["volume_surface_ratio"] = np.asarray(values["volume_surface_ratio"], float) / ellipsoid_volume_surface(L)
+    if "equivalent_diameter" in values:
+        out["equivalent_diameter"] = np.asarray(values["equivalent_diameter"], float) ** 3 / np.prod(L, axis=-1)
+    if "roundness" in values:
+        out["roundness"] = np.asarray(values["roundness"], float)
+    return out
 from .star_sdf import fast_levelset
 
 
@@ -93,6 +112,16 @@ class SphericalMeshEmbryo(Embryo):
     vectorised conditioning of the field on the sampled V/A and size, which the thesis left to
     rejection by its quality control); all candidates are kept on the clone as ``alternatives``
     so the polisher can re-select after smoothing. Returns a :class:`CloneShape` (fast level set).
+
+    Conditioning (``condition_on``, gaussian mode): the normalised field carries the grain's
+    roughness, which on real grains depends on the targets (snow: V/A over the V/A of the
+    principal-length ellipsoid correlates -0.68 with log a — large grains are rougher). A field
+    drawn from all parents alike makes large clones too smooth, so their V/A misses the target and
+    the V/A check rejects large targets 3x more often than small ones (measured), shrinking the
+    accepted a, b, c. So the field is drawn from the parents weighted by a Gaussian kernel
+    (``condition_bandwidth`` standard deviations) in the size-free fractions of the target
+    (:func:`shape_fractions`: V/A and volume over those of the target-length ellipsoid) against
+    each parent's own: weighted mean and unbiased weighted covariance (exact, no factorisation).
     """
 
     class Params(Params):
@@ -107,6 +136,11 @@ class SphericalMeshEmbryo(Embryo):
                                 "match the targets is kept (1 = the thesis: a single draw)")
         volume_surface_bias: float = Field(0.0, ge=-0.5, le=0.5, description="relative V/A the polisher is expected to add; the "
                                            "selection aims at target / (1 + bias)")
+        condition_on: list[Literal["volume_surface_ratio", "equivalent_diameter", "roundness"]] = Field(
+            ["volume_surface_ratio", "equivalent_diameter", "roundness"], description="targets the radius field is conditioned on "
+            "(gaussian mode; through their size-free fractions of the target-length ellipsoid); [] = every parent alike")
+        condition_bandwidth: float = Field(0.5, gt=0.0, le=100.0, description="Gaussian kernel width of the conditioning, in "
+                                           "standard deviations of each fraction across the parents")
         min_radius_fraction: float = Field(0.05, gt=0.0, lt=1.0, description="floor of a normalised radius (keeps the mesh star-shaped)")
 
     def fit(self, parents) -> "SphericalMeshEmbryo":
@@ -137,14 +171,28 @@ class SphericalMeshEmbryo(Embryo):
             frac = (L[:, 1] - L[:, 2]) / (L[:, 0] - L[:, 2])
         frac = frac[np.isfinite(frac)]
         self.intermediate_fraction_ = float(np.median(frac)) if len(frac) else 0.5
+        present = {c: np.asarray(dna[c], float) for c in self.params.condition_on if c in dna.columns}
+        self.condition_features_ = shape_fractions(L, present)
         self._fitted = True
         return self
 
-    def radius_fields(self, rng: np.random.Generator, k: int = 1) -> np.ndarray:
-        """(k, n_nodes) normalised radius fields."""
+    def parent_weights(self, targets: Mapping[str, float], lengths: np.ndarray) -> np.ndarray | None:
+        """Kernel weights of the parents for these targets (see the class docstring), or None when
+        no conditioning column is both fitted and a target."""
+        cols = [c for c in self.condition_features_ if c in targets]
+        if not cols:
+            return None
+        target = shape_fractions(lengths, {c: float(targets[c]) for c in cols})
+        features = np.column_stack([self.condition_features_[c] for c in cols])
+        return kernel_weights(features, np.array([float(target[c]) for c in cols]), self.params.condition_bandwidth)
+
+    def radius_fields(self, rng: np.random.Generator, k: int = 1, weights: np.ndarray | None = None) -> np.ndarray:
+        """(k, n_nodes) normalised radius fields; ``weights`` (gaussian mode) weight the parents."""
         self._require_fitted()
         if self.params.radii_mode == "thesis":
             rho = np.vstack([thesis_radii(self.rho_, self.neighbours_, self.weights_, rng) for _ in range(k)])
+        elif weights is not None:
+            rho = weighted_gaussian_radii(self.rho_, weights, rng, k)
         else:
             rho = gaussian_radii(self.rho_, rng, k)
         return np.maximum(rho, self.params.min_radius_fraction)
@@ -181,7 +229,8 @@ class SphericalMeshEmbryo(Embryo):
         self._require_fitted()
         L = target_lengths(targets, self.intermediate_fraction_)
         d = self.mesh_.directions
-        radii = self.radius_fields(rng, self.params.candidates) * ellipsoid_radius(d, L)[None]
+        weights = self.parent_weights(targets, L) if self.params.radii_mode == "gaussian" else None
+        radii = self.radius_fields(rng, self.params.candidates, weights) * ellipsoid_radius(d, L)[None]
         fine = self.surface(radii[..., None] * d[None])
         faces = self.faces_
         if self.params.match_lengths:
