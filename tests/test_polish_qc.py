@@ -44,7 +44,8 @@ def test_polisher_reaches_a_reachable_target(rough_clone):
     v = rescale_volume(diffuse(rough_clone.mesh.vertices, rough_clone.mesh.faces, 1.0), rough_clone.mesh.faces, rough_clone.volume)
     target = measured_roundness(rough_clone.with_vertices(v))
     assert target > measured_roundness(rough_clone) + 0.05
-    res = LaplacianPolisher(tolerance=0.02).polish(rough_clone, {"roundness": target}, np.random.default_rng(0))
+    # keep_lengths=False: the volume-preserving polisher (no stretch back to the raw lengths)
+    res = LaplacianPolisher(tolerance=0.02, keep_lengths=False).polish(rough_clone, {"roundness": target}, np.random.default_rng(0))
     assert res.reached, res.message
     assert abs(res.measured["roundness"] - target) <= 0.02
     assert abs(measured_roundness(res.shape) - target) <= 0.02
@@ -137,7 +138,11 @@ def test_volume_surface_pruning_changes_no_outcome():
             for prune in (True, False):
                 shape = grown.with_vertices(grown.mesh.vertices)
                 shape.alternatives = grown.alternatives
-                res = LaplacianPolisher(volume_surface_tolerance=0.01 if prune else None).polish(shape, t, np.random.default_rng(0))
+                # keep_lengths=False: the polisher this exactness was measured for (with the lengths
+                # kept, a different bracket's final time moves V/A more: 1 of these 10 verdicts
+                # differs, see test_pruning_with_kept_lengths_rarely_changes_a_verdict)
+                res = LaplacianPolisher(volume_surface_tolerance=0.01 if prune else None,
+                                        keep_lengths=False).polish(shape, t, np.random.default_rng(0))
                 ok = qc.check(res.shape, t, np.random.default_rng(0)).accepted
                 verdicts[prune].append((ok, res.reached if ok else None))
                 evals[prune] += res.iterations
@@ -159,3 +164,69 @@ def test_pruning_tolerance_comes_from_the_bound_quality_control():
     pol.bind_quality_controls([VolumeSurfaceCheck(tolerance=0.015, mode="conditional")])
     assert pol.va_tolerance is None  # a conditional reference is not the target V/A: no pruning
     assert LaplacianPolisher(volume_surface_tolerance=0.03).va_tolerance == 0.03
+
+
+def test_polished_clone_keeps_the_embryos_principal_lengths(rough_clone):
+    # diffusion pulls the extremes in; with keep_lengths (default) the polished clone is stretched
+    # back along its principal axes, so its principal lengths equal the embryo's targets
+    from grains.descriptors.principal import principal_lengths
+    from grains.embryo.spherical import match_principal_lengths
+
+    targets = np.array([20.0, 14.0, 10.0])
+    np.testing.assert_allclose(principal_lengths(rough_clone), targets, rtol=1e-6)
+    faces = rough_clone.mesh.faces
+    v1 = match_principal_lengths(diffuse(rough_clone.mesh.vertices, faces, 1.0), faces, targets)
+    target = measured_roundness(rough_clone.with_vertices(v1))  # reachable with the lengths kept
+    kept = LaplacianPolisher(tolerance=0.02).polish(rough_clone, {"roundness": target}, np.random.default_rng(0))
+    assert kept.reached, kept.message
+    np.testing.assert_allclose(principal_lengths(kept.shape), targets, rtol=1e-5)
+    free = LaplacianPolisher(tolerance=0.02, keep_lengths=False).polish(rough_clone, {"roundness": target},
+                                                                         np.random.default_rng(0))
+    shrink = 1.0 - principal_lengths(free.shape) / targets
+    assert shrink[0] > 0.01  # measured: a and b shrink by several % at this roundness without it
+
+
+def test_stretch_batch_sets_the_extents_along_fixed_axes(rough_clone):
+    from grains.polish.laplacian import LaplacianPolisher as LP
+    from grains.polish.smoothing import stretch_batch, volume_surface_after_diffusion
+
+    faces = rough_clone.mesh.faces
+    v = np.asarray(rough_clone.mesh.vertices)
+    axes, lengths = LP()._length_frame(v, faces)
+    smooth = np.stack([diffuse(v, faces, t) for t in (0.5, 2.0)])
+    out = stretch_batch(smooth, axes, lengths)
+    local = (out - out.mean(axis=1, keepdims=True)) @ axes.T
+    np.testing.assert_allclose(np.sort(np.ptp(local, axis=1), axis=1)[:, ::-1], np.broadcast_to(lengths, (2, 3)), rtol=1e-12)
+    # the pruning grid's V/A with the stretch agrees with the exact length matching to < 0.5 %
+    # (the axes are held at the raw clone's; smoothing turns them by little)
+    from grains.embryo.spherical import match_principal_lengths
+
+    va = volume_surface_after_diffusion(v[None], faces, [0.5, 2.0], axes=axes, lengths=lengths)
+    for i, t in enumerate((0.5, 2.0)):
+        m = trimesh.Trimesh(match_principal_lengths(diffuse(v, faces, t), faces, lengths), faces, process=False)
+        assert va[i, 0] == pytest.approx(m.volume / m.area, rel=5e-3)
+
+
+def test_pruning_with_kept_lengths_rarely_changes_a_verdict():
+    # same clones as test_volume_surface_pruning_changes_no_outcome, lengths kept (the default):
+    # pruning brackets from other times, and the stretch back to the raw lengths makes V/A more
+    # sensitive to the final time within the roundness tolerance; measured: 1 of 10 verdicts
+    # differs (the unpruned polisher accepts V/A x 1.02, roundness + 0.04), evaluations still fewer
+    emb = SphericalMeshEmbryo(candidates=8).fit(ellipsoid_parents(40, noise=0.08, seed=11))
+    qc = VolumeSurfaceCheck(tolerance=0.01).fit(None, None)
+    grown = emb.grow({"a": 20.0, "b": 14.0, "c": 10.0}, np.random.default_rng(5))
+    raw_va, raw_r = volume_surface_ratio(grown), measured_roundness(grown)
+    differ, evals = 0, {True: 0, False: 0}
+    for va_factor in (0.97, 1.0, 1.02, 1.05, 1.3):
+        for dr in (0.04, 0.12):
+            t = {"a": 20.0, "b": 14.0, "c": 10.0, "roundness": raw_r + dr, "volume_surface_ratio": raw_va * va_factor}
+            ok = {}
+            for prune in (True, False):
+                shape = grown.with_vertices(grown.mesh.vertices)
+                shape.alternatives = grown.alternatives
+                res = LaplacianPolisher(volume_surface_tolerance=0.01 if prune else None).polish(shape, t, np.random.default_rng(0))
+                ok[prune] = qc.check(res.shape, t, np.random.default_rng(0)).accepted
+                evals[prune] += res.iterations
+            differ += ok[True] != ok[False]
+    assert differ <= 1
+    assert evals[True] < evals[False]

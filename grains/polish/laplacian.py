@@ -7,11 +7,19 @@ import numpy as np
 import trimesh
 from pydantic import Field
 
+from grains.embryo.spherical import match_principal_lengths, principal_axes_of
 from shapeclone.interfaces import Params, PolishResult, Polisher
 from shapeclone.shape import Shape
 
-from .smoothing import (batch_volume_area, batch_volumes, diffuse, diffuse_batch, rescale_batch, rescale_volume,
+from .smoothing import (batch_volume_area, batch_volumes, diffuse, diffuse_batch, rescale_batch, rescale_volume, stretch_batch,
                         volume_surface_after_diffusion, window_intervals)
+
+
+def raw_lengths(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Principal lengths a >= b >= c (extents along the inertia axes, as
+    grains.descriptors.principal measures them) of a closed mesh given as arrays."""
+    centroid, axes = principal_axes_of(np.asarray(vertices, float), faces)
+    return np.sort(np.ptp((np.asarray(vertices, float) - centroid) @ axes.T, axis=0))[::-1]
 
 
 def measured_roundness(shape: Shape, on: str = "levelset") -> float:
@@ -56,6 +64,14 @@ class LaplacianPolisher(Polisher):
     have rejected the fully polished clone. Set it to that check's tolerance; with
     mode='conditional' (reference V/A not the target) leave it None. The chosen sibling's final
     roundness is not re-measured when its V/A already misses (it is rejected anyway).
+
+    Lengths (``keep_lengths``): diffusion pulls the extremes in (on snow clones a and b shrank by
+    a median 1 %, up to 10 % at long diffusion times), so every smoothed surface is stretched
+    along its own principal axes back to the raw clone's principal lengths
+    (grains.embryo.spherical.match_principal_lengths, ``length_iterations`` passes) after the
+    volume rescale; the lengths then win over the exact raw volume. The pruning grid of V/A does
+    not include this step (it moves V/A by ~1 %), so pruning stays a heuristic bound there: a
+    surface is abandoned only when its own V/A misses (checked), never handed back if it would pass.
     """
 
     class Params(Params):
@@ -68,6 +84,12 @@ class LaplacianPolisher(Polisher):
         reselect: bool = Field(True, description="when the embryo grew sibling surfaces, smooth them all by the found time "
                                                  "and keep the one nearest the V/A and diameter targets")
         target_column: str = Field("roundness", min_length=1, description="the target column to reach")
+        keep_lengths: bool = Field(True, description="after smoothing and the volume rescale, stretch along the principal "
+                                   "axes back to the raw clone's principal lengths a, b, c (the embryo's targets), which "
+                                   "smoothing shrinks")
+        length_iterations: int = Field(2, ge=1, le=10, description="fixed-point passes of that length matching")
+        length_prune_margin: float = Field(0.0, ge=0.0, le=0.5, description="with keep_lengths, relative V/A margin added to "
+                                           "the pruning window (its V/A grid holds the stretch axes fixed, an approximation)")
         volume_surface_tolerance: float | None = Field(None, gt=0.0, le=1.0, description="relative V/A tolerance of the "
                                                        "volume_surface check (mode='target'); stop polishing a clone as soon "
                                                        "as no reachable diffusion time can give any sibling a V/A within it. "
@@ -83,10 +105,14 @@ class LaplacianPolisher(Polisher):
         times = times[times <= p.max_time]
         faces = np.asarray(shape.mesh.faces)
         target_va = float(targets["volume_surface_ratio"])
-        tol = self.va_tolerance * target_va
+        # with keep_lengths the grid stretches along the raw clone's axes, not each surface's own
+        # (and its volume is no longer fixed): widen the window by that approximation's bound
+        tol = (self.va_tolerance + (p.length_prune_margin if p.keep_lengths else 0.0)) * target_va
         low, high = target_va - tol, target_va + tol
+        frame = self._length_frame(np.asarray(shape.mesh.vertices, float), faces)
+        kw = {} if frame is None else {"axes": frame[0], "lengths": frame[1]}
         if alts is not None and p.reselect:
-            va = volume_surface_after_diffusion(alts, faces, times)
+            va = volume_surface_after_diffusion(alts, faces, times, **kw)
             fixed = np.zeros(len(alts))
             if "equivalent_diameter" in targets:
                 d = np.cbrt(6.0 * batch_volumes(alts, faces) / np.pi)
@@ -94,9 +120,16 @@ class LaplacianPolisher(Polisher):
             ok = window_intervals(times, va, low, high, fixed, target_va)
             ok[-1] |= low <= va[-1, 0] <= high
         else:
-            va = volume_surface_after_diffusion(np.asarray(shape.mesh.vertices, float)[None], faces, times)
+            va = volume_surface_after_diffusion(np.asarray(shape.mesh.vertices, float)[None], faces, times, **kw)
             ok = window_intervals(times, va, low, high)
         return times, ok
+
+    def _length_frame(self, vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(principal axes, principal lengths a >= b >= c) of the raw clone when ``keep_lengths``."""
+        if not self.params.keep_lengths:
+            return None
+        centroid, axes = principal_axes_of(vertices, faces)
+        return axes, np.sort(np.ptp((vertices - centroid) @ axes.T, axis=0))[::-1]
 
     @property
     def va_tolerance(self) -> float | None:
@@ -124,11 +157,14 @@ class LaplacianPolisher(Polisher):
         v0 = np.asarray(shape.mesh.vertices, float)
         faces = np.asarray(shape.mesh.faces)
         vol0 = float(shape.volume)
+        lengths0 = raw_lengths(v0, faces) if self.params.keep_lengths else None
 
         def make(t: float) -> Shape:
             if t == 0.0:
                 return shape
             v = rescale_volume(diffuse(v0, faces, t), faces, vol0)
+            if lengths0 is not None:
+                v = match_principal_lengths(v, faces, lengths0, self.params.length_iterations)
             mesh = trimesh.Trimesh(v, faces, process=False)
             if hasattr(shape, "with_vertices"):
                 return shape.with_vertices(v)
@@ -257,6 +293,9 @@ class LaplacianPolisher(Polisher):
         vols = batch_volumes(alts, faces)
         smooth = diffuse_batch(alts, faces, t)
         smooth = rescale_batch(smooth, faces, vols)
+        frame = self._length_frame(alts[0], faces)  # every sibling was grown for the primary's (row 0) lengths
+        if frame is not None:
+            smooth = stretch_batch(smooth, *frame)
         vol, area = batch_volume_area(smooth, faces)
         cost = np.zeros(len(smooth))
         if "volume_surface_ratio" in targets:
@@ -266,7 +305,10 @@ class LaplacianPolisher(Polisher):
         k = int(np.argmin(cost))
         if k == 0:
             return s, r, t, evals
-        cand = s.with_vertices(smooth[k]) if hasattr(s, "with_vertices") else s
+        vk = smooth[k]
+        if frame is not None:
+            vk = match_principal_lengths(vk, faces, frame[1], self.params.length_iterations)
+        cand = s.with_vertices(vk) if hasattr(s, "with_vertices") else s
         if skip_if is not None and skip_if(cand):  # its V/A fails the check: its roundness is not needed
             return cand, float("nan"), t, evals
         rk = measured_roundness(cand, self.params.measure_on)

@@ -90,12 +90,32 @@ def rescale_batch(vertices: np.ndarray, faces: np.ndarray, volumes: np.ndarray) 
     return c + (v - c) * np.cbrt(np.asarray(volumes) / cur)[:, None, None]
 
 
-def volume_surface_after_diffusion(vertices: np.ndarray, faces: np.ndarray, times) -> np.ndarray:
+def stretch_batch(vertices: np.ndarray, axes: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Scale each surface of the batch (k, n, 3) about its vertex mean along the rows of ``axes``
+    so its extents (max - min) along them, longest first, equal ``lengths`` (a >= b >= c): one
+    vectorised pass of grains.embryo.spherical.match_principal_lengths with the axes held fixed
+    (exact when the surfaces' own principal axes are ``axes``; the polisher uses it to rank and
+    prune, then matches the chosen surface exactly)."""
+    v = np.asarray(vertices)
+    ax = np.asarray(axes, v.dtype)
+    c = v.mean(axis=1, keepdims=True)
+    local = (v - c) @ ax.T
+    ext = local.max(axis=1) - local.min(axis=1)  # (k, 3)
+    order = np.argsort(-ext, axis=1)
+    scale = np.empty_like(ext)
+    np.put_along_axis(scale, order, np.asarray(lengths, v.dtype)[None] / np.take_along_axis(ext, order, axis=1), axis=1)
+    return (local * scale[:, None, :]) @ ax + c
+
+
+def volume_surface_after_diffusion(vertices: np.ndarray, faces: np.ndarray, times, axes: np.ndarray | None = None,
+                                   lengths: np.ndarray | None = None) -> np.ndarray:
     """(len(times), k) V/A of each surface of the batch (k, n, 3) after :func:`diffuse_batch` by
     each time and the rescale to its own raw volume (as the polisher does): a rescale by s turns
     V/A into s V/A, s = (V_raw / V_t)^(1/3), so no vertices need rescaling. One product into the
     eigenbasis, then one product per time (float32: V/A to ~1e-6 relative, 2 ms per time for
-    32 surfaces of 506 vertices on one core)."""
+    32 surfaces of 506 vertices on one core). With ``axes`` and ``lengths`` each smoothed surface
+    is then stretched back to those principal lengths (:func:`stretch_batch`), as the polisher
+    does with ``keep_lengths``; the volume rescale is then irrelevant (the stretch fixes the extents)."""
     v = np.asarray(vertices, float)
     k, n, _ = v.shape
     w, U = laplacian_eigenbasis(n, faces)
@@ -106,6 +126,10 @@ def volume_surface_after_diffusion(vertices: np.ndarray, faces: np.ndarray, time
     # all times in one product (one GEMM is faster than one per time)
     scaled = np.exp(-times[None, :, None] * w[:, None, None]).astype(np.float32) * coeff[:, None, :]
     x = (U32 @ scaled.reshape(n, -1)).reshape(n, len(times), k, 3).transpose(1, 2, 0, 3).reshape(-1, n, 3)
+    if lengths is not None:
+        x = stretch_batch(x, axes, lengths)
+        vol, area = batch_volume_area(x, faces)
+        return (vol.astype(float) / area.astype(float)).reshape(len(times), k)
     vol, area = batch_volume_area(x, faces)
     vol, area = vol.reshape(len(times), k), area.reshape(len(times), k)
     return np.cbrt(vol0 / vol.astype(float)) * vol.astype(float) / area.astype(float)
