@@ -77,6 +77,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--mass-floor", type=float, default=0.0, help="selective mass scaling: mass floor as a fraction of the mean grain mass")
     ap.add_argument("--clump-coverage", type=float, default=1.0, help="stop adding clump spheres at this coverage")
     ap.add_argument("--record-strain", type=float, default=0.0, help="axial strain between recorded samples (0: every 100 steps)")
+    ap.add_argument("--pressure-tol", type=float, default=0.02, help="relative tolerance of the hydrostatic pressure")
     ap.add_argument("--compaction-friction", type=float, default=None, help="inter-grain friction during compaction [deg] (None: the default)")
     ap.add_argument("--out", default=str(RESULTS / "dem_fidelity.json"))
     args = ap.parse_args(argv)
@@ -91,7 +92,7 @@ def main(argv=None) -> dict:
         sim = YadeTriaxial(n_grains=args.grains, fidelity=level, max_axial_strain=args.strain, inertial_number=args.inertial,
                            clump_spheres=args.clump_spheres, surface_nodes=args.surface_nodes, threads=args.threads,
                            mass_floor_fraction=args.mass_floor, clump_target_coverage=args.clump_coverage,
-                           record_every_strain=args.record_strain, **extra)
+                           record_every_strain=args.record_strain, pressure_tol=args.pressure_tol, **extra)
         load_before = os.getloadavg()[0]
         t0 = time.perf_counter()
         res = sim.run(pop, np.random.default_rng(args.seed), str(work / level))
@@ -99,7 +100,9 @@ def main(argv=None) -> dict:
         s = res.scalars
         rows[level] = {"wall_s": wall, "yade_s": s["wall_time_s"] - s["build_time_s"], "build_s": s["build_time_s"],
                        "peak_friction_deg": s["peak_friction_angle_deg"], "strain_at_peak": s["axial_strain_at_peak"],
-                       "hydro_porosity": s["hydro_porosity"], "steps": s["total_steps"], "hydro_steps": s["hydro_steps"],
+                       "hydro_porosity": s["hydro_porosity"], "hydro_porosity_grain_volume": s["hydro_porosity_grain_volume"],
+                       "hydro_pressure_Pa": s["hydro_pressure_walls_Pa"], "mixing_s": s["mixing_wall_time_s"],
+                       "hydro_s": s["hydro_wall_time_s"], "triaxial_s": s["triaxial_wall_time_s"], "steps": s["total_steps"], "hydro_steps": s["hydro_steps"],
                        "inertial_number": s["inertial_number"], "inertial_number_max": s["inertial_number_max"],
                        "dt_s": s["dt_s"], "clump_mean_spheres": s.get("clump_mean_spheres", float("nan")),
                        "load_avg_1min_before": load_before, "load_avg_1min_after": os.getloadavg()[0]}
@@ -125,7 +128,8 @@ def main(argv=None) -> dict:
     if args.target:
         r = rows["clumps"]
         n = args.grains
-        for key in ("inertial_number", "inertial_number_max", "dt_s", "clump_mean_spheres", "hydro_steps", "steps",
+        for key in ("inertial_number", "inertial_number_max", "dt_s", "clump_mean_spheres", "hydro_steps", "steps", "mixing_s", "hydro_s",
+                    "triaxial_s", "hydro_porosity_grain_volume", "hydro_pressure_Pa",
                     "load_avg_1min_before", "load_avg_1min_after"):
             out[f"{key}_clumps_{n}"] = r[key]
         out = {k: v for k, v in out.items() if not k.startswith(("peak_diff_to_", "speedup_vs_"))}

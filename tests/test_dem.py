@@ -129,8 +129,12 @@ def test_sphere_packing_reaches_target_pressure_and_friction_matters(spheres_pop
     assert s["hydro_pressure_walls_Pa"] == pytest.approx(100e3, rel=0.02)
     # the contact (Love-Weber) stress with the wall contacts equals the wall pressure
     assert s["hydro_p_Pa"] == pytest.approx(100e3, rel=0.03)
-    # 125 grains in a 4x4x8 box: the wall layers keep the porosity high (measured 0.47-0.49)
+    # 125 grains in a 4x4x8 box: the wall layers keep the porosity high (measured 0.47-0.49
+    # compacted at 30 deg, 0.46 with the frictionless compaction now the default)
     assert 0.35 < s["hydro_porosity"] < 0.55
+    # compaction keeps the box's aspect (measured 2.02); one wall-speed cap for all axes once
+    # squeezed a 1000-grain box into a column of aspect 10
+    assert s["hydro_height_m"] / s["hydro_width_m"] == pytest.approx(2.0, rel=0.15)
     assert s["inertial_number"] == pytest.approx(5e-3)
     assert res.series["axial_strain"][-1] >= 0.08
     assert set(res.series) >= {"sigma1_Pa", "sigma3_Pa", "volumetric_strain", "friction_angle_deg", "coordination", "porosity"}

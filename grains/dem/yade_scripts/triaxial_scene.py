@@ -283,14 +283,18 @@ def health_check():
 
 # ---------------------------------------------------------------- servo walls
 D_MEAN = float(np.mean(diameters))
-V_MAX = float(P["max_wall_speed"])
+# Wall speed cap per axis, proportional to that axis' initial length: one cap for all walls (the
+# z value) closed the short lateral axes relatively faster than z, and a 1000-grain box of aspect 2
+# ended as a 3.7-grain-wide column of aspect 10 before the grains touched.
+_L0 = np.array(P["box_max"], float) - np.array(P["box_min"], float)
+V_MAX_AXIS = float(P["max_wall_speed"]) * _L0 / _L0[2]
 GAIN = float(P["servo_gain"])
 SERVO_EVERY = int(P["servo_every"])
 
 
 def servo(targets, axes_servo, axial_velocity=None):
     """Set each wall's velocity: servo walls move by GAIN*(F_target - F)/k_eff per step (capped at
-    V_MAX); with axial_velocity, the z walls approach each other at that speed each."""
+    V_MAX_AXIS); with axial_velocity, the z walls approach each other at that speed each."""
     lo_now, hi_now = box()
     L = hi_now - lo_now
     area = np.array([L[1] * L[2], L[0] * L[2], L[0] * L[1]])
@@ -306,7 +310,7 @@ def servo(targets, axes_servo, axial_velocity=None):
                 k_eff = KN * max(n_wall_contacts[w], 1)
                 step = GAIN * (f - targets[a] * area[a]) / k_eff  # > 0: too much force, move out
                 v = -step / (O.dt * SERVO_EVERY)  # the velocity holds for SERVO_EVERY steps
-                v = max(-V_MAX, min(V_MAX, v))
+                v = max(-V_MAX_AXIS[a], min(V_MAX_AXIS[a], v))
                 O.bodies[w].state.vel = Vector3(*[inward * v if k == a else 0.0 for k in range(3)])
             elif axial_velocity is not None:
                 O.bodies[w].state.vel = Vector3(*[inward * axial_velocity if k == a else 0.0 for k in range(3)])
