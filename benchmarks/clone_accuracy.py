@@ -36,10 +36,10 @@ THESIS = {  # GSC 2.0 (thesis section 4): |error| in % of mean and std, clones v
 
 
 # -- shared with clone_throughput.py -------------------------------------------------------
-PARENT_DESCRIPTORS = ["principal_lengths", "volume_surface", "diameters", "roundness", "node_radii"]
-CLONE_DESCRIPTORS = ["principal_lengths", "volume_surface", "diameters", "roundness"]
+PARENT_DESCRIPTORS = ["principal_lengths", "volume_surface", "diameters", "roundness", "convexity", "node_radii"]
+CLONE_DESCRIPTORS = ["principal_lengths", "volume_surface", "diameters", "roundness", "convexity"]
 COMPARED = ["a", "b", "c", "aspect_ratio", "elongation", "flatness", "roundness", "volume_surface_ratio",
-            "equivalent_diameter", "sphericity"]
+            "equivalent_diameter", "sphericity", "convexity"]
 
 
 def at_clone_resolution(parents: Population, resolution: int = 45, padding: int = 2) -> Population:
@@ -64,16 +64,24 @@ def measure(parents: Population, names=PARENT_DESCRIPTORS) -> None:
 
 
 def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: float = 0.01, count: int = 100,
-          radii_mode: str = "gaussian", candidates: int = 32, prune: bool = True) -> Cloner:
+          radii_mode: str = "gaussian", candidates: int = 32, prune: bool = True, baseline: bool = False,
+          condition_bandwidth: float | None = None, condition_on: list[str] | None = None) -> Cloner:
     """28 x (18 + 2) embryo, 45³ level sets, V/A QC at ``tolerance`` (thesis: 1 %). With ``prune``
     and the QC in mode='target' the polisher stops clones whose V/A cannot pass that QC
-    (``volume_surface_tolerance``; no verdict changes, see tests/test_polish_qc.py)."""
+    (``volume_surface_tolerance``; no verdict changes, see tests/test_polish_qc.py). ``baseline``:
+    the chain before the embryo's conditioning and the polisher's length keeping (both off)."""
     polish = {"volume_surface_tolerance": tolerance} if prune and qc_mode == "target" else {}
+    embryo_extra = {} if condition_bandwidth is None else {"condition_bandwidth": condition_bandwidth}
+    if condition_on is not None:
+        embryo_extra["condition_on"] = condition_on
+    if baseline:
+        polish["keep_lengths"] = False
+        embryo_extra["condition_on"] = []
     s_params = {} if sampler == "gaussian_copula" else {"columns": ["aspect_ratio", "c", "roundness", "volume_surface_ratio"]}
     return Cloner(
         registry.create("samplers", sampler, s_params),
         registry.create("embryos", "spherical_mesh", {"azimuthal_zones": 28, "polar_zones": 18, "radii_mode": radii_mode,
-                                                      "candidates": candidates}),
+                                                      "candidates": candidates, **embryo_extra}),
         registry.create("polishers", "laplacian", polish),
         [registry.create("quality_controls", "volume_surface", {"tolerance": tolerance, "mode": qc_mode})],
         [registry.create("descriptors", n, {}) for n in CLONE_DESCRIPTORS],
@@ -137,18 +145,58 @@ def print_table(title: str, res: dict) -> None:
     print(f"clones {res['n_clones']}, acceptance {res['acceptance_rate']:.1%}, {res['ms_per_clone']:.0f} ms/clone wall with {res['workers']} worker(s)")
 
 
+def acceptance_by_target(cl: Cloner, attempts: int, seed: int) -> dict[str, float]:
+    """Single attempts (sample targets -> grow -> polish -> quality controls, as Cloner.clone_one
+    does, whose loop keeps no rejected targets) and the fraction accepted per quartile of each
+    target principal length: a flat profile means the quality controls do not select by size.
+    Also the accepted targets' mean and std over all targets' (a biased acceptance shows here)."""
+    from threadpoolctl import threadpool_limits
+
+    rng = np.random.default_rng(seed)
+    rows, ok = [], []
+    with threadpool_limits(limits=1):
+        for _ in range(attempts):
+            t = {k: float(np.asarray(v).ravel()[0]) for k, v in cl.sampler.sample(1, rng).items()}
+            shape = cl.embryo.grow(t, rng)
+            shape = cl.polisher.polish(shape, t, rng).shape
+            ok.append(all(qc.check(shape, t, rng).accepted for qc in cl.quality_controls))
+            rows.append([t["a"], t["b"], t["c"]])
+    T, ok = np.array(rows), np.array(ok)
+    out = {"attempts": attempts, "acceptance_rate": float(ok.mean())}
+    for j, col in enumerate("abc"):
+        q = np.quantile(T[:, j], [0.25, 0.5, 0.75])
+        bin_ = np.searchsorted(q, T[:, j])
+        for k in range(4):
+            out[f"{col}_quartile{k + 1}_acceptance"] = float(ok[bin_ == k].mean())
+        out[f"{col}_accepted_over_all_mean"] = float(T[ok, j].mean() / T[:, j].mean()) if ok.any() else float("nan")
+        out[f"{col}_accepted_over_all_std"] = float(T[ok, j].std() / T[:, j].std()) if ok.any() else float("nan")
+    return out
+
+
 def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
     t = time.perf_counter()
     parents = at_clone_resolution(parents)
     measure(parents)
     t_measure = time.perf_counter() - t
-    cl = chain(args.sampler, args.qc_mode, args.tolerance, n_clones, prune=not args.no_prune).fit(parents)
+    cl = chain(args.sampler, args.qc_mode, args.tolerance, n_clones, prune=not args.no_prune, baseline=args.baseline,
+               candidates=args.candidates, condition_bandwidth=args.condition_bandwidth,
+               condition_on=args.condition_on).fit(parents)
+    if args.acceptance_attempts:
+        acc = acceptance_by_target(cl, args.acceptance_attempts, args.seed)
+        print(f"\n== {name}: acceptance by target quartile ({args.acceptance_attempts} attempts) ==")
+        for col in "abc":
+            print(f"{col}: " + " ".join(f"{acc[f'{col}_quartile{k}_acceptance']:.1%}" for k in range(1, 5)) +
+                  f"   accepted/all targets: mean {acc[f'{col}_accepted_over_all_mean']:.3f}, std {acc[f'{col}_accepted_over_all_std']:.3f}")
+        if not n_clones:
+            return {"acceptance_by_target": acc}
     run = cl.clone(n_clones, seed=args.seed, workers=args.workers, progress=not args.quiet)
     res = compare(parents.dna, run.population.dna, COMPARED, args.resamples, rng)
     s = run.summary()
     res.update({"n_parents": len(parents), "n_clones": len(run.population), "acceptance_rate": s["acceptance_rate"],
                 "ms_per_clone": s["ms_per_clone"], "workers": args.workers, "measure_parents_s": t_measure,
                 "polish_target_unreached": s["polish_target_unreached"], "rejections": s["rejections"]})
+    if args.acceptance_attempts:
+        res["acceptance_by_target"] = acc
     print_table(name, res)
     return res
 
@@ -162,6 +210,13 @@ def main() -> None:
     ap.add_argument("--qc-mode", default="target", choices=["target", "conditional"])
     ap.add_argument("--tolerance", type=float, default=0.01)
     ap.add_argument("--no-prune", action="store_true", help="polish every clone fully (the polisher before V/A pruning)")
+    ap.add_argument("--baseline", action="store_true", help="the chain before target-conditioned radius fields and "
+                    "post-polish length keeping (embryo condition_on=[], polisher keep_lengths=False)")
+    ap.add_argument("--acceptance-attempts", type=int, default=0, help="before cloning, this many single attempts to "
+                    "report acceptance per quartile of the target a, b, c (0: skip)")
+    ap.add_argument("--candidates", type=int, default=32, help="embryo radius fields drawn per attempt")
+    ap.add_argument("--condition-bandwidth", type=float, default=None, help="embryo condition_bandwidth (default: the embryo's)")
+    ap.add_argument("--condition-on", nargs="*", default=None, help="embryo condition_on columns (default: the embryo's)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--resamples", type=int, default=300)
     ap.add_argument("--seed", type=int, default=2018)
@@ -172,14 +227,20 @@ def main() -> None:
     out: dict = {"config_sampler": args.sampler, "config_qc_mode": args.qc_mode, "config_qc_tolerance": args.tolerance,
                  "config_mesh": "28x(18+2)", "config_levelset_resolution": 45, "config_seed": args.seed,
                  "config_resamples": args.resamples, "config_workers": args.workers,
-                 "config_polisher_prune": not args.no_prune, **machine()}
+                 "config_polisher_prune": not args.no_prune, "config_baseline": args.baseline,
+                 "config_candidates": args.candidates, "config_condition_bandwidth": args.condition_bandwidth,
+                 "config_condition_on": args.condition_on, **machine()}
     cases = {}
-    if args.snow_clones:
+    if args.snow_clones or args.acceptance_attempts:
         cases["snow"] = run_case("real parents: snow.tif", snow_parents(), args.snow_clones, args, rng)
     if args.synthetic_parents:
         cases["synthetic"] = run_case(f"synthetic spherical-harmonic parents ({args.synthetic_parents})",
                                       synthetic_parents(args.synthetic_parents, args.seed), args.clones, args, rng)
     for case, res in cases.items():  # flat keys with units
+        for k, v in res.get("acceptance_by_target", {}).items():
+            out[f"{case}_attempts_{k}"] = v
+        if "rows" not in res:
+            continue
         out[f"{case}_n_parents"] = res["n_parents"]
         out[f"{case}_n_clones"] = res["n_clones"]
         out[f"{case}_acceptance_rate"] = res["acceptance_rate"]

@@ -17,14 +17,14 @@ from shapeclone.shape import Shape
 from .radii import (batch_volume_area, ellipsoid_radius, ellipsoid_volume_surface, gaussian_radii, kernel_weights,
                     loop_subdivision_operator, node_correlations, normalised_radii, thesis_radii, weighted_gaussian_radii)
 
-CONDITIONING_COLUMNS = ("volume_surface_ratio", "equivalent_diameter", "roundness")
+CONDITIONING_COLUMNS = ("volume_surface_ratio", "equivalent_diameter", "roundness", "convexity")
 
 
 def shape_fractions(lengths: np.ndarray, values: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Size-free measures of how a grain departs from the ellipsoid of its principal lengths
     (lengths (..., 3)): ``volume_surface_ratio`` -> V/A over the ellipsoid's V/A (roughness: lower
     for rougher, less compact grains), ``equivalent_diameter`` -> V over the ellipsoid's volume,
-    (D / (abc)^(1/3))³; ``roundness`` (already size-free) as it is. Only the columns present in
+    (D / (abc)^(1/3))³; ``roundness`` and ``convexity`` (already size-free) as they are. Only the columns present in
     ``values`` are returned."""
     L = np.asarray(lengths, float)
     out = {}
@@ -32,8 +32,9 @@ def shape_fractions(lengths: np.ndarray, values: Mapping[str, np.ndarray]) -> di
         out["volume_surface_ratio"] = np.asarray(values["volume_surface_ratio"], float) / ellipsoid_volume_surface(L)
     if "equivalent_diameter" in values:
         out["equivalent_diameter"] = np.asarray(values["equivalent_diameter"], float) ** 3 / np.prod(L, axis=-1)
-    if "roundness" in values:
-        out["roundness"] = np.asarray(values["roundness"], float)
+    for col in ("roundness", "convexity"):
+        if col in values:
+            out[col] = np.asarray(values[col], float)
     return out
 from .star_sdf import fast_levelset
 
@@ -136,7 +137,7 @@ class SphericalMeshEmbryo(Embryo):
                                 "match the targets is kept (1 = the thesis: a single draw)")
         volume_surface_bias: float = Field(0.0, ge=-0.5, le=0.5, description="relative V/A the polisher is expected to add; the "
                                            "selection aims at target / (1 + bias)")
-        condition_on: list[Literal["volume_surface_ratio", "equivalent_diameter", "roundness"]] = Field(
+        condition_on: list[Literal["volume_surface_ratio", "equivalent_diameter", "roundness", "convexity"]] = Field(
             ["volume_surface_ratio", "equivalent_diameter", "roundness"], description="targets the radius field is conditioned on "
             "(gaussian mode; through their size-free fractions of the target-length ellipsoid); [] = every parent alike")
         condition_bandwidth: float = Field(0.5, gt=0.0, le=100.0, description="Gaussian kernel width of the conditioning, in "
