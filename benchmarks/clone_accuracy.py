@@ -64,7 +64,7 @@ def measure(parents: Population, names=PARENT_DESCRIPTORS) -> None:
 
 
 def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: float = 0.01, count: int = 100,
-          radii_mode: str = "gaussian", candidates: int = 32, prune: bool = True, baseline: bool = False,
+          radii_mode: str = "gaussian", candidates: int = 64, prune: bool = True, baseline: bool = False,
           condition_bandwidth: float | None = None, condition_on: list[str] | None = None) -> Cloner:
     """28 x (18 + 2) embryo, 45³ level sets, V/A QC at ``tolerance`` (thesis: 1 %). With ``prune``
     and the QC in mode='target' the polisher stops clones whose V/A cannot pass that QC
@@ -214,7 +214,7 @@ def main() -> None:
                     "post-polish length keeping (embryo condition_on=[], polisher keep_lengths=False)")
     ap.add_argument("--acceptance-attempts", type=int, default=0, help="before cloning, this many single attempts to "
                     "report acceptance per quartile of the target a, b, c (0: skip)")
-    ap.add_argument("--candidates", type=int, default=32, help="embryo radius fields drawn per attempt")
+    ap.add_argument("--candidates", type=int, default=64, help="embryo radius fields drawn per attempt")
     ap.add_argument("--condition-bandwidth", type=float, default=None, help="embryo condition_bandwidth (default: the embryo's)")
     ap.add_argument("--condition-on", nargs="*", default=None, help="embryo condition_on columns (default: the embryo's)")
     ap.add_argument("--workers", type=int, default=1)

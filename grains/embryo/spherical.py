@@ -133,7 +133,7 @@ class SphericalMeshEmbryo(Embryo):
         length_iterations: int = Field(2, ge=1, le=10, description="fixed-point passes of the length matching")
         subdivisions: int = Field(0, ge=0, le=3, description="Loop subdivisions of the node mesh (a smoother, finer surface; "
                                   "0 = the faceted node mesh of the thesis, which matches the snow parents' V/A and roundness best)")
-        candidates: int = Field(32, ge=1, le=4096, description="radius fields drawn per grow; the one whose V/A and volume best "
+        candidates: int = Field(64, ge=1, le=4096, description="radius fields drawn per grow; the one whose V/A and volume best "
                                 "match the targets is kept (1 = the thesis: a single draw)")
         volume_surface_bias: float = Field(0.0, ge=-0.5, le=0.5, description="relative V/A the polisher is expected to add; the "
                                            "selection aims at target / (1 + bias)")
