@@ -122,3 +122,18 @@ def test_pdf_of_a_uniform_is_flat_and_normalised():
     # about w/8 = 0.006; KS sampling noise at n = 5000 is ~0.019 (95 %)
     assert stats.kstest(d[:, 0], "uniform").statistic < 0.03
     assert d.min() > -0.05 and d.max() < 1.05
+
+
+def test_copula_length_targets_are_ordered_and_ratios_consistent():
+    from shapeclone import DNA
+    from grains.sampling.copula import GaussianCopulaSampler
+
+    rng = np.random.default_rng(4)
+    # overlapping marginals: independent draws would give b > a or c > b often
+    a = rng.normal(20, 4, 400)
+    b = a * rng.uniform(0.75, 1.0, 400)
+    c = b * rng.uniform(0.75, 1.0, 400)
+    dna = DNA({"a": a, "b": b, "c": c, "aspect_ratio": c / a, "elongation": b / a, "flatness": c / b})
+    t = GaussianCopulaSampler(columns=["a", "b", "c"]).fit(dna).sample(2000, rng)
+    assert np.all(t["a"] >= t["b"]) and np.all(t["b"] >= t["c"])
+    assert np.allclose(t["aspect_ratio"], t["c"] / t["a"]) and np.allclose(t["flatness"], t["c"] / t["b"])

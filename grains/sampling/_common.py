@@ -25,9 +25,13 @@ def require_columns(dna, columns: Sequence[str], who: str) -> np.ndarray:
 
 
 def add_derived_ratios(out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """When a, b, c were drawn, set aspect_ratio = c/a, elongation = b/a, flatness = c/b from them
-    so the targets are consistent with each other."""
+    """When a, b, c were drawn, sort each row so a >= b >= c (a joint draw of three overlapping
+    marginals gives b > a or c > b in ~12 % of rows; the embryo sorts its axes, so unsorted
+    targets would disagree with the clone), then set aspect_ratio = c/a, elongation = b/a,
+    flatness = c/b from them so the targets are consistent with each other."""
     if all(k in out for k in ("a", "b", "c")):
+        abc = np.sort(np.column_stack([out["a"], out["b"], out["c"]]), axis=1)[:, ::-1]
+        out["a"], out["b"], out["c"] = abc[:, 0], abc[:, 1], abc[:, 2]
         out["aspect_ratio"] = out["c"] / out["a"]
         out["elongation"] = out["b"] / out["a"]
         out["flatness"] = out["c"] / out["b"]
