@@ -36,7 +36,7 @@ quality_control:
     tolerance: 0.01
 
 clone:
-  count: 40            # ~5 s per accepted clone per core today (see benchmarks/clone_throughput.py)
+  count: 100           # ~1 s per accepted clone per core today (benchmarks/clone_throughput.py)
   workers: 2
   levelset_resolution: 45
   levelset_padding: 2
