@@ -7,10 +7,10 @@ import numpy as np
 from pydantic import Field
 
 from shapeclone.errors import InputError
-from shapeclone.interfaces import Params, Source
+from shapeclone.interfaces import Source
 from shapeclone.population import Population
 
-from .segmentation import equivalent_diameter, labels_to_shapes
+from .segmentation import GrainMeshingParams, equivalent_diameter, labels_to_shapes
 
 LABEL_SUFFIXES = (".tif", ".tiff", ".npy", ".npz")
 
@@ -71,15 +71,9 @@ class LabelledVolumeSource(Source):
     level set at the volume's resolution (spacing = ``voxel_size``).
     """
 
-    class Params(Params):
+    class Params(GrainMeshingParams):
         path: str = Field(..., min_length=1, description="label volume: .tif/.tiff, .npy or .npz (integer labels, 0 = background)")
         key: str = Field("", description="array name inside a .npz holding several arrays")
-        voxel_size: float = Field(1.0, gt=0, description="edge of one voxel in length_unit")
-        length_unit: str = Field("voxel", min_length=1, description="physical unit of lengths (e.g. mm)")
-        min_voxels: int = Field(100, ge=1, description="labels with fewer voxels are dropped as debris")
-        drop_border: bool = Field(True, description="exclude grains touching a face of the volume (cut by the field of view)")
-        surface_sigma: float = Field(0.7, ge=0, le=3, description="Gaussian smoothing of each grain's indicator before marching cubes [voxels]")
-        id_prefix: str = Field("", description="prefix of shape ids ('<prefix>-0042'); empty: the file's stem")
 
     def load(self) -> Population:
         p = self.params

@@ -12,9 +12,11 @@ from typing import Any, Sequence
 
 import numpy as np
 import trimesh
+from pydantic import Field
 from scipy import ndimage
 
 from shapeclone.errors import InputError, ShapeError
+from shapeclone.interfaces import Params
 from shapeclone.geometry.levelset import mesh_to_levelset
 from shapeclone.shape import Shape, check_mesh
 
@@ -270,3 +272,14 @@ def labels_to_shapes(labels: np.ndarray, voxel_size: float = 1.0, origin=(0.0, 0
 def equivalent_diameter(voxels: np.ndarray | float) -> np.ndarray:
     """Diameter of the sphere with the same volume (same unit as the cube root of ``voxels``)."""
     return np.cbrt(6.0 * np.asarray(voxels, float) / np.pi)
+
+
+class GrainMeshingParams(Params):
+    """Parameters shared by the sources that turn a label volume into grains (labels_to_shapes)."""
+
+    voxel_size: float = Field(1.0, gt=0, description="edge of one voxel in length_unit")
+    length_unit: str = Field("voxel", min_length=1, description="physical unit of lengths (e.g. mm); 'voxel' when voxel_size is 1")
+    min_voxels: int = Field(100, ge=1, description="labels with fewer voxels are dropped as debris")
+    drop_border: bool = Field(True, description="exclude grains touching a face of the volume (cut by the field of view)")
+    surface_sigma: float = Field(0.7, ge=0, le=3, description="Gaussian smoothing of each grain's indicator before marching cubes [voxels]")
+    id_prefix: str = Field("", description="prefix of shape ids ('<prefix>-0042'); empty: the file's stem")

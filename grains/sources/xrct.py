@@ -11,10 +11,10 @@ from scipy import ndimage
 
 import shapeclone
 from shapeclone.errors import InputError
-from shapeclone.interfaces import Params, Source
+from shapeclone.interfaces import Source
 from shapeclone.population import Population
 
-from .segmentation import binarize, equivalent_diameter, labels_to_shapes, neck_ratios, watershed_split
+from .segmentation import GrainMeshingParams, binarize, equivalent_diameter, labels_to_shapes, neck_ratios, watershed_split
 
 TIFF_SUFFIXES = (".tif", ".tiff")
 
@@ -72,10 +72,8 @@ class XRCTSource(Source):
     watershed cut thicker than 0.9 of the smaller grain's inscribed radius (see report['necks']).
     """
 
-    class Params(Params):
+    class Params(GrainMeshingParams):
         path: str | None = Field(None, description="3-D TIFF, multi-page TIFF stack or folder of 2-D TIFF slices; empty: the bundled snow.tif scan")
-        voxel_size: float = Field(1.0, gt=0, description="edge of one voxel in length_unit")
-        length_unit: str = Field("voxel", min_length=1, description="physical unit of lengths (e.g. mm); 'voxel' when voxel_size is 1")
         smoothing_sigma: float = Field(1.0, ge=0, le=10, description="Gaussian smoothing of the grey levels before thresholding [voxels]")
         threshold: float | Literal["otsu"] = Field("otsu", description="'otsu' or a grey value separating pores (below) from grains (above)")
         bright_grains: bool = Field(True, description="grains are brighter than pores (False for inverted scans)")
@@ -85,10 +83,6 @@ class XRCTSource(Source):
         min_distance: int = Field(6, ge=1, le=100, description="peak_local_max markers: smallest distance between two grain centres [voxels]")
         distance_sigma: float = Field(0.5, ge=0, le=10, description="Gaussian smoothing of the distance map before picking markers [voxels]")
         compactness: float = Field(0.0, ge=0, description="compact watershed parameter (scikit-image); 0 = classic watershed")
-        min_voxels: int = Field(100, ge=1, description="labels with fewer voxels are dropped as debris")
-        drop_border: bool = Field(True, description="exclude grains touching a face of the volume (cut by the field of view)")
-        surface_sigma: float = Field(0.7, ge=0, le=3, description="Gaussian smoothing of each grain's indicator before marching cubes [voxels]")
-        id_prefix: str = Field("", description="prefix of shape ids ('<prefix>-0042'); empty: the file's stem")
 
     def load(self) -> Population:
         p = self.params
