@@ -192,6 +192,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ShapeCloneError as exc:
         print(f"shapeclone: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
+    except BrokenPipeError:  # output piped into e.g. `head`, which closed early: not an error
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover
