@@ -17,15 +17,22 @@ def _scene(mesh: trimesh.Trimesh):
     return scene
 
 
-def count_crossings(mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
-    """Number of surface crossings of each half-line origin + t*direction, t > 0."""
+def _prepared(mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.ndarray):
+    """Broadcast origins, float directions, and (open3d scene, ray tensor) or (None, None)."""
     origins = np.broadcast_to(np.asarray(origins, float), np.shape(directions))
     directions = np.asarray(directions, float)
     scene = _scene(mesh)
-    if scene is not None:
-        import open3d as o3d
+    if scene is None:
+        return origins, directions, None, None
+    import open3d as o3d
 
-        rays = o3d.core.Tensor(np.hstack([origins, directions]).astype(np.float32))
+    return origins, directions, scene, o3d.core.Tensor(np.hstack([origins, directions]).astype(np.float32))
+
+
+def count_crossings(mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """Number of surface crossings of each half-line origin + t*direction, t > 0."""
+    origins, directions, scene, rays = _prepared(mesh, origins, directions)
+    if scene is not None:
         return scene.count_intersections(rays).numpy().astype(np.int64)
     _loc, idx_ray, _tri = mesh.ray.intersects_location(origins, directions, multiple_hits=True)
     return np.bincount(idx_ray, minlength=len(directions)).astype(np.int64)
@@ -33,13 +40,8 @@ def count_crossings(mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.n
 
 def first_hit_distance(mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
     """Distance t to the first surface hit of each ray (unit directions); inf where it misses."""
-    origins = np.broadcast_to(np.asarray(origins, float), np.shape(directions))
-    directions = np.asarray(directions, float)
-    scene = _scene(mesh)
+    origins, directions, scene, rays = _prepared(mesh, origins, directions)
     if scene is not None:
-        import open3d as o3d
-
-        rays = o3d.core.Tensor(np.hstack([origins, directions]).astype(np.float32))
         return scene.cast_rays(rays)["t_hit"].numpy().astype(float)
     loc, idx_ray, _tri = mesh.ray.intersects_location(origins, directions, multiple_hits=True)
     t = np.full(len(directions), np.inf)

@@ -1,7 +1,7 @@
 """Helpers shared by the samplers: column checks and derived ratio columns."""
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -36,3 +36,13 @@ def add_derived_ratios(out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         out["elongation"] = out["b"] / out["a"]
         out["flatness"] = out["c"] / out["b"]
     return out
+
+
+def validated_given(given: Mapping[str, np.ndarray], columns: list[str], sampler: str) -> dict[str, np.ndarray]:
+    """The conditioning values of ``sample_given`` as 1-D float arrays; an error names any column
+    the sampler was not fitted on."""
+    given = {k: np.atleast_1d(np.asarray(v, float)) for k, v in given.items()}
+    unknown = [k for k in given if k not in columns]
+    if unknown:
+        raise InputError(f"{sampler}.sample_given: {', '.join(map(repr, unknown))} not among the fitted columns {', '.join(columns)}")
+    return given

@@ -7,10 +7,9 @@ import numpy as np
 from pydantic import Field
 from scipy import stats
 
-from shapeclone.errors import InputError
 from shapeclone.interfaces import Params, Sampler
 
-from ._common import add_derived_ratios, require_columns
+from ._common import add_derived_ratios, require_columns, validated_given
 from .pdf import cdf_function, normal_scores, quantile_function
 
 COPULA_COLUMNS = ["a", "b", "c", "roundness", "volume_surface_ratio", "equivalent_diameter"]
@@ -80,11 +79,7 @@ class GaussianCopulaSampler(Sampler):
 
     def sample_given(self, given: Mapping[str, np.ndarray], rng: np.random.Generator) -> dict[str, np.ndarray]:
         self._require_fitted()
-        given = {k: np.atleast_1d(np.asarray(v, float)) for k, v in given.items()}
-        unknown = [k for k in given if k not in self.columns_]
-        if unknown:
-            raise InputError(f"{self.name or 'gaussian_copula'}.sample_given: {', '.join(map(repr, unknown))} not among the "
-                             f"fitted columns {', '.join(self.columns_)}")
+        given = validated_given(given, self.columns_, self.name or "gaussian_copula")
         if not given:
             return self.sample(1, rng)
         gidx = [self.columns_.index(k) for k in given]

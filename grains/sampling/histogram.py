@@ -7,10 +7,9 @@ from typing import Literal, Mapping
 import numpy as np
 from pydantic import Field
 
-from shapeclone.errors import InputError
 from shapeclone.interfaces import Params, Sampler
 
-from ._common import add_derived_ratios, require_columns
+from ._common import add_derived_ratios, require_columns, validated_given
 from .pdf import PDFTable, conditional_sample, histogram_pdf, rejection_sample
 
 THESIS_COLUMNS = ["aspect_ratio", "c", "roundness", "volume_surface_ratio"]
@@ -108,11 +107,7 @@ class HistogramPDFSampler(Sampler):
 
     def sample_given(self, given: Mapping[str, np.ndarray], rng: np.random.Generator) -> dict[str, np.ndarray]:
         self._require_fitted()
-        given = {k: np.atleast_1d(np.asarray(v, float)) for k, v in given.items()}
-        unknown = [k for k in given if k not in self.columns_]
-        if unknown:
-            raise InputError(f"{self.name or 'gsc_histogram'}.sample_given: {', '.join(map(repr, unknown))} not among the fitted "
-                             f"columns {', '.join(self.columns_)}")
+        given = validated_given(given, self.columns_, self.name or "gsc_histogram")
         n = len(next(iter(given.values()))) if given else 1
         out = dict(given)
         idx = {c: i for i, c in enumerate(self.columns_)}
