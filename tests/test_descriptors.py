@@ -257,4 +257,7 @@ def test_real_snow_grains(snow_dna):
     assert dna["equivalent_diameter"].min() > 7 and dna["equivalent_diameter"].max() < 26
     assert dna.vectors["node_radii"].shape == (len(dna), 506)
     g = Diameters().summarize(dna)
-    assert 1.0 < g["equivalent_diameter_Cu"] < 2.0  # a narrowly graded snow sample (measured 1.35)
+    # a narrowly graded snow sample; by mass (the DNA summary's weighting) measured once on the 89
+    # grains: Cu = 1.39, Cc = D30²/(D60·D10) = 1.11
+    assert g["equivalent_diameter_Cu"] == pytest.approx(1.39, abs=0.04)
+    assert g["equivalent_diameter_Cc"] == pytest.approx(1.11, abs=0.04)
