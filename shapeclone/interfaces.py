@@ -22,6 +22,7 @@ Conventions shared by every implementation (scikit-learn style):
 """
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar, Mapping
 
@@ -30,7 +31,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from .errors import ConfigError, NotFittedError
 
-if TYPE_CHECKING:  # pragma: no cover
+if TYPE_CHECKING:
     from .population import DNA, Population
     from .shape import Shape
 
@@ -41,7 +42,7 @@ class Params(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-class Plugin:
+class Plugin(ABC):
     """A registered, parameterised implementation of one interface.
 
     Subclasses declare ``Params`` (a :class:`Params` model). The registry sets ``name`` to the
@@ -88,8 +89,9 @@ class Source(Plugin):
 
     kind = "source"
 
-    def load(self) -> "Population":  # pragma: no cover - interface
-        raise NotImplementedError
+    @abstractmethod
+    def load(self) -> "Population":
+        ...
 
 
 class Descriptor(Plugin):
@@ -108,8 +110,9 @@ class Descriptor(Plugin):
     columns: ClassVar[Mapping[str, str]] = {}
     vectors: ClassVar[Mapping[str, str]] = {}
 
-    def compute(self, shape: "Shape") -> dict[str, Any]:  # pragma: no cover - interface
-        raise NotImplementedError
+    @abstractmethod
+    def compute(self, shape: "Shape") -> dict[str, Any]:
+        ...
 
     def summarize(self, dna: "DNA") -> dict[str, float]:
         return {}
@@ -126,16 +129,19 @@ class Sampler(Plugin):
 
     kind = "sampler"
 
-    def fit(self, dna: "DNA") -> "Sampler":  # pragma: no cover - interface
-        raise NotImplementedError
+    @abstractmethod
+    def fit(self, dna: "DNA") -> "Sampler":
+        ...
 
-    def sample(self, n: int, rng: np.random.Generator) -> dict[str, np.ndarray]:  # pragma: no cover
-        raise NotImplementedError
+    @abstractmethod
+    def sample(self, n: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        ...
 
+    @abstractmethod
     def sample_given(
         self, given: Mapping[str, np.ndarray], rng: np.random.Generator
-    ) -> dict[str, np.ndarray]:  # pragma: no cover - interface
-        raise NotImplementedError
+    ) -> dict[str, np.ndarray]:
+        ...
 
     @property
     def acceptance_rates(self) -> dict[str, float]:
@@ -151,11 +157,13 @@ class Embryo(Plugin):
 
     kind = "embryo"
 
-    def fit(self, parents: "Population") -> "Embryo":  # pragma: no cover - interface
-        raise NotImplementedError
+    @abstractmethod
+    def fit(self, parents: "Population") -> "Embryo":
+        ...
 
-    def grow(self, targets: Mapping[str, float], rng: np.random.Generator) -> "Shape":  # pragma: no cover
-        raise NotImplementedError
+    @abstractmethod
+    def grow(self, targets: Mapping[str, float], rng: np.random.Generator) -> "Shape":
+        ...
 
 
 class Polisher(Plugin):
@@ -175,8 +183,9 @@ class Polisher(Plugin):
         early on a candidate that cannot pass them (it must never skip the checks themselves)."""
         self.quality_controls = list(quality_controls)
 
-    def polish(self, shape: "Shape", targets: Mapping[str, float], rng: np.random.Generator) -> "PolishResult":  # pragma: no cover
-        raise NotImplementedError
+    @abstractmethod
+    def polish(self, shape: "Shape", targets: Mapping[str, float], rng: np.random.Generator) -> "PolishResult":
+        ...
 
 
 class QualityControl(Plugin):
@@ -192,8 +201,9 @@ class QualityControl(Plugin):
         self._fitted = True
         return self
 
-    def check(self, shape: "Shape", targets: Mapping[str, float], rng: np.random.Generator) -> "Verdict":  # pragma: no cover
-        raise NotImplementedError
+    @abstractmethod
+    def check(self, shape: "Shape", targets: Mapping[str, float], rng: np.random.Generator) -> "Verdict":
+        ...
 
 
 class Simulator(Plugin):
@@ -205,8 +215,9 @@ class Simulator(Plugin):
 
     kind = "simulator"
 
-    def run(self, population: "Population", rng: np.random.Generator, workdir: str | None = None) -> "SimulationResult":  # pragma: no cover
-        raise NotImplementedError
+    @abstractmethod
+    def run(self, population: "Population", rng: np.random.Generator, workdir: str | None = None) -> "SimulationResult":
+        ...
 
     def run_many(self, populations: Mapping[str, "Population"], packings: int = 8, seed: int = 0, workers: int = 2,
                  out_dir: str | None = None) -> dict[str, Any]:

@@ -124,3 +124,11 @@ def test_example_configs_validate():
     for path in examples:
         run = validate(yaml.safe_load(path.read_text()))
         assert run.stages["source"] is not None, path
+
+
+def test_incomplete_plugin_fails_at_construction_naming_what_it_lacks():
+    class NoCompute(Descriptor):
+        columns = {"x": "-"}
+
+    with pytest.raises(TypeError, match="abstract method compute"):
+        NoCompute()
