@@ -84,11 +84,9 @@ def _load_population_table(path: str):
     if not p.exists() and not Path(str(p) + ".parts").exists():
         raise InputError(f"{p}: no such file")
     if p.suffix == ".h5":
-        from .cloning import dna_from_meta
-        from .io.store import read_attrs, read_shapes
+        from .io.store import read_population
 
-        shapes = read_shapes(p)
-        return dna_from_meta(shapes, units=read_attrs(p).get("units") or None), shapes
+        return read_population(p)
     head = p.read_text(errors="replace").splitlines()[:1]
     if head and head[0].startswith("Particle ID"):
         from .io.sand_atlas import load_sand_atlas

@@ -250,9 +250,15 @@ def read_attrs(path: str | Path) -> dict[str, Any]:
     return {}
 
 
-def store_dna(path: str | Path):
-    """The DNA table stored with the shapes (their measured descriptors, with units)."""
+def read_population(path: str | Path):
+    """(DNA table with units, shapes) of a store, reading the shapes once."""
     from ..cloning import dna_from_meta
 
+    shapes = read_shapes(path)
     units = read_attrs(path).get("units", {})
-    return dna_from_meta(read_shapes(path), units=units if isinstance(units, dict) else None)
+    return dna_from_meta(shapes, units=units if isinstance(units, dict) else None), shapes
+
+
+def store_dna(path: str | Path):
+    """The DNA table stored with the shapes (their measured descriptors, with units)."""
+    return read_population(path)[0]
