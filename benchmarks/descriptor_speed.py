@@ -37,26 +37,34 @@ def fresh(shape: Shape) -> Shape:
     return Shape(mesh=shape.mesh, levelset=shape.levelset if shape.has_levelset else None, validate=False)
 
 
-def time_descriptors(shapes: list[Shape]) -> dict[str, float]:
-    out = {}
+def time_descriptors(shapes: list[Shape]) -> tuple[dict[str, float], dict[str, float]]:
+    """(median wall ms, median CPU ms of this thread) per descriptor. The CPU time is the figure
+    to compare across runs on this shared 2-core machine: it does not count time waiting for a
+    core (other jobs inflate wall time by up to 2x here)."""
+    wall, cpu = {}, {}
     for D in DESCRIPTORS:
         d = D()
-        ts = []
+        ts, cs = [], []
         for s in shapes:
             s = fresh(s)
             _ = s.principal_frame  # mass properties are shared by all descriptors; not timed
+            c = time.thread_time()
             t = time.perf_counter()
             d.compute(s)
             ts.append(time.perf_counter() - t)
-        out[D.__name__] = 1e3 * float(np.median(ts))
-    return out
+            cs.append(time.thread_time() - c)
+        wall[D.__name__] = 1e3 * float(np.median(ts))
+        cpu[D.__name__] = 1e3 * float(np.median(cs))
+    return wall, cpu
 
 
 def main(n_grains: int = 30) -> dict:
     pop = XRCTSource().load()
     native = pop.shapes[:n_grains]
     at45 = [Shape(levelset=s.with_levelset(45).levelset) for s in native]
-    res = {"native": time_descriptors(native), "45": time_descriptors(at45)}
+    timed = {"native": time_descriptors(native), "45": time_descriptors(at45)}
+    res = {r: w for r, (w, _c) in timed.items()}
+    cpu = {r: c for r, (_w, c) in timed.items()}
     sm = sphere_mesh()
     embryo = Shape(mesh=trimesh.Trimesh(sm.directions * np.array([1.6, 1.2, 1.0]), sm.faces), validate=False)
     ts = []
@@ -67,12 +75,18 @@ def main(n_grains: int = 30) -> dict:
     trimesh.curvature.discrete_mean_curvature_measure(embryo.mesh, embryo.mesh.vertices, 0.2)
     trimesh_ms = 1e3 * (time.perf_counter() - t)
     faces = {"native": float(np.median([len(s.mesh.faces) for s in native])), "45": float(np.median([len(s.mesh.faces) for s in at45]))}
-    print(f"{'descriptor':22s} {'native ms':>10s} {'45^3 ms':>10s}")
+    print(f"{'descriptor':22s} {'native ms':>10s} {'45^3 ms':>10s} {'45^3 CPU ms':>12s}")
     for k in res["native"]:
-        print(f"{k:22s} {res['native'][k]:10.2f} {res['45'][k]:10.2f}")
+        print(f"{k:22s} {res['native'][k]:10.2f} {res['45'][k]:10.2f} {cpu['45'][k]:12.2f}")
+    total = {r: sum(v for k, v in cpu[r].items() if k != "NodeRadii") for r in cpu}
+    print(f"{'all but NodeRadii':22s} {sum(v for k, v in res['native'].items() if k != 'NodeRadii'):10.2f} "
+          f"{sum(v for k, v in res['45'].items() if k != 'NodeRadii'):10.2f} {total['45']:12.2f}")
     print(f"median faces: native {faces['native']:.0f}, 45^3 {faces['45']:.0f}")
     print(f"wadell_roundness on the 1008-face embryo mesh: {1e3 * np.median(ts):.2f} ms; trimesh mean-curvature measure: {trimesh_ms:.1f} ms")
     flat = {f"ms_per_grain_{k}_{r}": v for r, d in res.items() for k, v in d.items()}
+    flat.update({f"cpu_ms_per_grain_{k}_{r}": v for r, d in cpu.items() for k, v in d.items()})
+    flat.update({f"cpu_ms_per_grain_all_but_radii_{r}": v for r, v in total.items()})
+    flat["load_avg_1min"] = os.getloadavg()[0]
     flat.update({"ms_wadell_roundness_embryo_1008_faces": 1e3 * float(np.median(ts)), "ms_trimesh_mean_curvature_measure_embryo": trimesh_ms,
                  "faces_median_native": faces["native"], "faces_median_45": faces["45"],
                  "config_n_grains": len(native), "config_scan": "shapeclone/data/snow/snow.tif",

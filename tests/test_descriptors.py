@@ -261,3 +261,54 @@ def test_real_snow_grains(snow_dna):
     # grains: Cu = 1.39, Cc = D30²/(D60·D10) = 1.11
     assert g["equivalent_diameter_Cu"] == pytest.approx(1.39, abs=0.04)
     assert g["equivalent_diameter_Cc"] == pytest.approx(1.11, abs=0.04)
+
+
+# -- the hand-written roundness kernels against the library routes they replace ------------
+@pytest.mark.parametrize("n", [30, 45])
+def test_fast_levelset_curvature_equals_the_numpy_scipy_route(n):
+    """Node stencils + trilinear weights + closed-form tangent eigenvalues give the same k1, k2
+    as numpy.gradient on the whole grid, scipy map_coordinates and numpy eigh (to rounding), on a
+    rotated ellipsoid whose curvatures vary over the surface."""
+    from grains.descriptors.curvature import levelset_principal_curvatures, levelset_principal_curvatures_reference
+
+    R = Rotation.from_euler("xyz", [0.3, -0.7, 1.1]).as_matrix()
+    sdf = lambda P: np.linalg.norm((P @ R) / np.array([1.0, 0.7, 0.45]), axis=-1) * 0.45 - 0.45  # noqa: E731
+    s, _h = levelset_shape(sdf, n, 1.3)
+    ls = s.levelset
+    pts = np.asarray(s.mesh.vertices)
+    fast = levelset_principal_curvatures(ls.values, ls.origin, ls.spacing, pts)
+    ref = levelset_principal_curvatures_reference(ls.values, ls.origin, ls.spacing, pts)
+    scale = np.abs(ref[0]).max()
+    assert np.abs(fast[0] - ref[0]).max() < 1e-9 * scale
+    assert np.abs(fast[1] - ref[1]).max() < 1e-9 * scale
+    # and off the grid edges (points not on marching-cubes edges use all 8 corners)
+    rng = np.random.default_rng(3)
+    off = pts + rng.normal(scale=0.2 * ls.spacing, size=pts.shape)
+    fast = levelset_principal_curvatures(ls.values, ls.origin, ls.spacing, off)
+    ref = levelset_principal_curvatures_reference(ls.values, ls.origin, ls.spacing, off)
+    assert np.abs(fast[0] - ref[0]).max() < 1e-9 * scale
+
+
+@pytest.mark.parametrize("axes", [(1.0, 1.0, 1.0), (1.0, 0.6, 0.35)])
+def test_levelset_inscribed_radius_is_the_largest_inner_sphere(axes):
+    """The level-set-guided climb finds the inscribed sphere of an ellipsoid (radius = its
+    shortest semi-axis, at its centre) at least as well as the bounding-box search on the mesh."""
+    from grains.descriptors.roundness import levelset_mesh_inscribed_radius, mesh_inscribed_radius
+
+    a = np.array(axes)
+    sdf = lambda P: (np.linalg.norm(P / a, axis=-1) - 1.0) * a.min()  # noqa: E731 - exact on the short axis
+    s, h = levelset_shape(sdf, 45, 1.2)
+    m = s.mesh
+    r_fast, c_fast = levelset_mesh_inscribed_radius(s.levelset, m.vertices, m.faces)
+    r_box, _c = mesh_inscribed_radius(m.vertices, m.faces, m.vertex_normals)
+    assert r_fast == pytest.approx(a.min(), rel=0.01)
+    assert np.linalg.norm(c_fast) < 0.05 * a.max()
+    assert r_fast >= r_box * (1 - 2e-3)
+
+
+def test_hull_volume_is_qhulls_and_degenerate_hulls_are_zero():
+    s = Shape(mesh=trimesh.creation.box((1.0, 2.0, 3.0)))
+    assert s.hull_volume == pytest.approx(6.0, rel=1e-12)
+    flat = Shape(mesh=trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], [[0, 1, 2], [1, 3, 2]], process=False),
+                 validate=False)
+    assert flat.hull_volume == 0.0

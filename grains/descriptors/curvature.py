@@ -100,16 +100,28 @@ def vertex_areas(mesh: trimesh.Trimesh) -> np.ndarray:
     return np.bincount(np.asarray(mesh.faces).ravel(), np.repeat(area / 3.0, 3), minlength=len(mesh.vertices))
 
 
-def levelset_principal_curvatures(values: np.ndarray, origin: np.ndarray, spacing: float, points: np.ndarray,
-                                  sigma: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """(k1, k2) at ``points`` from a signed-distance grid (phi < 0 inside): the eigenvalues of the
-    shape operator P H P / |grad phi| (P = I - n n^T, H the Hessian of phi), with gradient and
-    Hessian by central differences of the field Gaussian-smoothed by ``sigma`` voxels (scipy),
-    trilinearly interpolated to the points (scipy map_coordinates).
+def _principal_from_shape_operator(grad: np.ndarray, hess: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(k1, k2) from gradient (n, 3) and Hessian (n, 3, 3) of phi: the two tangent eigenvalues of
+    S = P H P / |grad phi| (P = I - n n^T). S has the eigenvalue 0 along n, so its trace is
+    k1 + k2 and the trace of S² is k1² + k2², and with m = H n both reduce to
+    tr S = (tr H - n.m) / |g|, tr S² = (tr H² - 2 |m|² + (n.m)²) / |g|²: closed form, no
+    eigen-solver and no 3x3 products (5 ms saved per 45³ grain)."""
+    norm = np.linalg.norm(grad, axis=1)
+    norm = np.where(norm > 1e-12, norm, 1.0)
+    n = grad / norm[:, None]
+    m = np.einsum("nij,nj->ni", hess, n)
+    nm = np.einsum("ni,ni->n", n, m)
+    trace = (np.einsum("nii->n", hess) - nm) / norm
+    trace_sq = (np.einsum("nij,nij->n", hess, hess) - 2.0 * np.einsum("ni,ni->n", m, m) + nm ** 2) / norm ** 2
+    spread = np.sqrt(np.clip(2.0 * trace_sq - trace ** 2, 0.0, None))
+    return 0.5 * (trace + spread), 0.5 * (trace - spread)
 
-    Far more robust than mesh-based estimates on marching-cubes meshes, whose vertex normals carry
-    staircase noise that short edges amplify into spurious curvature.
-    """
+
+def levelset_principal_curvatures_reference(values: np.ndarray, origin: np.ndarray, spacing: float, points: np.ndarray,
+                                            sigma: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """The library version of :func:`levelset_principal_curvatures`: derivative fields on the
+    whole grid (numpy.gradient twice), scipy map_coordinates to the points, numpy eigh. Kept as
+    the reference the fast kernel is tested against (11-16 ms per 45³ grain vs ~3 ms)."""
     from scipy import ndimage
 
     phi = np.asarray(values, float)
@@ -129,9 +141,93 @@ def levelset_principal_curvatures(values: np.ndarray, origin: np.ndarray, spacin
     n = grad / norm[:, None]
     P = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
     S = P @ H @ P / norm[:, None, None]
-    # drop the eigenvalue belonging to the normal direction (the one with eigenvector ~ n)
     w, vecs = np.linalg.eigh(0.5 * (S + np.transpose(S, (0, 2, 1))))
-    along = np.abs(np.einsum("nij,ni->nj", vecs, n))  # |v_j . n|
+    along = np.abs(np.einsum("nij,ni->nj", vecs, n))  # |v_j . n|: drop the normal direction
     keep = np.argsort(along, axis=1)[:, :2]
     kk = np.take_along_axis(w, keep, axis=1)
     return kk.max(axis=1), kk.min(axis=1)
+
+
+def _node_derivatives(phi: np.ndarray, nodes: np.ndarray, spacing: float) -> np.ndarray:
+    """Gradient and Hessian of the grid field at integer ``nodes`` (m, 3), packed as (m, 9)
+    columns gx, gy, gz, hxx, hyy, hzz, hxy, hxz, hyz, with
+    the stencils numpy.gradient gives when applied twice (first derivative (f[i+1] - f[i-1]) / 2h;
+    second (f[i+2] - 2 f[i] + f[i-2]) / 4h²; mixed (f[+1,+1] - f[+1,-1] - f[-1,+1] + f[-1,-1]) / 4h²),
+    so in the grid's interior it equals the whole-grid numpy.gradient result. The field is
+    edge-padded by two (as map_coordinates' mode='nearest'), so every stencil read is one add on
+    a flat index; nodes that close to a face are not used for surface points of a padded grid."""
+    padded = np.pad(phi, 2, mode="edge")
+    flat = padded.ravel()
+    strides = np.array([padded.shape[1] * padded.shape[2], padded.shape[2], 1], np.int64)
+    centre = (nodes + 2) @ strides
+    step = [int(x) for x in strides]
+    f0 = flat[centre]
+    out = np.empty((len(nodes), 9))  # gx gy gz, hxx hyy hzz, hxy hxz hyz
+    h2 = 4.0 * spacing ** 2
+    for i in range(3):
+        e = step[i]
+        out[:, i] = (flat[centre + e] - flat[centre - e]) / (2.0 * spacing)
+        out[:, 3 + i] = (flat[centre + 2 * e] - 2.0 * f0 + flat[centre - 2 * e]) / h2
+    for col, (i, j) in zip((6, 7, 8), ((0, 1), (0, 2), (1, 2))):
+        e, u = step[i], step[j]
+        out[:, col] = (flat[centre + e + u] - flat[centre + e - u] - flat[centre - e + u] + flat[centre - e - u]) / h2
+    return out
+
+
+def _unpack_derivatives(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(gradient (n, 3), symmetric Hessian (n, 3, 3)) from the packed (n, 9) columns."""
+    hess = np.empty((len(d), 3, 3))
+    hess[:, [0, 1, 2], [0, 1, 2]] = d[:, 3:6]
+    hess[:, 0, 1] = hess[:, 1, 0] = d[:, 6]
+    hess[:, 0, 2] = hess[:, 2, 0] = d[:, 7]
+    hess[:, 1, 2] = hess[:, 2, 1] = d[:, 8]
+    return d[:, :3], hess
+
+
+def levelset_principal_curvatures(values: np.ndarray, origin: np.ndarray, spacing: float, points: np.ndarray,
+                                  sigma: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """(k1, k2) at ``points`` from a signed-distance grid (phi < 0 inside): the eigenvalues of the
+    shape operator P H P / |grad phi| (P = I - n n^T, H the Hessian of phi), with gradient and
+    Hessian by central differences of the field Gaussian-smoothed by ``sigma`` voxels (scipy),
+    trilinearly interpolated to the points.
+
+    Far more robust than mesh-based estimates on marching-cubes meshes, whose vertex normals carry
+    staircase noise that short edges amplify into spurious curvature.
+
+    Why a hand-written kernel: the library route (numpy.gradient on the whole grid, nine scipy
+    map_coordinates calls, numpy eigh; :func:`levelset_principal_curvatures_reference`) took
+    11-16 ms per 45³ grain, the largest part of roundness. The derivatives are only needed at the
+    8 corners of the cells holding points (about a tenth of the grid), and the tangent eigenvalues
+    have a closed form; same stencils, same interpolation, equal to the reference to rounding in
+    the grid's interior (tests/test_descriptors.py). Measured in benchmarks/descriptor_speed.py.
+    """
+    from scipy import ndimage
+
+    phi = np.asarray(values, float)
+    if sigma > 0:
+        phi = ndimage.gaussian_filter(phi, sigma, mode="nearest")
+    u = (np.asarray(points, float) - origin) / spacing
+    base = np.clip(np.floor(u).astype(np.int64), 0, np.array(phi.shape) - 2)
+    frac = np.clip(u - base, 0.0, 1.0)
+    # the 8 corners of every point's cell, numbered once each (a mask on the grid: no sort)
+    strides = np.array([phi.shape[1] * phi.shape[2], phi.shape[2], 1], np.int64)
+    corner_offsets = np.array([i * strides[0] + j * strides[1] + k * strides[2]
+                               for i in (0, 1) for j in (0, 1) for k in (0, 1)], np.int64)
+    keys = (base @ strides)[:, None] + corner_offsets[None]
+    wx = np.column_stack([1.0 - frac[:, 0], frac[:, 0]])
+    wy = np.column_stack([1.0 - frac[:, 1], frac[:, 1]])
+    wz = np.column_stack([1.0 - frac[:, 2], frac[:, 2]])
+    w = (wx[:, :, None, None] * wy[:, None, :, None] * wz[:, None, None, :]).reshape(len(u), 8)
+    # only corners with weight: a marching-cubes vertex lies on a grid edge, so 2 of its 8
+    # (a quarter of the nodes to differentiate and of the values to gather)
+    weighted = w > 1e-12
+    keys, w = keys[weighted], w[weighted]
+    starts = np.r_[0, np.cumsum(weighted.sum(axis=1))[:-1]]
+    used = np.zeros(phi.size, bool)
+    used[keys] = True
+    unique = np.flatnonzero(used)
+    number = np.cumsum(used) - 1
+    at_nodes = _node_derivatives(phi, np.column_stack(np.unravel_index(unique, phi.shape)), spacing)
+    at_points = np.add.reduceat(at_nodes[number[keys]] * w[:, None], starts, axis=0)
+    grad, hess = _unpack_derivatives(at_points)
+    return _principal_from_shape_operator(grad, hess)

@@ -4,12 +4,16 @@ Algorithm (``wadell_roundness``), on the shape's surface mesh (a level-set-only 
 by marching cubes):
 
 1. Maximum inscribed radius R: the largest distance from an interior point to the surface. For a
-   level-set shape it is -min(phi) refined by a parabola through the minimum's neighbours; for a
-   mesh, a coarse grid of candidate centres inside the bounding box is scored by the distance to
-   the nearest surface sample (vertices + face centroids, scipy cKDTree; inside = on the inner side
-   of the nearest vertex normal), then two finer grids around the best centre refine it.
-2. Principal curvatures k1 >= k2 per vertex (``curvature.principal_curvatures``: Euler-formula fit
-   to the edge normal curvatures, then ``smoothing_rings`` of area-weighted averaging).
+   shape with a level set, the deepest grid nodes are scored by their distance to the nearest
+   mesh vertex (scipy cKDTree) and a pattern search climbs from the best to sub-voxel precision
+   (``levelset_mesh_inscribed_radius``); for a bare mesh, a coarse grid of candidate centres
+   inside the bounding box is scored by the distance to the nearest surface sample (vertices +
+   face centroids; inside = on the inner side of the nearest vertex normal), then two finer grids
+   around the best centre refine it (``mesh_inscribed_radius``).
+2. Principal curvatures k1 >= k2 per vertex: from the Hessian of the Gaussian-smoothed level set
+   (``curvature.levelset_principal_curvatures``) when the shape has one, else on the mesh
+   (``curvature.principal_curvatures``: Euler-formula fit to the edge normal curvatures, then
+   ``smoothing_rings`` of area-weighted averaging).
 3. Corners: vertices whose largest curvature k1 exceeds the inscribed sphere's, 1/R. Their radius
    of curvature is 1/k1 (the sharpest direction: 1/k1 = r on a cylindrical edge of radius r, where
    the mean curvature would give 2r).
@@ -92,12 +96,63 @@ def mesh_inscribed_radius(vertices: np.ndarray, faces: np.ndarray, vertex_normal
     return best_r, np.asarray(best_c)
 
 
+def levelset_mesh_inscribed_radius(ls: LevelSet, vertices: np.ndarray, faces: np.ndarray, candidates: int = 16,
+                                   tolerance: float = 0.02, max_rounds: int = 60,
+                                   vertices_only: bool = True) -> tuple[float, np.ndarray]:
+    """(R, centre) of the largest sphere inside a shape that has both a level set and its mesh.
+
+    The level set says where to look, the mesh says how far. The ``candidates`` deepest grid
+    nodes (phi deep inside may be a spacing too large with the banded kernel, so it only ranks)
+    are scored by their distance to the nearest surface sample (the mesh vertices, or with
+    ``vertices_only=False`` also the face centroids as :func:`mesh_inscribed_radius` uses; scipy
+    cKDTree). From the best, a pattern search climbs: the 26 neighbours at a step (from half a
+    spacing) are scored, the search moves to the best while it improves and halves the step when
+    none does, until the step is below ``tolerance`` spacings (at most ``max_rounds`` rounds).
+    A nearest-neighbour query from deep inside a grain visits many leaves (~10 us each), so this
+    climb of ~10 rounds of 26, not a lattice of candidates, is what makes it cheap. Vertices
+    alone: marching-cubes vertices are under a voxel apart, and the face centroids changed R by
+    under 0.1 % on the snow grains at 45³ while tripling the tree. Compared with the
+    bounding-box search of :func:`mesh_inscribed_radius` in tests/test_descriptors.py and timed
+    in benchmarks/descriptor_speed.py."""
+    V = np.asarray(vertices, float)
+    samples = V if vertices_only else np.vstack([V, V[np.asarray(faces)].mean(axis=1)])
+    phi = ls.values.ravel()
+    if float(phi.min()) >= 0:
+        raise ShapeError("level set has no interior point (min phi >= 0)")
+    k = min(candidates, phi.size - 1)
+    deepest = np.argpartition(phi, k)[:k]
+    nodes = ls.origin + ls.spacing * np.column_stack(np.unravel_index(deepest, ls.values.shape))
+    # an unbalanced tree with larger leaves builds 2x faster and answers deep queries as fast
+    tree = cKDTree(samples, leafsize=32, balanced_tree=False, compact_nodes=False)
+    d = tree.query(nodes)[0]
+    best = int(np.argmax(d))
+    centre, radius = nodes[best], float(d[best])
+    step = 0.5 * ls.spacing
+    for _ in range(max_rounds):
+        if step < tolerance * ls.spacing:
+            break
+        trial = centre + step * _NEIGHBOURS_26
+        dist = tree.query(trial)[0]
+        j = int(np.argmax(dist))
+        if dist[j] > radius:
+            centre, radius = trial[j], float(dist[j])
+        else:
+            step *= 0.5
+    return radius, np.asarray(centre)
+
+
+_NEIGHBOURS_26 = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)], float)
+
+
 def inscribed_radius(shape: Shape, grid: int = 9, refinements: int = 2) -> float:
-    """Radius of the maximum inscribed sphere, from the surface mesh (marching cubes for a level
-    set). The mesh search is used for level sets too: -min(phi) on the grid misses the true
-    centre by up to half a cell, and the SDF is a cone there so a parabola cannot refine it
-    (a 30-point sphere of radius 1 gave 0.949 from the grid, 0.997 from the mesh)."""
+    """Radius of the maximum inscribed sphere: from the level set's deepest nodes refined on the
+    mesh when the shape has a level set (:func:`levelset_mesh_inscribed_radius`), else by a grid
+    search on the mesh (:func:`mesh_inscribed_radius`). -min(phi) alone is not used: the grid
+    misses the true centre by up to half a cell and the SDF is a cone there, so a parabola cannot
+    refine it (a 30-point sphere of radius 1 gave 0.949 from the grid, 0.997 from the mesh)."""
     m = shape.mesh
+    if shape.has_levelset:
+        return levelset_mesh_inscribed_radius(shape.levelset, m.vertices, m.faces)[0]
     return mesh_inscribed_radius(m.vertices, m.faces, m.vertex_normals, grid, refinements)[0]
 
 
@@ -135,9 +190,10 @@ class WadellRoundness(Descriptor):
     """3-D Wadell roundness = area-weighted mean radius of curvature 1/k1 of the corners (surface
     vertices whose largest principal curvature k1 exceeds 1/R) divided by R, the radius of the
     maximum inscribed sphere; 1 for a sphere, r/L for a cube of half-side L with edges rounded to
-    radius r. Curvatures by a per-vertex Euler-formula fit on the surface mesh (marching cubes for
-    level sets) smoothed over ``smoothing_rings`` rings; R from -min(phi) of the level set or a
-    zoomed grid search on the mesh. Columns: roundness [-], inscribed_radius [L]."""
+    radius r. Curvatures from the Hessian of the level set (Gaussian-smoothed by ``sigma``
+    voxels) at the marching-cubes vertices, or on a bare mesh by a per-vertex Euler-formula fit
+    smoothed over ``smoothing_rings`` rings; R from the level set's deepest nodes refined on the
+    mesh, or a zoomed grid search on a bare mesh. Columns: roundness [-], inscribed_radius [L]."""
 
     columns = {"roundness": "-", "inscribed_radius": "L"}
 
