@@ -65,7 +65,8 @@ def measure(parents: Population, names=PARENT_DESCRIPTORS) -> None:
 
 def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: float = 0.01, count: int = 100,
           radii_mode: str = "gaussian", candidates: int = 64, prune: bool = True, baseline: bool = False,
-          condition_bandwidth: float | None = None, condition_on: list[str] | None = None) -> Cloner:
+          condition_bandwidth: float | None = None, condition_on: list[str] | None = None,
+          attempts_per_target: int = 1) -> Cloner:
     """28 x (18 + 2) embryo, 45³ level sets, V/A QC at ``tolerance`` (thesis: 1 %). With ``prune``
     and the QC in mode='target' the polisher stops clones whose V/A cannot pass that QC
     (``volume_surface_tolerance``; no verdict changes, see tests/test_polish_qc.py). ``baseline``:
@@ -85,7 +86,8 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
         registry.create("polishers", "laplacian", polish),
         [registry.create("quality_controls", "volume_surface", {"tolerance": tolerance, "mode": qc_mode})],
         [registry.create("descriptors", n, {}) for n in CLONE_DESCRIPTORS],
-        CloneSettings(count=count, max_attempts_per_clone=1000, levelset_resolution=45, levelset_padding=2),
+        CloneSettings(count=count, max_attempts_per_clone=1000, levelset_resolution=45, levelset_padding=2,
+                      attempts_per_target=attempts_per_target),
     )
 
 
@@ -143,6 +145,10 @@ def print_table(title: str, res: dict) -> None:
               f"{r['ks']:6.3f} ({r['noise95_ks']:5.3f}) {r['ks_p']:8.3g}  {'' if th is None else f'{th[0]:.2f} / {th[1]:.2f}'}")
     print(f"max |corr(clones) - corr(parents)| = {res['max_corr_diff']:.3f}  (noise95 {res['noise95_max_corr_diff']:.3f})")
     print(f"clones {res['n_clones']}, acceptance {res['acceptance_rate']:.1%}, {res['ms_per_clone']:.0f} ms/clone wall with {res['workers']} worker(s)")
+    if res.get("selection"):
+        print("selection of targets by the checks (accepted vs all sampled): " + ", ".join(
+            f"{c} {r['mean_shift_pct']:+.2f} % (acceptance q1 {r['acceptance_q1']:.0%} .. q4 {r['acceptance_q4']:.0%})"
+            for c, r in res["selection"].items() if c in ("a", "c", "roundness", "volume_surface_ratio", "equivalent_diameter")))
 
 
 def acceptance_by_target(cl: Cloner, attempts: int, seed: int) -> dict[str, float]:
@@ -180,7 +186,7 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
     t_measure = time.perf_counter() - t
     cl = chain(args.sampler, args.qc_mode, args.tolerance, n_clones, prune=not args.no_prune, baseline=args.baseline,
                candidates=args.candidates, condition_bandwidth=args.condition_bandwidth,
-               condition_on=args.condition_on).fit(parents)
+               condition_on=args.condition_on, attempts_per_target=args.attempts_per_target).fit(parents)
     if args.acceptance_attempts:
         acc = acceptance_by_target(cl, args.acceptance_attempts, args.seed)
         print(f"\n== {name}: acceptance by target quartile ({args.acceptance_attempts} attempts) ==")
@@ -192,6 +198,7 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
     run = cl.clone(n_clones, seed=args.seed, workers=args.workers, progress=not args.quiet)
     res = compare(parents.dna, run.population.dna, COMPARED, args.resamples, rng)
     s = run.summary()
+    res["selection"] = {r["target"]: r for r in run.selection()}
     res.update({"n_parents": len(parents), "n_clones": len(run.population), "acceptance_rate": s["acceptance_rate"],
                 "ms_per_clone": s["ms_per_clone"], "workers": args.workers, "measure_parents_s": t_measure,
                 "polish_target_unreached": s["polish_target_unreached"], "rejections": s["rejections"]})
@@ -217,6 +224,8 @@ def main() -> None:
     ap.add_argument("--candidates", type=int, default=64, help="embryo radius fields drawn per attempt")
     ap.add_argument("--condition-bandwidth", type=float, default=None, help="embryo condition_bandwidth (default: the embryo's)")
     ap.add_argument("--condition-on", nargs="*", default=None, help="embryo condition_on columns (default: the embryo's)")
+    ap.add_argument("--attempts-per-target", type=int, default=1, help="candidates grown per sampled target set before "
+                    "new targets are drawn (clone.attempts_per_target; 1 = the thesis)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--resamples", type=int, default=300)
     ap.add_argument("--seed", type=int, default=2018)
@@ -229,7 +238,7 @@ def main() -> None:
                  "config_resamples": args.resamples, "config_workers": args.workers,
                  "config_polisher_prune": not args.no_prune, "config_baseline": args.baseline,
                  "config_candidates": args.candidates, "config_condition_bandwidth": args.condition_bandwidth,
-                 "config_condition_on": args.condition_on, **machine()}
+                 "config_condition_on": args.condition_on, "config_attempts_per_target": args.attempts_per_target, **machine()}
     cases = {}
     if args.snow_clones or args.acceptance_attempts:
         cases["snow"] = run_case("real parents: snow.tif", snow_parents(), args.snow_clones, args, rng)
@@ -251,6 +260,9 @@ def main() -> None:
         for c, r in res["rows"].items():
             for k, v in r.items():
                 out[f"{case}_{c}_{k}"] = v
+        for c, r in res.get("selection", {}).items():  # the checks' selection of targets
+            for k in ("mean_shift_pct", "std_ratio", "acceptance_q1", "acceptance_q4"):
+                out[f"{case}_target_{c}_{k}"] = r[k]
     Path(args.output).parent.mkdir(parents=True, exist_ok=True)
     Path(args.output).write_text(json.dumps(out, indent=1, sort_keys=True))
     print(f"\nwrote {args.output}")

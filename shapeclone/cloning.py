@@ -25,6 +25,7 @@ from .shape import Shape
 class CloneSettings:
     count: int = 300
     max_attempts_per_clone: int = 200
+    attempts_per_target: int = 1
     levelset_resolution: int = 45
     levelset_padding: int = 2
     measure_vectors: bool = False
@@ -40,6 +41,7 @@ class CloneOutcome:
     rejections: dict[str, int]
     seconds: float
     polish_reached: bool = True
+    rejected: list[dict[str, Any]] = field(default_factory=list)  # one record per rejected attempt
 
 
 @dataclass
@@ -51,6 +53,21 @@ class CloneRun:
     acceptance_rate: float
     sampler_acceptance: dict[str, float] = field(default_factory=dict)
     polish_unreached: int = 0
+    rejected_targets: list[dict[str, Any]] = field(default_factory=list)
+    accepted_targets: list[dict[str, Any]] = field(default_factory=list)
+
+    def targets_table(self) -> list[dict[str, Any]]:
+        """Every sampled target set, one row per attempt: ``clone`` (index), ``attempt``,
+        ``outcome`` ('accepted' or the name of the first check that rejected it) and the target
+        columns."""
+        return sorted(self.rejected_targets + self.accepted_targets, key=lambda r: (r["clone"], r["attempt"]))
+
+    def selection(self) -> list[dict[str, Any]]:
+        """The quality control's selection of targets, per target column: mean and std of all
+        sampled targets and of the accepted ones, their relative difference, the two-sample KS
+        statistic, and the acceptance rate per quartile of the sampled values
+        (:func:`selection_bias`). A check that prefers some targets biases the clones."""
+        return selection_bias(self.targets_table())
 
     def summary(self) -> dict[str, Any]:
         n = len(self.population)
@@ -107,8 +124,13 @@ class Cloner:
         t0 = time.perf_counter()
         rng = np.random.default_rng(seed)
         rejections: Counter[str] = Counter()
+        rejected: list[dict[str, Any]] = []
+        targets: dict[str, float] = {}
         for attempt in range(1, self.settings.max_attempts_per_clone + 1):
-            targets = {k: float(np.asarray(v).ravel()[0]) for k, v in self.sampler.sample(1, rng).items()}
+            # new targets every ``attempts_per_target`` attempts: between draws a rejection only
+            # replaces the shape, so the checks cannot favour targets that are easy to pass
+            if (attempt - 1) % self.settings.attempts_per_target == 0:
+                targets = {k: float(np.asarray(v).ravel()[0]) for k, v in self.sampler.sample(1, rng).items()}
             try:
                 shape = self.embryo.grow(targets, rng)
                 reached = True
@@ -117,12 +139,14 @@ class Cloner:
                     shape, reached = res.shape, res.reached
             except ShapeError as exc:  # a degenerate embryo is a rejected candidate, not a crash
                 rejections[f"invalid shape: {type(exc).__name__}"] += 1
+                rejected.append({"clone": index, "attempt": attempt, "outcome": f"invalid shape: {type(exc).__name__}", **targets})
                 continue
             verdicts = [qc.check(shape, targets, rng) for qc in self.quality_controls]
             failed = [v for v in verdicts if not v.accepted]
             if failed:
                 for v in failed:
                     rejections[v.check] += 1
+                rejected.append({"clone": index, "attempt": attempt, "outcome": failed[0].check, **targets})
                 continue
             shape.levelset_resolution = self.settings.levelset_resolution
             shape.levelset_padding = self.settings.levelset_padding
@@ -145,8 +169,9 @@ class Cloner:
                 "polish_reached": bool(reached),
                 "checks": {v.check: v.measured | {"ref_" + k: r for k, r in v.reference.items()} for v in verdicts},
             })
-            return CloneOutcome(index, shape, attempt, dict(rejections), time.perf_counter() - t0, bool(reached))
-        return CloneOutcome(index, None, self.settings.max_attempts_per_clone, dict(rejections), time.perf_counter() - t0)
+            return CloneOutcome(index, shape, attempt, dict(rejections), time.perf_counter() - t0, bool(reached), rejected)
+        return CloneOutcome(index, None, self.settings.max_attempts_per_clone, dict(rejections), time.perf_counter() - t0,
+                            rejected=rejected)
 
     def _batch(self, indices: Sequence[int], seeds: Sequence[np.random.SeedSequence]) -> list[CloneOutcome]:
         # One BLAS thread everywhere: multi-threaded BLAS reductions round differently from
@@ -205,6 +230,7 @@ class Cloner:
         attempts = 0
         unreached = 0
         rejections: Counter[str] = Counter()
+        rejected: list[dict[str, Any]] = []
         bar = None
         if progress:
             from tqdm import tqdm
@@ -214,6 +240,7 @@ class Cloner:
             for out in self.iter_clones(n, seed, workers, scheduler):
                 attempts += out.attempts
                 rejections.update(out.rejections)
+                rejected.extend(out.rejected)
                 if out.shape is None:
                     rate = len(rows) / max(attempts, 1)
                     raise SamplingError(
@@ -236,18 +263,57 @@ class Cloner:
         dna = dna_from_meta([rows[i] for i in sorted(rows)], units=units)
         pop = Population(shapes=shapes, dna=dna, name="clones", length_unit=getattr(self, "length_unit", ""))
         seconds = time.perf_counter() - t0
-        return CloneRun(pop, attempts, dict(rejections), seconds, n / max(attempts, 1), dict(self.sampler.acceptance_rates), unreached)
+        accepted = [{"clone": i, "attempt": rows[i].attempts, "outcome": "accepted", **rows[i].targets} for i in sorted(rows)]
+        return CloneRun(pop, attempts, dict(rejections), seconds, n / max(attempts, 1), dict(self.sampler.acceptance_rates), unreached,
+                        rejected, accepted)
 
 
 class _DNARow:
-    """What the DNA table needs of an accepted clone (its id and measured descriptors)."""
+    """What the DNA table and the targets table need of an accepted clone (id, measured
+    descriptors, attempt number, sampled targets)."""
 
     def __init__(self, meta: dict[str, Any]) -> None:
         self.meta = {"id": meta.get("id"), "descriptors": meta.get("descriptors", {})}
+        self.attempts = int(meta.get("attempts", 0))
+        self.targets = dict(meta.get("targets", {}))
 
 
 def _run_batch(cloner: Cloner, indices: Sequence[int], seeds: Sequence[np.random.SeedSequence]) -> list[CloneOutcome]:
     return cloner._batch(indices, seeds)
+
+
+def selection_bias(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per target column of ``rows`` (:meth:`CloneRun.targets_table`): n, mean and std of all
+    sampled values and of the accepted ones, ``mean_shift_pct`` = 100 (accepted - sampled) /
+    |sampled| (the bias the checks add to that target), ``std_ratio``, the two-sample KS statistic
+    of accepted vs rejected values (scipy; 0 when either is empty), and ``acceptance_q1..q4``:
+    acceptance rate in each quartile of the sampled values."""
+    from scipy.stats import ks_2samp
+
+    skip = {"clone", "attempt", "outcome"}
+    columns = [c for c in dict.fromkeys(k for r in rows for k in r) if c not in skip]
+    accepted = np.array([r["outcome"] == "accepted" for r in rows], bool)
+    out = []
+    for c in columns:
+        x = np.array([float(r.get(c, np.nan)) for r in rows])
+        ok = np.isfinite(x)
+        xs, acc = x[ok], accepted[ok]
+        if len(xs) == 0:
+            continue
+        row: dict[str, Any] = {"target": c, "n_sampled": int(len(xs)), "n_accepted": int(acc.sum()),
+                               "sampled_mean": float(xs.mean()), "accepted_mean": float(xs[acc].mean()) if acc.any() else float("nan"),
+                               "sampled_std": float(xs.std(ddof=1)) if len(xs) > 1 else float("nan"),
+                               "accepted_std": float(xs[acc].std(ddof=1)) if acc.sum() > 1 else float("nan")}
+        row["mean_shift_pct"] = 100.0 * (row["accepted_mean"] - row["sampled_mean"]) / abs(row["sampled_mean"]) if row["sampled_mean"] else float("nan")
+        row["std_ratio"] = row["accepted_std"] / row["sampled_std"] if row["sampled_std"] else float("nan")
+        row["ks_accepted_vs_rejected"] = float(ks_2samp(xs[acc], xs[~acc]).statistic) if acc.any() and (~acc).any() else 0.0
+        edges = np.quantile(xs, [0.25, 0.5, 0.75])
+        quart = np.searchsorted(edges, xs, side="right")
+        for q in range(4):
+            m = quart == q
+            row[f"acceptance_q{q + 1}"] = float(acc[m].mean()) if m.any() else float("nan")
+        out.append(row)
+    return out
 
 
 def dna_from_meta(shapes: Iterable[Any], key: str = "descriptors", units: dict[str, str] | None = None) -> DNA:

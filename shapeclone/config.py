@@ -29,6 +29,10 @@ class CloneSection(_Strict):
     workers: int = Field(1, ge=1, description="worker processes (Dask distributed local cluster)")
     scheduler: str | None = Field(None, description="address of an existing Dask scheduler to use instead of a local cluster")
     max_attempts_per_clone: int = Field(200, ge=1, description="rejected candidates allowed per clone before the run stops")
+    attempts_per_target: int = Field(1, ge=1, description="candidates grown for one sampled target set before new targets "
+                                     "are drawn (1 = the thesis: new targets after every rejection, so the checks select "
+                                     "targets and bias the clones towards easy ones; larger keeps the sampled "
+                                     "distribution, see docs/cloning.md)")
     levelset_resolution: int = Field(45, ge=8, le=512, description="grid points per axis of each clone's level set")
     levelset_padding: int = Field(2, ge=1, le=16, description="empty cells between the clone and the grid border")
     store_meshes: bool = Field(True, description="store each clone's mesh beside its level set")

@@ -129,7 +129,9 @@ def clone(ctx: RunContext) -> None:
     ctx.files["clones_store"] = str(ctx.output / "clones.h5")
     ctx.files["clones_dna"] = str(run.population.dna.to_csv(ctx.output / "clones_dna.csv", ctx.parents.length_unit if ctx.parents else ""))
     summ = run.summary()
+    summ["selection"] = run.selection()
     (ctx.output / "clone_run.json").write_text(json.dumps(summ, indent=2, default=float))
+    ctx.files["targets"] = str(write_targets(ctx.output / "targets.csv", run.targets_table()))
     ctx.log(f"clones: {summ['clones']} accepted of {summ['attempts']} candidates (acceptance {summ['acceptance_rate']:.1%}), "
             f"{summ['ms_per_clone']:.1f} ms per clone, {summ['clones_per_second']:.1f} clones/s with {pipe.workers} worker(s)"
             + ("; sampler acceptance " + ", ".join(f"{k} {v:.1%}" for k, v in summ["sampler_acceptance"].items()) if summ["sampler_acceptance"] else ""))
@@ -147,7 +149,7 @@ def compare_stage(ctx: RunContext) -> None:
     index = write_report(comp, ctx.output / "report", shapes_a=ctx.parents.shapes[:n] if n else None,
                          shapes_b=ctx.clones.shapes[:n] if n else None, config=pipe.config_text, seed=pipe.seed,
                          timings=ctx.timings, formats=tuple(pipe.report_formats),
-                         extra_sections=_mechanics_section(ctx))
+                         extra_sections=_selection_section(ctx) + _mechanics_section(ctx))
     ctx.files["report"] = str(index)
 
 
@@ -219,6 +221,7 @@ class Pipeline:
             source=s["source"], descriptors=s["descriptors"], sampler=s["sampler"], embryo=s["embryo"], polisher=s["polisher"],
             quality_controls=s["quality_controls"], simulator=s["simulator"],
             clone=CloneSettings(count=c.clone.count, max_attempts_per_clone=c.clone.max_attempts_per_clone,
+                                attempts_per_target=c.clone.attempts_per_target,
                                 levelset_resolution=c.clone.levelset_resolution, levelset_padding=c.clone.levelset_padding,
                                 measure_vectors=c.clone.measure_vectors),
             seed=c.seed, output=c.output, workers=c.clone.workers, scheduler=c.clone.scheduler, store_meshes=c.clone.store_meshes,
@@ -249,8 +252,36 @@ class Pipeline:
 
 
 # -- helpers ----------------------------------------------------------------------------------
-def _mechanics_section(ctx: RunContext) -> Any:
-    return {"mechanics": ctx.mechanics} if ctx.mechanics else None
+def _mechanics_section(ctx: RunContext) -> list[dict[str, Any]]:
+    return [{"title": "mechanics", **ctx.mechanics}] if ctx.mechanics else []
+
+
+def _selection_section(ctx: RunContext) -> list[dict[str, Any]]:
+    """How the quality controls selected the sampled targets (from this run's clone stage)."""
+    run = ctx.clone_run
+    if run is None or not run.rejected_targets:
+        return []
+    n = len(run.population)
+    rows = [{k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()} for r in run.selection()]
+    return [{"title": "Quality-control selection of targets",
+             "text": f"{run.attempts} target sets were sampled for {n} clones ({len(run.rejected_targets)} rejected; "
+                     f"clone.attempts_per_target = {ctx.pipeline.clone_settings.attempts_per_target}). A check that rejects some "
+                     f"targets more often than others shifts the accepted clones away from the sampled distribution: "
+                     f"mean_shift_pct is 100·(accepted − sampled)/|sampled| and acceptance_q1..q4 the acceptance rate in each "
+                     f"quartile of the sampled values. Every attempt is in targets.csv.",
+             "tables": {"target_selection": rows}}]
+
+
+def write_targets(path: Path, rows: Sequence[dict[str, Any]]) -> Path:
+    """Every sampled target set of a clone run as CSV (clone, attempt, outcome, targets...)."""
+    import csv
+
+    columns = list(dict.fromkeys(k for r in rows for k in r))
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=columns, restval="")
+        w.writeheader()
+        w.writerows(rows)
+    return path
 
 
 def _fmt_report(rep: dict[str, Any]) -> str:

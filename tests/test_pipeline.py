@@ -71,6 +71,17 @@ def test_yaml_run_writes_store_tables_and_report(tmp_path):
     assert (out / "parents_correlation_spearman.csv").exists()
     run = json.loads((out / "run.json").read_text())
     assert set(run["steps"]) == {"extract", "clone", "compare"}
+    # every sampled target set is on record, with its outcome
+    import csv
+
+    with open(out / "targets.csv") as fh:
+        targets = list(csv.DictReader(fh))
+    clone_run = json.loads((out / "clone_run.json").read_text())
+    assert len(targets) == clone_run["attempts"]
+    assert sum(t["outcome"] == "accepted" for t in targets) == 6
+    assert {r["target"] for r in clone_run["selection"]} >= {"a", "c", "roundness", "volume_surface_ratio"}
+    if clone_run["attempts"] > 6:
+        assert "Quality-control selection of targets" in (out / "report" / "index.html").read_text()
     # a second run into the same folder is refused rather than overwriting results
     again = subprocess.run([sys.executable, "-m", "shapeclone", "run", "--no-progress", "--set", f"output={out}"], capture_output=True, text=True)
     assert again.returncode == 2 and "already holds a run" in again.stderr
@@ -99,3 +110,41 @@ def test_attempt_bound_is_a_clear_error_with_the_acceptance_rate(parents):
                     CloneSettings(count=1, max_attempts_per_clone=2)).fit(pop)
     with pytest.raises(SamplingError, match=r"rejected 2 times .*acceptance rate so far 0\.00%.*volume_surface"):
         cloner.clone(1, seed=1, progress=False)
+
+
+def test_every_sampled_target_is_recorded_and_kept_targets_are_not_reselected(parents):
+    """Each attempt leaves a row in the targets table (accepted or the check that rejected it).
+    With attempts_per_target larger than the attempts a clone needs, a rejection replaces only
+    the shape: every row of a clone carries the same targets, so the checks cannot select them."""
+    run, pop = parents
+    s = config.validate(run.raw).stages
+    keep = Cloner(s["sampler"], s["embryo"], s["polisher"], s["quality_controls"], s["descriptors"],
+                  CloneSettings(count=4, attempts_per_target=10_000)).fit(pop).clone(4, seed=5, progress=False)
+    table = keep.targets_table()
+    assert len(table) == keep.attempts
+    assert sum(r["outcome"] == "accepted" for r in table) == 4
+    assert {r["outcome"] for r in table} <= {"accepted", "volume_surface"}
+    for i in range(4):
+        rows = [r for r in table if r["clone"] == i]
+        assert [r["attempt"] for r in rows] == list(range(1, len(rows) + 1))
+        assert all(r["a"] == rows[0]["a"] and r["roundness"] == rows[0]["roundness"] for r in rows)
+    if keep.attempts > 4:  # the thesis behaviour draws new targets after each rejection
+        s = config.validate(run.raw).stages
+        redraw = Cloner(s["sampler"], s["embryo"], s["polisher"], s["quality_controls"], s["descriptors"],
+                        CloneSettings(count=4, attempts_per_target=1)).fit(pop).clone(4, seed=5, progress=False)
+        rows = [r for r in redraw.targets_table() if r["clone"] == 0]
+        assert len({r["a"] for r in rows}) == len(rows)
+
+
+def test_selection_bias_of_a_check_that_rejects_large_targets():
+    from shapeclone.cloning import selection_bias
+
+    # targets c = 1..8, a check that accepts only c <= 4: sampled mean 4.5, accepted mean 2.5
+    rows = [{"clone": i, "attempt": 1, "outcome": "accepted" if c <= 4 else "volume_surface", "c": float(c)}
+            for i, c in enumerate(range(1, 9))]
+    (row,) = selection_bias(rows)
+    assert row["target"] == "c" and row["n_sampled"] == 8 and row["n_accepted"] == 4
+    assert row["mean_shift_pct"] == pytest.approx(100 * (2.5 - 4.5) / 4.5)
+    assert row["std_ratio"] == pytest.approx(np.std([1, 2, 3, 4], ddof=1) / np.std(range(1, 9), ddof=1))
+    assert row["ks_accepted_vs_rejected"] == 1.0
+    assert [row[f"acceptance_q{q}"] for q in range(1, 5)] == [1.0, 1.0, 0.0, 0.0]
