@@ -13,7 +13,7 @@ from shapeclone.shape import Shape
 
 from grains.dem import mechanics
 from grains.dem.clumps import clump_from_levelset
-from grains.dem.packing import check_no_overlap, jittered_lattice
+from grains.dem.packing import check_no_overlap, jittered_lattice, random_sequential_packing
 from grains.dem.triaxial import YadeTriaxial, check_levelset
 from grains.dem.yade_run import check_log, run_yade_scene, yade_levelset_properties
 
@@ -63,6 +63,21 @@ def test_lattice_packing_has_no_overlaps_and_check_catches_one(rng):
     with pytest.raises(SimulationError, match="overlap") as exc:
         check_no_overlap(c, r, lo - 10, hi + 10)
     assert exc.value.phase == "packing"
+
+
+def test_random_sequential_packing_is_dense_and_has_no_overlaps(rng):
+    # snow-like spread of circumscribed radii (lognormal, 30 %): the lattice of the largest cell
+    # holds them at a solid fraction of ~0.04, random sequential addition at the asked 0.3
+    r = rng.lognormal(np.log(0.7), 0.3, size=400)
+    c, lo, hi = random_sequential_packing(r, aspect=2.0, solid_fraction=0.3, rng=rng)
+    check_no_overlap(c, r, lo, hi)
+    fraction = float(np.sum(4.0 / 3.0 * np.pi * r**3) / np.prod(hi - lo))
+    assert fraction == pytest.approx(0.3, rel=1e-9)  # placed at the first box size
+    assert (hi[2] - lo[2]) / (hi[0] - lo[0]) == pytest.approx(2.0)
+    c_lat, lo_lat, hi_lat = jittered_lattice(r, aspect=2.0, gap=0.0, rng=rng)
+    assert np.sum(4.0 / 3.0 * np.pi * r**3) / np.prod(hi_lat - lo_lat) < 0.1
+    with pytest.raises(SimulationError, match="packing_solid_fraction"):
+        random_sequential_packing(r, 2.0, 0.6, rng)
 
 
 def test_thesis_stress_invariants():
@@ -154,6 +169,12 @@ def test_clump_scene_runs_with_mass_kept(tmp_path):
     res = sim.run(pop, np.random.default_rng(1), str(tmp_path))
     assert res.scalars["clump_mean_spheres"] == 6
     assert res.scalars["hydro_pressure_walls_Pa"] == pytest.approx(100e3, rel=0.02)
+    # volume-matched clumps: the spheres' union has the grain's volume, so the two porosities
+    # agree (to the grid's volume error) and are physical; with inscribed spheres the 1000-grain
+    # snow packing gave a grain-volume porosity of -0.21
+    s = res.scalars
+    assert s["hydro_porosity_grain_volume"] == pytest.approx(s["hydro_porosity"], abs=0.02)
+    assert 0.3 < s["hydro_porosity"] < 0.55
     assert 0.0 < res.scalars["peak_friction_angle_deg"] < 60.0
 
 
@@ -175,7 +196,7 @@ def test_too_large_time_step_blows_up_with_clear_error(spheres_pop, tmp_path):
     with pytest.raises(SimulationError) as exc:
         sim.run(spheres_pop, np.random.default_rng(2), str(tmp_path))
     err = exc.value
-    assert err.phase in ("hydrostatic", "packing", "triaxial")
+    assert err.phase in ("loose compaction", "hydrostatic", "packing", "triaxial")
     assert err.step is not None and err.step > 0
     assert any(w in str(err) for w in ("NaN", "overlap", "kinetic energy", "left the walls"))
     assert err.state_file and (tmp_path / "failed_state.yade.gz").exists()
@@ -231,3 +252,19 @@ def test_compare_mechanics_table_and_figure(spheres_pop, tmp_path):
     assert d["mean"] == pytest.approx(np.mean(out["table"]["clones"]["peak_friction_angle_deg"]["values"]) - t["mean"])
     for f in ("mechanics.json", "mechanics.csv", "friction_mobilisation.png"):
         assert (tmp_path / f).stat().st_size > 100
+
+    # the likeness report shows this result as its mechanics section (thesis Tables 8-10, Fig 15)
+    from shapeclone.population import DNA
+    from shapeclone.report import compare, write_report
+    from shapeclone.report.mechanics import format_interval
+
+    dna = {name: DNA({"volume": [s.volume for s in pop.shapes] * 3}) for name, pop in (("parents", spheres_pop), ("clones", elongated))}
+    comparison = compare(dna["parents"], dna["clones"], n_boot=50, rng=np.random.default_rng(0))
+    index = write_report(comparison, tmp_path / "report", formats=("png",), extra_sections={"mechanics": out})
+    page = index.read_text()
+    assert "Mechanics: triaxial test" in page
+    assert format_interval(t["mean"], t["ci_low"], t["ci_high"]) in page  # parents' peak, mean [95 % CI]
+    assert f"{d['mean']:+.2f}°" in page  # the headline difference
+    assert "clones − parents" in page
+    manifest = (tmp_path / "report" / "manifest.json").read_text()
+    assert "friction mobilisation" in manifest

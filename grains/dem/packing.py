@@ -83,3 +83,72 @@ def check_no_overlap(centres: np.ndarray, circumradii: np.ndarray, box_min: np.n
     if out.any():
         i = int(np.where(out.any(axis=1))[0][0])
         raise SimulationError(f"packing: grain {i} crosses the box walls", phase="packing", step=0)
+
+
+def random_sequential_packing(circumradii: np.ndarray, aspect: float, solid_fraction: float, rng: np.random.Generator,
+                              attempts_per_grain: int = 200, max_box_growth: int = 20) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centres for grains with the given circumscribed radii in a box of height/width ``aspect``
+    whose volume holds the circumscribed spheres at ``solid_fraction``: random sequential addition,
+    largest sphere first, each at the first of up to ``attempts_per_grain`` uniform random positions
+    (from ``rng``) where its circumscribed sphere touches no placed one nor the box. When a grain
+    finds no place the box grows by 3 % per axis and the addition starts again.
+
+    Why not the lattice: the lattice cell is set by the largest circumscribed sphere, so a
+    polydisperse set of elongated grains (the snow scan: r_circ,max ~3 x the mean r_eq) starts
+    at porosity ~0.99 and the walls travel ~4 box heights; here the box is as small as the
+    circumscribed spheres allow (random sequential addition of polydisperse spheres jams near a
+    solid fraction of 0.35-0.4, so 0.3 places every grain at the first or second try).
+    (No kept library offers polydisperse random sequential addition: scipy's PoissonDisk is
+    monodisperse and Yade's makeCloud runs inside Yade, after the Python-side checks.)
+    """
+    r = np.asarray(circumradii, float)
+    n = len(r)
+    if not 0.0 < solid_fraction < 0.5:
+        raise SimulationError(f"packing_solid_fraction must be in (0, 0.5) (random sequential addition jams near 0.38), got {solid_fraction}",
+                              phase="packing", step=0)
+    volume = float(np.sum(4.0 / 3.0 * np.pi * r**3)) / solid_fraction
+    width = (volume / aspect) ** (1.0 / 3.0)
+    size = np.array([width, width, aspect * width])
+    # the box must hold the largest sphere with room to move
+    size = np.maximum(size, 2.2 * float(r.max()))
+    order = np.argsort(-r, kind="stable")
+    r_max = float(r.max())
+    for _growth in range(max_box_growth):
+        centres = np.full((n, 3), np.nan)
+        placed: list[int] = []
+        tree, tree_count, in_tree = None, 0, np.zeros(0, np.int64)
+        ok = True
+        for i in order:
+            lo, hi = r[i], size - r[i]
+            if np.any(hi <= lo):
+                ok = False
+                break
+            cand = rng.uniform(lo, hi, size=(attempts_per_grain, 3))
+            recent = np.asarray(placed[tree_count:], np.int64)
+            free = np.ones(attempts_per_grain, bool)
+            if len(recent):  # placed since the tree was built: checked directly
+                d = np.linalg.norm(cand[:, None, :] - centres[recent][None, :, :], axis=2)
+                free &= np.all(d >= r[recent][None, :] + r[i], axis=1)
+            hit = []
+            for k in np.flatnonzero(free):
+                if tree is not None:
+                    near = tree.query_ball_point(cand[k], r[i] + r_max)
+                    if near:
+                        js = in_tree[np.asarray(near, np.int64)]
+                        if np.any(np.linalg.norm(centres[js] - cand[k], axis=1) < r[js] + r[i]):
+                            continue
+                hit = [k]  # the first free candidate is enough
+                break
+            if not hit:
+                ok = False
+                break
+            centres[i] = cand[hit[0]]
+            placed.append(int(i))
+            if len(placed) - tree_count >= 64:
+                in_tree = np.asarray(placed, np.int64)
+                tree, tree_count = cKDTree(centres[in_tree]), len(placed)
+        if ok:
+            return centres, np.zeros(3), size
+        size = size * 1.03
+    raise SimulationError(f"packing: random sequential addition could not place {n} grains after growing the box "
+                          f"{max_box_growth} times; lower packing_solid_fraction (got {solid_fraction})", phase="packing", step=0)

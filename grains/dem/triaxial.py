@@ -15,7 +15,7 @@ from shapeclone.interfaces import Params, SimulationResult, Simulator
 
 from . import mechanics
 from .clumps import clump_from_levelset
-from .packing import check_no_overlap, draw_grains, jittered_lattice, random_rotations
+from .packing import check_no_overlap, draw_grains, jittered_lattice, random_rotations, random_sequential_packing
 from .yade_run import check_log, run_yade_scene
 
 LADDER = ("spheres", "clumps", "levelset")
@@ -27,20 +27,24 @@ class YadeTriaxial(Simulator):
     1. Draw ``n_grains`` grains from the population (parents with replacement in uniformly random
        orientations when there are fewer), scale them to metres (``length_scale`` or a mean
        volume-equivalent diameter ``mean_diameter_m``).
-    2. Pack them without overlaps: a cubic lattice of cell 2·r_circ,max·(1+``packing_gap``), each
-       grain jittered inside its cell; box height/width = ``sample_aspect``; checked before Yade
-       and again after Yade's first step (no contact may exist).
-    3. Hydrostatic compression by six servo-controlled plane ``Wall``s (gravity free) to
-       ``confining_pressure_Pa``; stops when the wall pressure is within ``pressure_tol`` AND the
-       porosity has plateaued (and, for spheres/clumps, the unbalanced force is quiet; level-set
-       scenes never get quiet, see docs/dem.md).
+    2. Pack them without overlaps: random sequential addition of the circumscribed spheres
+       (×(1+``packing_gap``)) at ``packing_solid_fraction`` in a box of height/width
+       ``sample_aspect`` (or ``packing='lattice'``: a jittered cubic lattice of the largest
+       circumscribed diameter); checked before Yade and again after Yade's first step.
+    3. Loose compaction: the gas of grains and the walls are compressed affinely (each body at
+       -rate·(x - centre), the z walls at ``loose_wall_speed``·sqrt(p/ρ)) until the grains touch.
+       Hydrostatic compression by six servo-controlled plane ``Wall``s (gravity free) to
+       ``confining_pressure_Pa``: frictionless (``compaction_friction_deg``) until the pressure is
+       near and the porosity plateaus, then with friction on until the pressure is within
+       ``pressure_tol``, the porosity has plateaued and, for spheres/clumps, the unbalanced force
+       is quiet (level-set scenes never get quiet, see docs/dem.md).
     4. Triaxial compression: the z walls close at a constant rate ε̇ = I/(d·sqrt(ρ/p)) from the
        target ``inertial_number`` I, the lateral walls hold σ3, up to ``max_axial_strain``.
     5. Linear contact law (Cundall-Strack): kn = ``young_modulus_Pa``·d_mean, ks = ``shear_ratio``·kn,
        Coulomb friction ``friction_deg``; dt = ``dt_factor``·sqrt(m_min/kn).
 
     Grains are modelled at ``fidelity``: equivalent-volume spheres; multi-sphere clumps fitted to
-    each grain's level set (grains.dem.clumps, mass set to the grain's); Yade LevelSet bodies with
+    each grain's level set (grains.dem.clumps) and scaled to the grain's volume, mass set to the grain's; Yade LevelSet bodies with
     ``surface_nodes`` boundary nodes; or ``auto``: climb that ladder on a pilot scene until the
     peak friction angle changes by less than ``auto_tolerance_deg``.
 
@@ -61,31 +65,38 @@ class YadeTriaxial(Simulator):
         compaction_friction_deg: Optional[float] = Field(0.0, ge=0, lt=90, description="inter-grain friction during hydrostatic compression; 0 (default): frictionless compaction to a dense packing, friction_deg restored on every contact before shearing; None = friction_deg (a loose packing)")
         confining_pressure_Pa: float = Field(100e3, gt=0, description="hydrostatic / lateral confining pressure [Pa] (thesis: 5.1 in its model units; 100 kPa is a standard laboratory value)")
         sample_aspect: float = Field(2.0, gt=0.2, le=5, description="initial sample height / width (thesis: 2.0-2.1)")
+        packing: Literal["random", "lattice"] = Field("random", description="initial placement: 'random' = random sequential addition of the circumscribed spheres at packing_solid_fraction; 'lattice' = jittered cubic lattice of the largest circumscribed diameter (starts at porosity ~0.99 for the snow grains)")
+        packing_solid_fraction: float = Field(0.3, gt=0, lt=0.5, description="'random' packing: volume fraction of the circumscribed spheres in the initial box")
         packing_gap: float = Field(0.05, ge=0.0, le=2.0, description="lattice cell = largest circumscribed diameter * (1 + gap)")
-        mixing_distance: float = Field(1.0, ge=0, le=20, description="gravity-free mixing before compaction: mean travel in mean diameters (0: none)")
+        mixing_distance: Optional[float] = Field(None, ge=0, le=20, description="gravity-free mixing before compaction: mean travel in mean diameters (0: none; None: 1 for the lattice, whose order it breaks, 0 for the random packing)")
         mixing_speed: float = Field(0.2, gt=0, le=1, description="mixing speed as a fraction of sqrt(p/rho)")
         damping: float = Field(0.2, ge=0, lt=1, description="Yade's local non-viscous damping")
+        compaction_damping: Optional[float] = Field(None, ge=0, lt=1, description="local damping during hydrostatic compaction (None: damping); the compaction's dynamics do not matter, only its end state")
         dt_factor: float = Field(0.2, gt=0, le=50, description="time step as a multiple of sqrt(m_min/kn)")
-        mass_floor_fraction: float = Field(0.0, ge=0, le=1, description="selective mass scaling: grains lighter than this fraction of the mean grain mass get mass (and inertia) raised to it, so the smallest grain does not set the time step; the largest resulting per-grain inertial number is reported (inertial_number_max); 0: off")
-        inertial_number: float = Field(1e-3, gt=0, le=0.5, description="target inertial number of triaxial loading (quasi-static <= 1e-3)")
+        mass_floor_fraction: float = Field(1.0, ge=0, le=1, description="selective mass scaling: grains lighter than this fraction of the mean grain mass get mass (and inertia) raised to it, so the smallest grain does not set the time step (1: dt from the mean grain, 2.9x the unscaled one for the snow grains); the largest resulting per-grain inertial number is reported (inertial_number_max); 0: off")
+        inertial_number: float = Field(2.5e-3, gt=0, le=0.5, description="inertial number of the triaxial loading on the mean diameter and true density (quasi-static: I << 1e-2; docs/dem.md gives the measured rate effect)")
+        loose_wall_speed: float = Field(1.0, ge=0, le=2, description="loose compaction before the servo: the z walls close at this fraction of sqrt(p/rho) with every grain moving affinely alongside (no impacts), until the grains touch; 0: servo walls from the start")
+        loose_end_coordination: float = Field(1.0, gt=0, le=6, description="loose compaction ends when Yade's real interactions (wall and multi-sphere contacts included) reach this many per grain")
         compaction_inertial_number: float = Field(1e-2, gt=0, le=1, description="cap of the wall speed during hydrostatic compaction, as an inertial number")
         max_axial_strain: float = Field(0.20, gt=0, le=0.5, description="axial strain at which the triaxial phase stops (thesis: 20 %)")
         peak_window_strain: float = Field(0.005, ge=0, le=0.05, description="moving-average window (axial strain) before taking the peak; 0: raw maximum")
         pressure_tol: float = Field(0.02, gt=0, le=0.5, description="relative tolerance on the mean wall pressure after hydrostatic compression")
+        compaction_plateau_tol: float = Field(1e-3, gt=0, description="porosity plateau of the compaction stage when compaction_friction_deg differs from friction_deg (then the frictional settling stage uses porosity_plateau_tol and the unbalanced force)")
         porosity_plateau_tol: float = Field(2e-4, gt=0, description="max porosity change over plateau_window checks for the plateau")
         plateau_window: int = Field(5, ge=1, description="checks over which the porosity must plateau")
         unbalanced_force_tol: float = Field(0.02, gt=0, description="unbalanced force for a quiet sphere/clump packing (not used for level sets)")
         max_hydrostatic_steps: int = Field(400_000, ge=100, description="step limit of the hydrostatic phase")
-        servo_gain: float = Field(0.5, gt=0, le=1, description="fraction of the wall-force error corrected per servo period")
+        servo_gain: float = Field(0.5, gt=0, le=1, description="fraction of the wall-force error corrected per servo period (2.0 made 1000 clumps oscillate at 3x the pressure)")
         servo_every: int = Field(10, ge=1, description="steps between servo updates")
         check_every: int = Field(200, ge=10, description="steps between health checks")
         record_every: int = Field(100, ge=10, description="steps between recorded samples of the time series (when record_every_strain is 0)")
         record_every_strain: float = Field(0.0005, ge=0, le=0.05, description="axial strain between recorded samples (overrides record_every; 0: use record_every)")
         threads: int = Field(1, ge=1, le=64, description="OpenMP threads of the Yade run (yade -jN)")
-        clump_spheres: int = Field(10, ge=1, le=200, description="max spheres per clump")
+        clump_spheres: int = Field(5, ge=1, le=200, description="max spheres per clump")
         clump_min_gain: float = Field(0.002, ge=0, le=0.5, description="stop adding spheres when one covers less than this volume fraction")
         clump_target_coverage: float = Field(1.0, gt=0, le=1, description="stop adding spheres once the union covers this fraction of the grain's volume (1: never)")
         clump_resolution: int = Field(25, ge=8, le=120, description="level-set grid points per axis used to fit clumps (odd: a symmetric grain keeps a grid point at its centre)")
+        clump_volume_match: bool = Field(True, description="scale each clump about its centroid so the union of its spheres has the grain's volume (False: inscribed spheres, 60-70 % of a snow grain's volume)")
         clump_discretization: int = Field(10, ge=0, description="Yade's grid for the clump mass of overlapping spheres")
         levelset_resolution: int = Field(25, ge=8, le=120, description="grid points per axis of each Yade LevelSet body")
         surface_nodes: int = Field(200, ge=10, description="surface nodes of each LevelSet body (thesis/issue: 200)")
@@ -98,6 +109,7 @@ class YadeTriaxial(Simulator):
         allowed_warnings: tuple[str, ...] = Field((), description="substrings of Yade WARNING lines to accept")
         timeout_s: float = Field(7200.0, gt=0, description="wall-clock limit of one Yade run [s]")
         niceness: int = Field(0, ge=0, le=19, description="run Yade under nice -n")
+        profile: bool = Field(False, description="Yade engine timings (O.timingEnabled) and the script's Python time in the result (engine_time_s, health_check_s, record_s)")
 
     # ------------------------------------------------------------------ public
     def run(self, population, rng: np.random.Generator, workdir: str | None = None) -> SimulationResult:
@@ -154,9 +166,17 @@ class YadeTriaxial(Simulator):
             if fidelity == "clumps":
                 fit = clump_from_levelset(s.with_levelset(P.clump_resolution).levelset, P.clump_spheres, P.clump_min_gain,
                                           target_coverage=P.clump_target_coverage)
-                info.update(clump_centers=fit.centers, clump_radii=fit.radii, clump_union=fit.union_volume,
+                centers, radii, union = fit.centers, fit.radii, fit.union_volume
+                if P.clump_volume_match:
+                    # inscribed spheres cover only 60-70 % of a snow grain: a packing of such clumps
+                    # is a packing of shrunken grains (its grain-volume porosity came out -0.21).
+                    # Scaled about the centroid to the grain's volume, the clump is to the grain what
+                    # the volume-equivalent sphere is at the 'spheres' level.
+                    grow = (fit.grain_volume / fit.union_volume) ** (1.0 / 3.0)
+                    centers, radii, union = centers * grow, radii * grow, union * grow**3
+                info.update(clump_centers=centers, clump_radii=radii, clump_union=union,
                             clump_coverage=fit.coverage, clump_surface_error=fit.surface_error_mean)
-                info["r_circ"] = max(info["r_circ"], float((np.linalg.norm(fit.centers, axis=1) + fit.radii).max()))
+                info["r_circ"] = max(info["r_circ"], float((np.linalg.norm(centers, axis=1) + radii).max()))
             elif fidelity == "levelset":
                 ls = s.with_levelset(P.levelset_resolution).levelset
                 if P.check_levelsets:
@@ -164,7 +184,10 @@ class YadeTriaxial(Simulator):
                 info.update(ls=ls)
             local[int(u)] = info
         r_circ = np.array([local[int(i)]["r_circ"] for i in index])
-        centres, box_min, box_max = jittered_lattice(r_circ, P.sample_aspect, P.packing_gap, rng)
+        if P.packing == "random":
+            centres, box_min, box_max = random_sequential_packing(r_circ * (1.0 + P.packing_gap), P.sample_aspect, P.packing_solid_fraction, rng)
+        else:
+            centres, box_min, box_max = jittered_lattice(r_circ, P.sample_aspect, P.packing_gap, rng)
         check_no_overlap(centres, r_circ, box_min, box_max)
         q = rot.as_quat()  # scipy: (x, y, z, w)
         arrays = {"positions": centres, "quaternions": np.column_stack([q[:, 3], q[:, :3]]),
@@ -197,15 +220,19 @@ class YadeTriaxial(Simulator):
         # grains are the least quasi-static ones
         rho_eff = np.maximum(masses, mass_floor) / arrays["volumes"]
         inertial_max = float(np.max(strain_rate * arrays["diameters"] * np.sqrt(rho_eff / P.confining_pressure_Pa)))
+        mixing_distance = P.mixing_distance if P.mixing_distance is not None else (1.0 if P.packing == "lattice" else 0.0)
         scene = {
-            "mixing_steps": int(np.ceil(P.mixing_distance * d_mean / (v_mix * dt))),
+            "mixing_steps": int(np.ceil(mixing_distance * d_mean / (v_mix * dt))),
             "fidelity": fidelity, "density": P.density, "kn": kn, "ks": P.shear_ratio * kn,
             "friction_deg": P.friction_deg,
             "compaction_friction_deg": P.friction_deg if P.compaction_friction_deg is None else P.compaction_friction_deg,
-            "confining_pressure": P.confining_pressure_Pa, "damping": P.damping, "dt_factor": P.dt_factor,
-            "strain_rate": float(strain_rate), "max_wall_speed": 0.5 * compaction_rate * float(box_max[2] - box_min[2]),
+            "confining_pressure": P.confining_pressure_Pa, "damping": P.damping,
+            "compaction_damping": P.damping if P.compaction_damping is None else P.compaction_damping, "dt_factor": P.dt_factor,
+            "strain_rate": float(strain_rate),
+            "loose_strain_rate": 2.0 * P.loose_wall_speed * float(np.sqrt(P.confining_pressure_Pa / P.density)) / float(box_max[2] - box_min[2]),
+            "loose_end_coordination": P.loose_end_coordination, "max_wall_speed": 0.5 * compaction_rate * float(box_max[2] - box_min[2]),
             "max_axial_strain": P.max_axial_strain, "pressure_tol": P.pressure_tol,
-            "porosity_plateau_tol": P.porosity_plateau_tol, "plateau_window": P.plateau_window,
+            "porosity_plateau_tol": P.porosity_plateau_tol, "compaction_plateau_tol": P.compaction_plateau_tol, "plateau_window": P.plateau_window,
             "unbalanced_force_tol": P.unbalanced_force_tol, "max_hydrostatic_steps": P.max_hydrostatic_steps,
             "servo_gain": P.servo_gain, "servo_every": P.servo_every, "check_every": P.check_every,
             "record_every": P.record_every, "record_every_strain": P.record_every_strain,
@@ -215,6 +242,7 @@ class YadeTriaxial(Simulator):
             "box_min": box_min.tolist(), "box_max": box_max.tolist(),
             "length_scale_m": scale, "mean_diameter_m": d_mean,
             "inertial_number": mechanics.inertial_number(strain_rate, d_mean, P.density, P.confining_pressure_Pa),
+            "profile": P.profile,
         }
         if fidelity == "clumps":
             scene["clump_mean_spheres"] = float(np.mean([len(local[int(i)]["clump_radii"]) for i in index]))

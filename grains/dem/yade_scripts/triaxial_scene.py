@@ -32,6 +32,9 @@ KS = float(P["ks"])
 PRESSURE = float(P["confining_pressure"])
 T_START = time.time()
 PHASE = ["setup"]
+# wall time spent in this script's own Python between O.run() calls (health checks, records), by
+# kind: with O.timingEnabled (scene "profile") the engines' own times are reported too
+PY_TIME = {"health_check_s": 0.0, "record_s": 0.0, "hydro_check_s": 0.0}
 
 
 def write_result(payload):
@@ -166,6 +169,8 @@ if MASS_FLOOR > 0:
             st.inertia = st.inertia * f
             n_scaled += 1
 masses = np.array([O.bodies[b].state.mass for b in grain_body])
+if P.get("profile"):
+    O.timingEnabled = True
 DT_CRIT = math.sqrt(masses.min() / KN)
 O.dt = float(P["dt_factor"]) * DT_CRIT
 
@@ -251,6 +256,14 @@ def progress(note=""):
 
 
 def health_check():
+    t_enter = time.time()
+    try:
+        return _health_check()
+    finally:
+        PY_TIME["health_check_s"] += time.time() - t_enter
+
+
+def _health_check():
     lo_now, hi_now = box()
     L = hi_now - lo_now
     pos = np.array([O.bodies[b].state.pos for b in grain_body])
@@ -357,38 +370,114 @@ if mix_steps > 0:
     newton.damping = float(P["damping"])
 KE_PREV[0] = None
 
+# ---------------------------------------------------------------- phase 1a: loose compaction
+# The random sequential packing starts at porosity ~0.95: servo walls would push a gas of grains
+# for ~20 k steps at the compaction speed cap. Instead the whole gas is compressed affinely (every
+# grain and wall gets the velocity -rate*(x - centre), so no grain is hit by a wall and neighbours
+# approach at only rate*d) until the grains start to touch, then everything stops and the servo
+# walls take over.
+PHASE[0] = "loose compaction"
+T_LOOSE = time.time()
+MIX_STEPS_DONE = O.iter
+LOOSE_RATE = float(P.get("loose_strain_rate", 0.0))
+loose_steps = 0
+if LOOSE_RATE > 0:
+    lo_now, hi_now = box()
+    centre = 0.5 * (lo_now + hi_now)
+    for b in grain_body:
+        st = O.bodies[b].state
+        st.vel = Vector3(*(-LOOSE_RATE * (np.array(st.pos) - centre)))
+    for (a, side), w in walls.items():
+        O.bodies[w].state.vel = Vector3(*[-LOOSE_RATE * (O.bodies[w].state.pos[a] - centre[a]) if k == a else 0.0 for k in range(3)])
+    step0_loose = O.iter
+    end_contacts = float(P["loose_end_coordination"]) * N / 2.0
+    while True:
+        O.run(max(10, int(P["check_every"]) // 4), True)
+        s_loose, L_loose = wall_stresses()
+        lo_now, hi_now = box()
+        # grains touch (countReal counts wall and multi-sphere contacts too: a cheap upper bound),
+        # a wall feels a tenth of the pressure, or the box would soon invert
+        if (O.interactions.countReal() >= end_contacts or s_loose.max() > 0.1 * PRESSURE
+                or np.any(L_loose < 0.2 * (np.array(P["box_max"]) - np.array(P["box_min"])))):
+            break
+        if O.iter - step0_loose > int(P["max_hydrostatic_steps"]):
+            fail("loose compaction never brought the grains into contact")
+    health_check()
+    for b in grain_body:
+        O.bodies[b].state.vel = Vector3.Zero
+        O.bodies[b].state.angVel = Vector3.Zero
+    for w in walls.values():
+        O.bodies[w].state.vel = Vector3.Zero
+    loose_steps = O.iter - step0_loose
+    progress(f"loose compaction done: porosity {porosity(box()[1] - box()[0]):.4f}")
+KE_PREV[0] = None
+T_LOOSE_END = time.time()
+
 # ---------------------------------------------------------------- phase 1: hydrostatic
 PHASE[0] = "hydrostatic"
 T_HYDRO = time.time()
-MIX_STEPS_DONE = O.iter
 O.materials[grain_mat].frictionAngle = math.radians(P["compaction_friction_deg"])
+newton.damping = float(P.get("compaction_damping", P["damping"]))
 target = np.full(3, PRESSURE)
 servo_every = int(P["servo_every"])
 check_every = int(P["check_every"])
-poro_hist = []
-converged = False
 step_limit = int(P["max_hydrostatic_steps"])
-while O.iter < step_limit:
-    SERVO_STATE.update(targets=target, axes=(0, 1, 2), axial_velocity=None)
-    O.run(check_every, True)
-    health_check()
+window = int(P["plateau_window"])
+
+
+def set_grain_friction(deg):
+    """Friction of the grain material and of every existing grain-grain contact (an existing
+    contact keeps the friction it was created with); walls stay frictionless."""
+    O.materials[grain_mat].frictionAngle = math.radians(deg)
+    for i in O.interactions:
+        if i.isReal and hasattr(i.phys, "tangensOfFrictionAngle"):
+            at_wall = i.id1 in WALL_IDS or i.id2 in WALL_IDS
+            i.phys.tangensOfFrictionAngle = 0.0 if at_wall else math.tan(math.radians(deg))
+
+
+def servo_to_pressure(plateau_tol, need_quiet, stage, pressure_tol):
+    """Servo all six walls until the pressure is within tolerance, the porosity has plateaued
+    (change < plateau_tol over `window` checks) and, if need_quiet, the unbalanced force is low."""
+    poro_hist = []
+    while O.iter < step_limit:
+        SERVO_STATE.update(targets=target, axes=(0, 1, 2), axial_velocity=None)
+        O.run(check_every, True)
+        health_check()
+        t_check = time.time()
+        s, L = wall_stresses()
+        poro_hist.append(porosity(L))
+        p = float(s.mean())
+        plateau = len(poro_hist) > window and abs(poro_hist[-1] - poro_hist[-1 - window]) < plateau_tol
+        pressure_ok = abs(p - PRESSURE) <= pressure_tol * PRESSURE and np.all(np.abs(s - PRESSURE) <= 2 * pressure_tol * PRESSURE)
+        quiet = (not need_quiet) or utils.unbalancedForce() < P["unbalanced_force_tol"]
+        if len(poro_hist) % 10 == 0:
+            progress(f"{stage}: p = {p:.4g} Pa, porosity {poro_hist[-1]:.4f}, unbalanced force {utils.unbalancedForce():.3g}")
+        PY_TIME["hydro_check_s"] += time.time() - t_check
+        if pressure_ok and plateau and quiet:
+            return
     s, L = wall_stresses()
-    poro_hist.append(porosity(L))
-    p = float(s.mean())
-    window = int(P["plateau_window"])
-    plateau = len(poro_hist) > window and abs(poro_hist[-1] - poro_hist[-1 - window]) < P["porosity_plateau_tol"]
-    pressure_ok = abs(p - PRESSURE) <= P["pressure_tol"] * PRESSURE and np.all(np.abs(s - PRESSURE) <= 2 * P["pressure_tol"] * PRESSURE)
-    quiet = FIDELITY == "levelset" or utils.unbalancedForce() < P["unbalanced_force_tol"]
-    if len(poro_hist) % 10 == 0:
-        progress(f"p = {p:.4g} Pa, porosity {poro_hist[-1]:.4f}, unbalanced force {utils.unbalancedForce():.3g}")
-    if pressure_ok and plateau and quiet:
-        converged = True
-        break
-if not converged:
-    s, L = wall_stresses()
-    fail(f"hydrostatic compression did not converge in {step_limit} steps: p = {s.mean():.4g} Pa (target {PRESSURE:.4g}), "
-         f"porosity change over the last window {abs(poro_hist[-1] - poro_hist[-1 - min(len(poro_hist) - 1, int(P['plateau_window']))]):.2g}, "
+    fail(f"hydrostatic compression ({stage}) did not converge in {step_limit} steps: p = {s.mean():.4g} Pa (target {PRESSURE:.4g}), "
+         f"porosity change over the last window {abs(poro_hist[-1] - poro_hist[-1 - min(len(poro_hist) - 1, window)]):.2g}, "
          f"unbalanced force {utils.unbalancedForce():.3g}; raise max_hydrostatic_steps or the pressure tolerance")
+
+
+quiet_needed = FIDELITY != "levelset"  # level-set packings never get quiet (docs/dem.md)
+two_stage = float(P["compaction_friction_deg"]) != float(P["friction_deg"])
+if two_stage:
+    # 1. dense compaction at the compaction friction (0: frictionless). A frictionless packing
+    # under servo walls creeps for tens of thousands of steps (measured at 1000 clumps: porosity
+    # 0.3751 -> 0.3685 over 24 k steps, unbalanced force 0.03-0.13 throughout), so this stage
+    # stops on the pressure and a coarser porosity plateau; 2. the friction is switched on and
+    # the now frictional packing settles to a quiet state at the same pressure (fast).
+    # (the servo walls trail a creeping frictionless packing at 97-98 % of the pressure for
+    # 10-20 k steps, so this stage accepts 2.5x the tolerance; settling enforces the tolerance)
+    servo_to_pressure(float(P["compaction_plateau_tol"]), False, "compaction", 2.5 * float(P["pressure_tol"]))
+    HYDRO_STEPS_COMPACTION = O.iter
+    set_grain_friction(float(P["friction_deg"]))
+    servo_to_pressure(float(P["porosity_plateau_tol"]), quiet_needed, "settling", float(P["pressure_tol"]))
+else:
+    HYDRO_STEPS_COMPACTION = O.iter
+    servo_to_pressure(float(P["porosity_plateau_tol"]), quiet_needed, "compaction", float(P["pressure_tol"]))
 
 s_h, L_h = wall_stresses()
 love_h = love_stress(L_h)
@@ -400,17 +489,16 @@ hydro = {
     "hydro_height_m": float(L_h[2]), "hydro_width_m": float(0.5 * (L_h[0] + L_h[1])),
     "hydro_coordination": coordination(contacts_h), "hydro_unbalanced_force": float(utils.unbalancedForce()),
     "hydro_wall_stress_Pa": s_h.tolist(), "hydro_stress_tensor_Pa": love_h.tolist(),
-    "mixing_wall_time_s": T_HYDRO - T_START, "mixing_steps_done": MIX_STEPS_DONE, "hydro_wall_time_s": time.time() - T_HYDRO,
+    "mixing_wall_time_s": T_LOOSE - T_START, "mixing_steps_done": MIX_STEPS_DONE, "hydro_wall_time_s": time.time() - T_HYDRO,
+    "loose_steps": loose_steps, "loose_wall_time_s": T_LOOSE_END - T_LOOSE,
+    "compaction_steps": HYDRO_STEPS_COMPACTION - MIX_STEPS_DONE - loose_steps, "settling_steps": O.iter - HYDRO_STEPS_COMPACTION,
 }
 T_TRIAX = time.time()
 
 # ---------------------------------------------------------------- phase 2: triaxial
 PHASE[0] = "triaxial"
-O.materials[grain_mat].frictionAngle = math.radians(P["friction_deg"])
-for i in O.interactions:  # existing contacts keep the friction they were created with
-    if i.isReal and hasattr(i.phys, "tangensOfFrictionAngle"):
-        g1, g2 = i.id1 in WALL_IDS, i.id2 in WALL_IDS
-        i.phys.tangensOfFrictionAngle = 0.0 if (g1 or g2) else math.tan(math.radians(P["friction_deg"]))
+newton.damping = float(P["damping"])
+set_grain_friction(float(P["friction_deg"]))
 H0 = float(L_h[2])
 V0 = float(np.prod(L_h))
 strain_rate = float(P["strain_rate"])
@@ -432,6 +520,7 @@ while True:
     O.run(record_every, True)
     if (O.iter - step0) % check_every < record_every:
         health_check()
+    t_record = time.time()
     s, L = wall_stresses()
     if SERVO_STATE["acc"]:
         s = np.mean(SERVO_STATE["acc"], axis=0)
@@ -447,6 +536,7 @@ while True:
     series["coordination"].append(coordination(grain_contacts()))
     series["porosity"].append(porosity(L))
     series["unbalanced_force"].append(float(utils.unbalancedForce()))
+    PY_TIME["record_s"] += time.time() - t_record
     if len(series["step"]) % 20 == 0:
         progress(f"axial strain {100 * eps_a:.2f} %, friction angle {series['friction_angle_deg'][-1]:.2f} deg")
     if eps_a >= target_strain:
@@ -461,5 +551,8 @@ out = {"status": "ok", "n_grains": N, "fidelity": FIDELITY, "dt_s": O.dt, "dt_cr
        "record_every_steps": record_every, "threads": O.numThreads,
        "triaxial_wall_time_s": time.time() - T_TRIAX}
 out.update(hydro)
+out.update(PY_TIME)
+if P.get("profile"):
+    out["engine_time_s"] = {(e.label or type(e).__name__): e.execTime * 1e-9 for e in O.engines}
 write_result(out)
 print("SHAPECLONE_DONE", flush=True)
