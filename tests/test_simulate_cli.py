@@ -56,3 +56,27 @@ def test_simulate_command_writes_mechanics_table_and_figure(tmp_path):
     assert sorted(d.name for d in mech.iterdir() if d.is_dir()) == ["parents_packing0", "parents_packing1"]
     run = json.loads((out / "run.json").read_text())
     assert run["files"]["mechanics"] == str(mech)
+
+
+def test_mechanics_section_rows_from_summarize_runs():
+    # two runs per population: mean 31, sd sqrt(2); Student-t 95 % half-width t(0.975, 1)*sd/sqrt(2) = 12.706
+    from shapeclone.interfaces import SimulationResult
+    from shapeclone.mechanics import summarize_runs
+    from shapeclone.report.mechanics import is_mechanics_result, mechanics_section
+
+    runs = {"parents": [SimulationResult(scalars={"peak_friction_angle_deg": 30.0, "sigma1_at_peak_Pa": 4e5}),
+                        SimulationResult(scalars={"peak_friction_angle_deg": 32.0, "sigma1_at_peak_Pa": 4e5})],
+            "clones": [SimulationResult(scalars={"peak_friction_angle_deg": 31.0, "sigma1_at_peak_Pa": 4.2e5}),
+                       SimulationResult(scalars={"peak_friction_angle_deg": 33.0, "sigma1_at_peak_Pa": 4.4e5})]}
+    summary = summarize_runs(runs)
+    assert is_mechanics_result(summary) and not is_mechanics_result({"text": "x"})
+    sec = mechanics_section(summary)
+    rows = sec["tables"]["mechanics_means_ci"]
+    assert [r["population"] for r in rows] == ["parents", "clones", "clones − parents"]
+    assert rows[0]["peak friction angle [deg]"] == "31 [18.3, 43.7]"
+    assert rows[0]["σ1 at peak [kPa]"] == "400 [400, 400]"  # zero spread
+    assert rows[1]["σ1 at peak [kPa]"] == "430 [303, 557]"
+    # difference 1 deg; Welch: se = sqrt(2/2 + 2/2) = 1.414, dof 2, t = 4.303 -> +-6.09
+    assert rows[2]["peak friction angle [deg]"].startswith("1 [-5.08, 7.08] (+3.2 %)")
+    assert "+1.00° (95 % CI [-5.08, +7.08]°: zero is inside the interval" in sec["text"]
+    assert "σ1 at peak +7.5 %" in sec["text"]

@@ -134,8 +134,12 @@ def _normalise_sections(extra_sections: Any) -> list[dict[str, Any]]:
         return []
     if isinstance(extra_sections, Mapping):
         extra_sections = [{"title": t, **(v if isinstance(v, Mapping) else {"text": str(v)})} for t, v in extra_sections.items()]
+    from .mechanics import is_mechanics_result, mechanics_section
+
     out = []
     for i, sec in enumerate(extra_sections):
+        if isinstance(sec, Mapping) and is_mechanics_result(sec):  # a Simulator.run_many result
+            sec = mechanics_section(sec)
         if not isinstance(sec, Mapping) or "title" not in sec:
             raise InputError(f"write_report: extra_sections[{i}] must be a dict with a 'title' and any of "
                              f"'text', 'html', 'tables' (name -> rows), 'figures' (name -> image path); got {sec!r}")
