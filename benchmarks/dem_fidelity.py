@@ -65,8 +65,8 @@ def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--grains", type=int, default=125, help="grains per scene")
     ap.add_argument("--strain", type=float, default=0.20, help="final axial strain")
-    ap.add_argument("--inertial", type=float, default=1e-3, help="inertial number of the triaxial loading")
-    ap.add_argument("--clump-spheres", type=int, default=10)
+    ap.add_argument("--inertial", type=float, default=None, help="inertial number of the triaxial loading (default: the simulator's)")
+    ap.add_argument("--clump-spheres", type=int, default=None, help="max spheres per clump (default: the simulator's)")
     ap.add_argument("--surface-nodes", type=int, default=200)
     ap.add_argument("--levels", nargs="+", default=list(LADDER), choices=list(LADDER))
     ap.add_argument("--population", choices=["snow", "ellipsoids"], default="snow")
@@ -74,9 +74,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--workdir", default=None)
     ap.add_argument("--target", action="store_true", help="time the 1000-grain clump case alone (20 %% strain); merge into --out")
     ap.add_argument("--threads", type=int, default=1, help="OpenMP threads of each Yade run")
-    ap.add_argument("--mass-floor", type=float, default=0.0, help="selective mass scaling: mass floor as a fraction of the mean grain mass")
+    ap.add_argument("--mass-floor", type=float, default=None, help="selective mass scaling: mass floor as a fraction of the mean grain mass (default: the simulator's)")
     ap.add_argument("--clump-coverage", type=float, default=1.0, help="stop adding clump spheres at this coverage")
-    ap.add_argument("--record-strain", type=float, default=0.0, help="axial strain between recorded samples (0: every 100 steps)")
+    ap.add_argument("--record-strain", type=float, default=None, help="axial strain between recorded samples (0: every 100 steps; default: the simulator's)")
     ap.add_argument("--pressure-tol", type=float, default=0.02, help="relative tolerance of the hydrostatic pressure")
     ap.add_argument("--compaction-friction", type=float, default=None, help="inter-grain friction during compaction [deg] (None: the default)")
     ap.add_argument("--out", default=str(RESULTS / "dem_fidelity.json"))
@@ -89,10 +89,11 @@ def main(argv=None) -> dict:
     rows = {}
     for level in args.levels:
         extra = {} if args.compaction_friction is None else {"compaction_friction_deg": args.compaction_friction}
-        sim = YadeTriaxial(n_grains=args.grains, fidelity=level, max_axial_strain=args.strain, inertial_number=args.inertial,
-                           clump_spheres=args.clump_spheres, surface_nodes=args.surface_nodes, threads=args.threads,
-                           mass_floor_fraction=args.mass_floor, clump_target_coverage=args.clump_coverage,
-                           record_every_strain=args.record_strain, pressure_tol=args.pressure_tol, **extra)
+        optional = {"inertial_number": args.inertial, "clump_spheres": args.clump_spheres, "mass_floor_fraction": args.mass_floor,
+                    "record_every_strain": args.record_strain}
+        extra.update({k: v for k, v in optional.items() if v is not None})
+        sim = YadeTriaxial(n_grains=args.grains, fidelity=level, max_axial_strain=args.strain, surface_nodes=args.surface_nodes,
+                           threads=args.threads, clump_target_coverage=args.clump_coverage, pressure_tol=args.pressure_tol, **extra)
         load_before = os.getloadavg()[0]
         t0 = time.perf_counter()
         res = sim.run(pop, np.random.default_rng(args.seed), str(work / level))
@@ -105,7 +106,9 @@ def main(argv=None) -> dict:
                        "hydro_s": s["hydro_wall_time_s"], "triaxial_s": s["triaxial_wall_time_s"], "steps": s["total_steps"], "hydro_steps": s["hydro_steps"],
                        "inertial_number": s["inertial_number"], "inertial_number_max": s["inertial_number_max"],
                        "dt_s": s["dt_s"], "clump_mean_spheres": s.get("clump_mean_spheres", float("nan")),
-                       "load_avg_1min_before": load_before, "load_avg_1min_after": os.getloadavg()[0]}
+                       "load_avg_1min_before": load_before, "load_avg_1min_after": os.getloadavg()[0],
+                       **{k: s.get(k, float("nan")) for k in ("loose_steps", "compaction_steps", "settling_steps", "triaxial_steps",
+                                                              "peak_friction_angle_deg", "axial_strain_at_peak", "hydro_coordination")}}
         print(f"   I = {s['inertial_number']:.2g} (max per grain {s['inertial_number_max']:.2g}), dt = {s['dt_s']:.3g} s, "
               f"{int(s['hydro_steps'])} hydrostatic steps, load {load_before:.1f} -> {os.getloadavg()[0]:.1f}", flush=True)
         print(f"{level:9s} wall {wall:8.1f} s   peak phi {s['peak_friction_angle_deg']:6.2f} deg at {100 * s['axial_strain_at_peak']:5.2f} %"
@@ -129,7 +132,8 @@ def main(argv=None) -> dict:
         r = rows["clumps"]
         n = args.grains
         for key in ("inertial_number", "inertial_number_max", "dt_s", "clump_mean_spheres", "hydro_steps", "steps", "mixing_s", "hydro_s",
-                    "triaxial_s", "hydro_porosity_grain_volume", "hydro_pressure_Pa",
+                    "triaxial_s", "hydro_porosity_grain_volume", "hydro_pressure_Pa", "loose_steps", "compaction_steps", "settling_steps",
+                    "triaxial_steps", "axial_strain_at_peak", "hydro_coordination",
                     "load_avg_1min_before", "load_avg_1min_after"):
             out[f"{key}_clumps_{n}"] = r[key]
         out = {k: v for k, v in out.items() if not k.startswith(("peak_diff_to_", "speedup_vs_"))}

@@ -381,8 +381,10 @@ def compare_mechanics(populations: dict, simulator: Simulator, packings: int = 8
     out.mkdir(parents=True, exist_ok=True)
     seeds = np.random.SeedSequence(seed).spawn(len(populations) * packings)
     jobs, keys = [], []
-    for p_i, (name, pop) in enumerate(populations.items()):
-        for k in range(packings):
+    # interleaved (packing 0 of every population, then packing 1, ...): the runs finished at any
+    # moment are balanced across populations; the seeds are the same as population by population
+    for k in range(packings):
+        for p_i, (name, pop) in enumerate(populations.items()):
             s = int(seeds[p_i * packings + k].generate_state(1)[0])
             jobs.append((simulator, pop, s, str(out / f"{name}_packing{k}")))
             keys.append(name)
