@@ -66,7 +66,7 @@ def measure(parents: Population, names=PARENT_DESCRIPTORS) -> None:
 def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: float = 0.01, count: int = 100,
           radii_mode: str = "gaussian", candidates: int = 64, prune: bool = True, baseline: bool = False,
           condition_bandwidth: float | None = None, condition_on: list[str] | None = None,
-          attempts_per_target: int = 1) -> Cloner:
+          attempts_per_target: int = 1, require_polish_target: bool = False, copula_columns: list[str] | None = None) -> Cloner:
     """28 x (18 + 2) embryo, 45³ level sets, V/A QC at ``tolerance`` (thesis: 1 %). With ``prune``
     and the QC in mode='target' the polisher stops clones whose V/A cannot pass that QC
     (``volume_surface_tolerance``; no verdict changes, see tests/test_polish_qc.py). ``baseline``:
@@ -79,6 +79,8 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
         polish["keep_lengths"] = False
         embryo_extra["condition_on"] = []
     s_params = {} if sampler == "gaussian_copula" else {"columns": ["aspect_ratio", "c", "roundness", "volume_surface_ratio"]}
+    if copula_columns and sampler == "gaussian_copula":
+        s_params = {"columns": list(copula_columns)}
     return Cloner(
         registry.create("samplers", sampler, s_params),
         registry.create("embryos", "spherical_mesh", {"azimuthal_zones": 28, "polar_zones": 18, "radii_mode": radii_mode,
@@ -87,7 +89,7 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
         [registry.create("quality_controls", "volume_surface", {"tolerance": tolerance, "mode": qc_mode})],
         [registry.create("descriptors", n, {}) for n in CLONE_DESCRIPTORS],
         CloneSettings(count=count, max_attempts_per_clone=1000, levelset_resolution=45, levelset_padding=2,
-                      attempts_per_target=attempts_per_target),
+                      attempts_per_target=attempts_per_target, require_polish_target=require_polish_target),
     )
 
 
@@ -132,6 +134,11 @@ def compare(parents_dna, clones_dna, columns, resamples: int, rng: np.random.Gen
                           **{f"noise95_{k}": v for k, v in band.items()}}
     out["max_corr_diff"] = corr_diff(P, C)
     out["noise95_max_corr_diff"] = float(np.percentile([b[-1] for b in boot], 95))
+    D = np.abs(np.corrcoef(P, rowvar=False) - np.corrcoef(C, rowvar=False))
+    i, j = np.unravel_index(int(np.nanargmax(D)), D.shape)
+    out["max_corr_pair"] = f"{cols[i]}~{cols[j]}"
+    out["max_corr_parents"] = float(np.corrcoef(P, rowvar=False)[i, j])
+    out["max_corr_clones"] = float(np.corrcoef(C, rowvar=False)[i, j])
     return out
 
 
@@ -143,7 +150,9 @@ def print_table(title: str, res: dict) -> None:
         print(f"{c:22s} {r['parents_mean']:8.4f}±{r['parents_std']:<8.4f} {r['clones_mean']:8.4f}±{r['clones_std']:<8.4f} "
               f"{r['mean_err_pct']:6.2f} ({r['noise95_mean_err_pct']:5.2f}) {r['std_err_pct']:6.2f} ({r['noise95_std_err_pct']:5.2f}) "
               f"{r['ks']:6.3f} ({r['noise95_ks']:5.3f}) {r['ks_p']:8.3g}  {'' if th is None else f'{th[0]:.2f} / {th[1]:.2f}'}")
-    print(f"max |corr(clones) - corr(parents)| = {res['max_corr_diff']:.3f}  (noise95 {res['noise95_max_corr_diff']:.3f})")
+    print(f"max |corr(clones) - corr(parents)| = {res['max_corr_diff']:.3f}  (noise95 {res['noise95_max_corr_diff']:.3f})"
+          + (f", at {res['max_corr_pair']}: parents {res['max_corr_parents']:+.2f}, clones {res['max_corr_clones']:+.2f}"
+             if "max_corr_pair" in res else ""))
     print(f"clones {res['n_clones']}, acceptance {res['acceptance_rate']:.1%}, {res['ms_per_clone']:.0f} ms/clone wall with {res['workers']} worker(s)")
     if res.get("selection"):
         print("selection of targets by the checks (accepted vs all sampled): " + ", ".join(
@@ -186,7 +195,8 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
     t_measure = time.perf_counter() - t
     cl = chain(args.sampler, args.qc_mode, args.tolerance, n_clones, prune=not args.no_prune, baseline=args.baseline,
                candidates=args.candidates, condition_bandwidth=args.condition_bandwidth,
-               condition_on=args.condition_on, attempts_per_target=args.attempts_per_target).fit(parents)
+               condition_on=args.condition_on, attempts_per_target=args.attempts_per_target,
+               require_polish_target=args.require_polish_target, copula_columns=args.copula_columns).fit(parents)
     if args.acceptance_attempts:
         acc = acceptance_by_target(cl, args.acceptance_attempts, args.seed)
         print(f"\n== {name}: acceptance by target quartile ({args.acceptance_attempts} attempts) ==")
@@ -226,6 +236,9 @@ def main() -> None:
     ap.add_argument("--condition-on", nargs="*", default=None, help="embryo condition_on columns (default: the embryo's)")
     ap.add_argument("--attempts-per-target", type=int, default=1, help="candidates grown per sampled target set before "
                     "new targets are drawn (clone.attempts_per_target; 1 = the thesis)")
+    ap.add_argument("--require-polish-target", action="store_true", help="reject clones whose polish missed its target "
+                    "(clone.require_polish_target)")
+    ap.add_argument("--copula-columns", nargs="+", default=None, help="gaussian_copula columns (default: the sampler's)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--resamples", type=int, default=300)
     ap.add_argument("--seed", type=int, default=2018)
@@ -238,7 +251,8 @@ def main() -> None:
                  "config_resamples": args.resamples, "config_workers": args.workers,
                  "config_polisher_prune": not args.no_prune, "config_baseline": args.baseline,
                  "config_candidates": args.candidates, "config_condition_bandwidth": args.condition_bandwidth,
-                 "config_condition_on": args.condition_on, "config_attempts_per_target": args.attempts_per_target, **machine()}
+                 "config_condition_on": args.condition_on, "config_attempts_per_target": args.attempts_per_target,
+                 "config_require_polish_target": args.require_polish_target, "config_copula_columns": args.copula_columns, **machine()}
     cases = {}
     if args.snow_clones or args.acceptance_attempts:
         cases["snow"] = run_case("real parents: snow.tif", snow_parents(), args.snow_clones, args, rng)
@@ -256,6 +270,7 @@ def main() -> None:
         out[f"{case}_ms_per_clone"] = res["ms_per_clone"]
         out[f"{case}_max_corr_diff"] = res["max_corr_diff"]
         out[f"{case}_noise95_max_corr_diff"] = res["noise95_max_corr_diff"]
+        out[f"{case}_max_corr_pair"] = res.get("max_corr_pair")
         out[f"{case}_polish_target_unreached"] = res["polish_target_unreached"]
         for c, r in res["rows"].items():
             for k, v in r.items():

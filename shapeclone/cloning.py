@@ -26,6 +26,7 @@ class CloneSettings:
     count: int = 300
     max_attempts_per_clone: int = 200
     attempts_per_target: int = 1
+    require_polish_target: bool = False
     levelset_resolution: int = 45
     levelset_padding: int = 2
     measure_vectors: bool = False
@@ -137,6 +138,12 @@ class Cloner:
                 if self.polisher is not None:
                     res = self.polisher.polish(shape, targets, rng)
                     shape, reached = res.shape, res.reached
+                    if not reached and self.settings.require_polish_target:
+                        # e.g. a raw clone already rounder than its target: keeping it would bias
+                        # the clones' roundness upwards; grow another one instead
+                        rejections["polish target unreached"] += 1
+                        rejected.append({"clone": index, "attempt": attempt, "outcome": "polish target unreached", **targets})
+                        continue
             except ShapeError as exc:  # a degenerate embryo is a rejected candidate, not a crash
                 rejections[f"invalid shape: {type(exc).__name__}"] += 1
                 rejected.append({"clone": index, "attempt": attempt, "outcome": f"invalid shape: {type(exc).__name__}", **targets})
@@ -283,14 +290,22 @@ def _run_batch(cloner: Cloner, indices: Sequence[int], seeds: Sequence[np.random
 
 
 def selection_bias(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per target column of ``rows`` (:meth:`CloneRun.targets_table`): n, mean and std of all
-    sampled values and of the accepted ones, ``mean_shift_pct`` = 100 (accepted - sampled) /
+    """Per target column of ``rows`` (:meth:`CloneRun.targets_table`), over the distinct drawn
+    target sets: n, mean and std of all sampled values and of the accepted ones, ``mean_shift_pct`` = 100 (accepted - sampled) /
     |sampled| (the bias the checks add to that target), ``std_ratio``, the two-sample KS statistic
     of accepted vs rejected values (scipy; 0 when either is empty), and ``acceptance_q1..q4``:
     acceptance rate in each quartile of the sampled values."""
     from scipy.stats import ks_2samp
 
     skip = {"clone", "attempt", "outcome"}
+    # one row per drawn target set: with attempts_per_target > 1 a set is tried several times
+    # (accepted when any try was), and weighting it by its tries would count hard targets twice
+    draws: dict[tuple, dict[str, Any]] = {}
+    for r in rows:
+        key = (r["clone"], tuple(sorted((k, v) for k, v in r.items() if k not in skip)))
+        if key not in draws or r["outcome"] == "accepted":
+            draws[key] = r
+    rows = list(draws.values())
     columns = [c for c in dict.fromkeys(k for r in rows for k in r) if c not in skip]
     accepted = np.array([r["outcome"] == "accepted" for r in rows], bool)
     out = []

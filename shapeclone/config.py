@@ -33,6 +33,8 @@ class CloneSection(_Strict):
                                      "are drawn (1 = the thesis: new targets after every rejection, so the checks select "
                                      "targets and bias the clones towards easy ones; larger keeps the sampled "
                                      "distribution, see docs/cloning.md)")
+    require_polish_target: bool = Field(False, description="reject a clone whose polish could not reach its target (e.g. a raw "
+                                        "clone already rounder than its roundness target) instead of keeping it")
     levelset_resolution: int = Field(45, ge=8, le=512, description="grid points per axis of each clone's level set")
     levelset_padding: int = Field(2, ge=1, le=16, description="empty cells between the clone and the grid border")
     store_meshes: bool = Field(True, description="store each clone's mesh beside its level set")

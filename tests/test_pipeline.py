@@ -114,12 +114,13 @@ def test_attempt_bound_is_a_clear_error_with_the_acceptance_rate(parents):
 
 def test_every_sampled_target_is_recorded_and_kept_targets_are_not_reselected(parents):
     """Each attempt leaves a row in the targets table (accepted or the check that rejected it).
-    With attempts_per_target larger than the attempts a clone needs, a rejection replaces only
-    the shape: every row of a clone carries the same targets, so the checks cannot select them."""
+    With attempts_per_target = K a rejection replaces only the shape for K - 1 tries: every block
+    of K rows of a clone carries one target set, so the checks cannot select targets within it."""
     run, pop = parents
     s = config.validate(run.raw).stages
+    K = 40
     keep = Cloner(s["sampler"], s["embryo"], s["polisher"], s["quality_controls"], s["descriptors"],
-                  CloneSettings(count=4, attempts_per_target=10_000)).fit(pop).clone(4, seed=5, progress=False)
+                  CloneSettings(count=4, attempts_per_target=K)).fit(pop).clone(4, seed=5, progress=False)
     table = keep.targets_table()
     assert len(table) == keep.attempts
     assert sum(r["outcome"] == "accepted" for r in table) == 4
@@ -127,7 +128,11 @@ def test_every_sampled_target_is_recorded_and_kept_targets_are_not_reselected(pa
     for i in range(4):
         rows = [r for r in table if r["clone"] == i]
         assert [r["attempt"] for r in rows] == list(range(1, len(rows) + 1))
-        assert all(r["a"] == rows[0]["a"] and r["roundness"] == rows[0]["roundness"] for r in rows)
+        blocks = {}
+        for r in rows:
+            blocks.setdefault((r["attempt"] - 1) // K, set()).add((r["a"], r["roundness"]))
+        assert all(len(v) == 1 for v in blocks.values())
+        assert len({next(iter(v)) for v in blocks.values()}) == len(blocks)  # a new set per block
     if keep.attempts > 4:  # the thesis behaviour draws new targets after each rejection
         s = config.validate(run.raw).stages
         redraw = Cloner(s["sampler"], s["embryo"], s["polisher"], s["quality_controls"], s["descriptors"],
@@ -148,3 +153,17 @@ def test_selection_bias_of_a_check_that_rejects_large_targets():
     assert row["std_ratio"] == pytest.approx(np.std([1, 2, 3, 4], ddof=1) / np.std(range(1, 9), ddof=1))
     assert row["ks_accepted_vs_rejected"] == 1.0
     assert [row[f"acceptance_q{q}"] for q in range(1, 5)] == [1.0, 1.0, 0.0, 0.0]
+
+
+def test_require_polish_target_keeps_only_clones_that_reached_it(parents):
+    run, pop = parents
+    s = config.validate(run.raw).stages
+    res = Cloner(s["sampler"], s["embryo"], s["polisher"], s["quality_controls"], s["descriptors"],
+                 CloneSettings(count=3, require_polish_target=True)).fit(pop).clone(3, seed=8, progress=False)
+    assert all(c.meta["polish_reached"] for c in res.population.shapes)
+    assert res.polish_unreached == 0
+    outcomes = {r["outcome"] for r in res.targets_table()}
+    assert outcomes <= {"accepted", "volume_surface", "polish target unreached"}
+    tol = s["polisher"].params.tolerance
+    for c in res.population.shapes:
+        assert abs(c.meta["descriptors"]["roundness"] - c.meta["targets"]["roundness"]) <= tol + 1e-9

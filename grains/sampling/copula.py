@@ -12,7 +12,9 @@ from shapeclone.interfaces import Params, Sampler
 from ._common import add_derived_ratios, require_columns, validated_given
 from .pdf import cdf_function, normal_scores, quantile_function
 
-COPULA_COLUMNS = ["a", "b", "c", "roundness", "volume_surface_ratio", "equivalent_diameter"]
+# the lengths as c and the two ratios b/a, c/b (within (0, 1]): a >= b >= c holds for every draw
+# without sorting, which would move the marginals (see _common.add_derived_ratios)
+COPULA_COLUMNS = ["c", "elongation", "flatness", "roundness", "volume_surface_ratio", "equivalent_diameter"]
 
 
 def gaussian_conditional(R: np.ndarray, given_idx: list[int], z_given: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[int]]:
@@ -46,7 +48,8 @@ class GaussianCopulaSampler(Sampler):
     (rank) correlation is kept, not only the few pairs of the histogram sampler, with no
     rejection. ``sample_given``: the given values are mapped to scores through the interpolated
     empirical CDF and the other scores are drawn from the conditional Gaussian.
-    When a, b, c are drawn the ratios aspect_ratio, elongation and flatness are derived from them.
+    Lengths: by default c, elongation = b/a and flatness = c/b are drawn and a, b derived, so
+    a >= b >= c holds for every draw; with a, b, c as columns each draw is sorted instead.
     """
 
     class Params(Params):
