@@ -87,6 +87,10 @@ class YadeTriaxial(Simulator):
         unbalanced_force_tol: float = Field(0.02, gt=0, description="unbalanced force for a quiet sphere/clump packing (not used for level sets)")
         max_hydrostatic_steps: int = Field(400_000, ge=100, description="step limit of the hydrostatic phase")
         servo_gain: float = Field(0.5, gt=0, le=1, description="fraction of the wall-force error corrected per servo period (2.0 made 1000 clumps oscillate at 3x the pressure)")
+        servo_integral_gain: float = Field(0.5, ge=0, le=1, description="lateral walls while shearing: fraction of each proportional correction added to a held wall velocity (integral / velocity-increment control, so a dilating sample's walls follow it without a standing stress error; 0: proportional only, which let sigma3 drift to 1.7x its target)")
+        servo_integral_rate_limit: float = Field(1.0, ge=0, le=10, description="largest change of that held lateral wall velocity per servo period, as a fraction of the axial wall speed (0: no limit)")
+        sigma3_tolerance: float = Field(0.05, gt=0, le=10, description="health check: the run fails (SimulationError, phase 'triaxial') when a recorded sigma3 differs from confining_pressure_Pa by more than this fraction")
+        sigma3_check_from_strain: float = Field(0.0, ge=0, le=0.5, description="axial strain from which the sigma3 check applies")
         servo_every: int = Field(10, ge=1, description="steps between servo updates")
         check_every: int = Field(200, ge=10, description="steps between health checks")
         record_every: int = Field(100, ge=10, description="steps between recorded samples of the time series (when record_every_strain is 0)")
@@ -234,7 +238,9 @@ class YadeTriaxial(Simulator):
             "max_axial_strain": P.max_axial_strain, "pressure_tol": P.pressure_tol,
             "porosity_plateau_tol": P.porosity_plateau_tol, "compaction_plateau_tol": P.compaction_plateau_tol, "plateau_window": P.plateau_window,
             "unbalanced_force_tol": P.unbalanced_force_tol, "max_hydrostatic_steps": P.max_hydrostatic_steps,
-            "servo_gain": P.servo_gain, "servo_every": P.servo_every, "check_every": P.check_every,
+            "servo_gain": P.servo_gain, "servo_integral_gain": P.servo_integral_gain,
+            "servo_integral_rate_limit": P.servo_integral_rate_limit, "sigma3_tolerance": P.sigma3_tolerance,
+            "sigma3_check_from_strain": P.sigma3_check_from_strain, "servo_every": P.servo_every, "check_every": P.check_every,
             "record_every": P.record_every, "record_every_strain": P.record_every_strain,
             "mass_floor_kg": mass_floor, "inertial_number_max": inertial_max, "clump_discretization": P.clump_discretization,
             "surface_nodes": P.surface_nodes, "levelset_volume_tolerance": P.levelset_volume_tolerance,

@@ -305,9 +305,22 @@ GAIN = float(P["servo_gain"])
 SERVO_EVERY = int(P["servo_every"])
 
 
-def servo(targets, axes_servo, axial_velocity=None):
+# Lateral walls during shearing: proportional + integral (velocity-increment) control. A purely
+# proportional servo (wall velocity ~ force error) needs a standing error to keep a dilating
+# sample's walls moving out: measured sigma3 = 148 kPa at 1 % strain and 166-178 kPa from 2 % on
+# at a 100 kPa target (1000 clumps, I = 2.5e-3), and twice the gain made the walls oscillate. The
+# integral term learns the wall velocity the dilation needs (it is the feed-forward of the
+# lateral strain rate, estimated from the force error), so the proportional part only corrects
+# noise; it is capped per servo period (rate limit) and in size (anti-windup) so it cannot pump.
+KI = float(P.get("servo_integral_gain", 0.0))
+KI_RATE = 0.0  # max change of the integral velocity per servo period [m/s]; set from the axial speed in the triaxial phase
+V_INTEGRAL = {}  # wall id -> integral velocity (m/s, positive = outward), reset per phase
+
+
+def servo(targets, axes_servo, axial_velocity=None, integral=False):
     """Set each wall's velocity: servo walls move by GAIN*(F_target - F)/k_eff per step (capped at
-    V_MAX_AXIS); with axial_velocity, the z walls approach each other at that speed each."""
+    V_MAX_AXIS), plus with `integral` the accumulated velocity KI * sum of those corrections;
+    with axial_velocity, the z walls approach each other at that speed each."""
     lo_now, hi_now = box()
     L = hi_now - lo_now
     area = np.array([L[1] * L[2], L[0] * L[2], L[0] * L[1]])
@@ -322,8 +335,14 @@ def servo(targets, axes_servo, axial_velocity=None):
                 f = O.forces.f(w)[a] * inward * -1.0  # compressive force on this wall (>= 0)
                 k_eff = KN * max(n_wall_contacts[w], 1)
                 step = GAIN * (f - targets[a] * area[a]) / k_eff  # > 0: too much force, move out
-                v = -step / (O.dt * SERVO_EVERY)  # the velocity holds for SERVO_EVERY steps
-                v = max(-V_MAX_AXIS[a], min(V_MAX_AXIS[a], v))
+                v_out = step / (O.dt * SERVO_EVERY)  # outward velocity that holds for SERVO_EVERY steps
+                if integral and KI > 0:
+                    dv = KI * v_out
+                    if KI_RATE > 0:
+                        dv = max(-KI_RATE, min(KI_RATE, dv))
+                    V_INTEGRAL[w] = max(-V_MAX_AXIS[a], min(V_MAX_AXIS[a], V_INTEGRAL.get(w, 0.0) + dv))
+                    v_out += V_INTEGRAL[w]
+                v = max(-V_MAX_AXIS[a], min(V_MAX_AXIS[a], -v_out))  # v > 0: inward
                 O.bodies[w].state.vel = Vector3(*[inward * v if k == a else 0.0 for k in range(3)])
             elif axial_velocity is not None:
                 O.bodies[w].state.vel = Vector3(*[inward * axial_velocity if k == a else 0.0 for k in range(3)])
@@ -334,7 +353,7 @@ SERVO_STATE = {"targets": np.full(3, PRESSURE), "axes": (), "axial_velocity": No
 
 def servo_hook():
     if SERVO_STATE["axes"] or SERVO_STATE["axial_velocity"] is not None:
-        servo(SERVO_STATE["targets"], SERVO_STATE["axes"], SERVO_STATE["axial_velocity"])
+        servo(SERVO_STATE["targets"], SERVO_STATE["axes"], SERVO_STATE["axial_velocity"], SERVO_STATE.get("integral", False))
     if SERVO_STATE.get("accumulate"):
         # wall stresses averaged over each recording interval: instantaneous wall forces of
         # level-set (and loose) packings flicker as single contacts open and close
@@ -513,10 +532,15 @@ if float(P.get("record_every_strain", 0.0)) > 0:
 series = {k: [] for k in ("time_s", "step", "axial_strain", "volumetric_strain", "sigma1_Pa", "sigma3_Pa",
                           "friction_angle_deg", "coordination", "porosity", "unbalanced_force")}
 triax_steps_est = target_strain / strain_rate / O.dt
+SIGMA3_TOL = float(P.get("sigma3_tolerance", 1.0))
+SIGMA3_FROM_STRAIN = float(P.get("sigma3_check_from_strain", 0.0))
+V_INTEGRAL.clear()
+# rate limit of the integral velocity: a fraction of the axial wall speed per servo period
+KI_RATE = float(P.get("servo_integral_rate_limit", 0.0)) * v_axial
 step0 = O.iter
 t0 = O.time
 while True:
-    SERVO_STATE.update(targets=target, axes=(0, 1), axial_velocity=v_axial, accumulate=True, acc=[])
+    SERVO_STATE.update(targets=target, axes=(0, 1), axial_velocity=v_axial, accumulate=True, acc=[], integral=True)
     O.run(record_every, True)
     if (O.iter - step0) % check_every < record_every:
         health_check()
@@ -537,6 +561,13 @@ while True:
     series["porosity"].append(porosity(L))
     series["unbalanced_force"].append(float(utils.unbalancedForce()))
     PY_TIME["record_s"] += time.time() - t_record
+    # sigma3 must be what the test says it is: a lagging lateral servo inflates sigma1 at the
+    # peak while the friction angle (from the measured walls) hides it
+    sig3_err = abs(sig3 - PRESSURE) / PRESSURE
+    if eps_a >= SIGMA3_FROM_STRAIN and sig3_err > SIGMA3_TOL:
+        fail(f"sigma3 = {sig3:.4g} Pa is {100 * sig3_err:.1f} % off the confining pressure {PRESSURE:.4g} Pa at axial strain "
+             f"{100 * eps_a:.2f} % (> sigma3_tolerance {100 * SIGMA3_TOL:.1f} %): the lateral servo does not hold sigma3; "
+             f"raise servo_integral_gain or lower inertial_number")
     if len(series["step"]) % 20 == 0:
         progress(f"axial strain {100 * eps_a:.2f} %, friction angle {series['friction_angle_deg'][-1]:.2f} deg")
     if eps_a >= target_strain:
@@ -550,6 +581,11 @@ out = {"status": "ok", "n_grains": N, "fidelity": FIDELITY, "dt_s": O.dt, "dt_cr
        "solid_volume_m3": float(solid_volume.sum()), "n_bodies": len(O.bodies), "mass_scaled_grains": n_scaled,
        "record_every_steps": record_every, "threads": O.numThreads,
        "triaxial_wall_time_s": time.time() - T_TRIAX}
+sig3_rel = np.abs(np.asarray(series["sigma3_Pa"]) - PRESSURE) / PRESSURE
+after = np.asarray(series["axial_strain"]) >= SIGMA3_FROM_STRAIN
+out.update({"sigma3_max_rel_error": float(sig3_rel[after].max()) if after.any() else float("nan"),
+            "sigma3_mean_rel_error": float(sig3_rel[after].mean()) if after.any() else float("nan"),
+            "sigma3_mean_Pa": float(np.mean(series["sigma3_Pa"]))})
 out.update(hydro)
 out.update(PY_TIME)
 if P.get("profile"):
