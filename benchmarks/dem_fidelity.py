@@ -108,7 +108,8 @@ def main(argv=None) -> dict:
                        "dt_s": s["dt_s"], "clump_mean_spheres": s.get("clump_mean_spheres", float("nan")),
                        "load_avg_1min_before": load_before, "load_avg_1min_after": os.getloadavg()[0],
                        **{k: s.get(k, float("nan")) for k in ("loose_steps", "compaction_steps", "settling_steps", "triaxial_steps",
-                                                              "peak_friction_angle_deg", "axial_strain_at_peak", "hydro_coordination")}}
+                                                              "peak_friction_angle_deg", "axial_strain_at_peak", "hydro_coordination",
+                                                              "sigma1_at_peak_Pa", "sigma3_max_rel_error", "sigma3_mean_rel_error")}}
         print(f"   I = {s['inertial_number']:.2g} (max per grain {s['inertial_number_max']:.2g}), dt = {s['dt_s']:.3g} s, "
               f"{int(s['hydro_steps'])} hydrostatic steps, load {load_before:.1f} -> {os.getloadavg()[0]:.1f}", flush=True)
         print(f"{level:9s} wall {wall:8.1f} s   peak phi {s['peak_friction_angle_deg']:6.2f} deg at {100 * s['axial_strain_at_peak']:5.2f} %"
@@ -134,6 +135,7 @@ def main(argv=None) -> dict:
         for key in ("inertial_number", "inertial_number_max", "dt_s", "clump_mean_spheres", "hydro_steps", "steps", "mixing_s", "hydro_s",
                     "triaxial_s", "hydro_porosity_grain_volume", "hydro_pressure_Pa", "loose_steps", "compaction_steps", "settling_steps",
                     "triaxial_steps", "axial_strain_at_peak", "hydro_coordination",
+                    "sigma1_at_peak_Pa", "sigma3_max_rel_error", "sigma3_mean_rel_error",
                     "load_avg_1min_before", "load_avg_1min_after"):
             out[f"{key}_clumps_{n}"] = r[key]
         out = {k: v for k, v in out.items() if not k.startswith(("peak_diff_to_", "speedup_vs_"))}

@@ -124,7 +124,10 @@ def test_invalid_levelset_is_rejected_before_yade():
 
 
 # ---------------------------------------------------------------- real Yade runs
-FAST = dict(max_axial_strain=0.05, inertial_number=5e-3, record_every=100)
+# small scenes have 3-10 contacts per wall and frictionless spheres collapse in sudden events
+# (measured: 125 frictionless spheres, sigma3 13 % off for one sample at 3.6 % strain), so the
+# sigma3 guard is looser here than the default 10 %; the servo itself is tested below
+FAST = dict(max_axial_strain=0.05, inertial_number=5e-3, record_every=100, sigma3_tolerance=0.25)
 
 
 @pytest.fixture(scope="module")
@@ -159,6 +162,10 @@ def test_sphere_packing_reaches_target_pressure_and_friction_matters(spheres_pop
     assert res0.scalars["peak_friction_angle_deg"] < 15.0
     assert s["peak_friction_angle_deg"] > res0.scalars["peak_friction_angle_deg"] + 5.0
     assert (tmp_path / "mu30" / "friction_mobilisation.png").stat().st_size > 1000
+    # the frictional packing's sigma3 is held (PI lateral servo; measured max 5.6 % at the start
+    # of shearing, mean 1.4 %; proportional-only walls lagged by tens of %)
+    rel = np.abs(res.series["sigma3_Pa"] - 100e3) / 100e3
+    assert rel.max() < 0.08 and rel.mean() < 0.03
 
 
 @yade
@@ -268,3 +275,25 @@ def test_compare_mechanics_table_and_figure(spheres_pop, tmp_path):
     assert "clones − parents" in page
     manifest = (tmp_path / "report" / "manifest.json").read_text()
     assert "friction mobilisation" in manifest
+
+
+@yade
+@pytest.mark.yade
+def test_lateral_servo_holds_sigma3_and_drift_fails_loudly(tmp_path):
+    # 27 elongated clumps sheared to 5 %: a dilating sample. With the PI lateral servo (default)
+    # the recorded sigma3 stayed within 5.7 % of 100 kPa (mean 2.2 %; a 27-grain box has 3-6
+    # contacts per wall, so the wall stress is noisy); the old proportional-only servo drifted to
+    # +65 % (mean +40 %), which is what sigma3_tolerance must catch.
+    pop = Population(shapes=[ellipsoid((1.6, 1.0, 0.8), res=25)])
+    tight = dict(FAST, sigma3_tolerance=0.10)
+    held = YadeTriaxial(n_grains=27, fidelity="clumps", clump_spheres=6, **tight)
+    res = held.run(pop, np.random.default_rng(1), str(tmp_path / "pi"))
+    rel = np.abs(res.series["sigma3_Pa"] - 100e3) / 100e3
+    assert res.series["axial_strain"][-1] >= 0.05
+    assert rel.max() < 0.10 and rel.mean() < 0.04
+    assert res.scalars["sigma3_max_rel_error"] == pytest.approx(rel.max(), rel=1e-6)
+    lagging = YadeTriaxial(n_grains=27, fidelity="clumps", clump_spheres=6, servo_integral_gain=0.0, **tight)
+    with pytest.raises(SimulationError, match="sigma3") as exc:
+        lagging.run(pop, np.random.default_rng(1), str(tmp_path / "p"))
+    assert exc.value.phase == "triaxial" and exc.value.step > 0
+    assert "off the confining pressure" in str(exc.value)
