@@ -10,6 +10,9 @@ machine) and benchmarks/results/dem_fidelity.png.
 
     nice -n 10 .venv/bin/python benchmarks/dem_fidelity.py --target   # 1000 clumps to 20 %, alone
 
+    # parents vs clones (the twin test) from the stores of `shapeclone run examples/snow-triaxial.yaml`
+    nice -n 10 .venv/bin/python benchmarks/dem_fidelity.py --twin shapeclone-results/snow-triaxial --packings 8
+
 Targets (issue): 1000 grains hydrostatic+triaxial <= 2 min at clump fidelity on 2 cores;
 125 level-set grains <= 10 min. ``--target`` times that 1000-grain clump case alone (with the
 speed settings below, which it records) and merges its keys into the existing results JSON
@@ -80,7 +83,14 @@ def main(argv=None) -> dict:
     ap.add_argument("--pressure-tol", type=float, default=0.02, help="relative tolerance of the hydrostatic pressure")
     ap.add_argument("--compaction-friction", type=float, default=None, help="inter-grain friction during compaction [deg] (None: the default)")
     ap.add_argument("--out", default=str(RESULTS / "dem_fidelity.json"))
+    ap.add_argument("--twin", default=None, help="folder with parents.h5 and clones.h5: run the parents-vs-clones comparison "
+                                                  "(1000 clumps, --packings per population, --strain) and write results/dem_twin_snow.{json,png}")
+    ap.add_argument("--packings", type=int, default=8, help="--twin: packings per population")
+    ap.add_argument("--workers", type=int, default=2, help="--twin: Yade runs at a time")
+    ap.add_argument("--twin-grains", type=int, default=1000, help="--twin: grains per packing")
     args = ap.parse_args(argv)
+    if args.twin:
+        return twin(args)
     if args.target:
         args.grains, args.levels, args.strain = 1000, ["clumps"], 0.20
 
@@ -169,6 +179,59 @@ def main(argv=None) -> dict:
     fig.tight_layout()
     fig.savefig(Path(args.out).with_suffix(".png"))
     return report
+
+
+def twin(args) -> dict:
+    """Parents vs clones: compare_mechanics on the two stores, flattened into dem_twin_snow.json."""
+    import shutil
+
+    from shapeclone.io.store import read_population
+    from shapeclone.population import Population
+
+    from grains.dem.triaxial import compare_mechanics
+
+    pops = {}
+    for name in ("parents", "clones"):
+        dna, shapes = read_population(str(Path(args.twin) / f"{name}.h5"))
+        pops[name] = Population(shapes=shapes, dna=dna, name=name)
+    sim = YadeTriaxial(n_grains=args.twin_grains, fidelity="clumps", max_axial_strain=args.strain, niceness=10, threads=1)
+    work = Path(args.workdir or tempfile.mkdtemp(prefix="dem_twin_"))
+    load_before = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    rep = compare_mechanics(pops, sim, packings=args.packings, seed=args.seed, workers=args.workers, out_dir=work)
+    wall = time.perf_counter() - t0
+    out = {"wall_s_total": wall, "packings_per_population": args.packings, "n_grains": args.twin_grains,
+           "n_parents": len(pops["parents"].shapes), "n_clones": len(pops["clones"].shapes)}
+    for name, metrics in rep["table"].items():
+        for m, t in metrics.items():
+            for k in ("mean", "std", "ci_low", "ci_high"):
+                out[f"{name}_{m}_{k}"] = t[k]
+    for key, metrics in rep["differences"].items():
+        tag = key.replace("-", "_minus_")
+        for m, t in metrics.items():
+            for k in ("mean", "ci_low", "ci_high", "relative"):
+                out[f"{tag}_{m}_{k}"] = t[k]
+    runs = {}
+    for d in sorted(work.glob("*_packing*")):
+        r = json.loads((d / "result.json").read_text())
+        runs[d.name] = {k: r[k] for k in ("wall_time_s", "sigma3_max_rel_error", "sigma3_mean_rel_error", "hydro_porosity", "total_steps")}
+    out["sigma3_max_rel_error_all_runs"] = max(r["sigma3_max_rel_error"] for r in runs.values())
+    out["sigma3_mean_rel_error_median"] = float(np.median([r["sigma3_mean_rel_error"] for r in runs.values()]))
+    out["wall_s_per_run_median"] = float(np.median([r["wall_time_s"] for r in runs.values()]))
+    out["runs"] = runs
+    out["config"] = {"simulator": sim.get_params(), "stores": str(args.twin), "seed": args.seed, "workers": args.workers,
+                     "load_avg_1min_before": load_before, "load_avg_1min_after": os.getloadavg()[0]}
+    out["machine"] = machine()
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    (RESULTS / "dem_twin_snow.json").write_text(json.dumps(out, indent=1, default=float))
+    shutil.copy(rep["files"]["figure"], RESULTS / "dem_twin_snow.png")
+    print(f"{'metric':26s} {'parents':>28s} {'clones':>28s} {'clones - parents':>32s}")
+    for m in ("peak_friction_angle_deg", "sigma1_at_peak_Pa", "axial_strain_at_peak", "hydro_porosity", "hydro_coordination"):
+        row = [f"{rep['table'][n][m]['mean']:.4g} [{rep['table'][n][m]['ci_low']:.4g}, {rep['table'][n][m]['ci_high']:.4g}]" for n in ("parents", "clones")]
+        d = rep["differences"]["clones-parents"][m]
+        print(f"{m:26s} {row[0]:>28s} {row[1]:>28s} {d['mean']:+.4g} [{d['ci_low']:+.4g}, {d['ci_high']:+.4g}] ({100 * d['relative']:+.1f} %)")
+    print(f"wall {wall:.0f} s for {2 * args.packings} runs; sigma3 max error over all runs {100 * out['sigma3_max_rel_error_all_runs']:.1f} %")
+    return out
 
 
 if __name__ == "__main__":
