@@ -207,22 +207,26 @@ def levelset_principal_curvatures(values: np.ndarray, origin: np.ndarray, spacin
     if sigma > 0:
         phi = ndimage.gaussian_filter(phi, sigma, mode="nearest")
     u = (np.asarray(points, float) - origin) / spacing
-    base = np.clip(np.floor(u).astype(np.int64), 0, np.array(phi.shape) - 2)
-    frac = np.clip(u - base, 0.0, 1.0)
-    # the 8 corners of every point's cell, numbered once each (a mask on the grid: no sort)
     strides = np.array([phi.shape[1] * phi.shape[2], phi.shape[2], 1], np.int64)
-    corner_offsets = np.array([i * strides[0] + j * strides[1] + k * strides[2]
-                               for i in (0, 1) for j in (0, 1) for k in (0, 1)], np.int64)
-    keys = (base @ strides)[:, None] + corner_offsets[None]
-    wx = np.column_stack([1.0 - frac[:, 0], frac[:, 0]])
-    wy = np.column_stack([1.0 - frac[:, 1], frac[:, 1]])
-    wz = np.column_stack([1.0 - frac[:, 2], frac[:, 2]])
-    w = (wx[:, :, None, None] * wy[:, None, :, None] * wz[:, None, None, :]).reshape(len(u), 8)
-    # only corners with weight: a marching-cubes vertex lies on a grid edge, so 2 of its 8
-    # (a quarter of the nodes to differentiate and of the values to gather)
-    weighted = w > 1e-12
-    keys, w = keys[weighted], w[weighted]
-    starts = np.r_[0, np.cumsum(weighted.sum(axis=1))[:-1]]
+    on_edge = _edge_interpolation(u, phi.shape, strides)
+    if on_edge is not None:
+        # marching-cubes vertices lie on grid edges: two nodes each, no 8-corner weights
+        keys, w, starts = on_edge
+    else:
+        base = np.clip(np.floor(u).astype(np.int64), 0, np.array(phi.shape) - 2)
+        frac = np.clip(u - base, 0.0, 1.0)
+        corner_offsets = np.array([i * strides[0] + j * strides[1] + k * strides[2]
+                                   for i in (0, 1) for j in (0, 1) for k in (0, 1)], np.int64)
+        keys = (base @ strides)[:, None] + corner_offsets[None]
+        wx = np.column_stack([1.0 - frac[:, 0], frac[:, 0]])
+        wy = np.column_stack([1.0 - frac[:, 1], frac[:, 1]])
+        wz = np.column_stack([1.0 - frac[:, 2], frac[:, 2]])
+        w = (wx[:, :, None, None] * wy[:, None, :, None] * wz[:, None, None, :]).reshape(len(u), 8)
+        # only corners with weight (a quarter of the nodes to differentiate and of the values to gather)
+        weighted = w > 1e-12
+        keys, w = keys[weighted], w[weighted]
+        starts = np.r_[0, np.cumsum(weighted.sum(axis=1))[:-1]]
+    # the nodes involved, numbered once each (a mask on the grid: no sort)
     used = np.zeros(phi.size, bool)
     used[keys] = True
     unique = np.flatnonzero(used)
@@ -231,3 +235,27 @@ def levelset_principal_curvatures(values: np.ndarray, origin: np.ndarray, spacin
     at_points = np.add.reduceat(at_nodes[number[keys]] * w[:, None], starts, axis=0)
     grad, hess = _unpack_derivatives(at_points)
     return _principal_from_shape_operator(grad, hess)
+
+
+def _edge_interpolation(u: np.ndarray, shape: tuple[int, int, int], strides: np.ndarray, eps: float = 1e-9):
+    """(flat node keys, weights, start of each point's run) for trilinear interpolation when every
+    point (grid coordinates ``u``) has at most one non-integer coordinate, as marching-cubes
+    vertices do: the two end nodes of its edge, weights 1 - f and f. None otherwise."""
+    nearest = np.rint(u)
+    fractional = np.abs(u - nearest) > eps
+    if np.any(fractional.sum(axis=1) > 1):
+        return None
+    axis = np.argmax(fractional, axis=1)
+    rows = np.arange(len(u))
+    lo = nearest.astype(np.int64)
+    lo[rows, axis] = np.floor(u[rows, axis]).astype(np.int64)
+    lo = np.clip(lo, 0, np.array(shape) - 1)
+    f = np.where(fractional[rows, axis], u[rows, axis] - lo[rows, axis], 0.0)
+    if np.any(lo[rows, axis] + (f > 0) > np.array(shape)[axis] - 1):
+        return None  # an edge leaving the grid: use the general path
+    k0 = lo @ strides
+    keys = np.column_stack([k0, k0 + strides[axis]]).ravel()
+    w = np.column_stack([1.0 - f, f]).ravel()
+    keep = w > 1e-12
+    counts = keep.reshape(-1, 2).sum(axis=1)
+    return keys[keep], w[keep], np.r_[0, np.cumsum(counts)[:-1]]
