@@ -83,6 +83,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--pressure-tol", type=float, default=0.02, help="relative tolerance of the hydrostatic pressure")
     ap.add_argument("--compaction-friction", type=float, default=None, help="inter-grain friction during compaction [deg] (None: the default)")
     ap.add_argument("--out", default=str(RESULTS / "dem_fidelity.json"))
+    ap.add_argument("--sigma3-tol", type=float, default=None, help="sigma3 guard (default: the simulator's)")
+    ap.add_argument("--max-overlap", type=float, default=None, help="blow-up guard: largest overlap / smaller diameter (default: the simulator's)")
     ap.add_argument("--twin", default=None, help="folder with parents.h5 and clones.h5: run the parents-vs-clones comparison "
                                                   "(1000 clumps, --packings per population, --strain) and write results/dem_twin_snow.{json,png}")
     ap.add_argument("--packings", type=int, default=8, help="--twin: packings per population")
@@ -100,7 +102,8 @@ def main(argv=None) -> dict:
     for level in args.levels:
         extra = {} if args.compaction_friction is None else {"compaction_friction_deg": args.compaction_friction}
         optional = {"inertial_number": args.inertial, "clump_spheres": args.clump_spheres, "mass_floor_fraction": args.mass_floor,
-                    "record_every_strain": args.record_strain}
+                    "record_every_strain": args.record_strain, "sigma3_tolerance": args.sigma3_tol,
+                    "max_overlap_fraction": args.max_overlap}
         extra.update({k: v for k, v in optional.items() if v is not None})
         sim = YadeTriaxial(n_grains=args.grains, fidelity=level, max_axial_strain=args.strain, surface_nodes=args.surface_nodes,
                            threads=args.threads, clump_target_coverage=args.clump_coverage, pressure_tol=args.pressure_tol, **extra)
