@@ -297,3 +297,15 @@ def test_lateral_servo_holds_sigma3_and_drift_fails_loudly(tmp_path):
         lagging.run(pop, np.random.default_rng(1), str(tmp_path / "p"))
     assert exc.value.phase == "triaxial" and exc.value.step > 0
     assert "off the confining pressure" in str(exc.value)
+
+
+def test_levelset_level_has_its_own_defaults_and_explicit_values_win():
+    from grains.dem.triaxial import LEVELSET_DEFAULTS
+
+    sim = YadeTriaxial(n_grains=10)
+    ls = sim.level_params("levelset")
+    assert {k: getattr(ls, k) for k in LEVELSET_DEFAULTS} == LEVELSET_DEFAULTS
+    assert sim.level_params("clumps") is sim.params and sim.params.servo_integral_gain == 0.5
+    mine = YadeTriaxial(n_grains=10, servo_integral_gain=0.3, compaction_friction_deg=0.0).level_params("levelset")
+    assert mine.servo_integral_gain == 0.3 and mine.compaction_friction_deg == 0.0
+    assert mine.servo_integral_rate_limit == LEVELSET_DEFAULTS["servo_integral_rate_limit"]

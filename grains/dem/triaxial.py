@@ -21,6 +21,21 @@ from .yade_run import check_log, run_yade_scene
 LADDER = ("spheres", "clumps", "levelset")
 
 
+# Level-set grains need their own compaction and lateral control (measured on 125 snow grains,
+# 200 surface nodes, docs/dem.md): frictionless compaction overlaps them by > 10 % of a diameter
+# (Yade's level-set contact uses one deepest node per pair) and the clump-tuned PI servo (gain
+# 0.5) lets the level-set side walls run away (sigma3 240 kPa at 5.6 % strain); frictional
+# compaction with a gentler integral completes (469 s), sigma3 mean error 2.3 %, max 15 % (the
+# never-quiet level-set packings), hence the wider sigma3 guard. The contact lets grains
+# interpenetrate by about the surface-node spacing (~0.12 d at 200 nodes): a rerun of that
+# scene hit the 10 % overlap guard at step 9001 (10.0 %), so the level-set overlap guard is 15 %.
+# Not yet robust: with these defaults a rerun (2 Yade threads do not repeat bit for bit) passed the
+# hydrostatic phase and then failed the sigma3 guard at 10.4 % strain (170 kPa): the level-set
+# lateral walls still need the integral on the interval-averaged wall stress (docs/dem.md).
+LEVELSET_DEFAULTS = {"compaction_friction_deg": None, "servo_integral_gain": 0.1, "servo_integral_rate_limit": 0.2,
+                     "sigma3_tolerance": 0.25, "max_overlap_fraction": 0.15}
+
+
 class YadeTriaxial(Simulator):
     """Drained triaxial compression of N grains on Yade (``yade -j1 -n -x``), thesis §5.
 
@@ -153,9 +168,17 @@ class YadeTriaxial(Simulator):
         return compare_mechanics(dict(populations), self, packings=packings, seed=seed, workers=workers, out_dir=out)
 
     # ------------------------------------------------------------------ scene
+    def level_params(self, fidelity: str):
+        """The parameters a level runs with: for ``levelset``, LEVELSET_DEFAULTS replace every
+        one of those parameters the user did not set (explicit values always win)."""
+        if fidelity != "levelset":
+            return self.params
+        unset = {k: v for k, v in LEVELSET_DEFAULTS.items() if k not in self.params.model_fields_set}
+        return self.params.model_copy(update=unset)
+
     def build_scene(self, population, fidelity: str, n_grains: int, rng: np.random.Generator) -> tuple[dict, dict]:
         """Scene parameters (JSON-able) and arrays (npz) for the Yade script."""
-        P = self.params
+        P = self.level_params(fidelity)
         shapes = list(population.shapes)
         index = draw_grains(len(shapes), n_grains, rng)
         rot = random_rotations(n_grains, rng)
@@ -257,7 +280,7 @@ class YadeTriaxial(Simulator):
         return scene, arrays
 
     def _run_level(self, population, fidelity: str, n_grains: int, rng: np.random.Generator, workdir: Path) -> SimulationResult:
-        P = self.params
+        P = self.level_params(fidelity)
         workdir.mkdir(parents=True, exist_ok=True)
         for stale in ("result.json", "series.npz", "failed_state.yade.gz", "progress.log"):
             (workdir / stale).unlink(missing_ok=True)
