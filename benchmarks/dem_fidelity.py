@@ -210,9 +210,9 @@ def twin(args) -> dict:
             for k in ("mean", "std", "ci_low", "ci_high"):
                 out[f"{name}_{m}_{k}"] = t[k]
     for key, metrics in rep["differences"].items():
-        tag = key.replace("-", "_minus_")
+        tag = key.replace(" - ", "_minus_")
         for m, t in metrics.items():
-            for k in ("mean", "ci_low", "ci_high", "relative"):
+            for k in ("difference", "ci_low", "ci_high", "relative_percent"):
                 out[f"{tag}_{m}_{k}"] = t[k]
     runs = {}
     for d in sorted(work.glob("*_packing*")):
@@ -231,8 +231,8 @@ def twin(args) -> dict:
     print(f"{'metric':26s} {'parents':>28s} {'clones':>28s} {'clones - parents':>32s}")
     for m in ("peak_friction_angle_deg", "sigma1_at_peak_Pa", "axial_strain_at_peak", "hydro_porosity", "hydro_coordination"):
         row = [f"{rep['table'][n][m]['mean']:.4g} [{rep['table'][n][m]['ci_low']:.4g}, {rep['table'][n][m]['ci_high']:.4g}]" for n in ("parents", "clones")]
-        d = rep["differences"]["clones-parents"][m]
-        print(f"{m:26s} {row[0]:>28s} {row[1]:>28s} {d['mean']:+.4g} [{d['ci_low']:+.4g}, {d['ci_high']:+.4g}] ({100 * d['relative']:+.1f} %)")
+        d = rep["differences"]["clones - parents"][m]
+        print(f"{m:26s} {row[0]:>28s} {row[1]:>28s} {d['difference']:+.4g} [{d['ci_low']:+.4g}, {d['ci_high']:+.4g}] ({d['relative_percent']:+.1f} %)")
     print(f"wall {wall:.0f} s for {2 * args.packings} runs; sigma3 max error over all runs {100 * out['sigma3_max_rel_error_all_runs']:.1f} %")
     return out
 

@@ -38,18 +38,20 @@ def difference_ci(a: Sequence[float], b: Sequence[float], level: float = 0.95) -
 
 
 def summarize_runs(results: Mapping[str, Sequence[Any]], out_dir: str | None = None) -> dict[str, Any]:
-    """``results``: population name -> list of SimulationResult. Scalars are aggregated."""
+    """``results``: population name -> list of SimulationResult. Scalars are aggregated:
+    "populations": name -> scalar -> :func:`mean_ci`; "differences": "B - A" -> scalar ->
+    :func:`difference_ci`, for every population B after the first, A."""
     table: dict[str, dict[str, Any]] = {}
     for name, runs in results.items():
         keys = sorted({k for r in runs for k in r.scalars})
         table[name] = {k: mean_ci([r.scalars.get(k, np.nan) for r in runs]) for k in keys}
-    out: dict[str, Any] = {"populations": table}
+    out: dict[str, Any] = {"populations": table, "differences": {}}
     names = list(results)
-    if len(names) == 2:
-        a, b = names
+    for b in names[1:]:
+        a = names[0]
         keys = sorted(set(table[a]) & set(table[b]))
-        out["difference"] = {"of": f"{b} - {a}", **{k: difference_ci([r.scalars.get(k, np.nan) for r in results[a]],
-                                                                     [r.scalars.get(k, np.nan) for r in results[b]]) for k in keys}}
+        out["differences"][f"{b} - {a}"] = {k: difference_ci([r.scalars.get(k, np.nan) for r in results[a]],
+                                                             [r.scalars.get(k, np.nan) for r in results[b]]) for k in keys}
     out["runs"] = {name: [r.scalars for r in runs] for name, runs in results.items()}
     if out_dir:
         Path(out_dir).mkdir(parents=True, exist_ok=True)

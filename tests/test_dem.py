@@ -255,8 +255,8 @@ def test_compare_mechanics_table_and_figure(spheres_pop, tmp_path):
     out = compare_mechanics({"parents": spheres_pop, "clones": elongated}, sim, packings=2, seed=1, workers=2, out_dir=tmp_path)
     t = out["table"]["parents"]["peak_friction_angle_deg"]
     assert len(t["values"]) == 2 and t["ci_low"] <= t["mean"] <= t["ci_high"]
-    d = out["differences"]["clones-parents"]["peak_friction_angle_deg"]
-    assert d["mean"] == pytest.approx(np.mean(out["table"]["clones"]["peak_friction_angle_deg"]["values"]) - t["mean"])
+    d = out["differences"]["clones - parents"]["peak_friction_angle_deg"]
+    assert d["difference"] == pytest.approx(np.mean(out["table"]["clones"]["peak_friction_angle_deg"]["values"]) - t["mean"])
     for f in ("mechanics.json", "mechanics.csv", "friction_mobilisation.png"):
         assert (tmp_path / f).stat().st_size > 100
 
@@ -271,7 +271,7 @@ def test_compare_mechanics_table_and_figure(spheres_pop, tmp_path):
     page = index.read_text()
     assert "Mechanics: triaxial test" in page
     assert format_interval(t["mean"], t["ci_low"], t["ci_high"]) in page  # parents' peak, mean [95 % CI]
-    assert f"{d['mean']:+.2f}°" in page  # the headline difference
+    assert f"{d['difference']:+.2f}°" in page  # the headline difference
     assert "clones − parents" in page
     manifest = (tmp_path / "report" / "manifest.json").read_text()
     assert "friction mobilisation" in manifest

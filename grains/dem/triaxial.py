@@ -394,17 +394,17 @@ def compare_mechanics(populations: dict, simulator: Simulator, packings: int = 8
     (each an independent Yade subprocess), and compare them.
 
     Returns the core's :func:`shapeclone.mechanics.summarize_runs` shape ("populations": name ->
-    scalar -> {n, mean, std, ci_low, ci_high}; "difference" for two populations; "runs") plus
+    scalar -> {n, mean, std, ci_low, ci_high}; "differences": "B - A" -> scalar -> {difference,
+    ci_low, ci_high, relative_percent}, each population against the first; "runs") plus
     "table": {population: {metric: {n, mean, std, ci_low, ci_high, values}}} for the compared
-    metrics, "differences": {"B-A": {metric: {mean, ci_low, ci_high, relative}}} (each population
-    against the first, e.g. clones - parents, Welch's 95 % interval), "files", and "text" /
+    metrics (with their per-packing "values"), "files", and "text" /
     "tables" / "figures" that the likeness report shows as its mechanics section. Writes
     mechanics.json, mechanics.csv, mechanics_summary.json and friction_mobilisation.png to
     ``out_dir``.
     """
     from concurrent.futures import ProcessPoolExecutor
 
-    from shapeclone.mechanics import difference_ci, mean_ci, summarize_runs
+    from shapeclone.mechanics import mean_ci, summarize_runs
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -426,34 +426,28 @@ def compare_mechanics(populations: dict, simulator: Simulator, packings: int = 8
     for name, r in zip(keys, results):
         per_pop[name].append(r)
     summary = summarize_runs({name: [SimulationResult(scalars=r[0]) for r in runs] for name, runs in per_pop.items()}, str(out))
+    # the compared metrics with their per-packing values beside the core's intervals
     table = {}
     for name, runs in per_pop.items():
         table[name] = {}
         for m in COMPARED:
-            vals = np.array([r[0].get(m, np.nan) for r in runs])
-            table[name][m] = {**mean_ci(vals), "values": vals.tolist()}
+            vals = [r[0].get(m, np.nan) for r in runs]
+            table[name][m] = {**summary["populations"][name].get(m, mean_ci(vals)), "values": vals}
     names = list(populations)
-    differences = {}
-    for other in names[1:]:
-        key = f"{other}-{names[0]}"
-        differences[key] = {}
-        for m in COMPARED:
-            d = difference_ci(table[names[0]][m]["values"], table[other][m]["values"])
-            differences[key][m] = {"mean": d["difference"], "ci_low": d["ci_low"], "ci_high": d["ci_high"],
-                                   "relative": d["relative_percent"] / 100.0}
     fig = plot_mobilisation({name: [r[1] for r in runs] for name, runs in per_pop.items()}, out / "friction_mobilisation.png",
                             title=f"{simulator.params.n_grains} grains, {packings} packings each")
     files = {"json": str(out / "mechanics.json"), "csv": str(out / "mechanics.csv"), "summary": str(out / "mechanics_summary.json"),
              "figure": str(fig)}
     rows = [{"population": name, "metric": m, "mean": table[name][m]["mean"], "ci95_low": table[name][m]["ci_low"],
              "ci95_high": table[name][m]["ci_high"], "n": table[name][m]["n"]} for name in names for m in COMPARED]
-    rows += [{"population": key, "metric": m, "mean": t["mean"], "ci95_low": t["ci_low"], "ci95_high": t["ci_high"], "n": packings}
-             for key, diffs in differences.items() for m, t in diffs.items()]
+    rows += [{"population": key, "metric": m, "mean": diffs[m]["difference"], "ci95_low": diffs[m]["ci_low"],
+              "ci95_high": diffs[m]["ci_high"], "n": packings}
+             for key, diffs in summary["differences"].items() for m in COMPARED if m in diffs]
     P = simulator.params
     text = (f"Drained triaxial test on Yade ({P.fidelity}, {P.n_grains} grains, {packings} packings per population, "
             f"confining pressure {P.confining_pressure_Pa:g} Pa, to {100 * P.max_axial_strain:g} % axial strain): means with "
             f"Student-t 95 % intervals over packings; differences against {names[0]} with Welch's 95 % interval.")
-    report = {**summary, "table": table, "differences": differences, "files": files, "packings": packings, "seed": seed,
+    report = {**summary, "table": table, "files": files, "packings": packings, "seed": seed,
               "simulator": simulator.get_params(), "text": text, "tables": {"mechanics": rows},
               "figures": {"friction mobilisation (mean, min-max band over packings)": str(fig)}}
     (out / "mechanics.json").write_text(json.dumps(report, indent=1, default=float))

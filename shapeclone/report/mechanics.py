@@ -3,10 +3,9 @@ confidence intervals per population, the difference row(s), and the friction-mob
 (thesis §5: Tables 8-10 and Fig. 15).
 
 It reads the core's :func:`shapeclone.mechanics.summarize_runs` shape ("populations": name ->
-scalar -> {n, mean, std, ci_low, ci_high}; "difference": {"of": "B - A", scalar -> {difference,
-ci_low, ci_high, relative_percent}}), so any simulator's result works; a result that also carries
-"figures" (title -> image path), "text" or "differences" (several populations against the first,
-as grains' ``compare_mechanics`` writes) shows those too.
+scalar -> {n, mean, std, ci_low, ci_high}; "differences": "B - A" -> scalar -> {difference,
+ci_low, ci_high, relative_percent}), so any simulator's result works; a result that also carries
+"figures" (title -> image path) or "text" shows those too.
 """
 from __future__ import annotations
 
@@ -86,20 +85,12 @@ def mechanics_rows(result: Mapping[str, Any]) -> list[dict[str, Any]]:
 
 
 def _differences(result: Mapping[str, Any]) -> dict[str, dict[str, dict[str, float]]]:
-    """'B − A' -> metric -> {difference, ci_low, ci_high, relative_percent}, from the core's
-    "difference" or from compare_mechanics' "differences" (each population against the first)."""
-    out: dict[str, dict[str, dict[str, float]]] = {}
-    if isinstance(result.get("differences"), Mapping):
-        for key, diffs in result["differences"].items():
-            out[str(key).replace("-", " − ", 1)] = {
-                m: {"difference": d["mean"], "ci_low": d["ci_low"], "ci_high": d["ci_high"],
-                    "relative_percent": 100.0 * d["relative"] if _finite(d.get("relative")) else float("nan")}
-                for m, d in diffs.items()}
-    elif isinstance(result.get("difference"), Mapping):
-        diff = dict(result["difference"])
-        of = str(diff.pop("of", "difference")).replace(" - ", " − ")
-        out[of] = {m: d for m, d in diff.items() if isinstance(d, Mapping)}
-    return out
+    """'B − A' -> metric -> {difference, ci_low, ci_high, relative_percent} (the core's "differences")."""
+    diffs = result.get("differences")
+    if not isinstance(diffs, Mapping):
+        return {}
+    return {str(of).replace(" - ", " − "): {m: d for m, d in table.items() if isinstance(d, Mapping)}
+            for of, table in diffs.items() if isinstance(table, Mapping)}
 
 
 def peak_difference_sentence(result: Mapping[str, Any]) -> str:
