@@ -127,6 +127,11 @@ class Cloner:
         rejections: Counter[str] = Counter()
         rejected: list[dict[str, Any]] = []
         targets: dict[str, float] = {}
+
+        def reject(reason: str, attempt: int) -> None:
+            rejections[reason] += 1
+            rejected.append({"clone": index, "attempt": attempt, "outcome": reason, **targets})
+
         for attempt in range(1, self.settings.max_attempts_per_clone + 1):
             # new targets every ``attempts_per_target`` attempts: between draws a rejection only
             # replaces the shape, so the checks cannot favour targets that are easy to pass
@@ -141,19 +146,17 @@ class Cloner:
                     if not reached and self.settings.require_polish_target:
                         # e.g. a raw clone already rounder than its target: keeping it would bias
                         # the clones' roundness upwards; grow another one instead
-                        rejections["polish target unreached"] += 1
-                        rejected.append({"clone": index, "attempt": attempt, "outcome": "polish target unreached", **targets})
+                        reject("polish target unreached", attempt)
                         continue
             except ShapeError as exc:  # a degenerate embryo is a rejected candidate, not a crash
-                rejections[f"invalid shape: {type(exc).__name__}"] += 1
-                rejected.append({"clone": index, "attempt": attempt, "outcome": f"invalid shape: {type(exc).__name__}", **targets})
+                reject(f"invalid shape: {type(exc).__name__}", attempt)
                 continue
             verdicts = [qc.check(shape, targets, rng) for qc in self.quality_controls]
             failed = [v for v in verdicts if not v.accepted]
             if failed:
-                for v in failed:
+                for v in failed[1:]:
                     rejections[v.check] += 1
-                rejected.append({"clone": index, "attempt": attempt, "outcome": failed[0].check, **targets})
+                reject(failed[0].check, attempt)  # the record names the first failed check
                 continue
             shape.levelset_resolution = self.settings.levelset_resolution
             shape.levelset_padding = self.settings.levelset_padding

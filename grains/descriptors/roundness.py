@@ -42,29 +42,6 @@ from shapeclone.shape import Shape
 from .curvature import levelset_principal_curvatures, principal_curvatures, vertex_areas
 
 
-def levelset_inscribed_radius(ls: LevelSet) -> tuple[float, np.ndarray]:
-    """(R, centre) of the deepest interior point of a signed-distance grid; sub-voxel by fitting
-    a parabola along each axis through the minimum and its two neighbours."""
-    v = ls.values
-    idx = np.array(np.unravel_index(int(np.argmin(v)), v.shape))
-    depth = -float(v[tuple(idx)])
-    if depth <= 0:
-        raise ShapeError("level set has no interior point (min phi >= 0)")
-    offset = np.zeros(3)
-    gain = 0.0
-    for d in range(3):
-        if 0 < idx[d] < v.shape[d] - 1:
-            lo = idx.copy(); lo[d] -= 1
-            hi = idx.copy(); hi[d] += 1
-            fm, f0, fp = float(v[tuple(lo)]), float(v[tuple(idx)]), float(v[tuple(hi)])
-            curv = fm - 2 * f0 + fp
-            if curv > 1e-12:
-                offset[d] = np.clip(0.5 * (fm - fp) / curv, -0.5, 0.5)
-                gain += 0.5 * curv * offset[d] ** 2  # parabola's drop below the sample
-    centre = ls.origin + ls.spacing * (idx + offset)
-    return depth + gain, centre
-
-
 def mesh_inscribed_radius(vertices: np.ndarray, faces: np.ndarray, vertex_normals: np.ndarray,
                           grid: int = 9, refinements: int = 2) -> tuple[float, np.ndarray]:
     """(R, centre) of the largest sphere inside a closed mesh, by grid search on the distance to
