@@ -33,8 +33,10 @@ DESCRIPTORS = [PrincipalLengths, EquivalentEllipsoid, VolumeSurface, Diameters, 
 
 
 def fresh(shape: Shape) -> Shape:
-    """Same geometry, empty caches, so each descriptor pays for what it derives itself."""
-    return Shape(mesh=shape.mesh, levelset=shape.levelset if shape.has_levelset else None, validate=False)
+    """Same geometry, empty caches (a new trimesh object too: trimesh caches area, normals and mass
+    properties on the mesh), so each descriptor pays for what it derives itself."""
+    mesh = trimesh.Trimesh(np.array(shape.mesh.vertices), np.array(shape.mesh.faces), process=False, validate=False)
+    return Shape(mesh=mesh, levelset=shape.levelset if shape.has_levelset else None, validate=False)
 
 
 def time_descriptors(shapes: list[Shape]) -> tuple[dict[str, float], dict[str, float]]:
@@ -58,10 +60,40 @@ def time_descriptors(shapes: list[Shape]) -> tuple[dict[str, float], dict[str, f
     return wall, cpu
 
 
+def time_together(shapes: list[Shape]) -> dict[str, float]:
+    """Median CPU ms per grain of every descriptor but NodeRadii computed on one shape, as
+    `extract` and the clone quality control use them (shared cached quantities paid once), without
+    and with the mass properties (principal frame) they all start from."""
+    descriptors = [D() for D in DESCRIPTORS if D is not NodeRadii]
+    alone, with_frame = [], []
+    for s in shapes:
+        s = fresh(s)
+        c0 = time.thread_time()
+        _ = s.principal_frame
+        c1 = time.thread_time()
+        for d in descriptors:
+            d.compute(s)
+        c2 = time.thread_time()
+        alone.append(c2 - c1)
+        with_frame.append(c2 - c0)
+    return {"together": 1e3 * float(np.median(alone)), "together_with_mass_properties": 1e3 * float(np.median(with_frame))}
+
+
+def warm_up(shape: Shape) -> float:
+    """Seconds the first descriptor pass takes in a fresh process (numba kernels loaded from their
+    on-disk cache, or compiled on the very first run)."""
+    t = time.perf_counter()
+    for D in DESCRIPTORS:
+        D().compute(fresh(shape))
+    return time.perf_counter() - t
+
+
 def main(n_grains: int = 30) -> dict:
     pop = XRCTSource().load()
     native = pop.shapes[:n_grains]
     at45 = [Shape(levelset=s.with_levelset(45).levelset) for s in native]
+    first_pass_s = warm_up(at45[0])
+    together = {r: time_together(g) for r, g in (("native", native), ("45", at45))}
     timed = {"native": time_descriptors(native), "45": time_descriptors(at45)}
     res = {r: w for r, (w, _c) in timed.items()}
     cpu = {r: c for r, (_w, c) in timed.items()}
@@ -81,11 +113,16 @@ def main(n_grains: int = 30) -> dict:
     total = {r: sum(v for k, v in cpu[r].items() if k != "NodeRadii") for r in cpu}
     print(f"{'all but NodeRadii':22s} {sum(v for k, v in res['native'].items() if k != 'NodeRadii'):10.2f} "
           f"{sum(v for k, v in res['45'].items() if k != 'NodeRadii'):10.2f} {total['45']:12.2f}")
+    for key in ("together", "together_with_mass_properties"):
+        print(f"{'all but NodeRadii, ' + key.replace('_', ' '):22s} {'':10s} {'':10s} {together['45'][key]:12.2f}   (native CPU {together['native'][key]:.2f})")
+    print(f"first descriptor pass in this process (numba kernels loaded or compiled): {first_pass_s:.2f} s")
     print(f"median faces: native {faces['native']:.0f}, 45^3 {faces['45']:.0f}")
     print(f"wadell_roundness on the 1008-face embryo mesh: {1e3 * np.median(ts):.2f} ms; trimesh mean-curvature measure: {trimesh_ms:.1f} ms")
     flat = {f"ms_per_grain_{k}_{r}": v for r, d in res.items() for k, v in d.items()}
     flat.update({f"cpu_ms_per_grain_{k}_{r}": v for r, d in cpu.items() for k, v in d.items()})
     flat.update({f"cpu_ms_per_grain_all_but_radii_{r}": v for r, v in total.items()})
+    flat.update({f"cpu_ms_per_grain_all_but_radii_{k}_{r}": v for r, d in together.items() for k, v in d.items()})
+    flat["s_first_descriptor_pass_in_process"] = first_pass_s
     flat["load_avg_1min"] = os.getloadavg()[0]
     flat.update({"ms_wadell_roundness_embryo_1008_faces": 1e3 * float(np.median(ts)), "ms_trimesh_mean_curvature_measure_embryo": trimesh_ms,
                  "faces_median_native": faces["native"], "faces_median_45": faces["45"],

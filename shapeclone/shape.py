@@ -9,7 +9,7 @@ import numpy as np
 import trimesh
 
 from .errors import InputError, ShapeError
-from .geometry.inertia import PrincipalFrame, principal_frame
+from .geometry.inertia import MeshIntegrals, PrincipalFrame, extents_along, mesh_integrals, principal_frame
 from .geometry.levelset import LevelSet, levelset_to_mesh, mesh_to_levelset
 
 MESH_SUFFIXES = (".stl", ".ply", ".obj")
@@ -110,41 +110,51 @@ class Shape:
 
     # -- derived quantities -------------------------------------------------------------
     @cached_property
-    def _mass(self) -> dict[str, Any]:
-        mp = self.mesh.mass_properties  # unit density: mass == volume
-        return {"volume": float(mp["volume"]), "centroid": np.asarray(mp["center_mass"], float), "inertia": np.asarray(mp["inertia"], float)}
+    def _mass(self) -> MeshIntegrals:
+        # one pass over the faces gives volume, area, centroid and inertia (unit density: mass ==
+        # volume), 4x faster than trimesh's mass_properties (geometry/inertia.py)
+        m = self.mesh
+        return mesh_integrals(m.vertices, m.faces)
 
     @property
     def volume(self) -> float:
-        return self._mass["volume"]
+        return self._mass.volume
 
-    @cached_property
+    @property
     def area(self) -> float:
-        return float(self.mesh.area)
+        return self._mass.area
 
     @property
     def centroid(self) -> np.ndarray:
-        return self._mass["centroid"]
+        return self._mass.centroid
 
     @property
     def inertia(self) -> np.ndarray:
         """Inertia tensor about the centroid, unit density (mass = volume)."""
-        return self._mass["inertia"]
+        return self._mass.inertia
 
     @cached_property
     def principal_frame(self) -> PrincipalFrame:
         return principal_frame(self.inertia, self.centroid)
 
     @cached_property
-    def hull_volume(self) -> float:
-        # qhull straight from scipy: the same volume as trimesh's convex_hull (to 1e-15 on the
-        # snow grains) in half the time, as trimesh also builds and checks a hull mesh
-        from scipy.spatial import ConvexHull, QhullError
+    def principal_extents(self) -> np.ndarray:
+        """Extent (max - min) of the mesh vertices along each principal axis, in the frame's axis
+        order (longest inertia axis first)."""
+        f = self.principal_frame
+        return extents_along(self.mesh.vertices, f.axes, f.centroid)
 
-        try:
-            return float(ConvexHull(np.asarray(self.mesh.vertices, float)).volume)
-        except QhullError:  # flat or too few points: no volume
+    @cached_property
+    def hull_volume(self) -> float:
+        # manifold3d's quickhull: the volume of scipy's qhull hull (to < 1e-7 relative on the snow
+        # grains at 45³, tested) in 1.6 instead of 3.0 ms; trimesh's convex_hull takes 5.5 ms, as
+        # it also builds and checks a hull mesh (benchmarks/descriptor_speed.py)
+        import manifold3d as m3d
+
+        points = np.ascontiguousarray(self.mesh.vertices, dtype=np.float64)
+        if len(points) < 4:
             return 0.0
+        return float(max(m3d.Manifold.hull_points(points).volume(), 0.0))
 
     @property
     def bounds(self) -> np.ndarray:

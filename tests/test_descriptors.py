@@ -266,9 +266,9 @@ def test_real_snow_grains(snow_dna):
 # -- the hand-written roundness kernels against the library routes they replace ------------
 @pytest.mark.parametrize("n", [30, 45])
 def test_fast_levelset_curvature_equals_the_numpy_scipy_route(n):
-    """Node stencils + trilinear weights + closed-form tangent eigenvalues give the same k1, k2
-    as numpy.gradient on the whole grid, scipy map_coordinates and numpy eigh (to rounding), on a
-    rotated ellipsoid whose curvatures vary over the surface."""
+    """The compiled kernel (node stencils + trilinear weights + closed-form tangent eigenvalues)
+    gives the same k1, k2 as numpy.gradient on the whole grid, scipy map_coordinates and numpy
+    eigh (to rounding), on a rotated ellipsoid whose curvatures vary over the surface."""
     from grains.descriptors.curvature import levelset_principal_curvatures, levelset_principal_curvatures_reference
 
     R = Rotation.from_euler("xyz", [0.3, -0.7, 1.1]).as_matrix()
@@ -304,6 +304,85 @@ def test_levelset_inscribed_radius_is_the_largest_inner_sphere(axes):
     assert r_fast == pytest.approx(a.min(), rel=0.01)
     assert np.linalg.norm(c_fast) < 0.05 * a.max()
     assert r_fast >= r_box * (1 - 2e-3)
+
+
+def test_compiled_inscribed_climb_equals_the_cKDTree_climb(shared_data):
+    """The brute force over the samples that can be nearest (triangle inequality) scores every
+    trial point exactly as scipy's cKDTree does, so the two climbs end at the same sphere: on
+    analytic ellipsoids and on the real snow grains at 45³ (where they differ, the pruning is
+    wrong)."""
+    from grains.descriptors.kernels import nearest_distances
+    from grains.descriptors.roundness import levelset_mesh_inscribed_radius, levelset_mesh_inscribed_radius_reference
+    from grains.sources.xrct import XRCTSource
+    from scipy.spatial import cKDTree
+
+    shapes = [levelset_shape(lambda P: (np.linalg.norm(P / np.array([1.0, 0.6, 0.35]), axis=-1) - 1.0) * 0.35, 45, 1.2)[0]]
+    shapes += [Shape(levelset=s.with_levelset(45).levelset) for s in XRCTSource(path=str(shared_data / "xrct" / "snow.tif")).load().shapes[:12]]
+    for s in shapes:
+        m = s.mesh
+        r_fast, c_fast = levelset_mesh_inscribed_radius(s.levelset, m.vertices, m.faces)
+        r_ref, c_ref = levelset_mesh_inscribed_radius_reference(s.levelset, m.vertices, m.faces)
+        assert r_fast == pytest.approx(r_ref, rel=1e-12)
+        np.testing.assert_allclose(c_fast, c_ref, atol=1e-12 * r_ref)
+    rng = np.random.default_rng(0)
+    V = np.asarray(shapes[-1].mesh.vertices)
+    q = V.mean(axis=0) + rng.normal(scale=V.std(axis=0), size=(50, 3))
+    np.testing.assert_allclose(nearest_distances(np.ascontiguousarray(V), q), cKDTree(V).query(q)[0], rtol=1e-12)
+
+
+def test_star_shapedness_from_inward_faces_equals_casting_every_triangle(shared_data):
+    """A ray from inside crosses 1 + 2 × (inward-facing triangles hit) times, so casting the rays
+    against the inward-facing triangles alone gives exactly the fraction of rays that cross the
+    whole mesh once (open3d on every triangle): on the slotted slab, on the real grains (about a
+    third of them not star-shaped at 45³) at native resolution and at 45³."""
+    from grains.descriptors.rays import fibonacci_directions
+    from grains.descriptors.star import star_shapedness
+    from grains.sources.xrct import XRCTSource
+
+    native = XRCTSource(path=str(shared_data / "xrct" / "snow.tif")).load().shapes[:20]
+    shapes = [c_shape()] + native + [Shape(levelset=s.with_levelset(45).levelset) for s in native]
+    d = fibonacci_directions(2000)
+    values = []
+    for s in shapes:
+        full = float(np.mean(ray_exits(s, d) == 1))
+        assert star_shapedness(s) == full
+        values.append(full)
+    assert min(values) < 0.95 and sum(v < 1 for v in values) >= 5  # the equality is tested on non-star shapes
+
+
+def test_centroid_outside_gives_star_shapedness_zero_and_one_ray_counts_match_open3d():
+    """A thin spherical shell's centroid lies in its hollow: no ray leaves the solid exactly once
+    (each crosses the inner and the outer wall), so star-shapedness is 0; and the compiled
+    one-ray crossing count equals open3d's on random rays through the slotted slab."""
+    from grains.descriptors.rays import count_crossings
+    from grains.descriptors.star import crossings_along, star_shapedness
+
+    outer = trimesh.creation.icosphere(3, radius=1.0)
+    inner = trimesh.creation.icosphere(3, radius=0.8)
+    inner.invert()
+    shell = Shape(mesh=trimesh.util.concatenate([outer, inner]), validate=False)
+    assert np.linalg.norm(shell.centroid) < 1e-9
+    assert star_shapedness(shell) == 0.0
+    s = c_shape()
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        origin = rng.uniform(-2.5, 2.5, 3)
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        expected = int(count_crossings(s.mesh, origin[None], direction[None])[0])
+        assert crossings_along(s.mesh.vertices, s.mesh.faces, origin, direction) == expected
+
+
+def test_hull_volume_equals_scipy_qhull(shared_data):
+    """manifold3d's hull volume (Shape.hull_volume) is scipy's qhull's on the real grains, whose
+    marching-cubes vertices have many coplanar subsets, and on a non-convex slab."""
+    from scipy.spatial import ConvexHull
+
+    from grains.sources.xrct import XRCTSource
+
+    native = XRCTSource(path=str(shared_data / "xrct" / "snow.tif")).load().shapes[:10]
+    for s in [c_shape()] + native + [Shape(levelset=g.with_levelset(45).levelset) for g in native]:
+        assert s.hull_volume == pytest.approx(ConvexHull(np.asarray(s.mesh.vertices)).volume, rel=1e-6)
 
 
 def test_hull_volume_is_qhulls_and_degenerate_hulls_are_zero():

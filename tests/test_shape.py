@@ -152,3 +152,29 @@ def test_banded_levelset_matches_the_exact_one(make):
     assert Shape(levelset=banded).volume == pytest.approx(Shape(levelset=exact).volume, rel=1e-6)
     assert np.all(banded.values[~near] * np.sign(exact.values[~near]) >= np.abs(exact.values[~near]) - 1e-3 * h)  # upper bound
     assert np.max(np.abs(banded.values - exact.values)) < 1.01 * h
+
+
+@pytest.mark.parametrize("make", [
+    lambda: trimesh.creation.box((1.0, 2.0, 3.0)).apply_translation((50.0, -20.0, 7.0)),
+    lambda: trimesh.creation.icosphere(3, radius=2.0),
+    lambda: trimesh.creation.capsule(2.0, 0.5).apply_transform(np.block([[Rotation.from_euler("xyz", [0.4, -1.1, 0.7]).as_matrix(), np.zeros((3, 1))], [np.zeros((1, 3)), np.ones((1, 1))]])),
+])
+def test_mesh_integrals_equal_trimesh_mass_properties(make):
+    """Shape's volume, area, centroid and inertia (geometry.inertia.mesh_integrals, Eberly's
+    divergence-theorem sums) equal trimesh's mass_properties and area to rounding, and the box's
+    analytic values: V = 6, A = 22, I = V/12 (b² + c², a² + c², a² + b²), far from the origin."""
+    from shapeclone.geometry.inertia import mesh_integrals
+
+    mesh = make()
+    got = mesh_integrals(mesh.vertices, mesh.faces)
+    mp = mesh.mass_properties
+    assert got.volume == pytest.approx(mp["volume"], rel=1e-12)
+    assert got.area == pytest.approx(mesh.area, rel=1e-12)
+    np.testing.assert_allclose(got.centroid, mp["center_mass"], atol=1e-12 * np.abs(mesh.vertices).max())
+    np.testing.assert_allclose(got.inertia, mp["inertia"], atol=1e-10 * np.abs(mp["inertia"]).max())
+    s = Shape(mesh=mesh)
+    assert (s.volume, s.area) == (got.volume, got.area)
+    if len(mesh.vertices) == 8:  # the box
+        assert got.volume == pytest.approx(6.0, rel=1e-12) and got.area == pytest.approx(22.0, rel=1e-12)
+        np.testing.assert_allclose(np.diag(got.inertia), 6.0 / 12.0 * np.array([4 + 9, 1 + 9, 1 + 4]), rtol=1e-9)
+        np.testing.assert_allclose(got.centroid, (50.0, -20.0, 7.0), atol=1e-9)

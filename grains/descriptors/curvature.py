@@ -94,27 +94,22 @@ def principal_curvatures(mesh: trimesh.Trimesh, smoothing_rings: int = 0) -> tup
     return H + D, H - D
 
 
+def triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area of each triangle, from 1-D coordinate columns (trimesh's ``area_faces`` gathers (n, 3, 3)
+    triangles and hashes the mesh for its cache: 0.8 vs 0.1 ms on an 8 700-face grain)."""
+    V = np.asarray(vertices, float)
+    corners = np.ascontiguousarray(np.asarray(faces, np.int64).T)
+    x, y, z = ([np.ascontiguousarray(V[:, k])[corners[j]] for j in range(3)] for k in range(3))
+    ux, uy, uz = x[1] - x[0], y[1] - y[0], z[1] - z[0]
+    vx, vy, vz = x[2] - x[0], y[2] - y[0], z[2] - z[0]
+    return 0.5 * np.sqrt((uy * vz - uz * vy) ** 2 + (uz * vx - ux * vz) ** 2 + (ux * vy - uy * vx) ** 2)
+
+
 def vertex_areas(mesh: trimesh.Trimesh) -> np.ndarray:
     """Barycentric vertex areas (a third of each incident face's area)."""
-    area = np.asarray(mesh.area_faces)
-    return np.bincount(np.asarray(mesh.faces).ravel(), np.repeat(area / 3.0, 3), minlength=len(mesh.vertices))
-
-
-def _principal_from_shape_operator(grad: np.ndarray, hess: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(k1, k2) from gradient (n, 3) and Hessian (n, 3, 3) of phi: the two tangent eigenvalues of
-    S = P H P / |grad phi| (P = I - n n^T). S has the eigenvalue 0 along n, so its trace is
-    k1 + k2 and the trace of S² is k1² + k2², and with m = H n both reduce to
-    tr S = (tr H - n.m) / |g|, tr S² = (tr H² - 2 |m|² + (n.m)²) / |g|²: closed form, no
-    eigen-solver and no 3x3 products (5 ms saved per 45³ grain)."""
-    norm = np.linalg.norm(grad, axis=1)
-    norm = np.where(norm > 1e-12, norm, 1.0)
-    n = grad / norm[:, None]
-    m = np.einsum("nij,nj->ni", hess, n)
-    nm = np.einsum("ni,ni->n", n, m)
-    trace = (np.einsum("nii->n", hess) - nm) / norm
-    trace_sq = (np.einsum("nij,nij->n", hess, hess) - 2.0 * np.einsum("ni,ni->n", m, m) + nm ** 2) / norm ** 2
-    spread = np.sqrt(np.clip(2.0 * trace_sq - trace ** 2, 0.0, None))
-    return 0.5 * (trace + spread), 0.5 * (trace - spread)
+    faces = np.asarray(mesh.faces)
+    area = triangle_areas(mesh.vertices, faces)
+    return np.bincount(faces.ravel(), np.repeat(area / 3.0, 3), minlength=len(mesh.vertices))
 
 
 def levelset_principal_curvatures_reference(values: np.ndarray, origin: np.ndarray, spacing: float, points: np.ndarray,
@@ -148,42 +143,6 @@ def levelset_principal_curvatures_reference(values: np.ndarray, origin: np.ndarr
     return kk.max(axis=1), kk.min(axis=1)
 
 
-def _node_derivatives(phi: np.ndarray, nodes: np.ndarray, spacing: float) -> np.ndarray:
-    """Gradient and Hessian of the grid field at integer ``nodes`` (m, 3), packed as (m, 9)
-    columns gx, gy, gz, hxx, hyy, hzz, hxy, hxz, hyz, with
-    the stencils numpy.gradient gives when applied twice (first derivative (f[i+1] - f[i-1]) / 2h;
-    second (f[i+2] - 2 f[i] + f[i-2]) / 4h²; mixed (f[+1,+1] - f[+1,-1] - f[-1,+1] + f[-1,-1]) / 4h²),
-    so in the grid's interior it equals the whole-grid numpy.gradient result. The field is
-    edge-padded by two (as map_coordinates' mode='nearest'), so every stencil read is one add on
-    a flat index; nodes that close to a face are not used for surface points of a padded grid."""
-    padded = np.pad(phi, 2, mode="edge")
-    flat = padded.ravel()
-    strides = np.array([padded.shape[1] * padded.shape[2], padded.shape[2], 1], np.int64)
-    centre = (nodes + 2) @ strides
-    step = [int(x) for x in strides]
-    f0 = flat[centre]
-    out = np.empty((len(nodes), 9))  # gx gy gz, hxx hyy hzz, hxy hxz hyz
-    h2 = 4.0 * spacing ** 2
-    for i in range(3):
-        e = step[i]
-        out[:, i] = (flat[centre + e] - flat[centre - e]) / (2.0 * spacing)
-        out[:, 3 + i] = (flat[centre + 2 * e] - 2.0 * f0 + flat[centre - 2 * e]) / h2
-    for col, (i, j) in zip((6, 7, 8), ((0, 1), (0, 2), (1, 2))):
-        e, u = step[i], step[j]
-        out[:, col] = (flat[centre + e + u] - flat[centre + e - u] - flat[centre - e + u] + flat[centre - e - u]) / h2
-    return out
-
-
-def _unpack_derivatives(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(gradient (n, 3), symmetric Hessian (n, 3, 3)) from the packed (n, 9) columns."""
-    hess = np.empty((len(d), 3, 3))
-    hess[:, [0, 1, 2], [0, 1, 2]] = d[:, 3:6]
-    hess[:, 0, 1] = hess[:, 1, 0] = d[:, 6]
-    hess[:, 0, 2] = hess[:, 2, 0] = d[:, 7]
-    hess[:, 1, 2] = hess[:, 2, 1] = d[:, 8]
-    return d[:, :3], hess
-
-
 def levelset_principal_curvatures(values: np.ndarray, origin: np.ndarray, spacing: float, points: np.ndarray,
                                   sigma: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """(k1, k2) at ``points`` from a signed-distance grid (phi < 0 inside): the eigenvalues of the
@@ -196,66 +155,20 @@ def levelset_principal_curvatures(values: np.ndarray, origin: np.ndarray, spacin
 
     Why a hand-written kernel: the library route (numpy.gradient on the whole grid, nine scipy
     map_coordinates calls, numpy eigh; :func:`levelset_principal_curvatures_reference`) took
-    11-16 ms per 45³ grain, the largest part of roundness. The derivatives are only needed at the
-    8 corners of the cells holding points (about a tenth of the grid), and the tangent eigenvalues
-    have a closed form; same stencils, same interpolation, equal to the reference to rounding in
-    the grid's interior (tests/test_descriptors.py). Measured in benchmarks/descriptor_speed.py.
+    11-16 ms per 45³ grain, the largest part of roundness, and a numpy version restricted to the
+    cells holding the points still 2.5 ms. The derivatives are only needed at the corners of
+    those cells and the tangent eigenvalues have a closed form, so one compiled pass over the
+    points does it (:func:`grains.descriptors.kernels.levelset_curvatures_at`, ~0.2 ms); same
+    stencils, same interpolation, equal to the reference to rounding in the grid's interior
+    (tests/test_descriptors.py). Measured in benchmarks/descriptor_speed.py.
     """
     from scipy import ndimage
 
+    from .kernels import levelset_curvatures_at
+
     phi = np.asarray(values, float)
+    points = np.ascontiguousarray(points, dtype=float)
+    origin = np.asarray(origin, float)
     if sigma > 0:
         phi = ndimage.gaussian_filter(phi, sigma, mode="nearest")
-    u = (np.asarray(points, float) - origin) / spacing
-    strides = np.array([phi.shape[1] * phi.shape[2], phi.shape[2], 1], np.int64)
-    on_edge = _edge_interpolation(u, phi.shape, strides)
-    if on_edge is not None:
-        # marching-cubes vertices lie on grid edges: two nodes each, no 8-corner weights
-        keys, w, starts = on_edge
-    else:
-        base = np.clip(np.floor(u).astype(np.int64), 0, np.array(phi.shape) - 2)
-        frac = np.clip(u - base, 0.0, 1.0)
-        corner_offsets = np.array([i * strides[0] + j * strides[1] + k * strides[2]
-                                   for i in (0, 1) for j in (0, 1) for k in (0, 1)], np.int64)
-        keys = (base @ strides)[:, None] + corner_offsets[None]
-        wx = np.column_stack([1.0 - frac[:, 0], frac[:, 0]])
-        wy = np.column_stack([1.0 - frac[:, 1], frac[:, 1]])
-        wz = np.column_stack([1.0 - frac[:, 2], frac[:, 2]])
-        w = (wx[:, :, None, None] * wy[:, None, :, None] * wz[:, None, None, :]).reshape(len(u), 8)
-        # only corners with weight (a quarter of the nodes to differentiate and of the values to gather)
-        weighted = w > 1e-12
-        keys, w = keys[weighted], w[weighted]
-        starts = np.r_[0, np.cumsum(weighted.sum(axis=1))[:-1]]
-    # the nodes involved, numbered once each (a mask on the grid: no sort)
-    used = np.zeros(phi.size, bool)
-    used[keys] = True
-    unique = np.flatnonzero(used)
-    number = np.cumsum(used) - 1
-    at_nodes = _node_derivatives(phi, np.column_stack(np.unravel_index(unique, phi.shape)), spacing)
-    at_points = np.add.reduceat(at_nodes[number[keys]] * w[:, None], starts, axis=0)
-    grad, hess = _unpack_derivatives(at_points)
-    return _principal_from_shape_operator(grad, hess)
-
-
-def _edge_interpolation(u: np.ndarray, shape: tuple[int, int, int], strides: np.ndarray, eps: float = 1e-9):
-    """(flat node keys, weights, start of each point's run) for trilinear interpolation when every
-    point (grid coordinates ``u``) has at most one non-integer coordinate, as marching-cubes
-    vertices do: the two end nodes of its edge, weights 1 - f and f. None otherwise."""
-    nearest = np.rint(u)
-    fractional = np.abs(u - nearest) > eps
-    if np.any(fractional.sum(axis=1) > 1):
-        return None
-    axis = np.argmax(fractional, axis=1)
-    rows = np.arange(len(u))
-    lo = nearest.astype(np.int64)
-    lo[rows, axis] = np.floor(u[rows, axis]).astype(np.int64)
-    lo = np.clip(lo, 0, np.array(shape) - 1)
-    f = np.where(fractional[rows, axis], u[rows, axis] - lo[rows, axis], 0.0)
-    if np.any(lo[rows, axis] + (f > 0) > np.array(shape)[axis] - 1):
-        return None  # an edge leaving the grid: use the general path
-    k0 = lo @ strides
-    keys = np.column_stack([k0, k0 + strides[axis]]).ravel()
-    w = np.column_stack([1.0 - f, f]).ravel()
-    keep = w > 1e-12
-    counts = keep.reshape(-1, 2).sum(axis=1)
-    return keys[keep], w[keep], np.r_[0, np.cumsum(counts)[:-1]]
+    return levelset_curvatures_at(np.ascontiguousarray(phi), origin, float(spacing), points)

@@ -13,18 +13,11 @@ from shapeclone.interfaces import Descriptor
 from shapeclone.shape import Shape
 
 
-def principal_extents(vertices: np.ndarray, axes: np.ndarray, centroid: np.ndarray) -> np.ndarray:
-    """Extent (max - min) of ``vertices`` projected on each row of ``axes`` (unsorted, axis order)."""
-    local = (np.asarray(vertices, float) - centroid) @ np.asarray(axes, float).T
-    return np.ptp(local, axis=0)
-
-
 def principal_lengths(shape: Shape) -> np.ndarray:
     """``[a, b, c]``: extents of the shape's mesh along its three principal inertia axes, sorted
     so a >= b >= c (for every shape we met the order already matches the inertia order: axis 0 of
     the frame is the longest; sorting only guards against odd non-convex shapes)."""
-    f = shape.principal_frame
-    ext = principal_extents(shape.mesh.vertices, f.axes, f.centroid)
+    ext = np.asarray(shape.principal_extents, float)
     if not np.all(np.isfinite(ext)) or ext.min() <= 0:
         raise ShapeError(f"principal extents {ext} are not positive: the shape is flat or empty")
     return np.sort(ext)[::-1].copy()

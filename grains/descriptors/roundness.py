@@ -81,26 +81,55 @@ def levelset_mesh_inscribed_radius(ls: LevelSet, vertices: np.ndarray, faces: np
     The level set says where to look, the mesh says how far. The ``candidates`` deepest grid
     nodes (phi deep inside may be a spacing too large with the banded kernel, so it only ranks)
     are scored by their distance to the nearest surface sample (the mesh vertices, or with
-    ``vertices_only=False`` also the face centroids as :func:`mesh_inscribed_radius` uses; scipy
-    cKDTree). From the best, a pattern search climbs: the 26 neighbours at a step (from half a
-    spacing) are scored, the search moves to the best while it improves and halves the step when
-    none does, until the step is below ``tolerance`` spacings (at most ``max_rounds`` rounds).
-    A nearest-neighbour query from deep inside a grain visits many leaves (~10 us each), so this
-    climb of ~10 rounds of 26, not a lattice of candidates, is what makes it cheap. Vertices
+    ``vertices_only=False`` also the face centroids as :func:`mesh_inscribed_radius` uses). From
+    the best, a pattern search climbs: the 26 neighbours at a step (from half a spacing) are
+    scored, the search moves to the best while it improves and halves the step when none does,
+    until the step is below ``tolerance`` spacings (at most ``max_rounds`` rounds). Vertices
     alone: marching-cubes vertices are under a voxel apart, and the face centroids changed R by
-    under 0.1 % on the snow grains at 45³ while tripling the tree. Compared with the
-    bounding-box search of :func:`mesh_inscribed_radius` in tests/test_descriptors.py and timed
-    in benchmarks/descriptor_speed.py."""
-    V = np.asarray(vertices, float)
+    under 0.1 % on the snow grains at 45³ while tripling the work.
+
+    The nearest-sample distances are exact, by a compiled brute force over only the samples that
+    can be nearest to a trial point (``kernels.pattern_search_inscribed``): 0.4 ms per 45³ grain
+    where scipy's cKDTree took 2.5 ms (a deep query on a near-spherical surface visits most of its
+    leaves). :func:`levelset_mesh_inscribed_radius_reference` is the same climb on cKDTree; the
+    two agree to rounding (tests/test_descriptors.py). Compared with the bounding-box search of
+    :func:`mesh_inscribed_radius` there too, and timed in benchmarks/descriptor_speed.py."""
+    from .kernels import NEIGHBOURS_26, nearest_distances, pattern_search_inscribed
+
+    samples, nodes = _inscribed_start(ls, vertices, faces, candidates, vertices_only)
+    d = nearest_distances(samples, nodes)
+    best = int(np.argmax(d))
+    radius, centre = pattern_search_inscribed(samples, nodes[best].copy(), 0.5 * ls.spacing, tolerance * ls.spacing,
+                                              max_rounds, NEIGHBOURS_26)
+    return float(radius), np.asarray(centre)
+
+
+def _inscribed_start(ls: LevelSet, vertices: np.ndarray, faces: np.ndarray, candidates: int,
+                     vertices_only: bool) -> tuple[np.ndarray, np.ndarray]:
+    """(surface samples, the ``candidates`` deepest grid nodes) for the inscribed-sphere climb."""
+    V = np.ascontiguousarray(vertices, dtype=float)
     samples = V if vertices_only else np.vstack([V, V[np.asarray(faces)].mean(axis=1)])
     phi = ls.values.ravel()
     if float(phi.min()) >= 0:
         raise ShapeError("level set has no interior point (min phi >= 0)")
     k = min(candidates, phi.size - 1)
-    deepest = np.argpartition(phi, k)[:k]
+    # the deepest k nodes: partition only the nodes within two spacings of the minimum (a few
+    # hundred), not the whole grid (0.2 ms per 45³ grid for numpy.argpartition)
+    near = np.flatnonzero(phi <= float(phi.min()) + 2.0 * ls.spacing)
+    if len(near) < k:
+        near = np.arange(phi.size)
+    deepest = near[np.argpartition(phi[near], k - 1)[:k]] if len(near) > k else near
     nodes = ls.origin + ls.spacing * np.column_stack(np.unravel_index(deepest, ls.values.shape))
-    # an unbalanced tree with larger leaves builds 2x faster and answers deep queries as fast
-    tree = cKDTree(samples, leafsize=32, balanced_tree=False, compact_nodes=False)
+    return samples, np.ascontiguousarray(nodes, dtype=float)
+
+
+def levelset_mesh_inscribed_radius_reference(ls: LevelSet, vertices: np.ndarray, faces: np.ndarray, candidates: int = 16,
+                                             tolerance: float = 0.02, max_rounds: int = 60,
+                                             vertices_only: bool = True) -> tuple[float, np.ndarray]:
+    """:func:`levelset_mesh_inscribed_radius` with every nearest-sample distance from scipy's
+    cKDTree: the library version the compiled climb is tested against."""
+    samples, nodes = _inscribed_start(ls, vertices, faces, candidates, vertices_only)
+    tree = cKDTree(samples)
     d = tree.query(nodes)[0]
     best = int(np.argmax(d))
     centre, radius = nodes[best], float(d[best])

@@ -1,9 +1,25 @@
-"""Star-shapedness with respect to the centroid."""
+"""Star-shapedness with respect to the centroid.
+
+Why only the inward-facing triangles are ray cast: along a ray from a point inside a closed,
+outward-wound surface, every crossing either leaves the solid (through a face whose normal points
+along the ray) or re-enters it (normal against the ray), and the ray leaves once more than it
+enters. A planar triangle faces the same way for every ray from the centroid c: the sign of
+n · (x - c) is the same at each of its points x. So the number of crossings is 1 + 2 × (the
+number of *inward-facing* triangles, n · (x - c) < 0, that the ray hits), and a direction leaves
+once exactly when it hits none of them. Those triangles are a few per thousand on the snow grains
+(median 0.09 % at 45³), so casting the rays against them alone, with the same open3d ray caster,
+gives the same fraction for a tenth of the cost of casting against the whole mesh (2.8 -> ~0.3 ms
+per 45³ grain; equal results in tests/test_descriptors.py, timings in
+benchmarks/descriptor_speed.py). When the centroid is outside the solid (winding number 0) no
+ray leaves exactly once and the fraction is 0.
+"""
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
+import trimesh
 from pydantic import Field
 
 from shapeclone.interfaces import Descriptor, Params
@@ -13,21 +29,66 @@ from .rays import count_crossings, fibonacci_directions
 
 
 def ray_exits(shape: Shape, directions: np.ndarray) -> np.ndarray:
-    """Number of times the ray from the centroid along each direction crosses the surface."""
+    """Number of times the ray from the centroid along each direction crosses the surface (all
+    triangles ray cast)."""
     return count_crossings(shape.mesh, shape.centroid, np.asarray(directions, float))
+
+
+def crossings_along(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, direction: np.ndarray) -> int:
+    """Number of triangles the half-line origin + t·direction (t > 0) passes through (compiled
+    2-D point-in-triangle test, :func:`grains.descriptors.kernels.crossings_along`). One ray
+    against a whole mesh: building open3d's BVH for it costs ~2.5 ms per 45³ grain, this ~0.05 ms
+    (tested against open3d's count in tests/test_descriptors.py)."""
+    from .kernels import crossings_along as kernel
+
+    d = np.asarray(direction, float) / np.linalg.norm(direction)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(d[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(d, helper)
+    e1 /= np.linalg.norm(e1)
+    return int(kernel(np.ascontiguousarray(vertices, dtype=float), np.ascontiguousarray(faces, dtype=np.int64),
+                      np.asarray(origin, float), e1, np.cross(d, e1), d))
+
+
+def inward_facing(vertices: np.ndarray, faces: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """Mask of the triangles whose outward normal points towards ``point`` (n · (x - point) < 0)."""
+    from .kernels import inward_facing as kernel
+
+    return kernel(np.ascontiguousarray(vertices, dtype=float), np.ascontiguousarray(faces, dtype=np.int64),
+                  np.asarray(point, float))
+
+
+@lru_cache(maxsize=8)
+def _directions(n: int) -> np.ndarray:
+    d = fibonacci_directions(n)
+    d.flags.writeable = False
+    return d
 
 
 def star_shapedness(shape: Shape, n_directions: int = 2000) -> float:
     """Fraction of ``n_directions`` Fibonacci directions whose centroid ray crosses the surface
-    exactly once (1 for a shape star-shaped about its centroid)."""
-    return float(np.mean(ray_exits(shape, fibonacci_directions(n_directions)) == 1))
+    exactly once (1 for a shape star-shaped about its centroid); see the module docstring."""
+    mesh = shape.mesh
+    centroid = shape.centroid
+    inward = inward_facing(mesh.vertices, mesh.faces, centroid)
+    if not inward.any():
+        return 1.0  # from an outside point, a ray that meets the solid enters it through an inward face
+    directions = _directions(n_directions)
+    back = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)[inward], process=False, validate=False)
+    clear = count_crossings(back, centroid, directions) == 0
+    if not clear.any():
+        return 0.0
+    # a ray that enters nowhere crosses the surface once from inside, never from outside
+    if crossings_along(mesh.vertices, mesh.faces, centroid, directions[np.argmax(clear)]) != 1:
+        return 0.0
+    return float(np.mean(clear))
 
 
 class StarShapedness(Descriptor):
     """star_shapedness = fraction of a fixed quasi-uniform (Fibonacci spiral) set of directions
-    from the centroid whose ray leaves the surface exactly once (open3d ray casting). 1 for convex
-    shapes and any shape star-shaped about its centroid; < 1 when some rays cross the surface
-    three or more times (or, if the centroid lies outside, an even number of times)."""
+    from the centroid whose ray leaves the surface exactly once. 1 for convex shapes and any
+    shape star-shaped about its centroid; < 1 when some rays cross the surface three or more
+    times, 0 when the centroid lies outside the solid. Computed by casting the rays (open3d)
+    against the inward-facing triangles only: a ray leaves once exactly when it hits none."""
 
     columns = {"star_shapedness": "-"}
 

@@ -265,10 +265,10 @@ def _subdivision(azimuthal: int, polar: int, iterations: int):
 
 def principal_axes_of(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(centroid, axes rows ordered longest-first) of the closed mesh, from its inertia."""
-    from shapeclone.geometry.inertia import principal_frame
+    from shapeclone.geometry.inertia import mesh_integrals, principal_frame
 
-    mp = trimesh.Trimesh(vertices, faces, process=False).mass_properties
-    f = principal_frame(mp["inertia"], mp["center_mass"])
+    mp = mesh_integrals(vertices, faces)
+    f = principal_frame(mp.inertia, mp.centroid)
     return f.centroid, f.axes
 
 
