@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -87,43 +88,21 @@ def mesh_integrals(vertices: np.ndarray, faces: np.ndarray) -> MeshIntegrals:
     polynomial sums of D. Eberly, "Polyhedral Mass Properties (Revisited)", Geometric Tools (2002),
     plus the area from the same edge cross products.
 
-    Why not trimesh's ``mass_properties``: it takes ~3 ms on an 8 700-face grain at 45³, as
-    it gathers (n, 3, 3) triangle arrays, where gathering each coordinate as a 1-D column is ~5x
-    faster in numpy; this is ~0.5 ms. Equal to trimesh to rounding (tests/test_shape.py). The
-    vertices are shifted to their mean first, so the sums do not lose digits far from the origin.
+    Why not trimesh's ``mass_properties``: it takes ~3 ms on an 8 700-face grain at 45³ (it
+    gathers (n, 3, 3) triangle arrays and hashes the mesh for its cache); the same sums as one
+    compiled pass over the faces (``_mesh_sums``, numba) take ~0.1 ms. Equal to trimesh to
+    rounding (tests/test_shape.py). The vertices are shifted to their mean first, so the sums do
+    not lose digits far from the origin.
     """
-    V = np.asarray(vertices, float)
-    F = np.asarray(faces, np.int64)
-    shift = V.mean(axis=0)
-    corners = np.ascontiguousarray(F.T)
-    x, y, z = ([np.ascontiguousarray(V[:, k] - shift[k])[corners[j]] for j in range(3)] for k in range(3))
-    # twice-area normal d = (p1 - p0) x (p2 - p0)
-    e1 = [x[1] - x[0], y[1] - y[0], z[1] - z[0]]
-    e2 = [x[2] - x[0], y[2] - y[0], z[2] - z[0]]
-    d0 = e1[1] * e2[2] - e1[2] * e2[1]
-    d1 = e1[2] * e2[0] - e1[0] * e2[2]
-    d2 = e1[0] * e2[1] - e1[1] * e2[0]
-
-    def sums(w):
-        w0, w1, w2 = w
-        t0 = w0 + w1
-        f1 = t0 + w2
-        t1 = w0 * w0
-        t2 = t1 + w1 * t0
-        f2 = t2 + w2 * f1
-        f3 = w0 * t1 + w1 * t2 + w2 * f2
-        return f1, f2, f3, (f2 + w0 * (f1 + w0), f2 + w1 * (f1 + w1), f2 + w2 * (f1 + w2))
-
-    f1x, f2x, f3x, gx = sums(x)
-    _f1y, f2y, f3y, gy = sums(y)
-    _f1z, f2z, f3z, gz = sums(z)
-    volume = float(np.dot(d0, f1x)) / 6.0
-    first = np.array([np.dot(d0, f2x), np.dot(d1, f2y), np.dot(d2, f2z)]) / 24.0
-    second = np.array([np.dot(d0, f3x), np.dot(d1, f3y), np.dot(d2, f3z)]) / 60.0  # ∫x², ∫y², ∫z²
-    xy = float(np.dot(d0, y[0] * gx[0] + y[1] * gx[1] + y[2] * gx[2])) / 120.0
-    yz = float(np.dot(d1, z[0] * gy[0] + z[1] * gy[1] + z[2] * gy[2])) / 120.0
-    zx = float(np.dot(d2, x[0] * gz[0] + x[1] * gz[1] + x[2] * gz[2])) / 120.0
-    area = 0.5 * float(np.sum(np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)))
+    V = np.ascontiguousarray(vertices, dtype=float)
+    F = np.ascontiguousarray(faces, dtype=np.int64)
+    shift = V.mean(axis=0) if len(V) else np.zeros(3)
+    sums = _mesh_sums()(V, F, shift)
+    volume = float(sums[0]) / 6.0
+    first = sums[1:4] / 24.0
+    second = sums[4:7] / 60.0  # ∫x², ∫y², ∫z² about the shift
+    xy, yz, zx = sums[7:10] / 120.0
+    area = 0.5 * float(sums[10])
     if volume == 0.0:
         return MeshIntegrals(0.0, area, shift.copy(), np.zeros((3, 3)))
     c = first / volume
@@ -131,3 +110,59 @@ def mesh_integrals(vertices: np.ndarray, faces: np.ndarray) -> MeshIntegrals:
     pxy, pyz, pzx = xy - volume * c[0] * c[1], yz - volume * c[1] * c[2], zx - volume * c[2] * c[0]
     inertia = np.array([[syy + szz, -pxy, -pzx], [-pxy, sxx + szz, -pyz], [-pzx, -pyz, sxx + syy]])
     return MeshIntegrals(volume, area, c + shift, inertia)
+
+
+@lru_cache(maxsize=1)
+def _mesh_sums():
+    """The compiled face loop of :func:`mesh_integrals` (numba imported on first use only)."""
+    from numba import njit
+
+    @njit(cache=True)
+    def mesh_sums(V, F, shift):
+        # out: ∫1·d0 f1x, ∫ d0 f2x, d1 f2y, d2 f2z, d0 f3x, d1 f3y, d2 f3z, xy, yz, zx, sum |d|
+        out = np.zeros(11)
+        for f in range(F.shape[0]):
+            x0, y0, z0 = V[F[f, 0], 0] - shift[0], V[F[f, 0], 1] - shift[1], V[F[f, 0], 2] - shift[2]
+            x1, y1, z1 = V[F[f, 1], 0] - shift[0], V[F[f, 1], 1] - shift[1], V[F[f, 1], 2] - shift[2]
+            x2, y2, z2 = V[F[f, 2], 0] - shift[0], V[F[f, 2], 1] - shift[1], V[F[f, 2], 2] - shift[2]
+            ax, ay, az = x1 - x0, y1 - y0, z1 - z0
+            bx, by, bz = x2 - x0, y2 - y0, z2 - z0
+            d0 = ay * bz - az * by
+            d1 = az * bx - ax * bz
+            d2 = ax * by - ay * bx
+            # Eberly's subexpressions per coordinate w: f1, f2, f3 and g0, g1, g2
+            t0 = x0 + x1
+            f1x = t0 + x2
+            t1 = x0 * x0
+            t2 = t1 + x1 * t0
+            f2x = t2 + x2 * f1x
+            f3x = x0 * t1 + x1 * t2 + x2 * f2x
+            g0x, g1x, g2x = f2x + x0 * (f1x + x0), f2x + x1 * (f1x + x1), f2x + x2 * (f1x + x2)
+            t0 = y0 + y1
+            f1y = t0 + y2
+            t1 = y0 * y0
+            t2 = t1 + y1 * t0
+            f2y = t2 + y2 * f1y
+            f3y = y0 * t1 + y1 * t2 + y2 * f2y
+            g0y, g1y, g2y = f2y + y0 * (f1y + y0), f2y + y1 * (f1y + y1), f2y + y2 * (f1y + y2)
+            t0 = z0 + z1
+            f1z = t0 + z2
+            t1 = z0 * z0
+            t2 = t1 + z1 * t0
+            f2z = t2 + z2 * f1z
+            f3z = z0 * t1 + z1 * t2 + z2 * f2z
+            g0z, g1z, g2z = f2z + z0 * (f1z + z0), f2z + z1 * (f1z + z1), f2z + z2 * (f1z + z2)
+            out[0] += d0 * f1x
+            out[1] += d0 * f2x
+            out[2] += d1 * f2y
+            out[3] += d2 * f2z
+            out[4] += d0 * f3x
+            out[5] += d1 * f3y
+            out[6] += d2 * f3z
+            out[7] += d0 * (y0 * g0x + y1 * g1x + y2 * g2x)
+            out[8] += d1 * (z0 * g0y + z1 * g1y + z2 * g2y)
+            out[9] += d2 * (x0 * g0z + x1 * g1z + x2 * g2z)
+            out[10] += np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        return out
+
+    return mesh_sums
