@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from shapeclone.geometry.inertia import batch_volume_area
+
 
 def ellipsoid_radius(directions: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     """Radius along each unit direction (n, 3) of the ellipsoid with full axes ``lengths``
@@ -77,23 +79,10 @@ def loop_subdivision_operator(n_vertices: int, faces: np.ndarray, iterations: in
     return S, np.asarray(fine_faces, np.int64)
 
 
-def batch_volume_area(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Volume (divergence theorem) and area of a batch of closed meshes (m, n, 3) on one topology."""
-    v = np.asarray(vertices)
-    p0, p1, p2 = v[:, faces[:, 0]], v[:, faces[:, 1]], v[:, faces[:, 2]]
-    cr = np.cross(p1 - p0, p2 - p0)
-    return np.einsum("mfj,mfj->m", cr, p0) / 6.0, 0.5 * np.linalg.norm(cr, axis=2).sum(axis=1)
-
-
 def star_volume_area(radii: np.ndarray, directions: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Volume and area of the star meshes r_k * d_k for a batch of radius fields (m, n_nodes):
     divergence theorem (sum of det/6 over faces) and the sum of triangle areas."""
-    v = np.asarray(radii)[..., None] * directions  # (m, n, 3)
-    p0, p1, p2 = v[:, faces[:, 0]], v[:, faces[:, 1]], v[:, faces[:, 2]]
-    cr = np.cross(p1 - p0, p2 - p0)
-    vol = np.einsum("mfj,mfj->m", cr, p0) / 6.0
-    area = 0.5 * np.linalg.norm(cr, axis=2).sum(axis=1)
-    return vol, area
+    return batch_volume_area(np.asarray(radii)[..., None] * directions, faces)
 
 
 def ellipsoid_volume_surface(lengths: np.ndarray) -> np.ndarray:

@@ -6,6 +6,8 @@ from functools import lru_cache
 import numpy as np
 import scipy.sparse as sp
 
+from shapeclone.geometry.inertia import batch_volume_area
+
 
 def graph_laplacian(n_vertices: int, faces: np.ndarray) -> sp.csr_matrix:
     """Combinatorial graph Laplacian L = D - A of the mesh's edge graph (symmetric, PSD):
@@ -63,21 +65,6 @@ def diffuse_batch(vertices: np.ndarray, faces: np.ndarray, time: float) -> np.nd
     return Y.reshape(n, k, 3).transpose(1, 0, 2)
 
 
-def batch_volume_area(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Volume (divergence theorem) and area of a batch of closed meshes (k, n, 3) on one topology,
-    in the input's dtype (per coordinate component: 2x faster than np.cross on gathered
-    triangles in float64, 4x in float32)."""
-    v = np.asarray(vertices)
-    f = np.asarray(faces)
-    X, Y, Z = (np.ascontiguousarray(v[..., i]) for i in range(3))
-    a, b, c = f[:, 0], f[:, 1], f[:, 2]
-    x0, y0, z0 = X[:, a], Y[:, a], Z[:, a]
-    ux, uy, uz = X[:, b] - x0, Y[:, b] - y0, Z[:, b] - z0
-    vx, vy, vz = X[:, c] - x0, Y[:, c] - y0, Z[:, c] - z0
-    cx, cy, cz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
-    return (cx * x0 + cy * y0 + cz * z0).sum(axis=1) / 6.0, 0.5 * np.sqrt(cx * cx + cy * cy + cz * cz).sum(axis=1)
-
-
 def batch_volumes(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return batch_volume_area(vertices, faces)[0]
 
@@ -95,16 +82,50 @@ def stretch_batch(vertices: np.ndarray, axes: np.ndarray, lengths: np.ndarray) -
     so its extents (max - min) along them, longest first, equal ``lengths`` (a >= b >= c): one
     vectorised pass of grains.embryo.spherical.match_principal_lengths with the axes held fixed
     (exact when the surfaces' own principal axes are ``axes``; the polisher uses it to rank and
-    prune, then matches the chosen surface exactly)."""
+    prune, then matches the chosen surface exactly). A compiled pass per surface (numba; the
+    numpy version with (k, n, 3) products and reductions took ~10 ms for the 320 surfaces of the
+    polisher's V/A grid); output in the input's dtype."""
     v = np.asarray(vertices)
-    ax = np.asarray(axes, v.dtype)
-    c = v.mean(axis=1, keepdims=True)
-    local = (v - c) @ ax.T
-    ext = local.max(axis=1) - local.min(axis=1)  # (k, 3)
-    order = np.argsort(-ext, axis=1)
-    scale = np.empty_like(ext)
-    np.put_along_axis(scale, order, np.asarray(lengths, v.dtype)[None] / np.take_along_axis(ext, order, axis=1), axis=1)
-    return (local * scale[:, None, :]) @ ax + c
+    if v.dtype not in (np.float32, np.float64):
+        v = v.astype(float)
+    return _stretch_kernel()(np.ascontiguousarray(v), np.ascontiguousarray(axes, dtype=float),
+                             np.ascontiguousarray(lengths, dtype=float))
+
+
+@lru_cache(maxsize=1)
+def _stretch_kernel():
+    from numba import njit
+
+    @njit(cache=True)
+    def stretch(V, A, L):
+        k, n, _ = V.shape
+        out = np.empty_like(V)
+        local = np.empty((n, 3))
+        for s in range(k):
+            c = np.zeros(3)
+            for i in range(n):
+                for d in range(3):
+                    c[d] += V[s, i, d]
+            c /= n
+            lo = np.full(3, np.inf)
+            hi = np.full(3, -np.inf)
+            for i in range(n):
+                for j in range(3):
+                    x = (V[s, i, 0] - c[0]) * A[j, 0] + (V[s, i, 1] - c[1]) * A[j, 1] + (V[s, i, 2] - c[2]) * A[j, 2]
+                    local[i, j] = x
+                    lo[j] = min(lo[j], x)
+                    hi[j] = max(hi[j], x)
+            ext = hi - lo
+            order = np.argsort(-ext)
+            scale = np.empty(3)
+            for r in range(3):
+                scale[order[r]] = L[r] / ext[order[r]]
+            for i in range(n):
+                for d in range(3):
+                    out[s, i, d] = c[d] + local[i, 0] * scale[0] * A[0, d] + local[i, 1] * scale[1] * A[1, d] + local[i, 2] * scale[2] * A[2, d]
+        return out
+
+    return stretch
 
 
 def volume_surface_after_diffusion(vertices: np.ndarray, faces: np.ndarray, times, axes: np.ndarray | None = None,
@@ -129,10 +150,10 @@ def volume_surface_after_diffusion(vertices: np.ndarray, faces: np.ndarray, time
     if lengths is not None:
         x = stretch_batch(x, axes, lengths)
         vol, area = batch_volume_area(x, faces)
-        return (vol.astype(float) / area.astype(float)).reshape(len(times), k)
+        return (vol / area).reshape(len(times), k)
     vol, area = batch_volume_area(x, faces)
     vol, area = vol.reshape(len(times), k), area.reshape(len(times), k)
-    return np.cbrt(vol0 / vol.astype(float)) * vol.astype(float) / area.astype(float)
+    return np.cbrt(vol0 / vol) * vol / area
 
 
 def window_intervals(times: np.ndarray, values: np.ndarray, low: float, high: float, fixed_cost: np.ndarray | None = None,

@@ -166,3 +166,44 @@ def _mesh_sums():
         return out
 
     return mesh_sums
+
+
+def batch_volume_area(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(volumes, areas) of a batch of closed meshes (k, n, 3) on one topology ``faces`` (m, 3):
+    the divergence theorem and the sum of triangle areas, accumulated in float64 whatever the
+    input's dtype. One compiled pass over the faces of every surface (numba): the polisher's V/A
+    grid needs it for 320 surfaces of 1008 faces per clone attempt, where the numpy version
+    (gathered (k, m) coordinate arrays) took ~4 ms per call; tested equal to trimesh."""
+    v = np.asarray(vertices)
+    if v.dtype not in (np.float32, np.float64):
+        v = v.astype(float)
+    return _batch_sums()(np.ascontiguousarray(v), np.ascontiguousarray(faces, dtype=np.int64))
+
+
+@lru_cache(maxsize=1)
+def _batch_sums():
+    from numba import njit
+
+    @njit(cache=True)
+    def batch_sums(V, F):
+        k = V.shape[0]
+        vol = np.zeros(k)
+        area = np.zeros(k)
+        for s in range(k):
+            acc_v = 0.0
+            acc_a = 0.0
+            for f in range(F.shape[0]):
+                a, b, c = F[f, 0], F[f, 1], F[f, 2]
+                x0, y0, z0 = float(V[s, a, 0]), float(V[s, a, 1]), float(V[s, a, 2])
+                ux, uy, uz = V[s, b, 0] - x0, V[s, b, 1] - y0, V[s, b, 2] - z0
+                wx, wy, wz = V[s, c, 0] - x0, V[s, c, 1] - y0, V[s, c, 2] - z0
+                cx = uy * wz - uz * wy
+                cy = uz * wx - ux * wz
+                cz = ux * wy - uy * wx
+                acc_v += cx * x0 + cy * y0 + cz * z0
+                acc_a += np.sqrt(cx * cx + cy * cy + cz * cz)
+            vol[s] = acc_v / 6.0
+            area[s] = 0.5 * acc_a
+        return vol, area
+
+    return batch_sums

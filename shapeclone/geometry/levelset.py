@@ -95,6 +95,50 @@ def open3d_or_none():
         return None
 
 
+def scanline_occupancy(scene, origin: np.ndarray, spacing: float, shape: tuple[int, int, int]) -> np.ndarray:
+    """Inside mask of a closed mesh (an open3d RaycastingScene) on the grid, by ray parity along
+    each z line of the grid: one ray per line from below the grid lists its surface crossings
+    (open3d ``list_intersections``), and a node is inside when an odd number of them lies below it.
+
+    Why: open3d's ``compute_occupancy`` casts one ray per grid point, 91 125 rays for a 45³ grid
+    (~10 ms); the 2 025 lines give the same parity (a closed surface is crossed an even number of
+    times along a whole line, so the crossings below a point have the parity of those above) for
+    ~1 ms. A line that may have grazed an edge or a vertex (an odd crossing count, or two
+    crossings within 1e-4 spacing) falls back to ``compute_occupancy`` for its points. Tested equal to ``compute_occupancy`` in tests/test_shape.py.
+    """
+    import open3d as o3d
+
+    nx, ny, nz = shape
+    ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    start = np.column_stack([origin[0] + spacing * ii.ravel(), origin[1] + spacing * jj.ravel(),
+                             np.full(nx * ny, origin[2] - spacing)])
+    rays = np.hstack([start, np.tile([0.0, 0.0, 1.0], (nx * ny, 1))]).astype(np.float32)
+    hits = scene.list_intersections(o3d.core.Tensor(rays))
+    splits = hits["ray_splits"].numpy().astype(np.int64)
+    t = hits["t_hit"].numpy().astype(float)
+    counts = np.diff(splits)
+    line = np.repeat(np.arange(nx * ny), counts)
+    # node k of a line sits at t = (k + 1) spacing: a crossing at t flips the parity of every
+    # node with k >= ceil(t / spacing - 1)
+    first = np.clip(np.ceil(t / spacing - 1.0).astype(np.int64), 0, nz)
+    flips = np.zeros((nx * ny, nz + 1), np.int64)
+    np.add.at(flips, (line, first), 1)
+    inside = (np.cumsum(flips[:, :nz], axis=1) & 1).astype(bool)
+    # a line through an edge or a vertex reports one crossing per triangle there (or none): such
+    # lines (an odd count, or two crossings at the same place) get the per-point ray instead
+    order = np.lexsort((t, line))
+    same = (np.diff(line[order]) == 0) & (np.diff(t[order]) < 1e-4 * spacing)
+    suspect = counts & 1
+    suspect[line[order][1:][same]] = 1
+    odd = np.flatnonzero(suspect)
+    if len(odd):
+        k = np.arange(nz)
+        pts = np.column_stack([np.repeat(start[odd, 0], nz), np.repeat(start[odd, 1], nz),
+                               np.tile(origin[2] + spacing * k, len(odd))]).astype(np.float32)
+        inside[odd] = scene.compute_occupancy(o3d.core.Tensor(pts)).numpy().reshape(len(odd), nz).astype(bool)
+    return inside.reshape(shape)
+
+
 def banded_signed_distance(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, spacing: float,
                            shape: tuple[int, int, int], band: float = 2.0) -> np.ndarray:
     """Signed distance (negative inside) of a closed mesh on the grid ``origin + spacing*(i,j,k)``:
@@ -103,7 +147,7 @@ def banded_signed_distance(vertices: np.ndarray, faces: np.ndarray, origin: np.n
     Why: open3d's exact signed distance on every grid point costs 80-180 ms per 45³ grid on one
     core, but only points near the zero level need the exact value (marching cubes and DEM
     contacts live there); the rest needs the right sign and a unit-gradient field. So:
-    1. sign, exact: open3d ``compute_occupancy`` (ray parity);
+    1. sign, exact: ray parity along the grid's z lines (:func:`scanline_occupancy`);
     2. band: grid points within ``band`` spacings (scipy EDT) of the inside/outside boundary and of
        the grid points nearest every vertex, edge midpoint and face centroid (so sub-voxel spikes
        that no grid point sees are seeded too);
@@ -120,7 +164,7 @@ def banded_signed_distance(vertices: np.ndarray, faces: np.ndarray, origin: np.n
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, np.float32)), o3d.core.Tensor(np.asarray(faces, np.uint32)))
     pts = grid_points(np.asarray(origin, float), spacing, shape).astype(np.float32)
-    inside = scene.compute_occupancy(o3d.core.Tensor(pts)).numpy().reshape(shape).astype(bool)
+    inside = scanline_occupancy(scene, np.asarray(origin, float), spacing, shape)
     if not inside.any() or inside.all():
         d = scene.compute_distance(o3d.core.Tensor(pts)).numpy().reshape(shape)
         return np.where(inside, -d, d)
@@ -130,9 +174,20 @@ def banded_signed_distance(vertices: np.ndarray, faces: np.ndarray, origin: np.n
     seeds_xyz = np.vstack([np.asarray(vertices, float), tri.mean(axis=1), 0.5 * (tri + np.roll(tri, 1, axis=1)).reshape(-1, 3)])
     ijk = np.clip(np.rint((seeds_xyz - origin) / spacing).astype(np.int64), 0, np.array(shape) - 1)
     boundary[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = True
-    in_band = ndimage.distance_transform_edt(~boundary) <= band
+    # the nodes within ``band`` spacings of a seed: a dilation by that ball (the same set as an
+    # EDT's <= band, in half its time)
+    r = np.arange(-int(np.floor(band)), int(np.floor(band)) + 1)
+    ball = (r[:, None, None] ** 2 + r[None, :, None] ** 2 + r[None, None, :] ** 2) <= band * band
+    in_band = ndimage.binary_dilation(boundary, structure=ball)
     phi = np.empty(shape, dtype=np.float64)
-    d = scene.compute_distance(o3d.core.Tensor(pts[in_band.ravel()])).numpy()
+    band_pts = pts[in_band.ravel()]
+    d = scene.compute_distance(o3d.core.Tensor(band_pts)).numpy()
+    on_surface = d < 1e-3 * spacing
+    if on_surface.any():
+        # a node on the surface (a grid line lying in a flat face) has no parity of its own: take
+        # the per-point ray's answer, as the exact kernel's sign does
+        flat = np.flatnonzero(in_band.ravel())[on_surface]
+        np.put(inside, flat, scene.compute_occupancy(o3d.core.Tensor(band_pts[on_surface])).numpy().astype(bool))
     sgn = np.where(inside, -1.0, 1.0)
     phi[in_band] = sgn[in_band] * d
     if not in_band.all():
