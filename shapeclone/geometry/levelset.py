@@ -148,7 +148,7 @@ def banded_signed_distance(vertices: np.ndarray, faces: np.ndarray, origin: np.n
     core, but only points near the zero level need the exact value (marching cubes and DEM
     contacts live there); the rest needs the right sign and a unit-gradient field. So:
     1. sign, exact: ray parity along the grid's z lines (:func:`scanline_occupancy`);
-    2. band: grid points within ``band`` spacings (scipy EDT) of the inside/outside boundary and of
+    2. band: grid points within ``band`` spacings (a ball dilation) of the inside/outside boundary and of
        the grid points nearest every vertex, edge midpoint and face centroid (so sub-voxel spikes
        that no grid point sees are seeded too);
     3. exact open3d ``compute_distance`` on the band points only;
