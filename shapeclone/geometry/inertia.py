@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
@@ -90,14 +89,16 @@ def mesh_integrals(vertices: np.ndarray, faces: np.ndarray) -> MeshIntegrals:
 
     Why not trimesh's ``mass_properties``: it takes ~3 ms on an 8 700-face grain at 45³ (it
     gathers (n, 3, 3) triangle arrays and hashes the mesh for its cache); the same sums as one
-    compiled pass over the faces (``_mesh_sums``, numba) take ~0.1 ms. Equal to trimesh to
+    compiled pass over the faces (``_compiled.mesh_sums``, numba) take ~0.1 ms. Equal to trimesh to
     rounding (tests/test_shape.py). The vertices are shifted to their mean first, so the sums do
     not lose digits far from the origin.
     """
     V = np.ascontiguousarray(vertices, dtype=float)
     F = np.ascontiguousarray(faces, dtype=np.int64)
     shift = V.mean(axis=0) if len(V) else np.zeros(3)
-    sums = _mesh_sums()(V, F, shift)
+    from ._compiled import mesh_sums  # numba, imported on first use
+
+    sums = mesh_sums(V, F, shift)
     volume = float(sums[0]) / 6.0
     first = sums[1:4] / 24.0
     second = sums[4:7] / 60.0  # ∫x², ∫y², ∫z² about the shift
@@ -112,62 +113,6 @@ def mesh_integrals(vertices: np.ndarray, faces: np.ndarray) -> MeshIntegrals:
     return MeshIntegrals(volume, area, c + shift, inertia)
 
 
-@lru_cache(maxsize=1)
-def _mesh_sums():
-    """The compiled face loop of :func:`mesh_integrals` (numba imported on first use only)."""
-    from numba import njit
-
-    @njit(cache=True)
-    def mesh_sums(V, F, shift):
-        # out: ∫1·d0 f1x, ∫ d0 f2x, d1 f2y, d2 f2z, d0 f3x, d1 f3y, d2 f3z, xy, yz, zx, sum |d|
-        out = np.zeros(11)
-        for f in range(F.shape[0]):
-            x0, y0, z0 = V[F[f, 0], 0] - shift[0], V[F[f, 0], 1] - shift[1], V[F[f, 0], 2] - shift[2]
-            x1, y1, z1 = V[F[f, 1], 0] - shift[0], V[F[f, 1], 1] - shift[1], V[F[f, 1], 2] - shift[2]
-            x2, y2, z2 = V[F[f, 2], 0] - shift[0], V[F[f, 2], 1] - shift[1], V[F[f, 2], 2] - shift[2]
-            ax, ay, az = x1 - x0, y1 - y0, z1 - z0
-            bx, by, bz = x2 - x0, y2 - y0, z2 - z0
-            d0 = ay * bz - az * by
-            d1 = az * bx - ax * bz
-            d2 = ax * by - ay * bx
-            # Eberly's subexpressions per coordinate w: f1, f2, f3 and g0, g1, g2
-            t0 = x0 + x1
-            f1x = t0 + x2
-            t1 = x0 * x0
-            t2 = t1 + x1 * t0
-            f2x = t2 + x2 * f1x
-            f3x = x0 * t1 + x1 * t2 + x2 * f2x
-            g0x, g1x, g2x = f2x + x0 * (f1x + x0), f2x + x1 * (f1x + x1), f2x + x2 * (f1x + x2)
-            t0 = y0 + y1
-            f1y = t0 + y2
-            t1 = y0 * y0
-            t2 = t1 + y1 * t0
-            f2y = t2 + y2 * f1y
-            f3y = y0 * t1 + y1 * t2 + y2 * f2y
-            g0y, g1y, g2y = f2y + y0 * (f1y + y0), f2y + y1 * (f1y + y1), f2y + y2 * (f1y + y2)
-            t0 = z0 + z1
-            f1z = t0 + z2
-            t1 = z0 * z0
-            t2 = t1 + z1 * t0
-            f2z = t2 + z2 * f1z
-            f3z = z0 * t1 + z1 * t2 + z2 * f2z
-            g0z, g1z, g2z = f2z + z0 * (f1z + z0), f2z + z1 * (f1z + z1), f2z + z2 * (f1z + z2)
-            out[0] += d0 * f1x
-            out[1] += d0 * f2x
-            out[2] += d1 * f2y
-            out[3] += d2 * f2z
-            out[4] += d0 * f3x
-            out[5] += d1 * f3y
-            out[6] += d2 * f3z
-            out[7] += d0 * (y0 * g0x + y1 * g1x + y2 * g2x)
-            out[8] += d1 * (z0 * g0y + z1 * g1y + z2 * g2y)
-            out[9] += d2 * (x0 * g0z + x1 * g1z + x2 * g2z)
-            out[10] += np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        return out
-
-    return mesh_sums
-
-
 def batch_volume_area(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(volumes, areas) of a batch of closed meshes (k, n, 3) on one topology ``faces`` (m, 3):
     the divergence theorem and the sum of triangle areas, accumulated in float64 whatever the
@@ -177,33 +122,6 @@ def batch_volume_area(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarr
     v = np.asarray(vertices)
     if v.dtype not in (np.float32, np.float64):
         v = v.astype(float)
-    return _batch_sums()(np.ascontiguousarray(v), np.ascontiguousarray(faces, dtype=np.int64))
+    from ._compiled import batch_volume_area_sums
 
-
-@lru_cache(maxsize=1)
-def _batch_sums():
-    from numba import njit
-
-    @njit(cache=True)
-    def batch_sums(V, F):
-        k = V.shape[0]
-        vol = np.zeros(k)
-        area = np.zeros(k)
-        for s in range(k):
-            acc_v = 0.0
-            acc_a = 0.0
-            for f in range(F.shape[0]):
-                a, b, c = F[f, 0], F[f, 1], F[f, 2]
-                x0, y0, z0 = float(V[s, a, 0]), float(V[s, a, 1]), float(V[s, a, 2])
-                ux, uy, uz = V[s, b, 0] - x0, V[s, b, 1] - y0, V[s, b, 2] - z0
-                wx, wy, wz = V[s, c, 0] - x0, V[s, c, 1] - y0, V[s, c, 2] - z0
-                cx = uy * wz - uz * wy
-                cy = uz * wx - ux * wz
-                cz = ux * wy - uy * wx
-                acc_v += cx * x0 + cy * y0 + cz * z0
-                acc_a += np.sqrt(cx * cx + cy * cy + cz * cz)
-            vol[s] = acc_v / 6.0
-            area[s] = 0.5 * acc_a
-        return vol, area
-
-    return batch_sums
+    return batch_volume_area_sums(np.ascontiguousarray(v), np.ascontiguousarray(faces, dtype=np.int64))
