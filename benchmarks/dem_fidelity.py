@@ -9,6 +9,7 @@ machine) and benchmarks/results/dem_fidelity.png.
     nice -n 10 .venv/bin/python benchmarks/dem_fidelity.py --grains 64 --strain 0.1 --inertial 2.5e-3  # small
 
     nice -n 10 .venv/bin/python benchmarks/dem_fidelity.py --target   # 1000 clumps to 20 %, alone
+    nice -n 10 .venv/bin/python benchmarks/dem_fidelity.py --levelset-125 --threads 2 --seeds 0 1   # 125 level-set grains, alone
 
     # parents vs clones (the twin test) from the stores of `shapeclone run examples/snow-triaxial.yaml`
     nice -n 10 .venv/bin/python benchmarks/dem_fidelity.py --twin shapeclone-results/snow-triaxial --packings 8
@@ -90,9 +91,14 @@ def main(argv=None) -> dict:
     ap.add_argument("--packings", type=int, default=8, help="--twin: packings per population")
     ap.add_argument("--workers", type=int, default=2, help="--twin: Yade runs at a time")
     ap.add_argument("--twin-grains", type=int, default=1000, help="--twin: grains per packing")
+    ap.add_argument("--levelset-125", action="store_true", help="the level-set target: --grains (125) level-set grains at the "
+                    "simulator's level-set defaults, hydrostatic + triaxial to --strain, once per --seeds; writes results/dem_levelset_125.json")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="--levelset-125: packing seeds")
     args = ap.parse_args(argv)
     if args.twin:
         return twin(args)
+    if args.levelset_125:
+        return levelset_target(args)
     if args.target:
         args.grains, args.levels, args.strain = 1000, ["clumps"], 0.20
 
@@ -182,6 +188,60 @@ def main(argv=None) -> dict:
     fig.tight_layout()
     fig.savefig(Path(args.out).with_suffix(".png"))
     return report
+
+
+def levelset_target(args) -> dict:
+    """125 level-set grains at the level-set defaults (LEVELSET_DEFAULTS), one run per seed, alone:
+    wall time per phase, peak friction, sigma3 errors; flat keys suffixed _seedN."""
+    from grains.dem.triaxial import LEVELSET_DEFAULTS
+
+    pop = load_population(args.population)
+    work = Path(args.workdir or tempfile.mkdtemp(prefix="dem_levelset_"))
+    out, failures = {}, {}
+    for seed in args.seeds:
+        sim = YadeTriaxial(n_grains=args.grains, fidelity="levelset", max_axial_strain=args.strain, surface_nodes=args.surface_nodes,
+                           threads=args.threads, niceness=10)
+        load_before = os.getloadavg()[0]
+        t0 = time.perf_counter()
+        try:
+            res = sim.run(pop, np.random.default_rng(seed), str(work / f"seed{seed}"))
+        except Exception as exc:  # a failed seed is a result too: record it and go on
+            failures[f"seed{seed}"] = f"{type(exc).__name__}: {exc}"
+            out[f"wall_s_seed{seed}"] = time.perf_counter() - t0
+            print(f"seed {seed}: FAILED after {time.perf_counter() - t0:.0f} s: {exc}", flush=True)
+            continue
+        wall = time.perf_counter() - t0
+        s = res.scalars
+        row = {"wall_s": wall, "yade_s": s["wall_time_s"] - s["build_time_s"], "build_s": s["build_time_s"],
+               "loose_s": s["loose_wall_time_s"], "hydro_s": s["hydro_wall_time_s"], "triaxial_s": s["triaxial_wall_time_s"],
+               "hydro_steps": s["hydro_steps"], "triaxial_steps": s["triaxial_steps"], "dt_s": s["dt_s"],
+               "peak_friction_deg": s["peak_friction_angle_deg"], "peak_friction_raw_deg": s.get("peak_friction_angle_raw_deg", float("nan")),
+               "axial_strain_at_peak": s["axial_strain_at_peak"], "sigma1_at_peak_Pa": s["sigma1_at_peak_Pa"],
+               "sigma3_max_rel_error": s["sigma3_max_rel_error"], "sigma3_mean_rel_error": s["sigma3_mean_rel_error"],
+               "sigma3_max_rel_error_windowed": s["sigma3_max_rel_error_windowed"],
+               "hydro_porosity": s["hydro_porosity"], "hydro_coordination": s["hydro_coordination"],
+               "load_avg_1min_before": load_before, "load_avg_1min_after": os.getloadavg()[0]}
+        out.update({f"{k}_seed{seed}": v for k, v in row.items()})
+        print(f"seed {seed}: {wall:6.1f} s (hydrostatic {row['hydro_s']:.0f} s / {int(row['hydro_steps'])} steps, triaxial "
+              f"{row['triaxial_s']:.0f} s / {int(row['triaxial_steps'])} steps)  peak {row['peak_friction_deg']:.1f} deg at "
+              f"{100 * row['axial_strain_at_peak']:.1f} %  sigma3 error mean {100 * row['sigma3_mean_rel_error']:.1f} % "
+              f"max {100 * row['sigma3_max_rel_error']:.1f} % (0.5 % window {100 * row['sigma3_max_rel_error_windowed']:.1f} %)", flush=True)
+    done = [s for s in args.seeds if f"peak_friction_deg_seed{s}" in out]
+    if done:
+        out["wall_s_max"] = max(out[f"wall_s_seed{s}"] for s in done)
+        out["sigma3_max_rel_error_max"] = max(out[f"sigma3_max_rel_error_seed{s}"] for s in done)
+        out["sigma3_mean_rel_error_max"] = max(out[f"sigma3_mean_rel_error_seed{s}"] for s in done)
+        out["sigma3_max_rel_error_windowed_max"] = max(out[f"sigma3_max_rel_error_windowed_seed{s}"] for s in done)
+    out["failures"] = failures
+    out["config"] = {"grains": args.grains, "population": args.population, "seeds": args.seeds, "max_axial_strain": args.strain,
+                     "surface_nodes": args.surface_nodes, "threads": args.threads, "niceness": 10,
+                     "levelset_defaults": LEVELSET_DEFAULTS, "simulator": sim.level_params("levelset").model_dump(),
+                     "command": f"nice -n 10 .venv/bin/python benchmarks/dem_fidelity.py --levelset-125 --threads {args.threads} "
+                                f"--seeds {' '.join(map(str, args.seeds))}"}
+    out["machine"] = machine()
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    (RESULTS / "dem_levelset_125.json").write_text(json.dumps(out, indent=1, default=float))
+    return out
 
 
 def twin(args) -> dict:

@@ -309,3 +309,62 @@ def test_levelset_level_has_its_own_defaults_and_explicit_values_win():
     mine = YadeTriaxial(n_grains=10, servo_integral_gain=0.3, compaction_friction_deg=0.0).level_params("levelset")
     assert mine.servo_integral_gain == 0.3 and mine.compaction_friction_deg == 0.0
     assert mine.servo_integral_rate_limit == LEVELSET_DEFAULTS["servo_integral_rate_limit"]
+    # the level-set sigma3 guard looks at the window the peak is taken on; other levels per sample
+    assert ls.sigma3_check_window_strain == ls.peak_window_strain and sim.params.sigma3_check_window_strain == 0.0
+
+
+@yade
+@pytest.mark.yade
+def test_windowed_sigma3_check_still_catches_a_lagging_servo(tmp_path):
+    # The level-set guard tests the trailing mean over 0.5 % strain (transient bursts of a
+    # one-node contact average out, docs/dem.md); a servo that really lags (proportional only:
+    # sigma3 drifts to +65 % on these 27 clumps) is sustained, so the window must still catch it.
+    pop = Population(shapes=[ellipsoid((1.6, 1.0, 0.8), res=25)])
+    lagging = YadeTriaxial(n_grains=27, fidelity="clumps", clump_spheres=6, servo_integral_gain=0.0,
+                           **dict(FAST, sigma3_tolerance=0.10, sigma3_check_window_strain=0.005))
+    with pytest.raises(SimulationError, match="mean of the last") as exc:
+        lagging.run(pop, np.random.default_rng(1), str(tmp_path / "p"))
+    assert exc.value.phase == "triaxial" and exc.value.step > 0
+
+
+@yade
+@pytest.mark.yade
+def test_levelset_servo_trace_and_hydrostatic_checkpoint(tmp_path):
+    # 8 level-set ellipsoids: the opt-in servo trace (per lateral servo call) and the hydrostatic
+    # checkpoint that lets a shearing experiment replay one packing (how issue #6 was diagnosed).
+    import json
+
+    pop = Population(shapes=[ellipsoid((1.3, 1.0, 0.9), res=20)])
+    sim = YadeTriaxial(n_grains=8, fidelity="levelset", levelset_resolution=16, surface_nodes=50, servo_trace=True,
+                       **dict(FAST, max_axial_strain=0.02))
+    scene, arrays = sim.build_scene(pop, "levelset", 8, np.random.default_rng(0))
+    assert scene["sigma3_check_window_strain"] == 0.005 and scene["servo_trace"] is True
+    state = tmp_path / "hydro.yade.gz"
+    first = tmp_path / "first"
+    first.mkdir()
+    (first / "scene.json").write_text(json.dumps(dict(scene, hydro_state_save=str(state))))
+    np.savez(first / "scene.npz", **arrays)
+    res1, series1, _ = run_yade_scene(first, timeout_s=120, allowed_warnings=("did not create",))
+    again = tmp_path / "again"
+    again.mkdir()
+    (again / "scene.json").write_text(json.dumps(dict(scene, hydro_state_load=str(state))))
+    np.savez(again / "scene.npz", **arrays)
+    res2, series2, _ = run_yade_scene(again, timeout_s=120, allowed_warnings=("did not create",))
+    # the replay starts from the saved packing: same hydrostatic state, same first sample (it is
+    # measured one step after loading: porosity 0.4581430 vs 0.4581424 here, first sigma3 sample
+    # 99369.854 vs 99369.855 Pa on snow grains)
+    assert res2["hydro_porosity"] == pytest.approx(res1["hydro_porosity"], rel=1e-4)
+    assert res2["hydro_steps"] == res1["hydro_steps"]
+    assert series2["sigma3_Pa"][0] == pytest.approx(series1["sigma3_Pa"][0], rel=1e-3)
+    with np.load(first / "servo_trace.npz") as z:
+        trace, columns = z["trace"], list(z["columns"])
+    assert trace.shape[1] == len(columns) == 1 + 4 * 6 + 4
+    assert np.all(np.diff(trace[:, 0]) == sim.params.servo_every)
+    c = {n: i for i, n in enumerate(columns)}
+    # each side wall's target force is sigma3 * its area, and the walls carry ~ that on average
+    ratio = np.mean([trace[:, c[f"{w}_force_N"]] / trace[:, c[f"{w}_target_N"]] for w in ("x0", "x1", "y0", "y1")])
+    assert 0.8 < ratio < 1.2
+    assert (trace[:, c["kinetic_energy_J"]] > 0).all() and (trace[:, c["max_grain_overlap_over_d_mean"]] >= 0).all()
+    # the guard's trailing mean can never be further off than the worst single sample
+    assert res1["sigma3_max_rel_error_windowed"] <= res1["sigma3_max_rel_error"] + 1e-12
+    assert res1["sigma3_check_window_samples"] >= 2

@@ -21,19 +21,20 @@ from .yade_run import check_log, run_yade_scene
 LADDER = ("spheres", "clumps", "levelset")
 
 
-# Level-set grains need their own compaction and lateral control (measured on 125 snow grains,
-# 200 surface nodes, docs/dem.md): frictionless compaction overlaps them by > 10 % of a diameter
-# (Yade's level-set contact uses one deepest node per pair) and the clump-tuned PI servo (gain
-# 0.5) lets the level-set side walls run away (sigma3 240 kPa at 5.6 % strain); frictional
-# compaction with a gentler integral completes (469 s), sigma3 mean error 2.3 %, max 15 % (the
-# never-quiet level-set packings), hence the wider sigma3 guard. The contact lets grains
-# interpenetrate by about the surface-node spacing (~0.12 d at 200 nodes): a rerun of that
-# scene hit the 10 % overlap guard at step 9001 (10.0 %), so the level-set overlap guard is 15 %.
-# Not yet robust: with these defaults a rerun (2 Yade threads do not repeat bit for bit) passed the
-# hydrostatic phase and then failed the sigma3 guard at 10.4 % strain (170 kPa): the level-set
-# lateral walls still need the integral on the interval-averaged wall stress (docs/dem.md).
+# Level-set grains need their own compaction, lateral control and sigma3 check (measured on 125
+# snow grains, 200 surface nodes, docs/dem.md): frictionless compaction overlaps them by > 10 % of
+# a diameter (Yade's level-set contact uses one deepest node per pair), so they compact at
+# friction_deg; the side walls use a gentler integral (gain 0.1, rate 0.2: measured to complete).
+# While shearing, a contact now and then sinks deep between the sparse surface nodes (to ~0.2 d,
+# storing ~1e3 x a normal contact's energy) and lets go: the grains fly at 10-20 m/s, every side
+# wall sees 2-4x the pressure for ~50-400 steps, then the servo recovers (traced per servo call;
+# not wind-up: the integral term was steady before each burst). A single recorded sample then
+# misses sigma3 by up to 114 %, while its mean over the 0.5 % strain window the peak is taken on
+# stays within 5-17 %; so the level-set guard tests that trailing window (25 %), the samples'
+# maximum is still reported. The contact lets grains interpenetrate by about the surface-node
+# spacing (~0.12 d at 200 nodes): the level-set overlap guard is 15 %.
 LEVELSET_DEFAULTS = {"compaction_friction_deg": None, "servo_integral_gain": 0.1, "servo_integral_rate_limit": 0.2,
-                     "sigma3_tolerance": 0.25, "max_overlap_fraction": 0.15}
+                     "sigma3_tolerance": 0.25, "sigma3_check_window_strain": 0.005, "max_overlap_fraction": 0.15}
 
 
 class YadeTriaxial(Simulator):
@@ -106,6 +107,7 @@ class YadeTriaxial(Simulator):
         servo_integral_rate_limit: float = Field(1.0, ge=0, le=10, description="largest change of that held lateral wall velocity per servo period, as a fraction of the axial wall speed (0: no limit)")
         sigma3_tolerance: float = Field(0.10, gt=0, le=10, description="health check: the run fails (SimulationError, phase 'triaxial') when a recorded sigma3 (averaged over a recording interval) differs from confining_pressure_Pa by more than this fraction (measured with the PI servo: max 4.4 % at 1000 clumps, 5.7 % at 27; proportional only: 56-65 %)")
         sigma3_check_from_strain: float = Field(0.0, ge=0, le=0.5, description="axial strain from which the sigma3 check applies")
+        sigma3_check_window_strain: float = Field(0.0, ge=0, le=0.05, description="the sigma3 check tests the trailing mean of the recorded samples over this much axial strain (0: each sample; level sets: peak_window_strain, docs/dem.md); the result reports sigma3_max_rel_error (samples) and sigma3_max_rel_error_windowed")
         servo_every: int = Field(10, ge=1, description="steps between servo updates")
         check_every: int = Field(200, ge=10, description="steps between health checks")
         record_every: int = Field(100, ge=10, description="steps between recorded samples of the time series (when record_every_strain is 0)")
@@ -129,6 +131,7 @@ class YadeTriaxial(Simulator):
         timeout_s: float = Field(7200.0, gt=0, description="wall-clock limit of one Yade run [s]")
         niceness: int = Field(0, ge=0, le=19, description="run Yade under nice -n")
         profile: bool = Field(False, description="Yade engine timings (O.timingEnabled) and the script's Python time in the result (engine_time_s, health_check_s, record_s)")
+        servo_trace: bool = Field(False, description="write WORKDIR/servo_trace.npz: per lateral servo call while shearing, each side wall's force, target, contacts, position, velocity and integral velocity, and the grains' kinetic energy, fastest grain and deepest grain-grain overlap (diagnostics, docs/dem.md)")
 
     # ------------------------------------------------------------------ public
     def run(self, population, rng: np.random.Generator, workdir: str | None = None) -> SimulationResult:
@@ -263,7 +266,8 @@ class YadeTriaxial(Simulator):
             "unbalanced_force_tol": P.unbalanced_force_tol, "max_hydrostatic_steps": P.max_hydrostatic_steps,
             "servo_gain": P.servo_gain, "servo_integral_gain": P.servo_integral_gain,
             "servo_integral_rate_limit": P.servo_integral_rate_limit, "sigma3_tolerance": P.sigma3_tolerance,
-            "sigma3_check_from_strain": P.sigma3_check_from_strain, "servo_every": P.servo_every, "check_every": P.check_every,
+            "sigma3_check_from_strain": P.sigma3_check_from_strain, "sigma3_check_window_strain": P.sigma3_check_window_strain,
+            "servo_every": P.servo_every, "check_every": P.check_every,
             "record_every": P.record_every, "record_every_strain": P.record_every_strain,
             "mass_floor_kg": mass_floor, "inertial_number_max": inertial_max, "clump_discretization": P.clump_discretization,
             "surface_nodes": P.surface_nodes, "levelset_volume_tolerance": P.levelset_volume_tolerance,
@@ -271,7 +275,7 @@ class YadeTriaxial(Simulator):
             "box_min": box_min.tolist(), "box_max": box_max.tolist(),
             "length_scale_m": scale, "mean_diameter_m": d_mean,
             "inertial_number": mechanics.inertial_number(strain_rate, d_mean, P.density, P.confining_pressure_Pa),
-            "profile": P.profile,
+            "profile": P.profile, "servo_trace": P.servo_trace,
         }
         if fidelity == "clumps":
             scene["clump_mean_spheres"] = float(np.mean([len(local[int(i)]["clump_radii"]) for i in index]))
@@ -282,7 +286,7 @@ class YadeTriaxial(Simulator):
     def _run_level(self, population, fidelity: str, n_grains: int, rng: np.random.Generator, workdir: Path) -> SimulationResult:
         P = self.level_params(fidelity)
         workdir.mkdir(parents=True, exist_ok=True)
-        for stale in ("result.json", "series.npz", "failed_state.yade.gz", "progress.log"):
+        for stale in ("result.json", "series.npz", "failed_state.yade.gz", "progress.log", "servo_trace.npz"):
             (workdir / stale).unlink(missing_ok=True)
         t0 = time.perf_counter()
         scene, arrays = self.build_scene(population, fidelity, n_grains, rng)
@@ -311,6 +315,8 @@ class YadeTriaxial(Simulator):
         scalars.update(mechanics.peak(series["axial_strain"], series["friction_angle_deg"], series["sigma1_Pa"], P.peak_window_strain))
         files = {"scene": str(workdir / "scene.json"), "log": str(workdir / "yade.log"), "series": str(workdir / "series.npz"),
                  "result": str(workdir / "result.json")}
+        if (workdir / "servo_trace.npz").exists():
+            files["servo_trace"] = str(workdir / "servo_trace.npz")
         fig = workdir / "friction_mobilisation.png"
         plot_mobilisation({fidelity: [series]}, fig, title=f"{n_grains} grains, {fidelity}")
         files["figure"] = str(fig)

@@ -43,6 +43,10 @@ def write_result(payload):
 
 
 def fail(reason, step=None):
+    try:
+        write_trace()
+    except NameError:  # failed before the servo was defined
+        pass
     state = os.path.join(WORKDIR, "failed_state.yade.gz")
     try:
         O.save(state)
@@ -315,6 +319,18 @@ SERVO_EVERY = int(P["servo_every"])
 KI = float(P.get("servo_integral_gain", 0.0))
 KI_RATE = 0.0  # max change of the integral velocity per servo period [m/s]; set from the axial speed in the triaxial phase
 V_INTEGRAL = {}  # wall id -> integral velocity (m/s, positive = outward), reset per phase
+# Opt-in servo trace (scene "servo_trace"): one row per lateral servo call while shearing, written
+# to WORKDIR/servo_trace.npz (also when the run fails): step, then per lateral wall (x-, x+, y-, y+)
+# its compressive force, target force, real interactions, position, inward velocity set, integral.
+TRACE = [] if P.get("servo_trace") else None
+TRACE_COLUMNS = ["step"] + [f"{w}_{q}" for w in ("x0", "x1", "y0", "y1")
+                            for q in ("force_N", "target_N", "contacts", "pos_m", "vel_in_m_s", "v_integral_out_m_s")] + [
+    "kinetic_energy_J", "max_grain_speed_m_s", "fastest_grain", "max_grain_overlap_over_d_mean"]
+
+
+def write_trace():
+    if TRACE is not None:
+        np.savez(os.path.join(WORKDIR, "servo_trace.npz"), trace=np.asarray(TRACE, float), columns=np.array(TRACE_COLUMNS))
 
 
 def servo(targets, axes_servo, axial_velocity=None, integral=False):
@@ -327,6 +343,7 @@ def servo(targets, axes_servo, axial_velocity=None, integral=False):
     # only the walls' own interactions (a Python loop over all interactions cost ~10 ms per call
     # at 1000 clumps, i.e. most of the step time with a servo every 10 steps)
     n_wall_contacts = {w: sum(1 for i in O.interactions.withBody(w) if i.isReal) for w in WALL_IDS}
+    row = [] if (TRACE is not None and integral) else None
     for a in range(3):
         for side in (0, 1):
             w = walls[(a, side)]
@@ -344,8 +361,16 @@ def servo(targets, axes_servo, axial_velocity=None, integral=False):
                     v_out += V_INTEGRAL[w]
                 v = max(-V_MAX_AXIS[a], min(V_MAX_AXIS[a], -v_out))  # v > 0: inward
                 O.bodies[w].state.vel = Vector3(*[inward * v if k == a else 0.0 for k in range(3)])
+                if row is not None:
+                    row += [f, targets[a] * area[a], n_wall_contacts[w], O.bodies[w].state.pos[a], v, V_INTEGRAL.get(w, 0.0)]
             elif axial_velocity is not None:
                 O.bodies[w].state.vel = Vector3(*[inward * axial_velocity if k == a else 0.0 for k in range(3)])
+    if row is not None:
+        speeds = [O.bodies[b].state.vel.norm() for b in grain_body]
+        fastest = int(np.argmax(speeds))
+        deepest = max([i.geom.penetrationDepth / D_MEAN for i in O.interactions if i.isReal
+                       and i.id1 not in WALL_IDS and i.id2 not in WALL_IDS] or [0.0])
+        TRACE.append([O.iter] + row + [kinetic_energy(), speeds[fastest], fastest, deepest])
 
 
 SERVO_STATE = {"targets": np.full(3, PRESSURE), "axes": (), "axial_velocity": None}
@@ -362,8 +387,16 @@ def servo_hook():
 
 # ---------------------------------------------------------------- phase 0: initial overlaps
 PHASE[0] = "packing"
+# Opt-in checkpoint of the hydrostatic end state (scene "hydro_state_save" / "hydro_state_load",
+# paths): a loaded state skips packing and compaction and shears the same packing again, so a
+# shearing experiment on a level-set sample costs its triaxial phase only (diagnostics, docs/dem.md).
+RESUME = P.get("hydro_state_load")
+if RESUME:
+    O.load(RESUME)
+    newton = next(e for e in O.engines if isinstance(e, NewtonIntegrator))
+    O.dt = float(P["dt_factor"]) * DT_CRIT  # the loaded scene keeps its step; the scene's dt_factor wins
 O.step()
-initial = grain_contacts()
+initial = grain_contacts() if not RESUME else []
 if initial:
     worst = max(d / min(diameters[a], diameters[b]) for a, b, _f, d in initial)
     fail(f"{len(initial)} grain pairs overlap in the initial packing (worst {100 * worst:.2f}% of a diameter): the lattice spacing is too small")
@@ -373,7 +406,7 @@ if initial:
 # so the lattice's order does not survive into the compacted packing (a compressed jittered
 # lattice of similar grains otherwise keeps simple-cubic columns, porosity ~0.48).
 mix_steps = int(P["mixing_steps"])
-if mix_steps > 0:
+if mix_steps > 0 and not RESUME:
     newton.damping = 0.0
     for g, b in enumerate(grain_body):
         O.bodies[b].state.vel = Vector3(*[float(v) for v in G["mixing_velocities"][g]])
@@ -400,7 +433,7 @@ T_LOOSE = time.time()
 MIX_STEPS_DONE = O.iter
 LOOSE_RATE = float(P.get("loose_strain_rate", 0.0))
 loose_steps = 0
-if LOOSE_RATE > 0:
+if LOOSE_RATE > 0 and not RESUME:
     lo_now, hi_now = box()
     centre = 0.5 * (lo_now + hi_now)
     for b in grain_body:
@@ -482,7 +515,9 @@ def servo_to_pressure(plateau_tol, need_quiet, stage, pressure_tol):
 
 quiet_needed = FIDELITY != "levelset"  # level-set packings never get quiet (docs/dem.md)
 two_stage = float(P["compaction_friction_deg"]) != float(P["friction_deg"])
-if two_stage:
+if RESUME:
+    HYDRO_STEPS_COMPACTION = O.iter
+elif two_stage:
     # 1. dense compaction at the compaction friction (0: frictionless). A frictionless packing
     # under servo walls creeps for tens of thousands of steps (measured at 1000 clumps: porosity
     # 0.3751 -> 0.3685 over 24 k steps, unbalanced force 0.03-0.13 throughout), so this stage
@@ -512,6 +547,13 @@ hydro = {
     "loose_steps": loose_steps, "loose_wall_time_s": T_LOOSE_END - T_LOOSE,
     "compaction_steps": HYDRO_STEPS_COMPACTION - MIX_STEPS_DONE - loose_steps, "settling_steps": O.iter - HYDRO_STEPS_COMPACTION,
 }
+if RESUME:
+    with open(RESUME + ".json") as fh:
+        hydro.update({k: v for k, v in json.load(fh).items() if k.endswith("_steps") or k.endswith("wall_time_s") or k == "hydro_steps"})
+if P.get("hydro_state_save"):
+    O.save(P["hydro_state_save"])
+    with open(P["hydro_state_save"] + ".json", "w") as fh:
+        json.dump(hydro, fh, default=float)
 T_TRIAX = time.time()
 
 # ---------------------------------------------------------------- phase 2: triaxial
@@ -534,6 +576,12 @@ series = {k: [] for k in ("time_s", "step", "axial_strain", "volumetric_strain",
 triax_steps_est = target_strain / strain_rate / O.dt
 SIGMA3_TOL = float(P.get("sigma3_tolerance", 1.0))
 SIGMA3_FROM_STRAIN = float(P.get("sigma3_check_from_strain", 0.0))
+# The guard tests the trailing mean of the last SIGMA3_WINDOW recorded samples (1: each sample).
+# Level-set samples see short bursts (a one-node contact that sank deep between surface nodes
+# lets go and the grains hit the walls, docs/dem.md): over a window as long as the one the peak
+# is taken on, sigma3 is what the test says it is; a lagging servo is caught as before.
+sample_strain = record_every * strain_rate * O.dt
+SIGMA3_WINDOW = max(1, int(round(float(P.get("sigma3_check_window_strain", 0.0)) / sample_strain)))
 V_INTEGRAL.clear()
 # rate limit of the integral velocity: a fraction of the axial wall speed per servo period
 KI_RATE = float(P.get("servo_integral_rate_limit", 0.0)) * v_axial
@@ -563,9 +611,11 @@ while True:
     PY_TIME["record_s"] += time.time() - t_record
     # sigma3 must be what the test says it is: a lagging lateral servo inflates sigma1 at the
     # peak while the friction angle (from the measured walls) hides it
-    sig3_err = abs(sig3 - PRESSURE) / PRESSURE
+    sig3_checked = float(np.mean(series["sigma3_Pa"][-SIGMA3_WINDOW:]))
+    sig3_err = abs(sig3_checked - PRESSURE) / PRESSURE
     if eps_a >= SIGMA3_FROM_STRAIN and sig3_err > SIGMA3_TOL:
-        fail(f"sigma3 = {sig3:.4g} Pa is {100 * sig3_err:.1f} % off the confining pressure {PRESSURE:.4g} Pa at axial strain "
+        over = f" (mean of the last {SIGMA3_WINDOW} samples)" if SIGMA3_WINDOW > 1 else ""
+        fail(f"sigma3 = {sig3_checked:.4g} Pa{over} is {100 * sig3_err:.1f} % off the confining pressure {PRESSURE:.4g} Pa at axial strain "
              f"{100 * eps_a:.2f} % (> sigma3_tolerance {100 * SIGMA3_TOL:.1f} %): the lateral servo does not hold sigma3; "
              f"raise servo_integral_gain or lower inertial_number")
     if len(series["step"]) % 20 == 0:
@@ -583,6 +633,11 @@ out = {"status": "ok", "n_grains": N, "fidelity": FIDELITY, "dt_s": O.dt, "dt_cr
        "triaxial_wall_time_s": time.time() - T_TRIAX}
 sig3_rel = np.abs(np.asarray(series["sigma3_Pa"]) - PRESSURE) / PRESSURE
 after = np.asarray(series["axial_strain"]) >= SIGMA3_FROM_STRAIN
+# the trailing means the guard tested (equal to the samples when the window is one sample)
+sig3_trailing = np.array([np.mean(series["sigma3_Pa"][max(0, k + 1 - SIGMA3_WINDOW):k + 1]) for k in range(len(series["sigma3_Pa"]))])
+sig3_rel_windowed = np.abs(sig3_trailing - PRESSURE) / PRESSURE
+out.update({"sigma3_check_window_samples": SIGMA3_WINDOW,
+            "sigma3_max_rel_error_windowed": float(sig3_rel_windowed[after].max()) if after.any() else float("nan")})
 out.update({"sigma3_max_rel_error": float(sig3_rel[after].max()) if after.any() else float("nan"),
             "sigma3_mean_rel_error": float(sig3_rel[after].mean()) if after.any() else float("nan"),
             "sigma3_mean_Pa": float(np.mean(series["sigma3_Pa"]))})
@@ -590,5 +645,6 @@ out.update(hydro)
 out.update(PY_TIME)
 if P.get("profile"):
     out["engine_time_s"] = {(e.label or type(e).__name__): e.execTime * 1e-9 for e in O.engines}
+write_trace()
 write_result(out)
 print("SHAPECLONE_DONE", flush=True)
