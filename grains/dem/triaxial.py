@@ -30,8 +30,8 @@ LADDER = ("spheres", "clumps", "levelset")
 # wall sees 2-4x the pressure for ~50-400 steps, then the servo recovers (traced per servo call;
 # not wind-up: the integral term was steady before each burst). A single recorded sample then
 # misses sigma3 by up to 114 %, while its mean over the 0.5 % strain window the peak is taken on
-# stays within 5-17 %; so the level-set guard tests that trailing window (25 %), the samples'
-# maximum is still reported. The contact lets grains interpenetrate by about the surface-node
+# stayed within 5-22.5 % (five complete runs); so the level-set guard tests that trailing window
+# (25 %: a thin margin, a large burst can still stop a run), the samples' maximum is still reported. The contact lets grains interpenetrate by about the surface-node
 # spacing (~0.12 d at 200 nodes): the level-set overlap guard is 15 %.
 LEVELSET_DEFAULTS = {"compaction_friction_deg": None, "servo_integral_gain": 0.1, "servo_integral_rate_limit": 0.2,
                      "sigma3_tolerance": 0.25, "sigma3_check_window_strain": 0.005, "max_overlap_fraction": 0.15}
