@@ -4,9 +4,12 @@ For (i) the real snow.tif parents and (ii) a synthetic spherical-harmonic popula
 by the embryo, so the test is not circular), it clones, then per descriptor reports parents' and
 clones' mean and std, their errors in %, the two-sample KS statistic and p-value
 (scipy.stats.ks_2samp) and the largest change of any Pearson correlation between descriptors.
-Each figure comes with its 95 % sampling-noise band: the same figure between the parents and
-``--resamples`` bootstrap samples of the parents of the clones' size (what a perfect cloner,
-drawing parents themselves, would show).
+Each figure comes with two 95 % sampling-noise bands from ``--resamples`` bootstrap draws:
+``noise95_*``, the same figure between the parents and a bootstrap sample of the parents of the
+clones' size (a perfect cloner of *this sample*, drawing parents themselves), and
+``noise95_2s_*``, between two independent bootstrap samples of the parents' and the clones'
+sizes (two samples of the same *population*: the band the issue states, ~±1.0 % for means and
+~±3.4 % for stds at 2000 vs 10 000 and a CV of 0.2).
 
 Parents are measured on the clones' 45³ grid (see at_clone_resolution).
 Run (full): nice .venv/bin/python benchmarks/clone_accuracy.py --synthetic-parents 2000 --clones 10000
@@ -117,23 +120,39 @@ def corr_diff(P: np.ndarray, C: np.ndarray) -> float:
     return float(np.nanmax(np.abs(np.corrcoef(P, rowvar=False) - np.corrcoef(C, rowvar=False))))
 
 
+def sampling_bands(P: np.ndarray, n_clones: int, resamples: int, rng: np.random.Generator) -> tuple[list, list]:
+    """95th percentiles of each column's figures (mean/std error %, KS) and, last, of the largest
+    correlation change, (1) between the parents P and bootstrap samples of n_clones rows of P,
+    (2) between two independent bootstrap samples of len(P) and n_clones rows."""
+    keys = ("mean_err_pct", "std_err_pct", "ks")
+    one, two = [], []
+    for _ in range(resamples):
+        B = P[rng.integers(0, len(P), n_clones)]
+        A = P[rng.integers(0, len(P), len(P))]
+        one.append([figures(P[:, j], B[:, j]) for j in range(P.shape[1])] + [corr_diff(P, B)])
+        two.append([figures(A[:, j], B[:, j]) for j in range(P.shape[1])] + [corr_diff(A, B)])
+
+    def bands(boot):
+        cols = [{k: float(np.percentile([b[j][k] for b in boot], 95)) for k in keys} for j in range(P.shape[1])]
+        return cols + [float(np.percentile([b[-1] for b in boot], 95))]
+
+    return bands(one), bands(two)
+
+
 def compare(parents_dna, clones_dna, columns, resamples: int, rng: np.random.Generator) -> dict:
     cols = [c for c in columns if c in parents_dna.columns and c in clones_dna.columns]
     P = parents_dna.matrix(cols)
     C = clones_dna.matrix(cols)
     out = {"columns": cols, "rows": {}}
-    boot = []
-    for _ in range(resamples):
-        B = P[rng.integers(0, len(P), len(C))]
-        boot.append([figures(P[:, j], B[:, j]) for j in range(len(cols))] + [corr_diff(P, B)])
+    one, two = sampling_bands(P, len(C), resamples, rng)
     for j, c in enumerate(cols):
         f = figures(P[:, j], C[:, j])
-        band = {k: float(np.percentile([b[j][k] for b in boot], 95)) for k in ("mean_err_pct", "std_err_pct", "ks")}
         out["rows"][c] = {"parents_mean": float(P[:, j].mean()), "parents_std": float(P[:, j].std(ddof=1)),
                           "clones_mean": float(C[:, j].mean()), "clones_std": float(C[:, j].std(ddof=1)), **f,
-                          **{f"noise95_{k}": v for k, v in band.items()}}
+                          **{f"noise95_{k}": v for k, v in one[j].items()}, **{f"noise95_2s_{k}": v for k, v in two[j].items()}}
     out["max_corr_diff"] = corr_diff(P, C)
-    out["noise95_max_corr_diff"] = float(np.percentile([b[-1] for b in boot], 95))
+    out["noise95_max_corr_diff"] = one[-1]
+    out["noise95_2s_max_corr_diff"] = two[-1]
     D = np.abs(np.corrcoef(P, rowvar=False) - np.corrcoef(C, rowvar=False))
     i, j = np.unravel_index(int(np.nanargmax(D)), D.shape)
     out["max_corr_pair"] = f"{cols[i]}~{cols[j]}"
@@ -144,13 +163,16 @@ def compare(parents_dna, clones_dna, columns, resamples: int, rng: np.random.Gen
 
 def print_table(title: str, res: dict) -> None:
     print(f"\n== {title} ==")
-    print(f"{'descriptor':22s} {'parents':>17s} {'clones':>17s} {'mean err %':>15s} {'std err %':>15s} {'KS (noise95)':>14s} {'KS p':>8s}  thesis mean/std %")
+    print("(noise95 bands in brackets: perfect cloner of this sample / two samples of one population)")
+    print(f"{'descriptor':22s} {'parents':>17s} {'clones':>17s} {'mean err %':>20s} {'std err %':>20s} {'KS':>20s} {'KS p':>8s}  thesis mean/std %")
     for c, r in res["rows"].items():
         th = THESIS.get(c)
         print(f"{c:22s} {r['parents_mean']:8.4f}±{r['parents_std']:<8.4f} {r['clones_mean']:8.4f}±{r['clones_std']:<8.4f} "
-              f"{r['mean_err_pct']:6.2f} ({r['noise95_mean_err_pct']:5.2f}) {r['std_err_pct']:6.2f} ({r['noise95_std_err_pct']:5.2f}) "
-              f"{r['ks']:6.3f} ({r['noise95_ks']:5.3f}) {r['ks_p']:8.3g}  {'' if th is None else f'{th[0]:.2f} / {th[1]:.2f}'}")
-    print(f"max |corr(clones) - corr(parents)| = {res['max_corr_diff']:.3f}  (noise95 {res['noise95_max_corr_diff']:.3f})"
+              f"{r['mean_err_pct']:6.2f} ({r['noise95_mean_err_pct']:5.2f}/{r['noise95_2s_mean_err_pct']:5.2f}) "
+              f"{r['std_err_pct']:6.2f} ({r['noise95_std_err_pct']:5.2f}/{r['noise95_2s_std_err_pct']:5.2f}) "
+              f"{r['ks']:6.3f} ({r['noise95_ks']:5.3f}/{r['noise95_2s_ks']:5.3f}) {r['ks_p']:8.3g}  {'' if th is None else f'{th[0]:.2f} / {th[1]:.2f}'}")
+    print(f"max |corr(clones) - corr(parents)| = {res['max_corr_diff']:.3f}  (noise95 {res['noise95_max_corr_diff']:.3f}"
+          f" / {res['noise95_2s_max_corr_diff']:.3f})"
           + (f", at {res['max_corr_pair']}: parents {res['max_corr_parents']:+.2f}, clones {res['max_corr_clones']:+.2f}"
              if "max_corr_pair" in res else ""))
     print(f"clones {res['n_clones']}, acceptance {res['acceptance_rate']:.1%}, {res['ms_per_clone']:.0f} ms/clone wall with {res['workers']} worker(s)")
@@ -270,6 +292,7 @@ def main() -> None:
         out[f"{case}_ms_per_clone"] = res["ms_per_clone"]
         out[f"{case}_max_corr_diff"] = res["max_corr_diff"]
         out[f"{case}_noise95_max_corr_diff"] = res["noise95_max_corr_diff"]
+        out[f"{case}_noise95_2s_max_corr_diff"] = res["noise95_2s_max_corr_diff"]
         out[f"{case}_max_corr_pair"] = res.get("max_corr_pair")
         out[f"{case}_polish_target_unreached"] = res["polish_target_unreached"]
         for c, r in res["rows"].items():
