@@ -10,9 +10,10 @@ more than the rest of a clone. Only the points near the zero level need the exac
 DEM contact and the marching-cubes surface live there); the rest only needs the right sign and
 a field with |grad phi| = 1. So:
 
-1. *Sign* (exact): open3d ``compute_occupancy`` (ray parity, ~5 ms per 45³ grid).
-2. *Band*: grid points within ``band`` spacings (exact Euclidean distance transform,
-   scipy.ndimage) of the surface seeds: the inside/outside boundary of that occupancy plus the
+1. *Sign* (exact): ray parity along each grid line (one open3d ray per z line lists its
+   crossings; ~1 ms per 45³ grid, where open3d's per-point ``compute_occupancy`` took ~5-10 ms).
+2. *Band*: grid points within ``band`` spacings (a ball dilation, the same set as an exact EDT's)
+   of the surface seeds: the inside/outside boundary of that occupancy plus the
    grid points nearest to every vertex, edge midpoint and face centroid (so sub-voxel spikes and
    dents that no grid point sees are still seeded).
 3. *Distance in the band* (exact): open3d ``compute_distance`` on the band points only.
