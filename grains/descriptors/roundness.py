@@ -4,9 +4,10 @@ Algorithm (``wadell_roundness``), on the shape's surface mesh (a level-set-only 
 by marching cubes):
 
 1. Maximum inscribed radius R: the largest distance from an interior point to the surface. For a
-   shape with a level set, the deepest grid nodes are scored by their distance to the nearest
-   mesh vertex (scipy cKDTree) and a pattern search climbs from the best to sub-voxel precision
-   (``levelset_mesh_inscribed_radius``); for a bare mesh, a coarse grid of candidate centres
+   shape with a level set, the deepest grid nodes are scored by their exact distance to the
+   nearest mesh vertex and a pattern search climbs from the best to sub-voxel precision
+   (``levelset_mesh_inscribed_radius``, compiled; the same climb on scipy's cKDTree is its tested
+   reference); for a bare mesh, a coarse grid of candidate centres
    inside the bounding box is scored by the distance to the nearest surface sample (vertices +
    face centroids; inside = on the inner side of the nearest vertex normal), then two finer grids
    around the best centre refine it (``mesh_inscribed_radius``).
