@@ -12,9 +12,10 @@ from shapeclone.errors import InputError, ShapeError
 from shapeclone.geometry.levelset import LevelSet
 from shapeclone.geometry.sphere_mesh import sphere_mesh
 from shapeclone.interfaces import Embryo, Params
+from shapeclone.geometry.inertia import batch_volume_area
 from shapeclone.shape import Shape
 
-from .radii import (batch_volume_area, ellipsoid_radius, ellipsoid_volume_surface, gaussian_radii, kernel_weights,
+from .radii import (ellipsoid_radius, ellipsoid_volume_surface, gaussian_radii, kernel_weights,
                     loop_subdivision_operator, node_correlations, normalised_radii, thesis_radii, weighted_gaussian_radii)
 
 CONDITIONING_COLUMNS = ("volume_surface_ratio", "equivalent_diameter", "roundness", "convexity")

@@ -8,6 +8,7 @@ import trimesh
 from pydantic import Field
 
 from grains.embryo.spherical import match_principal_lengths, principal_axes_of
+from shapeclone.geometry.inertia import extents_along
 from shapeclone.interfaces import Params, PolishResult, Polisher
 from shapeclone.shape import Shape
 
@@ -19,7 +20,7 @@ def raw_lengths(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Principal lengths a >= b >= c (extents along the inertia axes, as
     grains.descriptors.principal measures them) of a closed mesh given as arrays."""
     centroid, axes = principal_axes_of(np.asarray(vertices, float), faces)
-    return np.sort(np.ptp((np.asarray(vertices, float) - centroid) @ axes.T, axis=0))[::-1]
+    return np.sort(extents_along(vertices, axes, centroid))[::-1]
 
 
 def measured_roundness(shape: Shape, on: str = "levelset") -> float:
@@ -129,7 +130,7 @@ class LaplacianPolisher(Polisher):
         if not self.params.keep_lengths:
             return None
         centroid, axes = principal_axes_of(vertices, faces)
-        return axes, np.sort(np.ptp((vertices - centroid) @ axes.T, axis=0))[::-1]
+        return axes, np.sort(extents_along(vertices, axes, centroid))[::-1]
 
     @property
     def va_tolerance(self) -> float | None:

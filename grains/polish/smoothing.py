@@ -44,15 +44,9 @@ def diffuse(vertices: np.ndarray, faces: np.ndarray, time: float) -> np.ndarray:
 
 
 def rescale_volume(vertices: np.ndarray, faces: np.ndarray, volume: float) -> np.ndarray:
-    """Scale about the centroid of the vertices so the closed mesh encloses ``volume``."""
-    import trimesh
-
-    v = np.asarray(vertices, float)
-    cur = float(trimesh.Trimesh(v, faces, process=False).volume)
-    if cur <= 0:
-        return v
-    c = v.mean(axis=0)
-    return c + (v - c) * (volume / cur) ** (1.0 / 3.0)
+    """Scale about the centroid of the vertices so the closed mesh encloses ``volume``
+    (:func:`rescale_batch` for one surface)."""
+    return rescale_batch(np.asarray(vertices, float)[None], faces, np.array([float(volume)]))[0]
 
 
 def diffuse_batch(vertices: np.ndarray, faces: np.ndarray, time: float) -> np.ndarray:
@@ -70,11 +64,13 @@ def batch_volumes(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 def rescale_batch(vertices: np.ndarray, faces: np.ndarray, volumes: np.ndarray) -> np.ndarray:
-    """Scale each surface about its vertex centroid to enclose its entry of ``volumes``."""
+    """Scale each surface about its vertex centroid to enclose its entry of ``volumes`` (a surface
+    that encloses no positive volume is returned unscaled)."""
     v = np.asarray(vertices, float)
     cur = batch_volumes(v, faces)
     c = v.mean(axis=1, keepdims=True)
-    return c + (v - c) * np.cbrt(np.asarray(volumes) / cur)[:, None, None]
+    ratio = np.where(cur > 0, np.asarray(volumes, float) / np.where(cur > 0, cur, 1.0), 1.0)
+    return c + (v - c) * np.cbrt(ratio)[:, None, None]
 
 
 def stretch_batch(vertices: np.ndarray, axes: np.ndarray, lengths: np.ndarray) -> np.ndarray:
@@ -88,44 +84,10 @@ def stretch_batch(vertices: np.ndarray, axes: np.ndarray, lengths: np.ndarray) -
     v = np.asarray(vertices)
     if v.dtype not in (np.float32, np.float64):
         v = v.astype(float)
-    return _stretch_kernel()(np.ascontiguousarray(v), np.ascontiguousarray(axes, dtype=float),
-                             np.ascontiguousarray(lengths, dtype=float))
+    from .kernels import stretch_along_axes  # numba, imported on first use
 
-
-@lru_cache(maxsize=1)
-def _stretch_kernel():
-    from numba import njit
-
-    @njit(cache=True)
-    def stretch(V, A, L):
-        k, n, _ = V.shape
-        out = np.empty_like(V)
-        local = np.empty((n, 3))
-        for s in range(k):
-            c = np.zeros(3)
-            for i in range(n):
-                for d in range(3):
-                    c[d] += V[s, i, d]
-            c /= n
-            lo = np.full(3, np.inf)
-            hi = np.full(3, -np.inf)
-            for i in range(n):
-                for j in range(3):
-                    x = (V[s, i, 0] - c[0]) * A[j, 0] + (V[s, i, 1] - c[1]) * A[j, 1] + (V[s, i, 2] - c[2]) * A[j, 2]
-                    local[i, j] = x
-                    lo[j] = min(lo[j], x)
-                    hi[j] = max(hi[j], x)
-            ext = hi - lo
-            order = np.argsort(-ext)
-            scale = np.empty(3)
-            for r in range(3):
-                scale[order[r]] = L[r] / ext[order[r]]
-            for i in range(n):
-                for d in range(3):
-                    out[s, i, d] = c[d] + local[i, 0] * scale[0] * A[0, d] + local[i, 1] * scale[1] * A[1, d] + local[i, 2] * scale[2] * A[2, d]
-        return out
-
-    return stretch
+    return stretch_along_axes(np.ascontiguousarray(v), np.ascontiguousarray(axes, dtype=float),
+                              np.ascontiguousarray(lengths, dtype=float))
 
 
 def volume_surface_after_diffusion(vertices: np.ndarray, faces: np.ndarray, times, axes: np.ndarray | None = None,
