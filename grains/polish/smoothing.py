@@ -24,7 +24,14 @@ def graph_laplacian(n_vertices: int, faces: np.ndarray) -> sp.csr_matrix:
 def _eigen(n_vertices: int, faces_bytes: bytes) -> tuple[np.ndarray, np.ndarray]:
     faces = np.frombuffer(faces_bytes, dtype=np.int64).reshape(-1, 3)
     L = graph_laplacian(n_vertices, faces).toarray()
-    w, U = np.linalg.eigh(L)  # once per topology (506 nodes: ~30 ms), then every smoothing is two products
+    # one BLAS thread, wherever the first call happens: the sphere mesh's Laplacian has repeated
+    # eigenvalues, so eigh's basis of those eigenspaces depends on the BLAS thread count, and a
+    # basis cached by a multi-threaded caller rounds the diffusions differently from the workers'
+    # (the same seed then gave different clones with 1 and 2 workers after other work in-process)
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        w, U = np.linalg.eigh(L)  # once per topology (506 nodes: ~30 ms), then every smoothing is two products
     return np.clip(w, 0.0, None), U
 
 
