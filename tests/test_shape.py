@@ -143,7 +143,11 @@ def test_banded_levelset_matches_the_exact_one(make):
     exact = mesh_to_levelset(mesh, 32, 2, method="exact")
     banded = mesh_to_levelset(mesh, 32, 2, method="banded")
     h = exact.spacing
-    assert np.array_equal(exact.values < 0, banded.values < 0)  # the same sign everywhere
+    # the same sign everywhere off the surface; nodes on it (grid lines lying in the cube's faces)
+    # are zero in both, to rounding (-0.0 in one, -3e-17 in the other)
+    on = np.abs(exact.values) < 1e-6 * h
+    assert np.array_equal(exact.values[~on] < 0, banded.values[~on] < 0)
+    assert np.all(np.abs(banded.values[on]) < 1e-6 * h)
     # exact within one spacing of the surface: every grid edge that the surface crosses has both
     # ends there, so marching cubes sees the exact field (measured: 0 error; up to 1 h beyond,
     # e.g. diagonally off a cube's edges)
@@ -204,3 +208,65 @@ def test_scanline_occupancy_equals_open3d_per_point_parity():
         off_surface = (scene.compute_distance(o3d.core.Tensor(pts)).numpy() > 1e-3 * spacing).reshape(shape)
         assert np.array_equal(got[off_surface], reference[off_surface])
         assert 0.05 < got.mean() < 0.6
+
+
+def test_narrow_band_distances_equal_the_library_closest_points():
+    """The compiled band kernel (point-triangle distance by Voronoi region, each triangle over its
+    grown box) against trimesh's closest points: on a rough 1008-face star mesh, exact for every
+    grid point within the radius, nothing within the radius missed; and a zero-area triangle
+    (three collinear vertices) gives the distance to its segment."""
+    from shapeclone.geometry._compiled import narrow_band_sq_distances
+    from shapeclone.geometry.levelset import fit_grid, grid_points
+    from shapeclone.geometry.sphere_mesh import sphere_mesh
+
+    sm = sphere_mesh(28, 18)
+    r = 10.0 * (1.0 + 0.15 * np.random.default_rng(3).standard_normal(sm.n_nodes))
+    mesh = trimesh.Trimesh(sm.directions * r[:, None] * [1.0, 0.7, 0.5], sm.faces, process=False)
+    origin, h, shape = fit_grid(mesh.bounds, 30, 2)
+    radius = 2.0 * h
+    d = np.sqrt(narrow_band_sq_distances(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64), origin, h,
+                                         *shape, radius)).ravel()
+    pts = grid_points(origin, h, shape)
+    near = d <= radius
+    _, ref, _ = trimesh.proximity.closest_point(mesh, pts[near])
+    np.testing.assert_allclose(d[near], ref, atol=1e-9 * h)
+    # every grid point within the radius is reached (the kernel's larger values, finite or inf,
+    # belong to points farther away)
+    far_pts = pts[~near][:: max(1, int((~near).sum()) // 4000)]
+    _, far_ref, _ = trimesh.proximity.closest_point(mesh, far_pts)
+    assert np.all(far_ref > radius)
+    # a zero-area triangle: the distance to the segment from (0,0,0) to (2,0,0)
+    V = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+    seg = narrow_band_sq_distances(V, np.array([[0, 1, 2]]), np.array([-1.0, -1.0, -1.0]), 0.5, 9, 5, 5, 3.0)
+    g = grid_points(np.array([-1.0, -1.0, -1.0]), 0.5, (9, 5, 5))
+    t = np.clip(g[:, 0], 0.0, 2.0)
+    exact = (g[:, 0] - t) ** 2 + g[:, 1] ** 2 + g[:, 2] ** 2
+    np.testing.assert_allclose(seg.ravel(), exact, atol=1e-12)
+
+
+def test_band_extension_distances_equal_scipys_feature_transform():
+    """The compiled feature transform behind the far field: on a random band (lines with no band
+    point included), |phi| beyond the band is |phi(q)| + |p - q| for a band point q at exactly
+    scipy's Euclidean distance; with |phi(q)| = 0 it is scipy's distance itself, and the sign is
+    the point's own."""
+    from scipy import ndimage
+
+    from shapeclone.geometry._compiled import extend_beyond_band
+
+    rng = np.random.default_rng(5)
+    in_band = rng.random((23, 17, 30)) < 0.01
+    in_band[:, 3, :] = False  # whole planes without a band point
+    sign = np.where(rng.random(in_band.shape) < 0.5, -1.0, 1.0)
+    edt = ndimage.distance_transform_edt(~in_band, sampling=0.3)
+    zero_band = extend_beyond_band(np.where(in_band, 0.0, sign), in_band, 0.3)
+    np.testing.assert_allclose(np.abs(zero_band), np.where(in_band, 0.0, edt), atol=1e-12)
+    assert np.array_equal(np.sign(zero_band[~in_band]), sign[~in_band])
+    # with band values: |phi(q)| + |p - q| with q one of the nearest band points
+    band_vals = np.where(in_band, sign * rng.uniform(0.0, 0.3, in_band.shape), sign)
+    full = extend_beyond_band(band_vals, in_band, 0.3)
+    _, nearest = ndimage.distance_transform_edt(~in_band, sampling=0.3, return_indices=True)
+    ref = sign * (np.abs(band_vals[tuple(nearest)]) + edt)
+    ties = np.abs(full - ref) > 1e-12
+    assert ties.mean() < 0.05  # only where two band points are equally near
+    assert np.all(np.abs(full) >= edt - 1e-12) and np.all(np.abs(full) <= edt + 0.3 + 1e-12)
+    assert np.array_equal(full[in_band], band_vals[in_band])

@@ -148,52 +148,55 @@ def banded_signed_distance(vertices: np.ndarray, faces: np.ndarray, origin: np.n
     core, but only points near the zero level need the exact value (marching cubes and DEM
     contacts live there); the rest needs the right sign and a unit-gradient field. So:
     1. sign, exact: ray parity along the grid's z lines (:func:`scanline_occupancy`);
-    2. band: grid points within ``band`` spacings (a ball dilation) of the inside/outside boundary and of
-       the grid points nearest every vertex, edge midpoint and face centroid (so sub-voxel spikes
-       that no grid point sees are seeded too);
-    3. exact open3d ``compute_distance`` on the band points only;
-    4. beyond: |phi(nearest band point)| + distance to it (one EDT with indices), an upper bound
-       of the true distance, exact along straight normals.
+    2. band and its distances, exact: every triangle visits the grid points of its bounding box
+       grown by ``band`` spacings (compiled, ``_compiled.narrow_band_sq_distances``; tested
+       equal to open3d's ``compute_distance``), so the band is every grid point within ``band``
+       spacings of the surface, sub-voxel spikes included; ``band`` >= 1 puts both ends of every
+       grid edge that crosses the surface in it;
+    3. beyond: |phi(nearest band point)| + distance to it (the band's exact Euclidean feature
+       transform, compiled: ``_compiled.extend_beyond_band``), an upper bound of the true
+       distance, exact along straight normals.
     Measured: exact wherever |phi| < one spacing (all marching cubes reads), at most one spacing
     too large further out (deep inside a sphere, diagonally off a cube's edges).
     Tested against the exact field in tests/test_shape.py.
     """
+    if not band >= 1.0:
+        raise ValueError(f"band must be >= 1 spacing (both ends of a grid edge crossing the surface lie within one), got {band}")
     o3d = open3d_or_none()
     if o3d is None:
         raise ShapeError("the banded signed distance needs open3d (pip install open3d; apt-get install libusb-1.0-0)")
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, np.float32)), o3d.core.Tensor(np.asarray(faces, np.uint32)))
-    pts = grid_points(np.asarray(origin, float), spacing, shape).astype(np.float32)
     inside = scanline_occupancy(scene, np.asarray(origin, float), spacing, shape)
     if not inside.any() or inside.all():
+        pts = grid_points(np.asarray(origin, float), spacing, shape).astype(np.float32)
         d = scene.compute_distance(o3d.core.Tensor(pts)).numpy().reshape(shape)
         return np.where(inside, -d, d)
-    boundary = inside ^ ndimage.binary_erosion(inside)
-    boundary |= ~inside & ndimage.binary_dilation(inside)
-    tri = np.asarray(vertices, float)[np.asarray(faces)]
-    seeds_xyz = np.vstack([np.asarray(vertices, float), tri.mean(axis=1), 0.5 * (tri + np.roll(tri, 1, axis=1)).reshape(-1, 3)])
-    ijk = np.clip(np.rint((seeds_xyz - origin) / spacing).astype(np.int64), 0, np.array(shape) - 1)
-    boundary[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = True
-    # the nodes within ``band`` spacings of a seed: a dilation by that ball (the same set as an
-    # EDT's <= band, in half its time)
-    r = np.arange(-int(np.floor(band)), int(np.floor(band)) + 1)
-    ball = (r[:, None, None] ** 2 + r[None, :, None] ** 2 + r[None, None, :] ** 2) <= band * band
-    in_band = ndimage.binary_dilation(boundary, structure=ball)
-    phi = np.empty(shape, dtype=np.float64)
-    band_pts = pts[in_band.ravel()]
-    d = scene.compute_distance(o3d.core.Tensor(band_pts)).numpy()
+    # exact distances on the band: every triangle visits the grid points of its box grown by the
+    # band (compiled; ~2.4 ms per 45³ clone grid where open3d's compute_distance on the band
+    # took ~12 ms, and no seeding or dilation is needed: a node next to a sign change lies within
+    # one spacing of the surface, and sub-voxel spikes are reached by their own triangles)
+    from ._compiled import extend_beyond_band, narrow_band_sq_distances  # numba, imported on first use
+
+    radius = float(band) * spacing
+    d2 = narrow_band_sq_distances(np.ascontiguousarray(vertices, dtype=float), np.ascontiguousarray(faces, dtype=np.int64),
+                                  np.asarray(origin, float), float(spacing), int(shape[0]), int(shape[1]), int(shape[2]), radius)
+    in_band = d2 <= radius * radius
+    d = np.sqrt(d2[in_band])
     on_surface = d < 1e-3 * spacing
     if on_surface.any():
         # a node on the surface (a grid line lying in a flat face) has no parity of its own: take
         # the per-point ray's answer, as the exact kernel's sign does
         flat = np.flatnonzero(in_band.ravel())[on_surface]
-        np.put(inside, flat, scene.compute_occupancy(o3d.core.Tensor(band_pts[on_surface])).numpy().astype(bool))
-    sgn = np.where(inside, -1.0, 1.0)
-    phi[in_band] = sgn[in_band] * d
+        ijk = np.column_stack(np.unravel_index(flat, shape))
+        pts = (np.asarray(origin, float) + spacing * ijk).astype(np.float32)
+        np.put(inside, flat, scene.compute_occupancy(o3d.core.Tensor(pts)).numpy().astype(bool))
+    phi = np.where(inside, -1.0, 1.0)  # the sign everywhere, the distance in the band
+    phi[in_band] *= d
     if not in_band.all():
-        edt, nearest = ndimage.distance_transform_edt(~in_band, sampling=spacing, return_indices=True)
-        far = ~in_band
-        phi[far] = (sgn * (np.abs(phi[tuple(nearest)]) + edt))[far]
+        # beyond the band: the exact Euclidean feature transform of the band (compiled; scipy's
+        # distance_transform_edt with indices gives the same distances in ~2.5x the time)
+        phi = extend_beyond_band(phi, in_band, float(spacing))
     return phi
 
 
