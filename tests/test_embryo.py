@@ -193,3 +193,78 @@ def test_conditioned_field_follows_the_target_roughness():
 
     # measured: median |V/A / target - 1| of the 16 candidates 6.7 % conditioned vs 30.9 % not
     assert candidate_error(cond) < 0.5 * candidate_error(flat)
+
+
+def test_spectral_bands_partition_an_orthonormal_laplacian_basis():
+    from grains.embryo.radii import band_energies, spectral_bands
+
+    sm = sphere_mesh(28, 18)
+    U, band = spectral_bands(sm.n_nodes, sm.faces, 8)
+    np.testing.assert_allclose(U.T @ U, np.eye(sm.n_nodes), atol=1e-10)
+    assert band[0] == 0 and band[-1] == 7 and np.all(np.diff(band) >= 0)
+    counts = np.bincount(band)
+    assert counts.min() >= 50 and counts.max() <= 80  # 506 / 8 = 63, boundaries moved to eigenvalue gaps
+    # the first eigenvector is the constant field (eigenvalue 0): a sphere's radius is all band 0
+    np.testing.assert_allclose(np.abs(U[:, 0]), 1 / np.sqrt(sm.n_nodes), rtol=1e-8)
+    E = band_energies(np.ones((1, sm.n_nodes)), U, band)
+    assert E[0, 0] == pytest.approx(sm.n_nodes) and np.abs(E[0, 1:]).max() < 1e-18 * sm.n_nodes + 1e-12
+    # Parseval: band energies sum to the field's squared norm
+    f = np.random.default_rng(0).standard_normal((3, sm.n_nodes))
+    np.testing.assert_allclose(band_energies(f, U, band).sum(axis=1), np.sum(f**2, axis=1), rtol=1e-10)
+    # node-scale noise lives in the high bands, a smooth (l = 1-like) field in the lowest
+    smooth = sm.directions[:, 2][None]
+    assert band_energies(smooth, U, band)[0, 0] > 0.99 * np.sum(smooth**2)
+
+
+def rough_and_smooth_fields(n_each: int = 30, seed: int = 5) -> np.ndarray:
+    """Normalised radius fields on the 28 x (18 + 2) mesh: n_each smooth (node noise 0.005) then
+    n_each rough (0.05) ones, each also with a random large-scale (x, y, z-linear) bulge."""
+    sm = sphere_mesh(28, 18)
+    rng = np.random.default_rng(seed)
+    bulge = 0.05 * rng.standard_normal((2 * n_each, 3)) @ sm.directions.T
+    noise = np.r_[np.full(n_each, 0.005), np.full(n_each, 0.05)][:, None] * rng.standard_normal((2 * n_each, sm.n_nodes))
+    return 1.0 + bulge + noise
+
+
+def test_banded_draw_equals_gaussian_radii_for_equal_weights():
+    from grains.embryo.radii import banded_weighted_gaussian_radii, spectral_bands
+
+    sm = sphere_mesh(28, 18)
+    U, band = spectral_bands(sm.n_nodes, sm.faces, 8)
+    rho = rough_and_smooth_fields()
+    n = len(rho)
+    np.testing.assert_allclose(banded_weighted_gaussian_radii(rho, np.full(n, 1 / n), U, band, 0.0, np.random.default_rng(9), 4),
+                               gaussian_radii(rho, np.random.default_rng(9), 4), rtol=0, atol=1e-12)
+
+
+def test_banded_draw_has_full_rank_roughness_and_follows_the_weighted_parents():
+    # weights on 2 rough parents (ess 2): the kernel draw is a combination of 2 deviations, so its
+    # node-scale energy is chi-square with ~1 degree of freedom (coefficient of variation ~1.4);
+    # the banded draw rescales a full-rank draw, so its energy varies little; both aim at the rough
+    # parents' energy (the banded one shrunk towards the population's with prior_parents)
+    from grains.embryo.radii import band_energies, banded_weighted_gaussian_radii, spectral_bands, weighted_gaussian_radii
+
+    sm = sphere_mesh(28, 18)
+    U, band = spectral_bands(sm.n_nodes, sm.faces, 8)
+    rho = rough_and_smooth_fields()
+    w2 = np.zeros(len(rho))
+    w2[[40, 41]] = 0.5
+    kernel = band_energies(weighted_gaussian_radii(rho, w2, np.random.default_rng(1), 400) - rho.mean(0), U, band)[:, -1]
+    banded = band_energies(banded_weighted_gaussian_radii(rho, w2, U, band, 0.0, np.random.default_rng(1), 400) - rho.mean(0),
+                           U, band)[:, -1]
+    cv = lambda x: x.std() / x.mean()  # noqa: E731
+    assert cv(kernel) > 0.8  # measured 1.03 (a chi-square with 1 degree of freedom has 1.41)
+    # measured 0.28: the full-rank draw combines all 60 parents' deviations, whose top-band energy
+    # sits in the 30 rough ones (chi-square with ~30 degrees of freedom: sqrt(2/30) = 0.26)
+    assert cv(banded) < 0.4
+    # conditioning kept: weights on the 30 rough parents give their top-band energy, not the mean of all
+    rough = np.r_[np.zeros(30), np.full(30, 1 / 30)]
+    top = band_energies(rho - rho.mean(0), U, band)[:, -1]  # each parent's fluctuation energy, top band
+    drawn = band_energies(banded_weighted_gaussian_radii(rho, rough, U, band, 0.0, np.random.default_rng(2), 200) - rho.mean(0),
+                          U, band)[:, -1]
+    assert drawn.mean() == pytest.approx(top[30:].mean(), rel=0.1)  # measured +2.6 %; all parents' mean is ~half
+    assert top[30:].mean() > 1.8 * top.mean()  # measured 1.97
+    # shrinkage: with prior_parents = ess the target energy is halfway between the rough and all parents'
+    half = band_energies(banded_weighted_gaussian_radii(rho, rough, U, band, 30.0, np.random.default_rng(2), 200) - rho.mean(0),
+                         U, band)[:, -1]
+    assert half.mean() == pytest.approx(0.5 * (drawn.mean() + top.sum() / (len(rho) - 1)), rel=0.1)  # measured -0.4 %

@@ -126,3 +126,80 @@ def weighted_gaussian_radii(rho: np.ndarray, weights: np.ndarray, rng: np.random
     Xc = (rho - mean) * np.sqrt(w / denom)[:, None]
     g = rng.standard_normal(len(rho) if k is None else (k, len(rho)))
     return mean + g @ Xc
+
+
+def spectral_bands(n_nodes: int, faces: np.ndarray, n_bands: int) -> tuple[np.ndarray, np.ndarray]:
+    """The orthonormal eigenvectors U (n_nodes, n_nodes) of the mesh's graph Laplacian
+    (scipy.sparse.csgraph.laplacian of the edge adjacency; ascending eigenvalues, so columns run
+    from the large-scale shape to node-scale roughness) and the band (0..n_bands-1) of each
+    column: equal counts of eigenvectors per band, each boundary moved to the nearest eigenvalue
+    gap so no (numerically) repeated eigenspace is split — a band's projector U_b U_bᵀ then does
+    not depend on which basis of a repeated eigenspace eigh returned."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import laplacian
+    from threadpoolctl import threadpool_limits
+
+    f = np.asarray(faces)
+    i = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
+    j = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
+    A = sp.coo_matrix((np.ones(len(i)), (i, j)), shape=(n_nodes, n_nodes)).tocsr()
+    A = ((A + A.T) > 0).astype(float)
+    with threadpool_limits(limits=1):  # one basis whatever the thread count (see grains.polish.smoothing)
+        w, U = np.linalg.eigh(laplacian(A).toarray())
+    gap_ok = np.r_[True, np.diff(w) > 1e-8 * max(w[-1], 1.0)]  # a boundary may sit before index k
+    band = np.zeros(n_nodes, dtype=np.int64)
+    starts = [0]
+    for b in range(1, n_bands):
+        k = int(round(b * n_nodes / n_bands))
+        allowed = np.nonzero(gap_ok)[0]
+        k = int(allowed[np.argmin(np.abs(allowed - k))])
+        if k > starts[-1]:
+            starts.append(k)
+    for b, s in enumerate(starts):
+        band[s:] = b
+    return U, band
+
+
+def band_energies(fields: np.ndarray, U: np.ndarray, band: np.ndarray) -> np.ndarray:
+    """Energy (sum of squared coefficients) of each field (m, n_nodes) in each spectral band:
+    (m, n_bands)."""
+    coeff = np.asarray(fields, float) @ U
+    return np.stack([np.sum(coeff[:, band == b] ** 2, axis=1) for b in range(int(band.max()) + 1)], axis=1)
+
+
+def banded_weighted_gaussian_radii(rho: np.ndarray, weights: np.ndarray, U: np.ndarray, band: np.ndarray, prior_parents: float,
+                                   rng: np.random.Generator, k: int) -> np.ndarray:
+    """A conditioned draw that keeps the parents' full-rank field statistics: the field is
+    mean + shift + fluctuation, where
+    - the fluctuation is gaussian_radii's full-rank draw about the parents' mean (all n parents:
+      its roughness energy has ~n_nodes degrees of freedom, like a parent's), rescaled in each
+      spectral band b (:func:`spectral_bands`) to the kernel's weighted fluctuation energy in that
+      band, shrunk towards the population's with ``prior_parents`` pseudo-parents:
+      v_b = (ess * v_b,weighted + prior_parents * v_b,all) / (ess + prior_parents),
+      ess = 1 / sum w² the kernel's effective number of parents (a conjugate, inverse-gamma-like
+      estimate of a variance from ess observations);
+    - the shift is the kernel's weighted mean minus the population mean, shrunk by
+      ess / (ess + prior_parents) (a weighted mean of ess parents carries 1/ess of their
+      fluctuation, which the draw would otherwise add twice).
+    Why: weighted_gaussian_radii draws each field as a combination of the ~ess weighted parents'
+    deviations, so its roughness energy is chi-square with ~ess degrees of freedom: with ess of
+    1-3 (targets the copula places between the parents) the candidates' convexity spread was 6x the
+    parents' (measured on 500 synthetic parents). Equal weights and prior_parents = 0 give
+    gaussian_radii's law."""
+    w = np.asarray(weights, float)
+    n = len(rho)
+    mean = rho.mean(axis=0)
+    if n < 2:
+        return np.repeat(mean[None], k, axis=0)
+    ess = 1.0 / float(np.sum(w * w))
+    keep = ess / (ess + prior_parents)
+    wmean = w @ rho
+    Xc = rho - mean
+    population = band_energies(Xc, U, band).sum(axis=0) / (n - 1)  # (n_bands,) expected energy per draw
+    denom = 1.0 - float(np.sum(w * w))
+    local = (w @ band_energies(rho - wmean, U, band)) / denom if denom > 1e-12 else population
+    target = keep * local + (1.0 - keep) * population
+    scale = np.sqrt(np.divide(target, population, out=np.ones_like(target), where=population > 0))
+    fluct = (rng.standard_normal((k, n)) @ Xc) / np.sqrt(n - 1)
+    fluct = ((fluct @ U) * scale[band]) @ U.T
+    return mean + keep * (wmean - mean) + fluct

@@ -15,8 +15,9 @@ from shapeclone.interfaces import Embryo, Params
 from shapeclone.geometry.inertia import batch_volume_area
 from shapeclone.shape import Shape
 
-from .radii import (ellipsoid_radius, ellipsoid_volume_surface, gaussian_radii, kernel_weights,
-                    loop_subdivision_operator, node_correlations, normalised_radii, thesis_radii, weighted_gaussian_radii)
+from .radii import (banded_weighted_gaussian_radii, ellipsoid_radius, ellipsoid_volume_surface, gaussian_radii, kernel_weights,
+                    loop_subdivision_operator, node_correlations, normalised_radii, spectral_bands, thesis_radii,
+                    weighted_gaussian_radii)
 
 CONDITIONING_COLUMNS = ("volume_surface_ratio", "equivalent_diameter", "roundness", "convexity")
 
@@ -143,6 +144,14 @@ class SphericalMeshEmbryo(Embryo):
             "(gaussian mode; through their size-free fractions of the target-length ellipsoid); [] = every parent alike")
         condition_bandwidth: float = Field(0.5, gt=0.0, le=100.0, description="Gaussian kernel width of the conditioning, in "
                                            "standard deviations of each fraction across the parents")
+        condition_draw: Literal["kernel", "banded"] = Field("kernel", description="how a conditioned field is drawn: "
+            "'kernel' = a combination of the kernel-weighted parents' deviations (its roughness has ~1/sum(w²) degrees of "
+            "freedom); 'banded' = a full-rank draw over all parents, rescaled per spectral band of the mesh Laplacian to the "
+            "kernel's weighted energy and shifted by its weighted mean, both shrunk towards the population's")
+        spectral_band_count: int = Field(8, ge=1, le=64, description="spectral bands of the 'banded' draw (equal numbers of "
+                                         "Laplacian eigenvectors, from the large-scale shape to node-scale roughness)")
+        condition_prior_parents: float = Field(10.0, ge=0.0, le=1e6, description="pseudo-parents of the population's statistics "
+                                               "that the 'banded' draw's kernel mean and band energies are shrunk towards")
         min_radius_fraction: float = Field(0.05, gt=0.0, lt=1.0, description="floor of a normalised radius (keeps the mesh star-shaped)")
 
     def fit(self, parents) -> "SphericalMeshEmbryo":
@@ -169,6 +178,9 @@ class SphericalMeshEmbryo(Embryo):
         else:
             self.faces_ = self.mesh_.faces
         self.weights_ = node_correlations(self.rho_, self.neighbours_)
+        if self.params.condition_draw == "banded":
+            self.spectral_basis_, self.spectral_band_ = spectral_bands(self.mesh_.n_nodes, self.mesh_.faces,
+                                                                       self.params.spectral_band_count)
         with np.errstate(invalid="ignore", divide="ignore"):
             frac = (L[:, 1] - L[:, 2]) / (L[:, 0] - L[:, 2])
         frac = frac[np.isfinite(frac)]
@@ -193,6 +205,9 @@ class SphericalMeshEmbryo(Embryo):
         self._require_fitted()
         if self.params.radii_mode == "thesis":
             rho = np.vstack([thesis_radii(self.rho_, self.neighbours_, self.weights_, rng) for _ in range(k)])
+        elif weights is not None and self.params.condition_draw == "banded":
+            rho = banded_weighted_gaussian_radii(self.rho_, weights, self.spectral_basis_, self.spectral_band_,
+                                                 self.params.condition_prior_parents, rng, k)
         elif weights is not None:
             rho = weighted_gaussian_radii(self.rho_, weights, rng, k)
         else:
