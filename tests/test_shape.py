@@ -188,7 +188,8 @@ def test_scanline_occupancy_equals_open3d_per_point_parity():
     """Ray parity along the grid's z lines gives open3d's per-point compute_occupancy on every
     node of meshes in general position (a rotated, offset ellipsoid and capsule, a slotted
     non-convex slab); on an axis-aligned icosphere, whose pole vertex the centre line hits, the
-    suspect lines fall back to the per-point rays (no node differs off the surface)."""
+    suspect lines fall back to the per-point rays (no node differs off the surface), as do the lines
+    lying in an axis-aligned box's faces."""
     import open3d as o3d
 
     from shapeclone.geometry.levelset import fit_grid, grid_points, scanline_occupancy
@@ -197,17 +198,18 @@ def test_scanline_occupancy_equals_open3d_per_point_parity():
     R[:3, :3] = Rotation.from_euler("xyz", [0.3, 0.9, -0.4]).as_matrix()
     meshes = [trimesh.creation.icosphere(4, 1.0).apply_scale([1.5, 1.0, 0.6]).apply_transform(R).apply_translation((0.31, -0.17, 2.2)),
               trimesh.creation.capsule(2.0, 0.5).apply_transform(R),
-              trimesh.creation.icosphere(3, 1.0)]
+              trimesh.creation.icosphere(3, 1.0),
+              trimesh.creation.box((2.0, 2.0, 2.0))]  # grid lines lie in its faces, seen edge-on
     for mesh in meshes:
         origin, spacing, shape = fit_grid(mesh.bounds, 37, 2)
         scene = o3d.t.geometry.RaycastingScene()
         scene.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)), o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)))
         pts = grid_points(origin, spacing, shape).astype(np.float32)
         reference = scene.compute_occupancy(o3d.core.Tensor(pts)).numpy().reshape(shape).astype(bool)
-        got = scanline_occupancy(scene, origin, spacing, shape)
+        got = scanline_occupancy(mesh.vertices, mesh.faces, origin, spacing, shape)
         off_surface = (scene.compute_distance(o3d.core.Tensor(pts)).numpy() > 1e-3 * spacing).reshape(shape)
         assert np.array_equal(got[off_surface], reference[off_surface])
-        assert 0.05 < got.mean() < 0.6
+        assert 0.05 < got.mean() < 0.7  # the box fills 65 % of its grid
 
 
 def test_narrow_band_distances_equal_the_library_closest_points():

@@ -266,3 +266,86 @@ def extend_beyond_band(phi, in_band, spacing):
                 d = abs(q) + spacing * np.sqrt(out[k])
                 res[i, j, k] = -d if phi[i, j, k] < 0 else d
     return res
+
+
+@njit(cache=True)
+def scanline_parity(V, F, origin, spacing, nx, ny, nz):
+    """(inside (nx, ny, nz), suspect (nx, ny)): ray parity along the grid's z lines. Each triangle
+    is projected onto the xy plane; every z line through its projection's interior crosses it once,
+    at the z of its barycentric combination, and flips the parity of the nodes above. A line
+    within 1e-7 spacings of a projected edge or vertex (a graze, or a hit on a shared edge that
+    both triangles might count), through a triangle seen edge-on, or with an odd number of
+    crossings, is marked suspect: its nodes need another test."""
+    flips = np.zeros((nx, ny, nz + 1), np.uint8)
+    count = np.zeros((nx, ny), np.int64)
+    suspect = np.zeros((nx, ny), np.bool_)
+    inv = 1.0 / spacing
+    eps = 1e-7 * spacing
+    for f in range(F.shape[0]):
+        ax, ay, az = V[F[f, 0], 0], V[F[f, 0], 1], V[F[f, 0], 2]
+        bx, by, bz = V[F[f, 1], 0], V[F[f, 1], 1], V[F[f, 1], 2]
+        cx, cy, cz = V[F[f, 2], 0], V[F[f, 2], 1], V[F[f, 2], 2]
+        i0 = max(int(np.ceil((min(ax, bx, cx) - eps - origin[0]) * inv)), 0)
+        i1 = min(int(np.floor((max(ax, bx, cx) + eps - origin[0]) * inv)), nx - 1)
+        j0 = max(int(np.ceil((min(ay, by, cy) - eps - origin[1]) * inv)), 0)
+        j1 = min(int(np.floor((max(ay, by, cy) + eps - origin[1]) * inv)), ny - 1)
+        if i0 > i1 or j0 > j1:
+            continue
+        area2 = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+        lab = np.sqrt((bx - ax) ** 2 + (by - ay) ** 2)
+        lbc = np.sqrt((cx - bx) ** 2 + (cy - by) ** 2)
+        lca = np.sqrt((ax - cx) ** 2 + (ay - cy) ** 2)
+        longest = max(lab, lbc, lca)
+        if abs(area2) <= eps * longest:
+            # seen edge-on: lines on its projected segment lie in its plane
+            for i in range(i0, i1 + 1):
+                px = origin[0] + spacing * i
+                for j in range(j0, j1 + 1):
+                    py = origin[1] + spacing * j
+                    if longest == 0.0:
+                        near = abs(px - ax) <= eps and abs(py - ay) <= eps
+                    else:
+                        # distance from p to the longest projected edge's segment
+                        if longest == lab:
+                            ux, uy, vx, vy = ax, ay, bx, by
+                        elif longest == lbc:
+                            ux, uy, vx, vy = bx, by, cx, cy
+                        else:
+                            ux, uy, vx, vy = cx, cy, ax, ay
+                        dx, dy = vx - ux, vy - uy
+                        s = ((px - ux) * dx + (py - uy) * dy) / (longest * longest)
+                        s = min(max(s, 0.0), 1.0)
+                        qx, qy = ux + s * dx - px, uy + s * dy - py
+                        near = qx * qx + qy * qy <= eps * eps
+                    if near:
+                        suspect[i, j] = True
+            continue
+        sign = 1.0 if area2 > 0.0 else -1.0
+        for i in range(i0, i1 + 1):
+            px = origin[0] + spacing * i
+            for j in range(j0, j1 + 1):
+                py = origin[1] + spacing * j
+                # twice the signed areas of p with each edge: the barycentric weights of c, a, b
+                wc = sign * ((bx - ax) * (py - ay) - (by - ay) * (px - ax))
+                wa = sign * ((cx - bx) * (py - by) - (cy - by) * (px - bx))
+                wb = sign * ((ax - cx) * (py - cy) - (ay - cy) * (px - cx))
+                if wa < -eps * lbc or wb < -eps * lca or wc < -eps * lab:
+                    continue
+                if wa <= eps * lbc or wb <= eps * lca or wc <= eps * lab:
+                    suspect[i, j] = True
+                    continue
+                z = (wa * az + wb * bz + wc * cz) / (sign * area2)
+                k = int(np.ceil((z - origin[2]) * inv))
+                k = min(max(k, 0), nz)
+                flips[i, j, k] ^= 1
+                count[i, j] += 1
+    inside = np.zeros((nx, ny, nz), np.bool_)
+    for i in range(nx):
+        for j in range(ny):
+            if count[i, j] & 1:
+                suspect[i, j] = True
+            p = 0
+            for k in range(nz):
+                p ^= flips[i, j, k]
+                inside[i, j, k] = p == 1
+    return inside, suspect

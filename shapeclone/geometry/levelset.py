@@ -95,48 +95,46 @@ def open3d_or_none():
         return None
 
 
-def scanline_occupancy(scene, origin: np.ndarray, spacing: float, shape: tuple[int, int, int]) -> np.ndarray:
-    """Inside mask of a closed mesh (an open3d RaycastingScene) on the grid, by ray parity along
-    each z line of the grid: one ray per line from below the grid lists its surface crossings
-    (open3d ``list_intersections``), and a node is inside when an odd number of them lies below it.
+def open3d_scene(vertices: np.ndarray, faces: np.ndarray):
+    """An open3d RaycastingScene holding the mesh (needs open3d: a clear error without it)."""
+    o3d = open3d_or_none()
+    if o3d is None:
+        raise ShapeError("this level-set path needs open3d (pip install open3d; apt-get install libusb-1.0-0)")
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, np.float32)), o3d.core.Tensor(np.asarray(faces, np.uint32)))
+    return scene
+
+
+def scanline_occupancy(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, spacing: float,
+                       shape: tuple[int, int, int], scene=None) -> np.ndarray:
+    """Inside mask of a closed mesh on the grid, by ray parity along each z line of the grid: every
+    triangle's xy projection lists the lines through it, each crossing flips the parity of the
+    nodes above it (compiled: ``_compiled.scanline_parity``).
 
     Why: open3d's ``compute_occupancy`` casts one ray per grid point, 91 125 rays for a 45³ grid
     (~10 ms); the 2 025 lines give the same parity (a closed surface is crossed an even number of
     times along a whole line, so the crossings below a point have the parity of those above) for
-    ~1 ms. A line that may have grazed an edge or a vertex (an odd crossing count, or two
-    crossings within 1e-4 spacing) falls back to ``compute_occupancy`` for its points. Tested equal to ``compute_occupancy`` in tests/test_shape.py.
+    ~0.3 ms (open3d's ``list_intersections`` on the lines took ~1.2 ms on both cores). A line that
+    may have grazed an edge or a vertex (within 1e-7 spacings of one in projection, through a
+    triangle seen edge-on, or an odd crossing count) falls back to ``compute_occupancy`` for its
+    points (``scene``: an open3d RaycastingScene of the mesh, built here when needed). Tested equal
+    to ``compute_occupancy`` in tests/test_shape.py.
     """
-    import open3d as o3d
+    from ._compiled import scanline_parity  # numba, imported on first use
 
-    nx, ny, nz = shape
-    ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
-    start = np.column_stack([origin[0] + spacing * ii.ravel(), origin[1] + spacing * jj.ravel(),
-                             np.full(nx * ny, origin[2] - spacing)])
-    rays = np.hstack([start, np.tile([0.0, 0.0, 1.0], (nx * ny, 1))]).astype(np.float32)
-    hits = scene.list_intersections(o3d.core.Tensor(rays))
-    splits = hits["ray_splits"].numpy().astype(np.int64)
-    t = hits["t_hit"].numpy().astype(float)
-    counts = np.diff(splits)
-    line = np.repeat(np.arange(nx * ny), counts)
-    # node k of a line sits at t = (k + 1) spacing: a crossing at t flips the parity of every
-    # node with k >= ceil(t / spacing - 1)
-    first = np.clip(np.ceil(t / spacing - 1.0).astype(np.int64), 0, nz)
-    flips = np.zeros((nx * ny, nz + 1), np.int64)
-    np.add.at(flips, (line, first), 1)
-    inside = (np.cumsum(flips[:, :nz], axis=1) & 1).astype(bool)
-    # a line through an edge or a vertex reports one crossing per triangle there (or none): such
-    # lines (an odd count, or two crossings at the same place) get the per-point ray instead
-    order = np.lexsort((t, line))
-    same = (np.diff(line[order]) == 0) & (np.diff(t[order]) < 1e-4 * spacing)
-    suspect = counts & 1
-    suspect[line[order][1:][same]] = 1
-    odd = np.flatnonzero(suspect)
-    if len(odd):
+    nx, ny, nz = (int(n) for n in shape)
+    inside, suspect = scanline_parity(np.ascontiguousarray(vertices, dtype=float), np.ascontiguousarray(faces, dtype=np.int64),
+                                      np.asarray(origin, float), float(spacing), nx, ny, nz)
+    if suspect.any():
+        import open3d as o3d
+
+        scene = open3d_scene(vertices, faces) if scene is None else scene
+        ii, jj = np.nonzero(suspect)
         k = np.arange(nz)
-        pts = np.column_stack([np.repeat(start[odd, 0], nz), np.repeat(start[odd, 1], nz),
-                               np.tile(origin[2] + spacing * k, len(odd))]).astype(np.float32)
-        inside[odd] = scene.compute_occupancy(o3d.core.Tensor(pts)).numpy().reshape(len(odd), nz).astype(bool)
-    return inside.reshape(shape)
+        pts = np.column_stack([np.repeat(origin[0] + spacing * ii, nz), np.repeat(origin[1] + spacing * jj, nz),
+                               np.tile(origin[2] + spacing * k, len(ii))]).astype(np.float32)
+        inside[ii, jj] = scene.compute_occupancy(o3d.core.Tensor(pts)).numpy().reshape(len(ii), nz).astype(bool)
+    return inside
 
 
 def banded_signed_distance(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, spacing: float,
@@ -162,13 +160,11 @@ def banded_signed_distance(vertices: np.ndarray, faces: np.ndarray, origin: np.n
     """
     if not band >= 1.0:
         raise ValueError(f"band must be >= 1 spacing (both ends of a grid edge crossing the surface lie within one), got {band}")
-    o3d = open3d_or_none()
-    if o3d is None:
-        raise ShapeError("the banded signed distance needs open3d (pip install open3d; apt-get install libusb-1.0-0)")
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, np.float32)), o3d.core.Tensor(np.asarray(faces, np.uint32)))
-    inside = scanline_occupancy(scene, np.asarray(origin, float), spacing, shape)
+    inside = scanline_occupancy(vertices, faces, np.asarray(origin, float), spacing, shape)
     if not inside.any() or inside.all():
+        import open3d as o3d
+
+        scene = open3d_scene(vertices, faces)
         pts = grid_points(np.asarray(origin, float), spacing, shape).astype(np.float32)
         d = scene.compute_distance(o3d.core.Tensor(pts)).numpy().reshape(shape)
         return np.where(inside, -d, d)
@@ -190,7 +186,9 @@ def banded_signed_distance(vertices: np.ndarray, faces: np.ndarray, origin: np.n
         flat = np.flatnonzero(in_band.ravel())[on_surface]
         ijk = np.column_stack(np.unravel_index(flat, shape))
         pts = (np.asarray(origin, float) + spacing * ijk).astype(np.float32)
-        np.put(inside, flat, scene.compute_occupancy(o3d.core.Tensor(pts)).numpy().astype(bool))
+        import open3d as o3d
+
+        np.put(inside, flat, open3d_scene(vertices, faces).compute_occupancy(o3d.core.Tensor(pts)).numpy().astype(bool))
     phi = np.where(inside, -1.0, 1.0)  # the sign everywhere, the distance in the band
     phi[in_band] *= d
     if not in_band.all():
