@@ -70,7 +70,8 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
           radii_mode: str = "gaussian", candidates: int = 64, prune: bool = True, baseline: bool = False,
           condition_bandwidth: float | None = None, condition_on: list[str] | None = None,
           attempts_per_target: int = 1, require_polish_target: bool = False, copula_columns: list[str] | None = None,
-          condition_draw: str | None = None, condition_prior_parents: float | None = None) -> Cloner:
+          condition_draw: str | None = None, condition_prior_parents: float | None = None,
+          condition_min_parents: float | None = None) -> Cloner:
     """28 x (18 + 2) embryo, 45³ level sets, V/A QC at ``tolerance`` (thesis: 1 %). With ``prune``
     and the QC in mode='target' the polisher stops clones whose V/A cannot pass that QC
     (``volume_surface_tolerance``; no verdict changes, see tests/test_polish_qc.py). ``baseline``:
@@ -83,6 +84,8 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
         embryo_extra["condition_draw"] = condition_draw
     if condition_prior_parents is not None:
         embryo_extra["condition_prior_parents"] = condition_prior_parents
+    if condition_min_parents is not None:
+        embryo_extra["condition_min_parents"] = condition_min_parents
     if baseline:
         polish["keep_lengths"] = False
         embryo_extra["condition_on"] = []
@@ -224,7 +227,8 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
                candidates=args.candidates, condition_bandwidth=args.condition_bandwidth,
                condition_on=args.condition_on, attempts_per_target=args.attempts_per_target,
                require_polish_target=args.require_polish_target, copula_columns=args.copula_columns,
-               condition_draw=args.condition_draw, condition_prior_parents=args.condition_prior_parents).fit(parents)
+               condition_draw=args.condition_draw, condition_prior_parents=args.condition_prior_parents,
+               condition_min_parents=args.condition_min_parents).fit(parents)
     if args.acceptance_attempts:
         acc = acceptance_by_target(cl, args.acceptance_attempts, args.seed)
         print(f"\n== {name}: acceptance by target quartile ({args.acceptance_attempts} attempts) ==")
@@ -264,6 +268,8 @@ def main() -> None:
     ap.add_argument("--condition-on", nargs="*", default=None, help="embryo condition_on columns (default: the embryo's)")
     ap.add_argument("--condition-draw", default=None, choices=["kernel", "banded"], help="embryo condition_draw (default: the "
                     "embryo's)")
+    ap.add_argument("--condition-min-parents", type=float, default=None, help="embryo condition_min_parents (default: the "
+                    "embryo's)")
     ap.add_argument("--condition-prior-parents", type=float, default=None, help="embryo condition_prior_parents (default: the "
                     "embryo's)")
     ap.add_argument("--attempts-per-target", type=int, default=1, help="candidates grown per sampled target set before "
@@ -284,7 +290,8 @@ def main() -> None:
                  "config_polisher_prune": not args.no_prune, "config_baseline": args.baseline,
                  "config_candidates": args.candidates, "config_condition_bandwidth": args.condition_bandwidth,
                  "config_condition_on": args.condition_on, "config_condition_draw": args.condition_draw,
-                 "config_condition_prior_parents": args.condition_prior_parents, "config_attempts_per_target": args.attempts_per_target,
+                 "config_condition_prior_parents": args.condition_prior_parents,
+                 "config_condition_min_parents": args.condition_min_parents, "config_attempts_per_target": args.attempts_per_target,
                  "config_require_polish_target": args.require_polish_target, "config_copula_columns": args.copula_columns, **machine()}
     cases = {}
     if args.snow_clones or args.acceptance_attempts:

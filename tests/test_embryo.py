@@ -157,6 +157,24 @@ def test_weighted_gaussian_radii_equal_weights_and_concentrated_weights():
     np.testing.assert_allclose(draws, np.broadcast_to(rho[-1], draws.shape), atol=1e-6)
 
 
+def test_kernel_widens_until_enough_parents_carry_the_weight():
+    # 1-D features 0..99: at bandwidth 0.05 sd (~1.4 features) about 5 parents carry the weight of
+    # a target at 50; asking for 20 widens the kernel until Kish's 1/sum(w²) is 20 (bisection to
+    # 1e-6), centred on the same target; asking for more than there are gives every parent alike;
+    # enough already: the weights are unchanged
+    from grains.embryo.radii import kernel_weights
+
+    features = np.arange(100.0)[:, None]
+    narrow = kernel_weights(features, np.array([50.0]), 0.05)
+    assert 1.0 / np.sum(narrow ** 2) == pytest.approx(5.1, abs=0.2)
+    wide = kernel_weights(features, np.array([50.0]), 0.05, min_effective=20)
+    assert 1.0 / np.sum(wide ** 2) == pytest.approx(20.0, rel=1e-5)
+    assert int(np.argmax(wide)) == 50 and wide[40] == pytest.approx(wide[60])
+    every = kernel_weights(features, np.array([50.0]), 0.05, min_effective=1e6)
+    assert 1.0 / np.sum(every ** 2) == pytest.approx(100.0, rel=1e-3)
+    np.testing.assert_array_equal(kernel_weights(features, np.array([50.0]), 0.05, min_effective=3), narrow)
+
+
 def test_conditioned_field_follows_the_target_roughness():
     # 20 smooth and 20 rough ellipsoid parents with their measured V/A: a V/A target at the rough
     # parents' fraction of the ellipsoid V/A draws its field from them, so the grown candidates'

@@ -98,20 +98,44 @@ def ellipsoid_volume_surface(lengths: np.ndarray) -> np.ndarray:
     return volume / area
 
 
-def kernel_weights(features: np.ndarray, target: np.ndarray, bandwidth: float) -> np.ndarray:
+def kernel_weights(features: np.ndarray, target: np.ndarray, bandwidth: float, min_effective: float = 0.0) -> np.ndarray:
     """Normalised Gaussian kernel weights (n,) of the rows of ``features`` (n, m) around ``target``
     (m,), each feature in units of its standard deviation across the rows times ``bandwidth``
     (a constant feature is ignored). Far from every row the weights still sum to 1 (the nearest
-    rows dominate), computed stably in log space."""
+    rows dominate), computed stably in log space.
+
+    ``min_effective``: where fewer than that many rows carry the weight (the effective number
+    1 / sum w², Kish's), the bandwidth is widened (bisection in log bandwidth) until that many
+    do (capped at n). Why: a conditioned draw combines the deviations of only ~1 / sum w² parents,
+    so its roughness is chi-square with that few degrees of freedom; targets that fall between
+    parents (a copula's often do) otherwise get fields built from one to three parents."""
     X = np.asarray(features, float)
     sd = X.std(axis=0)
     use = sd > 0
     if not np.any(use):
         return np.full(len(X), 1.0 / len(X))
-    z = (X[:, use] - np.asarray(target, float)[use]) / (bandwidth * sd[use])
-    logw = -0.5 * np.sum(z * z, axis=1)
-    w = np.exp(logw - logw.max())
-    return w / w.sum()
+    z = (X[:, use] - np.asarray(target, float)[use]) / sd[use]
+    d2 = np.sum(z * z, axis=1)
+
+    def at(bw: float) -> np.ndarray:
+        logw = -0.5 * d2 / (bw * bw)
+        w = np.exp(logw - logw.max())
+        return w / w.sum()
+
+    w = at(bandwidth)
+    need = min(float(min_effective), float(len(X)) * (1.0 - 1e-9))
+    if need <= 1.0 or 1.0 / np.sum(w * w) >= need:
+        return w
+    lo, hi = np.log(bandwidth), np.log(bandwidth) + np.log(2.0)
+    while 1.0 / np.sum(at(np.exp(hi)) ** 2) < need and hi < np.log(bandwidth) + 30.0:
+        lo, hi = hi, hi + np.log(2.0)
+    for _ in range(30):  # the effective number grows with the bandwidth
+        mid = 0.5 * (lo + hi)
+        if 1.0 / np.sum(at(np.exp(mid)) ** 2) < need:
+            lo = mid
+        else:
+            hi = mid
+    return at(np.exp(hi))
 
 
 def weighted_gaussian_radii(rho: np.ndarray, weights: np.ndarray, rng: np.random.Generator, k: int | None = None) -> np.ndarray:

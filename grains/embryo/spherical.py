@@ -152,6 +152,9 @@ class SphericalMeshEmbryo(Embryo):
                                          "Laplacian eigenvectors, from the large-scale shape to node-scale roughness)")
         condition_prior_parents: float = Field(10.0, ge=0.0, le=1e6, description="pseudo-parents of the population's statistics "
                                                "that the 'banded' draw's kernel mean and band energies are shrunk towards")
+        condition_min_parents: float = Field(0.0, ge=0.0, le=1e6, description="widen the conditioning kernel for a target "
+                                             "until at least this many parents carry its weight (Kish's effective number "
+                                             "1/sum(w²)); 0 = the fixed bandwidth")
         min_radius_fraction: float = Field(0.05, gt=0.0, lt=1.0, description="floor of a normalised radius (keeps the mesh star-shaped)")
 
     def fit(self, parents) -> "SphericalMeshEmbryo":
@@ -198,7 +201,8 @@ class SphericalMeshEmbryo(Embryo):
             return None
         target = shape_fractions(lengths, {c: float(targets[c]) for c in cols})
         features = np.column_stack([self.condition_features_[c] for c in cols])
-        return kernel_weights(features, np.array([float(target[c]) for c in cols]), self.params.condition_bandwidth)
+        return kernel_weights(features, np.array([float(target[c]) for c in cols]), self.params.condition_bandwidth,
+                              self.params.condition_min_parents)
 
     def radius_fields(self, rng: np.random.Generator, k: int = 1, weights: np.ndarray | None = None) -> np.ndarray:
         """(k, n_nodes) normalised radius fields; ``weights`` (gaussian mode) weight the parents."""
