@@ -1,6 +1,7 @@
 """Clone throughput at the thesis settings: 28 x (18 + 2) embryo, 45³ level sets, 1 % V/A QC.
 
-Per chain: wall ms per accepted clone and acceptance rate with 1 and 2 workers
+Per chain: wall ms per accepted clone (whole run, and steady: after the first batch of outcomes
+arrived, so without the cluster's start) and acceptance rate with 1 and 2 workers
 (shapeclone.cloning.Cloner, Dask local processes for 2), peak resident memory, and a per-stage
 breakdown (median ms per attempt of sample / grow / polish / QC, and per accepted clone of the
 level set and descriptors) from the same steps driven in this process.
@@ -78,16 +79,27 @@ def main() -> None:
     cb.measure(parents)
     out: dict = {"config_mesh": "28x(18+2)", "config_levelset_resolution": 45, "config_qc_tolerance": 0.01,
                  "config_clones": args.clones, "config_parents": "snow.tif (%d grains)" % len(parents), **cb.machine()}
-    print(f"{'chain':8s} {'workers':>7s} {'ms/accepted clone':>18s} {'acceptance':>10s} {'peak MiB':>9s}")
+    print(f"{'chain':8s} {'workers':>7s} {'ms/accepted clone':>18s} {'steady ms/clone':>15s} {'acceptance':>10s} {'peak MiB':>9s}")
     for name in args.chains:
         for w in args.workers:
             cl = cb.chain(count=args.clones, **CHAINS[name]).fit(parents)
-            run = cl.clone(args.clones, seed=args.seed, workers=w, progress=False)
-            s = run.summary()
-            out[f"{name}_w{w}_ms_per_clone"] = s["ms_per_clone"]
-            out[f"{name}_w{w}_acceptance_rate"] = s["acceptance_rate"]
+            # the whole run's wall time (as a user sees it: with two workers it includes starting
+            # the Dask cluster, shipping the fitted chain and loading numba's cache in each
+            # worker, ~2-3 s), and the steady rate after the first batch of outcomes arrived
+            t0 = time.perf_counter()
+            arrivals, attempts = [], 0
+            for outcome in cl.iter_clones(args.clones, seed=args.seed, workers=w):
+                arrivals.append(time.perf_counter() - t0)
+                attempts += outcome.attempts
+            wall_ms = 1e3 * arrivals[-1] / args.clones
+            first = int(np.searchsorted(arrivals, arrivals[0], side="right"))
+            steady_ms = 1e3 * (arrivals[-1] - arrivals[first - 1]) / max(args.clones - first, 1)
+            rate = args.clones / attempts
+            out[f"{name}_w{w}_ms_per_clone"] = wall_ms
+            out[f"{name}_w{w}_steady_ms_per_clone"] = steady_ms
+            out[f"{name}_w{w}_acceptance_rate"] = rate
             out[f"{name}_w{w}_peak_rss_mib"] = cb.peak_rss_mib()
-            print(f"{name:8s} {w:7d} {s['ms_per_clone']:18.0f} {s['acceptance_rate']:10.1%} {cb.peak_rss_mib():9.0f}")
+            print(f"{name:8s} {w:7d} {wall_ms:18.0f} {steady_ms:15.0f} {rate:10.1%} {cb.peak_rss_mib():9.0f}")
         cl = cb.chain(count=args.clones, **CHAINS[name]).fit(parents)
         br = stage_breakdown(cl, max(5, args.clones // 4), args.seed)
         for k, v in br.items():
