@@ -67,16 +67,17 @@ def measure(parents: Population, names=PARENT_DESCRIPTORS) -> None:
 
 
 def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: float = 0.01, count: int = 100,
-          radii_mode: str = "gaussian", candidates: int = 64, prune: bool = True, baseline: bool = False,
+          radii_mode: str = "gaussian", candidates: int = 64, prune: bool = False, baseline: bool = False,
           condition_bandwidth: float | None = None, condition_on: list[str] | None = None,
           attempts_per_target: int = 1, require_polish_target: bool = False, copula_columns: list[str] | None = None,
           condition_draw: str | None = None, condition_prior_parents: float | None = None,
           condition_min_parents: float | None = None) -> Cloner:
     """28 x (18 + 2) embryo, 45³ level sets, V/A QC at ``tolerance`` (thesis: 1 %). With ``prune``
-    and the QC in mode='target' the polisher stops clones whose V/A cannot pass that QC
-    (``volume_surface_tolerance``; no verdict changes, see tests/test_polish_qc.py). ``baseline``:
+    (off, as the polisher's default) and the QC in mode='target' the polisher stops clones whose
+    V/A cannot pass that QC (``volume_surface_tolerance``; rare verdict changes, see
+    tests/test_polish_qc.py). ``baseline``:
     the chain before the embryo's conditioning and the polisher's length keeping (both off)."""
-    polish = {"volume_surface_tolerance": tolerance} if prune and qc_mode == "target" else {}
+    polish = {"prune": True, "volume_surface_tolerance": tolerance} if prune and qc_mode == "target" else {"prune": False}
     embryo_extra = {} if condition_bandwidth is None else {"condition_bandwidth": condition_bandwidth}
     if condition_on is not None:
         embryo_extra["condition_on"] = condition_on
@@ -223,7 +224,7 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
     parents = at_clone_resolution(parents)
     measure(parents)
     t_measure = time.perf_counter() - t
-    cl = chain(args.sampler, args.qc_mode, args.tolerance, n_clones, prune=not args.no_prune, baseline=args.baseline,
+    cl = chain(args.sampler, args.qc_mode, args.tolerance, n_clones, prune=args.prune, baseline=args.baseline,
                candidates=args.candidates, condition_bandwidth=args.condition_bandwidth,
                condition_on=args.condition_on, attempts_per_target=args.attempts_per_target,
                require_polish_target=args.require_polish_target, copula_columns=args.copula_columns,
@@ -258,7 +259,8 @@ def main() -> None:
     ap.add_argument("--sampler", default="gaussian_copula", choices=["gaussian_copula", "gsc_histogram"])
     ap.add_argument("--qc-mode", default="target", choices=["target", "conditional"])
     ap.add_argument("--tolerance", type=float, default=0.01)
-    ap.add_argument("--no-prune", action="store_true", help="polish every clone fully (the polisher before V/A pruning)")
+    ap.add_argument("--prune", action="store_true", help="the polisher's V/A pruning (off by default since the level set "
+                    "became cheap)")
     ap.add_argument("--baseline", action="store_true", help="the chain before target-conditioned radius fields and "
                     "post-polish length keeping (embryo condition_on=[], polisher keep_lengths=False)")
     ap.add_argument("--acceptance-attempts", type=int, default=0, help="before cloning, this many single attempts to "
@@ -287,7 +289,7 @@ def main() -> None:
     out: dict = {"config_sampler": args.sampler, "config_qc_mode": args.qc_mode, "config_qc_tolerance": args.tolerance,
                  "config_mesh": "28x(18+2)", "config_levelset_resolution": 45, "config_seed": args.seed,
                  "config_resamples": args.resamples, "config_workers": args.workers,
-                 "config_polisher_prune": not args.no_prune, "config_baseline": args.baseline,
+                 "config_polisher_prune": args.prune, "config_baseline": args.baseline,
                  "config_candidates": args.candidates, "config_condition_bandwidth": args.condition_bandwidth,
                  "config_condition_on": args.condition_on, "config_condition_draw": args.condition_draw,
                  "config_condition_prior_parents": args.condition_prior_parents,

@@ -20,9 +20,12 @@ import numpy as np
 import clone_accuracy as cb
 
 CHAINS = {
-    "copula": dict(sampler="gaussian_copula", qc_mode="target", radii_mode="gaussian", candidates=32),
-    # the same chain with the polisher before V/A pruning (for the before/after ratio on one box)
-    "copula_unpruned": dict(sampler="gaussian_copula", qc_mode="target", radii_mode="gaussian", candidates=32, prune=False),
+    # the default chain (64 candidates, polisher without V/A pruning)
+    "copula": dict(sampler="gaussian_copula", qc_mode="target", radii_mode="gaussian", candidates=64),
+    "copula_pruned": dict(sampler="gaussian_copula", qc_mode="target", radii_mode="gaussian", candidates=64, prune=True),
+    # the chain this benchmark ran before 2026-12-14 (32 candidates, pruned), for the figures in docs/cloning.md
+    "copula32": dict(sampler="gaussian_copula", qc_mode="target", radii_mode="gaussian", candidates=32, prune=True),
+    "copula32_unpruned": dict(sampler="gaussian_copula", qc_mode="target", radii_mode="gaussian", candidates=32),
     "thesis": dict(sampler="gsc_histogram", qc_mode="conditional", radii_mode="thesis", candidates=1),
 }
 
@@ -70,7 +73,7 @@ def stage_breakdown(cl, n_accept: int, seed: int) -> dict[str, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--clones", type=int, default=40, help="accepted clones per run")
-    ap.add_argument("--chains", nargs="+", default=list(CHAINS), choices=list(CHAINS))
+    ap.add_argument("--chains", nargs="+", default=["copula", "copula_pruned", "thesis"], choices=list(CHAINS))
     ap.add_argument("--workers", nargs="+", type=int, default=[1, 2])
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--output", default=str(Path(__file__).parent / "results" / "clone_throughput.json"))

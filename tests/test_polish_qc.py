@@ -142,7 +142,7 @@ def test_volume_surface_pruning_rarely_changes_an_outcome():
                 shape = grown.with_vertices(grown.mesh.vertices)
                 shape.alternatives = grown.alternatives
                 # keep_lengths=False: see test_pruning_with_kept_lengths_rarely_changes_a_verdict
-                res = LaplacianPolisher(volume_surface_tolerance=0.01 if prune else None,
+                res = LaplacianPolisher(prune=prune, volume_surface_tolerance=0.01 if prune else None,
                                         keep_lengths=False).polish(shape, t, np.random.default_rng(0))
                 ok = qc.check(res.shape, t, np.random.default_rng(0)).accepted
                 verdicts[prune].append((ok, res.reached if ok else None))
@@ -159,13 +159,19 @@ def test_pruning_tolerance_comes_from_the_bound_quality_control():
     from grains.polish.laplacian import LaplacianPolisher
     from grains.quality.checks import DiameterCheck, VolumeSurfaceCheck
 
-    pol = LaplacianPolisher()
+    default = LaplacianPolisher()  # pruning is off by default: bound or not, no tolerance
+    default.bind_quality_controls([VolumeSurfaceCheck(tolerance=0.015)])
+    assert default.va_tolerance is None
+    pol = LaplacianPolisher(prune=True)
     assert pol.va_tolerance is None
     pol.bind_quality_controls([DiameterCheck(tolerance=0.02), VolumeSurfaceCheck(tolerance=0.015)])
     assert pol.va_tolerance == 0.015
     pol.bind_quality_controls([VolumeSurfaceCheck(tolerance=0.015, mode="conditional")])
     assert pol.va_tolerance is None  # a conditional reference is not the target V/A: no pruning
-    assert LaplacianPolisher(volume_surface_tolerance=0.03).va_tolerance == 0.03
+    assert LaplacianPolisher(prune=True, volume_surface_tolerance=0.03).va_tolerance == 0.03
+    off = LaplacianPolisher(prune=False, volume_surface_tolerance=0.03)  # off wins over both sources
+    off.bind_quality_controls([VolumeSurfaceCheck(tolerance=0.015)])
+    assert off.va_tolerance is None
 
 
 def test_polished_clone_keeps_the_embryos_principal_lengths(rough_clone):
@@ -228,7 +234,7 @@ def test_pruning_with_kept_lengths_rarely_changes_a_verdict():
             for prune in (True, False):
                 shape = grown.with_vertices(grown.mesh.vertices)
                 shape.alternatives = grown.alternatives
-                res = LaplacianPolisher(volume_surface_tolerance=0.01 if prune else None).polish(shape, t, np.random.default_rng(0))
+                res = LaplacianPolisher(prune=prune, volume_surface_tolerance=0.01 if prune else None).polish(shape, t, np.random.default_rng(0))
                 ok[prune] = qc.check(res.shape, t, np.random.default_rng(0)).accepted
                 evals[prune] += res.iterations
             differ += ok[True] != ok[False]

@@ -52,9 +52,9 @@ class LaplacianPolisher(Polisher):
     them are smoothed by the found time (one matrix product) and the one nearest the V/A and
     equivalent-diameter targets is returned, its roundness re-measured (one more evaluation).
 
-    Pruning (``volume_surface_tolerance``; when None, the tolerance of the V/A quality control
-    the clone loop binds to the polisher, if that check uses the clone's own target; off for a
-    conditional reference): V/A after any diffusion time is cheap
+    Pruning (``prune``, off by default; tolerance ``volume_surface_tolerance``, or when None that
+    of the V/A quality control the clone loop binds to the polisher, if that check uses the
+    clone's own target; never for a conditional reference): V/A after any diffusion time is cheap
     (one product in the eigenbasis for all siblings), roundness is not (a 45³ level set). So the
     V/A of every sibling is computed on a grid of times (0, 1/16, 1/8, ... ``max_time``) and the
     intervals where some sibling can lie within the tolerance of the target V/A are kept; as
@@ -91,6 +91,10 @@ class LaplacianPolisher(Polisher):
         length_iterations: int = Field(2, ge=1, le=10, description="fixed-point passes of that length matching")
         length_prune_margin: float = Field(0.0, ge=0.0, le=0.5, description="with keep_lengths, relative V/A margin added to "
                                            "the pruning window (its V/A grid holds the stretch axes fixed, an approximation)")
+        prune: bool = Field(False, description="stop polishing a clone as soon as its V/A cannot pass the V/A check (see "
+                            "volume_surface_tolerance); off by default since the level set became cheap (7 ms): the V/A "
+                            "grid then costs more than the evaluations it saves (measured: 130 vs 172 ms per accepted "
+                            "snow clone with 64 candidates)")
         volume_surface_tolerance: float | None = Field(None, gt=0.0, le=1.0, description="relative V/A tolerance of the "
                                                        "volume_surface check (mode='target'); stop polishing a clone as soon "
                                                        "as no reachable diffusion time can give any sibling a V/A within it. "
@@ -136,7 +140,9 @@ class LaplacianPolisher(Polisher):
     def va_tolerance(self) -> float | None:
         """The V/A tolerance used for pruning: ``volume_surface_tolerance`` when set, else that of
         a bound quality control checking V/A against the clone's own target (``mode='target'``);
-        None (no pruning) for a conditional reference, which is not the target V/A."""
+        None (no pruning) for a conditional reference, which is not the target V/A, or with ``prune`` off."""
+        if not self.params.prune:
+            return None
         if self.params.volume_surface_tolerance is not None:
             return self.params.volume_surface_tolerance
         for qc in getattr(self, "quality_controls", ()):
