@@ -179,10 +179,12 @@ def banded_signed_distance(vertices: np.ndarray, faces: np.ndarray, origin: np.n
                                   np.asarray(origin, float), float(spacing), int(shape[0]), int(shape[1]), int(shape[2]), radius)
     in_band = d2 <= radius * radius
     d = np.sqrt(d2[in_band])
-    on_surface = d < 1e-3 * spacing
+    # a node on the surface (a grid line lying in a flat face) has no parity of its own: take the
+    # per-point ray's answer, as the exact kernel's sign does. Any other node's crossing lies at
+    # least its distance away along its line, so the float64 parity is exact down to ~1e-7
+    # spacings (a 1e-3 threshold sent ~5 band nodes of almost every clone grid to open3d)
+    on_surface = d < 1e-7 * spacing
     if on_surface.any():
-        # a node on the surface (a grid line lying in a flat face) has no parity of its own: take
-        # the per-point ray's answer, as the exact kernel's sign does
         flat = np.flatnonzero(in_band.ravel())[on_surface]
         ijk = np.column_stack(np.unravel_index(flat, shape))
         pts = (np.asarray(origin, float) + spacing * ijk).astype(np.float32)
