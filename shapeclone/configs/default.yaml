@@ -36,7 +36,7 @@ quality_control:
     tolerance: 0.01
 
 clone:
-  count: 100           # ~1 s per accepted clone per core today (benchmarks/clone_throughput.py)
+  count: 200           # ~0.1 s per accepted clone with 2 workers (benchmarks/clone_throughput.py); the whole run ~45 s
   workers: 2
   levelset_resolution: 45
   levelset_padding: 2
