@@ -272,3 +272,28 @@ def test_band_extension_distances_equal_scipys_feature_transform():
     assert ties.mean() < 0.05  # only where two band points are equally near
     assert np.all(np.abs(full) >= edt - 1e-12) and np.all(np.abs(full) <= edt + 0.3 + 1e-12)
     assert np.array_equal(full[in_band], band_vals[in_band])
+
+
+def test_banded_distance_on_a_grid_that_cuts_the_mesh():
+    """A grid holding only part of the shape (a user-given origin and size): crossings below the
+    grid still set the parity and triangles outside it still give the band, so the sign equals
+    open3d's per-point parity and the band its exact distances."""
+    import open3d as o3d
+
+    from shapeclone.geometry.levelset import banded_signed_distance, grid_points
+
+    R = np.eye(4)
+    R[:3, :3] = Rotation.from_euler("xyz", [0.2, -0.5, 0.9]).as_matrix()
+    mesh = trimesh.creation.icosphere(4, 1.0).apply_scale([1.4, 1.0, 0.8]).apply_transform(R)
+    origin, spacing, shape = np.array([-0.3, -1.3, -0.2]), 0.05, (30, 40, 30)  # z from -0.2: the lower part is cut off
+    phi = banded_signed_distance(mesh.vertices, mesh.faces, origin, spacing, shape)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)), o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)))
+    pts = grid_points(origin, spacing, shape).astype(np.float32)
+    inside = scene.compute_occupancy(o3d.core.Tensor(pts)).numpy().reshape(shape).astype(bool)
+    dist = scene.compute_distance(o3d.core.Tensor(pts)).numpy().reshape(shape)
+    off = dist > 1e-3 * spacing
+    assert np.array_equal((phi < 0)[off], inside[off])
+    near = dist < 1.5 * spacing
+    assert np.abs(np.abs(phi[near]) - dist[near]).max() < 1e-3 * spacing
+    assert 0.2 < inside.mean() < 0.8  # the grid really cuts the shape
