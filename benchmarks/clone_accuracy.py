@@ -71,7 +71,7 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
           condition_bandwidth: float | None = None, condition_on: list[str] | None = None,
           attempts_per_target: int = 1, require_polish_target: bool = False, copula_columns: list[str] | None = None,
           condition_draw: str | None = None, condition_prior_parents: float | None = None,
-          condition_min_parents: float | None = None) -> Cloner:
+          condition_min_parents: float | None = None, condition_bandwidth_select: str | None = None) -> Cloner:
     """28 x (18 + 2) embryo, 45³ level sets, V/A QC at ``tolerance`` (thesis: 1 %). With ``prune``
     (off, as the polisher's default) and the QC in mode='target' the polisher stops clones whose
     V/A cannot pass that QC (``volume_surface_tolerance``; rare verdict changes, see
@@ -87,6 +87,8 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
         embryo_extra["condition_prior_parents"] = condition_prior_parents
     if condition_min_parents is not None:
         embryo_extra["condition_min_parents"] = condition_min_parents
+    if condition_bandwidth_select is not None:
+        embryo_extra["condition_bandwidth_select"] = condition_bandwidth_select
     if baseline:
         polish["keep_lengths"] = False
         embryo_extra["condition_on"] = []
@@ -229,7 +231,8 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
                condition_on=args.condition_on, attempts_per_target=args.attempts_per_target,
                require_polish_target=args.require_polish_target, copula_columns=args.copula_columns,
                condition_draw=args.condition_draw, condition_prior_parents=args.condition_prior_parents,
-               condition_min_parents=args.condition_min_parents).fit(parents)
+               condition_min_parents=args.condition_min_parents,
+               condition_bandwidth_select=args.condition_bandwidth_select).fit(parents)
     if args.acceptance_attempts:
         acc = acceptance_by_target(cl, args.acceptance_attempts, args.seed)
         print(f"\n== {name}: acceptance by target quartile ({args.acceptance_attempts} attempts) ==")
@@ -247,6 +250,10 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
                 "polish_target_unreached": s["polish_target_unreached"], "rejections": s["rejections"]})
     if args.acceptance_attempts:
         res["acceptance_by_target"] = acc
+    if getattr(cl.embryo.params, "condition_bandwidth_select", "fixed") == "cross_validated":
+        cols = tuple(c for c in cl.embryo.condition_features_ if c in cl.sampler.sample(1, np.random.default_rng(0)))
+        res["condition_bandwidth_cv"] = cl.embryo.bandwidth_for(cols)  # inf: no conditioning
+        print(f"cross-validated conditioning bandwidth on {', '.join(cols)}: {res['condition_bandwidth_cv']}")
     print_table(name, res)
     return res
 
@@ -270,6 +277,8 @@ def main() -> None:
     ap.add_argument("--condition-on", nargs="*", default=None, help="embryo condition_on columns (default: the embryo's)")
     ap.add_argument("--condition-draw", default=None, choices=["kernel", "banded"], help="embryo condition_draw (default: the "
                     "embryo's)")
+    ap.add_argument("--condition-bandwidth-select", default=None, choices=["fixed", "cross_validated"],
+                    help="embryo condition_bandwidth_select (default: the embryo's)")
     ap.add_argument("--condition-min-parents", type=float, default=None, help="embryo condition_min_parents (default: the "
                     "embryo's)")
     ap.add_argument("--condition-prior-parents", type=float, default=None, help="embryo condition_prior_parents (default: the "
@@ -293,7 +302,8 @@ def main() -> None:
                  "config_candidates": args.candidates, "config_condition_bandwidth": args.condition_bandwidth,
                  "config_condition_on": args.condition_on, "config_condition_draw": args.condition_draw,
                  "config_condition_prior_parents": args.condition_prior_parents,
-                 "config_condition_min_parents": args.condition_min_parents, "config_attempts_per_target": args.attempts_per_target,
+                 "config_condition_min_parents": args.condition_min_parents,
+                 "config_condition_bandwidth_select": args.condition_bandwidth_select, "config_attempts_per_target": args.attempts_per_target,
                  "config_require_polish_target": args.require_polish_target, "config_copula_columns": args.copula_columns, **machine()}
     cases = {}
     if args.snow_clones or args.acceptance_attempts:

@@ -175,6 +175,26 @@ def test_kernel_widens_until_enough_parents_carry_the_weight():
     np.testing.assert_array_equal(kernel_weights(features, np.array([50.0]), 0.05, min_effective=3), narrow)
 
 
+def test_cross_validated_bandwidth_conditions_only_where_it_predicts():
+    # 300 parents: a response that follows the feature (sin, plus noise) is best predicted by a
+    # narrow kernel (measured: 0.125 sd leaves 2 % of the variance, no kernel 101 %); one
+    # independent of it gains nothing from any kernel (measured: the best, 2.8 sd, 1.00657 vs
+    # 1.00670 without; narrow kernels only add noise, 1.04 at 0.125 sd)
+    from grains.embryo.radii import cross_validated_bandwidth
+
+    rng = np.random.default_rng(4)
+    x = rng.uniform(0.0, 1.0, (300, 1))
+    candidates = np.r_[np.geomspace(0.125, 8.0, 13), np.inf]
+    follows = np.sin(6.0 * x) + 0.1 * rng.standard_normal((300, 1))
+    bw, err = cross_validated_bandwidth(x, follows, candidates)
+    assert bw == 0.125 and err[-1] > 40 * err.min()
+    independent = rng.standard_normal((300, 2))
+    bw, err = cross_validated_bandwidth(x, independent, candidates)
+    assert err.min() > 0.999 * err[-1] and err[0] > 1.03
+    # no kernel: the leave-one-out mean, whose error is exactly (n / (n - 1))² times the variance
+    assert err[-1] == pytest.approx((300 / 299) ** 2, rel=1e-9)
+
+
 def test_conditioned_field_follows_the_target_roughness():
     # 20 smooth and 20 rough ellipsoid parents with their measured V/A: a V/A target at the rough
     # parents' fraction of the ellipsoid V/A draws its field from them, so the grown candidates'

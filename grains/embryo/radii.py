@@ -138,6 +138,40 @@ def kernel_weights(features: np.ndarray, target: np.ndarray, bandwidth: float, m
     return at(np.exp(hi))
 
 
+def cross_validated_bandwidth(features: np.ndarray, responses: np.ndarray, candidates: np.ndarray) -> tuple[float, np.ndarray]:
+    """(bandwidth, errors): the kernel bandwidth among ``candidates`` (in standard deviations of
+    each feature, as :func:`kernel_weights` uses them) whose leave-one-out Nadaraya–Watson
+    prediction of ``responses`` (n, p; each column standardised) from ``features`` (n, m) has
+    the least mean squared error, and that error per candidate. A candidate of ``np.inf`` is
+    the unconditioned prediction (the mean of the others): when the responses do not depend on
+    the features it wins, and a conditioned draw then gains nothing but noise."""
+    X = np.asarray(features, float)
+    Y = np.asarray(responses, float)
+    n = len(X)
+    sd = X.std(axis=0)
+    use = sd > 0
+    ysd = Y.std(axis=0)
+    Y = (Y - Y.mean(axis=0)) / np.where(ysd > 0, ysd, 1.0)
+    if n < 3 or not np.any(use):
+        return float(np.inf), np.full(len(candidates), np.nan)
+    Z = X[:, use] / sd[use]
+    sq = np.sum(Z * Z, axis=1)
+    d2 = np.maximum(sq[:, None] + sq[None, :] - 2.0 * Z @ Z.T, 0.0)
+    errors = []
+    for h in candidates:
+        if np.isinf(h):
+            W = np.ones((n, n))
+        else:
+            logw = -0.5 * d2 / (h * h)
+            np.fill_diagonal(logw, -np.inf)
+            W = np.exp(logw - logw.max(axis=1, keepdims=True))
+        np.fill_diagonal(W, 0.0)
+        pred = (W @ Y) / W.sum(axis=1, keepdims=True)
+        errors.append(float(np.mean((pred - Y) ** 2)))
+    errors = np.array(errors)
+    return float(candidates[int(np.argmin(errors))]), errors
+
+
 def weighted_gaussian_radii(rho: np.ndarray, weights: np.ndarray, rng: np.random.Generator, k: int | None = None) -> np.ndarray:
     """:func:`gaussian_radii` with the parents weighted (weights (n,) summing to 1): a draw with
     the weighted mean and the unbiased weighted covariance sum w_i (x_i - m)(x_i - m)^T / (1 - sum w²),

@@ -15,8 +15,8 @@ from shapeclone.interfaces import Embryo, Params
 from shapeclone.geometry.inertia import batch_volume_area
 from shapeclone.shape import Shape
 
-from .radii import (banded_weighted_gaussian_radii, ellipsoid_radius, ellipsoid_volume_surface, gaussian_radii, kernel_weights,
-                    loop_subdivision_operator, node_correlations, normalised_radii, spectral_bands, thesis_radii,
+from .radii import (band_energies, banded_weighted_gaussian_radii, cross_validated_bandwidth, ellipsoid_radius,
+                    ellipsoid_volume_surface, gaussian_radii, kernel_weights, loop_subdivision_operator, node_correlations, normalised_radii, spectral_bands, thesis_radii,
                     weighted_gaussian_radii)
 
 CONDITIONING_COLUMNS = ("volume_surface_ratio", "equivalent_diameter", "roundness", "convexity")
@@ -152,6 +152,10 @@ class SphericalMeshEmbryo(Embryo):
                                          "Laplacian eigenvectors, from the large-scale shape to node-scale roughness)")
         condition_prior_parents: float = Field(10.0, ge=0.0, le=1e6, description="pseudo-parents of the population's statistics "
                                                "that the 'banded' draw's kernel mean and band energies are shrunk towards")
+        condition_bandwidth_select: Literal["fixed", "cross_validated"] = Field("fixed", description="'fixed': "
+            "condition_bandwidth; 'cross_validated': per set of conditioning columns, the bandwidth (0.125-8 sd, or none: "
+            "every parent alike) whose leave-one-out kernel regression best predicts the parents' roughness (log energy of "
+            "their normalised field in each of spectral_band_count Laplacian bands) from their fractions")
         condition_min_parents: float = Field(0.0, ge=0.0, le=1e6, description="widen the conditioning kernel for a target "
                                              "until at least this many parents carry its weight (Kish's effective number "
                                              "1/sum(w²)); 0 = the fixed bandwidth")
@@ -181,9 +185,10 @@ class SphericalMeshEmbryo(Embryo):
         else:
             self.faces_ = self.mesh_.faces
         self.weights_ = node_correlations(self.rho_, self.neighbours_)
-        if self.params.condition_draw == "banded":
+        if self.params.condition_draw == "banded" or self.params.condition_bandwidth_select == "cross_validated":
             self.spectral_basis_, self.spectral_band_ = spectral_bands(self.mesh_.n_nodes, self.mesh_.faces,
                                                                        self.params.spectral_band_count)
+        self.condition_bandwidth_ = {}  # conditioning columns -> bandwidth (cross-validated, cached)
         with np.errstate(invalid="ignore", divide="ignore"):
             frac = (L[:, 1] - L[:, 2]) / (L[:, 0] - L[:, 2])
         frac = frac[np.isfinite(frac)]
@@ -201,8 +206,24 @@ class SphericalMeshEmbryo(Embryo):
             return None
         target = shape_fractions(lengths, {c: float(targets[c]) for c in cols})
         features = np.column_stack([self.condition_features_[c] for c in cols])
-        return kernel_weights(features, np.array([float(target[c]) for c in cols]), self.params.condition_bandwidth,
-                              self.params.condition_min_parents)
+        bandwidth = self.bandwidth_for(tuple(cols))
+        if np.isinf(bandwidth):
+            return None  # the parents' roughness does not depend on these fractions: every parent alike
+        return kernel_weights(features, np.array([float(target[c]) for c in cols]), bandwidth, self.params.condition_min_parents)
+
+    def bandwidth_for(self, cols: tuple[str, ...]) -> float:
+        """The conditioning bandwidth for these columns: ``condition_bandwidth``, or with
+        ``condition_bandwidth_select='cross_validated'`` the one
+        :func:`grains.embryo.radii.cross_validated_bandwidth` picks for predicting the parents'
+        per-band log roughness energy (inf: no conditioning), computed once per column set."""
+        if self.params.condition_bandwidth_select == "fixed":
+            return float(self.params.condition_bandwidth)
+        if cols not in self.condition_bandwidth_:
+            features = np.column_stack([self.condition_features_[c] for c in cols])
+            energy = band_energies(self.rho_ - self.rho_.mean(axis=0), self.spectral_basis_, self.spectral_band_)
+            candidates = np.r_[np.geomspace(0.125, 8.0, 13), np.inf]
+            self.condition_bandwidth_[cols], _ = cross_validated_bandwidth(features, np.log(energy + 1e-300), candidates)
+        return self.condition_bandwidth_[cols]
 
     def radius_fields(self, rng: np.random.Generator, k: int = 1, weights: np.ndarray | None = None) -> np.ndarray:
         """(k, n_nodes) normalised radius fields; ``weights`` (gaussian mode) weight the parents."""
