@@ -42,9 +42,9 @@ from .star_sdf import fast_levelset
 
 
 class CloneShape(Shape):
-    """A clone mesh whose level set uses the banded fast kernel (grains.embryo.star_sdf):
-    exact open3d distance within 2 spacings of the surface, exact sign everywhere, distance through
-    the nearest band point beyond; honours ``levelset_resolution`` and ``levelset_padding``.
+    """A clone mesh whose level set uses the banded fast kernel (grains.embryo.star_sdf, compiled):
+    exact distance within 2 spacings of the surface, exact sign everywhere, distance through the
+    nearest band point beyond; honours ``levelset_resolution`` and ``levelset_padding``.
 
     ``alternatives`` (k, n_vertices, 3), when set by the embryo, holds sibling surfaces on the same
     topology grown for the same targets (row 0 is this mesh); a polisher may pick among them."""

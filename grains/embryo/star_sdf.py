@@ -1,28 +1,14 @@
 """The clones' level set: the core's banded signed distance on the grid fitted to the clone.
 
-(The kernel itself lives in ``shapeclone.geometry.levelset.banded_signed_distance``; its
-rationale is kept here.) A fast signed-distance kernel for closed clone meshes: exact near the
-surface, cheap far away.
-
-Why: open3d's exact ``compute_signed_distance`` on every grid point (the reference path in
+The kernel itself lives in ``shapeclone.geometry.levelset.banded_signed_distance`` (its steps
+are documented there and in docs/cloning.md, "Level-set kernel"). Why it exists: open3d's exact
+``compute_signed_distance`` on every grid point (the reference path in
 ``shapeclone.geometry.levelset.mesh_to_levelset``) costs 80-180 ms per 45³ grid on one core,
-more than the rest of a clone. Only the points near the zero level need the exact distance (the
-DEM contact and the marching-cubes surface live there); the rest only needs the right sign and
-a field with |grad phi| = 1. So:
-
-1. *Sign* (exact): ray parity along each grid line (one open3d ray per z line lists its
-   crossings; ~1 ms per 45³ grid, where open3d's per-point ``compute_occupancy`` took ~5-10 ms).
-2. *Band*: grid points within ``band`` spacings (a ball dilation, the same set as an exact EDT's)
-   of the surface seeds: the inside/outside boundary of that occupancy plus the
-   grid points nearest to every vertex, edge midpoint and face centroid (so sub-voxel spikes and
-   dents that no grid point sees are still seeded).
-3. *Distance in the band* (exact): open3d ``compute_distance`` on the band points only.
-4. *Beyond the band*: the distance through the nearest band point, |phi(nearest)| + |p - nearest|
-   (again one exact EDT with indices) — an upper bound of the true distance that is exact along
-   straight normals and keeps |grad phi| = 1.
-
-Measured on one core (benchmarks/clone_throughput.py): see docs/cloning.md. Tested against the
-full open3d field in tests/test_embryo.py (|error| near the surface, sign everywhere).
+more than the rest of a clone, but only the points near the zero level need the exact distance
+(the DEM contact and the marching-cubes surface live there); the rest needs the right sign and
+a field with |grad phi| = 1. The compiled kernel (sign by scanline parity, exact distances on a
+two-spacing band, the far field through the nearest band point) takes ~6 ms per 45³ clone grid.
+Tested against the full open3d field in tests/test_embryo.py and tests/test_shape.py.
 """
 from __future__ import annotations
 
