@@ -240,3 +240,26 @@ def test_pruning_with_kept_lengths_rarely_changes_a_verdict():
             differ += ok[True] != ok[False]
     assert differ <= 2
     assert evals[True] < evals[False]
+
+
+def test_a_target_below_the_raw_roundness_is_met_by_a_sharper_sibling():
+    """Smoothing only rounds: a target below the raw clone's roundness cannot be polished to. With
+    siblings, the polisher measures them (nearest the V/A and diameter targets first) and polishes
+    the first one not rounder than the target; without sharper_siblings it reports the gap."""
+    emb = SphericalMeshEmbryo(candidates=16).fit(ellipsoid_parents(40, noise=0.08, seed=11))
+    targets = {"a": 20.0, "b": 14.0, "c": 10.0}
+    grown = emb.grow(targets, np.random.default_rng(5))
+    raw = np.array([measured_roundness(grown.with_vertices(v)) for v in grown.alternatives])
+    assert raw[0] - raw.min() > 0.015  # measured: the primary 0.555, the sharpest sibling 0.534
+    t = dict(targets, roundness=float(raw.min()) + 0.003)  # below the primary's, above the sharpest sibling's
+
+    def polish(**kw):
+        shape = grown.with_vertices(grown.mesh.vertices)
+        shape.alternatives = grown.alternatives
+        return LaplacianPolisher(tolerance=0.005, **kw).polish(shape, t, np.random.default_rng(0))
+
+    kept = polish(sharper_siblings=0)
+    assert not kept.reached and "below the raw clone" in kept.message
+    switched = polish(sharper_siblings=16)
+    assert switched.reached and abs(switched.measured["roundness"] - t["roundness"]) <= 0.005
+    assert measured_roundness(switched.shape) == pytest.approx(switched.measured["roundness"], abs=1e-9)

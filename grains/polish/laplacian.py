@@ -45,9 +45,11 @@ class LaplacianPolisher(Polisher):
     t, so t is found by bracketing the target (from ``initial_time``, x4 per step, up to ``max_time``)
     and refining with the Illinois
     variant of regula falsi (a safeguarded bisection) until |roundness - target| <= ``tolerance``
-    or ``max_evaluations`` roundness evaluations. A target below the raw clone's roundness or
-    above the roundness at ``max_time`` cannot be reached: the nearest end is returned with
-    ``reached=False`` and the gap in the message. No target roundness: returned unchanged.
+    or ``max_evaluations`` roundness evaluations. A target below the raw clone's roundness cannot
+    be reached by smoothing: with sibling surfaces, up to ``sharper_siblings`` of them are measured
+    (nearest the V/A and diameter targets first) and the first one not rounder than the target is
+    polished instead. A target still below, or above the roundness at ``max_time``, is not reached:
+    the nearest end is returned with ``reached=False`` and the gap in the message. No target roundness: returned unchanged.
     When the embryo left sibling surfaces (``shape.alternatives``) and ``reselect`` is on, all of
     them are smoothed by the found time (one matrix product) and the one nearest the V/A and
     equivalent-diameter targets is returned, its roundness re-measured (one more evaluation).
@@ -91,6 +93,10 @@ class LaplacianPolisher(Polisher):
         length_iterations: int = Field(2, ge=1, le=10, description="fixed-point passes of that length matching")
         length_prune_margin: float = Field(0.0, ge=0.0, le=0.5, description="with keep_lengths, relative V/A margin added to "
                                            "the pruning window (its V/A grid holds the stretch axes fixed, an approximation)")
+        sharper_siblings: int = Field(4, ge=0, le=64, description="when the target roundness is below the raw clone's "
+                                      "(smoothing only rounds), measure up to this many sibling surfaces, nearest the V/A "
+                                      "and diameter targets first, and polish the first one not rounder than the target "
+                                      "(0: keep the raw clone, unreached)")
         prune: bool = Field(False, description="stop polishing a clone as soon as its V/A cannot pass the V/A check (see "
                             "volume_surface_tolerance); off by default since the level set became cheap (7 ms): the V/A "
                             "grid then costs more than the evaluations it saves (measured: 130 vs 172 ms per accepted "
@@ -225,6 +231,29 @@ class LaplacianPolisher(Polisher):
                 first_hi = end
         lo_r = measured_roundness(shape, self.params.measure_on)
         evals += 1
+        if lo_r > target + self.params.tolerance and alts is not None and self.params.sharper_siblings > 0:
+            # the raw clone is already rounder than the target: on snow and synthetic parents a
+            # quarter of the attempts, and in every one measured (40 each) some of the 64 siblings
+            # were not (43 % / 60 % of them); polish the first such one instead (ranked as the
+            # embryo ranks them, so the V/A and diameter targets stay as near as they can).
+            # Measured (500 synthetic clones / 200 snow clones): unreached targets 180 -> 110 /
+            # 95 -> 66, roundness mean error 0.89 -> 0.35 % (band 0.57) / 0.13 -> 1.03 % (1.64),
+            # roundness KS p 0.002 -> 0.08 / 0.88 -> 0.34, acceptance and time about the same
+            for k in self._sibling_order(alts, faces, targets)[: self.params.sharper_siblings]:
+                cand = shape.with_vertices(alts[k]) if hasattr(shape, "with_vertices") else shape
+                r_k = measured_roundness(cand, self.params.measure_on)
+                evals += 1
+                if r_k <= target + self.params.tolerance:
+                    shape, lo_r = cand, r_k
+                    alts = alts[np.r_[k, np.delete(np.arange(len(alts)), k)]]  # row 0: the new primary
+                    v0 = np.asarray(shape.mesh.vertices, float)
+                    vol0 = float(shape.volume)
+                    lengths0 = raw_lengths(v0, faces) if self.params.keep_lengths else None
+                    known.clear()  # smoothed versions of the previous primary
+                    first_hi = min(self.params.initial_time, self.params.max_time)
+                    if prune:
+                        grid, open_interval = self._feasibility(shape, alts, targets)
+                    break
         if abs(lo_r - target) <= self.params.tolerance:
             return PolishResult(shape, True, 0, {col: lo_r, "diffusion_time": 0.0})
         if lo_r > target:
@@ -292,6 +321,19 @@ class LaplacianPolisher(Polisher):
         reached = bool(gap <= self.params.tolerance)
         msg = "" if reached else f"{col} {r:.4f} after {evals} evaluations, target {target:.4f} (gap {target - r:+.4f})"
         return PolishResult(s, reached, evals, {col: r, "diffusion_time": t}, msg)
+
+    @staticmethod
+    def _sibling_order(alts: np.ndarray, faces: np.ndarray, targets: Mapping[str, float]) -> np.ndarray:
+        """Indices of the siblings but the primary (row 0), nearest the V/A and diameter targets
+        first (sum of squared log ratios, as the embryo ranks its candidates)."""
+        vol, area = batch_volume_area(alts, faces)
+        cost = np.zeros(len(alts))
+        if "volume_surface_ratio" in targets:
+            cost += np.log((vol / area) / float(targets["volume_surface_ratio"])) ** 2
+        if "equivalent_diameter" in targets:
+            cost += np.log(np.cbrt(6.0 * np.clip(vol, 1e-300, None) / np.pi) / float(targets["equivalent_diameter"])) ** 2
+        order = np.argsort(cost, kind="stable")
+        return order[order != 0]
 
     def _reselect(self, alts, faces, t, s, r, targets, target, evals, skip_if=None):
         """Smooth every sibling surface by the found diffusion time (cheap: one product in the
