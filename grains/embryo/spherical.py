@@ -278,8 +278,12 @@ class SphericalMeshEmbryo(Embryo):
         if self.params.match_lengths:
             # cheap batch pass along the embryo's axes (its x, y, z are the principal directions
             # to within the field's asymmetry), then the exact pass on the chosen surface
-            ext = np.ptp(fine, axis=1)
-            centre = 0.5 * (fine.max(axis=1) + fine.min(axis=1))
+            # max and min once each, over a (k, 3, n) copy: numpy reduces the middle axis of
+            # (k, n, 3) ~10x slower (0.6 ms per reduction for 64 candidates; np.ptp did four)
+            xyz = np.ascontiguousarray(fine.transpose(0, 2, 1))
+            hi, lo = xyz.max(axis=2), xyz.min(axis=2)
+            ext = hi - lo
+            centre = 0.5 * (hi + lo)
             fine = centre[:, None] + (fine - centre[:, None]) * (L / ext)[:, None, :]
         best = self.select(fine, targets)
         order = np.r_[best, np.delete(np.arange(len(fine)), best)]
