@@ -5,16 +5,12 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from shapeclone.geometry.levelset import open3d_or_none
+from shapeclone.geometry.levelset import open3d_or_none, open3d_scene
 
 
 def _scene(mesh: trimesh.Trimesh):
-    o3d = open3d_or_none()
-    if o3d is None:
-        return None
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)), o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)))
-    return scene
+    """The mesh's open3d RaycastingScene, or None without open3d (the trimesh fallback)."""
+    return open3d_scene(mesh.vertices, mesh.faces) if open3d_or_none() is not None else None
 
 
 def _prepared(mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.ndarray):

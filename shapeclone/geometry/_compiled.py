@@ -78,6 +78,21 @@ def batch_volume_area_sums(V, F):
 
 
 @njit(cache=True, inline="always")
+def _sq_minus(ux, uy, uz, t, ex, ey, ez):
+    """|u - t e|²."""
+    qx, qy, qz = ux - t * ex, uy - t * ey, uz - t * ez
+    return qx * qx + qy * qy + qz * qz
+
+
+@njit(cache=True, inline="always")
+def _segment_sq(ux, uy, uz, ex, ey, ez):
+    """Squared distance from the point at offset u from a segment's start to the segment e."""
+    ee = ex * ex + ey * ey + ez * ez
+    t = 0.0 if ee == 0.0 else min(max((ux * ex + uy * ey + uz * ez) / ee, 0.0), 1.0)
+    return _sq_minus(ux, uy, uz, t, ex, ey, ez)
+
+
+@njit(cache=True, inline="always")
 def _point_triangle_sq_distance(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
     """Squared distance from p to the triangle abc: the closest point found by the Voronoi region
     of p (vertex, edge or face), as in C. Ericson, Real-Time Collision Detection (2005), 5.1.5."""
@@ -87,39 +102,43 @@ def _point_triangle_sq_distance(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
     d1 = abx * apx + aby * apy + abz * apz
     d2 = acx * apx + acy * apy + acz * apz
     if d1 <= 0.0 and d2 <= 0.0:  # vertex a
-        return apx * apx + apy * apy + apz * apz
+        return _sq_minus(apx, apy, apz, 0.0, abx, aby, abz)
     bpx, bpy, bpz = px - bx, py - by, pz - bz
     d3 = abx * bpx + aby * bpy + abz * bpz
     d4 = acx * bpx + acy * bpy + acz * bpz
     if d3 >= 0.0 and d4 <= d3:  # vertex b
-        return bpx * bpx + bpy * bpy + bpz * bpz
+        return _sq_minus(bpx, bpy, bpz, 0.0, abx, aby, abz)
     vc = d1 * d4 - d3 * d2
-    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:  # edge ab
-        v = d1 / (d1 - d3)
-        qx, qy, qz = apx - v * abx, apy - v * aby, apz - v * abz
-        return qx * qx + qy * qy + qz * qz
+    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:  # edge ab (d1 - d3 = |ab|²)
+        return _sq_minus(apx, apy, apz, d1 / (d1 - d3), abx, aby, abz)
     cpx, cpy, cpz = px - cx, py - cy, pz - cz
     d5 = abx * cpx + aby * cpy + abz * cpz
     d6 = acx * cpx + acy * cpy + acz * cpz
     if d6 >= 0.0 and d5 <= d6:  # vertex c
-        return cpx * cpx + cpy * cpy + cpz * cpz
+        return _sq_minus(cpx, cpy, cpz, 0.0, acx, acy, acz)
     vb = d5 * d2 - d1 * d6
     if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:  # edge ac
-        w = d2 / (d2 - d6)
-        qx, qy, qz = apx - w * acx, apy - w * acy, apz - w * acz
-        return qx * qx + qy * qy + qz * qz
+        return _sq_minus(apx, apy, apz, d2 / (d2 - d6), acx, acy, acz)
     va = d3 * d6 - d5 * d4
     if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:  # edge bc
-        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        qx, qy, qz = bpx - w * (cx - bx), bpy - w * (cy - by), bpz - w * (cz - bz)
-        return qx * qx + qy * qy + qz * qz
+        return _sq_minus(bpx, bpy, bpz, (d4 - d3) / ((d4 - d3) + (d5 - d6)), cx - bx, cy - by, cz - bz)
     denom = va + vb + vc  # face: p minus its projection onto the plane
     if denom <= 0.0:  # a degenerate (zero-area) triangle with p in no edge region: its nearest edge
-        return min(apx * apx + apy * apy + apz * apz, bpx * bpx + bpy * bpy + bpz * bpz, cpx * cpx + cpy * cpy + cpz * cpz)
+        return min(_segment_sq(apx, apy, apz, abx, aby, abz), _segment_sq(apx, apy, apz, acx, acy, acz),
+                   _segment_sq(bpx, bpy, bpz, cx - bx, cy - by, cz - bz))
     v = vb / denom
     w = vc / denom
     qx, qy, qz = apx - v * abx - w * acx, apy - v * aby - w * acy, apz - v * abz - w * acz
     return qx * qx + qy * qy + qz * qz
+
+
+@njit(cache=True, inline="always")
+def _grid_span(a, b, c, grow, origin, inv, n):
+    """(first, last) grid index along one axis whose node lies within [min(a, b, c) - grow,
+    max(a, b, c) + grow], clipped to 0..n-1 (first > last when none does)."""
+    first = max(int(np.ceil((min(a, b, c) - grow - origin) * inv)), 0)
+    last = min(int(np.floor((max(a, b, c) + grow - origin) * inv)), n - 1)
+    return first, last
 
 
 @njit(cache=True)
@@ -136,12 +155,9 @@ def narrow_band_sq_distances(V, F, origin, spacing, nx, ny, nz, radius):
         ax, ay, az = V[F[f, 0], 0], V[F[f, 0], 1], V[F[f, 0], 2]
         bx, by, bz = V[F[f, 1], 0], V[F[f, 1], 1], V[F[f, 1], 2]
         cx, cy, cz = V[F[f, 2], 0], V[F[f, 2], 1], V[F[f, 2], 2]
-        i0 = max(int(np.ceil((min(ax, bx, cx) - radius - origin[0]) * inv)), 0)
-        i1 = min(int(np.floor((max(ax, bx, cx) + radius - origin[0]) * inv)), nx - 1)
-        j0 = max(int(np.ceil((min(ay, by, cy) - radius - origin[1]) * inv)), 0)
-        j1 = min(int(np.floor((max(ay, by, cy) + radius - origin[1]) * inv)), ny - 1)
-        k0 = max(int(np.ceil((min(az, bz, cz) - radius - origin[2]) * inv)), 0)
-        k1 = min(int(np.floor((max(az, bz, cz) + radius - origin[2]) * inv)), nz - 1)
+        i0, i1 = _grid_span(ax, bx, cx, radius, origin[0], inv, nx)
+        j0, j1 = _grid_span(ay, by, cy, radius, origin[1], inv, ny)
+        k0, k1 = _grid_span(az, bz, cz, radius, origin[2], inv, nz)
         # unit normal for the plane test (a zero-area triangle skips it)
         nxv = (by - ay) * (cz - az) - (bz - az) * (cy - ay)
         nyv = (bz - az) * (cx - ax) - (bx - ax) * (cz - az)
@@ -285,10 +301,8 @@ def scanline_parity(V, F, origin, spacing, nx, ny, nz):
         ax, ay, az = V[F[f, 0], 0], V[F[f, 0], 1], V[F[f, 0], 2]
         bx, by, bz = V[F[f, 1], 0], V[F[f, 1], 1], V[F[f, 1], 2]
         cx, cy, cz = V[F[f, 2], 0], V[F[f, 2], 1], V[F[f, 2], 2]
-        i0 = max(int(np.ceil((min(ax, bx, cx) - eps - origin[0]) * inv)), 0)
-        i1 = min(int(np.floor((max(ax, bx, cx) + eps - origin[0]) * inv)), nx - 1)
-        j0 = max(int(np.ceil((min(ay, by, cy) - eps - origin[1]) * inv)), 0)
-        j1 = min(int(np.floor((max(ay, by, cy) + eps - origin[1]) * inv)), ny - 1)
+        i0, i1 = _grid_span(ax, bx, cx, eps, origin[0], inv, nx)
+        j0, j1 = _grid_span(ay, by, cy, eps, origin[1], inv, ny)
         if i0 > i1 or j0 > j1:
             continue
         area2 = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)

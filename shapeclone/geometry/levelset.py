@@ -225,11 +225,7 @@ def mesh_to_levelset(mesh: trimesh.Trimesh, resolution: int = 45, padding: int =
         return LevelSet(sd.astype(np.float32), origin, spacing)
     pts = grid_points(origin, spacing, shape)
     if o3d is not None:
-        scene = o3d.t.geometry.RaycastingScene()
-        scene.add_triangles(
-            o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)),
-            o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)),
-        )
+        scene = open3d_scene(mesh.vertices, mesh.faces)
         sd = scene.compute_signed_distance(o3d.core.Tensor(pts.astype(np.float32)), nsamples=3).numpy()
     else:
         warnings.warn("open3d is not importable; falling back to trimesh's slow signed distance", RuntimeWarning, stacklevel=2)
