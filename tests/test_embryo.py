@@ -166,7 +166,8 @@ def test_kernel_widens_until_enough_parents_carry_the_weight():
 
     features = np.arange(100.0)[:, None]
     narrow = kernel_weights(features, np.array([50.0]), 0.05)
-    assert 1.0 / np.sum(narrow ** 2) == pytest.approx(5.1, abs=0.2)
+    # Gaussian weights of width s on a unit grid: 1/sum(w²) -> 2 sqrt(pi) s = 5.12 for s = 0.05 x 28.87
+    assert 1.0 / np.sum(narrow ** 2) == pytest.approx(2.0 * np.sqrt(np.pi) * 0.05 * np.arange(100.0).std(), abs=0.05)
     wide = kernel_weights(features, np.array([50.0]), 0.05, min_effective=20)
     assert 1.0 / np.sum(wide ** 2) == pytest.approx(20.0, rel=1e-5)
     assert int(np.argmax(wide)) == 50 and wide[40] == pytest.approx(wide[60])

@@ -16,8 +16,8 @@ from shapeclone.geometry.inertia import batch_volume_area
 from shapeclone.shape import Shape
 
 from .radii import (band_energies, banded_weighted_gaussian_radii, cross_validated_bandwidth, ellipsoid_radius,
-                    ellipsoid_volume_surface, gaussian_radii, kernel_weights, loop_subdivision_operator, node_correlations, normalised_radii, spectral_bands, thesis_radii,
-                    weighted_gaussian_radii)
+                    ellipsoid_volume_surface, gaussian_radii, kernel_weights, loop_subdivision_operator, node_correlations,
+                    normalised_radii, spectral_bands, thesis_radii, weighted_gaussian_radii)
 
 CONDITIONING_COLUMNS = ("volume_surface_ratio", "equivalent_diameter", "roundness", "convexity")
 
@@ -94,6 +94,25 @@ def is_star_shaped(vertices: np.ndarray, faces: np.ndarray, centre: np.ndarray) 
     then the radial projection of the closed spherical-topology mesh is one-to-one."""
     t = np.asarray(vertices)[faces] - centre
     return bool(np.all(np.einsum("ij,ij->i", np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), t[:, 0]) > 0))
+
+
+def target_match_cost(volumes: np.ndarray, areas: np.ndarray, targets: Mapping[str, float],
+                      volume_surface_aim: float | None = None) -> np.ndarray | None:
+    """Sum of squared log ratios of each surface's V/A (to ``volume_surface_aim``, default the
+    target) and equivalent diameter (6V/pi)^(1/3) to the targets present; None when neither is a
+    target. The one ranking of candidate surfaces, shared by the embryo's selection and the
+    polisher's sibling choices."""
+    vol = np.clip(np.asarray(volumes, float), 1e-300, None)
+    cost = np.zeros(len(vol))
+    used = False
+    if "volume_surface_ratio" in targets:
+        aim = float(targets["volume_surface_ratio"]) if volume_surface_aim is None else float(volume_surface_aim)
+        cost += np.log((vol / np.asarray(areas, float)) / aim) ** 2
+        used = True
+    if "equivalent_diameter" in targets:
+        cost += np.log(np.cbrt(6.0 * vol / np.pi) / float(targets["equivalent_diameter"])) ** 2
+        used = True
+    return cost if used else None
 
 
 class SphericalMeshEmbryo(Embryo):
@@ -255,17 +274,11 @@ class SphericalMeshEmbryo(Embryo):
         if len(verts) == 1:
             return 0
         vol, area = batch_volume_area(verts, self.faces_)
-        cost = np.zeros(len(verts))
-        used = False
+        aim = None
         if "volume_surface_ratio" in targets:
             aim = float(targets["volume_surface_ratio"]) / (1.0 + self.params.volume_surface_bias)
-            cost += np.log((vol / area) / aim) ** 2
-            used = True
-        if "equivalent_diameter" in targets:
-            d = np.cbrt(6.0 * np.clip(vol, 1e-300, None) / np.pi)
-            cost += np.log(d / float(targets["equivalent_diameter"])) ** 2
-            used = True
-        return int(np.argmin(cost)) if used else 0
+        cost = target_match_cost(vol, area, targets, aim)
+        return int(np.argmin(cost)) if cost is not None else 0
 
     def grow(self, targets: Mapping[str, float], rng: np.random.Generator) -> CloneShape:
         self._require_fitted()

@@ -7,7 +7,7 @@ import numpy as np
 import trimesh
 from pydantic import Field
 
-from grains.embryo.spherical import match_principal_lengths, principal_axes_of
+from grains.embryo.spherical import match_principal_lengths, principal_axes_of, target_match_cost
 from shapeclone.geometry.inertia import extents_along
 from shapeclone.interfaces import Params, PolishResult, Polisher
 from shapeclone.shape import Shape
@@ -49,7 +49,8 @@ class LaplacianPolisher(Polisher):
     be reached by smoothing: with sibling surfaces, up to ``sharper_siblings`` of them are measured
     (nearest the V/A and diameter targets first) and the first one not rounder than the target is
     polished instead. A target still below, or above the roundness at ``max_time``, is not reached:
-    the nearest end is returned with ``reached=False`` and the gap in the message. No target roundness: returned unchanged.
+    the nearest end is returned with ``reached=False`` and the gap in the message. No target
+    roundness: returned unchanged.
     When the embryo left sibling surfaces (``shape.alternatives``) and ``reselect`` is on, all of
     them are smoothed by the found time (one matrix product) and the one nearest the V/A and
     equivalent-diameter targets is returned, its roundness re-measured (one more evaluation).
@@ -98,7 +99,7 @@ class LaplacianPolisher(Polisher):
                                       "and diameter targets first, and polish the first one not rounder than the target "
                                       "(0: keep the raw clone, unreached)")
         prune: bool = Field(False, description="stop polishing a clone as soon as its V/A cannot pass the V/A check (see "
-                            "volume_surface_tolerance); off by default since the level set became cheap (7 ms): the V/A "
+                            "volume_surface_tolerance); off by default since the level set became cheap (6 ms): the V/A "
                             "grid then costs more than the evaluations it saves (measured: 130 vs 172 ms per accepted "
                             "snow clone with 64 candidates)")
         volume_surface_tolerance: float | None = Field(None, gt=0.0, le=1.0, description="relative V/A tolerance of the "
@@ -238,7 +239,7 @@ class LaplacianPolisher(Polisher):
             # embryo ranks them, so the V/A and diameter targets stay as near as they can).
             # Measured (500 synthetic clones / 200 snow clones): unreached targets 180 -> 110 /
             # 95 -> 66, roundness mean error 0.89 -> 0.35 % (band 0.57) / 0.13 -> 1.03 % (1.64),
-            # roundness KS p 0.002 -> 0.08 / 0.88 -> 0.34, acceptance and time about the same
+            # roundness KS p 0.002 -> 0.08 / 0.88 -> 0.34, acceptance about the same, +17 % time
             for k in self._sibling_order(alts, faces, targets)[: self.params.sharper_siblings]:
                 cand = shape.with_vertices(alts[k]) if hasattr(shape, "with_vertices") else shape
                 r_k = measured_roundness(cand, self.params.measure_on)
@@ -326,13 +327,8 @@ class LaplacianPolisher(Polisher):
     def _sibling_order(alts: np.ndarray, faces: np.ndarray, targets: Mapping[str, float]) -> np.ndarray:
         """Indices of the siblings but the primary (row 0), nearest the V/A and diameter targets
         first (sum of squared log ratios, as the embryo ranks its candidates)."""
-        vol, area = batch_volume_area(alts, faces)
-        cost = np.zeros(len(alts))
-        if "volume_surface_ratio" in targets:
-            cost += np.log((vol / area) / float(targets["volume_surface_ratio"])) ** 2
-        if "equivalent_diameter" in targets:
-            cost += np.log(np.cbrt(6.0 * np.clip(vol, 1e-300, None) / np.pi) / float(targets["equivalent_diameter"])) ** 2
-        order = np.argsort(cost, kind="stable")
+        cost = target_match_cost(*batch_volume_area(alts, faces), targets)
+        order = np.argsort(np.zeros(len(alts)) if cost is None else cost, kind="stable")
         return order[order != 0]
 
     def _reselect(self, alts, faces, t, s, r, targets, target, evals, skip_if=None):
@@ -345,12 +341,7 @@ class LaplacianPolisher(Polisher):
         frame = self._length_frame(alts[0], faces)  # every sibling was grown for the primary's (row 0) lengths
         if frame is not None:
             smooth = stretch_batch(smooth, *frame)
-        vol, area = batch_volume_area(smooth, faces)
-        cost = np.zeros(len(smooth))
-        if "volume_surface_ratio" in targets:
-            cost += np.log((vol / area) / float(targets["volume_surface_ratio"])) ** 2
-        if "equivalent_diameter" in targets:
-            cost += np.log(np.cbrt(6.0 * vol / np.pi) / float(targets["equivalent_diameter"])) ** 2
+        cost = target_match_cost(*batch_volume_area(smooth, faces), targets)  # the caller checked a target is present
         k = int(np.argmin(cost))
         if k == 0:
             return s, r, t, evals
