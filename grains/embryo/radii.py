@@ -188,22 +188,14 @@ def weighted_gaussian_radii(rho: np.ndarray, weights: np.ndarray, rng: np.random
 
 def spectral_bands(n_nodes: int, faces: np.ndarray, n_bands: int) -> tuple[np.ndarray, np.ndarray]:
     """The orthonormal eigenvectors U (n_nodes, n_nodes) of the mesh's graph Laplacian
-    (scipy.sparse.csgraph.laplacian of the edge adjacency; ascending eigenvalues, so columns run
-    from the large-scale shape to node-scale roughness) and the band (0..n_bands-1) of each
+    (shapeclone.geometry.laplacian, the polisher's cached basis; ascending eigenvalues, so columns
+    run from the large-scale shape to node-scale roughness) and the band (0..n_bands-1) of each
     column: equal counts of eigenvectors per band, each boundary moved to the nearest eigenvalue
     gap so no (numerically) repeated eigenspace is split — a band's projector U_b U_bᵀ then does
     not depend on which basis of a repeated eigenspace eigh returned."""
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import laplacian
-    from threadpoolctl import threadpool_limits
+    from shapeclone.geometry.laplacian import laplacian_eigenbasis
 
-    f = np.asarray(faces)
-    i = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
-    j = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
-    A = sp.coo_matrix((np.ones(len(i)), (i, j)), shape=(n_nodes, n_nodes)).tocsr()
-    A = ((A + A.T) > 0).astype(float)
-    with threadpool_limits(limits=1):  # one basis whatever the thread count (see grains.polish.smoothing)
-        w, U = np.linalg.eigh(laplacian(A).toarray())
+    w, U = laplacian_eigenbasis(n_nodes, faces)
     gap_ok = np.r_[True, np.diff(w) > 1e-8 * max(w[-1], 1.0)]  # a boundary may sit before index k
     band = np.zeros(n_nodes, dtype=np.int64)
     starts = [0]
