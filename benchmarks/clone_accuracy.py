@@ -71,13 +71,21 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
           condition_bandwidth: float | None = None, condition_on: list[str] | None = None,
           attempts_per_target: int = 1, require_polish_target: bool = False, copula_columns: list[str] | None = None,
           condition_draw: str | None = None, condition_prior_parents: float | None = None,
-          condition_min_parents: float | None = None, condition_bandwidth_select: str | None = None) -> Cloner:
+          condition_min_parents: float | None = None, condition_bandwidth_select: str | None = None,
+          match_volume_surface: bool = True, max_detail_gain: float | None = None, detail_modes: int | None = None,
+          polish_params: dict | None = None) -> Cloner:
     """28 x (18 + 2) embryo, 45³ level sets, V/A QC at ``tolerance`` (thesis: 1 %). With ``prune``
     (off, as the polisher's default) and the QC in mode='target' the polisher stops clones whose
     V/A cannot pass that QC (``volume_surface_tolerance``; rare verdict changes, see
     tests/test_polish_qc.py). ``baseline``:
     the chain before the embryo's conditioning and the polisher's length keeping (both off)."""
     polish = {"prune": True, "volume_surface_tolerance": tolerance} if prune and qc_mode == "target" else {"prune": False}
+    polish["match_volume_surface"] = match_volume_surface
+    if max_detail_gain is not None:
+        polish["max_detail_gain"] = max_detail_gain
+    if detail_modes is not None:
+        polish["detail_modes"] = detail_modes
+    polish.update(polish_params or {})
     embryo_extra = {} if condition_bandwidth is None else {"condition_bandwidth": condition_bandwidth}
     if condition_on is not None:
         embryo_extra["condition_on"] = condition_on
@@ -232,7 +240,9 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
                require_polish_target=args.require_polish_target, copula_columns=args.copula_columns,
                condition_draw=args.condition_draw, condition_prior_parents=args.condition_prior_parents,
                condition_min_parents=args.condition_min_parents,
-               condition_bandwidth_select=args.condition_bandwidth_select).fit(parents)
+               condition_bandwidth_select=args.condition_bandwidth_select,
+               match_volume_surface=not args.no_match_volume_surface, max_detail_gain=args.max_detail_gain,
+               detail_modes=args.detail_modes, polish_params=dict(args.polish_param)).fit(parents)
     if args.acceptance_attempts:
         acc = acceptance_by_target(cl, args.acceptance_attempts, args.seed)
         print(f"\n== {name}: acceptance by target quartile ({args.acceptance_attempts} attempts) ==")
@@ -268,6 +278,12 @@ def main() -> None:
     ap.add_argument("--tolerance", type=float, default=0.01)
     ap.add_argument("--prune", action="store_true", help="the polisher's V/A pruning (off by default since the level set "
                     "became cheap)")
+    ap.add_argument("--no-match-volume-surface", action="store_true", help="the polisher without its detail gain to the "
+                    "target V/A (the V/A check alone selects, as before 2026-12-15)")
+    ap.add_argument("--max-detail-gain", type=float, default=None, help="the polisher's max_detail_gain (default: the polisher's)")
+    ap.add_argument("--polish-param", nargs=2, action="append", default=[], metavar=("NAME", "VALUE"),
+                    type=str, help="any other polisher parameter (repeatable; the value as YAML, e.g. sharper_siblings 0)")
+    ap.add_argument("--detail-modes", type=int, default=None, help="the polisher's detail_modes (default: the polisher's)")
     ap.add_argument("--baseline", action="store_true", help="the chain before target-conditioned radius fields and "
                     "post-polish length keeping (embryo condition_on=[], polisher keep_lengths=False)")
     ap.add_argument("--acceptance-attempts", type=int, default=0, help="before cloning, this many single attempts to "
@@ -294,11 +310,15 @@ def main() -> None:
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--output", default=str(Path(__file__).parent / "results" / "clone_accuracy.json"))
     args = ap.parse_args()
+    import yaml
+
+    args.polish_param = [(k, yaml.safe_load(v)) for k, v in args.polish_param]
     rng = np.random.default_rng(args.seed)
     out: dict = {"config_sampler": args.sampler, "config_qc_mode": args.qc_mode, "config_qc_tolerance": args.tolerance,
                  "config_mesh": "28x(18+2)", "config_levelset_resolution": 45, "config_seed": args.seed,
                  "config_resamples": args.resamples, "config_workers": args.workers,
-                 "config_polisher_prune": args.prune, "config_baseline": args.baseline,
+                 "config_polisher_prune": args.prune, "config_polisher_match_volume_surface": not args.no_match_volume_surface,
+                 "config_polisher_max_detail_gain": args.max_detail_gain, "config_polisher_params": dict(args.polish_param), "config_polisher_detail_modes": args.detail_modes, "config_baseline": args.baseline,
                  "config_candidates": args.candidates, "config_condition_bandwidth": args.condition_bandwidth,
                  "config_condition_on": args.condition_on, "config_condition_draw": args.condition_draw,
                  "config_condition_prior_parents": args.condition_prior_parents,

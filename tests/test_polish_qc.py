@@ -142,7 +142,7 @@ def test_volume_surface_pruning_rarely_changes_an_outcome():
                 shape = grown.with_vertices(grown.mesh.vertices)
                 shape.alternatives = grown.alternatives
                 # keep_lengths=False: see test_pruning_with_kept_lengths_rarely_changes_a_verdict
-                res = LaplacianPolisher(prune=prune, volume_surface_tolerance=0.01 if prune else None,
+                res = LaplacianPolisher(prune=prune, volume_surface_tolerance=0.01 if prune else None, match_volume_surface=False,
                                         keep_lengths=False).polish(shape, t, np.random.default_rng(0))
                 ok = qc.check(res.shape, t, np.random.default_rng(0)).accepted
                 verdicts[prune].append((ok, res.reached if ok else None))
@@ -234,7 +234,8 @@ def test_pruning_with_kept_lengths_rarely_changes_a_verdict():
             for prune in (True, False):
                 shape = grown.with_vertices(grown.mesh.vertices)
                 shape.alternatives = grown.alternatives
-                res = LaplacianPolisher(prune=prune, volume_surface_tolerance=0.01 if prune else None).polish(shape, t, np.random.default_rng(0))
+                res = LaplacianPolisher(prune=prune, volume_surface_tolerance=0.01 if prune else None,
+                                        match_volume_surface=False).polish(shape, t, np.random.default_rng(0))
                 ok[prune] = qc.check(res.shape, t, np.random.default_rng(0)).accepted
                 evals[prune] += res.iterations
             differ += ok[True] != ok[False]
@@ -263,3 +264,62 @@ def test_a_target_below_the_raw_roundness_is_met_by_a_sharper_sibling():
     switched = polish(sharper_siblings=16)
     assert switched.reached and abs(switched.measured["roundness"] - t["roundness"]) <= 0.005
     assert measured_roundness(switched.shape) == pytest.approx(switched.measured["roundness"], abs=1e-9)
+
+
+def test_split_detail_is_the_projection_off_the_lowest_laplacian_modes(rough_clone):
+    from grains.polish.smoothing import laplacian_eigenbasis, split_detail
+
+    v, faces = np.asarray(rough_clone.mesh.vertices), rough_clone.mesh.faces
+    base, detail = split_detail(v, faces, 9)
+    np.testing.assert_allclose(base + detail, v, atol=1e-12)
+    w, U = laplacian_eigenbasis(len(v), faces)
+    np.testing.assert_allclose(U[:, :9].T @ detail, 0.0, atol=1e-10)  # no part in the kept modes
+    np.testing.assert_allclose(U[:, 9:].T @ base, 0.0, atol=1e-10)  # and the base none beyond
+    # the lowest modes of the lat-long mesh's graph Laplacian are not the coordinate functions:
+    # even an exact ellipsoid keeps a detail part (measured 14 % of its norm), so the gain also
+    # reshapes it at large scale; the polisher's length matching afterwards restores a, b, c
+    sm = sphere_mesh(28, 18)
+    ell = sm.directions * np.array([20.0, 14.0, 10.0])
+    b_ell, d_ell = split_detail(ell, sm.faces, 9)
+    assert 0.1 < np.linalg.norm(d_ell) / np.linalg.norm(ell) < 0.2
+
+
+@pytest.mark.parametrize("factor", [0.99, 1.0, 1.01])
+def test_detail_gain_meets_the_target_volume_surface_ratio(rough_clone, factor):
+    """match_volume_surface: each smoothed surface's detail (modes beyond the ellipsoid's) is
+    scaled so its V/A is the target: the polished clone meets V/A to 2e-4 and its roundness
+    target, keeps the embryo's lengths, and a larger gain (rougher) is needed for a lower V/A."""
+    from grains.descriptors.principal import principal_lengths
+
+    from grains.embryo.spherical import match_principal_lengths
+
+    faces = rough_clone.mesh.faces
+    v1 = match_principal_lengths(diffuse(rough_clone.mesh.vertices, faces, 0.5), faces, np.array([20.0, 14.0, 10.0]))
+    s1 = rough_clone.with_vertices(v1)  # as the polisher makes it at t = 0.5 (gain 1)
+    t = {"roundness": measured_roundness(s1), "volume_surface_ratio": factor * volume_surface_ratio(s1)}
+    res = LaplacianPolisher(tolerance=0.02).polish(rough_clone, t, np.random.default_rng(0))
+    assert res.reached, res.message
+    assert volume_surface_ratio(res.shape) == pytest.approx(t["volume_surface_ratio"], rel=2e-4)
+    assert abs(measured_roundness(res.shape) - t["roundness"]) <= 0.02
+    np.testing.assert_allclose(principal_lengths(res.shape), [20.0, 14.0, 10.0], rtol=1e-5)
+    g = res.measured["detail_gain"]
+    assert 1 / 3 <= g <= 3
+    # (measured: gains 1.46 / 1.0 / 0.55; this clone's detail at t = 0.5 moves V/A by ~2 % per unit of gain)
+    assert (g > 1.2) if factor < 1 else (g < 0.8) if factor > 1 else (0.8 < g < 1.2)
+    off = LaplacianPolisher(tolerance=0.02, match_volume_surface=False).polish(rough_clone, t, np.random.default_rng(0))
+    assert "detail_gain" not in off.measured
+
+
+def test_detail_gain_at_its_bound_leaves_the_verdict_to_the_check(rough_clone):
+    # a V/A no gain in [1/3, 3] reaches (a sphere's V/A for this volume is the largest possible):
+    # the nearest end is kept, the V/A misses and the quality control rejects the clone
+    r = float(np.cbrt(3 * rough_clone.volume / (4 * np.pi)))
+    t = {"roundness": measured_roundness(rough_clone) + 0.05, "volume_surface_ratio": 1.2 * r / 3}
+    res = LaplacianPolisher(max_detail_gain=3.0).polish(rough_clone, t, np.random.default_rng(0))
+    assert res.measured["detail_gain"] == pytest.approx(1 / 3)
+    assert volume_surface_ratio(res.shape) < 0.99 * t["volume_surface_ratio"]
+    verdict = VolumeSurfaceCheck(tolerance=0.01).fit(None, None).check(res.shape, t, np.random.default_rng(0))
+    assert not verdict.accepted
+    # and without a V/A target the polisher smooths to the roundness alone, with no gain
+    plain = LaplacianPolisher().polish(rough_clone, {"roundness": t["roundness"]}, np.random.default_rng(0))
+    assert "detail_gain" not in plain.measured

@@ -12,8 +12,8 @@ from shapeclone.geometry.inertia import extents_along
 from shapeclone.interfaces import Params, PolishResult, Polisher
 from shapeclone.shape import Shape
 
-from .smoothing import (batch_volume_area, batch_volumes, diffuse, diffuse_batch, rescale_batch, rescale_volume, stretch_batch,
-                        volume_surface_after_diffusion, window_intervals)
+from .smoothing import (batch_volume_area, batch_volumes, detail_gain_for_volume_surface, diffuse, diffuse_batch, rescale_batch,
+                        rescale_volume, split_detail, stretch_batch, volume_surface_after_diffusion, window_intervals)
 
 
 def raw_lengths(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -55,7 +55,22 @@ class LaplacianPolisher(Polisher):
     them are smoothed by the found time (one matrix product) and the one nearest the V/A and
     equivalent-diameter targets is returned, its roundness re-measured (one more evaluation).
 
-    Pruning (``prune``, off by default; tolerance ``volume_surface_tolerance``, or when None that
+    V/A matching (``match_volume_surface``, on by default, when the targets hold a V/A): every
+    surface the search makes (the raw one included) is split into its projection on the
+    ``detail_modes`` lowest eigenmodes of L and the rest, its detail; the detail is scaled by the
+    gain in [1/``max_detail_gain``, ``max_detail_gain``] at which the finished surface (volume
+    rescale, length matching) has the target V/A to 1e-4 (grains.polish.smoothing.
+    detail_gain_for_volume_surface: a batched grid of gains, then regula falsi on the exact
+    finish). A rougher detail has more area for its volume, so V/A falls as the gain grows, while
+    roundness, set by the smoothing time, moves little (measured on snow: a few hundredths). The
+    roundness search then runs on surfaces that already meet the V/A check, so the re-selection
+    among siblings (for V/A) and pruning are not needed and are skipped. Why: after polishing to
+    the target roundness, V/A missed its target by a median +1.5 % and three in four attempts were
+    rejected; with the gain (at most 3) 68 % of snow attempts pass and 94 % of synthetic ones, and
+    the V/A check's selection, which narrowed the lengths' spread, is mostly gone. A target no gain
+    reaches keeps the nearest end, misses V/A, and the quality control rejects it.
+
+    Pruning (``prune``, off by default, and not used with V/A matching; tolerance ``volume_surface_tolerance``, or when None that
     of the V/A quality control the clone loop binds to the polisher, if that check uses the
     clone's own target; never for a conditional reference): V/A after any diffusion time is cheap
     (one product in the eigenbasis for all siblings), roundness is not (a 45³ level set). So the
@@ -102,6 +117,14 @@ class LaplacianPolisher(Polisher):
                             "volume_surface_tolerance); off by default since the level set became cheap (6 ms): the V/A "
                             "grid then costs more than the evaluations it saves (measured: 130 vs 172 ms per accepted "
                             "snow clone with 64 candidates)")
+        match_volume_surface: bool = Field(True, description="after each smoothing, scale the surface's departures from its "
+                                           "ellipsoid (the Laplacian modes beyond detail_modes) by the gain that gives the "
+                                           "target V/A exactly, so the roundness search runs on surfaces that already meet "
+                                           "the V/A target (needs a volume_surface_ratio target)")
+        detail_modes: int = Field(9, ge=1, le=100, description="lowest Laplacian eigenmodes left unscaled by that gain (9: "
+                                  "the constant, linear and quadratic modes of a sphere's spectrum, the grain's ellipsoid)")
+        max_detail_gain: float = Field(3.0, gt=1.0, le=10.0, description="that gain is bounded to [1/max, max]; beyond, the "
+                                       "nearest end is kept and the V/A check decides")
         volume_surface_tolerance: float | None = Field(None, gt=0.0, le=1.0, description="relative V/A tolerance of the "
                                                        "volume_surface check (mode='target'); stop polishing a clone as soon "
                                                        "as no reachable diffusion time can give any sibling a V/A within it. "
@@ -171,23 +194,51 @@ class LaplacianPolisher(Polisher):
         v0 = np.asarray(shape.mesh.vertices, float)
         faces = np.asarray(shape.mesh.faces)
         vol0 = float(shape.volume)
-        lengths0 = raw_lengths(v0, faces) if self.params.keep_lengths else None
+
+        match_va = self.params.match_volume_surface and "volume_surface_ratio" in targets
+        target_va = float(targets.get("volume_surface_ratio", np.nan))
+        gains: dict[float, float] = {}  # diffusion time -> detail gain of the surface made there
+
+        def finish(x: np.ndarray, approximate: bool = False) -> np.ndarray:
+            """The volume rescale and length matching of one surface (exact) or a batch (the
+            lengths matched along the raw clone's axes, for bracketing)."""
+            if approximate:
+                x = rescale_batch(x, faces, np.full(len(x), vol0))
+                return x if lengths0 is None else stretch_batch(x, axes0, lengths0)
+            x = rescale_volume(x, faces, vol0)
+            return x if lengths0 is None else match_principal_lengths(x, faces, lengths0, self.params.length_iterations)
 
         def make(t: float) -> Shape:
-            if t == 0.0:
+            if t == 0.0 and not match_va:
                 return shape
-            v = rescale_volume(diffuse(v0, faces, t), faces, vol0)
-            if lengths0 is not None:
-                v = match_principal_lengths(v, faces, lengths0, self.params.length_iterations)
-            mesh = trimesh.Trimesh(v, faces, process=False)
+            v = diffuse(v0, faces, t) if t > 0.0 else v0
+            if match_va:
+                base, detail = split_detail(v, faces, self.params.detail_modes)
+                gains[t], v, _ = detail_gain_for_volume_surface(base, detail, faces, target_va, finish,
+                                                                self.params.max_detail_gain)
+            else:
+                v = finish(v)
             if hasattr(shape, "with_vertices"):
                 return shape.with_vertices(v)
-            return Shape(mesh=mesh, meta=dict(shape.meta), levelset_resolution=shape.levelset_resolution,
-                         levelset_padding=shape.levelset_padding, validate=False)
+            return Shape(mesh=trimesh.Trimesh(v, faces, process=False), meta=dict(shape.meta),
+                         levelset_resolution=shape.levelset_resolution, levelset_padding=shape.levelset_padding, validate=False)
+
+        def frame_of(v: np.ndarray):
+            if not self.params.keep_lengths:
+                return None, None
+            centroid, axes = principal_axes_of(v, faces)
+            return axes, np.sort(extents_along(v, axes, centroid))[::-1]
+
+        axes0, lengths0 = frame_of(v0)
+
+        def info(t: float, r: float) -> dict[str, float]:
+            out = {col: r, "diffusion_time": t}
+            if t in gains:
+                out["detail_gain"] = gains[t]
+            return out
 
         # -- pruning by V/A (see the class docstring) -------------------------------------------
-        prune = self.va_tolerance is not None and "volume_surface_ratio" in targets
-        target_va = float(targets.get("volume_surface_ratio", np.nan))
+        prune = self.va_tolerance is not None and "volume_surface_ratio" in targets and not match_va
         if prune:
             grid, open_interval = self._feasibility(shape, alts, targets)
 
@@ -230,7 +281,8 @@ class LaplacianPolisher(Polisher):
                         return res
                 known[end] = (end_s, end_r)
                 first_hi = end
-        lo_r = measured_roundness(shape, self.params.measure_on)
+        start = make(0.0)  # the raw clone (with match_va: at the detail gain that meets the V/A target)
+        lo_r = measured_roundness(start, self.params.measure_on)
         evals += 1
         if lo_r > target + self.params.tolerance and alts is not None and self.params.sharper_siblings > 0:
             # the raw clone is already rounder than the target: on snow and synthetic parents a
@@ -240,25 +292,32 @@ class LaplacianPolisher(Polisher):
             # Measured (500 synthetic clones / 200 snow clones): unreached targets 180 -> 110 /
             # 95 -> 66, roundness mean error 0.89 -> 0.35 % (band 0.57) / 0.13 -> 1.03 % (1.64),
             # roundness KS p 0.002 -> 0.08 / 0.88 -> 0.34, acceptance about the same, +17 % time
+            primary = (shape, v0, vol0, axes0, lengths0, gains.get(0.0))
             for k in self._sibling_order(alts, faces, targets)[: self.params.sharper_siblings]:
-                cand = shape.with_vertices(alts[k]) if hasattr(shape, "with_vertices") else shape
+                if not hasattr(shape, "with_vertices"):
+                    break
+                shape = primary[0].with_vertices(alts[k])
+                v0, vol0 = np.asarray(alts[k], float), float(shape.volume)
+                axes0, lengths0 = frame_of(v0)
+                cand = make(0.0)
                 r_k = measured_roundness(cand, self.params.measure_on)
                 evals += 1
                 if r_k <= target + self.params.tolerance:
-                    shape, lo_r = cand, r_k
+                    start, lo_r = cand, r_k
                     alts = alts[np.r_[k, np.delete(np.arange(len(alts)), k)]]  # row 0: the new primary
-                    v0 = np.asarray(shape.mesh.vertices, float)
-                    vol0 = float(shape.volume)
-                    lengths0 = raw_lengths(v0, faces) if self.params.keep_lengths else None
                     known.clear()  # smoothed versions of the previous primary
                     first_hi = min(self.params.initial_time, self.params.max_time)
                     if prune:
                         grid, open_interval = self._feasibility(shape, alts, targets)
                     break
+            else:  # every sibling tried is rounder too: keep the primary
+                shape, v0, vol0, axes0, lengths0 = primary[:5]
+                if primary[5] is not None:
+                    gains[0.0] = primary[5]
         if abs(lo_r - target) <= self.params.tolerance:
-            return PolishResult(shape, True, 0, {col: lo_r, "diffusion_time": 0.0})
+            return PolishResult(start, True, 0, info(0.0, lo_r))
         if lo_r > target:
-            return PolishResult(shape, False, 0, {col: lo_r, "diffusion_time": 0.0},
+            return PolishResult(start, False, 0, info(0.0, lo_r),
                                 f"target {col} {target:.4f} is below the raw clone's {lo_r:.4f} (gap {lo_r - target:+.4f}); smoothing only rounds")
         if hopeless(0.0, self.params.max_time):
             res = abandon(self.params.max_time, None, lo_r, evals)
@@ -283,7 +342,7 @@ class LaplacianPolisher(Polisher):
                     return res
             hi_t = min(4.0 * hi_t, self.params.max_time)
         if hi_r < target - self.params.tolerance and hi_t >= self.params.max_time:
-            return PolishResult(hi_s, False, evals, {col: hi_r, "diffusion_time": hi_t},
+            return PolishResult(hi_s, False, evals, info(hi_t, hi_r),
                                 f"target {col} {target:.4f} is above {hi_r:.4f} reached at diffusion time {hi_t} (gap {target - hi_r:+.4f})")
         best = (abs(hi_r - target), hi_t, hi_s, hi_r)
         side = 0
@@ -314,14 +373,16 @@ class LaplacianPolisher(Polisher):
                     lo_r = target + 0.5 * (lo_r - target)
                 side = 1
         gap, t, s, r = best
-        if alts is not None and self.params.reselect and ("volume_surface_ratio" in targets or "equivalent_diameter" in targets):
+        # with match_va the V/A is met on the surface itself: no re-selection among siblings for it
+        if alts is not None and self.params.reselect and not match_va and (
+                "volume_surface_ratio" in targets or "equivalent_diameter" in targets):
             s, r, t, evals = self._reselect(alts, faces, t, s, r, targets, target, evals,
                                             skip_if=va_misses if self.va_tolerance is not None and
                                             "volume_surface_ratio" in targets else None)
             gap = abs(r - target)
         reached = bool(gap <= self.params.tolerance)
         msg = "" if reached else f"{col} {r:.4f} after {evals} evaluations, target {target:.4f} (gap {target - r:+.4f})"
-        return PolishResult(s, reached, evals, {col: r, "diffusion_time": t}, msg)
+        return PolishResult(s, reached, evals, info(t, r), msg)
 
     @staticmethod
     def _sibling_order(alts: np.ndarray, faces: np.ndarray, targets: Mapping[str, float]) -> np.ndarray:

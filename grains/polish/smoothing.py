@@ -111,3 +111,80 @@ def window_intervals(times: np.ndarray, values: np.ndarray, low: float, high: fl
     highest = fixed + np.maximum(ca, cb)
     candidate = lowest <= highest.min(axis=1, keepdims=True)
     return np.any(meets & candidate, axis=1)
+
+
+def split_detail(vertices: np.ndarray, faces: np.ndarray, kept_modes: int) -> tuple[np.ndarray, np.ndarray]:
+    """(base, detail) with base + detail = vertices: base is the projection onto the first
+    ``kept_modes`` eigenvectors of the mesh's graph Laplacian (lowest eigenvalues; 9 on a sphere's
+    spectrum: the constant, the three linear and the five quadratic modes, i.e. the position and
+    the best-fitting ellipsoid), detail the rest (the surface's departures from that ellipsoid)."""
+    v = np.asarray(vertices, float)
+    w, U = laplacian_eigenbasis(len(v), faces)
+    Uk = U[:, :kept_modes]
+    base = Uk @ (Uk.T @ v)
+    return base, v - base
+
+
+def detail_gain_for_volume_surface(base: np.ndarray, detail: np.ndarray, faces: np.ndarray, target: float,
+                                   finish, max_gain: float = 3.0, grid: int = 24, rtol: float = 1e-4,
+                                   iterations: int = 10) -> tuple[float, np.ndarray, float]:
+    """Gain g in [1/max_gain, max_gain] on the detail such that the finished surface
+    ``finish(base + g * detail)`` (the polisher's volume rescale and length matching) has V/A
+    ``target``: (g, finished vertices, its V/A). Larger g means a rougher surface, hence more area
+    for the volume and a lower V/A. A grid of gains is finished in one batch with the axes held
+    (``finish(batch, approximate=True)``), the crossing of the target nearest g = 1 is bracketed
+    there, and the exact finish refines it by the Illinois regula falsi to ``rtol`` relative V/A.
+    When the target lies outside what the gains reach, the nearest end is returned (its V/A then
+    misses the target; the quality control decides)."""
+    gains = np.unique(np.r_[np.geomspace(1.0 / max_gain, max_gain, grid), 1.0])
+    batch = base[None] + gains[:, None, None] * detail[None]
+    vol, area = batch_volume_area(finish(batch, approximate=True), faces)
+    f = vol / area - target
+    cross = np.nonzero(np.sign(f[:-1]) != np.sign(f[1:]))[0]
+
+    best: list = [np.inf, 1.0, None, np.nan]  # |V/A - target|, gain, vertices, V/A of the best exact finish
+
+    def exact(g: float) -> float:
+        x = finish(base + g * detail, approximate=False)
+        vo, ar = batch_volume_area(x[None], faces)
+        va = float(vo[0] / ar[0])
+        if abs(va - target) < best[0]:
+            best[:] = [abs(va - target), g, x, va]
+        return va - target
+
+    if len(cross) == 0:  # unreachable: the end nearest the target
+        exact(float(gains[int(np.argmin(np.abs(f)))]))
+        return best[1], best[2], best[3]
+    i = int(cross[np.argmin(np.abs(np.log(gains[cross] * gains[cross + 1]) / 2))])
+    lo_i, hi_i = i, i + 1
+    flo, fhi = exact(float(gains[lo_i])), exact(float(gains[hi_i]))
+    # the batch held the axes fixed: widen the bracket (a few grid steps) until the exact finish straddles
+    for _ in range(4):
+        if np.sign(flo) != np.sign(fhi) or (lo_i == 0 and hi_i == len(gains) - 1):
+            break
+        if lo_i > 0 and (abs(flo) < abs(fhi) or hi_i == len(gains) - 1):  # towards the nearer end
+            lo_i -= 1
+            flo = exact(float(gains[lo_i]))
+        else:
+            hi_i += 1
+            fhi = exact(float(gains[hi_i]))
+    lo, hi = np.log(gains[lo_i]), np.log(gains[hi_i])
+    side = 0
+    for _ in range(iterations):  # Illinois regula falsi in log gain
+        if best[0] <= rtol * target or np.sign(flo) == np.sign(fhi):
+            break
+        s = hi - fhi * (hi - lo) / (fhi - flo)
+        if not (min(lo, hi) < s < max(lo, hi)):
+            s = 0.5 * (lo + hi)
+        fs = exact(float(np.exp(s)))
+        if np.sign(fs) == np.sign(flo):
+            lo, flo = s, fs
+            if side == -1:
+                fhi *= 0.5
+            side = -1
+        else:
+            hi, fhi = s, fs
+            if side == 1:
+                flo *= 0.5
+            side = 1
+    return best[1], best[2], best[3]
