@@ -20,13 +20,20 @@ import numpy as np
 import clone_accuracy as cb
 
 CHAINS = {
-    # the default chain (64 candidates, polisher without V/A pruning)
+    # the default chain (64 candidates, polisher matching V/A by its detail gain, no V/A pruning)
     "copula": dict(sampler="gaussian_copula", qc_mode="target", radii_mode="gaussian", candidates=64),
-    "copula_pruned": dict(sampler="gaussian_copula", qc_mode="target", radii_mode="gaussian", candidates=64, prune=True),
+    # the default chain before the detail gain (2026-12-14): V/A left to the check alone
+    "copula_unmatched": dict(sampler="gaussian_copula", qc_mode="target", radii_mode="gaussian", candidates=64,
+                             match_volume_surface=False),
+    "copula_pruned": dict(sampler="gaussian_copula", qc_mode="target", radii_mode="gaussian", candidates=64, prune=True,
+                          match_volume_surface=False),
     # the chain this benchmark ran before 2026-12-14 (32 candidates, pruned), for the figures in docs/cloning.md
-    "copula32": dict(sampler="gaussian_copula", qc_mode="target", radii_mode="gaussian", candidates=32, prune=True),
-    "copula32_unpruned": dict(sampler="gaussian_copula", qc_mode="target", radii_mode="gaussian", candidates=32),
-    "thesis": dict(sampler="gsc_histogram", qc_mode="conditional", radii_mode="thesis", candidates=1),
+    "copula32": dict(sampler="gaussian_copula", qc_mode="target", radii_mode="gaussian", candidates=32, prune=True,
+                     match_volume_surface=False),
+    "copula32_unpruned": dict(sampler="gaussian_copula", qc_mode="target", radii_mode="gaussian", candidates=32,
+                              match_volume_surface=False),
+    "thesis": dict(sampler="gsc_histogram", qc_mode="conditional", radii_mode="thesis", candidates=1,
+                   match_volume_surface=False),
 }
 
 
@@ -73,7 +80,7 @@ def stage_breakdown(cl, n_accept: int, seed: int) -> dict[str, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--clones", type=int, default=40, help="accepted clones per run")
-    ap.add_argument("--chains", nargs="+", default=["copula", "copula_pruned", "thesis"], choices=list(CHAINS))
+    ap.add_argument("--chains", nargs="+", default=["copula", "copula_unmatched", "thesis"], choices=list(CHAINS))
     ap.add_argument("--workers", nargs="+", type=int, default=[1, 2])
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--output", default=str(Path(__file__).parent / "results" / "clone_throughput.json"))

@@ -208,7 +208,16 @@ class Cloner:
 
         cluster = None
         if scheduler is None:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=40)
+            import dask
+
+            # Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in its workers, which also fixes
+            # glibc's mmap threshold at 128 KiB: every 45³ grid (0.7 MB) is then a fresh mmap and
+            # its page faults. Measured: a clone costs 22 % more CPU with it (40 snow clones,
+            # 1.83 -> 2.23 s in one process); memory stays flat without it (the clones' arrays
+            # are freed as they go). None unsets it for the workers this cluster spawns.
+            with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                                       silence_logs=40)
             client = Client(cluster)
         else:
             client = Client(scheduler)
