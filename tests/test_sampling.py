@@ -137,3 +137,38 @@ def test_copula_length_targets_are_ordered_and_ratios_consistent():
     t = GaussianCopulaSampler(columns=["a", "b", "c"]).fit(dna).sample(2000, rng)
     assert np.all(t["a"] >= t["b"]) and np.all(t["b"] >= t["c"])
     assert np.allclose(t["aspect_ratio"], t["c"] / t["a"]) and np.allclose(t["flatness"], t["c"] / t["b"])
+
+
+def test_conditional_draw_from_a_narrow_spike_falls_back_to_the_exact_inverse_cdf():
+    """A slice whose mass is one grid node (a triangle two cells wide) accepts ~1 % of
+    acceptance-rejection proposals; after max_rounds the rest are drawn by the slice's inverse
+    CDF, exactly: the draws follow the triangular density (KS against its CDF)."""
+    from grains.sampling.pdf import PDFTable, conditional_sample
+
+    x = np.linspace(0.0, 1.0, 11)
+    y = np.linspace(0.0, 10.0, 101)  # cells of 0.1
+    vals = np.zeros((11, 101))
+    vals[:, 40] = 1.0  # every slice: a triangle on [3.9, 4.1] peaking at 4.0
+    vals[:, 70] = 0.5  # and a lower one at 7.0 holding a third of the mass
+    table = PDFTable((x, y), vals, "linear")
+    rng = np.random.default_rng(4)
+    draws = conditional_sample(table, 0, np.full(3000, 0.35), rng, max_rounds=2)
+    assert table.fallback_draws > 2500  # nearly all: two rounds accept ~2 % of the proposals
+    near4 = np.abs(draws - 4.0) <= 0.1
+    near7 = np.abs(draws - 7.0) <= 0.1
+    assert np.all(near4 | near7)
+    assert near7.mean() == pytest.approx(1 / 3, abs=0.03)
+
+    def triangle_cdf(v, c):  # symmetric triangle on [c - 0.1, c + 0.1]
+        z = np.clip((v - (c - 0.1)) / 0.2, 0.0, 1.0)
+        return np.where(z < 0.5, 2 * z * z, 1 - 2 * (1 - z) ** 2)
+
+    assert stats.kstest(draws[near4], lambda v: triangle_cdf(v, 4.0)).pvalue > 0.01
+    assert stats.kstest(draws[near7], lambda v: triangle_cdf(v, 7.0)).pvalue > 0.01
+    # a slope inside a segment: the density rising linearly over the last cell, drawn exactly
+    ramp = np.zeros((11, 101))
+    ramp[:, 100] = 1.0
+    t2 = PDFTable((x, y), ramp, "linear")
+    d2 = conditional_sample(t2, 0, np.full(2000, 0.5), np.random.default_rng(5), max_rounds=1)
+    assert np.all((d2 >= 9.9 - 1e-12) & (d2 <= 10.0 + 1e-12))
+    assert stats.kstest((d2 - 9.9) / 0.1, lambda z: np.clip(z, 0, 1) ** 2).pvalue > 0.01  # CDF z² of density 2z

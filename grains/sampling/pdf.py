@@ -41,6 +41,7 @@ class PDFTable:
     method: str
     proposals: int = 0
     accepted: int = 0
+    fallback_draws: int = 0  # conditional draws taken by inverse CDF after max_rounds of rejection
     _lookup: object = field(default=None, repr=False)
 
     @property
@@ -203,8 +204,34 @@ def conditional_sample(table: PDFTable, given_dim: int, given: np.ndarray, rng: 
         out[todo[keep]] = y[keep]
         todo = todo[~keep]
     if len(todo):
-        raise SamplingError(f"conditional acceptance-rejection left {len(todo)} draws unfinished after {max_rounds} rounds")
+        # a slice whose mass is a narrow spike accepts ~1 proposal in 100 (seen with the thesis
+        # chain's V/A given an extreme c, 1 attempt in ~1000): draw those few exactly, from the
+        # slice's own piecewise-linear density by its inverse CDF
+        out[todo] = _inverse_cdf_rows(rows[todo], oy, rng)
+        table.fallback_draws += len(todo)
     return out
+
+
+def _inverse_cdf_rows(rows: np.ndarray, grid: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """One exact draw per row from the piecewise-linear density through (grid, row): a segment
+    by its trapezoid mass, then the inverse of the segment's quadratic CDF."""
+    h = np.diff(grid)
+    d0, d1 = rows[:, :-1], rows[:, 1:]
+    seg_mass = 0.5 * (d0 + d1) * h
+    cum = np.cumsum(seg_mass, axis=1)
+    if np.any(cum[:, -1] <= 0):
+        raise SamplingError("a conditional slice of the PDF has no mass")
+    u = rng.random(len(rows)) * cum[:, -1]
+    k = np.minimum((cum < u[:, None]).sum(axis=1), len(h) - 1)
+    r = np.arange(len(rows))
+    a, b, w = d0[r, k], d1[r, k], h[k]
+    m = u - (cum[r, k] - seg_mass[r, k])  # mass still to cover inside segment k
+    slope = (b - a) / w
+    # a x + slope x² / 2 = m, the root in [0, w]
+    lin = np.abs(slope) < 1e-12 * np.maximum(a, 1e-300) / w
+    x = np.where(lin, m / np.where(a > 0, a, 1.0),
+                 (-a + np.sqrt(np.maximum(a * a + 2.0 * slope * m, 0.0))) / np.where(lin, 1.0, slope))
+    return grid[k] + np.clip(x, 0.0, w)
 
 
 def _row_interp(rows: np.ndarray, grid: np.ndarray, y: np.ndarray) -> np.ndarray:
