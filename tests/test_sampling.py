@@ -172,3 +172,20 @@ def test_conditional_draw_from_a_narrow_spike_falls_back_to_the_exact_inverse_cd
     d2 = conditional_sample(t2, 0, np.full(2000, 0.5), np.random.default_rng(5), max_rounds=1)
     assert np.all((d2 >= 9.9 - 1e-12) & (d2 <= 10.0 + 1e-12))
     assert stats.kstest((d2 - 9.9) / 0.1, lambda z: np.clip(z, 0, 1) ** 2).pvalue > 0.01  # CDF z² of density 2z
+
+
+def test_rejection_draws_do_not_depend_on_earlier_draws_from_the_table():
+    """Reproducibility across workers: a worker's table has served other clones before, so the
+    draws for one seed must not depend on the table's running counts (they sized the proposal
+    batches, and so the random stream, until the thesis chain gave other clones with 2 workers)."""
+    from grains.sampling.pdf import rejection_sample
+
+    rng = np.random.default_rng(0)
+    data = rng.multivariate_normal([0.0, 0.0], [[1.0, 0.8], [0.8, 1.0]], size=400)
+    fresh = histogram_pdf(data, bins=20, method="linear")
+    used = histogram_pdf(data, bins=20, method="linear")
+    rejection_sample(used, 37, np.random.default_rng(99))  # other draws first: its counts differ
+    a = rejection_sample(fresh, 5, np.random.default_rng(7))
+    b = rejection_sample(used, 5, np.random.default_rng(7))
+    np.testing.assert_array_equal(a, b)
+    assert used.proposals > fresh.proposals

@@ -147,7 +147,13 @@ def rejection_sample(table: PDFTable, n: int, rng: np.random.Generator, max_roun
     hi = np.array([a[-1] for a in table.axes])
     peak = float(table.values.max())
     out = np.empty((0, d))
-    rate = table.acceptance_rate if table.proposals else 0.25
+    # proposals per round from the exact acceptance probability, 1 / (peak x box volume) for a
+    # density normalised on the box, never from the table's running counts: those depend on
+    # which draws this process made before, and so would the random stream (the thesis chain
+    # gave other clones with 2 workers than with 1 until this was fixed)
+    span = hi - lo
+    volume = float(np.prod(np.where(span > 0, span, 1.0)))
+    rate = 1.0 / (peak * volume) if peak > 0 else 0.25
     for _ in range(max_rounds):
         need = n - len(out)
         if need <= 0:
@@ -158,7 +164,6 @@ def rejection_sample(table: PDFTable, n: int, rng: np.random.Generator, max_roun
         table.proposals += m
         table.accepted += int(keep.sum())
         out = np.vstack([out, x[keep]])
-        rate = table.acceptance_rate
     if len(out) < n:
         raise SamplingError(f"acceptance-rejection got {len(out)} of {n} draws in {max_rounds} rounds (rate {rate:.2%})")
     return out[:n]
