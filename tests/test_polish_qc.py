@@ -323,3 +323,33 @@ def test_detail_gain_at_its_bound_leaves_the_verdict_to_the_check(rough_clone):
     # and without a V/A target the polisher smooths to the roundness alone, with no gain
     plain = LaplacianPolisher().polish(rough_clone, {"roundness": t["roundness"]}, np.random.default_rng(0))
     assert "detail_gain" not in plain.measured
+
+
+def test_inward_facing_triangles_count_folds():
+    from grains.polish.smoothing import inward_facing_counts
+
+    sm = sphere_mesh(28, 18)
+    ell = sm.directions * np.array([20.0, 14.0, 10.0])
+    folded = ell.copy()
+    folded[100] = -0.5 * folded[100]  # one node pushed through to the other side of the centre
+    counts = inward_facing_counts(np.stack([ell, folded]), sm.faces)
+    assert counts[0] == 0  # an ellipsoid is star-shaped about its centre
+    assert 1 <= counts[1] <= 6  # the triangles around the moved node now face the centre
+
+
+def test_detail_gain_does_not_fold_the_surface(rough_clone):
+    """A V/A target far below the clone's needs a gain the star-shape bound refuses: the polisher
+    stops at the last gain with no triangle facing the centroid, so the clone stays star-shaped
+    (no self-intersection, open3d) and misses V/A, which the quality control then rejects."""
+    import open3d as o3d
+
+    from grains.polish.smoothing import inward_facing_counts
+
+    t = {"roundness": measured_roundness(rough_clone) + 0.03, "volume_surface_ratio": 0.8 * volume_surface_ratio(rough_clone)}
+    res = LaplacianPolisher().polish(rough_clone, t, np.random.default_rng(0))
+    v, f = np.asarray(res.shape.mesh.vertices), np.asarray(res.shape.mesh.faces)
+    assert inward_facing_counts(v[None], f)[0] == 0
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v), o3d.utility.Vector3iVector(f.astype(np.int32)))
+    assert not m.is_self_intersecting()
+    assert 1.0 < res.measured["detail_gain"] < 3.0  # measured 1.40; unbounded it goes to 3 with 186 folded triangles
+    assert volume_surface_ratio(res.shape) > 1.01 * t["volume_surface_ratio"]

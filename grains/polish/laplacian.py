@@ -61,13 +61,15 @@ class LaplacianPolisher(Polisher):
     gain in [1/``max_detail_gain``, ``max_detail_gain``] at which the finished surface (volume
     rescale, length matching) has the target V/A to 1e-4 (grains.polish.smoothing.
     detail_gain_for_volume_surface: a batched grid of gains, then regula falsi on the exact
-    finish). A rougher detail has more area for its volume, so V/A falls as the gain grows, while
+    finish), among the gains at which no more triangles face the centroid than at gain 1: an
+    amplified detail folds the surface (unbounded, 34 % of accepted snow clones had such
+    triangles and 11 in 112 with a small allowance self-intersected; bounded, none in 97). A rougher detail has more area for its volume, so V/A falls as the gain grows, while
     roundness, set by the smoothing time, moves little (measured on snow: a few hundredths). The
     roundness search then runs on surfaces that already meet the V/A check, so the re-selection
     among siblings (for V/A) and pruning are not needed and are skipped. Why: after polishing to
     the target roundness, V/A missed its target by a median +1.5 % and three in four attempts were
-    rejected; with the gain (at most 3) 68 % of snow attempts pass and 94 % of synthetic ones, and
-    the V/A check's selection, which narrowed the lengths' spread, is mostly gone. A target no gain
+    rejected; with the gain about half of snow attempts pass, and the V/A check's selection,
+    which narrowed the lengths' spread, is mostly gone. A target no gain
     reaches keeps the nearest end, misses V/A, and the quality control rejects it.
 
     Pruning (``prune``, off by default, and not used with V/A matching; tolerance ``volume_surface_tolerance``, or when None that
@@ -123,8 +125,9 @@ class LaplacianPolisher(Polisher):
                                            "the V/A target (needs a volume_surface_ratio target)")
         detail_modes: int = Field(9, ge=1, le=100, description="lowest Laplacian eigenmodes left unscaled by that gain (9: "
                                   "the constant, linear and quadratic modes of a sphere's spectrum, the grain's ellipsoid)")
-        max_detail_gain: float = Field(3.0, gt=1.0, le=10.0, description="that gain is bounded to [1/max, max]; beyond, the "
-                                       "nearest end is kept and the V/A check decides")
+        max_detail_gain: float = Field(3.0, gt=1.0, le=10.0, description="that gain is bounded to [1/max, max], and further to "
+                                       "the gains at which no more triangles face the centroid than at gain 1 (no folds); "
+                                       "beyond, the nearest end is kept and the V/A check decides")
         volume_surface_tolerance: float | None = Field(None, gt=0.0, le=1.0, description="relative V/A tolerance of the "
                                                        "volume_surface check (mode='target'); stop polishing a clone as soon "
                                                        "as no reachable diffusion time can give any sibling a V/A within it. "

@@ -125,9 +125,20 @@ def split_detail(vertices: np.ndarray, faces: np.ndarray, kept_modes: int) -> tu
     return base, v - base
 
 
+def inward_facing_counts(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Per surface of the batch (k, n, 3): the number of triangles whose outward normal points
+    towards the surface's vertex mean (0 for a surface star-shaped about that point, as the
+    embryo's are; folds and overhangs make some)."""
+    v = np.asarray(vertices, float)
+    tri = v[:, faces]  # (k, F, 3, 3)
+    normal = np.cross(tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 0])
+    radial = tri.mean(axis=2) - v.mean(axis=1, keepdims=True)
+    return ((normal * radial).sum(axis=2) < 0).sum(axis=1)
+
+
 def detail_gain_for_volume_surface(base: np.ndarray, detail: np.ndarray, faces: np.ndarray, target: float,
                                    finish, max_gain: float = 3.0, grid: int = 24, rtol: float = 1e-4,
-                                   iterations: int = 10) -> tuple[float, np.ndarray, float]:
+                                   iterations: int = 10, keep_star_shaped: bool = True) -> tuple[float, np.ndarray, float]:
     """Gain g in [1/max_gain, max_gain] on the detail such that the finished surface
     ``finish(base + g * detail)`` (the polisher's volume rescale and length matching) has V/A
     ``target``: (g, finished vertices, its V/A). Larger g means a rougher surface, hence more area
@@ -135,11 +146,25 @@ def detail_gain_for_volume_surface(base: np.ndarray, detail: np.ndarray, faces: 
     (``finish(batch, approximate=True)``), the crossing of the target nearest g = 1 is bracketed
     there, and the exact finish refines it by the Illinois regula falsi to ``rtol`` relative V/A.
     When the target lies outside what the gains reach, the nearest end is returned (its V/A then
-    misses the target; the quality control decides)."""
+    misses the target; the quality control decides). With ``keep_star_shaped`` the gains are
+    limited to the run around g = 1 on the grid where no more triangles face the surface's
+    centroid than at g = 1 (:func:`inward_facing_counts`), so the gain does not fold the surface."""
     gains = np.unique(np.r_[np.geomspace(1.0 / max_gain, max_gain, grid), 1.0])
-    batch = base[None] + gains[:, None, None] * detail[None]
-    vol, area = batch_volume_area(finish(batch, approximate=True), faces)
+    batch = finish(base[None] + gains[:, None, None] * detail[None], approximate=True)
+    vol, area = batch_volume_area(batch, faces)
     f = vol / area - target
+    if keep_star_shaped:
+        # an amplified detail can fold the surface over itself; keep the gains around g = 1 at
+        # which no more triangles face the centroid than at g = 1 (the embryo is star-shaped)
+        inward = inward_facing_counts(batch, faces)
+        one = int(np.flatnonzero(gains == 1.0)[0])
+        ok = inward <= inward[one]
+        first, last = one, one
+        while first > 0 and ok[first - 1]:
+            first -= 1
+        while last < len(gains) - 1 and ok[last + 1]:
+            last += 1
+        gains, f = gains[first:last + 1], f[first:last + 1]
     cross = np.nonzero(np.sign(f[:-1]) != np.sign(f[1:]))[0]
 
     best: list = [np.inf, 1.0, None, np.nan]  # |V/A - target|, gain, vertices, V/A of the best exact finish
