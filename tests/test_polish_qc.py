@@ -338,9 +338,10 @@ def test_inward_facing_triangles_count_folds():
 
 
 def test_detail_gain_does_not_fold_the_surface(rough_clone):
-    """A V/A target far below the clone's needs a gain the star-shape bound refuses: the polisher
-    stops at the last gain with no triangle facing the centroid, so the clone stays star-shaped
-    (no self-intersection, open3d) and misses V/A, which the quality control then rejects."""
+    """A V/A target far below the clone's needs the largest gain: applied along each vertex's ray
+    (not to the vertex positions, which folded the surface: 186 triangles facing the centre here
+    at gain 3) the clone stays star-shaped (no self-intersection, open3d) and misses V/A, which
+    the quality control then rejects; a tight min_radius_fraction stops the gain earlier."""
     import open3d as o3d
 
     from grains.polish.smoothing import inward_facing_counts
@@ -351,5 +352,7 @@ def test_detail_gain_does_not_fold_the_surface(rough_clone):
     assert inward_facing_counts(v[None], f)[0] == 0
     m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v), o3d.utility.Vector3iVector(f.astype(np.int32)))
     assert not m.is_self_intersecting()
-    assert 1.0 < res.measured["detail_gain"] < 3.0  # measured 1.40; unbounded it goes to 3 with 186 folded triangles
+    assert res.measured["detail_gain"] == pytest.approx(3.0)
     assert volume_surface_ratio(res.shape) > 1.01 * t["volume_surface_ratio"]
+    tight = LaplacianPolisher(min_radius_fraction=0.95).polish(rough_clone, t, np.random.default_rng(0))
+    assert 1.0 <= tight.measured["detail_gain"] < 3.0

@@ -61,9 +61,12 @@ class LaplacianPolisher(Polisher):
     gain in [1/``max_detail_gain``, ``max_detail_gain``] at which the finished surface (volume
     rescale, length matching) has the target V/A to 1e-4 (grains.polish.smoothing.
     detail_gain_for_volume_surface: a batched grid of gains, then regula falsi on the exact
-    finish), among the gains at which no more triangles face the centroid than at gain 1: an
-    amplified detail folds the surface (unbounded, 34 % of accepted snow clones had such
-    triangles and 11 in 112 with a small allowance self-intersected; bounded, none in 97). A rougher detail has more area for its volume, so V/A falls as the gain grows, while
+    finish). The gain acts along each vertex's ray from the vertex mean (radius rb + g (r - rb),
+    rb the base's), so a star-shaped surface stays star-shaped: a gain on the vertex positions
+    folded 34 % of accepted snow clones. It is further limited to gains at which no more
+    triangles face the vertex mean than at gain 1 and no radius falls below
+    ``min_radius_fraction`` of the base's (on 200 snow attempts: 143 accepted, none
+    self-intersecting (open3d), star-shapedness >= 0.988). A rougher detail has more area for its volume, so V/A falls as the gain grows, while
     roundness, set by the smoothing time, moves little (measured on snow: a few hundredths). The
     roundness search then runs on surfaces that already meet the V/A check, so the re-selection
     among siblings (for V/A) and pruning are not needed and are skipped. Why: after polishing to
@@ -128,6 +131,10 @@ class LaplacianPolisher(Polisher):
         max_detail_gain: float = Field(3.0, gt=1.0, le=10.0, description="that gain is bounded to [1/max, max], and further to "
                                        "the gains at which no more triangles face the centroid than at gain 1 (no folds); "
                                        "beyond, the nearest end is kept and the V/A check decides")
+        min_radius_fraction: float = Field(0.25, ge=0.0, lt=1.0, description="that gain never takes a node's radius "
+                                           "below this fraction of the ellipsoid base's along its ray (deeper pits; "
+                                           "measured on snow: 0.5 cut acceptance to 52 %, 0.1 let a pit reach 0.2 voxels "
+                                           "from the centre)")
         volume_surface_tolerance: float | None = Field(None, gt=0.0, le=1.0, description="relative V/A tolerance of the "
                                                        "volume_surface check (mode='target'); stop polishing a clone as soon "
                                                        "as no reachable diffusion time can give any sibling a V/A within it. "
@@ -218,7 +225,8 @@ class LaplacianPolisher(Polisher):
             if match_va:
                 base, detail = split_detail(v, faces, self.params.detail_modes)
                 gains[t], v, _ = detail_gain_for_volume_surface(base, detail, faces, target_va, finish,
-                                                                self.params.max_detail_gain)
+                                                                self.params.max_detail_gain,
+                                                                min_radius_fraction=self.params.min_radius_fraction)
             else:
                 v = finish(v)
             if hasattr(shape, "with_vertices"):

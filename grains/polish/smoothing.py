@@ -138,39 +138,57 @@ def inward_facing_counts(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 def detail_gain_for_volume_surface(base: np.ndarray, detail: np.ndarray, faces: np.ndarray, target: float,
                                    finish, max_gain: float = 3.0, grid: int = 24, rtol: float = 1e-4,
-                                   iterations: int = 10, keep_star_shaped: bool = True) -> tuple[float, np.ndarray, float]:
-    """Gain g in [1/max_gain, max_gain] on the detail such that the finished surface
-    ``finish(base + g * detail)`` (the polisher's volume rescale and length matching) has V/A
+                                   iterations: int = 10, min_radius_fraction: float = 0.25) -> tuple[float, np.ndarray, float]:
+    """Gain g in [1/max_gain, max_gain] on the detail, radially (each vertex's distance from the
+    vertex mean becomes rb + g (r - rb), rb that of the base along the same ray), such that the
+    finished surface (``finish``: the polisher's volume rescale and length matching) has V/A
     ``target``: (g, finished vertices, its V/A). Larger g means a rougher surface, hence more area
     for the volume and a lower V/A. A grid of gains is finished in one batch with the axes held
     (``finish(batch, approximate=True)``), the crossing of the target nearest g = 1 is bracketed
     there, and the exact finish refines it by the Illinois regula falsi to ``rtol`` relative V/A.
     When the target lies outside what the gains reach, the nearest end is returned (its V/A then
-    misses the target; the quality control decides). With ``keep_star_shaped`` the gains are
-    limited to the run around g = 1 on the grid where no more triangles face the surface's
-    centroid than at g = 1 (:func:`inward_facing_counts`), so the gain does not fold the surface."""
+    misses the target; the quality control decides). The gains are limited to the run around
+    g = 1 on the grid where no more triangles face the vertex mean than at g = 1
+    (:func:`inward_facing_counts`) and no radius falls below ``min_radius_fraction`` of the base's."""
     gains = np.unique(np.r_[np.geomspace(1.0 / max_gain, max_gain, grid), 1.0])
-    batch = finish(base[None] + gains[:, None, None] * detail[None], approximate=True)
+    # the gain acts along each vertex's ray from the surface's vertex mean: the radius becomes
+    # rb + g (r - rb), rb the base's radius along that ray, so vertices stay on their rays and a
+    # surface star-shaped about that point stays so (a gain on the vertex positions folded 34 %
+    # of accepted snow clones, and with a small allowance 11 in 112 self-intersected)
+    surface = base + detail
+    centre = surface.mean(axis=0)
+    ray = surface - centre
+    r = np.linalg.norm(ray, axis=1)
+    u = ray / r[:, None]
+    rb = ((base - centre) * u).sum(axis=1)
+
+    def compose(g) -> np.ndarray:
+        radii = rb[None] + np.atleast_1d(np.asarray(g, float))[:, None] * (r - rb)[None]
+        return centre + np.maximum(radii, 1e-6 * r.max())[..., None] * u[None]
+
+    batch = finish(compose(gains), approximate=True)
     vol, area = batch_volume_area(batch, faces)
     f = vol / area - target
-    if keep_star_shaped:
-        # an amplified detail can fold the surface over itself; keep the gains around g = 1 at
-        # which no more triangles face the centroid than at g = 1 (the embryo is star-shaped)
-        inward = inward_facing_counts(batch, faces)
-        one = int(np.flatnonzero(gains == 1.0)[0])
-        ok = inward <= inward[one]
-        first, last = one, one
-        while first > 0 and ok[first - 1]:
-            first -= 1
-        while last < len(gains) - 1 and ok[last + 1]:
-            last += 1
-        gains, f = gains[first:last + 1], f[first:last + 1]
+    # admissible: the run of gains around g = 1 where no more triangles face the centroid than
+    # at g = 1 and no node's radius falls below min_radius_fraction of the base's (or below its
+    # value at g = 1): a pit driven to the centre (seen at 0.2 voxels, star-shapedness 0) is not a grain
+    inward = inward_facing_counts(batch, faces)
+    one = int(np.flatnonzero(gains == 1.0)[0])
+    rb_pos = np.maximum(rb, 1e-9 * r.max())
+    shallowest = ((rb[None] + gains[:, None] * (r - rb)[None]) / rb_pos[None]).min(axis=1)
+    ok = (inward <= inward[one]) & (shallowest >= min(min_radius_fraction, float(shallowest[one])))
+    first, last = one, one
+    while first > 0 and ok[first - 1]:
+        first -= 1
+    while last < len(gains) - 1 and ok[last + 1]:
+        last += 1
+    gains, f = gains[first:last + 1], f[first:last + 1]
     cross = np.nonzero(np.sign(f[:-1]) != np.sign(f[1:]))[0]
 
     best: list = [np.inf, 1.0, None, np.nan]  # |V/A - target|, gain, vertices, V/A of the best exact finish
 
     def exact(g: float) -> float:
-        x = finish(base + g * detail, approximate=False)
+        x = finish(compose(g)[0], approximate=False)
         vo, ar = batch_volume_area(x[None], faces)
         va = float(vo[0] / ar[0])
         if abs(va - target) < best[0]:
