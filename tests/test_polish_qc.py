@@ -356,3 +356,20 @@ def test_detail_gain_does_not_fold_the_surface(rough_clone):
     assert volume_surface_ratio(res.shape) > 1.01 * t["volume_surface_ratio"]
     tight = LaplacianPolisher(min_radius_fraction=0.95).polish(rough_clone, t, np.random.default_rng(0))
     assert 1.0 <= tight.measured["detail_gain"] < 3.0
+
+
+def test_a_radial_gain_turns_no_triangle_towards_the_centre(rough_clone):
+    # why the gain needs no fold check: along fixed rays from the vertex mean a triangle's triple
+    # product only scales by r1 r2 r3 > 0, and the finish is affine about the vertex mean
+    from grains.polish.smoothing import detail_gain_for_volume_surface, inward_facing_counts, split_detail
+
+    faces = np.asarray(rough_clone.mesh.faces)
+    v = np.asarray(diffuse(rough_clone.mesh.vertices, faces, 0.3))
+    base, detail = split_detail(v, faces, 9)
+    before = inward_facing_counts(v[None], faces)[0]
+    stretch = np.diag([1.3, 1.0, 0.8])
+    for target in (0.9, 0.97, 1.05):
+        va = volume_surface_ratio(rough_clone.with_vertices(v))
+        g, x, _ = detail_gain_for_volume_surface(base, detail, faces, target * va,
+                                                 lambda b, approximate=False: (b - b.mean(axis=-2, keepdims=True)) @ stretch)
+        assert inward_facing_counts(x[None], faces)[0] == before

@@ -57,23 +57,23 @@ class LaplacianPolisher(Polisher):
 
     V/A matching (``match_volume_surface``, on by default, when the targets hold a V/A): every
     surface the search makes (the raw one included) is split into its projection on the
-    ``detail_modes`` lowest eigenmodes of L and the rest, its detail; the detail is scaled by the
-    gain in [1/``max_detail_gain``, ``max_detail_gain``] at which the finished surface (volume
-    rescale, length matching) has the target V/A to 1e-4 (grains.polish.smoothing.
-    detail_gain_for_volume_surface: a batched grid of gains, then regula falsi on the exact
-    finish). The gain acts along each vertex's ray from the vertex mean (radius rb + g (r - rb),
-    rb the base's), so a star-shaped surface stays star-shaped: a gain on the vertex positions
-    folded 34 % of accepted snow clones. It is further limited to gains at which no more
-    triangles face the vertex mean than at gain 1 and no radius falls below
-    ``min_radius_fraction`` of the base's (on 200 snow attempts: 143 accepted, none
-    self-intersecting (open3d), star-shapedness >= 0.988). A rougher detail has more area for its volume, so V/A falls as the gain grows, while
-    roundness, set by the smoothing time, moves little (measured on snow: a few hundredths). The
-    roundness search then runs on surfaces that already meet the V/A check, so the re-selection
-    among siblings (for V/A) and pruning are not needed and are skipped. Why: after polishing to
-    the target roundness, V/A missed its target by a median +1.5 % and three in four attempts were
-    rejected; with the gain about half of snow attempts pass, and the V/A check's selection,
-    which narrowed the lengths' spread, is mostly gone. A target no gain
-    reaches keeps the nearest end, misses V/A, and the quality control rejects it.
+    ``detail_modes`` lowest eigenmodes of L (the base) and the rest, its detail; the detail is
+    scaled by the gain in [1/``max_detail_gain``, ``max_detail_gain``] at which the finished
+    surface (volume rescale, length matching) has the target V/A to 1e-4 (grains.polish.
+    smoothing.detail_gain_for_volume_surface: a batched grid of gains, then regula falsi on the
+    exact finish). A rougher detail has more area for its volume, so V/A falls as the gain grows,
+    while roundness, set by the smoothing time, moves little (snow: a few hundredths). The gain
+    acts along each vertex's ray from the vertex mean (radius rb + g (r - rb), rb the base's), so
+    a star-shaped surface stays star-shaped (a triangle's triple product about the vertex mean
+    only scales by r1 r2 r3; a gain on the vertex positions folded 34 % of accepted snow
+    clones), and only at gains where no radius falls below ``min_radius_fraction`` of the base's
+    (200 snow attempts: 143 accepted, none self-intersecting by open3d, star-shapedness >= 0.988). The roundness
+    search then runs on surfaces that already meet the V/A check, so the re-selection among
+    siblings (for V/A) and pruning are skipped. Why: after polishing to the target roundness, V/A
+    missed its target by a median +1.5 % and three snow attempts in four were rejected; with the
+    gain 72 % pass (synthetic parents: 97 %), and the V/A check's selection, which narrowed the
+    lengths' spread, is mostly gone. A target no admissible gain reaches keeps the nearest end,
+    misses V/A, and the quality control rejects it.
 
     Pruning (``prune``, off by default, and not used with V/A matching; tolerance ``volume_surface_tolerance``, or when None that
     of the V/A quality control the clone loop binds to the polisher, if that check uses the
@@ -123,14 +123,13 @@ class LaplacianPolisher(Polisher):
                             "grid then costs more than the evaluations it saves (measured: 130 vs 172 ms per accepted "
                             "snow clone with 64 candidates)")
         match_volume_surface: bool = Field(True, description="after each smoothing, scale the surface's departures from its "
-                                           "ellipsoid (the Laplacian modes beyond detail_modes) by the gain that gives the "
-                                           "target V/A exactly, so the roundness search runs on surfaces that already meet "
-                                           "the V/A target (needs a volume_surface_ratio target)")
-        detail_modes: int = Field(9, ge=1, le=100, description="lowest Laplacian eigenmodes left unscaled by that gain (9: "
-                                  "the constant, linear and quadratic modes of a sphere's spectrum, the grain's ellipsoid)")
-        max_detail_gain: float = Field(3.0, gt=1.0, le=10.0, description="that gain is bounded to [1/max, max], and further to "
-                                       "the gains at which no more triangles face the centroid than at gain 1 (no folds); "
-                                       "beyond, the nearest end is kept and the V/A check decides")
+                                           "base (its Laplacian modes beyond detail_modes), along each vertex's ray, by the gain "
+                                           "that gives the target V/A exactly, so the roundness search runs on surfaces that "
+                                           "already meet the V/A target (needs a volume_surface_ratio target)")
+        detail_modes: int = Field(9, ge=1, le=100, description="lowest Laplacian eigenmodes that make the base, left unscaled "
+                                  "(9: on a sphere the constant, linear and quadratic modes, an ellipsoid)")
+        max_detail_gain: float = Field(3.0, gt=1.0, le=10.0, description="that gain is bounded to [1/max, max] (and by "
+                                       "min_radius_fraction); beyond, the nearest end is kept and the V/A check decides")
         min_radius_fraction: float = Field(0.25, ge=0.0, lt=1.0, description="that gain never takes a node's radius "
                                            "below this fraction of the ellipsoid base's along its ray (deeper pits; "
                                            "measured on snow: 0.5 cut acceptance to 52 %, 0.1 let a pit reach 0.2 voxels "

@@ -148,8 +148,9 @@ def detail_gain_for_volume_surface(base: np.ndarray, detail: np.ndarray, faces: 
     there, and the exact finish refines it by the Illinois regula falsi to ``rtol`` relative V/A.
     When the target lies outside what the gains reach, the nearest end is returned (its V/A then
     misses the target; the quality control decides). The gains are limited to the run around
-    g = 1 on the grid where no more triangles face the vertex mean than at g = 1
-    (:func:`inward_facing_counts`) and no radius falls below ``min_radius_fraction`` of the base's."""
+    g = 1 on the grid where no radius falls below ``min_radius_fraction`` of the base's; along
+    fixed rays no triangle turns to face the vertex mean (:func:`inward_facing_counts` stays
+    what it was at g = 1)."""
     gains = np.unique(np.r_[np.geomspace(1.0 / max_gain, max_gain, grid), 1.0])
     # the gain acts along each vertex's ray from the surface's vertex mean: the radius becomes
     # rb + g (r - rb), rb the base's radius along that ray, so vertices stay on their rays and a
@@ -169,14 +170,15 @@ def detail_gain_for_volume_surface(base: np.ndarray, detail: np.ndarray, faces: 
     batch = finish(compose(gains), approximate=True)
     vol, area = batch_volume_area(batch, faces)
     f = vol / area - target
-    # admissible: the run of gains around g = 1 where no more triangles face the centroid than
-    # at g = 1 and no node's radius falls below min_radius_fraction of the base's (or below its
-    # value at g = 1): a pit driven to the centre (seen at 0.2 voxels, star-shapedness 0) is not a grain
-    inward = inward_facing_counts(batch, faces)
+    # admissible: the run of gains around g = 1 where no node's radius falls below
+    # min_radius_fraction of the base's (or below its value at g = 1): a pit driven to the centre
+    # (seen at 0.2 voxels, star-shapedness 0) is not a grain. No triangle can turn to face the
+    # centre: along fixed rays a triangle's triple product det[p1, p2, p3] only scales by r1 r2 r3,
+    # and the finish (rescale, stretch) is affine about the vertex mean (tested)
     one = int(np.flatnonzero(gains == 1.0)[0])
     rb_pos = np.maximum(rb, 1e-9 * r.max())
     shallowest = ((rb[None] + gains[:, None] * (r - rb)[None]) / rb_pos[None]).min(axis=1)
-    ok = (inward <= inward[one]) & (shallowest >= min(min_radius_fraction, float(shallowest[one])))
+    ok = shallowest >= min(min_radius_fraction, float(shallowest[one]))
     first, last = one, one
     while first > 0 and ok[first - 1]:
         first -= 1
