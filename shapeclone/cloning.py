@@ -140,9 +140,11 @@ class Cloner:
             try:
                 shape = self.embryo.grow(targets, rng)
                 reached = True
+                polish: dict[str, float] = {}
                 if self.polisher is not None:
                     res = self.polisher.polish(shape, targets, rng)
                     shape, reached = res.shape, res.reached
+                    polish = {k: float(v) for k, v in res.measured.items()}
                     if not reached and self.settings.require_polish_target:
                         # e.g. a raw clone already rounder than its target: keeping it would bias
                         # the clones' roundness upwards; grow another one instead
@@ -177,6 +179,7 @@ class Cloner:
                 "vectors": vectors,
                 "attempts": attempt,
                 "polish_reached": bool(reached),
+                "polish": polish,  # what the polisher measured and set: e.g. roundness, diffusion_time, detail_gain
                 "checks": {v.check: v.measured | {"ref_" + k: r for k, r in v.reference.items()} for v in verdicts},
             })
             return CloneOutcome(index, shape, attempt, dict(rejections), time.perf_counter() - t0, bool(reached), rejected)

@@ -61,6 +61,13 @@ def test_yaml_run_writes_store_tables_and_report(tmp_path):
         # the volume-surface QC (3 % here) held for every stored clone
         chk = c.meta["checks"]["volume_surface"]
         assert abs(chk["volume_surface_ratio"] / chk["ref_volume_surface_ratio"] - 1) <= 0.03 + 1e-12
+        # the polisher's record travels with the clone: its detail gain met the V/A target
+        # exactly unless the gain sat at a bound (its range, or the radius bound: none here)
+        pol = c.meta["polish"]
+        assert {"roundness", "diffusion_time", "detail_gain"} <= set(pol)
+        assert 1 / 3 - 1e-9 <= pol["detail_gain"] <= 3 + 1e-9
+        if 1 / 3 + 1e-6 < pol["detail_gain"] < 3 - 1e-6:
+            assert chk["volume_surface_ratio"] == pytest.approx(c.meta["targets"]["volume_surface_ratio"], rel=1e-3)
     parents = read_shapes(out / "parents.h5")
     assert len(parents) > 50
     header = (out / "parents_dna.csv").read_text().splitlines()[0]
