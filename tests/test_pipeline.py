@@ -54,6 +54,7 @@ def test_yaml_run_writes_store_tables_and_report(tmp_path):
     assert "results:" in proc.stdout and str(out / "report" / "index.html") in proc.stdout
     clones = read_shapes(out / "clones.h5")
     assert len(clones) == 6
+    matched = 0
     for c in clones:
         assert c.levelset.shape == (45, 45, 45)
         assert np.median(c.levelset.gradient_norm_near_surface()) == pytest.approx(1.0, abs=0.05)
@@ -68,6 +69,8 @@ def test_yaml_run_writes_store_tables_and_report(tmp_path):
         assert 1 / 3 - 1e-9 <= pol["detail_gain"] <= 3 + 1e-9
         if 1 / 3 + 1e-6 < pol["detail_gain"] < 3 - 1e-6:
             assert chk["volume_surface_ratio"] == pytest.approx(c.meta["targets"]["volume_surface_ratio"], rel=1e-3)
+            matched += 1
+    assert matched >= 3  # the exact-V/A check above ran on most clones, not on none
     parents = read_shapes(out / "parents.h5")
     assert len(parents) > 50
     header = (out / "parents_dna.csv").read_text().splitlines()[0]

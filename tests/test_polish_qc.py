@@ -335,6 +335,7 @@ def test_inward_facing_triangles_count_folds():
     counts = inward_facing_counts(np.stack([ell, folded]), sm.faces)
     assert counts[0] == 0  # an ellipsoid is star-shaped about its centre
     assert 1 <= counts[1] <= 6  # the triangles around the moved node now face the centre
+    assert counts[1] == np.any(np.asarray(sm.faces) == 100, axis=1).sum()  # all of them (6), and no other
 
 
 def test_detail_gain_does_not_fold_the_surface(rough_clone):
@@ -356,6 +357,7 @@ def test_detail_gain_does_not_fold_the_surface(rough_clone):
     assert volume_surface_ratio(res.shape) > 1.01 * t["volume_surface_ratio"]
     tight = LaplacianPolisher(min_radius_fraction=0.95).polish(rough_clone, t, np.random.default_rng(0))
     assert 1.0 <= tight.measured["detail_gain"] < 3.0
+    assert volume_surface_ratio(tight.shape) > volume_surface_ratio(res.shape)  # less detail, less area
 
 
 def test_a_radial_gain_turns_no_triangle_towards_the_centre(rough_clone):
@@ -365,11 +367,11 @@ def test_a_radial_gain_turns_no_triangle_towards_the_centre(rough_clone):
 
     faces = np.asarray(rough_clone.mesh.faces)
     v = np.asarray(diffuse(rough_clone.mesh.vertices, faces, 0.3))
-    base, detail = split_detail(v, faces, 9)
+    base, _ = split_detail(v, faces, 9)
     before = inward_facing_counts(v[None], faces)[0]
     stretch = np.diag([1.3, 1.0, 0.8])
     for target in (0.9, 0.97, 1.05):
         va = volume_surface_ratio(rough_clone.with_vertices(v))
-        g, x, _ = detail_gain_for_volume_surface(base, detail, faces, target * va,
+        g, x, _ = detail_gain_for_volume_surface(v, base, faces, target * va,
                                                  lambda b, approximate=False: (b - b.mean(axis=-2, keepdims=True)) @ stretch)
         assert inward_facing_counts(x[None], faces)[0] == before

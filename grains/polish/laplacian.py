@@ -16,13 +16,6 @@ from .smoothing import (batch_volume_area, batch_volumes, detail_gain_for_volume
                         rescale_volume, split_detail, stretch_batch, volume_surface_after_diffusion, window_intervals)
 
 
-def raw_lengths(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Principal lengths a >= b >= c (extents along the inertia axes, as
-    grains.descriptors.principal measures them) of a closed mesh given as arrays."""
-    centroid, axes = principal_axes_of(np.asarray(vertices, float), faces)
-    return np.sort(extents_along(vertices, axes, centroid))[::-1]
-
-
 def measured_roundness(shape: Shape, on: str = "levelset") -> float:
     """Wadell roundness (grains.descriptors.roundness) measured as the clone loop will measure
     the finished clone: on its level set at ``shape.levelset_resolution`` (``on='levelset'``),
@@ -222,8 +215,8 @@ class LaplacianPolisher(Polisher):
                 return shape
             v = diffuse(v0, faces, t) if t > 0.0 else v0
             if match_va:
-                base, detail = split_detail(v, faces, self.params.detail_modes)
-                gains[t], v, _ = detail_gain_for_volume_surface(base, detail, faces, target_va, finish,
+                base, _ = split_detail(v, faces, self.params.detail_modes)
+                gains[t], v, _ = detail_gain_for_volume_surface(v, base, faces, target_va, finish,
                                                                 self.params.max_detail_gain,
                                                                 min_radius_fraction=self.params.min_radius_fraction)
             else:
@@ -234,10 +227,7 @@ class LaplacianPolisher(Polisher):
                          levelset_resolution=shape.levelset_resolution, levelset_padding=shape.levelset_padding, validate=False)
 
         def frame_of(v: np.ndarray):
-            if not self.params.keep_lengths:
-                return None, None
-            centroid, axes = principal_axes_of(v, faces)
-            return axes, np.sort(extents_along(v, axes, centroid))[::-1]
+            return self._length_frame(v, faces) or (None, None)
 
         axes0, lengths0 = frame_of(v0)
 

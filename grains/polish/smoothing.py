@@ -115,9 +115,9 @@ def window_intervals(times: np.ndarray, values: np.ndarray, low: float, high: fl
 
 def split_detail(vertices: np.ndarray, faces: np.ndarray, kept_modes: int) -> tuple[np.ndarray, np.ndarray]:
     """(base, detail) with base + detail = vertices: base is the projection onto the first
-    ``kept_modes`` eigenvectors of the mesh's graph Laplacian (lowest eigenvalues; 9 on a sphere's
-    spectrum: the constant, the three linear and the five quadratic modes, i.e. the position and
-    the best-fitting ellipsoid), detail the rest (the surface's departures from that ellipsoid)."""
+    ``kept_modes`` eigenvectors of the mesh's graph Laplacian (lowest eigenvalues; on a sphere 9
+    are the constant, linear and quadratic modes, an ellipsoid; on the 28 x 20 lat-long mesh they
+    are only near that: an exact ellipsoid keeps 14 % of its norm as detail), detail the rest."""
     v = np.asarray(vertices, float)
     w, U = laplacian_eigenbasis(len(v), faces)
     Uk = U[:, :kept_modes]
@@ -136,10 +136,11 @@ def inward_facing_counts(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return ((normal * radial).sum(axis=2) < 0).sum(axis=1)
 
 
-def detail_gain_for_volume_surface(base: np.ndarray, detail: np.ndarray, faces: np.ndarray, target: float,
+def detail_gain_for_volume_surface(vertices: np.ndarray, base: np.ndarray, faces: np.ndarray, target: float,
                                    finish, max_gain: float = 3.0, grid: int = 24, rtol: float = 1e-4,
                                    iterations: int = 10, min_radius_fraction: float = 0.25) -> tuple[float, np.ndarray, float]:
-    """Gain g in [1/max_gain, max_gain] on the detail, radially (each vertex's distance from the
+    """Gain g in [1/max_gain, max_gain] on the detail ``vertices - base`` (:func:`split_detail`),
+    radially (each vertex's distance from the
     vertex mean becomes rb + g (r - rb), rb that of the base along the same ray), such that the
     finished surface (``finish``: the polisher's volume rescale and length matching) has V/A
     ``target``: (g, finished vertices, its V/A). Larger g means a rougher surface, hence more area
@@ -156,19 +157,21 @@ def detail_gain_for_volume_surface(base: np.ndarray, detail: np.ndarray, faces: 
     # rb + g (r - rb), rb the base's radius along that ray, so vertices stay on their rays and a
     # surface star-shaped about that point stays so (a gain on the vertex positions folded 34 %
     # of accepted snow clones, and with a small allowance 11 in 112 self-intersected)
-    surface = base + detail
+    surface = np.asarray(vertices, float)
     centre = surface.mean(axis=0)
     ray = surface - centre
     r = np.linalg.norm(ray, axis=1)
     u = ray / r[:, None]
     rb = ((base - centre) * u).sum(axis=1)
 
-    def compose(g) -> np.ndarray:
-        radii = rb[None] + np.atleast_1d(np.asarray(g, float))[:, None] * (r - rb)[None]
-        return centre + np.maximum(radii, 1e-6 * r.max())[..., None] * u[None]
+    def radii(g) -> np.ndarray:
+        return rb[None] + np.atleast_1d(np.asarray(g, float))[:, None] * (r - rb)[None]
 
-    batch = finish(compose(gains), approximate=True)
-    vol, area = batch_volume_area(batch, faces)
+    def compose(rad: np.ndarray) -> np.ndarray:
+        return centre + np.maximum(rad, 1e-6 * r.max())[..., None] * u[None]
+
+    grid_radii = radii(gains)
+    vol, area = batch_volume_area(finish(compose(grid_radii), approximate=True), faces)
     f = vol / area - target
     # admissible: the run of gains around g = 1 where no node's radius falls below
     # min_radius_fraction of the base's (or below its value at g = 1): a pit driven to the centre
@@ -177,7 +180,7 @@ def detail_gain_for_volume_surface(base: np.ndarray, detail: np.ndarray, faces: 
     # and the finish (rescale, stretch) is affine about the vertex mean (tested)
     one = int(np.flatnonzero(gains == 1.0)[0])
     rb_pos = np.maximum(rb, 1e-9 * r.max())
-    shallowest = ((rb[None] + gains[:, None] * (r - rb)[None]) / rb_pos[None]).min(axis=1)
+    shallowest = (grid_radii / rb_pos[None]).min(axis=1)
     ok = shallowest >= min(min_radius_fraction, float(shallowest[one]))
     first, last = one, one
     while first > 0 and ok[first - 1]:
@@ -190,7 +193,7 @@ def detail_gain_for_volume_surface(base: np.ndarray, detail: np.ndarray, faces: 
     best: list = [np.inf, 1.0, None, np.nan]  # |V/A - target|, gain, vertices, V/A of the best exact finish
 
     def exact(g: float) -> float:
-        x = finish(compose(g)[0], approximate=False)
+        x = finish(compose(radii(g))[0], approximate=False)
         vo, ar = batch_volume_area(x[None], faces)
         va = float(vo[0] / ar[0])
         if abs(va - target) < best[0]:
