@@ -189,3 +189,73 @@ def test_rejection_draws_do_not_depend_on_earlier_draws_from_the_table():
     b = rejection_sample(used, 5, np.random.default_rng(7))
     np.testing.assert_array_equal(a, b)
     assert used.proposals > fresh.proposals
+
+
+def _ellipsoid_dna(n: int, seed: int, roughness: float = 0.0):
+    """DNA of solid ellipsoids with random axes (exactly: V/A the ellipsoid's, D³ = abc), their V/A
+    and volume optionally scaled per grain by independent log-normal factors of sd ``roughness``."""
+    from shapeclone.geometry.ellipsoid import ellipsoid_volume_surface
+
+    rng = np.random.default_rng(seed)
+    a = 20.0 * np.exp(0.2 * rng.standard_normal(n))
+    b = a * rng.uniform(0.5, 1.0, n)
+    c = b * rng.uniform(0.5, 1.0, n)
+    L = np.column_stack([a, b, c])
+    va = ellipsoid_volume_surface(L) * np.exp(roughness * rng.standard_normal(n))
+    d = np.cbrt(a * b * c * np.exp(roughness * rng.standard_normal(n)))
+    return DNA({"a": a, "b": b, "c": c, "elongation": b / a, "flatness": c / b, "volume_surface_ratio": va,
+                "equivalent_diameter": d, "roundness": rng.uniform(0.5, 0.8, n)})
+
+
+def test_size_free_copula_keeps_the_geometric_tie_between_lengths_volume_and_area():
+    """V/A and the volume of an ellipsoid follow from its axes; a copula of rank scores does not hold
+    that tie, the size-free copula (the default) draws their fractions of the ellipsoid's and
+    keeps it exactly (fractions of 1 here)."""
+    from shapeclone.geometry.ellipsoid import ellipsoid_volume_surface
+
+    dna = _ellipsoid_dna(400, 5)
+    cols = ["c", "elongation", "flatness", "roundness", "volume_surface_ratio", "equivalent_diameter"]
+    t = GaussianCopulaSampler(columns=cols).fit(dna).sample(3000, np.random.default_rng(6))
+    L = np.column_stack([t["a"], t["b"], t["c"]])
+    np.testing.assert_allclose(t["volume_surface_ratio"], ellipsoid_volume_surface(L), rtol=1e-9)
+    np.testing.assert_allclose(t["equivalent_diameter"] ** 3, np.prod(L, axis=1), rtol=1e-9)
+    raw = GaussianCopulaSampler(columns=cols, size_free=False).fit(dna).sample(3000, np.random.default_rng(6))
+    L = np.column_stack([raw["a"], raw["b"], raw["c"]])
+    frac = raw["volume_surface_ratio"] / ellipsoid_volume_surface(L)
+    assert np.std(frac) > 0.02  # measured 0.044 (the volume fraction 0.17): target sets no ellipsoid has
+    # with rough grains the fractions' spread is the parents' (here 0.05 in log), not wider
+    rough = _ellipsoid_dna(2000, 7, roughness=0.05)
+    t = GaussianCopulaSampler(columns=cols).fit(rough).sample(4000, np.random.default_rng(8))
+    L = np.column_stack([t["a"], t["b"], t["c"]])
+    assert np.std(np.log(t["volume_surface_ratio"] / ellipsoid_volume_surface(L))) == pytest.approx(0.05, rel=0.08)
+    assert np.mean(t["volume_surface_ratio"]) == pytest.approx(np.mean(rough["volume_surface_ratio"]), rel=0.02)
+
+
+def test_size_free_copula_conditions_on_c_and_refuses_a_given_size():
+    from shapeclone.geometry.ellipsoid import ellipsoid_volume_surface
+
+    s = GaussianCopulaSampler().fit(_ellipsoid_dna(300, 9))
+    g = s.sample_given({"c": np.full(500, 8.0)}, np.random.default_rng(1))
+    assert np.all(g["c"] == 8.0)  # the given value is kept, not reordered
+    b = g["c"] / g["flatness"]
+    L = np.column_stack([b / g["elongation"], b, g["c"]])
+    np.testing.assert_allclose(g["volume_surface_ratio"], ellipsoid_volume_surface(L), rtol=1e-9)
+    with pytest.raises(InputError, match="'volume_surface_ratio'.*size_free: false"):
+        s.sample_given({"volume_surface_ratio": np.array([2.0])}, np.random.default_rng(1))
+    plain = GaussianCopulaSampler(size_free=False).fit(_ellipsoid_dna(300, 9))
+    assert plain.sample_given({"volume_surface_ratio": np.array([2.0])}, np.random.default_rng(1))["volume_surface_ratio"][0] == 2.0
+    # no lengths among the columns: V/A is drawn as it is
+    only = GaussianCopulaSampler(columns=["roundness", "volume_surface_ratio"]).fit(_ellipsoid_dna(300, 9))
+    assert only.size_free_columns_ == []
+
+
+def test_shape_fractions_round_trip():
+    from shapeclone.geometry.ellipsoid import from_shape_fractions, shape_fractions
+
+    rng = np.random.default_rng(3)
+    L = rng.uniform(5, 20, (50, 3))
+    vals = {"volume_surface_ratio": rng.uniform(1, 3, 50), "equivalent_diameter": rng.uniform(5, 15, 50),
+            "roundness": rng.uniform(0.4, 0.9, 50)}
+    back = from_shape_fractions(L, shape_fractions(L, vals))
+    for k, v in vals.items():
+        np.testing.assert_allclose(back[k], v, rtol=1e-12)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from shapeclone.geometry.ellipsoid import ellipsoid_volume_surface  # noqa: F401 - re-exported
 from shapeclone.geometry.inertia import batch_volume_area
 
 
@@ -83,19 +84,6 @@ def star_volume_area(radii: np.ndarray, directions: np.ndarray, faces: np.ndarra
     """Volume and area of the star meshes r_k * d_k for a batch of radius fields (m, n_nodes):
     divergence theorem (sum of det/6 over faces) and the sum of triangle areas."""
     return batch_volume_area(np.asarray(radii)[..., None] * directions, faces)
-
-
-def ellipsoid_volume_surface(lengths: np.ndarray) -> np.ndarray:
-    """V/A of the solid ellipsoids with full axes ``lengths`` (..., 3): V = pi abc / 6 and the exact
-    area A = 4 pi p q r R_G(1/p², 1/q², 1/r²) (p, q, r the semi-axes; Carlson's symmetric
-    elliptic integral, scipy.special.elliprg)."""
-    from scipy.special import elliprg
-
-    semi = 0.5 * np.asarray(lengths, float)
-    p, q, r = semi[..., 0], semi[..., 1], semi[..., 2]
-    volume = 4.0 / 3.0 * np.pi * p * q * r
-    area = 4.0 * np.pi * p * q * r * elliprg(1.0 / p**2, 1.0 / q**2, 1.0 / r**2)
-    return volume / area
 
 
 def kernel_weights(features: np.ndarray, target: np.ndarray, bandwidth: float, min_effective: float = 0.0) -> np.ndarray:

@@ -12,32 +12,17 @@ from shapeclone.errors import InputError, ShapeError
 from shapeclone.geometry.levelset import LevelSet
 from shapeclone.geometry.sphere_mesh import sphere_mesh
 from shapeclone.interfaces import Embryo, Params
+from shapeclone.geometry.ellipsoid import shape_fractions  # noqa: F401 - re-exported
 from shapeclone.geometry.inertia import batch_volume_area
 from shapeclone.shape import Shape
 
 from .radii import (band_energies, banded_weighted_gaussian_radii, cross_validated_bandwidth, ellipsoid_radius,
-                    ellipsoid_volume_surface, gaussian_radii, kernel_weights, loop_subdivision_operator, node_correlations,
+                    gaussian_radii, kernel_weights, loop_subdivision_operator, node_correlations,
                     normalised_radii, spectral_bands, thesis_radii, weighted_gaussian_radii)
 
 CONDITIONING_COLUMNS = ("volume_surface_ratio", "equivalent_diameter", "roundness", "convexity")
 
 
-def shape_fractions(lengths: np.ndarray, values: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Size-free measures of how a grain departs from the ellipsoid of its principal lengths
-    (lengths (..., 3)): ``volume_surface_ratio`` -> V/A over the ellipsoid's V/A (roughness: lower
-    for rougher, less compact grains), ``equivalent_diameter`` -> V over the ellipsoid's volume,
-    (D / (abc)^(1/3))³; ``roundness`` and ``convexity`` (already size-free) as they are. Only the columns present in
-    ``values`` are returned."""
-    L = np.asarray(lengths, float)
-    out = {}
-    if "volume_surface_ratio" in values:
-        out["volume_surface_ratio"] = np.asarray(values["volume_surface_ratio"], float) / ellipsoid_volume_surface(L)
-    if "equivalent_diameter" in values:
-        out["equivalent_diameter"] = np.asarray(values["equivalent_diameter"], float) ** 3 / np.prod(L, axis=-1)
-    for col in ("roundness", "convexity"):
-        if col in values:
-            out[col] = np.asarray(values[col], float)
-    return out
 from .star_sdf import fast_levelset
 
 

@@ -7,6 +7,8 @@ import numpy as np
 from pydantic import Field
 from scipy import stats
 
+from shapeclone.geometry.ellipsoid import SIZED_COLUMNS, from_shape_fractions, shape_fractions
+from shapeclone.errors import InputError
 from shapeclone.interfaces import Params, Sampler
 
 from ._common import add_derived_ratios, require_columns, validated_given
@@ -50,15 +52,37 @@ class GaussianCopulaSampler(Sampler):
     empirical CDF and the other scores are drawn from the conditional Gaussian.
     Lengths: by default c, elongation = b/a and flatness = c/b are drawn and a, b derived, so
     a >= b >= c holds for every draw; with a, b, c as columns each draw is sorted instead.
+
+    ``size_free`` (default on, when the lengths are drawn): V/A and the equivalent diameter are
+    drawn as their fractions of the principal-length ellipsoid's (V/A over the ellipsoid's V/A,
+    V over its volume; shapeclone.geometry.ellipsoid.shape_fractions) and converted back with
+    the draw's own lengths. Why: V/A and the volume are nearly fixed by a, b, c (an ellipsoid's
+    are exactly), a dependence a Gaussian copula of rank scores does not hold to within a few
+    percent. Drawn as they are, the targets' V/A fraction spread 1.8x the parents' and the volume
+    fraction 3.3x (500 synthetic parents; snow 1.2x / 1.8x): target sets no grain has, which the
+    polisher could only meet by distorting the clone.
     """
 
     class Params(Params):
         columns: list[str] = Field(default_factory=lambda: list(COPULA_COLUMNS), min_length=1,
                                    description="DNA columns drawn jointly")
+        size_free: bool = Field(True, description="draw volume_surface_ratio and equivalent_diameter as fractions of "
+                                "the principal-length ellipsoid's and convert back with each draw's lengths (needs the "
+                                "lengths among the columns: c, elongation, flatness or a, b, c; otherwise they are "
+                                "drawn as they are)")
 
     def fit(self, dna) -> "GaussianCopulaSampler":
         cols = list(dict.fromkeys(self.params.columns))
-        X = require_columns(dna, cols, self.name or "gaussian_copula")
+        who = self.name or "gaussian_copula"
+        X = require_columns(dna, cols, who)
+        draws_lengths = {"c", "elongation", "flatness"} <= set(cols) or {"a", "b", "c"} <= set(cols)
+        self.size_free_columns_ = [c for c in cols if c in SIZED_COLUMNS] if self.params.size_free and draws_lengths else []
+        if self.size_free_columns_:
+            L = require_columns(dna, ["a", "b", "c"], who)
+            frac = shape_fractions(L, {c: X[:, cols.index(c)] for c in self.size_free_columns_})
+            X = X.copy()
+            for c in self.size_free_columns_:
+                X[:, cols.index(c)] = frac[c]
         self.columns_ = cols
         self.quantiles_ = [quantile_function(X[:, j]) for j in range(len(cols))]
         self.cdfs_ = [cdf_function(X[:, j]) for j in range(len(cols))]
@@ -78,13 +102,31 @@ class GaussianCopulaSampler(Sampler):
     def sample(self, n: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
         self._require_fitted()
         Z = correlated_normals(self.correlation_, int(n), rng)
-        return add_derived_ratios(self._to_values(Z, list(range(len(self.columns_)))))
+        return self._with_sizes(add_derived_ratios(self._to_values(Z, list(range(len(self.columns_))))))
+
+    def _with_sizes(self, out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Size-free draws (``size_free``) back to V/A and equivalent diameter, with the draw's lengths."""
+        if not self.size_free_columns_:
+            return out
+        if all(k in out for k in ("a", "b", "c")):  # the fractions do not depend on the lengths' order
+            L = np.column_stack([out["a"], out["b"], out["c"]])
+        else:
+            b = out["c"] / out["flatness"]
+            L = np.column_stack([b / out["elongation"], b, out["c"]])
+        out.update(from_shape_fractions(L, {c: out[c] for c in self.size_free_columns_}))
+        return out
 
     def sample_given(self, given: Mapping[str, np.ndarray], rng: np.random.Generator) -> dict[str, np.ndarray]:
         self._require_fitted()
-        given = validated_given(given, self.columns_, self.name or "gaussian_copula")
+        who = self.name or "gaussian_copula"
+        given = validated_given(given, self.columns_, who)
         if not given:
             return self.sample(1, rng)
+        sized = [c for c in given if c in self.size_free_columns_]
+        if sized:
+            raise InputError(f"{who}.sample_given: {', '.join(map(repr, sized))} are drawn size-free (as fractions of "
+                             f"the principal-length ellipsoid's), so they cannot be given; set {who}.size_free: false "
+                             f"to condition on them")
         gidx = [self.columns_.index(k) for k in given]
         n = len(next(iter(given.values())))
         zg = np.column_stack([stats.norm.ppf(np.clip(self.cdfs_[j](given[self.columns_[j]]), 1e-9, 1 - 1e-9))
@@ -94,7 +136,7 @@ class GaussianCopulaSampler(Sampler):
         if other:
             Z = mean + correlated_normals(cov, n, rng)
             out.update(self._to_values(Z, other))
-        return out
+        return self._with_sizes(out)
 
     @property
     def acceptance_rates(self) -> dict[str, float]:
