@@ -73,7 +73,7 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
           condition_draw: str | None = None, condition_prior_parents: float | None = None,
           condition_min_parents: float | None = None, condition_bandwidth_select: str | None = None,
           match_volume_surface: bool = True, max_detail_gain: float | None = None, detail_modes: int | None = None,
-          polish_params: dict | None = None) -> Cloner:
+          polish_params: dict | None = None, radius_frame: str | None = None) -> Cloner:
     """28 x (18 + 2) embryo, 45³ level sets, V/A QC at ``tolerance`` (thesis: 1 %). With ``prune``
     (off, as the polisher's default) and the QC in mode='target' the polisher stops clones whose
     V/A cannot pass that QC (``volume_surface_tolerance``; rare verdict changes, see
@@ -97,6 +97,8 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
         embryo_extra["condition_min_parents"] = condition_min_parents
     if condition_bandwidth_select is not None:
         embryo_extra["condition_bandwidth_select"] = condition_bandwidth_select
+    if radius_frame is not None:
+        embryo_extra["radius_frame"] = radius_frame
     if baseline:
         polish["keep_lengths"] = False
         embryo_extra["condition_on"] = []
@@ -242,7 +244,8 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
                condition_min_parents=args.condition_min_parents,
                condition_bandwidth_select=args.condition_bandwidth_select,
                match_volume_surface=not args.no_match_volume_surface, max_detail_gain=args.max_detail_gain,
-               detail_modes=args.detail_modes, polish_params=dict(args.polish_param)).fit(parents)
+               detail_modes=args.detail_modes, polish_params=dict(args.polish_param),
+               radius_frame=args.radius_frame).fit(parents)
     if args.acceptance_attempts:
         acc = acceptance_by_target(cl, args.acceptance_attempts, args.seed)
         print(f"\n== {name}: acceptance by target quartile ({args.acceptance_attempts} attempts) ==")
@@ -299,6 +302,8 @@ def main() -> None:
                     "embryo's)")
     ap.add_argument("--condition-prior-parents", type=float, default=None, help="embryo condition_prior_parents (default: the "
                     "embryo's)")
+    ap.add_argument("--radius-frame", choices=["affine", "radial"], default=None, help="embryo radius_frame (default: the "
+                    "embryo's, affine)")
     ap.add_argument("--attempts-per-target", type=int, default=1, help="candidates grown per sampled target set before "
                     "new targets are drawn (clone.attempts_per_target; 1 = the thesis)")
     ap.add_argument("--require-polish-target", action="store_true", help="reject clones whose polish missed its target "

@@ -32,7 +32,7 @@ CHAINS = {
                      match_volume_surface=False),
     "copula32_unpruned": dict(sampler="gaussian_copula", qc_mode="target", radii_mode="gaussian", candidates=32,
                               match_volume_surface=False),
-    "thesis": dict(sampler="gsc_histogram", qc_mode="conditional", radii_mode="thesis", candidates=1,
+    "thesis": dict(sampler="gsc_histogram", qc_mode="conditional", radii_mode="thesis", candidates=1, radius_frame="radial",
                    match_volume_surface=False),
 }
 

@@ -23,9 +23,11 @@ def ellipsoid_parents(n: int, lengths=AXES, noise: float = 0.0, seed: int = 0) -
     """DNA of n parents whose node radii are those of one ellipsoid (times optional noise)."""
     sm = sphere_mesh(28, 18)
     rng = np.random.default_rng(seed)
-    r = ellipsoid_radius(sm.directions, lengths)[None] * (1.0 + noise * rng.standard_normal((n, sm.n_nodes)))
+    rho = 1.0 + noise * rng.standard_normal((n, sm.n_nodes))
+    r = ellipsoid_radius(sm.directions, lengths)[None] * rho
     cols = {"a": np.full(n, lengths[0]), "b": np.full(n, lengths[1]), "c": np.full(n, lengths[2])}
-    return Population(dna=DNA(cols, vectors={"node_radii": r}))
+    # the same relative relief in both frames (1 everywhere: the ellipsoid itself)
+    return Population(dna=DNA(cols, vectors={"node_radii": r, "affine_node_radii": rho}))
 
 
 def principal_lengths(shape) -> np.ndarray:
@@ -212,7 +214,11 @@ def test_conditioned_field_follows_the_target_roughness():
     meshes = [Shape(mesh=trimesh.Trimesh(r[:, None] * sm.directions, sm.faces, process=False), validate=False) for r in R]
     va = np.array([m.volume / m.area for m in meshes])
     L = np.array([principal_lengths(m) for m in meshes])
-    parents = Population(dna=DNA({"a": L[:, 0], "b": L[:, 1], "c": L[:, 2], "volume_surface_ratio": va}, vectors={"node_radii": R}))
+    from grains.descriptors.radii import affine_node_radii
+
+    A = np.array([affine_node_radii(m, sm) for m in meshes])
+    parents = Population(dna=DNA({"a": L[:, 0], "b": L[:, 1], "c": L[:, 2], "volume_surface_ratio": va}, vectors={"node_radii": R,
+                                                                                                      "affine_node_radii": A}))
     frac = shape_fractions(L, {"volume_surface_ratio": va})["volume_surface_ratio"]
     np.testing.assert_allclose(frac, va / ellipsoid_volume_surface(L))
     assert frac[20:].max() < frac[:20].min()  # the rough half is less compact for its lengths
@@ -307,3 +313,54 @@ def test_banded_draw_has_full_rank_roughness_and_follows_the_weighted_parents():
     half = band_energies(banded_weighted_gaussian_radii(rho, rough, U, band, 30.0, np.random.default_rng(2), 200) - rho.mean(0),
                          U, band)[:, -1]
     assert half.mean() == pytest.approx(0.5 * (drawn.mean() + top.sum() / (len(rho) - 1)), rel=0.1)  # measured -0.4 %
+
+
+def _superellipsoid(lengths, p: float = 4.0, subdivisions: int = 5):
+    """|x/A|^p + |y/B|^p + |z/C|^p = 1 with full axes ``lengths`` (mirror-symmetric, so its
+    principal frame is the coordinate frame whatever the axes)."""
+    from shapeclone.shape import Shape
+
+    s = trimesh.creation.icosphere(subdivisions=subdivisions)
+    u = np.asarray(s.vertices)
+    v = u / (np.sum(np.abs(u) ** p, axis=1) ** (1.0 / p))[:, None]
+    return Shape(mesh=trimesh.Trimesh(v * (0.5 * np.asarray(lengths, float)), s.faces, process=False), validate=False)
+
+
+def test_affine_node_radii_are_the_relief_of_the_unit_sphere_image():
+    """affine_node_radii: the shape mapped onto the unit sphere by its principal-length ellipsoid;
+    1 at every node for an ellipsoid, and the same field for one shape stretched along its axes
+    (the radial ratio field r(d) / r_ellipsoid(d) is not)."""
+    from grains.descriptors.radii import affine_node_radii, node_radii
+
+    sm = sphere_mesh(28, 18)
+    ell = _superellipsoid([20.0, 14.0, 10.0], p=2.0)
+    np.testing.assert_allclose(affine_node_radii(ell, sm), 1.0, atol=2e-3)  # icosphere chords
+    boxy, squat = _superellipsoid([20.0, 14.0, 10.0]), _superellipsoid([13.0, 12.0, 4.0])
+    a, b = affine_node_radii(boxy, sm), affine_node_radii(squat, sm)
+    assert a.max() > 1.25  # the corners of the box stand out of the ellipsoid (3^(1/4) = 1.32 at the diagonal)
+    np.testing.assert_allclose(a, b, atol=1e-4)  # measured 4e-6
+    ratio = [node_radii(s, sm) / ellipsoid_radius(sm.directions, L) for s, L in ((boxy, [20, 14, 10]), (squat, [13, 12, 4]))]
+    assert np.abs(ratio[0] - ratio[1]).max() > 0.05  # measured 0.15
+
+
+def test_one_relief_on_many_axes_is_cloned_onto_new_axes():
+    """Parents: one boxy shape stretched to 20 different axes. In the affine frame every parent has
+    the same field, so a clone on new axes is that shape stretched to them (V/A exact to the mesh);
+    in the radial frame the parents' fields differ with their axes and the clone is not."""
+    from grains.descriptors.radii import NodeRadii
+    from grains.descriptors.principal import PrincipalLengths
+
+    rng = np.random.default_rng(3)
+    shapes = [_superellipsoid(np.sort(rng.uniform(6, 20, 3))[::-1], subdivisions=4) for _ in range(20)]
+    parents = Population(shapes=shapes)
+    parents.measure([PrincipalLengths(), NodeRadii()])
+    target = np.array([18.0, 9.0, 6.0])
+    truth = _superellipsoid(target)
+    err = {}
+    for frame in ("affine", "radial"):
+        emb = SphericalMeshEmbryo(candidates=1, radius_frame=frame, condition_on=[]).fit(parents)
+        clone = emb.grow({"a": target[0], "b": target[1], "c": target[2]}, np.random.default_rng(0))
+        np.testing.assert_allclose(principal_lengths(clone), target, rtol=1e-5)
+        err[frame] = abs(clone.volume / clone.area / (truth.volume / truth.area) - 1)
+    # measured 0.74 % (the 506-node mesh cuts the box's corners) against 1.31 %
+    assert err["affine"] < 0.01 and err["affine"] < 0.7 * err["radial"]

@@ -32,6 +32,31 @@ def node_radii(shape: Shape, mesh: SphereMesh) -> np.ndarray:
     return np.where(np.isfinite(t), reach - t, 0.0)
 
 
+def affine_node_radii(shape: Shape, mesh: SphereMesh, lengths: np.ndarray | None = None) -> np.ndarray:
+    """The radius field of the shape mapped onto the unit sphere by its principal-length
+    ellipsoid (principal frame, x / (a/2), y / (b/2), z / (c/2)), along each node direction u of
+    ``mesh``: rho(u) such that centroid + rho(u) (L/2) * u (in the principal frame) is the
+    outermost surface crossing along that line; 1 everywhere for the ellipsoid itself. Measured
+    by the ray along d = (L/2) * u / |(L/2) * u|: rho(u) = r(d) / |(L/2) * u|. ``lengths``:
+    a, b, c (default: the shape's principal extents, as principal_lengths measures them).
+
+    Why a second field: a field of ratios r(d) / r_ellipsoid(d) taken along the same direction d
+    (``node_radii``) describes an elongated grain's relief on directions bunched towards its
+    long axis; drawn from many parents and put on another ellipsoid, bumps keep the wrong
+    extent. In this frame a grain is an affine image of a sphere with relief, so the relief of
+    any parent fits any target's axes (as it does for grains stretched from one relief law)."""
+    L = np.asarray(shape.principal_extents if lengths is None else lengths, float)
+    f = shape.principal_frame
+    local = mesh.directions * (0.5 * L)
+    scale = np.linalg.norm(local, axis=1)
+    world = (local / scale[:, None]) @ f.axes
+    reach = 2.0 * float(np.linalg.norm(np.ptp(shape.mesh.vertices, axis=0))) + 1.0
+    t = first_hit_distance(shape.mesh, f.centroid + reach * world, -world)
+    if not np.any(np.isfinite(t)):
+        raise ShapeError(f"all {len(t)} node rays missed the surface: is the mesh closed and non-empty?")
+    return np.where(np.isfinite(t), reach - t, 0.0) / scale
+
+
 def star_mesh(radii: np.ndarray, mesh: SphereMesh) -> trimesh.Trimesh:
     """The star-shaped surface r_i * d_i on the spherical mesh (principal frame, centroid at 0)."""
     return trimesh.Trimesh(mesh.directions * np.asarray(radii, float)[:, None], mesh.faces, process=False)
@@ -49,10 +74,12 @@ class NodeRadii(Descriptor):
     polar_zones)``, node directions in the shape's principal frame: +x longest, +z shortest), the
     distance from the centroid to the OUTERMOST surface crossing along that direction (open3d
     ray cast from outside back to the centroid). radii_volume_error = V(star reconstruction)/V - 1
-    measures what the star-shaped reconstruction from these radii gets wrong."""
+    measures what the star-shaped reconstruction from these radii gets wrong. affine_node_radii:
+    the same rays' field in the frame of the principal-length ellipsoid (:func:`affine_node_radii`,
+    size-free; the embryo's default field)."""
 
     columns = {"radii_volume_error": "-"}
-    vectors = {"node_radii": "L"}
+    vectors = {"node_radii": "L", "affine_node_radii": "-"}
 
     class Params(Params):
         azimuthal_zones: int = Field(28, ge=4, le=720, description="azimuthal nodes per ring of the spherical mesh")
@@ -61,4 +88,5 @@ class NodeRadii(Descriptor):
     def compute(self, shape: Shape) -> dict[str, Any]:
         sm = sphere_mesh(self.params.azimuthal_zones, self.params.polar_zones)
         r = node_radii(shape, sm)
-        return {"node_radii": r, "radii_volume_error": radii_volume_error(shape, r, sm)}
+        return {"node_radii": r, "affine_node_radii": affine_node_radii(shape, sm),
+                "radii_volume_error": radii_volume_error(shape, r, sm)}

@@ -103,15 +103,23 @@ def target_match_cost(volumes: np.ndarray, areas: np.ndarray, targets: Mapping[s
 class SphericalMeshEmbryo(Embryo):
     """GSC spherical-mesh embryo (thesis section 2.3), made exact.
 
-    Fit: each parent's node radii (DNA vector ``node_radii``, measured in its principal frame
-    along the nodes of the ``azimuthal`` x (``polar`` + 2) mesh) are divided by the radius of the
-    ellipsoid of its own principal lengths a, b, c, so shape and size separate; the node-neighbour
-    correlations of these normalised radii (thesis Table 2) are measured.
+    Fit: each parent's radius field on the nodes of the ``azimuthal`` x (``polar`` + 2) mesh,
+    size-free, so shape and size separate (``radius_frame``): ``affine`` (default) = the field of
+    the parent mapped onto the unit sphere by its principal-length ellipsoid (DNA vector
+    ``affine_node_radii``); ``radial`` (the thesis) = the node radii (``node_radii``, along the node
+    directions in the principal frame) divided by the radius of that ellipsoid along the same
+    direction. The node-neighbour correlations of the field (thesis Table 2) are measured.
+    Why affine: a radial ratio field describes an elongated grain's relief on directions bunched
+    towards its long axis, and a field drawn from many parents then keeps the wrong extent on
+    another ellipsoid. Measured (500 synthetic parents / 500 clones, 200 snow clones, seed 2018):
+    convexity std error 111 -> 19 % and largest correlation change 0.45 -> 0.30 on the synthetic
+    parents (whose grains are stretched spheres with relief); snow acceptance 76 -> 88 %.
     Grow: a normalised field is drawn (``radii_mode``: ``thesis`` = per-node independent draws
     then the correlation-weighted average with the 4 grid neighbours; ``gaussian`` = one
     correlated draw of the whole field with the parents' exact node covariance), multiplied by
     the ellipsoid of the target lengths (a, b, c, or a = c / aspect_ratio and b from elongation /
-    flatness / the parents' median (b - c)/(a - c)), and meshed on the fixed spherical topology
+    flatness / the parents' median (b - c)/(a - c); affine: node u at rho(u) (L/2) * u, radial:
+    at rho(u) r_ellipsoid(u) u), and meshed on the fixed spherical topology
     (closed, star-shaped). With ``match_lengths`` the mesh is then stretched along its own
     principal axes so its principal lengths equal the targets exactly (``length_iterations``
     fixed-point passes). With ``candidates`` > 1, that many fields are drawn and the one whose
@@ -135,6 +143,10 @@ class SphericalMeshEmbryo(Embryo):
         azimuthal_zones: int = Field(28, ge=4, le=512, description="nodes per ring (thesis 2.0: 28)")
         polar_zones: int = Field(18, ge=1, le=512, description="rings between the poles (thesis 2.0: 18)")
         radii_mode: Literal["thesis", "gaussian"] = Field("gaussian", description="how the normalised radius field is drawn")
+        radius_frame: Literal["affine", "radial"] = Field("affine", description="the size-free field: 'affine' = the parent "
+                                                          "mapped onto the unit sphere by its principal-length ellipsoid "
+                                                          "(DNA vector affine_node_radii); 'radial' (the thesis) = node radii "
+                                                          "over that ellipsoid's radius along the same direction")
         match_lengths: bool = Field(True, description="stretch along the principal axes so a, b, c hit the targets")
         length_iterations: int = Field(2, ge=1, le=10, description="fixed-point passes of the length matching")
         subdivisions: int = Field(0, ge=0, le=3, description="Loop subdivisions of the node mesh (a smoother, finer surface; "
@@ -168,21 +180,25 @@ class SphericalMeshEmbryo(Embryo):
     def fit(self, parents) -> "SphericalMeshEmbryo":
         dna = parents.dna
         who = self.name or "spherical_mesh"
-        if dna is None or "node_radii" not in dna.vectors:
-            raise InputError(f"{who}: the parents' DNA has no 'node_radii' vector; measure the parents with the node_radii descriptor")
+        vector = "affine_node_radii" if self.params.radius_frame == "affine" else "node_radii"
+        if dna is None or vector not in dna.vectors:
+            fix = " (it writes both node_radii and affine_node_radii), or set radius_frame: radial to use node_radii" \
+                if vector == "affine_node_radii" else ""
+            raise InputError(f"{who}: the parents' DNA has no {vector!r} vector; measure the parents with the node_radii "
+                             f"descriptor{fix}")
         for col in ("a", "b", "c"):
             if col not in dna.columns:
                 raise InputError(f"{who}: the parents' DNA has no column {col!r}; add the principal_lengths descriptor")
         self.mesh_ = sphere_mesh(self.params.azimuthal_zones, self.params.polar_zones)
-        R = np.asarray(dna.vectors["node_radii"], float)
-        if R.shape[1] != self.mesh_.n_nodes:
-            raise InputError(f"{who}: node_radii has {R.shape[1]} nodes per parent but the {self.params.azimuthal_zones} x "
+        R = np.asarray(dna.vectors[vector], float)
+        if R.ndim != 2 or R.shape[1] != self.mesh_.n_nodes:
+            raise InputError(f"{who}: {vector} has {R.shape[-1]} nodes per parent but the {self.params.azimuthal_zones} x "
                              f"({self.params.polar_zones} + 2) mesh has {self.mesh_.n_nodes}; measure node_radii on the same mesh "
                              f"or set azimuthal_zones/polar_zones to match")
         L = dna.matrix(["a", "b", "c"])
-        self.rho_ = normalised_radii(R, L, self.mesh_.directions)
+        self.rho_ = R.copy() if vector == "affine_node_radii" else normalised_radii(R, L, self.mesh_.directions)
         if not np.all(np.isfinite(self.rho_)) or self.rho_.min() <= 0:
-            raise InputError(f"{who}: node_radii contain non-positive or non-finite values")
+            raise InputError(f"{who}: {vector} contain non-positive or non-finite values")
         self.neighbours_ = self.mesh_.grid_neighbours()
         if self.params.subdivisions:
             self.subdivision_, self.faces_ = _subdivision(self.params.azimuthal_zones, self.params.polar_zones, self.params.subdivisions)
@@ -270,8 +286,11 @@ class SphericalMeshEmbryo(Embryo):
         L = target_lengths(targets, self.intermediate_fraction_)
         d = self.mesh_.directions
         weights = self.parent_weights(targets, L) if self.params.radii_mode == "gaussian" else None
-        radii = self.radius_fields(rng, self.params.candidates, weights) * ellipsoid_radius(d, L)[None]
-        fine = self.surface(radii[..., None] * d[None])
+        fields = self.radius_fields(rng, self.params.candidates, weights)
+        if self.params.radius_frame == "affine":  # the unit sphere's relief, mapped by the target ellipsoid
+            fine = self.surface(fields[..., None] * (d * (0.5 * L))[None])
+        else:
+            fine = self.surface((fields * ellipsoid_radius(d, L)[None])[..., None] * d[None])
         faces = self.faces_
         if self.params.match_lengths:
             # cheap batch pass along the embryo's axes (its x, y, z are the principal directions
