@@ -73,7 +73,7 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
           condition_draw: str | None = None, condition_prior_parents: float | None = None,
           condition_min_parents: float | None = None, condition_bandwidth_select: str | None = None,
           match_volume_surface: bool = True, max_detail_gain: float | None = None, detail_modes: int | None = None,
-          polish_params: dict | None = None, radius_frame: str | None = None) -> Cloner:
+          polish_params: dict | None = None, radius_frame: str | None = None, sampler_params: dict | None = None) -> Cloner:
     """28 x (18 + 2) embryo, 45³ level sets, V/A QC at ``tolerance`` (thesis: 1 %). With ``prune``
     (off, as the polisher's default) and the QC in mode='target' the polisher stops clones whose
     V/A cannot pass that QC (``volume_surface_tolerance``; rare verdict changes, see
@@ -105,6 +105,7 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
     s_params = {} if sampler == "gaussian_copula" else {"columns": ["aspect_ratio", "c", "roundness", "volume_surface_ratio"]}
     if copula_columns and sampler == "gaussian_copula":
         s_params = {"columns": list(copula_columns)}
+    s_params.update(sampler_params or {})
     return Cloner(
         registry.create("samplers", sampler, s_params),
         registry.create("embryos", "spherical_mesh", {"azimuthal_zones": 28, "polar_zones": 18, "radii_mode": radii_mode,
@@ -231,6 +232,57 @@ def acceptance_by_target(cl: Cloner, attempts: int, seed: int) -> dict[str, floa
     return out
 
 
+def rebuilt_parents(parents: Population, cl: Cloner, limit: int = 500) -> Population:
+    """The representation's floor: (up to ``limit``) parents rebuilt from their own size-free
+    fields on the embryo's mesh at their own lengths (what a cloner that reproduced every parent's
+    field exactly would give), measured as clones are: on the clone level set (45³)."""
+    import trimesh
+
+    from grains.embryo.radii import ellipsoid_radius
+    from grains.embryo.spherical import CloneShape
+
+    emb = cl.embryo
+    d = emb.mesh_.directions
+    L = parents.dna.matrix(["a", "b", "c"])[:limit]
+    rows = []
+    for rho, lengths in zip(emb.rho_[:limit], L):
+        if emb.params.radius_frame == "affine":
+            v = rho[:, None] * (d * (0.5 * lengths))
+        else:
+            v = (rho * ellipsoid_radius(d, lengths))[:, None] * d
+        shape = CloneShape(mesh=trimesh.Trimesh(emb.surface(v), emb.faces_, process=False), validate=False,
+                           levelset_resolution=cl.settings.levelset_resolution, levelset_padding=cl.settings.levelset_padding)
+        shape.levelset  # noqa: B018 - measured on its level set, as the clones are
+        measured = {}
+        for desc in cl.descriptors:
+            if not desc.vectors:
+                measured.update({c: float(v) for c, v in desc.compute(shape).items() if c in desc.columns})
+        rows.append(shape)
+        shape.meta["descriptors"] = measured
+    from shapeclone.cloning import dna_from_meta
+
+    return Population(shapes=[], dna=dna_from_meta(rows), name="rebuilt parents")
+
+
+def floor_table(parents: Population, rebuilt: Population) -> dict:
+    """Per descriptor: mean and std error (%) of the rebuilt parents against the same parents, and
+    the median of the paired relative difference."""
+    out = {}
+    n = len(rebuilt.dna)
+    print(f"floor of the representation: {n} parents rebuilt from their own fields on the embryo mesh, measured as clones")
+    print(f"{'descriptor':22s} {'parents':>17s} {'rebuilt':>17s} {'mean err %':>10s} {'std err %':>9s} {'paired median %':>15s}")
+    for c in COMPARED:
+        if c not in rebuilt.dna.columns or c not in parents.dna.columns:
+            continue
+        p, r = np.asarray(parents.dna[c], float)[:n], np.asarray(rebuilt.dna[c], float)
+        f = {"mean_err_pct": 100 * abs(r.mean() / p.mean() - 1), "std_err_pct": 100 * abs(r.std(ddof=1) / p.std(ddof=1) - 1),
+             "paired_median_pct": 100 * float(np.median(r / p - 1))}
+        out[c] = f
+        print(f"{c:22s} {p.mean():8.4f}±{p.std(ddof=1):<8.4f} {r.mean():8.4f}±{r.std(ddof=1):<8.4f} {f['mean_err_pct']:10.2f} "
+              f"{f['std_err_pct']:9.2f} {f['paired_median_pct']:+15.2f}")
+    return out
+
+
 def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
     t = time.perf_counter()
     parents = at_clone_resolution(parents)
@@ -245,7 +297,7 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
                condition_bandwidth_select=args.condition_bandwidth_select,
                match_volume_surface=not args.no_match_volume_surface, max_detail_gain=args.max_detail_gain,
                detail_modes=args.detail_modes, polish_params=dict(args.polish_param),
-               radius_frame=args.radius_frame).fit(parents)
+               radius_frame=args.radius_frame, sampler_params=dict(args.sampler_param)).fit(parents)
     if args.acceptance_attempts:
         acc = acceptance_by_target(cl, args.acceptance_attempts, args.seed)
         print(f"\n== {name}: acceptance by target quartile ({args.acceptance_attempts} attempts) ==")
@@ -268,6 +320,7 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
         res["condition_bandwidth_cv"] = cl.embryo.bandwidth_for(cols)  # inf: no conditioning
         print(f"cross-validated conditioning bandwidth on {', '.join(cols)}: {res['condition_bandwidth_cv']}")
     print_table(name, res)
+    res["floor"] = floor_table(parents, rebuilt_parents(parents, cl))
     return res
 
 
@@ -286,6 +339,8 @@ def main() -> None:
     ap.add_argument("--max-detail-gain", type=float, default=None, help="the polisher's max_detail_gain (default: the polisher's)")
     ap.add_argument("--polish-param", nargs=2, action="append", default=[], metavar=("NAME", "VALUE"),
                     type=str, help="any other polisher parameter (repeatable; the value as YAML, e.g. sharper_siblings 0)")
+    ap.add_argument("--sampler-param", nargs=2, action="append", default=[], metavar=("NAME", "VALUE"),
+                    type=str, help="any other sampler parameter (repeatable; the value as YAML, e.g. bandwidth 0.5)")
     ap.add_argument("--detail-modes", type=int, default=None, help="the polisher's detail_modes (default: the polisher's)")
     ap.add_argument("--baseline", action="store_true", help="the chain before target-conditioned radius fields and "
                     "post-polish length keeping (embryo condition_on=[], polisher keep_lengths=False)")
@@ -318,12 +373,13 @@ def main() -> None:
     import yaml
 
     args.polish_param = [(k, yaml.safe_load(v)) for k, v in args.polish_param]
+    args.sampler_param = [(k, yaml.safe_load(v)) for k, v in args.sampler_param]
     rng = np.random.default_rng(args.seed)
     out: dict = {"config_sampler": args.sampler, "config_qc_mode": args.qc_mode, "config_qc_tolerance": args.tolerance,
                  "config_mesh": "28x(18+2)", "config_levelset_resolution": 45, "config_seed": args.seed,
                  "config_resamples": args.resamples, "config_workers": args.workers,
                  "config_polisher_prune": args.prune, "config_polisher_match_volume_surface": not args.no_match_volume_surface,
-                 "config_polisher_max_detail_gain": args.max_detail_gain, "config_polisher_params": dict(args.polish_param), "config_polisher_detail_modes": args.detail_modes, "config_baseline": args.baseline,
+                 "config_polisher_max_detail_gain": args.max_detail_gain, "config_polisher_params": dict(args.polish_param), "config_sampler_params": dict(args.sampler_param), "config_polisher_detail_modes": args.detail_modes, "config_baseline": args.baseline,
                  "config_candidates": args.candidates, "config_condition_bandwidth": args.condition_bandwidth,
                  "config_condition_on": args.condition_on, "config_condition_draw": args.condition_draw,
                  "config_condition_prior_parents": args.condition_prior_parents,
@@ -353,6 +409,9 @@ def main() -> None:
         for c, r in res["rows"].items():
             for k, v in r.items():
                 out[f"{case}_{c}_{k}"] = v
+        for c, r in res.get("floor", {}).items():  # parents rebuilt from their own fields
+            for k, v in r.items():
+                out[f"{case}_floor_{c}_{k}"] = v
         for c, r in res.get("selection", {}).items():  # the checks' selection of targets
             for k in ("mean_shift_pct", "std_ratio", "acceptance_q1", "acceptance_q4"):
                 out[f"{case}_target_{c}_{k}"] = r[k]

@@ -259,3 +259,34 @@ def test_shape_fractions_round_trip():
     back = from_shape_fractions(L, shape_fractions(L, vals))
     for k, v in vals.items():
         np.testing.assert_allclose(back[k], v, rtol=1e-12)
+
+
+def test_smoothed_bootstrap_keeps_marginals_and_correlation_and_a_nonlinear_tie():
+    """bandwidth < 1: z = sqrt(1 - h²) z_i + h e around the parents' scores. It keeps the
+    marginals and the score correlation (as the Gaussian copula, bandwidth 1, does) and, unlike
+    it, a dependence no correlation describes: y = x² (rank correlation ~0 on a symmetric x)."""
+    rng = np.random.default_rng(11)
+    x = rng.normal(size=1500)
+    y = x**2 + 0.05 * rng.normal(size=1500)
+    dna = DNA({"x": x, "y": y})
+    for h in (1.0, 0.3):
+        t = GaussianCopulaSampler(columns=["x", "y"], bandwidth=h).fit(dna).sample(6000, np.random.default_rng(12))
+        assert stats.ks_2samp(t["x"], x).pvalue > 0.01 and stats.ks_2samp(t["y"], y).pvalue > 0.01
+        resid = np.median(np.abs(t["y"] - t["x"] ** 2))
+        if h == 1.0:
+            assert resid > 0.5  # the Gaussian copula loses the tie (measured 0.78)
+        else:
+            assert resid < 0.35  # measured 0.26 (0.10 at h = 0.1)
+    s = GaussianCopulaSampler(columns=["x", "y"], bandwidth=0.3).fit(dna)
+    g = s.sample_given({"x": np.full(3000, 1.5)}, np.random.default_rng(13))
+    assert np.all(g["x"] == 1.5)
+    assert np.median(g["y"]) == pytest.approx(2.25, abs=0.35)  # measured 2.00; the Gaussian copula's 0.46
+
+
+def test_smoothed_bootstrap_keeps_the_score_correlation(parents):
+    s = GaussianCopulaSampler(columns=["x", "y", "w"], bandwidth=0.5).fit(parents)
+    t = s.sample(20000, np.random.default_rng(3))
+    from grains.sampling.pdf import normal_scores
+
+    Z = normal_scores(np.column_stack([t["x"], t["y"], t["w"]]))
+    np.testing.assert_allclose(np.corrcoef(Z, rowvar=False), s.correlation_, atol=0.03)

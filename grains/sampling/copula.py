@@ -66,6 +66,10 @@ class GaussianCopulaSampler(Sampler):
     class Params(Params):
         columns: list[str] = Field(default_factory=lambda: list(COPULA_COLUMNS), min_length=1,
                                    description="DNA columns drawn jointly")
+        bandwidth: float = Field(1.0, gt=0.0, le=1.0, description="1: the Gaussian copula; below 1: a smoothed "
+                                 "bootstrap in normal-score space, z = sqrt(1 - h²) z_i + h e (z_i a random parent's "
+                                 "standardised scores, e ~ N(0, R)): the same correlation matrix and marginals, and as h "
+                                 "falls more of the parents' non-linear dependence (draws stay near parents' combinations)")
         size_free: bool = Field(True, description="draw volume_surface_ratio and equivalent_diameter as fractions of "
                                 "the principal-length ellipsoid's and convert back with each draw's lengths (needs the "
                                 "lengths among the columns: c, elongation, flatness or a, b, c; otherwise they are "
@@ -92,6 +96,8 @@ class GaussianCopulaSampler(Sampler):
         R = np.nan_to_num(R)  # constant columns: no dependence
         np.fill_diagonal(R, 1.0)
         self.correlation_ = R
+        sd = Z.std(axis=0)
+        self.scores_ = Z / np.where(sd > 0, sd, 1.0)  # unit variance: the smoothed bootstrap then keeps R exactly
         self._fitted = True
         return self
 
@@ -101,7 +107,12 @@ class GaussianCopulaSampler(Sampler):
 
     def sample(self, n: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
         self._require_fitted()
-        Z = correlated_normals(self.correlation_, int(n), rng)
+        h = float(self.params.bandwidth)
+        if h >= 1.0:
+            Z = correlated_normals(self.correlation_, int(n), rng)
+        else:  # a smoothed bootstrap of the parents' scores (see Params.bandwidth)
+            pick = rng.integers(0, len(self.scores_), size=int(n))
+            Z = np.sqrt(1.0 - h * h) * self.scores_[pick] + h * correlated_normals(self.correlation_, int(n), rng)
         return self._with_sizes(add_derived_ratios(self._to_values(Z, list(range(len(self.columns_))))))
 
     def _with_sizes(self, out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -131,11 +142,29 @@ class GaussianCopulaSampler(Sampler):
         n = len(next(iter(given.values())))
         zg = np.column_stack([stats.norm.ppf(np.clip(self.cdfs_[j](given[self.columns_[j]]), 1e-9, 1 - 1e-9))
                               for j in gidx])
-        mean, cov, other = gaussian_conditional(self.correlation_, gidx, zg)
         out = dict(given)
-        if other:
-            Z = mean + correlated_normals(cov, n, rng)
-            out.update(self._to_values(Z, other))
+        h = float(self.params.bandwidth)
+        if h >= 1.0:
+            mean, cov, other = gaussian_conditional(self.correlation_, gidx, zg)
+            if other:
+                out.update(self._to_values(mean + correlated_normals(cov, n, rng), other))
+        else:
+            # the smoothed bootstrap is a mixture of Gaussians N(sqrt(1 - h²) z_i, h² R): given the
+            # scores zg, a parent i is picked with the weight of its component at zg, then the other
+            # scores come from that component's conditional Gaussian
+            c = np.sqrt(1.0 - h * h)
+            mu = c * self.scores_  # (n_parents, k)
+            resid = zg[:, None, :] - mu[None][:, :, gidx]  # (n, n_parents, g)
+            Rgg = self.correlation_[np.ix_(gidx, gidx)]
+            P = np.linalg.pinv(h * h * Rgg)
+            logw = -0.5 * np.einsum("npg,gh,nph->np", resid, P, resid)
+            w = np.exp(logw - logw.max(axis=1, keepdims=True))
+            w /= w.sum(axis=1, keepdims=True)
+            pick = np.array([rng.choice(len(mu), p=row) for row in w])
+            mean, cov, other = gaussian_conditional(self.correlation_, gidx, zg - mu[pick][:, gidx])
+            if other:
+                Z = mu[pick][:, other] + mean + h * correlated_normals(cov, n, rng)
+                out.update(self._to_values(Z, other))
         return self._with_sizes(out)
 
     @property
