@@ -348,14 +348,17 @@ def test_detail_gain_does_not_fold_the_surface(rough_clone):
     from grains.polish.smoothing import inward_facing_counts
 
     t = {"roundness": measured_roundness(rough_clone) + 0.03, "volume_surface_ratio": 0.8 * volume_surface_ratio(rough_clone)}
-    res = LaplacianPolisher().polish(rough_clone, t, np.random.default_rng(0))
+    # (without the smoothing cap, which here would stop at t = 0.105, where a gain of 2.99 still
+    # meets V/A: the gain at its bound is what is tested)
+    res = LaplacianPolisher(cap_time_at_volume_surface=False).polish(rough_clone, t, np.random.default_rng(0))
     v, f = np.asarray(res.shape.mesh.vertices), np.asarray(res.shape.mesh.faces)
     assert inward_facing_counts(v[None], f)[0] == 0
     m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v), o3d.utility.Vector3iVector(f.astype(np.int32)))
     assert not m.is_self_intersecting()
     assert res.measured["detail_gain"] == pytest.approx(3.0)
     assert volume_surface_ratio(res.shape) > 1.01 * t["volume_surface_ratio"]
-    tight = LaplacianPolisher(min_radius_fraction=0.95).polish(rough_clone, t, np.random.default_rng(0))
+    tight = LaplacianPolisher(min_radius_fraction=0.95, cap_time_at_volume_surface=False).polish(rough_clone, t,
+                                                                                                 np.random.default_rng(0))
     assert 1.0 <= tight.measured["detail_gain"] < 3.0
     assert volume_surface_ratio(tight.shape) > volume_surface_ratio(res.shape)  # less detail, less area
 
@@ -375,3 +378,27 @@ def test_a_radial_gain_turns_no_triangle_towards_the_centre(rough_clone):
         g, x, _ = detail_gain_for_volume_surface(v, base, faces, target * va,
                                                  lambda b, approximate=False: (b - b.mean(axis=-2, keepdims=True)) @ stretch)
         assert inward_facing_counts(x[None], faces)[0] == before
+
+
+def test_smoothing_stops_where_the_volume_surface_ratio_can_no_longer_be_met(rough_clone):
+    """A roundness target that needs more smoothing than any admissible detail gain can give back
+    the V/A for: with cap_time_at_volume_surface (default) the polisher smooths only as far as the
+    V/A target can still be met (bisection on the gain solve) and reports the roundness unreached,
+    so the clone passes the V/A check; without it, it smooths to the roundness and misses V/A."""
+    va = volume_surface_ratio(rough_clone)
+    t = {"roundness": 0.99, "volume_surface_ratio": va}
+    capped = LaplacianPolisher().polish(rough_clone, t, np.random.default_rng(0))
+    assert not capped.reached and "cannot be met" in capped.message
+    assert volume_surface_ratio(capped.shape) == pytest.approx(va, rel=5e-3)
+    qc = VolumeSurfaceCheck(tolerance=0.01).fit(None, None)
+    assert qc.check(capped.shape, t, np.random.default_rng(0)).accepted
+    t_cap = capped.measured["diffusion_time"]
+    assert 0.0 < t_cap < 8.0
+    # just beyond the cap no gain restores V/A
+    beyond = LaplacianPolisher(cap_time_at_volume_surface=False, max_time=1.05 * t_cap, initial_time=1.05 * t_cap)
+    over = beyond.polish(rough_clone, t, np.random.default_rng(0))
+    assert over.measured["diffusion_time"] == pytest.approx(1.05 * t_cap)
+    assert volume_surface_ratio(over.shape) > va * 1.005
+    free = LaplacianPolisher(cap_time_at_volume_surface=False).polish(rough_clone, t, np.random.default_rng(0))
+    assert not qc.check(free.shape, t, np.random.default_rng(0)).accepted
+    assert measured_roundness(free.shape) > capped.measured["roundness"]

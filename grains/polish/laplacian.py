@@ -127,6 +127,12 @@ class LaplacianPolisher(Polisher):
                                            "below this fraction of the ellipsoid base's along its ray (deeper pits; "
                                            "measured on snow: 0.5 cut acceptance to 52 %, 0.1 let a pit reach 0.2 voxels "
                                            "from the centre)")
+        cap_time_at_volume_surface: bool = Field(True, description="with V/A matching: never smooth beyond the "
+                                                 "diffusion time at which no admissible detail gain restores the V/A "
+                                                 "target (the V/A check would reject the clone); a roundness target "
+                                                 "beyond it is reported unreached instead")
+        volume_surface_slack: float = Field(0.005, ge=0.0, le=0.5, description="relative V/A above the target that "
+                                            "counts as not restored, for cap_time_at_volume_surface")
         volume_surface_tolerance: float | None = Field(None, gt=0.0, le=1.0, description="relative V/A tolerance of the "
                                                        "volume_surface check (mode='target'); stop polishing a clone as soon "
                                                        "as no reachable diffusion time can give any sibling a V/A within it. "
@@ -200,6 +206,7 @@ class LaplacianPolisher(Polisher):
         match_va = self.params.match_volume_surface and "volume_surface_ratio" in targets
         target_va = float(targets.get("volume_surface_ratio", np.nan))
         gains: dict[float, float] = {}  # diffusion time -> detail gain of the surface made there
+        too_smooth: dict[float, bool] = {}  # diffusion time -> no admissible gain gives back the V/A target there
 
         def finish(x: np.ndarray, approximate: bool = False) -> np.ndarray:
             """The volume rescale and length matching of one surface (exact) or a batch (the
@@ -216,9 +223,10 @@ class LaplacianPolisher(Polisher):
             v = diffuse(v0, faces, t) if t > 0.0 else v0
             if match_va:
                 base, _ = split_detail(v, faces, self.params.detail_modes)
-                gains[t], v, _ = detail_gain_for_volume_surface(v, base, faces, target_va, finish,
-                                                                self.params.max_detail_gain,
-                                                                min_radius_fraction=self.params.min_radius_fraction)
+                gains[t], v, va = detail_gain_for_volume_surface(v, base, faces, target_va, finish,
+                                                                 self.params.max_detail_gain,
+                                                                 min_radius_fraction=self.params.min_radius_fraction)
+                too_smooth[t] = va > target_va * (1.0 + self.params.volume_surface_slack)
             else:
                 v = finish(v)
             if hasattr(shape, "with_vertices"):
@@ -331,6 +339,20 @@ class LaplacianPolisher(Polisher):
                 hi_s, hi_r = known.pop(hi_t)
             else:
                 hi_s = make(hi_t)
+                if match_va and self.params.cap_time_at_volume_surface and too_smooth.get(hi_t, False) \
+                        and too_smooth.get(lo_t) is False:  # (when even lo_t misses V/A, the check decides)
+                    # smoothing that far leaves too little area for any admissible gain to restore
+                    # the V/A target, and the V/A check would reject the clone: smooth only as far
+                    # as V/A can still be met (bisection on the cheap gain solve, no level set)
+                    hi_t, hi_s = self._largest_time_meeting_volume_surface(make, too_smooth, lo_t, hi_t)
+                    hi_r = measured_roundness(hi_s, self.params.measure_on)
+                    evals += 1
+                    if hi_r < target - self.params.tolerance:
+                        return PolishResult(hi_s, False, evals, info(hi_t, hi_r),
+                                            f"target {col} {target:.4f} is above {hi_r:.4f}, reached at diffusion time "
+                                            f"{hi_t:.4g}, beyond which the V/A target {target_va:.5g} cannot be met "
+                                            f"(gap {target - hi_r:+.4f})")
+                    break
                 hi_r = measured_roundness(hi_s, self.params.measure_on)
                 evals += 1
             if hi_r >= target - self.params.tolerance or hi_t >= self.params.max_time or evals >= self.params.max_evaluations:
@@ -383,6 +405,20 @@ class LaplacianPolisher(Polisher):
         reached = bool(gap <= self.params.tolerance)
         msg = "" if reached else f"{col} {r:.4f} after {evals} evaluations, target {target:.4f} (gap {target - r:+.4f})"
         return PolishResult(s, reached, evals, info(t, r), msg)
+
+    @staticmethod
+    def _largest_time_meeting_volume_surface(make, too_smooth: dict, lo: float, hi: float, iterations: int = 8):
+        """(t, surface): the largest diffusion time in [lo, hi] (lo meets the V/A target, hi does
+        not) whose surface still meets it, by bisection (each step one gain solve, ~1 ms)."""
+        best = None
+        for _ in range(iterations):
+            mid = 0.5 * (lo + hi)
+            s = make(mid)
+            if too_smooth[mid]:
+                hi = mid
+            else:
+                lo, best = mid, s
+        return lo, (best if best is not None else make(lo))
 
     @staticmethod
     def _sibling_order(alts: np.ndarray, faces: np.ndarray, targets: Mapping[str, float]) -> np.ndarray:
