@@ -64,11 +64,11 @@ def test_yaml_run_writes_store_tables_and_report(tmp_path):
         assert abs(chk["volume_surface_ratio"] / chk["ref_volume_surface_ratio"] - 1) <= 0.03 + 1e-12
         # the polisher's record travels with the clone: its detail gain met the V/A target
         # exactly unless the gain sat at a bound (its range, or the radius bound) or the
-        # smoothing stopped where V/A could last be met (the roundness then unreached)
+        # smoothing stopped where V/A could last be met (there V/A is within 0.5 %)
         pol = c.meta["polish"]
         assert {"roundness", "diffusion_time", "detail_gain"} <= set(pol)
         assert 1 / 3 - 1e-9 <= pol["detail_gain"] <= 3 + 1e-9
-        if 1 / 3 + 1e-6 < pol["detail_gain"] < 3 - 1e-6 and c.meta["polish_reached"]:
+        if 1 / 3 + 1e-6 < pol["detail_gain"] < 3 - 1e-6 and "volume_surface_time_cap" not in pol:
             assert chk["volume_surface_ratio"] == pytest.approx(c.meta["targets"]["volume_surface_ratio"], rel=1e-3)
             matched += 1
     assert matched >= 3  # the exact-V/A check above ran on most clones, not on none

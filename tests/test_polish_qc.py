@@ -393,7 +393,7 @@ def test_smoothing_stops_where_the_volume_surface_ratio_can_no_longer_be_met(rou
     qc = VolumeSurfaceCheck(tolerance=0.01).fit(None, None)
     assert qc.check(capped.shape, t, np.random.default_rng(0)).accepted
     t_cap = capped.measured["diffusion_time"]
-    assert 0.0 < t_cap < 8.0
+    assert 0.0 < t_cap < 8.0 and capped.measured["volume_surface_time_cap"] == t_cap
     # just beyond the cap no gain restores V/A
     beyond = LaplacianPolisher(cap_time_at_volume_surface=False, max_time=1.05 * t_cap, initial_time=1.05 * t_cap)
     over = beyond.polish(rough_clone, t, np.random.default_rng(0))
@@ -402,3 +402,38 @@ def test_smoothing_stops_where_the_volume_surface_ratio_can_no_longer_be_met(rou
     free = LaplacianPolisher(cap_time_at_volume_surface=False).polish(rough_clone, t, np.random.default_rng(0))
     assert not qc.check(free.shape, t, np.random.default_rng(0)).accepted
     assert measured_roundness(free.shape) > capped.measured["roundness"]
+
+
+def test_detail_gain_refines_a_crossing_the_batch_finish_missed(rough_clone):
+    """The batch of gains is finished with the axes held (an approximation); where that batch sees
+    no crossing of the target but the exact finish does between the nearest end and g = 1, the
+    solver still refines it (measured on a default YAML run: a clone left 2 % off V/A at gain
+    2.73 before, met exactly at 2.56 after)."""
+    from grains.polish.smoothing import batch_volume_area, detail_gain_for_volume_surface, split_detail
+
+    faces = np.asarray(rough_clone.mesh.faces)
+    v = np.asarray(diffuse(rough_clone.mesh.vertices, faces, 0.3))
+    base, _ = split_detail(v, faces, 9)
+
+    g = 1.5
+    # the surface at gain g, as the solver builds it (radius rb + g (r - rb) along each ray)
+    centre = v.mean(axis=0)
+    ray = v - centre
+    r = np.linalg.norm(ray, axis=1)
+    u = ray / r[:, None]
+    rb = ((base - centre) * u).sum(axis=1)
+
+    def surface(gain):
+        return centre + (rb + gain * (r - rb))[:, None] * u
+
+    def va(x):
+        vo, ar = batch_volume_area(np.asarray(x)[None], faces)
+        return float(vo[0] / ar[0])
+
+    target = va(surface(g))
+    assert va(surface(1.0)) > target > va(surface(3.0))
+    s = 1.01 * va(surface(1.0)) / va(surface(3.0))  # the batch reads every gain's V/A too high
+    finish = lambda b, approximate=False: centre + (b - centre) * (s if approximate else 1.0)  # noqa: E731
+    gain, x, got = detail_gain_for_volume_surface(v, base, faces, target, finish, min_radius_fraction=0.0)
+    assert got == pytest.approx(target, rel=2e-4)
+    assert gain == pytest.approx(g, rel=0.02)

@@ -239,10 +239,14 @@ class LaplacianPolisher(Polisher):
 
         axes0, lengths0 = frame_of(v0)
 
+        capped_at: list[float] = []  # the diffusion time smoothing was capped at (cap_time_at_volume_surface)
+
         def info(t: float, r: float) -> dict[str, float]:
             out = {col: r, "diffusion_time": t}
             if t in gains:
                 out["detail_gain"] = gains[t]
+            if capped_at:
+                out["volume_surface_time_cap"] = capped_at[0]
             return out
 
         # -- pruning by V/A (see the class docstring) -------------------------------------------
@@ -345,6 +349,7 @@ class LaplacianPolisher(Polisher):
                     # the V/A target, and the V/A check would reject the clone: smooth only as far
                     # as V/A can still be met (bisection on the cheap gain solve, no level set)
                     hi_t, hi_s = self._largest_time_meeting_volume_surface(make, too_smooth, lo_t, hi_t)
+                    capped_at.append(hi_t)
                     hi_r = measured_roundness(hi_s, self.params.measure_on)
                     evals += 1
                     if hi_r < target - self.params.tolerance:

@@ -200,12 +200,19 @@ def detail_gain_for_volume_surface(vertices: np.ndarray, base: np.ndarray, faces
             best[:] = [abs(va - target), g, x, va]
         return va - target
 
-    if len(cross) == 0:  # unreachable: the end nearest the target
-        exact(float(gains[int(np.argmin(np.abs(f)))]))
-        return best[1], best[2], best[3]
-    i = int(cross[np.argmin(np.abs(np.log(gains[cross] * gains[cross + 1]) / 2))])
-    lo_i, hi_i = i, i + 1
-    flo, fhi = exact(float(gains[lo_i])), exact(float(gains[hi_i]))
+    if len(cross) == 0:  # unreachable on the batch: the end nearest the target...
+        j, k = int(np.argmin(np.abs(f))), one - first
+        fj = exact(float(gains[j]))
+        fk = exact(float(gains[k])) if j != k else fj
+        if np.sign(fj) == np.sign(fk):
+            return best[1], best[2], best[3]
+        # ...unless the exact finish crosses between it and g = 1 (the batch held the axes fixed,
+        # which at large gains can move V/A by a few percent): refine there
+        (lo_i, flo), (hi_i, fhi) = sorted([(j, fj), (k, fk)])
+    else:
+        i = int(cross[np.argmin(np.abs(np.log(gains[cross] * gains[cross + 1]) / 2))])
+        lo_i, hi_i = i, i + 1
+        flo, fhi = exact(float(gains[lo_i])), exact(float(gains[hi_i]))
     # the batch held the axes fixed: widen the bracket (a few grid steps) until the exact finish straddles
     for _ in range(4):
         if np.sign(flo) != np.sign(fhi) or (lo_i == 0 and hi_i == len(gains) - 1):
