@@ -234,7 +234,9 @@ def test_size_free_copula_keeps_the_geometric_tie_between_lengths_volume_and_are
 def test_size_free_copula_conditions_on_c_and_refuses_a_given_size():
     from shapeclone.geometry.ellipsoid import ellipsoid_volume_surface
 
-    s = GaussianCopulaSampler().fit(_ellipsoid_dna(300, 9))
+    with pytest.raises(InputError, match="size_from: c"):  # by default c follows from D
+        GaussianCopulaSampler().fit(_ellipsoid_dna(300, 9)).sample_given({"c": np.array([8.0])}, np.random.default_rng(1))
+    s = GaussianCopulaSampler(size_from="c").fit(_ellipsoid_dna(300, 9))
     g = s.sample_given({"c": np.full(500, 8.0)}, np.random.default_rng(1))
     assert np.all(g["c"] == 8.0)  # the given value is kept, not reordered
     b = g["c"] / g["flatness"]
@@ -290,3 +292,29 @@ def test_smoothed_bootstrap_keeps_the_score_correlation(parents):
 
     Z = normal_scores(np.column_stack([t["x"], t["y"], t["w"]]))
     np.testing.assert_allclose(np.corrcoef(Z, rowvar=False), s.correlation_, atol=0.03)
+
+
+def test_lengths_follow_from_the_drawn_diameter():
+    """Grains whose size D is independent of their shape ratios (as the synthetic parents'): with
+    the size drawn as D (the default) the lengths' spreads are the parents'; drawn as c, the
+    copula's loose hold on the product c = size x ratios widens b's spread."""
+    rng = np.random.default_rng(21)
+    n = 4000
+    D = 20.0 * np.exp(0.15 * rng.standard_normal(n))
+    e, f = rng.beta(8.0, 2.5, n), rng.beta(8.0, 2.5, n)
+    vf = rng.uniform(0.85, 1.0, n)
+    a = np.cbrt(D**3 / (vf * e * e * f))
+    b, c = e * a, f * e * a
+    from shapeclone.geometry.ellipsoid import ellipsoid_volume_surface
+
+    va = ellipsoid_volume_surface(np.column_stack([a, b, c])) * rng.uniform(0.9, 1.0, n)
+    dna = DNA({"a": a, "b": b, "c": c, "elongation": e, "flatness": f, "equivalent_diameter": D,
+               "volume_surface_ratio": va, "roundness": rng.uniform(0.5, 0.8, n)})
+    spread = {}
+    for size_from in ("equivalent_diameter", "c"):
+        t = GaussianCopulaSampler(size_from=size_from).fit(dna).sample(40000, np.random.default_rng(22))
+        spread[size_from] = {k: np.std(t[k]) / np.std(dna[k]) - 1 for k in ("a", "b", "c", "equivalent_diameter")}
+        assert np.all(t["a"] >= t["b"]) and np.all(t["b"] >= t["c"])
+        np.testing.assert_allclose(t["equivalent_diameter"] ** 3 / (t["a"] * t["b"] * t["c"]) >= 0.85 - 1e-9, True)
+    assert max(abs(v) for v in spread["equivalent_diameter"].values()) < 0.02
+    assert spread["c"]["b"] > 0.03  # measured +0.082 (a +0.11, D +0.06), from D all within 0.01

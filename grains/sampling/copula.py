@@ -1,7 +1,7 @@
 """A Gaussian-copula sampler: every chosen DNA column jointly, every pairwise dependence kept."""
 from __future__ import annotations
 
-from typing import Mapping
+from typing import Literal, Mapping
 
 import numpy as np
 from pydantic import Field
@@ -61,6 +61,14 @@ class GaussianCopulaSampler(Sampler):
     percent. Drawn as they are, the targets' V/A fraction spread 1.8x the parents' and the volume
     fraction 3.3x (500 synthetic parents; snow 1.2x / 1.8x): target sets no grain has, which the
     polisher could only meet by distorting the clone.
+
+    ``size_from`` (size-free mode with c, elongation, flatness and the equivalent diameter among
+    the columns): which drawn variable carries the size. ``equivalent_diameter`` (default): D is
+    drawn as it is, c's slot carries the volume fraction V / (pi abc / 6), and the lengths follow,
+    a = (D³ / (fraction e² f))^(1/3), b = e a, c = f b; ``c``: c is drawn and D follows from the
+    fraction. Why: a length is the product of the size and the shape ratios, a dependence the
+    copula holds only loosely; drawn from c, b's spread came out +6 % and a's +4 % on 2000
+    synthetic parents (D +3 %; snow a +4.5 %), from D within 3.5 % and 2 %.
     """
 
     class Params(Params):
@@ -74,6 +82,10 @@ class GaussianCopulaSampler(Sampler):
                                 "the principal-length ellipsoid's and convert back with each draw's lengths (needs the "
                                 "lengths among the columns: c, elongation, flatness or a, b, c; otherwise they are "
                                 "drawn as they are)")
+        size_from: Literal["equivalent_diameter", "c"] = Field("equivalent_diameter", description="size-free mode with "
+                                                               "c, elongation, flatness and equivalent_diameter drawn: "
+                                                               "the size is D (the lengths follow from it, the ratios and "
+                                                               "the volume fraction) or c (D follows)")
 
     def fit(self, dna) -> "GaussianCopulaSampler":
         cols = list(dict.fromkeys(self.params.columns))
@@ -81,12 +93,17 @@ class GaussianCopulaSampler(Sampler):
         X = require_columns(dna, cols, who)
         draws_lengths = {"c", "elongation", "flatness"} <= set(cols) or {"a", "b", "c"} <= set(cols)
         self.size_free_columns_ = [c for c in cols if c in SIZED_COLUMNS] if self.params.size_free and draws_lengths else []
+        self.size_from_diameter_ = (bool(self.size_free_columns_) and self.params.size_from == "equivalent_diameter"
+                                    and {"c", "elongation", "flatness", "equivalent_diameter"} <= set(cols))
         if self.size_free_columns_:
             L = require_columns(dna, ["a", "b", "c"], who)
             frac = shape_fractions(L, {c: X[:, cols.index(c)] for c in self.size_free_columns_})
             X = X.copy()
             for c in self.size_free_columns_:
                 X[:, cols.index(c)] = frac[c]
+            if self.size_from_diameter_:  # D drawn as it is, c's slot carries the volume fraction
+                X[:, cols.index("c")] = frac["equivalent_diameter"]
+                X[:, cols.index("equivalent_diameter")] = np.asarray(dna["equivalent_diameter"], float)
         self.columns_ = cols
         self.quantiles_ = [quantile_function(X[:, j]) for j in range(len(cols))]
         self.cdfs_ = [cdf_function(X[:, j]) for j in range(len(cols))]
@@ -113,7 +130,15 @@ class GaussianCopulaSampler(Sampler):
         else:  # a smoothed bootstrap of the parents' scores (see Params.bandwidth)
             pick = rng.integers(0, len(self.scores_), size=int(n))
             Z = np.sqrt(1.0 - h * h) * self.scores_[pick] + h * correlated_normals(self.correlation_, int(n), rng)
-        return self._with_sizes(add_derived_ratios(self._to_values(Z, list(range(len(self.columns_))))))
+        return self._with_sizes(add_derived_ratios(self._lengths_from_diameter(self._to_values(Z, list(range(len(self.columns_)))))))
+
+    def _lengths_from_diameter(self, out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """``size_from='equivalent_diameter'``: c from the drawn D, ratios and volume fraction (in c's slot)."""
+        if self.size_from_diameter_:
+            e, f = out["elongation"], out["flatness"]
+            a = np.cbrt(out["equivalent_diameter"] ** 3 / (out["c"] * e * e * f))
+            out["c"] = f * e * a
+        return out
 
     def _with_sizes(self, out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Size-free draws (``size_free``) back to V/A and equivalent diameter, with the draw's lengths."""
@@ -124,7 +149,8 @@ class GaussianCopulaSampler(Sampler):
         else:
             b = out["c"] / out["flatness"]
             L = np.column_stack([b / out["elongation"], b, out["c"]])
-        out.update(from_shape_fractions(L, {c: out[c] for c in self.size_free_columns_}))
+        back = [c for c in self.size_free_columns_ if not (self.size_from_diameter_ and c == "equivalent_diameter")]
+        out.update(from_shape_fractions(L, {c: out[c] for c in back}))
         return out
 
     def sample_given(self, given: Mapping[str, np.ndarray], rng: np.random.Generator) -> dict[str, np.ndarray]:
@@ -133,11 +159,11 @@ class GaussianCopulaSampler(Sampler):
         given = validated_given(given, self.columns_, who)
         if not given:
             return self.sample(1, rng)
-        sized = [c for c in given if c in self.size_free_columns_]
+        sized = [c for c in given if c in self.size_free_columns_ or (self.size_from_diameter_ and c == "c")]
         if sized:
             raise InputError(f"{who}.sample_given: {', '.join(map(repr, sized))} are drawn size-free (as fractions of "
-                             f"the principal-length ellipsoid's), so they cannot be given; set {who}.size_free: false "
-                             f"to condition on them")
+                             f"the principal-length ellipsoid's, or c from D), so they cannot be given; set "
+                             f"{who}.size_free: false to condition on them (or size_from: c to condition on c)")
         gidx = [self.columns_.index(k) for k in given]
         n = len(next(iter(given.values())))
         zg = np.column_stack([stats.norm.ppf(np.clip(self.cdfs_[j](given[self.columns_[j]]), 1e-9, 1 - 1e-9))
@@ -165,7 +191,7 @@ class GaussianCopulaSampler(Sampler):
             if other:
                 Z = mu[pick][:, other] + mean + h * correlated_normals(cov, n, rng)
                 out.update(self._to_values(Z, other))
-        return self._with_sizes(out)
+        return self._with_sizes(self._lengths_from_diameter(out))
 
     @property
     def acceptance_rates(self) -> dict[str, float]:
