@@ -36,7 +36,7 @@ quality_control:
     tolerance: 0.01
 
 clone:
-  count: 300           # ~25 ms per accepted clone with 2 workers (benchmarks/clone_throughput.py); the whole run under a minute
+  count: 300           # ~20 ms per accepted clone with 2 workers (benchmarks/clone_throughput.py); the whole run under a minute
   workers: 2
   levelset_resolution: 45
   levelset_padding: 2
