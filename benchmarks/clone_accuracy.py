@@ -238,18 +238,13 @@ def rebuilt_parents(parents: Population, cl: Cloner, limit: int = 500) -> Popula
     field exactly would give), measured as clones are: on the clone level set (45³)."""
     import trimesh
 
-    from grains.embryo.radii import ellipsoid_radius
     from grains.embryo.spherical import CloneShape
 
     emb = cl.embryo
-    d = emb.mesh_.directions
     L = parents.dna.matrix(["a", "b", "c"])[:limit]
     rows = []
     for rho, lengths in zip(emb.rho_[:limit], L):
-        if emb.params.radius_frame == "affine":
-            v = rho[:, None] * (d * (0.5 * lengths))
-        else:
-            v = (rho * ellipsoid_radius(d, lengths))[:, None] * d
+        v = emb.node_vertices(rho, lengths)
         shape = CloneShape(mesh=trimesh.Trimesh(emb.surface(v), emb.faces_, process=False), validate=False,
                            levelset_resolution=cl.settings.levelset_resolution, levelset_padding=cl.settings.levelset_padding)
         shape.levelset  # noqa: B018 - measured on its level set, as the clones are

@@ -15,14 +15,14 @@ from shapeclone.shape import Shape
 from .rays import first_hit_distance
 
 
-def node_radii(shape: Shape, mesh: SphereMesh) -> np.ndarray:
-    """Distance from the centroid to the OUTERMOST surface crossing along each node direction of
-    ``mesh``, the directions taken in the shape's principal frame (node direction d_local maps to
-    world d_local @ axes). The outermost crossing is found by casting the ray back towards the
-    centroid from outside the shape; for a star-shaped shape it is the only crossing. A
-    direction along which the line never meets the shape gets radius 0."""
+def outermost_radii(shape: Shape, local_directions: np.ndarray) -> np.ndarray:
+    """Distance from the centroid to the OUTERMOST surface crossing along each unit direction
+    (n, 3) given in the shape's principal frame (d_local maps to world d_local @ axes). The
+    outermost crossing is found by casting the ray back towards the centroid from outside the
+    shape; for a star-shaped shape it is the only crossing. A direction along which the line
+    never meets the shape gets radius 0."""
     f = shape.principal_frame
-    world = mesh.directions @ f.axes
+    world = np.asarray(local_directions, float) @ f.axes
     reach = 2.0 * float(np.linalg.norm(np.ptp(shape.mesh.vertices, axis=0))) + 1.0
     starts = f.centroid + reach * world
     t = first_hit_distance(shape.mesh, starts, -world)
@@ -30,6 +30,11 @@ def node_radii(shape: Shape, mesh: SphereMesh) -> np.ndarray:
         raise ShapeError(f"all {len(t)} node rays missed the surface: is the mesh closed and non-empty?")
     # a line that never meets the shape (e.g. through a torus' hole) has no material: radius 0
     return np.where(np.isfinite(t), reach - t, 0.0)
+
+
+def node_radii(shape: Shape, mesh: SphereMesh) -> np.ndarray:
+    """:func:`outermost_radii` along the node directions of ``mesh`` (in the principal frame)."""
+    return outermost_radii(shape, mesh.directions)
 
 
 def affine_node_radii(shape: Shape, mesh: SphereMesh, lengths: np.ndarray | None = None) -> np.ndarray:
@@ -46,15 +51,9 @@ def affine_node_radii(shape: Shape, mesh: SphereMesh, lengths: np.ndarray | None
     extent. In this frame a grain is an affine image of a sphere with relief, so the relief of
     any parent fits any target's axes (as it does for grains stretched from one relief law)."""
     L = np.asarray(shape.principal_extents if lengths is None else lengths, float)
-    f = shape.principal_frame
     local = mesh.directions * (0.5 * L)
     scale = np.linalg.norm(local, axis=1)
-    world = (local / scale[:, None]) @ f.axes
-    reach = 2.0 * float(np.linalg.norm(np.ptp(shape.mesh.vertices, axis=0))) + 1.0
-    t = first_hit_distance(shape.mesh, f.centroid + reach * world, -world)
-    if not np.any(np.isfinite(t)):
-        raise ShapeError(f"all {len(t)} node rays missed the surface: is the mesh closed and non-empty?")
-    return np.where(np.isfinite(t), reach - t, 0.0) / scale
+    return outermost_radii(shape, local / scale[:, None]) / scale
 
 
 def star_mesh(radii: np.ndarray, mesh: SphereMesh) -> trimesh.Trimesh:

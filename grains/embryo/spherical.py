@@ -259,6 +259,16 @@ class SphericalMeshEmbryo(Embryo):
             rho = gaussian_radii(self.rho_, rng, k)
         return np.maximum(rho, self.params.min_radius_fraction)
 
+    def node_vertices(self, fields: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+        """Node positions (k, n_nodes, 3), principal frame, of size-free fields (k, n_nodes) put on
+        the ellipsoid of ``lengths`` (a, b, c): affine frame rho(u) (L/2) * u, radial frame
+        rho(u) r_ellipsoid(u) u."""
+        d = self.mesh_.directions
+        L = np.asarray(lengths, float)
+        if self.params.radius_frame == "affine":  # the unit sphere's relief, mapped by the ellipsoid
+            return np.asarray(fields)[..., None] * (d * (0.5 * L))
+        return (np.asarray(fields) * ellipsoid_radius(d, L))[..., None] * d
+
     def surface(self, node_vertices: np.ndarray) -> np.ndarray:
         """Fine surface vertices (batch (k, n, 3) or one (n, 3)) from node positions."""
         if self.params.subdivisions == 0:
@@ -284,13 +294,8 @@ class SphericalMeshEmbryo(Embryo):
     def grow(self, targets: Mapping[str, float], rng: np.random.Generator) -> CloneShape:
         self._require_fitted()
         L = target_lengths(targets, self.intermediate_fraction_)
-        d = self.mesh_.directions
         weights = self.parent_weights(targets, L) if self.params.radii_mode == "gaussian" else None
-        fields = self.radius_fields(rng, self.params.candidates, weights)
-        if self.params.radius_frame == "affine":  # the unit sphere's relief, mapped by the target ellipsoid
-            fine = self.surface(fields[..., None] * (d * (0.5 * L))[None])
-        else:
-            fine = self.surface((fields * ellipsoid_radius(d, L)[None])[..., None] * d[None])
+        fine = self.surface(self.node_vertices(self.radius_fields(rng, self.params.candidates, weights), L))
         faces = self.faces_
         if self.params.match_lengths:
             # cheap batch pass along the embryo's axes (its x, y, z are the principal directions

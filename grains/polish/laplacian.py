@@ -66,7 +66,10 @@ class LaplacianPolisher(Polisher):
     missed its target by a median +1.5 % and three snow attempts in four were rejected; with the
     gain 72 % pass (synthetic parents: 97 %), and the V/A check's selection, which narrowed the
     lengths' spread, is mostly gone. A target no admissible gain reaches keeps the nearest end,
-    misses V/A, and the quality control rejects it.
+    misses V/A, and the quality control rejects it; but smoothing never goes past the time
+    beyond which no admissible gain gives the V/A back (``cap_time_at_volume_surface``: that time
+    by bisection on the gain solve, the roundness then reported unreached), since those
+    rejections selected flat targets and concave clones.
 
     Pruning (``prune``, off by default, and not used with V/A matching; tolerance ``volume_surface_tolerance``, or when None that
     of the V/A quality control the clone loop binds to the polisher, if that check uses the

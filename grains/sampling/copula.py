@@ -100,10 +100,9 @@ class GaussianCopulaSampler(Sampler):
             frac = shape_fractions(L, {c: X[:, cols.index(c)] for c in self.size_free_columns_})
             X = X.copy()
             for c in self.size_free_columns_:
-                X[:, cols.index(c)] = frac[c]
-            if self.size_from_diameter_:  # D drawn as it is, c's slot carries the volume fraction
-                X[:, cols.index("c")] = frac["equivalent_diameter"]
-                X[:, cols.index("equivalent_diameter")] = np.asarray(dna["equivalent_diameter"], float)
+                # with the size from D, D is drawn as it is and c's slot carries the volume fraction
+                slot = "c" if self.size_from_diameter_ and c == "equivalent_diameter" else c
+                X[:, cols.index(slot)] = frac[c]
         self.columns_ = cols
         self.quantiles_ = [quantile_function(X[:, j]) for j in range(len(cols))]
         self.cdfs_ = [cdf_function(X[:, j]) for j in range(len(cols))]
