@@ -391,3 +391,60 @@ def test_hull_volume_is_qhulls_and_degenerate_hulls_are_zero():
     flat = Shape(mesh=trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], [[0, 1, 2], [1, 3, 2]], process=False),
                  validate=False)
     assert flat.hull_volume == 0.0
+
+
+# -- roundness does not depend on how the surface was meshed ------------------------------------
+def _star_mesh_of(sdf, azimuthal: int, polar: int):
+    """The star mesh on the embryo's node directions whose nodes lie on the zero set of ``sdf``
+    (bisection along each ray), as a clone is: a CloneShape with its 45³ level set."""
+    from grains.embryo.spherical import CloneShape
+
+    sm = sphere_mesh(azimuthal, polar)
+    d = sm.directions
+    lo, hi = np.zeros(len(d)), np.full(len(d), 10.0)
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        inside = sdf(mid[:, None] * d) < 0
+        lo, hi = np.where(inside, mid, lo), np.where(inside, hi, mid)
+    s = CloneShape(mesh=trimesh.Trimesh(lo[:, None] * d, sm.faces, process=False), validate=False, levelset_resolution=45,
+                   levelset_padding=2)
+    s.levelset  # noqa: B018 - the level-set path, as clones are measured
+    return s
+
+
+def test_roundness_of_coarse_meshes_is_sampled_between_their_vertices():
+    """The same rounded box (L = 1, r = 0.5) meshed with 506, 2018 and 8066 nodes. Read at the
+    mesh's own vertices, where a faceted mesh is sharpest, the coarse mesh reads 0.456 and the
+    finer ones 0.544 and 0.542; sampled after one midpoint subdivision, 0.547, 0.553 and 0.542,
+    each within 0.02 of its level set's marching-cubes mesh (0.557, 0.557, 0.560)."""
+    f = rounded_box_sdf(1.0, 0.5)
+    shapes = [_star_mesh_of(f, az, pol) for az, pol in ((28, 18), (56, 36), (112, 72))]
+    at_vertices = np.array([wadell_roundness(s, subdivisions=0) for s in shapes])
+    sampled = np.array([wadell_roundness(s) for s in shapes])
+    on_marching_cubes = np.array([wadell_roundness(Shape(levelset=s.levelset, validate=False)) for s in shapes])
+    assert np.ptp(sampled) < 0.02
+    assert np.ptp(at_vertices) > 3 * np.ptp(sampled)
+    np.testing.assert_allclose(sampled, on_marching_cubes, atol=0.025)
+    # a marching-cubes mesh (edges under a spacing) is not subdivided: its facets are chords
+    mc = Shape(levelset=shapes[0].levelset, validate=False)
+    assert wadell_roundness(mc) == wadell_roundness(mc, subdivisions=0)
+
+
+def test_midpoint_subdivision_is_trimesh_subdivide():
+    from grains.descriptors.roundness import midpoint_subdivision
+
+    m = trimesh.creation.icosphere(2)
+    m.vertices *= np.array([1.0, 0.7, 0.4])
+    V, F = midpoint_subdivision(m.vertices, m.faces)
+    v2, f2 = trimesh.remesh.subdivide(m.vertices, m.faces)
+    def triangles(V, F):  # each triangle as its corners in cyclic order from the smallest: the winding is kept
+        out = set()
+        for tri in np.round(V[F], 12).tolist():
+            k = tri.index(min(tri))
+            out.add(tuple(map(tuple, tri[k:] + tri[:k])))
+        return out
+
+    assert V.shape == v2.shape and F.shape == f2.shape
+    assert triangles(V, F) == triangles(v2, f2)
+    sub = trimesh.Trimesh(V, F, process=False)
+    assert sub.is_winding_consistent and sub.is_watertight and sub.volume == pytest.approx(trimesh.Trimesh(v2, f2).volume, rel=1e-12)

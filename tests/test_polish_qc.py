@@ -135,8 +135,11 @@ def test_volume_surface_pruning_rarely_changes_an_outcome():
     grown = emb.grow({"a": 20.0, "b": 14.0, "c": 10.0}, np.random.default_rng(5))
     raw_va, raw_r = volume_surface_ratio(grown), measured_roundness(grown)
     verdicts, evals = {True: [], False: []}, {True: 0, False: 0}
-    for va_factor in (0.97, 1.0, 1.02, 1.05, 1.3):
-        for dr in (0.04, 0.12):
+    # targets around where smoothing takes V/A: +13 % at roundness + 0.08, +19 % at + 0.12 (measured;
+    # below + 0.08 the first diffusion step already overshoots the tolerance since roundness is
+    # sampled between the vertices, so those targets test nothing here)
+    for va_factor in (0.97, 1.0, 1.13, 1.19, 1.3):
+        for dr in (0.08, 0.12):
             t = {"a": 20.0, "b": 14.0, "c": 10.0, "roundness": raw_r + dr, "volume_surface_ratio": raw_va * va_factor}
             for prune in (True, False):
                 shape = grown.with_vertices(grown.mesh.vertices)
@@ -227,8 +230,11 @@ def test_pruning_with_kept_lengths_rarely_changes_a_verdict():
     grown = emb.grow({"a": 20.0, "b": 14.0, "c": 10.0}, np.random.default_rng(5))
     raw_va, raw_r = volume_surface_ratio(grown), measured_roundness(grown)
     differ, evals = 0, {True: 0, False: 0}
-    for va_factor in (0.97, 1.0, 1.02, 1.05, 1.3):
-        for dr in (0.04, 0.12):
+    # targets around where smoothing takes V/A: +13 % at roundness + 0.08, +19 % at + 0.12 (measured;
+    # below + 0.08 the first diffusion step already overshoots the tolerance since roundness is
+    # sampled between the vertices, so those targets test nothing here)
+    for va_factor in (0.97, 1.0, 1.13, 1.19, 1.3):
+        for dr in (0.08, 0.12):
             t = {"a": 20.0, "b": 14.0, "c": 10.0, "roundness": raw_r + dr, "volume_surface_ratio": raw_va * va_factor}
             ok = {}
             for prune in (True, False):

@@ -12,7 +12,8 @@ by marching cubes):
    face centroids; inside = on the inner side of the nearest vertex normal), then two finer grids
    around the best centre refine it (``mesh_inscribed_radius``).
 2. Principal curvatures k1 >= k2 per vertex: from the Hessian of the Gaussian-smoothed level set
-   (``curvature.levelset_principal_curvatures``) when the shape has one, else on the mesh
+   (``curvature.levelset_principal_curvatures``) when the shape has one, sampled on the mesh,
+   midpoint-subdivided where it is coarser than the grid (below), else on the mesh
    (``curvature.principal_curvatures``: Euler-formula fit to the edge normal curvatures, then
    ``smoothing_rings`` of area-weighted averaging).
 3. Corners: vertices whose largest curvature k1 exceeds the inscribed sphere's, 1/R. Their radius
@@ -23,15 +24,29 @@ by marching cubes):
    with radius ~R, so it still gives ~1).
 
 For a cube of half-side L with edges rounded to radius r this gives r/L; for a sphere 1.
+
+Why the subdivision (level-set shapes whose mesh is coarser than 1.5 grid spacings, at most
+once by default): the mesh's vertices are where a faceted mesh is
+sharpest, so a coarse mesh read at its own vertices samples the smoothed level set's curvature at
+its peaks, and both steps above depended on how the surface was meshed, not only on the surface.
+Measured (60 snow clones of 506 vertices, 45³): roundness 0.6386 at the vertices, 0.6532 after one
+subdivision, 0.6541 after two, 0.6487 on the marching-cubes mesh of the same level set; their
+snow parents (marching-cubes meshes): 0.6392, 0.6420, 0.6422, 0.6370. At the vertices clones
+and parents read alike while the clones are 1.7 % rounder by every sampling finer than the
+facets. One subdivision puts the samples within about a voxel of each other on a 28 x 18 node
+mesh (two change roundness by under 0.2 %) and costs ~1 ms per measurement.
+
 Resolution: the curvature of a corner of radius r is resolved when r spans >= ~3 mesh edges (or
 voxels); sharper corners are measured at about the mesh/voxel scale, so roundness of sharp grains
 is biased upwards at coarse resolution (see docs/descriptors.md).
 """
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
+import trimesh
 from pydantic import Field
 from scipy.spatial import cKDTree
 
@@ -172,12 +187,64 @@ def surface_curvatures(shape: Shape, smoothing_rings: int = 1, sigma: float = 1.
     return principal_curvatures(shape.mesh, smoothing_rings=smoothing_rings)
 
 
+def midpoint_subdivision(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every triangle into four through its edge midpoints: (vertices + one midpoint per edge,
+    faces). The same surface as trimesh.remesh.subdivide (tested equal), with the topology
+    computed once per face array: clones share one topology, and trimesh's per-call edge search
+    (0.43 ms on 1008 faces) was a third of a roundness measurement."""
+    faces = np.asarray(faces)
+    edges, new_faces = _midpoint_topology(faces.tobytes(), faces.shape, str(faces.dtype))
+    vertices = np.asarray(vertices, float)
+    return np.vstack([vertices, 0.5 * (vertices[edges[:, 0]] + vertices[edges[:, 1]])]), new_faces
+
+
+@lru_cache(maxsize=16)
+def _midpoint_topology(face_bytes: bytes, shape: tuple[int, int], dtype: str) -> tuple[np.ndarray, np.ndarray]:
+    F = np.frombuffer(face_bytes, dtype=dtype).reshape(shape).astype(np.int64)
+    n = int(F.max()) + 1
+    per_face = np.sort(np.stack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]], axis=1).reshape(-1, 2), axis=1)
+    edges, inverse = np.unique(per_face, axis=0, return_inverse=True)
+    m01, m12, m20 = (n + inverse.reshape(-1, 3)).T
+    a, b, c = F.T
+    new_faces = np.column_stack([a, m01, m20, b, m12, m01, c, m20, m12, m01, m12, m20]).reshape(-1, 3)
+    return edges, new_faces
+
+
+def median_edge_length(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Median length of the faces' edges (each interior edge counted twice, which leaves the median)."""
+    V, F = np.asarray(vertices, float), np.asarray(faces)
+    return float(np.median(np.linalg.norm(V[F] - V[np.roll(F, 1, axis=1)], axis=2)))
+
+
+def sampled_surface(shape: Shape, subdivisions: int, sample_spacing: float = 1.5) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices, faces) where roundness samples a level-set shape's surface: its mesh, midpoint
+    subdivided (at most ``subdivisions`` times) while the median edge is longer than
+    ``sample_spacing`` grid spacings. A mesh finer than that (marching cubes: under a spacing) is
+    kept as it is: its facets are chords of the level set, so their midpoints lie off its surface,
+    while a coarse mesh whose level set was computed from it is that surface, facets included."""
+    m = shape.mesh
+    V, F = np.asarray(m.vertices, float), np.asarray(m.faces)
+    limit = float(sample_spacing) * shape.levelset.spacing
+    for _ in range(int(subdivisions)):
+        if median_edge_length(V, F) <= limit:
+            break
+        V, F = midpoint_subdivision(V, F)
+    return V, F
+
+
 def wadell_roundness_details(shape: Shape, smoothing_rings: int = 1, grid: int = 9, refinements: int = 2,
-                             sigma: float = 1.0) -> dict[str, float]:
+                             sigma: float = 1.0, subdivisions: int = 1, sample_spacing: float = 1.5) -> dict[str, float]:
     """roundness, inscribed_radius, corner_fraction (area fraction of the surface that is corner)."""
-    R = inscribed_radius(shape, grid, refinements)
-    mesh = shape.mesh
-    k1, _k2 = surface_curvatures(shape, smoothing_rings, sigma)
+    if shape.has_levelset:
+        V, F = sampled_surface(shape, subdivisions, sample_spacing)
+        R = levelset_mesh_inscribed_radius(shape.levelset, V, F)[0]
+        ls = shape.levelset
+        k1, _k2 = levelset_principal_curvatures(ls.values, ls.origin, ls.spacing, V, sigma)
+        mesh = trimesh.Trimesh(V, F, process=False)
+    else:
+        R = inscribed_radius(shape, grid, refinements)
+        mesh = shape.mesh
+        k1, _k2 = surface_curvatures(shape, smoothing_rings, sigma)
     area = vertex_areas(mesh)
     corner = np.isfinite(k1) & (k1 > 1.0 / R)
     if not corner.any() or area[corner].sum() <= 0:
@@ -188,9 +255,10 @@ def wadell_roundness_details(shape: Shape, smoothing_rings: int = 1, grid: int =
     return {"roundness": roundness, "inscribed_radius": R, "corner_fraction": float(w.sum() / area.sum())}
 
 
-def wadell_roundness(shape: Shape, smoothing_rings: int = 1, grid: int = 9, refinements: int = 2, sigma: float = 1.0) -> float:
+def wadell_roundness(shape: Shape, smoothing_rings: int = 1, grid: int = 9, refinements: int = 2, sigma: float = 1.0,
+                     subdivisions: int = 1, sample_spacing: float = 1.5) -> float:
     """3-D Wadell roundness of any Shape (mesh or level set) in (0, 1]; see the module docstring."""
-    return wadell_roundness_details(shape, smoothing_rings, grid, refinements, sigma)["roundness"]
+    return wadell_roundness_details(shape, smoothing_rings, grid, refinements, sigma, subdivisions, sample_spacing)["roundness"]
 
 
 class WadellRoundness(Descriptor):
@@ -209,8 +277,13 @@ class WadellRoundness(Descriptor):
         grid: int = Field(9, ge=3, le=41, description="candidate centres per axis for the mesh inscribed-sphere search")
         refinements: int = Field(2, ge=0, le=6, description="zoomed grid refinements of the inscribed-sphere centre")
         sigma: float = Field(1.0, ge=0.0, le=4.0, description="Gaussian smoothing (voxels) of the level set before its Hessian is taken (level-set shapes only)")
+        subdivisions: int = Field(1, ge=0, le=3, description="midpoint subdivisions of the mesh before the level set's curvature "
+                                  "and the inscribed sphere are sampled on it (level-set shapes; 0 = the mesh's own vertices, "
+                                  "which makes coarse meshes read less round)")
+        sample_spacing: float = Field(1.5, gt=0.0, le=100.0, description="subdivide only while the mesh's median edge is "
+                                      "longer than this many grid spacings (marching-cubes meshes are finer and are kept)")
 
     def compute(self, shape: Shape) -> dict[str, Any]:
         p = self.params
-        d = wadell_roundness_details(shape, p.smoothing_rings, p.grid, p.refinements, p.sigma)
+        d = wadell_roundness_details(shape, p.smoothing_rings, p.grid, p.refinements, p.sigma, p.subdivisions, p.sample_spacing)
         return {"roundness": d["roundness"], "inscribed_radius": d["inscribed_radius"]}
