@@ -46,7 +46,6 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
-import trimesh
 from pydantic import Field
 from scipy.spatial import cKDTree
 
@@ -55,7 +54,7 @@ from shapeclone.geometry.levelset import LevelSet
 from shapeclone.interfaces import Descriptor, Params
 from shapeclone.shape import Shape
 
-from .curvature import levelset_principal_curvatures, principal_curvatures, vertex_areas
+from .curvature import levelset_principal_curvatures, principal_curvatures, triangle_areas, vertex_areas
 
 
 def mesh_inscribed_radius(vertices: np.ndarray, faces: np.ndarray, vertex_normals: np.ndarray,
@@ -240,12 +239,11 @@ def wadell_roundness_details(shape: Shape, smoothing_rings: int = 1, grid: int =
         R = levelset_mesh_inscribed_radius(shape.levelset, V, F)[0]
         ls = shape.levelset
         k1, _k2 = levelset_principal_curvatures(ls.values, ls.origin, ls.spacing, V, sigma)
-        mesh = trimesh.Trimesh(V, F, process=False)
+        area = np.bincount(F.ravel(), np.repeat(triangle_areas(V, F) / 3.0, 3), minlength=len(V))  # as vertex_areas
     else:
         R = inscribed_radius(shape, grid, refinements)
-        mesh = shape.mesh
         k1, _k2 = surface_curvatures(shape, smoothing_rings, sigma)
-    area = vertex_areas(mesh)
+        area = vertex_areas(shape.mesh)
     corner = np.isfinite(k1) & (k1 > 1.0 / R)
     if not corner.any() or area[corner].sum() <= 0:
         return {"roundness": 1.0, "inscribed_radius": R, "corner_fraction": 0.0}
