@@ -102,9 +102,10 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
     if baseline:
         polish["keep_lengths"] = False
         embryo_extra["condition_on"] = []
-    s_params = {} if sampler == "gaussian_copula" else {"columns": ["aspect_ratio", "c", "roundness", "volume_surface_ratio"]}
+    # the default run's sampler (shapeclone/configs/default.yaml): the copula smoothed to bandwidth 0.5
+    s_params = {"bandwidth": 0.5} if sampler == "gaussian_copula" else {"columns": ["aspect_ratio", "c", "roundness", "volume_surface_ratio"]}
     if copula_columns and sampler == "gaussian_copula":
-        s_params = {"columns": list(copula_columns)}
+        s_params["columns"] = list(copula_columns)
     s_params.update(sampler_params or {})
     return Cloner(
         registry.create("samplers", sampler, s_params),
@@ -307,7 +308,8 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
     res["selection"] = {r["target"]: r for r in run.selection()}
     res.update({"n_parents": len(parents), "n_clones": len(run.population), "acceptance_rate": s["acceptance_rate"],
                 "ms_per_clone": s["ms_per_clone"], "workers": args.workers, "measure_parents_s": t_measure,
-                "polish_target_unreached": s["polish_target_unreached"], "rejections": s["rejections"]})
+                "polish_target_unreached": s["polish_target_unreached"], "rejections": s["rejections"],
+                "sampler_bandwidth": getattr(cl.sampler.params, "bandwidth", None)})
     if args.acceptance_attempts:
         res["acceptance_by_target"] = acc
     if getattr(cl.embryo.params, "condition_bandwidth_select", "fixed") == "cross_validated":
@@ -401,6 +403,7 @@ def main() -> None:
         out[f"{case}_noise95_2s_max_corr_diff"] = res["noise95_2s_max_corr_diff"]
         out[f"{case}_max_corr_pair"] = res.get("max_corr_pair")
         out[f"{case}_polish_target_unreached"] = res["polish_target_unreached"]
+        out[f"config_{case}_sampler_bandwidth"] = res["sampler_bandwidth"]
         for c, r in res["rows"].items():
             for k, v in r.items():
                 out[f"{case}_{c}_{k}"] = v
