@@ -59,8 +59,13 @@ def test_polisher_reports_unreachable_targets(rough_clone):
     low = pol.polish(rough_clone, {"roundness": raw - 0.2}, np.random.default_rng(0))
     assert not low.reached and "below" in low.message and low.shape is rough_clone
     high = pol.polish(rough_clone, {"roundness": 1.5}, np.random.default_rng(0))
-    assert not high.reached and "gap" in high.message
-    assert high.measured["diffusion_time"] == 8.0
+    assert not high.reached and "gap" in high.message and "diffusion time 8.0" in high.message
+    # roundness is not monotone in t: smoothing on from t = 2 to max_time = 8 made this clone less
+    # round (0.81 -> 0.74), so the nearest surface tried, at t = 2, is kept, not the last one
+    assert high.measured["diffusion_time"] == 2.0
+    full = LaplacianPolisher(initial_time=8.0).polish(rough_clone, {"roundness": 1.5}, np.random.default_rng(0))
+    assert full.measured["diffusion_time"] == 8.0  # tried: the raw clone and t = 8 only
+    assert high.measured["roundness"] > full.measured["roundness"] + pol.params.tolerance
     same = pol.polish(rough_clone, {"c": 3.0}, np.random.default_rng(0))
     assert same.reached and same.shape is rough_clone
 

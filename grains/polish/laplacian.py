@@ -329,6 +329,18 @@ class LaplacianPolisher(Polisher):
                 shape, v0, vol0, axes0, lengths0 = primary[:5]
                 if primary[5] is not None:
                     gains[0.0] = primary[5]
+        # every measured surface: an unreached target keeps the least smoothed one of those whose
+        # roundness is within the tolerance of the nearest (below), not the most smoothed
+        tried = [(0.0, start, lo_r)]
+
+        def least_smoothed_nearest() -> tuple[float, Shape, float]:
+            """Why: roundness(t) is not monotone on flat clones. Measured on 400 synthetic attempts,
+            12 of 102 with flatness < 0.65 were smoothed to the V/A cap (t 2.9-4.8, detail gain at its
+            bound 3) for a target they still missed, often by more than the raw clone did, and left
+            fully convex (0.998-1.000 against the parents' 0.977)."""
+            gap = min(abs(r - target) for _t, _s, r in tried)
+            return min((x for x in tried if abs(x[2] - target) <= gap + self.params.tolerance), key=lambda x: x[0])
+
         if abs(lo_r - target) <= self.params.tolerance:
             return PolishResult(start, True, 0, info(0.0, lo_r))
         if lo_r > target:
@@ -355,14 +367,17 @@ class LaplacianPolisher(Polisher):
                     capped_at.append(hi_t)
                     hi_r = measured_roundness(hi_s, self.params.measure_on)
                     evals += 1
+                    tried.append((hi_t, hi_s, hi_r))
                     if hi_r < target - self.params.tolerance:
-                        return PolishResult(hi_s, False, evals, info(hi_t, hi_r),
+                        kept_t, kept_s, kept_r = least_smoothed_nearest()
+                        return PolishResult(kept_s, False, evals, info(kept_t, kept_r),
                                             f"target {col} {target:.4f} is above {hi_r:.4f}, reached at diffusion time "
                                             f"{hi_t:.4g}, beyond which the V/A target {target_va:.5g} cannot be met "
-                                            f"(gap {target - hi_r:+.4f})")
+                                            f"(gap {target - hi_r:+.4f}); kept diffusion time {kept_t:.4g}, {col} {kept_r:.4f}")
                     break
                 hi_r = measured_roundness(hi_s, self.params.measure_on)
                 evals += 1
+                tried.append((hi_t, hi_s, hi_r))
             if hi_r >= target - self.params.tolerance or hi_t >= self.params.max_time or evals >= self.params.max_evaluations:
                 break
             lo_t, lo_r = hi_t, hi_r
@@ -372,8 +387,10 @@ class LaplacianPolisher(Polisher):
                     return res
             hi_t = min(4.0 * hi_t, self.params.max_time)
         if hi_r < target - self.params.tolerance and hi_t >= self.params.max_time:
-            return PolishResult(hi_s, False, evals, info(hi_t, hi_r),
-                                f"target {col} {target:.4f} is above {hi_r:.4f} reached at diffusion time {hi_t} (gap {target - hi_r:+.4f})")
+            kept_t, kept_s, kept_r = least_smoothed_nearest()
+            return PolishResult(kept_s, False, evals, info(kept_t, kept_r),
+                                f"target {col} {target:.4f} is above {hi_r:.4f} reached at diffusion time {hi_t} (gap "
+                                f"{target - hi_r:+.4f}); kept diffusion time {kept_t:.4g}, {col} {kept_r:.4f}")
         best = (abs(hi_r - target), hi_t, hi_s, hi_r)
         side = 0
         while evals < self.params.max_evaluations and best[0] > self.params.tolerance:
@@ -390,6 +407,7 @@ class LaplacianPolisher(Polisher):
             s = make(t)
             r = measured_roundness(s, self.params.measure_on)
             evals += 1
+            tried.append((t, s, r))
             if abs(r - target) < best[0]:
                 best = (abs(r - target), t, s, r)
             if r < target:
@@ -403,6 +421,9 @@ class LaplacianPolisher(Polisher):
                     lo_r = target + 0.5 * (lo_r - target)
                 side = 1
         gap, t, s, r = best
+        if gap > self.params.tolerance:
+            t, s, r = least_smoothed_nearest()
+            gap = abs(r - target)
         # with match_va the V/A is met on the surface itself: no re-selection among siblings for it
         if alts is not None and self.params.reselect and not match_va and (
                 "volume_surface_ratio" in targets or "equivalent_diameter" in targets):
