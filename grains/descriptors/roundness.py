@@ -212,9 +212,14 @@ def _midpoint_topology(face_bytes: bytes, shape: tuple[int, int], dtype: str) ->
     return edges, new_faces
 
 
-def median_edge_length(vertices: np.ndarray, faces: np.ndarray) -> float:
-    """Median length of the faces' edges (each interior edge counted twice, which leaves the median)."""
-    V, F = np.asarray(vertices, float), np.asarray(faces)
+def median_edge_length(vertices: np.ndarray, faces: np.ndarray, max_faces: int = 256) -> float:
+    """Median length of the faces' edges (each interior edge counted twice, which leaves the
+    median), over at most ``max_faces`` faces taken at a fixed stride. It only decides whether to
+    subdivide: on a 45³ marching-cubes mesh (~9300 faces) the whole median took ~0.5 ms of a
+    2.3 ms roundness reading, 256 strided faces take 0.06 ms and give it to ~2 %."""
+    V, F = np.asarray(vertices), np.asarray(faces)
+    if len(F) > max_faces:
+        F = F[:: -(-len(F) // max_faces)]
     return float(np.median(np.linalg.norm(V[F] - V[np.roll(F, 1, axis=1)], axis=2)))
 
 
@@ -225,13 +230,13 @@ def sampled_surface(shape: Shape, subdivisions: int, sample_spacing: float = 1.5
     kept as it is: its facets are chords of the level set, so their midpoints lie off its surface,
     while a coarse mesh whose level set was computed from it is that surface, facets included."""
     m = shape.mesh
-    V, F = np.asarray(m.vertices, float), np.asarray(m.faces)
+    V, F = m.vertices, m.faces
     limit = float(sample_spacing) * shape.levelset.spacing
     for _ in range(int(subdivisions)):
         if median_edge_length(V, F) <= limit:
             break
         V, F = midpoint_subdivision(V, F)
-    return V, F
+    return np.asarray(V, float), np.asarray(F)
 
 
 def wadell_roundness_details(shape: Shape, smoothing_rings: int = 1, grid: int = 9, refinements: int = 2,
