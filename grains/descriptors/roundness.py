@@ -166,15 +166,16 @@ _NEIGHBOURS_26 = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for
 
 
 def inscribed_radius(shape: Shape, grid: int = 9, refinements: int = 2, subdivisions: int = 1,
-                     sample_spacing: float = 1.5) -> float:
+                     sample_spacing: float = 1.5, surface: tuple[np.ndarray, np.ndarray] | None = None) -> float:
     """Radius of the maximum inscribed sphere: from the level set's deepest nodes refined on the
     mesh (as :func:`sampled_surface` samples it) when the shape has a level set
     (:func:`levelset_mesh_inscribed_radius`), else by a grid search on the mesh
     (:func:`mesh_inscribed_radius`). -min(phi) alone is not used: the grid misses the true centre
     by up to half a cell and the SDF is a cone there, so a parabola cannot refine it (a 30-point
-    sphere of radius 1 gave 0.949 from the grid, 0.997 from the mesh)."""
+    sphere of radius 1 gave 0.949 from the grid, 0.997 from the mesh). ``surface``: that sampled
+    (vertices, faces), when the caller already has it."""
     if shape.has_levelset:
-        V, F = sampled_surface(shape, subdivisions, sample_spacing)
+        V, F = sampled_surface(shape, subdivisions, sample_spacing) if surface is None else surface
         return levelset_mesh_inscribed_radius(shape.levelset, V, F)[0]
     m = shape.mesh
     return mesh_inscribed_radius(m.vertices, m.faces, m.vertex_normals, grid, refinements)[0]
@@ -242,9 +243,9 @@ def sampled_surface(shape: Shape, subdivisions: int, sample_spacing: float = 1.5
 def wadell_roundness_details(shape: Shape, smoothing_rings: int = 1, grid: int = 9, refinements: int = 2,
                              sigma: float = 1.0, subdivisions: int = 1, sample_spacing: float = 1.5) -> dict[str, float]:
     """roundness, inscribed_radius, corner_fraction (area fraction of the surface that is corner)."""
-    if shape.has_levelset:  # R as inscribed_radius gives it, on the one sampled surface
+    if shape.has_levelset:  # the inscribed sphere and the curvatures on one sampled surface
         V, F = sampled_surface(shape, subdivisions, sample_spacing)
-        R = levelset_mesh_inscribed_radius(shape.levelset, V, F)[0]
+        R = inscribed_radius(shape, surface=(V, F))
         ls = shape.levelset
         k1, _k2 = levelset_principal_curvatures(ls.values, ls.origin, ls.spacing, V, sigma)
         area = np.bincount(F.ravel(), np.repeat(triangle_areas(V, F) / 3.0, 3), minlength=len(V))  # as vertex_areas
