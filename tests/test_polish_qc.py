@@ -277,6 +277,32 @@ def test_a_target_below_the_raw_roundness_is_met_by_a_sharper_sibling():
     assert measured_roundness(switched.shape) == pytest.approx(switched.measured["roundness"], abs=1e-9)
 
 
+def test_a_target_below_every_sibling_keeps_the_sharpest_one_measured():
+    """When every sibling tried is rounder than the target too, the polisher keeps the sharpest of
+    them (nearer the target than the raw clone), reported unreached; a raw clone already within
+    the tolerance above its target is searched too with ``sharpen_above`` 0."""
+    emb = SphericalMeshEmbryo(candidates=16).fit(ellipsoid_parents(40, noise=0.08, seed=11))
+    targets = {"a": 20.0, "b": 14.0, "c": 10.0}
+    grown = emb.grow(targets, np.random.default_rng(5))
+    raw = np.array([measured_roundness(grown.with_vertices(v)) for v in grown.alternatives])
+
+    def polish(t, **kw):
+        shape = grown.with_vertices(grown.mesh.vertices)
+        shape.alternatives = grown.alternatives
+        return LaplacianPolisher(**kw).polish(shape, dict(targets, roundness=t), np.random.default_rng(0))
+
+    below_all = polish(float(raw.min()) - 0.03, tolerance=0.005, sharper_siblings=16)
+    assert not below_all.reached and "below the raw clone" in below_all.message
+    assert below_all.measured["roundness"] == pytest.approx(raw.min(), abs=1e-9)  # the sharpest of the 16
+    assert measured_roundness(below_all.shape) == pytest.approx(raw.min(), abs=1e-9)
+    # within the tolerance above the target: kept as it is by default, searched with sharpen_above=0
+    t = float(raw[0]) - 0.01
+    assert polish(t, tolerance=0.02).measured["roundness"] == pytest.approx(raw[0], abs=1e-9)
+    searched = polish(t, tolerance=0.02, sharpen_above=0.0)
+    assert searched.reached and searched.measured["roundness"] <= t + 0.02
+    assert searched.measured["roundness"] != pytest.approx(raw[0], abs=1e-6)
+
+
 def test_split_detail_is_the_projection_off_the_lowest_laplacian_modes(rough_clone):
     from grains.polish.smoothing import laplacian_eigenbasis, split_detail
 

@@ -39,9 +39,11 @@ class LaplacianPolisher(Polisher):
     and refining with the Illinois
     variant of regula falsi (a safeguarded bisection) until |roundness - target| <= ``tolerance``
     or ``max_evaluations`` roundness evaluations. A target below the raw clone's roundness cannot
-    be reached by smoothing: with sibling surfaces, up to ``sharper_siblings`` of them are measured
-    (nearest the V/A and diameter targets first) and the first one not rounder than the target is
-    polished instead. A target still below, or above the roundness at ``max_time``, is not reached:
+    be reached by smoothing: with sibling surfaces, when the raw clone is rounder than the target
+    by more than ``sharpen_above`` (default: the tolerance), up to ``sharper_siblings`` of them are
+    measured (nearest the V/A and diameter targets first) and the first one within that margin is
+    polished instead; when all are rounder, the sharpest is kept if it is nearer the target than
+    the raw clone. A target still below, or above the roundness at ``max_time``, is not reached:
     the nearest end is returned with ``reached=False`` and the gap in the message. No target
     roundness: returned unchanged.
     When the embryo left sibling surfaces (``shape.alternatives``) and ``reselect`` is on, all of
@@ -114,6 +116,10 @@ class LaplacianPolisher(Polisher):
                                       "(smoothing only rounds), measure up to this many sibling surfaces, nearest the V/A "
                                       "and diameter targets first, and polish the first one not rounder than the target "
                                       "(0: keep the raw clone, unreached)")
+        sharpen_above: float | None = Field(None, ge=0.0, le=0.5, description="try sharper siblings when the raw clone's "
+                                            "roundness exceeds the target by more than this (absolute; None: the "
+                                            "tolerance); when every sibling tried is rounder too, the sharpest of them is "
+                                            "kept if it is nearer the target than the raw clone")
         prune: bool = Field(False, description="stop polishing a clone as soon as its V/A cannot pass the V/A check (see "
                             "volume_surface_tolerance); off by default since the level set became cheap (6 ms): the V/A "
                             "grid then costs more than the evaluations it saves (measured: 130 vs 172 ms per accepted "
@@ -299,7 +305,9 @@ class LaplacianPolisher(Polisher):
         start = make(0.0)  # the raw clone (with match_va: at the detail gain that meets the V/A target)
         lo_r = measured_roundness(start, self.params.measure_on)
         evals += 1
-        if lo_r > target + self.params.tolerance and alts is not None and self.params.sharper_siblings > 0:
+        margin = self.params.tolerance if self.params.sharpen_above is None else self.params.sharpen_above
+        above = target + margin
+        if lo_r > above and alts is not None and self.params.sharper_siblings > 0:
             # the raw clone is already rounder than the target: on snow and synthetic parents a
             # quarter of the attempts, and in every one measured (40 each) some of the 64 siblings
             # were not (43 % / 60 % of them); polish the first such one instead (ranked as the
@@ -308,6 +316,7 @@ class LaplacianPolisher(Polisher):
             # 95 -> 66, roundness mean error 0.89 -> 0.35 % (band 0.57) / 0.13 -> 1.03 % (1.64),
             # roundness KS p 0.002 -> 0.08 / 0.88 -> 0.34, acceptance about the same, +17 % time
             primary = (shape, v0, vol0, axes0, lengths0, gains.get(0.0))
+            sharpest = None  # (roundness, sibling index, its surface, vertices, frame, gain) of the sharpest measured
             for k in self._sibling_order(alts, faces, targets)[: self.params.sharper_siblings]:
                 if not hasattr(shape, "with_vertices"):
                     break
@@ -317,7 +326,7 @@ class LaplacianPolisher(Polisher):
                 cand = make(0.0)
                 r_k = measured_roundness(cand, self.params.measure_on)
                 evals += 1
-                if r_k <= target + self.params.tolerance:
+                if r_k <= above:
                     start, lo_r = cand, r_k
                     alts = alts[np.r_[k, np.delete(np.arange(len(alts)), k)]]  # row 0: the new primary
                     known.clear()  # smoothed versions of the previous primary
@@ -325,10 +334,20 @@ class LaplacianPolisher(Polisher):
                     if prune:
                         grid, open_interval = self._feasibility(shape, alts, targets)
                     break
-            else:  # every sibling tried is rounder too: keep the primary
-                shape, v0, vol0, axes0, lengths0 = primary[:5]
-                if primary[5] is not None:
-                    gains[0.0] = primary[5]
+                if sharpest is None or r_k < sharpest[0]:
+                    sharpest = (r_k, k, shape, cand, v0, vol0, axes0, lengths0, gains.get(0.0))
+            else:  # every sibling tried is rounder too
+                if sharpest is not None and sharpest[0] < lo_r:
+                    # keep the sharpest sibling: nearer the target than the raw clone
+                    lo_r, k, shape, start, v0, vol0, axes0, lengths0, g = sharpest
+                    alts = alts[np.r_[k, np.delete(np.arange(len(alts)), k)]]
+                    known.clear()
+                    if g is not None:
+                        gains[0.0] = g
+                else:  # keep the primary
+                    shape, v0, vol0, axes0, lengths0 = primary[:5]
+                    if primary[5] is not None:
+                        gains[0.0] = primary[5]
         # every measured surface: an unreached target keeps the least smoothed one of those whose
         # roundness is within the tolerance of the nearest (below), not the most smoothed
         tried = [(0.0, start, lo_r)]
