@@ -224,7 +224,8 @@ def test_conditioned_field_follows_the_target_roughness():
     assert frac[20:].max() < frac[:20].min()  # the rough half is less compact for its lengths
     k = 20 + int(np.argsort(frac[20:])[10])  # a typical rough parent gives the target
     target = {"a": L[k, 0], "b": L[k, 1], "c": L[k, 2], "volume_surface_ratio": float(va[k])}
-    cond = SphericalMeshEmbryo(candidates=16).fit(parents)
+    # on V/A alone (these parents share one set of axes, so their length ratios are noise)
+    cond = SphericalMeshEmbryo(candidates=16, condition_on=["volume_surface_ratio"]).fit(parents)
     flat = SphericalMeshEmbryo(candidates=16, condition_on=[]).fit(parents)
     w = cond.parent_weights(target, L[k])
     assert w[20:].sum() > 0.95  # measured 1.00: the rough half
@@ -236,7 +237,7 @@ def test_conditioned_field_follows_the_target_roughness():
         area = np.array([trimesh.Trimesh(v, emb.faces_, process=False).area for v in alts])
         return np.median(np.abs(vol / area / target["volume_surface_ratio"] - 1))
 
-    # measured: median |V/A / target - 1| of the 16 candidates 6.7 % conditioned vs 30.9 % not
+    # measured: median |V/A / target - 1| of the 16 candidates 25 % conditioned vs 52 % not
     assert candidate_error(cond) < 0.5 * candidate_error(flat)
 
 
@@ -364,3 +365,71 @@ def test_one_relief_on_many_axes_is_cloned_onto_new_axes():
         err[frame] = abs(clone.volume / clone.area / (truth.volume / truth.area) - 1)
     # measured 0.74 % (the 506-node mesh cuts the box's corners) against 1.31 %
     assert err["affine"] < 0.01 and err["affine"] < 0.7 * err["radial"]
+
+
+def _mixed_parents(flat_lengths=(12.0, 10.0, 4.0), round_lengths=(12.0, 10.0, 9.0)):
+    """20 smooth parents on flat axes and 20 rough parents on round axes, all measured with one
+    roundness value (so only their lengths and fields tell them apart)."""
+    flat = ellipsoid_parents(20, lengths=np.array(flat_lengths), noise=0.005, seed=1)
+    rough = ellipsoid_parents(20, lengths=np.array(round_lengths), noise=0.1, seed=2)
+    cols = {c: np.r_[flat.dna[c], rough.dna[c]] for c in ("a", "b", "c")}
+    cols["roundness"] = np.full(40, 0.7)
+    vec = {k: np.vstack([flat.dna.vectors[k], rough.dna.vectors[k]]) for k in ("node_radii", "affine_node_radii")}
+    return Population(dna=DNA(cols, vectors=vec))
+
+
+def test_shape_fractions_read_elongation_and_flatness_from_the_lengths():
+    from shapeclone.geometry.ellipsoid import shape_fractions
+
+    L = np.array([[12.0, 9.0, 3.0], [10.0, 10.0, 10.0]])
+    f = shape_fractions(L, {"elongation": np.zeros(2), "flatness": np.zeros(2)})  # the values passed are not used
+    np.testing.assert_allclose(f["elongation"], [0.75, 1.0])
+    np.testing.assert_allclose(f["flatness"], [1 / 3, 1.0])
+
+
+def test_a_flat_target_draws_its_field_from_the_flat_parents():
+    # the relief of a field depends on the axes it was measured on (the same field on flatter
+    # axes makes sharper rims): conditioning on flatness, read from the target lengths, weights
+    # the flat parents for a flat target even when the target holds no flatness column
+    parents = _mixed_parents()
+    target = {"a": 12.0, "b": 10.0, "c": 4.2}
+    L = np.array([12.0, 10.0, 4.2])
+    by_flatness = SphericalMeshEmbryo(candidates=4, condition_on=["flatness"]).fit(parents)
+    w = by_flatness.parent_weights(target, L)
+    assert w[:20].sum() > 0.99  # measured 1.00
+    without = SphericalMeshEmbryo(candidates=4, condition_on=["roundness"]).fit(parents)
+    assert without.parent_weights(target, L) is None  # no roundness target: nothing to condition on
+
+
+def test_roundness_on_mesh_conditions_on_what_each_parents_field_gives():
+    # every parent's DNA says roundness 0.7, but on the mesh the rough fields read far less round
+    # than the smooth ones; 'on_mesh' conditioning then sends a low roundness target to the rough
+    # parents, 'measured' cannot tell them apart (the roundness column is constant)
+    from grains.descriptors.roundness import wadell_roundness
+
+    parents = _mixed_parents(flat_lengths=(12.0, 10.0, 9.0))
+    emb = SphericalMeshEmbryo(candidates=4, condition_on=["roundness"], condition_roundness="on_mesh").fit(parents)
+    r = emb.condition_features_["roundness"]
+    # each value is the roundness of the parent's own field grown on the mesh at its lengths
+    L = parents.dna.matrix(["a", "b", "c"])
+    grown = CloneShape(mesh=trimesh.Trimesh(emb.node_vertices(emb.rho_[25], L[25]), emb.faces_, process=False), validate=False)
+    assert r[25] == pytest.approx(wadell_roundness(grown), abs=1e-12)
+    assert r[:20].min() > r[20:].max() + 0.1  # measured: smooth 0.77-0.79, rough 0.36-0.41
+    target = {"a": 12.0, "b": 10.0, "c": 9.0, "roundness": float(np.median(r[20:]))}
+    w = emb.parent_weights(target, np.array([12.0, 10.0, 9.0]))
+    assert w[20:].sum() > 0.99
+    measured = SphericalMeshEmbryo(candidates=4, condition_on=["roundness"]).fit(parents)
+    np.testing.assert_allclose(measured.parent_weights(target, np.array([12.0, 10.0, 9.0])), 1 / 40)
+
+
+def test_kernel_scales_widen_one_feature_only():
+    from grains.embryo.radii import kernel_weights
+
+    rng = np.random.default_rng(8)
+    X = rng.standard_normal((50, 2))
+    t = np.array([0.3, -0.4])
+    w = kernel_weights(X, t, 0.5, scales=np.array([1.0, 2.0]))
+    z = (X - t) / X.std(axis=0) / np.array([0.5, 1.0])  # the second column at twice the width
+    expected = np.exp(-0.5 * np.sum(z * z, axis=1))
+    np.testing.assert_allclose(w, expected / expected.sum(), rtol=1e-10)
+    np.testing.assert_allclose(kernel_weights(X, t, 0.5, scales=np.ones(2)), kernel_weights(X, t, 0.5), rtol=1e-12)

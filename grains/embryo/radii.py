@@ -86,7 +86,8 @@ def star_volume_area(radii: np.ndarray, directions: np.ndarray, faces: np.ndarra
     return batch_volume_area(np.asarray(radii)[..., None] * directions, faces)
 
 
-def kernel_weights(features: np.ndarray, target: np.ndarray, bandwidth: float, min_effective: float = 0.0) -> np.ndarray:
+def kernel_weights(features: np.ndarray, target: np.ndarray, bandwidth: float, min_effective: float = 0.0,
+                   scales: np.ndarray | None = None) -> np.ndarray:
     """Normalised Gaussian kernel weights (n,) of the rows of ``features`` (n, m) around ``target``
     (m,), each feature in units of its standard deviation across the rows times ``bandwidth``
     (a constant feature is ignored). Far from every row the weights still sum to 1 (the nearest
@@ -96,13 +97,16 @@ def kernel_weights(features: np.ndarray, target: np.ndarray, bandwidth: float, m
     1 / sum w², Kish's), the bandwidth is widened (bisection in log bandwidth) until that many
     do (capped at n). Why: a conditioned draw combines the deviations of only ~1 / sum w² parents,
     so its roughness is chi-square with that few degrees of freedom; targets that fall between
-    parents (a copula's often do) otherwise get fields built from one to three parents."""
+    parents (a copula's often do) otherwise get fields built from one to three parents.
+    ``scales`` (m,): a relative bandwidth per feature column (default 1 each)."""
     X = np.asarray(features, float)
     sd = X.std(axis=0)
     use = sd > 0
     if not np.any(use):
         return np.full(len(X), 1.0 / len(X))
     z = (X[:, use] - np.asarray(target, float)[use]) / sd[use]
+    if scales is not None:
+        z = z / np.broadcast_to(np.asarray(scales, float), (X.shape[1],))[use]
     d2 = np.sum(z * z, axis=1)
 
     def at(bw: float) -> np.ndarray:

@@ -100,6 +100,10 @@ def target_match_cost(volumes: np.ndarray, areas: np.ndarray, targets: Mapping[s
     return cost if used else None
 
 
+# conditioning columns read from the target lengths themselves (b/a, c/b), sampled or not
+LENGTH_RATIOS = ("elongation", "flatness")
+
+
 class SphericalMeshEmbryo(Embryo):
     """GSC spherical-mesh embryo (thesis section 2.3), made exact.
 
@@ -137,6 +141,14 @@ class SphericalMeshEmbryo(Embryo):
     (``condition_bandwidth`` standard deviations) in the size-free fractions of the target
     (:func:`shape_fractions`: V/A and volume over those of the target-length ellipsoid) against
     each parent's own: weighted mean and unbiased weighted covariance (exact, no factorisation).
+    Elongation and flatness (b/a, c/b of the target lengths) are conditioned on too: the same
+    relief on flatter axes makes sharper rims, so a flat target drawing the fields of round
+    parents came out sharper than its roundness target and had to be smoothed (and made convex)
+    more, while a round target drawing flat parents' smoother fields came out too round (measured
+    on 500 synthetic parents / 2500 clones: largest correlation change 0.270 -> 0.193, the
+    flatness~convexity tie gone; convexity mean error 0.31 -> 0.20 %, but convexity's std error
+    19 -> 32 %, as fewer parents carry each draw; snow: convexity's mean comes to its band's edge,
+    3.74 -> 3.10 %, KS p 0.02 -> 0.05).
     """
 
     class Params(Params):
@@ -155,11 +167,21 @@ class SphericalMeshEmbryo(Embryo):
                                 "match the targets is kept (1 = the thesis: a single draw)")
         volume_surface_bias: float = Field(0.0, ge=-0.5, le=0.5, description="relative V/A the polisher is expected to add; the "
                                            "selection aims at target / (1 + bias)")
-        condition_on: list[Literal["volume_surface_ratio", "equivalent_diameter", "roundness", "convexity"]] = Field(
-            ["volume_surface_ratio", "equivalent_diameter", "roundness"], description="targets the radius field is conditioned on "
-            "(gaussian mode; through their size-free fractions of the target-length ellipsoid); [] = every parent alike")
+        condition_on: list[Literal["volume_surface_ratio", "equivalent_diameter", "roundness", "convexity", "elongation",
+                                   "flatness"]] = Field(
+            ["volume_surface_ratio", "equivalent_diameter", "roundness", "elongation", "flatness"], description="targets the "
+            "radius field is conditioned on (gaussian mode; through their size-free fractions of the target-length ellipsoid; "
+            "elongation and flatness are read from the target lengths); [] = every parent alike")
+        condition_roundness: Literal["measured", "on_mesh"] = Field("measured", description="the parents' roundness the "
+            "conditioning compares with a roundness target: 'measured' = their DNA's; 'on_mesh' = that of each parent's own "
+            "field on this mesh at its own lengths, as a raw clone is measured (one level set per parent at fit): the mesh "
+            "rounds a field, so parents whose fields give the target on it are sharper than the target")
         condition_bandwidth: float = Field(0.5, gt=0.0, le=100.0, description="Gaussian kernel width of the conditioning, in "
                                            "standard deviations of each fraction across the parents")
+        length_ratio_bandwidth: float | None = Field(None, gt=0.0, le=100.0, description="kernel width for elongation and "
+                                                     "flatness when conditioned on, in standard deviations (None: "
+                                                     "condition_bandwidth; measured: 1.0 took the snow clones' convexity "
+                                                     "mean error 3.10 -> 3.57 %)")
         condition_draw: Literal["kernel", "banded"] = Field("kernel", description="how a conditioned field is drawn: "
             "'kernel' = a combination of the kernel-weighted parents' deviations (its roughness has ~1/sum(w²) degrees of "
             "freedom); 'banded' = a full-rank draw over all parents, rescaled per spectral band of the mesh Laplacian to the "
@@ -213,23 +235,42 @@ class SphericalMeshEmbryo(Embryo):
             frac = (L[:, 1] - L[:, 2]) / (L[:, 0] - L[:, 2])
         frac = frac[np.isfinite(frac)]
         self.intermediate_fraction_ = float(np.median(frac)) if len(frac) else 0.5
-        present = {c: np.asarray(dna[c], float) for c in self.params.condition_on if c in dna.columns}
+        present = {c: np.asarray(dna[c], float) for c in self.params.condition_on if c in dna.columns and c not in LENGTH_RATIOS}
+        present.update({c: L[:, 0] for c in self.params.condition_on if c in LENGTH_RATIOS})  # read from L itself
+        if "roundness" in present and self.params.condition_roundness == "on_mesh":
+            present["roundness"] = self.roundness_on_mesh(L)
         self.condition_features_ = shape_fractions(L, present)
         self._fitted = True
         return self
 
+    def roundness_on_mesh(self, lengths: np.ndarray) -> np.ndarray:
+        """(n_parents,) Wadell roundness of each parent's own field grown on this mesh at its own
+        principal lengths (``lengths`` (n, 3)), measured as a raw clone is (its level set at the
+        clone's default resolution)."""
+        from grains.descriptors.roundness import wadell_roundness
+
+        out = np.empty(len(self.rho_))
+        for i, (rho, L) in enumerate(zip(self.rho_, np.asarray(lengths, float))):
+            verts = self.surface(self.node_vertices(rho, L))
+            out[i] = wadell_roundness(CloneShape(mesh=trimesh.Trimesh(verts, self.faces_, process=False), validate=False))
+        return out
+
     def parent_weights(self, targets: Mapping[str, float], lengths: np.ndarray) -> np.ndarray | None:
         """Kernel weights of the parents for these targets (see the class docstring), or None when
         no conditioning column is both fitted and a target."""
-        cols = [c for c in self.condition_features_ if c in targets]
+        cols = [c for c in self.condition_features_ if c in targets or c in LENGTH_RATIOS]
         if not cols:
             return None
-        target = shape_fractions(lengths, {c: float(targets[c]) for c in cols})
+        target = shape_fractions(lengths, {c: float(targets.get(c, np.nan)) for c in cols})
         features = np.column_stack([self.condition_features_[c] for c in cols])
         bandwidth = self.bandwidth_for(tuple(cols))
         if np.isinf(bandwidth):
             return None  # the parents' roughness does not depend on these fractions: every parent alike
-        return kernel_weights(features, np.array([float(target[c]) for c in cols]), bandwidth, self.params.condition_min_parents)
+        # the length ratios at their own (relative) width
+        ratio_width = self.params.length_ratio_bandwidth
+        scales = None if ratio_width is None else np.array([ratio_width / bandwidth if c in LENGTH_RATIOS else 1.0 for c in cols])
+        return kernel_weights(features, np.array([float(target[c]) for c in cols]), bandwidth, self.params.condition_min_parents,
+                              scales)
 
     def bandwidth_for(self, cols: tuple[str, ...]) -> float:
         """The conditioning bandwidth for these columns: ``condition_bandwidth``, or with

@@ -39,6 +39,11 @@ def shape_fractions(lengths: np.ndarray, values: Mapping[str, np.ndarray]) -> di
     for col in ("roundness", "convexity"):
         if col in values:
             out[col] = np.asarray(values[col], float)
+    # the lengths' own ratios (whatever value is passed: the lengths are the grain's)
+    if "elongation" in values:
+        out["elongation"] = L[..., 1] / L[..., 0]
+    if "flatness" in values:
+        out["flatness"] = L[..., 2] / L[..., 1]
     return out
 
 
