@@ -73,7 +73,8 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
           condition_draw: str | None = None, condition_prior_parents: float | None = None,
           condition_min_parents: float | None = None, condition_bandwidth_select: str | None = None,
           match_volume_surface: bool = True, max_detail_gain: float | None = None, detail_modes: int | None = None,
-          polish_params: dict | None = None, radius_frame: str | None = None, sampler_params: dict | None = None) -> Cloner:
+          polish_params: dict | None = None, radius_frame: str | None = None, sampler_params: dict | None = None,
+          embryo_params: dict | None = None) -> Cloner:
     """28 x (18 + 2) embryo, 45³ level sets, V/A QC at ``tolerance`` (thesis: 1 %). With ``prune``
     (off, as the polisher's default) and the QC in mode='target' the polisher stops clones whose
     V/A cannot pass that QC (``volume_surface_tolerance``; rare verdict changes, see
@@ -99,6 +100,7 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
         embryo_extra["condition_bandwidth_select"] = condition_bandwidth_select
     if radius_frame is not None:
         embryo_extra["radius_frame"] = radius_frame
+    embryo_extra.update(embryo_params or {})
     if baseline:
         polish["keep_lengths"] = False
         embryo_extra["condition_on"] = []
@@ -293,7 +295,8 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
                condition_bandwidth_select=args.condition_bandwidth_select,
                match_volume_surface=not args.no_match_volume_surface, max_detail_gain=args.max_detail_gain,
                detail_modes=args.detail_modes, polish_params=dict(args.polish_param),
-               radius_frame=args.radius_frame, sampler_params=dict(args.sampler_param)).fit(parents)
+               radius_frame=args.radius_frame, sampler_params=dict(args.sampler_param),
+               embryo_params=dict(args.embryo_param)).fit(parents)
     if args.acceptance_attempts:
         acc = acceptance_by_target(cl, args.acceptance_attempts, args.seed)
         print(f"\n== {name}: acceptance by target quartile ({args.acceptance_attempts} attempts) ==")
@@ -338,6 +341,8 @@ def main() -> None:
                     type=str, help="any other polisher parameter (repeatable; the value as YAML, e.g. sharper_siblings 0)")
     ap.add_argument("--sampler-param", nargs=2, action="append", default=[], metavar=("NAME", "VALUE"),
                     type=str, help="any other sampler parameter (repeatable; the value as YAML, e.g. bandwidth 0.5)")
+    ap.add_argument("--embryo-param", nargs=2, action="append", default=[], metavar=("NAME", "VALUE"),
+                    type=str, help="any other embryo parameter (repeatable; the value as YAML, e.g. condition_roundness on_mesh)")
     ap.add_argument("--detail-modes", type=int, default=None, help="the polisher's detail_modes (default: the polisher's)")
     ap.add_argument("--baseline", action="store_true", help="the chain before target-conditioned radius fields and "
                     "post-polish length keeping (embryo condition_on=[], polisher keep_lengths=False)")
@@ -371,12 +376,13 @@ def main() -> None:
 
     args.polish_param = [(k, yaml.safe_load(v)) for k, v in args.polish_param]
     args.sampler_param = [(k, yaml.safe_load(v)) for k, v in args.sampler_param]
+    args.embryo_param = [(k, yaml.safe_load(v)) for k, v in args.embryo_param]
     rng = np.random.default_rng(args.seed)
     out: dict = {"config_sampler": args.sampler, "config_qc_mode": args.qc_mode, "config_qc_tolerance": args.tolerance,
                  "config_mesh": "28x(18+2)", "config_levelset_resolution": 45, "config_seed": args.seed,
                  "config_resamples": args.resamples, "config_workers": args.workers,
                  "config_polisher_prune": args.prune, "config_polisher_match_volume_surface": not args.no_match_volume_surface,
-                 "config_polisher_max_detail_gain": args.max_detail_gain, "config_polisher_params": dict(args.polish_param), "config_sampler_params": dict(args.sampler_param), "config_polisher_detail_modes": args.detail_modes, "config_baseline": args.baseline,
+                 "config_polisher_max_detail_gain": args.max_detail_gain, "config_polisher_params": dict(args.polish_param), "config_sampler_params": dict(args.sampler_param), "config_embryo_params": dict(args.embryo_param), "config_polisher_detail_modes": args.detail_modes, "config_baseline": args.baseline,
                  "config_candidates": args.candidates, "config_condition_bandwidth": args.condition_bandwidth,
                  "config_condition_on": args.condition_on, "config_condition_draw": args.condition_draw,
                  "config_condition_prior_parents": args.condition_prior_parents,
