@@ -114,8 +114,8 @@ class LaplacianPolisher(Polisher):
                                            "the pruning window (its V/A grid holds the stretch axes fixed, an approximation)")
         sharper_siblings: int = Field(4, ge=0, le=64, description="when the target roundness is below the raw clone's "
                                       "(smoothing only rounds), measure up to this many sibling surfaces, nearest the V/A "
-                                      "and diameter targets first, and polish the first one not rounder than the target "
-                                      "(0: keep the raw clone, unreached)")
+                                      "and diameter targets first, and polish the first one not rounder than the target by more "
+                                      "than sharpen_above (0: keep the raw clone, unreached)")
         sharpen_above: float | None = Field(None, ge=0.0, le=0.5, description="try sharper siblings when the raw clone's "
                                             "roundness exceeds the target by more than this (absolute; None: the "
                                             "tolerance); when every sibling tried is rounder too, the sharpest of them is "
@@ -316,7 +316,7 @@ class LaplacianPolisher(Polisher):
             # 95 -> 66, roundness mean error 0.89 -> 0.35 % (band 0.57) / 0.13 -> 1.03 % (1.64),
             # roundness KS p 0.002 -> 0.08 / 0.88 -> 0.34, acceptance about the same, +17 % time
             primary = (shape, v0, vol0, axes0, lengths0, gains.get(0.0))
-            sharpest = None  # (roundness, sibling index, its surface, vertices, frame, gain) of the sharpest measured
+            sharpest = None  # the sharpest sibling measured: (roundness, index, raw shape, made surface, state, gain)
             for k in self._sibling_order(alts, faces, targets)[: self.params.sharper_siblings]:
                 if not hasattr(shape, "with_vertices"):
                     break
