@@ -382,7 +382,7 @@ def test_shape_fractions_read_elongation_and_flatness_from_the_lengths():
     from shapeclone.geometry.ellipsoid import shape_fractions
 
     L = np.array([[12.0, 9.0, 3.0], [10.0, 10.0, 10.0]])
-    f = shape_fractions(L, {"elongation": np.zeros(2), "flatness": np.zeros(2)})  # the values passed are not used
+    f = shape_fractions(L, {}, ("elongation", "flatness"))
     np.testing.assert_allclose(f["elongation"], [0.75, 1.0])
     np.testing.assert_allclose(f["flatness"], [1 / 3, 1.0])
 

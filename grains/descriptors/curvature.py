@@ -105,11 +105,11 @@ def triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return 0.5 * np.sqrt((uy * vz - uz * vy) ** 2 + (uz * vx - ux * vz) ** 2 + (ux * vy - uy * vx) ** 2)
 
 
-def vertex_areas(mesh: trimesh.Trimesh) -> np.ndarray:
+def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Barycentric vertex areas (a third of each incident face's area)."""
-    faces = np.asarray(mesh.faces)
-    area = triangle_areas(mesh.vertices, faces)
-    return np.bincount(faces.ravel(), np.repeat(area / 3.0, 3), minlength=len(mesh.vertices))
+    faces = np.asarray(faces)
+    area = triangle_areas(vertices, faces)
+    return np.bincount(faces.ravel(), np.repeat(area / 3.0, 3), minlength=len(vertices))
 
 
 def levelset_principal_curvatures_reference(values: np.ndarray, origin: np.ndarray, spacing: float, points: np.ndarray,

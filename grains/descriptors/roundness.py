@@ -54,7 +54,7 @@ from shapeclone.geometry.levelset import LevelSet
 from shapeclone.interfaces import Descriptor, Params
 from shapeclone.shape import Shape
 
-from .curvature import levelset_principal_curvatures, principal_curvatures, triangle_areas, vertex_areas
+from .curvature import levelset_principal_curvatures, principal_curvatures, vertex_areas
 
 
 def mesh_inscribed_radius(vertices: np.ndarray, faces: np.ndarray, vertex_normals: np.ndarray,
@@ -173,7 +173,7 @@ def inscribed_radius(shape: Shape, grid: int = 9, refinements: int = 2, subdivis
     (:func:`mesh_inscribed_radius`). -min(phi) alone is not used: the grid misses the true centre
     by up to half a cell and the SDF is a cone there, so a parabola cannot refine it (a 30-point
     sphere of radius 1 gave 0.949 from the grid, 0.997 from the mesh). ``surface``: that sampled
-    (vertices, faces), when the caller already has it."""
+    (vertices, faces) of a level-set shape, when the caller already has it."""
     if shape.has_levelset:
         V, F = sampled_surface(shape, subdivisions, sample_spacing) if surface is None else surface
         return levelset_mesh_inscribed_radius(shape.levelset, V, F)[0]
@@ -181,12 +181,15 @@ def inscribed_radius(shape: Shape, grid: int = 9, refinements: int = 2, subdivis
     return mesh_inscribed_radius(m.vertices, m.faces, m.vertex_normals, grid, refinements)[0]
 
 
-def surface_curvatures(shape: Shape, smoothing_rings: int = 1, sigma: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """(k1, k2) at the mesh vertices: from the level set's Hessian when the shape has a level set
-    (robust on marching-cubes meshes), else from the mesh (Euler-formula fit)."""
+def surface_curvatures(shape: Shape, smoothing_rings: int = 1, sigma: float = 1.0,
+                       points: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(k1, k2): from the level set's Hessian at ``points`` (default the mesh vertices) when the
+    shape has a level set (robust on marching-cubes meshes), else at the mesh vertices from the
+    mesh (Euler-formula fit)."""
     if shape.has_levelset:
         ls = shape.levelset
-        return levelset_principal_curvatures(ls.values, ls.origin, ls.spacing, shape.mesh.vertices, sigma)
+        at = shape.mesh.vertices if points is None else points
+        return levelset_principal_curvatures(ls.values, ls.origin, ls.spacing, at, sigma)
     return principal_curvatures(shape.mesh, smoothing_rings=smoothing_rings)
 
 
@@ -243,16 +246,11 @@ def sampled_surface(shape: Shape, subdivisions: int, sample_spacing: float = 1.5
 def wadell_roundness_details(shape: Shape, smoothing_rings: int = 1, grid: int = 9, refinements: int = 2,
                              sigma: float = 1.0, subdivisions: int = 1, sample_spacing: float = 1.5) -> dict[str, float]:
     """roundness, inscribed_radius, corner_fraction (area fraction of the surface that is corner)."""
-    if shape.has_levelset:  # the inscribed sphere and the curvatures on one sampled surface
-        V, F = sampled_surface(shape, subdivisions, sample_spacing)
-        R = inscribed_radius(shape, surface=(V, F))
-        ls = shape.levelset
-        k1, _k2 = levelset_principal_curvatures(ls.values, ls.origin, ls.spacing, V, sigma)
-        area = np.bincount(F.ravel(), np.repeat(triangle_areas(V, F) / 3.0, 3), minlength=len(V))  # as vertex_areas
-    else:
-        R = inscribed_radius(shape, grid, refinements)
-        k1, _k2 = surface_curvatures(shape, smoothing_rings, sigma)
-        area = vertex_areas(shape.mesh)
+    # the inscribed sphere and the curvatures on one sampled surface (the mesh itself without a level set)
+    V, F = sampled_surface(shape, subdivisions, sample_spacing) if shape.has_levelset else (shape.mesh.vertices, shape.mesh.faces)
+    R = inscribed_radius(shape, grid, refinements, surface=(V, F))
+    k1, _k2 = surface_curvatures(shape, smoothing_rings, sigma, points=V)
+    area = vertex_areas(V, F)
     corner = np.isfinite(k1) & (k1 > 1.0 / R)
     if not corner.any() or area[corner].sum() <= 0:
         return {"roundness": 1.0, "inscribed_radius": R, "corner_fraction": 0.0}

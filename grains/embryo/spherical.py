@@ -236,10 +236,10 @@ class SphericalMeshEmbryo(Embryo):
         frac = frac[np.isfinite(frac)]
         self.intermediate_fraction_ = float(np.median(frac)) if len(frac) else 0.5
         present = {c: np.asarray(dna[c], float) for c in self.params.condition_on if c in dna.columns and c not in LENGTH_RATIOS}
-        present.update({c: L[:, 0] for c in self.params.condition_on if c in LENGTH_RATIOS})  # read from L itself
         if "roundness" in present and self.params.condition_roundness == "on_mesh":
             present["roundness"] = self.roundness_on_mesh(L)
-        self.condition_features_ = shape_fractions(L, present)
+        self.condition_ratios_ = [c for c in self.params.condition_on if c in LENGTH_RATIOS]
+        self.condition_features_ = shape_fractions(L, present, self.condition_ratios_)
         self._fitted = True
         return self
 
@@ -258,10 +258,10 @@ class SphericalMeshEmbryo(Embryo):
     def parent_weights(self, targets: Mapping[str, float], lengths: np.ndarray) -> np.ndarray | None:
         """Kernel weights of the parents for these targets (see the class docstring), or None when
         no conditioning column is both fitted and a target."""
-        cols = [c for c in self.condition_features_ if c in targets or c in LENGTH_RATIOS]
+        cols = [c for c in self.condition_features_ if c in targets or c in self.condition_ratios_]
         if not cols:
             return None
-        target = shape_fractions(lengths, {c: float(targets.get(c, np.nan)) for c in cols})
+        target = shape_fractions(lengths, {c: float(targets[c]) for c in cols if c not in LENGTH_RATIOS}, self.condition_ratios_)
         features = np.column_stack([self.condition_features_[c] for c in cols])
         bandwidth = self.bandwidth_for(tuple(cols))
         if np.isinf(bandwidth):

@@ -23,7 +23,7 @@ descriptors:
 sampler:
   name: gaussian_copula
   bandwidth: 0.5      # a smoothed bootstrap of the parents' normal scores: keeps non-linear ties the plain
-                      # copula (1) loses; snow: only convexity's mean outside its band over 3 seeds (docs/cloning.md)
+                      # copula (1) loses (measured on snow and synthetic parents: docs/cloning.md, "Samplers")
 
 embryo:
   name: spherical_mesh

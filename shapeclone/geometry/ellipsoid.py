@@ -2,7 +2,7 @@
 departs from it, as plain functions on arrays."""
 from __future__ import annotations
 
-from typing import Mapping
+from typing import Iterable, Mapping
 
 import numpy as np
 
@@ -24,12 +24,13 @@ def ellipsoid_volume_surface(lengths: np.ndarray) -> np.ndarray:
 SIZED_COLUMNS = ("volume_surface_ratio", "equivalent_diameter")
 
 
-def shape_fractions(lengths: np.ndarray, values: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+def shape_fractions(lengths: np.ndarray, values: Mapping[str, np.ndarray], length_ratios: Iterable[str] = ()) -> dict[str, np.ndarray]:
     """Size-free measures of how a grain departs from the ellipsoid of its principal lengths
     (lengths (..., 3)): ``volume_surface_ratio`` -> V/A over the ellipsoid's V/A (roughness: lower
     for rougher, less compact grains), ``equivalent_diameter`` -> V over the ellipsoid's volume,
     (D / (abc)^(1/3))³; ``roundness`` and ``convexity`` (already size-free) as they are. Only the
-    columns present in ``values`` are returned."""
+    columns present in ``values`` are returned, and the ``length_ratios`` named ("elongation"
+    b/a, "flatness" c/b), read from the lengths themselves."""
     L = np.asarray(lengths, float)
     out = {}
     if "volume_surface_ratio" in values:
@@ -39,11 +40,10 @@ def shape_fractions(lengths: np.ndarray, values: Mapping[str, np.ndarray]) -> di
     for col in ("roundness", "convexity"):
         if col in values:
             out[col] = np.asarray(values[col], float)
-    # the lengths' own ratios (whatever value is passed: the lengths are the grain's)
-    if "elongation" in values:
-        out["elongation"] = L[..., 1] / L[..., 0]
-    if "flatness" in values:
-        out["flatness"] = L[..., 2] / L[..., 1]
+    ratios = {"elongation": (1, 0), "flatness": (2, 1)}
+    for col in length_ratios:
+        num, den = ratios[col]
+        out[col] = L[..., num] / L[..., den]
     return out
 
 
