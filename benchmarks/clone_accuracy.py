@@ -239,17 +239,12 @@ def rebuilt_parents(parents: Population, cl: Cloner, limit: int = 500) -> Popula
     """The representation's floor: (up to ``limit``) parents rebuilt from their own size-free
     fields on the embryo's mesh at their own lengths (what a cloner that reproduced every parent's
     field exactly would give), measured as clones are: on the clone level set (45³)."""
-    import trimesh
-
-    from grains.embryo.spherical import CloneShape
-
     emb = cl.embryo
     L = parents.dna.matrix(["a", "b", "c"])[:limit]
     rows = []
     for rho, lengths in zip(emb.rho_[:limit], L):
-        v = emb.node_vertices(rho, lengths)
-        shape = CloneShape(mesh=trimesh.Trimesh(emb.surface(v), emb.faces_, process=False), validate=False,
-                           levelset_resolution=cl.settings.levelset_resolution, levelset_padding=cl.settings.levelset_padding)
+        shape = emb.field_shape(rho, lengths, levelset_resolution=cl.settings.levelset_resolution,
+                                levelset_padding=cl.settings.levelset_padding)
         shape.levelset  # noqa: B018 - measured on its level set, as the clones are
         measured = {}
         for desc in cl.descriptors:

@@ -249,11 +249,14 @@ class SphericalMeshEmbryo(Embryo):
         clone's default resolution)."""
         from grains.descriptors.roundness import wadell_roundness
 
-        out = np.empty(len(self.rho_))
-        for i, (rho, L) in enumerate(zip(self.rho_, np.asarray(lengths, float))):
-            verts = self.surface(self.node_vertices(rho, L))
-            out[i] = wadell_roundness(CloneShape(mesh=trimesh.Trimesh(verts, self.faces_, process=False), validate=False))
-        return out
+        return np.array([wadell_roundness(self.field_shape(rho, L)) for rho, L in zip(self.rho_, np.asarray(lengths, float))])
+
+    def field_shape(self, field: np.ndarray, lengths: np.ndarray, **levelset: int) -> CloneShape:
+        """One size-free field (n_nodes,) grown on this mesh at ``lengths`` (a, b, c), as is: no
+        length matching, no selection (e.g. a parent rebuilt from its own field). ``levelset``:
+        levelset_resolution / levelset_padding."""
+        verts = self.surface(self.node_vertices(field, lengths))
+        return CloneShape(mesh=trimesh.Trimesh(verts, self.faces_, process=False), validate=False, **levelset)
 
     def parent_weights(self, targets: Mapping[str, float], lengths: np.ndarray) -> np.ndarray | None:
         """Kernel weights of the parents for these targets (see the class docstring), or None when
