@@ -74,7 +74,8 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
           condition_min_parents: float | None = None, condition_bandwidth_select: str | None = None,
           match_volume_surface: bool = True, max_detail_gain: float | None = None, detail_modes: int | None = None,
           polish_params: dict | None = None, radius_frame: str | None = None, sampler_params: dict | None = None,
-          embryo_params: dict | None = None) -> Cloner:
+          embryo_params: dict | None = None, checks: list[tuple[str, float]] | None = None,
+          max_attempts_per_clone: int = 1000) -> Cloner:
     """28 x (18 + 2) embryo, 45³ level sets, V/A QC at ``tolerance`` (thesis: 1 %). With ``prune``
     (off, as the polisher's default) and the QC in mode='target' the polisher stops clones whose
     V/A cannot pass that QC (``volume_surface_tolerance``; rare verdict changes, see
@@ -114,9 +115,10 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
         registry.create("embryos", "spherical_mesh", {"azimuthal_zones": 28, "polar_zones": 18, "radii_mode": radii_mode,
                                                       "candidates": candidates, **embryo_extra}),
         registry.create("polishers", "laplacian", polish),
-        [registry.create("quality_controls", "volume_surface", {"tolerance": tolerance, "mode": qc_mode})],
+        [registry.create("quality_controls", "volume_surface", {"tolerance": tolerance, "mode": qc_mode})] +
+        [registry.create("quality_controls", "descriptor", {"descriptor": d, "tolerance": tol}) for d, tol in checks or ()],
         [registry.create("descriptors", n, {}) for n in CLONE_DESCRIPTORS],
-        CloneSettings(count=count, max_attempts_per_clone=1000, levelset_resolution=45, levelset_padding=2,
+        CloneSettings(count=count, max_attempts_per_clone=max_attempts_per_clone, levelset_resolution=45, levelset_padding=2,
                       attempts_per_target=attempts_per_target, require_polish_target=require_polish_target),
     )
 
@@ -291,7 +293,8 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
                match_volume_surface=not args.no_match_volume_surface, max_detail_gain=args.max_detail_gain,
                detail_modes=args.detail_modes, polish_params=dict(args.polish_param),
                radius_frame=args.radius_frame, sampler_params=dict(args.sampler_param),
-               embryo_params=dict(args.embryo_param)).fit(parents)
+               embryo_params=dict(args.embryo_param), checks=args.check,
+               max_attempts_per_clone=args.max_attempts_per_clone).fit(parents)
     if args.acceptance_attempts:
         acc = acceptance_by_target(cl, args.acceptance_attempts, args.seed)
         print(f"\n== {name}: acceptance by target quartile ({args.acceptance_attempts} attempts) ==")
@@ -361,6 +364,10 @@ def main() -> None:
     ap.add_argument("--require-polish-target", action="store_true", help="reject clones whose polish missed its target "
                     "(clone.require_polish_target)")
     ap.add_argument("--copula-columns", nargs="+", default=None, help="gaussian_copula columns (default: the sampler's)")
+    ap.add_argument("--check", nargs=2, action="append", default=[], metavar=("DESCRIPTOR", "TOLERANCE"),
+                    help="a descriptor quality control on the clone's own target (relative tolerance; the sampler must "
+                         "draw its column, see --copula-columns); repeatable")
+    ap.add_argument("--max-attempts-per-clone", type=int, default=1000, help="clone.max_attempts_per_clone")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--resamples", type=int, default=300)
     ap.add_argument("--seed", type=int, default=2018)
@@ -372,6 +379,7 @@ def main() -> None:
     args.polish_param = [(k, yaml.safe_load(v)) for k, v in args.polish_param]
     args.sampler_param = [(k, yaml.safe_load(v)) for k, v in args.sampler_param]
     args.embryo_param = [(k, yaml.safe_load(v)) for k, v in args.embryo_param]
+    args.check = [(d, float(t)) for d, t in args.check]
     rng = np.random.default_rng(args.seed)
     out: dict = {"config_sampler": args.sampler, "config_qc_mode": args.qc_mode, "config_qc_tolerance": args.tolerance,
                  "config_mesh": "28x(18+2)", "config_levelset_resolution": 45, "config_seed": args.seed,
@@ -383,7 +391,9 @@ def main() -> None:
                  "config_condition_prior_parents": args.condition_prior_parents,
                  "config_condition_min_parents": args.condition_min_parents,
                  "config_condition_bandwidth_select": args.condition_bandwidth_select, "config_attempts_per_target": args.attempts_per_target,
-                 "config_require_polish_target": args.require_polish_target, "config_copula_columns": args.copula_columns, **machine()}
+                 "config_require_polish_target": args.require_polish_target, "config_copula_columns": args.copula_columns,
+                 "config_checks": [f"{d} {t:g}" for d, t in args.check], "config_max_attempts_per_clone": args.max_attempts_per_clone,
+                 **machine()}
     cases = {}
     if args.snow_clones or args.acceptance_attempts:
         cases["snow"] = run_case("real parents: snow.tif", snow_parents(), args.snow_clones, args, rng)

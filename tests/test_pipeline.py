@@ -178,3 +178,25 @@ def test_require_polish_target_keeps_only_clones_that_reached_it(parents):
     tol = s["polisher"].params.tolerance
     for c in res.population.shapes:
         assert abs(c.meta["descriptors"]["roundness"] - c.meta["targets"]["roundness"]) <= tol + 1e-9
+
+
+def test_a_descriptor_check_from_the_config_keeps_every_target_it_draws(parents):
+    """A convexity check on each clone's own sampled convexity, with every rejection regrowing
+    the shape for the same targets: each accepted clone is within the tolerance of its target,
+    and each clone's attempts all carry the one target set its generator drew first."""
+    run, pop = parents
+    raw = json.loads(json.dumps(run.raw))
+    raw["sampler"]["columns"] = ["c", "elongation", "flatness", "roundness", "volume_surface_ratio", "equivalent_diameter",
+                                 "convexity"]
+    raw["quality_control"].append({"name": "descriptor", "descriptor": "convexity", "tolerance": 0.005})
+    s = config.validate(raw).stages
+    assert [type(q).__name__ for q in s["quality_controls"]] == ["VolumeSurfaceCheck", "DescriptorCheck"]
+    res = Cloner(s["sampler"], s["embryo"], s["polisher"], s["quality_controls"], s["descriptors"],
+                 CloneSettings(count=3, attempts_per_target=300, max_attempts_per_clone=300)).fit(pop).clone(3, seed=8, progress=False)
+    for clone in res.population.shapes:
+        target, measured = clone.meta["targets"]["convexity"], clone.meta["descriptors"]["convexity"]
+        assert abs(measured - target) <= 0.005 * target
+        assert clone.meta["checks"]["descriptor:convexity"]["convexity"] == pytest.approx(measured, rel=1e-12)
+    table = res.targets_table()
+    for i in range(3):
+        assert len({r["convexity"] for r in table if r["clone"] == i}) == 1

@@ -474,3 +474,47 @@ def test_detail_gain_refines_a_crossing_the_batch_finish_missed(rough_clone):
     gain, x, got = detail_gain_for_volume_surface(v, base, faces, target, finish, min_radius_fraction=0.0)
     assert got == pytest.approx(target, rel=2e-4)
     assert gain == pytest.approx(g, rel=0.02)
+
+
+@pytest.fixture(scope="module")
+def l_prism():
+    """Three unit cubes in an L: volume 3, hull 3.5 (the 2 x 2 square less half a unit), so
+    convexity 6/7 exactly."""
+    from shapeclone.shape import Shape
+
+    long_bar = trimesh.creation.box([2.0, 1.0, 1.0])
+    long_bar.apply_translation([1.0, 0.5, 0.5])
+    foot = trimesh.creation.box([1.0, 1.0, 1.0])
+    foot.apply_translation([0.5, 1.5, 0.5])
+    return Shape(mesh=trimesh.boolean.union([long_bar, foot], engine="manifold"))
+
+
+@pytest.mark.parametrize("relative,tolerance,target,accepted", [
+    (True, 0.001, 6 / 7 * 1.0009, True), (True, 0.001, 6 / 7 * 1.0011, False),
+    (False, 0.002, 6 / 7 - 0.0019, True), (False, 0.002, 6 / 7 + 0.0021, False)])
+def test_descriptor_check_compares_a_measured_descriptor_with_its_target(l_prism, relative, tolerance, target, accepted):
+    from grains.quality.checks import DescriptorCheck
+
+    sampler = GaussianCopulaSampler(columns=["c", "convexity"]).fit(
+        DNA({"c": np.linspace(1.0, 2.0, 50), "convexity": np.linspace(0.8, 0.95, 50)}))
+    qc = DescriptorCheck(descriptor="convexity", tolerance=tolerance, relative=relative).fit(None, sampler)
+    v = qc.check(l_prism, {"convexity": target}, np.random.default_rng(0))
+    assert v.measured["convexity"] == pytest.approx(6 / 7, abs=1e-12)
+    assert v.accepted is accepted
+    expected = abs(6 / 7 - target) / (target if relative else 1.0)
+    assert v.measured["error"] == pytest.approx(expected, rel=1e-9)
+
+
+def test_descriptor_check_says_what_is_missing():
+    from grains.quality.checks import DescriptorCheck
+
+    sampler = GaussianCopulaSampler(columns=["c", "roundness"]).fit(
+        DNA({"c": np.linspace(1.0, 2.0, 50), "roundness": np.linspace(0.3, 0.7, 50)}))
+    with pytest.raises(InputError, match="does not draw it.*add 'convexity' to the sampler's columns"):
+        DescriptorCheck(descriptor="convexity", tolerance=0.01).fit(None, sampler)
+    with pytest.raises(InputError, match="has no column 'sphericity'"):
+        DescriptorCheck(descriptor="convexity", column="sphericity", tolerance=0.01).fit(None, sampler)
+    with pytest.raises(InputError, match="say which one"):
+        DescriptorCheck(descriptor="principal_lengths", tolerance=0.01).fit(None, sampler)
+    # roundness also writes inscribed_radius: the column named like the descriptor is the default
+    assert DescriptorCheck(descriptor="roundness", tolerance=0.01).fit(None, sampler).column_ == "roundness"

@@ -87,3 +87,64 @@ class DiameterCheck(_ReferenceCheck):
 
     def measure(self, shape: Shape) -> float:
         return float((6.0 * shape.volume / np.pi) ** (1.0 / 3.0))
+
+
+class DescriptorCheck(QualityControl):
+    """Any descriptor against the clone's own sampled target: accept when
+    |value - target| <= ``tolerance`` x |target| (``relative``, default) or <= ``tolerance``
+    (absolute). ``descriptor`` is a registered descriptor's name (e.g. ``convexity``,
+    ``roundness``); ``column`` one of its columns (default: its only one); the sampler must draw
+    that column (e.g. the copula's ``columns``), else fit says so.
+
+    Why: a check on a target is unbiased only if a rejected candidate is regrown for the same
+    targets (``clone.attempts_per_target`` = ``clone.max_attempts_per_clone``): then every drawn
+    target set is kept, and the clones' joint distribution is the targets' (the copula's, the
+    parents') blurred by at most the tolerance in that column. With a fresh target per attempt the
+    check would instead prefer the targets that are easy to reach. It trades time for accuracy:
+    see docs/cloning.md, "Accuracy presets"."""
+
+    class Params(Params):
+        descriptor: str = Field(..., min_length=1, description="registered descriptor that measures the column")
+        column: str | None = Field(None, description="the descriptor's column to check (None: its only column, or the "
+                                   "one named like the descriptor)")
+        tolerance: float = Field(..., gt=0.0, le=1.0, description="accepted difference from the target")
+        relative: bool = Field(True, description="tolerance relative to |target| (else absolute)")
+
+    def fit(self, parents, sampler) -> "DescriptorCheck":
+        from shapeclone import registry
+
+        self.descriptor_ = registry.create("descriptors", self.params.descriptor, {})
+        columns = list(self.descriptor_.columns)
+        column = self.params.column
+        if column is None and self.params.descriptor in columns:
+            column = self.params.descriptor  # e.g. roundness (besides its inscribed_radius)
+        if column is None:
+            if len(columns) != 1:
+                raise InputError(f"{self.name or 'descriptor'} check: descriptor {self.params.descriptor!r} has columns "
+                                 f"{columns}; say which one with column:")
+            column = columns[0]
+        elif column not in columns:
+            raise InputError(f"{self.name or 'descriptor'} check: descriptor {self.params.descriptor!r} has no column "
+                             f"{column!r}; its columns are {columns}")
+        # one throwaway draw (its own generator: the run's streams are untouched) shows the targets
+        sampled = list(sampler.sample(1, np.random.default_rng(0))) if sampler is not None else None
+        if sampled is not None and column not in sampled:
+            raise InputError(f"{self.name or 'descriptor'} check on {column!r}: the sampler does not draw it (it draws "
+                             f"{sampled}); add {column!r} to the sampler's columns")
+        self.column_ = column
+        self._fitted = True
+        return self
+
+    def check(self, shape: Shape, targets: Mapping[str, float], rng: np.random.Generator) -> Verdict:
+        self._require_fitted()
+        col = self.column_
+        if col not in targets:
+            raise InputError(f"{self.name or 'descriptor'} check: no {col!r} target; add {col!r} to the sampler's columns")
+        value = float(self.descriptor_.compute(shape)[col])
+        ref = float(targets[col])
+        err = relative_error(value, ref) if self.params.relative else abs(value - ref)
+        ok = err <= self.params.tolerance
+        unit = "relative" if self.params.relative else "absolute"
+        reason = "" if ok else f"{col} {value:.5g} is {err:.3g} ({unit}) from its target {ref:.5g} (tolerance {self.params.tolerance:.3g})"
+        # named by its column too: several descriptor checks report (and count rejections) apart
+        return Verdict(ok, f"{self.name or 'descriptor'}:{col}", {col: value, "error": err}, {col: ref}, reason)
