@@ -93,7 +93,8 @@ class DescriptorCheck(QualityControl):
     """Any descriptor against the clone's own sampled target: accept when
     |value - target| <= ``tolerance`` x |target| (``relative``, default) or <= ``tolerance``
     (absolute). ``descriptor`` is a registered descriptor's name (e.g. ``convexity``,
-    ``roundness``); ``column`` one of its columns (default: its only one); the sampler must draw
+    ``roundness``); ``column`` one of its columns (default: its only one, or the one named like
+    the descriptor); the sampler must draw
     that column (e.g. the copula's ``columns``), else fit says so.
 
     Why: a check on a target is unbiased only if a rejected candidate is regrown for the same
@@ -101,7 +102,7 @@ class DescriptorCheck(QualityControl):
     target set is kept, and the clones' joint distribution is the targets' (the copula's, the
     parents') blurred by at most the tolerance in that column. With a fresh target per attempt the
     check would instead prefer the targets that are easy to reach. It trades time for accuracy:
-    see docs/cloning.md, "Accuracy presets"."""
+    see docs/cloning.md, "Accuracy against time: descriptor checks"."""
 
     class Params(Params):
         descriptor: str = Field(..., min_length=1, description="registered descriptor that measures the column")
