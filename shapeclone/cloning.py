@@ -15,7 +15,7 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 
 import numpy as np
 
-from .errors import SamplingError, ShapeError
+from .errors import InputError, SamplingError, ShapeError
 from .interfaces import Descriptor, Embryo, Polisher, QualityControl, Sampler
 from .population import DNA, Population
 from .shape import Shape
@@ -27,9 +27,16 @@ class CloneSettings:
     max_attempts_per_clone: int = 200
     attempts_per_target: int = 1
     require_polish_target: bool = False
+    unreached_patience: int = 0
     levelset_resolution: int = 45
     levelset_padding: int = 2
     measure_vectors: bool = False
+
+    def __post_init__(self) -> None:
+        if self.unreached_patience < 0 or self.unreached_patience > self.attempts_per_target:
+            raise InputError(f"clone.unreached_patience = {self.unreached_patience} must be between 0 (off) and "
+                             f"clone.attempts_per_target = {self.attempts_per_target}: the misses it counts are those of one "
+                             f"target set")
 
 
 @dataclass
@@ -132,24 +139,48 @@ class Cloner:
             rejections[reason] += 1
             rejected.append({"clone": index, "attempt": attempt, "outcome": reason, **targets})
 
+        patience = self.settings.unreached_patience if self.settings.require_polish_target else 0
+        kept: tuple | None = None  # with patience: the nearest unreached polish of this target set that passed every check
+        unreached_tries = 0
         for attempt in range(1, self.settings.max_attempts_per_clone + 1):
             # new targets every ``attempts_per_target`` attempts: between draws a rejection only
             # replaces the shape, so the checks cannot favour targets that are easy to pass
             if (attempt - 1) % self.settings.attempts_per_target == 0:
                 targets = {k: float(np.asarray(v).ravel()[0]) for k, v in self.sampler.sample(1, rng).items()}
+                kept, unreached_tries = None, 0
             try:
                 shape = self.embryo.grow(targets, rng)
                 reached = True
                 polish: dict[str, float] = {}
+                gap = float("nan")
                 if self.polisher is not None:
                     res = self.polisher.polish(shape, targets, rng)
-                    shape, reached = res.shape, res.reached
+                    shape, reached, gap = res.shape, res.reached, res.gap
                     polish = {k: float(v) for k, v in res.measured.items()}
                     if not reached and self.settings.require_polish_target:
                         # e.g. a raw clone already rounder than its target: keeping it would bias
                         # the clones' roundness upwards; grow another one instead
                         reject("polish target unreached", attempt)
-                        continue
+                        if not patience:
+                            continue
+                        # ... but drawing new targets after that drops the targets the embryo
+                        # cannot reach (elongated sharp ones) and biases the other columns: after
+                        # ``patience`` misses, keep the nearest of them that passed every check
+                        unreached_tries += 1
+                        verdicts = [qc.check(shape, targets, rng) for qc in self.quality_controls]
+                        if all(v.accepted for v in verdicts) and (kept is None or gap < kept[0]):
+                            kept = (gap, shape, polish, verdicts)
+                        if unreached_tries < patience or kept is None:
+                            continue
+                        gap, shape, polish, verdicts = kept
+                        # this attempt's rejection is replaced by the accepted clone (kept from this
+                        # attempt or an earlier one): attempts - 1 rejections, as for any clone
+                        rejections["polish target unreached"] -= 1
+                        if not rejections["polish target unreached"]:
+                            del rejections["polish target unreached"]
+                        rejected.pop()
+                        return self._accepted(index, seed, shape, targets, polish, verdicts, False, gap, attempt,
+                                              rejections, rejected, t0)
             except ShapeError as exc:  # a degenerate embryo is a rejected candidate, not a crash
                 reject(f"invalid shape: {type(exc).__name__}", attempt)
                 continue
@@ -160,31 +191,40 @@ class Cloner:
                     rejections[v.check] += 1
                 reject(failed[0].check, attempt)  # the record names the first failed check
                 continue
-            shape.levelset_resolution = self.settings.levelset_resolution
-            shape.levelset_padding = self.settings.levelset_padding
-            shape.levelset  # noqa: B018 - compute the output level set now, in the worker
-            measured: dict[str, float] = {}
-            vectors: dict[str, np.ndarray] = {}
-            for d in self.descriptors:
-                if d.vectors and not self.settings.measure_vectors:
-                    continue
-                row = d.compute(shape)
-                measured.update({c: float(row[c]) for c in d.columns})
-                vectors.update({v: np.asarray(row[v]) for v in d.vectors})
-            shape.meta.update({
-                "id": f"clone-{index:06d}",
-                "seed": {"entropy": seed.entropy, "spawn_key": list(seed.spawn_key)},
-                "targets": targets,
-                "descriptors": measured,
-                "vectors": vectors,
-                "attempts": attempt,
-                "polish_reached": bool(reached),
-                "polish": polish,  # what the polisher measured and set: e.g. roundness, diffusion_time, detail_gain
-                "checks": {v.check: v.measured | {"ref_" + k: r for k, r in v.reference.items()} for v in verdicts},
-            })
-            return CloneOutcome(index, shape, attempt, dict(rejections), time.perf_counter() - t0, bool(reached), rejected)
+            return self._accepted(index, seed, shape, targets, polish, verdicts, bool(reached), gap, attempt, rejections,
+                                  rejected, t0)
         return CloneOutcome(index, None, self.settings.max_attempts_per_clone, dict(rejections), time.perf_counter() - t0,
                             rejected=rejected)
+
+    def _accepted(self, index: int, seed: np.random.SeedSequence, shape: Shape, targets: dict[str, float],
+                  polish: dict[str, float], verdicts: list, reached: bool, gap: float, attempt: int,
+                  rejections: Counter, rejected: list, t0: float) -> CloneOutcome:
+        """The accepted clone: its output level set and measured descriptors computed here (in the
+        worker), its record in ``shape.meta``."""
+        shape.levelset_resolution = self.settings.levelset_resolution
+        shape.levelset_padding = self.settings.levelset_padding
+        shape.levelset  # noqa: B018 - compute the output level set now, in the worker
+        measured: dict[str, float] = {}
+        vectors: dict[str, np.ndarray] = {}
+        for d in self.descriptors:
+            if d.vectors and not self.settings.measure_vectors:
+                continue
+            row = d.compute(shape)
+            measured.update({c: float(row[c]) for c in d.columns})
+            vectors.update({v: np.asarray(row[v]) for v in d.vectors})
+        shape.meta.update({
+            "id": f"clone-{index:06d}",
+            "seed": {"entropy": seed.entropy, "spawn_key": list(seed.spawn_key)},
+            "targets": targets,
+            "descriptors": measured,
+            "vectors": vectors,
+            "attempts": attempt,
+            "polish_reached": bool(reached),
+            "polish_gap": float(gap),
+            "polish": polish,  # what the polisher measured and set: e.g. roundness, diffusion_time, detail_gain
+            "checks": {v.check: v.measured | {"ref_" + k: r for k, r in v.reference.items()} for v in verdicts},
+        })
+        return CloneOutcome(index, shape, attempt, dict(rejections), time.perf_counter() - t0, bool(reached), rejected)
 
     def _batch(self, indices: Sequence[int], seeds: Sequence[np.random.SeedSequence]) -> list[CloneOutcome]:
         # One BLAS thread everywhere: multi-threaded BLAS reductions round differently from

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from . import registry
 from .errors import ConfigError
@@ -35,11 +35,22 @@ class CloneSection(_Strict):
                                      "distribution, see docs/cloning.md)")
     require_polish_target: bool = Field(False, description="reject a clone whose polish could not reach its target (e.g. a raw "
                                         "clone already rounder than its roundness target) instead of keeping it")
+    unreached_patience: int = Field(0, ge=0, description="with require_polish_target: after this many misses of the polish "
+                                    "target on one target set, keep the nearest of them that passed every check instead of "
+                                    "growing on (0 = off: the targets the embryo cannot reach are redrawn, which biases the "
+                                    "clones towards easy targets); at most attempts_per_target")
     levelset_resolution: int = Field(45, ge=8, le=512, description="grid points per axis of each clone's level set")
     levelset_padding: int = Field(2, ge=1, le=16, description="empty cells between the clone and the grid border")
     store_meshes: bool = Field(True, description="store each clone's mesh beside its level set")
     measure_vectors: bool = Field(False, description="also measure vector descriptors (node radii) of clones")
     measure_parents_on_clone_grid: bool = Field(True, description="measure the parents on level sets at the clones' resolution, so both are measured alike")
+
+    @model_validator(mode="after")
+    def _patience_within_one_target_set(self) -> "CloneSection":
+        if self.unreached_patience > self.attempts_per_target:
+            raise ValueError(f"unreached_patience = {self.unreached_patience} counts the misses of one target set, so it must "
+                             f"be at most attempts_per_target = {self.attempts_per_target}")
+        return self
 
 
 class ReportSection(_Strict):

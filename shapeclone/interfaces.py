@@ -252,6 +252,7 @@ class PolishResult:
     iterations: int
     measured: dict[str, float] = field(default_factory=dict)
     message: str = ""
+    gap: float = float("nan")  # |polished value - its target| (nan: not reported); ranks unreached polishes
 
 
 @dataclass

@@ -223,6 +223,7 @@ class Pipeline:
             clone=CloneSettings(count=c.clone.count, max_attempts_per_clone=c.clone.max_attempts_per_clone,
                                 attempts_per_target=c.clone.attempts_per_target,
                                 require_polish_target=c.clone.require_polish_target,
+                                unreached_patience=c.clone.unreached_patience,
                                 levelset_resolution=c.clone.levelset_resolution, levelset_padding=c.clone.levelset_padding,
                                 measure_vectors=c.clone.measure_vectors),
             seed=c.seed, output=c.output, workers=c.clone.workers, scheduler=c.clone.scheduler, store_meshes=c.clone.store_meshes,

@@ -11,6 +11,7 @@ import yaml
 
 from shapeclone import config
 from shapeclone.cloning import CloneSettings, Cloner
+from shapeclone.errors import InputError
 from shapeclone.io.store import read_shapes
 from shapeclone.pipeline import Pipeline
 
@@ -178,6 +179,43 @@ def test_require_polish_target_keeps_only_clones_that_reached_it(parents):
     tol = s["polisher"].params.tolerance
     for c in res.population.shapes:
         assert abs(c.meta["descriptors"]["roundness"] - c.meta["targets"]["roundness"]) <= tol + 1e-9
+
+
+def test_unreached_patience_keeps_the_nearest_miss_that_passed_every_check(parents):
+    """With require_polish_target and unreached_patience = 3 on the bundled scan (a quarter of its
+    raw clones are rounder than their roundness targets): no target set is given up; a clone
+    kept unreached passed every check, missed its target by more than the polisher's tolerance
+    (its recorded gap is exactly |roundness - target|), and its target set had at least 3
+    misses; the others reached their targets; the counts stay attempts - 1 rejections per clone."""
+    run, pop = parents
+    s = config.validate(run.raw).stages
+    settings = CloneSettings(count=8, require_polish_target=True, unreached_patience=3, attempts_per_target=40,
+                             max_attempts_per_clone=40)
+    res = Cloner(s["sampler"], s["embryo"], s["polisher"], s["quality_controls"], s["descriptors"],
+                 settings).fit(pop).clone(8, seed=8, progress=False)
+    tol = s["polisher"].params.tolerance
+    table = res.targets_table()
+    kept = [c for c in res.population.shapes if not c.meta["polish_reached"]]
+    assert kept, "this seed is chosen so that some targets cannot be reached"
+    assert res.polish_unreached == len(kept)
+    for c in res.population.shapes:
+        index = int(c.meta["id"].split("-")[1])
+        rows = [r for r in table if r["clone"] == index]
+        # one target set per clone: nothing was redrawn
+        assert len({r["roundness"] for r in rows}) == 1
+        assert [r["outcome"] for r in rows].count("accepted") == 1 and len(rows) == c.meta["attempts"]
+        gap = abs(c.meta["descriptors"]["roundness"] - c.meta["targets"]["roundness"])
+        assert c.meta["polish_gap"] == pytest.approx(gap, abs=1e-12)
+        misses = [r for r in rows if r["outcome"] == "polish target unreached"]
+        if c.meta["polish_reached"]:
+            assert gap <= tol + 1e-9
+        else:
+            # three misses or more, the last of them the accepted attempt (its record replaced)
+            assert gap > tol and len(misses) >= 2
+            assert all(q.check(c, c.meta["targets"], np.random.default_rng(0)).accepted for q in s["quality_controls"])
+    assert sum(res.rejections.values()) == res.attempts - len(res.population)
+    with pytest.raises(InputError, match="unreached_patience = 5 must be between 0"):
+        CloneSettings(attempts_per_target=4, unreached_patience=5)
 
 
 def test_a_descriptor_check_from_the_config_keeps_every_target_it_draws(parents):

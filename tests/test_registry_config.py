@@ -81,6 +81,19 @@ def test_validation_errors_name_the_path(override, message):
     assert message in exc.value.problems
 
 
+def test_unreached_patience_travels_from_the_config_and_is_bounded_by_one_target_set():
+    from shapeclone.pipeline import Pipeline
+
+    run = validate(apply_overrides(_default(), ["clone.require_polish_target=true", "clone.attempts_per_target=10",
+                                                "clone.unreached_patience=3"]))
+    settings = Pipeline.from_config(run, progress=False).clone_settings
+    assert (settings.require_polish_target, settings.attempts_per_target, settings.unreached_patience) == (True, 10, 3)
+    with pytest.raises(ConfigError) as exc:
+        validate(apply_overrides(_default(), ["clone.unreached_patience=3"]))
+    assert any(p.startswith("clone: ") and "unreached_patience = 3" in p and "attempts_per_target = 1" in p
+               for p in exc.value.problems)
+
+
 def test_cli_bad_config_exits_2_and_writes_nothing(tmp_path):
     cfg = _default()
     cfg["output"] = str(tmp_path / "out")

@@ -44,8 +44,9 @@ class LaplacianPolisher(Polisher):
     measured (nearest the V/A and diameter targets first) and the first one within that margin is
     polished instead; when all are rounder, the sharpest is kept if it is nearer the target than
     the raw clone. A target still below, or above the roundness at ``max_time``, is not reached:
-    the nearest end is returned with ``reached=False`` and the gap in the message. No target
-    roundness: returned unchanged.
+    the nearest end is returned with ``reached=False`` and the gap in the message (and in
+    ``PolishResult.gap``, |roundness - target|, for every result). No target roundness: returned
+    unchanged.
     When the embryo left sibling surfaces (``shape.alternatives``) and ``reselect`` is on, all of
     them are smoothed by the found time (one matrix product) and the one nearest the V/A and
     equivalent-diameter targets is returned, its roundness re-measured (one more evaluation).
@@ -199,6 +200,13 @@ class LaplacianPolisher(Polisher):
         return None
 
     def polish(self, shape: Shape, targets: Mapping[str, float], rng: np.random.Generator) -> PolishResult:
+        res = self._polish(shape, targets)
+        col = self.params.target_column
+        if col in targets and col in res.measured:
+            res.gap = abs(float(res.measured[col]) - float(targets[col]))
+        return res
+
+    def _polish(self, shape: Shape, targets: Mapping[str, float]) -> PolishResult:
         col = self.params.target_column
         if col not in targets:
             return PolishResult(shape, True, 0, {}, f"no {col!r} target: not polished")
