@@ -62,8 +62,10 @@ def synthetic_parents(n: int, seed: int) -> Population:
     return SphericalHarmonicParticles().population(n, np.random.default_rng(seed))
 
 
-def measure(parents: Population, names=PARENT_DESCRIPTORS) -> None:
-    parents.measure([registry.create("descriptors", n, {}) for n in names])
+def measure(parents: Population, names=PARENT_DESCRIPTORS, mesh: tuple[int, int] = (28, 18)) -> None:
+    """The parents' DNA; their node radii on the ``mesh`` (azimuthal x polar) the embryo uses."""
+    zones = {"azimuthal_zones": mesh[0], "polar_zones": mesh[1]}
+    parents.measure([registry.create("descriptors", n, zones if n == "node_radii" else {}) for n in names])
 
 
 def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: float = 0.01, count: int = 100,
@@ -75,8 +77,8 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
           match_volume_surface: bool = True, max_detail_gain: float | None = None, detail_modes: int | None = None,
           polish_params: dict | None = None, radius_frame: str | None = None, sampler_params: dict | None = None,
           embryo_params: dict | None = None, checks: list[tuple[str, float]] | None = None,
-          max_attempts_per_clone: int = 1000) -> Cloner:
-    """28 x (18 + 2) embryo, 45³ level sets, V/A QC at ``tolerance`` (thesis: 1 %). With ``prune``
+          max_attempts_per_clone: int = 1000, unreached_patience: int = 0, mesh: tuple[int, int] = (28, 18)) -> Cloner:
+    """The embryo on ``mesh`` (default 28 x (18 + 2)), 45³ level sets, V/A QC at ``tolerance`` (thesis: 1 %). With ``prune``
     (off, as the polisher's default) and the QC in mode='target' the polisher stops clones whose
     V/A cannot pass that QC (``volume_surface_tolerance``; rare verdict changes, see
     tests/test_polish_qc.py). ``baseline``:
@@ -112,14 +114,15 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
     s_params.update(sampler_params or {})
     return Cloner(
         registry.create("samplers", sampler, s_params),
-        registry.create("embryos", "spherical_mesh", {"azimuthal_zones": 28, "polar_zones": 18, "radii_mode": radii_mode,
+        registry.create("embryos", "spherical_mesh", {"azimuthal_zones": mesh[0], "polar_zones": mesh[1], "radii_mode": radii_mode,
                                                       "candidates": candidates, **embryo_extra}),
         registry.create("polishers", "laplacian", polish),
         [registry.create("quality_controls", "volume_surface", {"tolerance": tolerance, "mode": qc_mode})] +
         [registry.create("quality_controls", "descriptor", {"descriptor": d, "tolerance": tol}) for d, tol in checks or ()],
         [registry.create("descriptors", n, {}) for n in CLONE_DESCRIPTORS],
         CloneSettings(count=count, max_attempts_per_clone=max_attempts_per_clone, levelset_resolution=45, levelset_padding=2,
-                      attempts_per_target=attempts_per_target, require_polish_target=require_polish_target),
+                      attempts_per_target=attempts_per_target, require_polish_target=require_polish_target,
+                      unreached_patience=unreached_patience),
     )
 
 
@@ -281,7 +284,7 @@ def floor_table(parents: Population, rebuilt: Population) -> dict:
 def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
     t = time.perf_counter()
     parents = at_clone_resolution(parents)
-    measure(parents)
+    measure(parents, mesh=args.mesh)
     t_measure = time.perf_counter() - t
     cl = chain(args.sampler, args.qc_mode, args.tolerance, n_clones, prune=args.prune, baseline=args.baseline,
                candidates=args.candidates, condition_bandwidth=args.condition_bandwidth,
@@ -294,7 +297,8 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
                detail_modes=args.detail_modes, polish_params=dict(args.polish_param),
                radius_frame=args.radius_frame, sampler_params=dict(args.sampler_param),
                embryo_params=dict(args.embryo_param), checks=args.check,
-               max_attempts_per_clone=args.max_attempts_per_clone).fit(parents)
+               max_attempts_per_clone=args.max_attempts_per_clone,
+               unreached_patience=args.unreached_patience, mesh=args.mesh).fit(parents)
     if args.acceptance_attempts:
         acc = acceptance_by_target(cl, args.acceptance_attempts, args.seed)
         print(f"\n== {name}: acceptance by target quartile ({args.acceptance_attempts} attempts) ==")
@@ -363,6 +367,11 @@ def main() -> None:
                     "new targets are drawn (clone.attempts_per_target; 1 = the thesis)")
     ap.add_argument("--require-polish-target", action="store_true", help="reject clones whose polish missed its target "
                     "(clone.require_polish_target)")
+    ap.add_argument("--mesh", type=lambda v: tuple(int(x) for x in v.lower().split("x")), default=(28, 18), metavar="AxP",
+                    help="the embryo's spherical mesh, azimuthal x polar zones (default 28x18, the thesis's); the parents' node "
+                    "radii are measured on it")
+    ap.add_argument("--unreached-patience", type=int, default=0, help="with --require-polish-target: after this many misses "
+                    "on one target set keep the nearest that passed the checks (clone.unreached_patience; 0 = off)")
     ap.add_argument("--copula-columns", nargs="+", default=None, help="gaussian_copula columns (default: the sampler's)")
     ap.add_argument("--check", nargs=2, action="append", default=[], metavar=("DESCRIPTOR", "TOLERANCE"),
                     help="a descriptor quality control on the clone's own target (relative tolerance; the sampler must "
@@ -382,7 +391,7 @@ def main() -> None:
     args.check = [(d, float(t)) for d, t in args.check]
     rng = np.random.default_rng(args.seed)
     out: dict = {"config_sampler": args.sampler, "config_qc_mode": args.qc_mode, "config_qc_tolerance": args.tolerance,
-                 "config_mesh": "28x(18+2)", "config_levelset_resolution": 45, "config_seed": args.seed,
+                 "config_mesh": f"{args.mesh[0]}x({args.mesh[1]}+2)", "config_levelset_resolution": 45, "config_seed": args.seed,
                  "config_resamples": args.resamples, "config_workers": args.workers,
                  "config_polisher_prune": args.prune, "config_polisher_match_volume_surface": not args.no_match_volume_surface,
                  "config_polisher_max_detail_gain": args.max_detail_gain, "config_polisher_params": dict(args.polish_param), "config_sampler_params": dict(args.sampler_param), "config_embryo_params": dict(args.embryo_param), "config_polisher_detail_modes": args.detail_modes, "config_baseline": args.baseline,
@@ -391,7 +400,8 @@ def main() -> None:
                  "config_condition_prior_parents": args.condition_prior_parents,
                  "config_condition_min_parents": args.condition_min_parents,
                  "config_condition_bandwidth_select": args.condition_bandwidth_select, "config_attempts_per_target": args.attempts_per_target,
-                 "config_require_polish_target": args.require_polish_target, "config_copula_columns": args.copula_columns,
+                 "config_require_polish_target": args.require_polish_target,
+                 "config_unreached_patience": args.unreached_patience, "config_copula_columns": args.copula_columns,
                  "config_checks": [f"{d} {t:g}" for d, t in args.check], "config_max_attempts_per_clone": args.max_attempts_per_clone,
                  **machine()}
     cases = {}
