@@ -1,0 +1,62 @@
+# The chain that came nearest the issue's large-population targets on synthetic parents (docs/cloning.md,
+# "Accuracy against time: a tight polish that keeps every target"), set up for the bundled scan:
+#   shapeclone run examples/snow-accurate.yaml
+# It trades time for accuracy (on synthetic parents 1.2 s per clone against the default's 31 ms).
+# Every sampled target set is kept (a rejection regrows the shape for the same targets), each
+# clone's convexity is within 1 % of its target (0.2 % on the synthetic parents; snow's convexity
+# spreads twenty times wider, so most attempts would fail it) and its roundness within 0.005,
+# except targets no candidate reaches in 20 tries, which keep their nearest miss.
+name: snow-accurate
+seed: 20180501
+output: shapeclone-results/snow-accurate
+steps: [extract, clone, compare]
+
+parents:
+  name: xrct                 # no path: the bundled snow.tif
+  voxel_size: 1.0
+  length_unit: voxel
+
+descriptors:
+  - principal_lengths
+  - equivalent_ellipsoid
+  - volume_surface
+  - diameters
+  - convexity
+  - star_shapedness
+  - roundness
+  - {name: node_radii, azimuthal_zones: 40, polar_zones: 26}   # the embryo's mesh, below
+
+sampler:
+  name: gaussian_copula
+  bandwidth: 0.5
+  columns: [c, elongation, flatness, roundness, volume_surface_ratio, equivalent_diameter, convexity]
+
+embryo:
+  name: spherical_mesh
+  azimuthal_zones: 40        # finer than the thesis's 28 x 18: the mesh rounds elongated grains less
+  polar_zones: 26
+
+polisher:
+  name: laplacian
+  tolerance: 0.005           # roundness within 0.005 of its target (default 0.02)
+  max_evaluations: 10
+  sharpen_above: 0           # look for a sharper sibling whenever the raw clone is rounder than its target
+  sharper_siblings: 8
+
+quality_control:
+  - {name: volume_surface, tolerance: 0.01}
+  - {name: descriptor, descriptor: convexity, tolerance: 0.01}
+
+clone:
+  count: 100
+  workers: 2
+  attempts_per_target: 200   # regrow for the same targets
+  max_attempts_per_clone: 2000
+  require_polish_target: true
+  unreached_patience: 20     # after 20 misses keep the nearest that passed every check
+  levelset_resolution: 45
+  levelset_padding: 2
+
+report:
+  enabled: true
+  gallery: 5
