@@ -33,10 +33,18 @@ class CloneSettings:
     measure_vectors: bool = False
 
     def __post_init__(self) -> None:
-        if self.unreached_patience < 0 or self.unreached_patience > self.attempts_per_target:
-            raise InputError(f"clone.unreached_patience = {self.unreached_patience} must be between 0 (off) and "
-                             f"clone.attempts_per_target = {self.attempts_per_target}: the misses it counts are those of one "
-                             f"target set")
+        problem = unreached_patience_problem(self.unreached_patience, self.attempts_per_target)
+        if problem:
+            raise InputError(f"clone.{problem}")
+
+
+def unreached_patience_problem(patience: int, attempts_per_target: int) -> str | None:
+    """What is wrong with ``unreached_patience`` for this ``attempts_per_target`` (None: nothing);
+    the one rule behind CloneSettings and the config's clone section."""
+    if 0 <= patience <= attempts_per_target:
+        return None
+    return (f"unreached_patience = {patience} must be between 0 (off) and attempts_per_target = {attempts_per_target}: "
+            f"the misses it counts are those of one target set")
 
 
 @dataclass
@@ -167,9 +175,10 @@ class Cloner:
                         # cannot reach (elongated sharp ones) and biases the other columns: after
                         # ``patience`` misses, keep the nearest of them that passed every check
                         unreached_tries += 1
-                        verdicts = [qc.check(shape, targets, rng) for qc in self.quality_controls]
-                        if all(v.accepted for v in verdicts) and (kept is None or gap < kept[0]):
-                            kept = (gap, shape, polish, verdicts)
+                        if kept is None or gap < kept[0]:  # a miss no nearer than the kept one needs no checks
+                            verdicts = [qc.check(shape, targets, rng) for qc in self.quality_controls]
+                            if all(v.accepted for v in verdicts):
+                                kept = (gap, shape, polish, verdicts)
                         if unreached_tries < patience or kept is None:
                             continue
                         gap, shape, polish, verdicts = kept

@@ -15,6 +15,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from . import registry
+from .cloning import unreached_patience_problem
 from .errors import ConfigError
 
 STEPS = ("extract", "clone", "compare", "simulate")
@@ -47,9 +48,9 @@ class CloneSection(_Strict):
 
     @model_validator(mode="after")
     def _patience_within_one_target_set(self) -> "CloneSection":
-        if self.unreached_patience > self.attempts_per_target:
-            raise ValueError(f"unreached_patience = {self.unreached_patience} counts the misses of one target set, so it must "
-                             f"be at most attempts_per_target = {self.attempts_per_target}")
+        problem = unreached_patience_problem(self.unreached_patience, self.attempts_per_target)
+        if problem:
+            raise ValueError(problem)
         return self
 
 
