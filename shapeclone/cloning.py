@@ -28,12 +28,14 @@ class CloneSettings:
     attempts_per_target: int = 1
     require_polish_target: bool = False
     unreached_patience: int = 0
+    exhausted_targets: str = "redraw"
     levelset_resolution: int = 45
     levelset_padding: int = 2
     measure_vectors: bool = False
 
     def __post_init__(self) -> None:
-        problem = unreached_patience_problem(self.unreached_patience, self.attempts_per_target)
+        problem = (unreached_patience_problem(self.unreached_patience, self.attempts_per_target)
+                   or exhausted_targets_problem(self.exhausted_targets, self.attempts_per_target))
         if problem:
             raise InputError(f"clone.{problem}")
 
@@ -45,6 +47,20 @@ def unreached_patience_problem(patience: int, attempts_per_target: int) -> str |
         return None
     return (f"unreached_patience = {patience} must be between 0 (off) and attempts_per_target = {attempts_per_target}: "
             f"the misses it counts are those of one target set")
+
+
+EXHAUSTED_TARGETS = ("redraw", "keep_nearest")
+
+
+def exhausted_targets_problem(mode: str, attempts_per_target: int) -> str | None:
+    """What is wrong with ``exhausted_targets`` for this ``attempts_per_target`` (None: nothing);
+    shared by CloneSettings and the config's clone section."""
+    if mode not in EXHAUSTED_TARGETS:
+        return f"exhausted_targets = {mode!r} must be one of {list(EXHAUSTED_TARGETS)}"
+    if mode == "keep_nearest" and attempts_per_target < 2:
+        return (f"exhausted_targets = 'keep_nearest' needs attempts_per_target >= 2 (it is {attempts_per_target}): with one "
+                f"attempt per target set it would keep every rejected clone, i.e. switch the quality controls off")
+    return None
 
 
 @dataclass
@@ -71,6 +87,7 @@ class CloneRun:
     polish_unreached: int = 0
     rejected_targets: list[dict[str, Any]] = field(default_factory=list)
     accepted_targets: list[dict[str, Any]] = field(default_factory=list)
+    kept_nearest: int = 0  # clones kept at their target set's nearest rejected attempt (exhausted_targets)
 
     def targets_table(self) -> list[dict[str, Any]]:
         """Every sampled target set, one row per attempt: ``clone`` (index), ``attempt``,
@@ -97,6 +114,7 @@ class CloneRun:
             "clones_per_second": n / self.seconds if self.seconds > 0 else float("inf"),
             "sampler_acceptance": self.sampler_acceptance,
             "polish_target_unreached": self.polish_unreached,
+            "kept_nearest": self.kept_nearest,
         }
 
 
@@ -143,19 +161,55 @@ class Cloner:
         rejected: list[dict[str, Any]] = []
         targets: dict[str, float] = {}
 
-        def reject(reason: str, attempt: int) -> None:
-            rejections[reason] += 1
+        counted: list[str] = []  # the rejection reasons counted for the latest attempt
+
+        def reject(reason: str, attempt: int, also: Sequence[str] = ()) -> None:
+            counted[:] = [reason, *also]
+            for r in counted:
+                rejections[r] += 1
             rejected.append({"clone": index, "attempt": attempt, "outcome": reason, **targets})
 
+        def unreject() -> None:
+            """The latest attempt's rejection is replaced by the accepted clone (kept from this
+            attempt or an earlier one of its target set): attempts - 1 rejections, as for any clone."""
+            for r in counted:
+                rejections[r] -= 1
+                if not rejections[r]:
+                    del rejections[r]
+            rejected.pop()
+
+        apt = self.settings.attempts_per_target
         patience = self.settings.unreached_patience if self.settings.require_polish_target else 0
+        keep_nearest = self.settings.exhausted_targets == "keep_nearest"
         kept: tuple | None = None  # with patience: the nearest unreached polish of this target set that passed every check
+        # with keep_nearest: (worst excess, shape, polish, verdicts, reached, gap) of the attempt of this
+        # target set that missed its checks by the least (worst check error over its tolerance)
+        nearest: tuple | None = None
         unreached_tries = 0
+
+        def exhausted(attempt: int) -> CloneOutcome | None:
+            """With keep_nearest, at the last attempt of a target set none of whose attempts passed:
+            its nearest attempt accepted (the patience's kept polish miss first: it passed every
+            check). Why: redrawing drops the targets the chain reaches least often, and they are
+            not random (on 2000 synthetic parents with a 0.2 % convexity check, 5 % of the least
+            convex quarter: the accepted targets' convexity mean moved +0.014 %, half its band)."""
+            if not keep_nearest or attempt % apt != 0 or (kept is None and nearest is None):
+                return None
+            unreject()
+            if kept is not None:
+                gap, shape, polish, verdicts = kept
+                return self._accepted(index, seed, shape, targets, polish, verdicts, False, gap, attempt, rejections,
+                                      rejected, t0)
+            _, shape, polish, verdicts, reached, gap = nearest
+            return self._accepted(index, seed, shape, targets, polish, verdicts, reached, gap, attempt, rejections,
+                                  rejected, t0, kept_nearest=True)
+
         for attempt in range(1, self.settings.max_attempts_per_clone + 1):
             # new targets every ``attempts_per_target`` attempts: between draws a rejection only
             # replaces the shape, so the checks cannot favour targets that are easy to pass
-            if (attempt - 1) % self.settings.attempts_per_target == 0:
+            if (attempt - 1) % apt == 0:
                 targets = {k: float(np.asarray(v).ravel()[0]) for k, v in self.sampler.sample(1, rng).items()}
-                kept, unreached_tries = None, 0
+                kept, nearest, unreached_tries = None, None, 0
             try:
                 shape = self.embryo.grow(targets, rng)
                 reached = True
@@ -170,6 +224,8 @@ class Cloner:
                         # the clones' roundness upwards; grow another one instead
                         reject("polish target unreached", attempt)
                         if not patience:
+                            if (out := exhausted(attempt)) is not None:
+                                return out
                             continue
                         # ... but drawing new targets after that drops the targets the embryo
                         # cannot reach (elongated sharp ones) and biases the other columns: after
@@ -180,25 +236,30 @@ class Cloner:
                             if all(v.accepted for v in verdicts):
                                 kept = (gap, shape, polish, verdicts)
                         if unreached_tries < patience or kept is None:
+                            if (out := exhausted(attempt)) is not None:
+                                return out
                             continue
                         gap, shape, polish, verdicts = kept
-                        # this attempt's rejection is replaced by the accepted clone (kept from this
-                        # attempt or an earlier one): attempts - 1 rejections, as for any clone
-                        rejections["polish target unreached"] -= 1
-                        if not rejections["polish target unreached"]:
-                            del rejections["polish target unreached"]
-                        rejected.pop()
+                        unreject()
                         return self._accepted(index, seed, shape, targets, polish, verdicts, False, gap, attempt,
                                               rejections, rejected, t0)
             except ShapeError as exc:  # a degenerate embryo is a rejected candidate, not a crash
                 reject(f"invalid shape: {type(exc).__name__}", attempt)
+                if (out := exhausted(attempt)) is not None:
+                    return out
                 continue
             verdicts = [qc.check(shape, targets, rng) for qc in self.quality_controls]
             failed = [v for v in verdicts if not v.accepted]
             if failed:
-                for v in failed[1:]:
-                    rejections[v.check] += 1
-                reject(failed[0].check, attempt)  # the record names the first failed check
+                # the record names the first failed check; every failed check is counted
+                reject(failed[0].check, attempt, [v.check for v in failed[1:]])
+                if keep_nearest:
+                    # a check that does not report its excess (nan) never lets its clone be kept
+                    worst = max(float(v.excess) if np.isfinite(v.excess) else np.inf for v in failed)
+                    if np.isfinite(worst) and (nearest is None or worst < nearest[0]):
+                        nearest = (worst, shape, polish, verdicts, bool(reached), gap)
+                if (out := exhausted(attempt)) is not None:
+                    return out
                 continue
             return self._accepted(index, seed, shape, targets, polish, verdicts, bool(reached), gap, attempt, rejections,
                                   rejected, t0)
@@ -207,7 +268,7 @@ class Cloner:
 
     def _accepted(self, index: int, seed: np.random.SeedSequence, shape: Shape, targets: dict[str, float],
                   polish: dict[str, float], verdicts: list, reached: bool, gap: float, attempt: int,
-                  rejections: Counter, rejected: list, t0: float) -> CloneOutcome:
+                  rejections: Counter, rejected: list, t0: float, kept_nearest: bool = False) -> CloneOutcome:
         """The accepted clone: its output level set and measured descriptors computed here (in the
         worker), its record in ``shape.meta``."""
         shape.levelset_resolution = self.settings.levelset_resolution
@@ -232,6 +293,8 @@ class Cloner:
             "polish_gap": float(gap),
             "polish": polish,  # what the polisher measured and set: e.g. roundness, diffusion_time, detail_gain
             "checks": {v.check: v.measured | {"ref_" + k: r for k, r in v.reference.items()} for v in verdicts},
+            # kept at its target set's nearest rejected attempt (clone.exhausted_targets = 'keep_nearest')
+            "kept_nearest": bool(kept_nearest),
         })
         return CloneOutcome(index, shape, attempt, dict(rejections), time.perf_counter() - t0, bool(reached), rejected)
 
@@ -246,12 +309,17 @@ class Cloner:
 
     # -- many clones ------------------------------------------------------------------------
     def iter_clones(self, n: int, seed: int | np.random.SeedSequence = 0, workers: int = 1, scheduler: str | None = None,
-                    batch_size: int = 8) -> Iterator[CloneOutcome]:
+                    batch_size: int = 8, start: int = 0) -> Iterator[CloneOutcome]:
         """Yield outcomes as they finish (order may differ between worker counts; each clone's
-        content does not)."""
+        content does not). Clones ``start`` .. ``start + n - 1``: clone i is made from child i of
+        the seed whatever ``start`` and ``n``, so runs of consecutive ranges add up to one run."""
+        if start < 0:
+            raise InputError(f"start = {start}: the first clone's index must be >= 0")
         root = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(int(seed))
-        seeds = root.spawn(n)
-        batches = [list(range(i, min(i + batch_size, n))) for i in range(0, n, batch_size)]
+        # a fresh root each time (spawn counts its children): child i is SeedSequence(entropy, spawn_key=(i,))
+        root = np.random.SeedSequence(root.entropy, spawn_key=root.spawn_key, pool_size=root.pool_size)
+        seeds = dict(zip(range(start, start + n), root.spawn(start + n)[start:]))
+        batches = [list(range(i, min(i + batch_size, start + n))) for i in range(start, start + n, batch_size)]
         if workers <= 1 and scheduler is None:
             for b in batches:
                 yield from self._batch(b, [seeds[i] for i in b])
@@ -288,18 +356,22 @@ class Cloner:
                 cluster.close()
 
     def clone(self, n: int | None = None, seed: int = 0, workers: int = 1, scheduler: str | None = None,
-              on_clone: Callable[[Shape], None] | None = None, progress: bool = True, keep_shapes: int | None = None) -> CloneRun:
+              on_clone: Callable[[Shape], None] | None = None, progress: bool = True, keep_shapes: int | None = None,
+              start: int = 0) -> CloneRun:
         """Make ``n`` accepted clones. ``on_clone`` receives each clone as it is accepted (e.g. a
         store writer). ``keep_shapes``: None keeps every clone's Shape in the returned population;
-        an integer k keeps only clones 0..k-1 (the DNA table always has every clone), so memory
-        stays flat when the clones go to a store. Raises SamplingError when a clone hits the
-        attempt bound."""
+        an integer k keeps only the first k clones (the DNA table always has every clone), so memory
+        stays flat when the clones go to a store. ``start``: the first clone's index; clones
+        ``start`` .. ``start + n - 1`` are those a run of ``start + n`` clones makes last, so a
+        population can be grown (or split over machines) in ranges. Raises SamplingError when a
+        clone hits the attempt bound."""
         n = self.settings.count if n is None else int(n)
         t0 = time.perf_counter()
         results: dict[int, Shape] = {}
         rows: dict[int, Shape] = {}  # every clone's DNA row, as a light Shape-free record
         attempts = 0
         unreached = 0
+        nearest = 0
         rejections: Counter[str] = Counter()
         rejected: list[dict[str, Any]] = []
         bar = None
@@ -308,7 +380,7 @@ class Cloner:
 
             bar = tqdm(total=n, desc="cloning", unit="clone")
         try:
-            for out in self.iter_clones(n, seed, workers, scheduler):
+            for out in self.iter_clones(n, seed, workers, scheduler, start=start):
                 attempts += out.attempts
                 rejections.update(out.rejections)
                 rejected.extend(out.rejected)
@@ -318,8 +390,9 @@ class Cloner:
                         f"clone {out.index} was rejected {out.attempts} times (clone.max_attempts_per_clone); overall acceptance rate so far "
                         f"{rate:.2%}; rejections by check: {dict(rejections)}. Loosen the quality-control tolerance or raise the bound.")
                 unreached += 0 if out.polish_reached else 1
+                nearest += 1 if out.shape.meta.get("kept_nearest") else 0
                 rows[out.index] = _DNARow(out.shape.meta)
-                if keep_shapes is None or out.index < keep_shapes:
+                if keep_shapes is None or out.index - start < keep_shapes:
                     results[out.index] = out.shape
                 if on_clone is not None:
                     on_clone(out.shape)
@@ -336,7 +409,7 @@ class Cloner:
         seconds = time.perf_counter() - t0
         accepted = [{"clone": i, "attempt": rows[i].attempts, "outcome": "accepted", **rows[i].targets} for i in sorted(rows)]
         return CloneRun(pop, attempts, dict(rejections), seconds, n / max(attempts, 1), dict(self.sampler.acceptance_rates), unreached,
-                        rejected, accepted)
+                        rejected, accepted, nearest)
 
 
 class _DNARow:

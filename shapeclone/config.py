@@ -15,7 +15,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from . import registry
-from .cloning import unreached_patience_problem
+from .cloning import EXHAUSTED_TARGETS, exhausted_targets_problem, unreached_patience_problem
 from .errors import ConfigError
 
 STEPS = ("extract", "clone", "compare", "simulate")
@@ -40,6 +40,11 @@ class CloneSection(_Strict):
                                     "target on one target set, keep the nearest of them that passed every check instead of "
                                     "growing on (0 = off: the targets the embryo cannot reach are redrawn, which biases the "
                                     "clones towards easy targets); at most attempts_per_target")
+    exhausted_targets: Literal[EXHAUSTED_TARGETS] = Field(  # type: ignore[valid-type]
+        "redraw", description="when all attempts_per_target attempts on one target set were rejected: 'redraw' new "
+        "targets (the targets the chain reaches least often are then dropped, which biases the clones), or "
+        "'keep_nearest': accept the attempt whose worst check error over its tolerance was smallest (needs "
+        "attempts_per_target >= 2)")
     levelset_resolution: int = Field(45, ge=8, le=512, description="grid points per axis of each clone's level set")
     levelset_padding: int = Field(2, ge=1, le=16, description="empty cells between the clone and the grid border")
     store_meshes: bool = Field(True, description="store each clone's mesh beside its level set")
@@ -48,7 +53,8 @@ class CloneSection(_Strict):
 
     @model_validator(mode="after")
     def _patience_within_one_target_set(self) -> "CloneSection":
-        problem = unreached_patience_problem(self.unreached_patience, self.attempts_per_target)
+        problem = (unreached_patience_problem(self.unreached_patience, self.attempts_per_target)
+                   or exhausted_targets_problem(self.exhausted_targets, self.attempts_per_target))
         if problem:
             raise ValueError(problem)
         return self

@@ -262,6 +262,9 @@ class Verdict:
     measured: dict[str, float] = field(default_factory=dict)
     reference: dict[str, float] = field(default_factory=dict)
     reason: str = ""
+    # the check's error over its tolerance (<= 1 accepts; nan: not reported); with
+    # clone.exhausted_targets = 'keep_nearest' it ranks the rejected attempts of a target set
+    excess: float = float("nan")
 
 
 @dataclass

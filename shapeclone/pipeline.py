@@ -134,7 +134,9 @@ def clone(ctx: RunContext) -> None:
     ctx.files["targets"] = str(write_targets(ctx.output / "targets.csv", run.targets_table()))
     ctx.log(f"clones: {summ['clones']} accepted of {summ['attempts']} candidates (acceptance {summ['acceptance_rate']:.1%}), "
             f"{summ['ms_per_clone']:.1f} ms per clone, {summ['clones_per_second']:.1f} clones/s with {pipe.workers} worker(s)"
-            + ("; sampler acceptance " + ", ".join(f"{k} {v:.1%}" for k, v in summ["sampler_acceptance"].items()) if summ["sampler_acceptance"] else ""))
+            + ("; sampler acceptance " + ", ".join(f"{k} {v:.1%}" for k, v in summ["sampler_acceptance"].items()) if summ["sampler_acceptance"] else "")
+            + (f"; {summ['polish_target_unreached']} kept with their polish target unreached" if summ["polish_target_unreached"] else "")
+            + (f"; {summ['kept_nearest']} kept at their target set's nearest miss" if summ["kept_nearest"] else ""))
 
 
 def compare_stage(ctx: RunContext) -> None:
@@ -224,6 +226,7 @@ class Pipeline:
                                 attempts_per_target=c.clone.attempts_per_target,
                                 require_polish_target=c.clone.require_polish_target,
                                 unreached_patience=c.clone.unreached_patience,
+                                exhausted_targets=c.clone.exhausted_targets,
                                 levelset_resolution=c.clone.levelset_resolution, levelset_padding=c.clone.levelset_padding,
                                 measure_vectors=c.clone.measure_vectors),
             seed=c.seed, output=c.output, workers=c.clone.workers, scheduler=c.clone.scheduler, store_meshes=c.clone.store_meshes,

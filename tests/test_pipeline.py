@@ -47,6 +47,27 @@ def test_same_seed_same_clones_whatever_the_workers(parents):
     assert not np.array_equal(other.population.shapes[0].mesh.vertices, one.population.shapes[0].mesh.vertices)
 
 
+def test_a_range_of_clones_is_the_same_as_those_of_the_whole_run(parents):
+    """clone(n, start=k) makes clones k .. k+n-1 exactly as a run of k+n clones does (child i of
+    the seed for clone i), so a population can be grown or split over machines in ranges; the
+    same SeedSequence object gives the same clones twice."""
+    run, pop = parents
+    cl = _cloner(run).fit(pop)
+    whole = cl.clone(3, seed=99, progress=False)
+    tail = cl.clone(2, seed=99, progress=False, start=1, keep_shapes=1)
+    assert [c.meta["id"] for c in tail.population.shapes] == ["clone-000001"]
+    assert tail.population.dna.ids == whole.population.dna.ids[1:]
+    for a, b in zip(whole.population.shapes[1:], tail.population.shapes):
+        assert np.array_equal(a.mesh.vertices, b.mesh.vertices)
+        assert a.meta["descriptors"] == b.meta["descriptors"]
+    root = np.random.SeedSequence(99)
+    first, again = (cl.clone(1, seed=root, progress=False).population.shapes[0] for _ in range(2))
+    assert np.array_equal(first.mesh.vertices, again.mesh.vertices)
+    assert np.array_equal(first.mesh.vertices, whole.population.shapes[0].mesh.vertices)
+    with pytest.raises(InputError, match="start = -1"):
+        next(cl.iter_clones(1, seed=99, start=-1))
+
+
 def test_yaml_run_writes_store_tables_and_report(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.run([sys.executable, "-m", "shapeclone", "run", "--no-progress", "--set", f"output={out}", *sum((["--set", f] for f in FAST), [])],
@@ -216,6 +237,67 @@ def test_unreached_patience_keeps_the_nearest_miss_that_passed_every_check(paren
     assert sum(res.rejections.values()) == res.attempts - len(res.population)
     with pytest.raises(InputError, match="unreached_patience = 5 must be between 0"):
         CloneSettings(attempts_per_target=4, unreached_patience=5)
+
+
+def test_keep_nearest_accepts_the_attempt_that_missed_its_checks_by_the_least(parents):
+    """clone.exhausted_targets = 'keep_nearest' on the bundled scan, with a convexity check too
+    tight to pass often (0.02 %) and 5 attempts per target set: every clone is made from its
+    first target set; a clone kept at its nearest miss took all 5 attempts and is the one whose
+    worst check error over its tolerance (recorded by the real checks, wrapped to log each
+    verdict) was the smallest of its attempts; the counts of rejections are those of the other
+    4 attempts, check by check."""
+    from grains.quality.checks import DescriptorCheck, VolumeSurfaceCheck
+
+    run, pop = parents
+    log: list = []
+
+    class Logged:  # the real check, with each verdict logged
+        def check(self, shape, targets, rng):
+            verdict = super().check(shape, targets, rng)
+            log.append(verdict)
+            return verdict
+
+    class LoggedVolumeSurface(Logged, VolumeSurfaceCheck):
+        pass
+
+    class LoggedDescriptor(Logged, DescriptorCheck):
+        pass
+
+    raw = json.loads(json.dumps(run.raw))
+    raw["sampler"]["columns"] = ["c", "elongation", "flatness", "roundness", "volume_surface_ratio", "equivalent_diameter",
+                                 "convexity"]
+    s = config.validate(raw).stages
+    checks = [LoggedVolumeSurface(tolerance=0.03), LoggedDescriptor(descriptor="convexity", tolerance=0.0002)]
+    settings = CloneSettings(count=6, attempts_per_target=5, max_attempts_per_clone=5, exhausted_targets="keep_nearest")
+    cl = Cloner(s["sampler"], s["embryo"], s["polisher"], checks, s["descriptors"], settings).fit(pop)
+    seeds = np.random.SeedSequence(5).spawn(6)
+    kept = 0
+    for i, seed in enumerate(seeds):
+        log.clear()
+        out = cl.clone_one(i, seed)
+        assert out.shape is not None, "keep_nearest never gives a target set up while a rejected attempt is at hand"
+        meta = out.shape.meta
+        attempts = [log[k:k + 2] for k in range(0, len(log), 2)]  # each attempt: the V/A check, then convexity
+        assert len(attempts) == meta["attempts"] == len(out.rejected) + 1
+        assert len({r["convexity"] for r in out.rejected} | {meta["targets"]["convexity"]}) == 1
+        worst = [max(v.excess for v in a if not v.accepted) if not all(v.accepted for v in a) else 0.0 for a in attempts]
+        if not meta["kept_nearest"]:
+            assert worst[-1] == 0.0 and all(w > 0 for w in worst[:-1])
+            continue
+        kept += 1
+        assert meta["attempts"] == 5 and min(worst) > 1.0
+        best = int(np.argmin(worst))
+        got = meta["checks"]["descriptor:convexity"]
+        assert got["error"] == attempts[best][1].measured["error"]
+        assert got["error"] / 0.0002 == pytest.approx(attempts[best][1].excess, rel=1e-12)
+        counted = {}
+        for a in attempts[:-1]:  # the last attempt's rejection is replaced by the kept clone
+            for v in a:
+                counted[v.check] = counted.get(v.check, 0) + (not v.accepted)
+        assert out.rejections == {k: n for k, n in counted.items() if n}
+    assert kept >= 3, "at 0.02 % most target sets miss 5 times"
+    with pytest.raises(InputError, match="keep_nearest' needs attempts_per_target >= 2"):
+        CloneSettings(exhausted_targets="keep_nearest")
 
 
 def test_a_descriptor_check_from_the_config_keeps_every_target_it_draws(parents):

@@ -94,6 +94,19 @@ def test_unreached_patience_travels_from_the_config_and_is_bounded_by_one_target
                for p in exc.value.problems)
 
 
+def test_exhausted_targets_travels_from_the_config_and_needs_two_attempts_per_target():
+    from shapeclone.pipeline import Pipeline
+
+    run = validate(apply_overrides(_default(), ["clone.attempts_per_target=10", "clone.exhausted_targets=keep_nearest"]))
+    assert Pipeline.from_config(run, progress=False).clone_settings.exhausted_targets == "keep_nearest"
+    with pytest.raises(ConfigError) as exc:
+        validate(apply_overrides(_default(), ["clone.exhausted_targets=keep_nearest"]))
+    assert any(p.startswith("clone: ") and "attempts_per_target >= 2 (it is 1)" in p for p in exc.value.problems)
+    with pytest.raises(ConfigError) as exc:
+        validate(apply_overrides(_default(), ["clone.exhausted_targets=nearest"]))
+    assert any("clone.exhausted_targets" in p and "keep_nearest" in p for p in exc.value.problems)
+
+
 def test_cli_bad_config_exits_2_and_writes_nothing(tmp_path):
     cfg = _default()
     cfg["output"] = str(tmp_path / "out")

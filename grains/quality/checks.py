@@ -51,7 +51,7 @@ class _ReferenceCheck(QualityControl):
         ok = err <= self.params.tolerance
         reason = "" if ok else f"{self.column} {value:.5g} is {err:.2%} from the reference {ref:.5g} (tolerance {self.params.tolerance:.2%})"
         return Verdict(ok, self.name or type(self).__name__, {self.column: value, "relative_error": err} | extra,
-                       {self.column: ref}, reason)
+                       {self.column: ref}, reason, excess=err / self.params.tolerance)
 
 
 class VolumeSurfaceCheck(_ReferenceCheck):
@@ -148,4 +148,5 @@ class DescriptorCheck(QualityControl):
         unit = "relative" if self.params.relative else "absolute"
         reason = "" if ok else f"{col} {value:.5g} is {err:.3g} ({unit}) from its target {ref:.5g} (tolerance {self.params.tolerance:.3g})"
         # named by its column too: several descriptor checks report (and count rejections) apart
-        return Verdict(ok, f"{self.name or 'descriptor'}:{col}", {col: value, "error": err}, {col: ref}, reason)
+        return Verdict(ok, f"{self.name or 'descriptor'}:{col}", {col: value, "error": err}, {col: ref}, reason,
+                       excess=err / self.params.tolerance)
