@@ -14,6 +14,9 @@ sizes (two samples of the same *population*: the band the issue states, ~±1.0 %
 Parents are measured on the clones' 45³ grid (see at_clone_resolution).
 Run (full): nice .venv/bin/python benchmarks/clone_accuracy.py --synthetic-parents 2000 --clones 10000
 Run (small): nice .venv/bin/python benchmarks/clone_accuracy.py --snow-clones 90 --synthetic-parents 200 --clones 200
+In ranges (a population too large for one sitting): the same switches with ``--clones N --first-clone K
+--save-clones benchmarks/results/ranges`` per range (clones K .. K+N-1 are those of one run of K+N),
+then ``--merge benchmarks/results/ranges/synthetic_clones_*.csv`` for the figures of them all.
 """
 from __future__ import annotations
 
@@ -77,7 +80,8 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
           match_volume_surface: bool = True, max_detail_gain: float | None = None, detail_modes: int | None = None,
           polish_params: dict | None = None, radius_frame: str | None = None, sampler_params: dict | None = None,
           embryo_params: dict | None = None, checks: list[tuple[str, float]] | None = None,
-          max_attempts_per_clone: int = 1000, unreached_patience: int = 0, mesh: tuple[int, int] = (28, 18)) -> Cloner:
+          max_attempts_per_clone: int = 1000, unreached_patience: int = 0, mesh: tuple[int, int] = (28, 18),
+          exhausted_targets: str = "redraw") -> Cloner:
     """The embryo on ``mesh`` (default 28 x (18 + 2)), 45³ level sets, V/A QC at ``tolerance`` (thesis: 1 %). With ``prune``
     (off, as the polisher's default) and the QC in mode='target' the polisher stops clones whose
     V/A cannot pass that QC (``volume_surface_tolerance``; rare verdict changes, see
@@ -122,7 +126,7 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
         [registry.create("descriptors", n, {}) for n in CLONE_DESCRIPTORS],
         CloneSettings(count=count, max_attempts_per_clone=max_attempts_per_clone, levelset_resolution=45, levelset_padding=2,
                       attempts_per_target=attempts_per_target, require_polish_target=require_polish_target,
-                      unreached_patience=unreached_patience),
+                      unreached_patience=unreached_patience, exhausted_targets=exhausted_targets),
     )
 
 
@@ -281,11 +285,109 @@ def floor_table(parents: Population, rebuilt: Population) -> dict:
     return out
 
 
+def signed_check_errors(clones: Population) -> dict[str, dict[str, float]]:
+    """Per descriptor check, the accepted clones' signed relative error (value / target - 1) in %:
+    mean (a check window the attempts fill unevenly biases the clones by it), its standard error,
+    and its correlation with each clone's roundness (it adds to that correlation)."""
+    out: dict[str, dict[str, float]] = {}
+    names = {k for s in clones.shapes for k in s.meta.get("checks", {}) if k.startswith("descriptor:")}
+    for name in sorted(names):
+        col = name.split(":", 1)[1]
+        rows = [(s.meta["checks"][name][col], s.meta["checks"][name]["ref_" + col], s.meta["descriptors"].get("roundness", np.nan))
+                for s in clones.shapes if name in s.meta.get("checks", {})]
+        v, ref, rnd = np.array(rows).T
+        e = 100.0 * (v / ref - 1.0)
+        out[col] = {"signed_error_mean_pct": float(e.mean()), "signed_error_se_pct": float(e.std(ddof=1) / np.sqrt(len(e))),
+                    "signed_error_corr_roundness": float(np.corrcoef(e, rnd)[0, 1]) if np.all(np.isfinite(rnd)) else float("nan")}
+        print(f"check {name}: clones' signed error {out[col]['signed_error_mean_pct']:+.4f} % "
+              f"(se {out[col]['signed_error_se_pct']:.4f}), its correlation with roundness "
+              f"{out[col]['signed_error_corr_roundness']:+.3f}")
+    return out
+
+
+# -- clones in ranges: a population too large for one session, grown range by range ---------
+def package_versions() -> dict[str, str]:
+    from importlib.metadata import version
+
+    return {p: version(p) for p in ("numpy", "scipy", "trimesh", "numba", "manifold3d", "open3d")}
+
+
+def save_clone_range(path_stem: Path, run, cl: Cloner, args) -> Path:
+    """The range's clones as a DNA table (``STEM.csv``, exact floats) beside ``STEM.json``: the
+    chain's configuration, the range, the timing, the package versions and the DNA of clone 0 (the
+    sentinel: cloned again when the range does not start there), by which :func:`merge_clone_ranges`
+    knows that every range came from the same fitted chain."""
+    dna = run.population.dna
+    first = run.population.shapes[0] if args.first_clone == 0 else cl.clone(1, seed=args.seed, progress=False).population.shapes[0]
+    sentinel = {k: first.meta["descriptors"][k] for k in sorted(first.meta["descriptors"])}
+    csv_path = dna.to_csv(path_stem.with_suffix(".csv"))
+    s = run.summary()
+    info = {"config": args.chain_config, "first_clone": args.first_clone, "clones": len(dna), "ids": [dna.ids[0], dna.ids[-1]],
+            "seconds": s["seconds"], "attempts": s["attempts"], "workers": args.workers, "kept_nearest": s["kept_nearest"],
+            "polish_target_unreached": s["polish_target_unreached"], "sentinel_clone_0": sentinel,
+            "packages": package_versions(), **machine()}
+    path_stem.with_suffix(".json").write_text(json.dumps(info, indent=1, sort_keys=True))
+    print(f"wrote clones {args.first_clone}..{args.first_clone + len(dna) - 1} to {csv_path}")
+    return csv_path
+
+
+def merge_clone_ranges(paths: list[str], chain_config: dict):
+    """(DNA of all the ranges' clones in index order, summary): refuses ranges whose chain
+    configuration differs from this run's, whose sentinel clone 0 differs (another fitted chain:
+    other code or packages), or whose clone indices overlap, naming the file."""
+    from shapeclone.errors import InputError
+    from shapeclone.population import DNA
+
+    parts, seen, ref = [], set(), None
+    for p in paths:
+        stem = Path(p).with_suffix("")
+        meta_path = stem.with_suffix(".json")
+        if not meta_path.exists():
+            raise InputError(f"{p}: no {meta_path.name} beside it (written with the range by --save-clones)")
+        info = json.loads(meta_path.read_text())
+        diff = sorted(k for k in set(info["config"]) | set(chain_config) if info["config"].get(k) != chain_config.get(k))
+        if diff:
+            raise InputError(f"{meta_path}: made by another chain; differing settings: " +
+                             ", ".join(f"{k} = {info['config'].get(k)!r} (this run: {chain_config.get(k)!r})" for k in diff))
+        if ref is None:
+            ref = (meta_path, info["sentinel_clone_0"])
+        elif info["sentinel_clone_0"] != ref[1]:
+            raise InputError(f"{meta_path}: its clone 0 differs from that of {ref[0]} (packages {info['packages']}): not the "
+                             f"same fitted chain, so its clones are not those of one run")
+        dna = DNA.from_csv(Path(p))
+        overlap = seen & set(dna.ids)
+        if overlap:
+            raise InputError(f"{p}: clones {sorted(overlap)[:3]} are in an earlier range too")
+        seen |= set(dna.ids)
+        parts.append((dna, info))
+    parts.sort(key=lambda x: x[1]["first_clone"])
+    names = parts[0][0].names
+    merged = DNA({n: np.concatenate([d[n] for d, _ in parts]) for n in names}, parts[0][0].units,
+                 ids=[i for d, _ in parts for i in d.ids])
+    n, attempts = len(merged), sum(i["attempts"] for _, i in parts)
+    workers = sorted({i["workers"] for _, i in parts})
+    summary = {"ranges": [f"{i['ids'][0]}..{i['ids'][1]}" for _, i in parts], "acceptance_rate": n / attempts,
+               "ms_per_clone": 1000.0 * sum(i["seconds"] for _, i in parts) / n,  # wall, the ranges one after another
+               "workers": workers[0] if len(workers) == 1 else workers, "kept_nearest": sum(i["kept_nearest"] for _, i in parts),
+               "polish_target_unreached": sum(i["polish_target_unreached"] for _, i in parts)}
+    return merged, summary
+
+
 def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
     t = time.perf_counter()
     parents = at_clone_resolution(parents)
     measure(parents, mesh=args.mesh)
     t_measure = time.perf_counter() - t
+    if args.merge:  # the figures of ranges cloned earlier (--save-clones), nothing cloned now
+        dna, summary = merge_clone_ranges(args.merge, args.chain_config)
+        res = compare(parents.dna, dna, COMPARED, args.resamples, rng)
+        res.update({"n_parents": len(parents), "n_clones": len(dna), "acceptance_rate": summary["acceptance_rate"],
+                    "ms_per_clone": summary["ms_per_clone"], "workers": summary["workers"],
+                    "measure_parents_s": t_measure, "polish_target_unreached": summary["polish_target_unreached"],
+                    "kept_nearest": summary["kept_nearest"], "rejections": {}, "merged_ranges": summary["ranges"],
+                    "sampler_bandwidth": None})
+        print_table(name + f" (merged ranges {', '.join(summary['ranges'])})", res)
+        return res
     cl = chain(args.sampler, args.qc_mode, args.tolerance, n_clones, prune=args.prune, baseline=args.baseline,
                candidates=args.candidates, condition_bandwidth=args.condition_bandwidth,
                condition_on=args.condition_on, attempts_per_target=args.attempts_per_target,
@@ -298,7 +400,8 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
                radius_frame=args.radius_frame, sampler_params=dict(args.sampler_param),
                embryo_params=dict(args.embryo_param), checks=args.check,
                max_attempts_per_clone=args.max_attempts_per_clone,
-               unreached_patience=args.unreached_patience, mesh=args.mesh).fit(parents)
+               unreached_patience=args.unreached_patience, mesh=args.mesh,
+               exhausted_targets=args.exhausted_targets).fit(parents)
     if args.acceptance_attempts:
         acc = acceptance_by_target(cl, args.acceptance_attempts, args.seed)
         print(f"\n== {name}: acceptance by target quartile ({args.acceptance_attempts} attempts) ==")
@@ -307,13 +410,19 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
                   f"   accepted/all targets: mean {acc[f'{col}_accepted_over_all_mean']:.3f}, std {acc[f'{col}_accepted_over_all_std']:.3f}")
         if not n_clones:
             return {"acceptance_by_target": acc}
-    run = cl.clone(n_clones, seed=args.seed, workers=args.workers, progress=not args.quiet)
+    run = cl.clone(n_clones, seed=args.seed, workers=args.workers, progress=not args.quiet, start=args.first_clone)
+    if args.save_clones:
+        case = "snow" if name.startswith("real") else "synthetic"
+        last = args.first_clone + len(run.population) - 1
+        save_clone_range(Path(args.save_clones) / f"{case}_clones_{args.first_clone:06d}-{last:06d}", run, cl, args)
     res = compare(parents.dna, run.population.dna, COMPARED, args.resamples, rng)
     s = run.summary()
     res["selection"] = {r["target"]: r for r in run.selection()}
+    res["check_errors"] = signed_check_errors(run.population)
     res.update({"n_parents": len(parents), "n_clones": len(run.population), "acceptance_rate": s["acceptance_rate"],
                 "ms_per_clone": s["ms_per_clone"], "workers": args.workers, "measure_parents_s": t_measure,
-                "polish_target_unreached": s["polish_target_unreached"], "rejections": s["rejections"],
+                "polish_target_unreached": s["polish_target_unreached"], "kept_nearest": s["kept_nearest"],
+                "rejections": s["rejections"],
                 "sampler_bandwidth": getattr(cl.sampler.params, "bandwidth", None)})
     if args.acceptance_attempts:
         res["acceptance_by_target"] = acc
@@ -372,11 +481,20 @@ def main() -> None:
                     "radii are measured on it")
     ap.add_argument("--unreached-patience", type=int, default=0, help="with --require-polish-target: after this many misses "
                     "on one target set keep the nearest that passed the checks (clone.unreached_patience; 0 = off)")
+    ap.add_argument("--exhausted-targets", default="redraw", choices=["redraw", "keep_nearest"],
+                    help="clone.exhausted_targets: after attempts_per_target rejections of one target set, draw new "
+                         "targets or keep its nearest attempt")
     ap.add_argument("--copula-columns", nargs="+", default=None, help="gaussian_copula columns (default: the sampler's)")
     ap.add_argument("--check", nargs=2, action="append", default=[], metavar=("DESCRIPTOR", "TOLERANCE"),
                     help="a descriptor quality control on the clone's own target (relative tolerance; the sampler must "
                          "draw its column, see --copula-columns); repeatable")
     ap.add_argument("--max-attempts-per-clone", type=int, default=1000, help="clone.max_attempts_per_clone")
+    ap.add_argument("--first-clone", type=int, default=0, help="index of the first clone: clones K .. K+n-1 are those of "
+                    "a run of K+n clones (with --save-clones, a large population is made range by range)")
+    ap.add_argument("--save-clones", default=None, metavar="DIR", help="write the clones' DNA table and the range's record "
+                    "to DIR (CASE_clones_FIRST-LAST.csv / .json)")
+    ap.add_argument("--merge", nargs="+", default=None, metavar="CSV", help="clone nothing: the figures of these saved "
+                    "ranges together (the chain's switches must be those they were made with)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--resamples", type=int, default=300)
     ap.add_argument("--seed", type=int, default=2018)
@@ -401,9 +519,14 @@ def main() -> None:
                  "config_condition_min_parents": args.condition_min_parents,
                  "config_condition_bandwidth_select": args.condition_bandwidth_select, "config_attempts_per_target": args.attempts_per_target,
                  "config_require_polish_target": args.require_polish_target,
-                 "config_unreached_patience": args.unreached_patience, "config_copula_columns": args.copula_columns,
+                 "config_unreached_patience": args.unreached_patience, "config_exhausted_targets": args.exhausted_targets, "config_copula_columns": args.copula_columns,
                  "config_checks": [f"{d} {t:g}" for d, t in args.check], "config_max_attempts_per_clone": args.max_attempts_per_clone,
                  **machine()}
+    # the settings that make the clones (not how many, which ones, or how fast): saved ranges must share them
+    args.chain_config = {k: v for k, v in out.items() if k.startswith("config_") and k not in (
+        "config_workers", "config_resamples")} | {"config_synthetic_parents": args.synthetic_parents}
+    if args.merge and args.snow_clones and args.synthetic_parents:
+        ap.error("--merge: choose one case (--snow-clones 0 or --synthetic-parents 0)")
     cases = {}
     if args.snow_clones or args.acceptance_attempts:
         cases["snow"] = run_case("real parents: snow.tif", snow_parents(), args.snow_clones, args, rng)
@@ -424,6 +547,9 @@ def main() -> None:
         out[f"{case}_noise95_2s_max_corr_diff"] = res["noise95_2s_max_corr_diff"]
         out[f"{case}_max_corr_pair"] = res.get("max_corr_pair")
         out[f"{case}_polish_target_unreached"] = res["polish_target_unreached"]
+        out[f"{case}_kept_nearest"] = res["kept_nearest"]
+        if "merged_ranges" in res:
+            out[f"{case}_merged_ranges"] = res["merged_ranges"]
         out[f"config_{case}_sampler_bandwidth"] = res["sampler_bandwidth"]
         for c, r in res["rows"].items():
             for k, v in r.items():
@@ -431,6 +557,9 @@ def main() -> None:
         for c, r in res.get("floor", {}).items():  # parents rebuilt from their own fields
             for k, v in r.items():
                 out[f"{case}_floor_{c}_{k}"] = v
+        for c, r in res.get("check_errors", {}).items():  # where in the checks' windows the clones sit
+            for k, v in r.items():
+                out[f"{case}_check_{c}_{k}"] = v
         for c, r in res.get("selection", {}).items():  # the checks' selection of targets
             for k in ("mean_shift_pct", "std_ratio", "acceptance_q1", "acceptance_q4"):
                 out[f"{case}_target_{c}_{k}"] = r[k]
@@ -440,4 +569,9 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from shapeclone.errors import InputError
+
+    try:
+        main()
+    except InputError as exc:  # e.g. --merge of ranges made by another chain
+        sys.exit(f"clone_accuracy.py: {exc}")
