@@ -150,8 +150,17 @@ def figures(p: np.ndarray, c: np.ndarray) -> dict[str, float]:
             "ks": float(ks.statistic), "ks_p": float(ks.pvalue)}
 
 
+CORR_LIMIT = 0.05  # the issue's "every correlation within 0.05 of the parents'"
+
+
 def corr_diff(P: np.ndarray, C: np.ndarray) -> float:
     return float(np.nanmax(np.abs(np.corrcoef(P, rowvar=False) - np.corrcoef(C, rowvar=False))))
+
+
+def corr_over_limit(P: np.ndarray, C: np.ndarray, limit: float = CORR_LIMIT) -> int:
+    """How many descriptor pairs' Pearson correlation changed by more than ``limit``."""
+    D = np.abs(np.corrcoef(P, rowvar=False) - np.corrcoef(C, rowvar=False))
+    return int(np.sum(np.triu(D, 1) > limit))
 
 
 def sampling_bands(P: np.ndarray, n_clones: int, resamples: int, rng: np.random.Generator) -> tuple[list, list]:
@@ -163,12 +172,13 @@ def sampling_bands(P: np.ndarray, n_clones: int, resamples: int, rng: np.random.
     for _ in range(resamples):
         B = P[rng.integers(0, len(P), n_clones)]
         A = P[rng.integers(0, len(P), len(P))]
-        one.append([figures(P[:, j], B[:, j]) for j in range(P.shape[1])] + [corr_diff(P, B)])
-        two.append([figures(A[:, j], B[:, j]) for j in range(P.shape[1])] + [corr_diff(A, B)])
+        one.append([figures(P[:, j], B[:, j]) for j in range(P.shape[1])] + [corr_diff(P, B), corr_over_limit(P, B)])
+        two.append([figures(A[:, j], B[:, j]) for j in range(P.shape[1])] + [corr_diff(A, B), corr_over_limit(A, B)])
 
     def bands(boot):
+        # last two: the largest correlation change, and how many pairs changed by more than CORR_LIMIT
         cols = [{k: float(np.percentile([b[j][k] for b in boot], 95)) for k in keys} for j in range(P.shape[1])]
-        return cols + [float(np.percentile([b[-1] for b in boot], 95))]
+        return cols + [float(np.percentile([b[-2] for b in boot], 95)), float(np.percentile([b[-1] for b in boot], 95))]
 
     return bands(one), bands(two)
 
@@ -185,9 +195,15 @@ def compare(parents_dna, clones_dna, columns, resamples: int, rng: np.random.Gen
                           "clones_mean": float(C[:, j].mean()), "clones_std": float(C[:, j].std(ddof=1)), **f,
                           **{f"noise95_{k}": v for k, v in one[j].items()}, **{f"noise95_2s_{k}": v for k, v in two[j].items()}}
     out["max_corr_diff"] = corr_diff(P, C)
-    out["noise95_max_corr_diff"] = one[-1]
-    out["noise95_2s_max_corr_diff"] = two[-1]
     D = np.abs(np.corrcoef(P, rowvar=False) - np.corrcoef(C, rowvar=False))
+    out["noise95_max_corr_diff"] = one[-2]
+    out["noise95_2s_max_corr_diff"] = two[-2]
+    out["corr_pairs_over_limit"] = corr_over_limit(P, C)
+    over = np.argwhere(np.triu(D, 1) > CORR_LIMIT)
+    out["corr_pairs_over_limit_names"] = [f"{cols[a]}~{cols[b]} {np.corrcoef(P, rowvar=False)[a, b]:+.3f} -> "
+                                          f"{np.corrcoef(C, rowvar=False)[a, b]:+.3f}" for a, b in over]
+    out["noise95_corr_pairs_over_limit"] = one[-1]
+    out["noise95_2s_corr_pairs_over_limit"] = two[-1]
     i, j = np.unravel_index(int(np.nanargmax(D)), D.shape)
     out["max_corr_pair"] = f"{cols[i]}~{cols[j]}"
     out["max_corr_parents"] = float(np.corrcoef(P, rowvar=False)[i, j])
@@ -209,6 +225,10 @@ def print_table(title: str, res: dict) -> None:
           f" / {res['noise95_2s_max_corr_diff']:.3f})"
           + (f", at {res['max_corr_pair']}: parents {res['max_corr_parents']:+.2f}, clones {res['max_corr_clones']:+.2f}"
              if "max_corr_pair" in res else ""))
+    print(f"pairs whose correlation changed by more than {CORR_LIMIT}: {res['corr_pairs_over_limit']} of "
+          f"{len(res['rows']) * (len(res['rows']) - 1) // 2} (noise95 {res['noise95_corr_pairs_over_limit']:.0f} / "
+          f"{res['noise95_2s_corr_pairs_over_limit']:.0f})" + (": " + "; ".join(res["corr_pairs_over_limit_names"])
+                                                                if res["corr_pairs_over_limit_names"] else ""))
     print(f"clones {res['n_clones']}, acceptance {res['acceptance_rate']:.1%}, {res['ms_per_clone']:.0f} ms/clone wall with {res['workers']} worker(s)")
     if res.get("selection"):
         print("selection of targets by the checks (accepted vs all sampled): " + ", ".join(
@@ -376,7 +396,8 @@ def merge_clone_ranges(paths: list[str], chain_config: dict):
 def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
     t = time.perf_counter()
     parents = at_clone_resolution(parents)
-    measure(parents, mesh=args.mesh)
+    # (merging compares DNA only: the node radii, which only the embryo's fit needs, are skipped)
+    measure(parents, [n for n in PARENT_DESCRIPTORS if n != "node_radii" or not args.merge], mesh=args.mesh)
     t_measure = time.perf_counter() - t
     if args.merge:  # the figures of ranges cloned earlier (--save-clones), nothing cloned now
         dna, summary = merge_clone_ranges(args.merge, args.chain_config)
@@ -431,7 +452,8 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
         res["condition_bandwidth_cv"] = cl.embryo.bandwidth_for(cols)  # inf: no conditioning
         print(f"cross-validated conditioning bandwidth on {', '.join(cols)}: {res['condition_bandwidth_cv']}")
     print_table(name, res)
-    res["floor"] = floor_table(parents, rebuilt_parents(parents, cl))
+    if not args.no_floor:
+        res["floor"] = floor_table(parents, rebuilt_parents(parents, cl))
     return res
 
 
@@ -495,6 +517,8 @@ def main() -> None:
                     "to DIR (CASE_clones_FIRST-LAST.csv / .json)")
     ap.add_argument("--merge", nargs="+", default=None, metavar="CSV", help="clone nothing: the figures of these saved "
                     "ranges together (the chain's switches must be those they were made with)")
+    ap.add_argument("--no-floor", action="store_true", help="skip the floor of the representation (500 parents rebuilt "
+                    "from their own fields; the same for every range of one chain)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--resamples", type=int, default=300)
     ap.add_argument("--seed", type=int, default=2018)
@@ -546,6 +570,9 @@ def main() -> None:
         out[f"{case}_noise95_max_corr_diff"] = res["noise95_max_corr_diff"]
         out[f"{case}_noise95_2s_max_corr_diff"] = res["noise95_2s_max_corr_diff"]
         out[f"{case}_max_corr_pair"] = res.get("max_corr_pair")
+        for k in ("corr_pairs_over_limit", "corr_pairs_over_limit_names", "noise95_corr_pairs_over_limit",
+                  "noise95_2s_corr_pairs_over_limit"):
+            out[f"{case}_{k}"] = res[k]
         out[f"{case}_polish_target_unreached"] = res["polish_target_unreached"]
         out[f"{case}_kept_nearest"] = res["kept_nearest"]
         if "merged_ranges" in res:
