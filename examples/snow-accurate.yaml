@@ -5,7 +5,9 @@
 # Every sampled target set is kept (a rejection regrows the shape for the same targets), each
 # clone's convexity is within 1 % of its target (0.2 % on the synthetic parents; snow's convexity
 # spreads twenty times wider, so most attempts would fail it) and its roundness within 0.005,
-# except targets no candidate reaches in 20 tries, which keep their nearest miss.
+# except targets no candidate reaches in 20 tries, which keep their nearest miss, and target sets
+# none of whose 200 attempts passed, which keep their nearest attempt (on snow 11 % of the clones;
+# with them convexity's mean error fell from 2.08 % to 0.67 %, docs/cloning.md).
 name: snow-accurate
 seed: 20180501
 output: shapeclone-results/snow-accurate
@@ -54,6 +56,7 @@ clone:
   max_attempts_per_clone: 2000
   require_polish_target: true
   unreached_patience: 20     # after 20 misses keep the nearest that passed every check
+  exhausted_targets: keep_nearest   # after 200 rejections keep the nearest attempt, never drop the target set
   levelset_resolution: 45
   levelset_padding: 2
 
