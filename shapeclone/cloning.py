@@ -181,9 +181,11 @@ class Cloner:
         apt = self.settings.attempts_per_target
         patience = self.settings.unreached_patience if self.settings.require_polish_target else 0
         keep_nearest = self.settings.exhausted_targets == "keep_nearest"
-        kept: tuple | None = None  # with patience: the nearest unreached polish of this target set that passed every check
-        # with keep_nearest: (worst excess, shape, polish, verdicts, reached, gap) of the attempt of this
-        # target set that missed its checks by the least (worst check error over its tolerance)
+        # candidates of this target set, each (rank, shape, polish, verdicts, reached, gap):
+        # with patience, the nearest unreached polish that passed every check (rank: its gap);
+        # with keep_nearest, the attempt that missed its checks by the least (rank: its worst
+        # check error over that check's tolerance)
+        kept: tuple | None = None
         nearest: tuple | None = None
         unreached_tries = 0
 
@@ -196,13 +198,9 @@ class Cloner:
             if not keep_nearest or attempt % apt != 0 or (kept is None and nearest is None):
                 return None
             unreject()
-            if kept is not None:
-                gap, shape, polish, verdicts = kept
-                return self._accepted(index, seed, shape, targets, polish, verdicts, False, gap, attempt, rejections,
-                                      rejected, t0)
-            _, shape, polish, verdicts, reached, gap = nearest
+            _, shape, polish, verdicts, reached, gap = kept or nearest
             return self._accepted(index, seed, shape, targets, polish, verdicts, reached, gap, attempt, rejections,
-                                  rejected, t0, kept_nearest=True)
+                                  rejected, t0, kept_nearest=kept is None)
 
         for attempt in range(1, self.settings.max_attempts_per_clone + 1):
             # new targets every ``attempts_per_target`` attempts: between draws a rejection only
@@ -234,12 +232,12 @@ class Cloner:
                         if kept is None or gap < kept[0]:  # a miss no nearer than the kept one needs no checks
                             verdicts = [qc.check(shape, targets, rng) for qc in self.quality_controls]
                             if all(v.accepted for v in verdicts):
-                                kept = (gap, shape, polish, verdicts)
+                                kept = (gap, shape, polish, verdicts, False, gap)
                         if unreached_tries < patience or kept is None:
                             if (out := exhausted(attempt)) is not None:
                                 return out
                             continue
-                        gap, shape, polish, verdicts = kept
+                        _, shape, polish, verdicts, _, gap = kept
                         unreject()
                         return self._accepted(index, seed, shape, targets, polish, verdicts, False, gap, attempt,
                                               rejections, rejected, t0)
