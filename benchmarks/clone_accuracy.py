@@ -325,6 +325,28 @@ def signed_check_errors(clones: Population) -> dict[str, dict[str, float]]:
     return out
 
 
+def polish_misses(clones: Population, column: str = "roundness") -> dict[str, float]:
+    """The clones' miss of their polish target (measured - target, absolute), its spread, the
+    share of clones beyond the polisher's reach (|miss| > 0.0051: unreached at tolerance 0.005),
+    and its correlation with the targets of the column itself and of elongation: a miss that
+    grows with a column moves that column's correlation with ``column`` (measured on 2000
+    synthetic parents: corr -0.18 with elongation moved elongation~roundness -0.16 -> -0.22)."""
+    rows = [(s.meta["descriptors"][column], s.meta["targets"][column], s.meta["targets"].get("elongation", np.nan))
+            for s in clones.shapes if column in s.meta.get("targets", {}) and column in s.meta.get("descriptors", {})]
+    if len(rows) < 3:
+        return {}
+    v, t, e = np.array(rows).T
+    m = v - t
+    out = {"miss_mean": float(m.mean()), "miss_sd": float(m.std(ddof=1)), "beyond_0.0051_share": float(np.mean(np.abs(m) > 0.0051)),
+           "miss_corr_target": float(np.corrcoef(m, t)[0, 1])}
+    if np.all(np.isfinite(e)):
+        out["miss_corr_elongation_target"] = float(np.corrcoef(m, e)[0, 1])
+    print(f"polish {column}: clones' miss {out['miss_mean']:+.5f} (sd {out['miss_sd']:.5f}), beyond 0.0051 "
+          f"{out['beyond_0.0051_share']:.1%}; its correlation with the target {out['miss_corr_target']:+.2f}"
+          + (f", with the elongation target {out['miss_corr_elongation_target']:+.2f}" if "miss_corr_elongation_target" in out else ""))
+    return out
+
+
 # -- clones in ranges: a population too large for one session, grown range by range ---------
 def package_versions() -> dict[str, str]:
     from importlib.metadata import version
@@ -440,6 +462,7 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
     s = run.summary()
     res["selection"] = {r["target"]: r for r in run.selection()}
     res["check_errors"] = signed_check_errors(run.population)
+    res["polish_misses"] = polish_misses(run.population)
     res.update({"n_parents": len(parents), "n_clones": len(run.population), "acceptance_rate": s["acceptance_rate"],
                 "ms_per_clone": s["ms_per_clone"], "workers": args.workers, "measure_parents_s": t_measure,
                 "polish_target_unreached": s["polish_target_unreached"], "kept_nearest": s["kept_nearest"],
@@ -587,6 +610,8 @@ def main() -> None:
         for c, r in res.get("check_errors", {}).items():  # where in the checks' windows the clones sit
             for k, v in r.items():
                 out[f"{case}_check_{c}_{k}"] = v
+        for k, v in res.get("polish_misses", {}).items():  # the clones' miss of their roundness target
+            out[f"{case}_polish_roundness_{k}"] = v
         for c, r in res.get("selection", {}).items():  # the checks' selection of targets
             for k in ("mean_shift_pct", "std_ratio", "acceptance_q1", "acceptance_q4"):
                 out[f"{case}_target_{c}_{k}"] = r[k]
