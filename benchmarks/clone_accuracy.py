@@ -347,6 +347,34 @@ def polish_misses(clones: Population, column: str = "roundness") -> dict[str, fl
     return out
 
 
+def correlations_against_targets(parents_dna, clones: Population, columns=COMPARED) -> dict:
+    """A correlation change split in two: the clones' sampled targets against the parents (the
+    sampler, and the noise of drawing that many targets) and the clones against their own targets
+    (the chain: embryo, polish and checks; paired, so nearly free of that noise). Over the columns
+    that both the targets and the measured DNA hold."""
+    shapes = [s for s in clones.shapes if "targets" in s.meta and "descriptors" in s.meta]
+    cols = [c for c in columns if shapes and all(c in s.meta["targets"] and c in s.meta["descriptors"] for s in shapes)
+            and c in parents_dna.columns]
+    if len(cols) < 2 or len(shapes) < 3:
+        return {}
+    T = np.array([[s.meta["targets"][c] for c in cols] for s in shapes])
+    C = np.array([[s.meta["descriptors"][c] for c in cols] for s in shapes])
+    rp, rt, rc = (np.corrcoef(M, rowvar=False) for M in (parents_dna.matrix(cols), T, C))
+    iu = np.triu_indices(len(cols), 1)
+    out = {"columns": cols, "targets_max_corr_diff": float(np.abs(rt - rp)[iu].max()),
+           "chain_max_corr_diff": float(np.abs(rc - rt)[iu].max()),
+           "targets_corr_pairs_over_limit": int(np.sum(np.abs(rt - rp)[iu] > CORR_LIMIT)),
+           "chain_corr_pairs_over_limit": int(np.sum(np.abs(rc - rt)[iu] > CORR_LIMIT))}
+    worst = np.argsort(-np.abs(rc - rt)[iu])[:3]
+    out["chain_worst_pairs"] = [f"{cols[iu[0][k]]}~{cols[iu[1][k]]} {rp[iu][k]:+.3f} / {rt[iu][k]:+.3f} / {rc[iu][k]:+.3f}"
+                                for k in worst]
+    print(f"correlations over {len(cols)} targeted columns: targets against parents max change {out['targets_max_corr_diff']:.3f} "
+          f"({out['targets_corr_pairs_over_limit']} pairs > {CORR_LIMIT}), clones against their targets "
+          f"{out['chain_max_corr_diff']:.3f} ({out['chain_corr_pairs_over_limit']} pairs); the chain's largest (parents / "
+          f"targets / clones): " + "; ".join(out["chain_worst_pairs"]))
+    return out
+
+
 # -- clones in ranges: a population too large for one session, grown range by range ---------
 def package_versions() -> dict[str, str]:
     from importlib.metadata import version
@@ -463,6 +491,7 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
     res["selection"] = {r["target"]: r for r in run.selection()}
     res["check_errors"] = signed_check_errors(run.population)
     res["polish_misses"] = polish_misses(run.population)
+    res["correlation_split"] = correlations_against_targets(parents.dna, run.population)
     res.update({"n_parents": len(parents), "n_clones": len(run.population), "acceptance_rate": s["acceptance_rate"],
                 "ms_per_clone": s["ms_per_clone"], "workers": args.workers, "measure_parents_s": t_measure,
                 "polish_target_unreached": s["polish_target_unreached"], "kept_nearest": s["kept_nearest"],
@@ -610,6 +639,9 @@ def main() -> None:
         for c, r in res.get("check_errors", {}).items():  # where in the checks' windows the clones sit
             for k, v in r.items():
                 out[f"{case}_check_{c}_{k}"] = v
+        for k, v in res.get("correlation_split", {}).items():  # the correlation change: sampler vs chain
+            if k != "columns":
+                out[f"{case}_correlation_{k}"] = v
         for k, v in res.get("polish_misses", {}).items():  # the clones' miss of their roundness target
             out[f"{case}_polish_roundness_{k}"] = v
         for c, r in res.get("selection", {}).items():  # the checks' selection of targets
