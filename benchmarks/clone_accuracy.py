@@ -33,7 +33,7 @@ import numpy as np
 from scipy import stats
 
 from shapeclone import registry
-from shapeclone.cloning import Cloner, CloneSettings
+from shapeclone.cloning import Cloner, CloneSettings, dna_from_meta
 from shapeclone.population import Population
 
 THESIS = {  # GSC 2.0 (thesis section 4): |error| in % of mean and std, clones vs parents
@@ -281,8 +281,6 @@ def rebuilt_parents(parents: Population, cl: Cloner, limit: int = 500) -> Popula
                 measured.update({c: float(v) for c, v in desc.compute(shape).items() if c in desc.columns})
         rows.append(shape)
         shape.meta["descriptors"] = measured
-    from shapeclone.cloning import dna_from_meta
-
     return Population(shapes=[], dna=dna_from_meta(rows), name="rebuilt parents")
 
 
@@ -347,19 +345,17 @@ def polish_misses(clones: Population, column: str = "roundness") -> dict[str, fl
     return out
 
 
-def correlations_against_targets(parents_dna, clones: Population, columns=COMPARED) -> dict:
+def correlations_against_targets(parents_dna, targets_dna, clones_dna, columns=COMPARED) -> dict:
     """A correlation change split in two: the clones' sampled targets against the parents (the
     sampler, and the noise of drawing that many targets) and the clones against their own targets
     (the chain: embryo, polish and checks; paired, so nearly free of that noise). Over the columns
-    that both the targets and the measured DNA hold."""
-    shapes = [s for s in clones.shapes if "targets" in s.meta and "descriptors" in s.meta]
-    cols = [c for c in columns if shapes and all(c in s.meta["targets"] and c in s.meta["descriptors"] for s in shapes)
-            and c in parents_dna.columns]
-    if len(cols) < 2 or len(shapes) < 3:
+    that the parents, the targets and the clones all hold (rows: one clone each, in one order)."""
+    cols = [c for c in columns if c in parents_dna.columns and c in targets_dna.columns and c in clones_dna.columns]
+    T, C = targets_dna.matrix(cols), clones_dna.matrix(cols)
+    keep = np.all(np.isfinite(T), axis=1) & np.all(np.isfinite(C), axis=1)
+    if len(cols) < 2 or keep.sum() < 3:
         return {}
-    T = np.array([[s.meta["targets"][c] for c in cols] for s in shapes])
-    C = np.array([[s.meta["descriptors"][c] for c in cols] for s in shapes])
-    rp, rt, rc = (np.corrcoef(M, rowvar=False) for M in (parents_dna.matrix(cols), T, C))
+    rp, rt, rc = (np.corrcoef(M, rowvar=False) for M in (parents_dna.matrix(cols), T[keep], C[keep]))
     iu = np.triu_indices(len(cols), 1)
     out = {"columns": cols, "targets_max_corr_diff": float(np.abs(rt - rp)[iu].max()),
            "chain_max_corr_diff": float(np.abs(rc - rt)[iu].max()),
@@ -382,6 +378,11 @@ def package_versions() -> dict[str, str]:
     return {p: version(p) for p in ("numpy", "scipy", "trimesh", "numba", "manifold3d", "open3d")}
 
 
+def targets_path(clones_csv: Path) -> Path:
+    """The targets' table of a saved range: ``synthetic_targets_...`` beside ``synthetic_clones_...``."""
+    return clones_csv.with_name(clones_csv.name.replace("_clones_", "_targets_", 1))
+
+
 def save_clone_range(path_stem: Path, run, cl: Cloner, args) -> Path:
     """The range's clones as a DNA table (``STEM.csv``, exact floats) beside ``STEM.json``: the
     chain's configuration, the range, the timing, the package versions and the DNA of clone 0 (the
@@ -391,6 +392,8 @@ def save_clone_range(path_stem: Path, run, cl: Cloner, args) -> Path:
     first = run.population.shapes[0] if args.first_clone == 0 else cl.clone(1, seed=args.seed, progress=False).population.shapes[0]
     sentinel = {k: first.meta["descriptors"][k] for k in sorted(first.meta["descriptors"])}
     csv_path = dna.to_csv(path_stem.with_suffix(".csv"))
+    # each clone's targets, for the correlation split of merged ranges (another prefix: a glob of the clones' tables misses it)
+    dna_from_meta(run.population.shapes, "targets").to_csv(targets_path(csv_path))
     s = run.summary()
     info = {"config": args.chain_config, "first_clone": args.first_clone, "clones": len(dna), "ids": [dna.ids[0], dna.ids[-1]],
             "seconds": s["seconds"], "attempts": s["attempts"], "workers": args.workers, "kept_nearest": s["kept_nearest"],
@@ -429,17 +432,27 @@ def merge_clone_ranges(paths: list[str], chain_config: dict):
         if overlap:
             raise InputError(f"{p}: clones {sorted(overlap)[:3]} are in an earlier range too")
         seen |= set(dna.ids)
-        parts.append((dna, info))
+        parts.append((dna, dict(info, path=str(p))))
     parts.sort(key=lambda x: x[1]["first_clone"])
     names = parts[0][0].names
     merged = DNA({n: np.concatenate([d[n] for d, _ in parts]) for n in names}, parts[0][0].units,
                  ids=[i for d, _ in parts for i in d.ids])
+    # the targets, when every range has its table (ranges saved before 2026-12-15 have none)
+    tables = [targets_path(Path(i["path"])) for _, i in parts]
+    targets = None
+    if all(t.exists() for t in tables):
+        tds = [DNA.from_csv(t) for t in tables]
+        for t, td, (d, info) in zip(tables, tds, parts):
+            if list(td.ids) != list(d.ids):
+                raise InputError(f"{t}: its clones are not those of {info['path']}")
+        tnames = [n for n in tds[0].names if all(n in td.names for td in tds)]
+        targets = DNA({n: np.concatenate([td[n] for td in tds]) for n in tnames}, tds[0].units, ids=list(merged.ids))
     n, attempts = len(merged), sum(i["attempts"] for _, i in parts)
     workers = sorted({i["workers"] for _, i in parts})
     summary = {"ranges": [f"{i['ids'][0]}..{i['ids'][1]}" for _, i in parts], "acceptance_rate": n / attempts,
                "ms_per_clone": 1000.0 * sum(i["seconds"] for _, i in parts) / n,  # wall, the ranges one after another
                "workers": workers[0] if len(workers) == 1 else workers, "kept_nearest": sum(i["kept_nearest"] for _, i in parts),
-               "polish_target_unreached": sum(i["polish_target_unreached"] for _, i in parts)}
+               "polish_target_unreached": sum(i["polish_target_unreached"] for _, i in parts), "targets": targets}
     return merged, summary
 
 
@@ -457,6 +470,8 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
                     "measure_parents_s": t_measure, "polish_target_unreached": summary["polish_target_unreached"],
                     "kept_nearest": summary["kept_nearest"], "rejections": {}, "merged_ranges": summary["ranges"],
                     "sampler_bandwidth": None})
+        if summary["targets"] is not None:
+            res["correlation_split"] = correlations_against_targets(parents.dna, summary["targets"], dna)
         print_table(name + f" (merged ranges {', '.join(summary['ranges'])})", res)
         return res
     cl = chain(args.sampler, args.qc_mode, args.tolerance, n_clones, prune=args.prune, baseline=args.baseline,
@@ -491,7 +506,8 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
     res["selection"] = {r["target"]: r for r in run.selection()}
     res["check_errors"] = signed_check_errors(run.population)
     res["polish_misses"] = polish_misses(run.population)
-    res["correlation_split"] = correlations_against_targets(parents.dna, run.population)
+    res["correlation_split"] = correlations_against_targets(parents.dna, dna_from_meta(run.population.shapes, "targets"),
+                                                            run.population.dna)
     res.update({"n_parents": len(parents), "n_clones": len(run.population), "acceptance_rate": s["acceptance_rate"],
                 "ms_per_clone": s["ms_per_clone"], "workers": args.workers, "measure_parents_s": t_measure,
                 "polish_target_unreached": s["polish_target_unreached"], "kept_nearest": s["kept_nearest"],
