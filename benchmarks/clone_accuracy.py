@@ -393,7 +393,7 @@ def save_clone_range(path_stem: Path, run, cl: Cloner, args) -> Path:
     sentinel = {k: first.meta["descriptors"][k] for k in sorted(first.meta["descriptors"])}
     csv_path = dna.to_csv(path_stem.with_suffix(".csv"))
     # each clone's targets, for the correlation split of merged ranges (another prefix: a glob of the clones' tables misses it)
-    dna_from_meta(run.population.shapes, "targets").to_csv(targets_path(csv_path))
+    dna_from_meta(run.population.shapes, "targets", units=dna.units).to_csv(targets_path(csv_path))
     s = run.summary()
     info = {"config": args.chain_config, "first_clone": args.first_clone, "clones": len(dna), "ids": [dna.ids[0], dna.ids[-1]],
             "seconds": s["seconds"], "attempts": s["attempts"], "workers": args.workers, "kept_nearest": s["kept_nearest"],
