@@ -323,17 +323,17 @@ def signed_check_errors(clones: Population) -> dict[str, dict[str, float]]:
     return out
 
 
-def polish_misses(clones: Population, column: str = "roundness") -> dict[str, float]:
+def polish_misses(targets_dna, clones_dna, column: str = "roundness") -> dict[str, float]:
     """The clones' miss of their polish target (measured - target, absolute), its spread, the
     share of clones beyond the polisher's reach (|miss| > 0.0051: unreached at tolerance 0.005),
     and its correlation with the targets of the column itself and of elongation: a miss that
     grows with a column moves that column's correlation with ``column`` (measured on 2000
-    synthetic parents: corr -0.18 with elongation moved elongation~roundness -0.16 -> -0.22)."""
-    rows = [(s.meta["descriptors"][column], s.meta["targets"][column], s.meta["targets"].get("elongation", np.nan))
-            for s in clones.shapes if column in s.meta.get("targets", {}) and column in s.meta.get("descriptors", {})]
-    if len(rows) < 3:
+    synthetic parents: corr -0.18 with elongation moved elongation~roundness -0.16 -> -0.22).
+    Rows: one clone each, in one order (as :func:`correlations_against_targets`)."""
+    if column not in targets_dna.columns or column not in clones_dna.columns or len(clones_dna) < 3:
         return {}
-    v, t, e = np.array(rows).T
+    v, t = np.asarray(clones_dna[column], float), np.asarray(targets_dna[column], float)
+    e = np.asarray(targets_dna["elongation"], float) if "elongation" in targets_dna.columns else np.full(len(t), np.nan)
     m = v - t
     out = {"miss_mean": float(m.mean()), "miss_sd": float(m.std(ddof=1)), "beyond_0.0051_share": float(np.mean(np.abs(m) > 0.0051)),
            "miss_corr_target": float(np.corrcoef(m, t)[0, 1])}
@@ -434,9 +434,12 @@ def merge_clone_ranges(paths: list[str], chain_config: dict):
         seen |= set(dna.ids)
         parts.append((dna, dict(info, path=str(p))))
     parts.sort(key=lambda x: x[1]["first_clone"])
-    names = parts[0][0].names
-    merged = DNA({n: np.concatenate([d[n] for d, _ in parts]) for n in names}, parts[0][0].units,
-                 ids=[i for d, _ in parts for i in d.ids])
+    def concatenated(tables: list) -> DNA:  # the columns all tables hold, rows one after another
+        names = [n for n in tables[0].names if all(n in t.names for t in tables)]
+        return DNA({n: np.concatenate([t[n] for t in tables]) for n in names}, tables[0].units,
+                   ids=[i for t in tables for i in t.ids])
+
+    merged = concatenated([d for d, _ in parts])
     # the targets, when every range has its table (ranges saved before 2026-12-15 have none)
     tables = [targets_path(Path(i["path"])) for _, i in parts]
     targets = None
@@ -445,8 +448,7 @@ def merge_clone_ranges(paths: list[str], chain_config: dict):
         for t, td, (d, info) in zip(tables, tds, parts):
             if list(td.ids) != list(d.ids):
                 raise InputError(f"{t}: its clones are not those of {info['path']}")
-        tnames = [n for n in tds[0].names if all(n in td.names for td in tds)]
-        targets = DNA({n: np.concatenate([td[n] for td in tds]) for n in tnames}, tds[0].units, ids=list(merged.ids))
+        targets = concatenated(tds)
     n, attempts = len(merged), sum(i["attempts"] for _, i in parts)
     workers = sorted({i["workers"] for _, i in parts})
     summary = {"ranges": [f"{i['ids'][0]}..{i['ids'][1]}" for _, i in parts], "acceptance_rate": n / attempts,
@@ -471,6 +473,7 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
                     "kept_nearest": summary["kept_nearest"], "rejections": {}, "merged_ranges": summary["ranges"],
                     "sampler_bandwidth": None})
         if summary["targets"] is not None:
+            res["polish_misses"] = polish_misses(summary["targets"], dna)
             res["correlation_split"] = correlations_against_targets(parents.dna, summary["targets"], dna)
         print_table(name + f" (merged ranges {', '.join(summary['ranges'])})", res)
         return res
@@ -505,9 +508,9 @@ def run_case(name: str, parents, n_clones: int, args, rng) -> dict:
     s = run.summary()
     res["selection"] = {r["target"]: r for r in run.selection()}
     res["check_errors"] = signed_check_errors(run.population)
-    res["polish_misses"] = polish_misses(run.population)
-    res["correlation_split"] = correlations_against_targets(parents.dna, dna_from_meta(run.population.shapes, "targets"),
-                                                            run.population.dna)
+    targets = dna_from_meta(run.population.shapes, "targets")  # rows in the clones' order
+    res["polish_misses"] = polish_misses(targets, run.population.dna)
+    res["correlation_split"] = correlations_against_targets(parents.dna, targets, run.population.dna)
     res.update({"n_parents": len(parents), "n_clones": len(run.population), "acceptance_rate": s["acceptance_rate"],
                 "ms_per_clone": s["ms_per_clone"], "workers": args.workers, "measure_parents_s": t_measure,
                 "polish_target_unreached": s["polish_target_unreached"], "kept_nearest": s["kept_nearest"],
