@@ -35,6 +35,8 @@ from scipy import stats
 from shapeclone import registry
 from shapeclone.cloning import Cloner, CloneSettings, dna_from_meta
 from shapeclone.population import Population
+from shapeclone.report.gradation import gradation
+from shapeclone.report.thesis import THESIS_GRADATION
 
 THESIS = {  # GSC 2.0 (thesis section 4): |error| in % of mean and std, clones vs parents
     "aspect_ratio": (5.64, 10.17), "roundness": (5.16, 13.35), "equivalent_diameter": (10.41, 38.69),
@@ -183,6 +185,21 @@ def sampling_bands(P: np.ndarray, n_clones: int, resamples: int, rng: np.random.
     return bands(one), bands(two)
 
 
+def gradation_figures(p: np.ndarray, c: np.ndarray, resamples: int, rng: np.random.Generator) -> dict:
+    """D10, D30, D60, Cu and Cc of the count-weighted gradation curves (thesis Fig. 12), the clones'
+    |error| in % of the parents' value, and its 95th percentile between two bootstrap samples of
+    len(p) and len(c) grains of the parents (the noise band, as for the other figures)."""
+    gp, gc = gradation(p).summary(), gradation(c).summary()
+
+    def err(a: dict, b: dict) -> dict:
+        return {k: 100 * abs(b[k] - a[k]) / abs(a[k]) for k in a}
+
+    boot = [err(gradation(p[rng.integers(0, len(p), len(p))]).summary(),
+                gradation(p[rng.integers(0, len(p), len(c))]).summary()) for _ in range(resamples)]
+    return {k: {"parents": gp[k], "clones": gc[k], "err_pct": err(gp, gc)[k],
+                "noise95_2s_err_pct": float(np.percentile([b[k] for b in boot], 95))} for k in gp}
+
+
 def compare(parents_dna, clones_dna, columns, resamples: int, rng: np.random.Generator) -> dict:
     cols = [c for c in columns if c in parents_dna.columns and c in clones_dna.columns]
     P = parents_dna.matrix(cols)
@@ -208,6 +225,9 @@ def compare(parents_dna, clones_dna, columns, resamples: int, rng: np.random.Gen
     out["max_corr_pair"] = f"{cols[i]}~{cols[j]}"
     out["max_corr_parents"] = float(np.corrcoef(P, rowvar=False)[i, j])
     out["max_corr_clones"] = float(np.corrcoef(C, rowvar=False)[i, j])
+    if "equivalent_diameter" in cols:  # on a child generator: the figures above keep their stream
+        j = cols.index("equivalent_diameter")
+        out["gradation"] = gradation_figures(P[:, j], C[:, j], resamples, rng.spawn(1)[0])
     return out
 
 
@@ -229,6 +249,11 @@ def print_table(title: str, res: dict) -> None:
           f"{len(res['rows']) * (len(res['rows']) - 1) // 2} (noise95 {res['noise95_corr_pairs_over_limit']:.0f} / "
           f"{res['noise95_2s_corr_pairs_over_limit']:.0f})" + (": " + "; ".join(res["corr_pairs_over_limit_names"])
                                                                 if res["corr_pairs_over_limit_names"] else ""))
+    if res.get("gradation"):
+        print("gradation of equivalent_diameter by count, parents / clones (|error| %, two-sample noise95 %; thesis "
+              f"Cu {THESIS_GRADATION['error_pct']['Cu']:.2f} %, Cc {THESIS_GRADATION['error_pct']['Cc']:.2f} %): " +
+              ", ".join(f"{k} {g['parents']:.4g} / {g['clones']:.4g} ({g['err_pct']:.2f}, {g['noise95_2s_err_pct']:.2f})"
+                        for k, g in res["gradation"].items()))
     print(f"clones {res['n_clones']}, acceptance {res['acceptance_rate']:.1%}, {res['ms_per_clone']:.0f} ms/clone wall with {res['workers']} worker(s)")
     if res.get("selection"):
         print("selection of targets by the checks (accepted vs all sampled): " + ", ".join(
@@ -652,6 +677,9 @@ def main() -> None:
         for c, r in res["rows"].items():
             for k, v in r.items():
                 out[f"{case}_{c}_{k}"] = v
+        for k, g in res.get("gradation", {}).items():  # D10 ... Cc of equivalent_diameter, by count
+            for kind, v in g.items():
+                out[f"{case}_gradation_{k}_{kind}"] = v
         for c, r in res.get("floor", {}).items():  # parents rebuilt from their own fields
             for k, v in r.items():
                 out[f"{case}_floor_{c}_{k}"] = v
