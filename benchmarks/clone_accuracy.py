@@ -36,6 +36,7 @@ from shapeclone import registry
 from shapeclone.cloning import Cloner, CloneSettings, dna_from_meta
 from shapeclone.population import Population
 from shapeclone.report.gradation import gradation
+from shapeclone.report.stats import error_pct, gradation_noise
 from shapeclone.report.thesis import THESIS_GRADATION
 
 THESIS = {  # GSC 2.0 (thesis section 4): |error| in % of mean and std, clones vs parents
@@ -187,17 +188,11 @@ def sampling_bands(P: np.ndarray, n_clones: int, resamples: int, rng: np.random.
 
 def gradation_figures(p: np.ndarray, c: np.ndarray, resamples: int, rng: np.random.Generator) -> dict:
     """D10, D30, D60, Cu and Cc of the count-weighted gradation curves (thesis Fig. 12), the clones'
-    |error| in % of the parents' value, and its 95th percentile between two bootstrap samples of
-    len(p) and len(c) grains of the parents (the noise band, as for the other figures)."""
+    |error| in % of the parents' value, and its two-sample noise band (the report's own)."""
     gp, gc = gradation(p).summary(), gradation(c).summary()
-
-    def err(a: dict, b: dict) -> dict:
-        return {k: 100 * abs(b[k] - a[k]) / abs(a[k]) for k in a}
-
-    boot = [err(gradation(p[rng.integers(0, len(p), len(p))]).summary(),
-                gradation(p[rng.integers(0, len(p), len(c))]).summary()) for _ in range(resamples)]
-    return {k: {"parents": gp[k], "clones": gc[k], "err_pct": err(gp, gc)[k],
-                "noise95_2s_err_pct": float(np.percentile([b[k] for b in boot], 95))} for k in gp}
+    band = gradation_noise(p, None, len(c), "equivalent_diameter", "count", resamples, rng)
+    return {k: {"parents": gp[k], "clones": gc[k], "err_pct": abs(error_pct(gc[k], gp[k])),
+                "noise95_2s_err_pct": band[k]} for k in gp}
 
 
 def compare(parents_dna, clones_dna, columns, resamples: int, rng: np.random.Generator) -> dict:
