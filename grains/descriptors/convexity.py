@@ -17,7 +17,9 @@ def convexity(shape: Shape) -> float:
 
 
 class Convexity(Descriptor):
-    """Convexity = V / V_hull: the shape's volume over the volume of its convex hull (qhull via
+    """Convexity V / V_hull: the shape's volume over that of its convex hull.
+
+    Convexity = V / V_hull: the shape's volume over the volume of its convex hull (qhull via
     trimesh); 1 for convex shapes, < 1 for shapes with concavities. Same definition as the Sand
     Atlas' ``Convexity (-)`` column."""
 

@@ -30,7 +30,9 @@ def sieve_diameter_from(b: float | np.ndarray, c: float | np.ndarray) -> float |
 
 
 class Diameters(Descriptor):
-    """equivalent_diameter = (6V/pi)^(1/3) [L]; sieve_diameter = sqrt((b² + c²)/2) [L], the side of
+    """Equivalent and sieve diameters of a grain, and the gradation of a population.
+
+    equivalent_diameter = (6V/pi)^(1/3) [L]; sieve_diameter = sqrt((b² + c²)/2) [L], the side of
     the smallest square opening the grain (as an ellipsoid of its principal lengths b, c) passes
     through turned diagonally. ``summarize`` gives D10, D30, D50, D60, Cu = D60/D10,
     Cc = D30²/(D60 D10) of both, percent passing BY MASS (weights = the grains' volumes), computed

@@ -47,7 +47,9 @@ def equivalent_ellipsoid_axes(moments: np.ndarray, volume: float) -> np.ndarray:
 
 
 class PrincipalLengths(Descriptor):
-    """Principal lengths a >= b >= c: the extents (max - min of the surface vertices) of the shape
+    """Principal lengths a >= b >= c and the ratios aspect_ratio, elongation and flatness.
+
+    Principal lengths a >= b >= c: the extents (max - min of the surface vertices) of the shape
     along its three principal inertia axes (``shape.principal_frame``), plus the ratios
     aspect_ratio = c/a, elongation = b/a and flatness = c/b. Exact for the mesh given; for a level
     set the marching-cubes mesh is used (error about a tenth of the spacing per side)."""
@@ -60,7 +62,9 @@ class PrincipalLengths(Descriptor):
 
 
 class EquivalentEllipsoid(Descriptor):
-    """Inertia-equivalent ellipsoid: the solid ellipsoid with the shape's volume and principal
+    """Full axes of the inertia-equivalent ellipsoid (same volume and principal moments).
+
+    Inertia-equivalent ellipsoid: the solid ellipsoid with the shape's volume and principal
     moments of inertia. Columns are its FULL axes (diameters, like a/b/c are full extents):
     ellipsoid_a >= ellipsoid_b >= ellipsoid_c, with (2p)² = 10 (I_2 + I_3 - I_1) / V for the
     longest (I_1 the smallest moment). For an ellipsoid it returns its axes exactly."""

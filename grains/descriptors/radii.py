@@ -69,7 +69,9 @@ def radii_volume_error(shape: Shape, radii: np.ndarray, mesh: SphereMesh) -> flo
 
 
 class NodeRadii(Descriptor):
-    """node_radii: for each node of the spherical embryo mesh (``sphere_mesh(azimuthal_zones,
+    """Radii from the centroid along the embryo mesh's node directions, raw and affine.
+
+    node_radii: for each node of the spherical embryo mesh (``sphere_mesh(azimuthal_zones,
     polar_zones)``, node directions in the shape's principal frame: +x longest, +z shortest), the
     distance from the centroid to the OUTERMOST surface crossing along that direction (open3d
     ray cast from outside back to the centroid). radii_volume_error = V(star reconstruction)/V - 1

@@ -267,7 +267,9 @@ def wadell_roundness(shape: Shape, smoothing_rings: int = 1, grid: int = 9, refi
 
 
 class WadellRoundness(Descriptor):
-    """3-D Wadell roundness = area-weighted mean radius of curvature 1/k1 of the corners (surface
+    """3-D Wadell roundness: mean corner radius of curvature over the inscribed radius.
+
+    3-D Wadell roundness = area-weighted mean radius of curvature 1/k1 of the corners (surface
     vertices whose largest principal curvature k1 exceeds 1/R) divided by R, the radius of the
     maximum inscribed sphere; 1 for a sphere, r/L for a cube of half-side L with edges rounded to
     radius r. Curvatures from the Hessian of the level set (Gaussian-smoothed by ``sigma``
@@ -278,15 +280,14 @@ class WadellRoundness(Descriptor):
     columns = {"roundness": "-", "inscribed_radius": "L"}
 
     class Params(Params):
-        smoothing_rings: int = Field(1, ge=0, le=5, description="rings of area-weighted averaging of the curvature (damps marching-cubes staircase noise)")
+        smoothing_rings: int = Field(1, ge=0, le=5, description="rings of area-weighted curvature averaging (damps marching-cubes staircase noise)")
         grid: int = Field(9, ge=3, le=41, description="candidate centres per axis for the mesh inscribed-sphere search")
         refinements: int = Field(2, ge=0, le=6, description="zoomed grid refinements of the inscribed-sphere centre")
-        sigma: float = Field(1.0, ge=0.0, le=4.0, description="Gaussian smoothing (voxels) of the level set before its Hessian is taken (level-set shapes only)")
-        subdivisions: int = Field(1, ge=0, le=3, description="midpoint subdivisions of the mesh before the level set's curvature "
-                                  "and the inscribed sphere are sampled on it (level-set shapes; 0 = the mesh's own vertices, "
-                                  "which makes coarse meshes read less round)")
-        sample_spacing: float = Field(1.5, gt=0.0, le=100.0, description="subdivide only while the mesh's median edge is "
-                                      "longer than this many grid spacings (marching-cubes meshes are finer and are kept)")
+        sigma: float = Field(1.0, ge=0.0, le=4.0, description="Gaussian smoothing of the level set before its Hessian [voxels] (level-set shapes)")
+        subdivisions: int = Field(1, ge=0, le=3, description="midpoint subdivisions of a coarse mesh before sampling "
+            "(docs/descriptors.md)")
+        sample_spacing: float = Field(1.5, gt=0.0, le=100.0, description="subdivide while the mesh's median edge exceeds this "
+            "many grid spacings")
 
     def compute(self, shape: Shape) -> dict[str, Any]:
         p = self.params

@@ -84,7 +84,9 @@ def star_shapedness(shape: Shape, n_directions: int = 2000) -> float:
 
 
 class StarShapedness(Descriptor):
-    """star_shapedness = fraction of a fixed quasi-uniform (Fibonacci spiral) set of directions
+    """Fraction of directions from the centroid whose ray leaves the surface exactly once.
+
+    star_shapedness = fraction of a fixed quasi-uniform (Fibonacci spiral) set of directions
     from the centroid whose ray leaves the surface exactly once. 1 for convex shapes and any
     shape star-shaped about its centroid; < 1 when some rays cross the surface three or more
     times, 0 when the centroid lies outside the solid. Computed by casting the rays (open3d)

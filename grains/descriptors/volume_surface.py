@@ -23,7 +23,9 @@ def volume_surface_ratio(shape: Shape) -> float:
 
 
 class VolumeSurface(Descriptor):
-    """Volume V (divergence theorem on the closed mesh, trimesh), surface area A (sum of triangle
+    """Volume, surface area, their ratio V/A and the true sphericity of a closed mesh.
+
+    Volume V (divergence theorem on the closed mesh, trimesh), surface area A (sum of triangle
     areas), volume_surface_ratio = V/A and true sphericity = pi^(1/3) (6V)^(2/3) / A (Wadell
     1935; 1 for a sphere, < 1 otherwise). Marching-cubes meshes of level sets overestimate A
     slightly (a few tenths of a percent at 20 voxels across, see tests)."""

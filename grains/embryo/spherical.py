@@ -155,48 +155,34 @@ class SphericalMeshEmbryo(Embryo):
         azimuthal_zones: int = Field(28, ge=4, le=512, description="nodes per ring (thesis 2.0: 28)")
         polar_zones: int = Field(18, ge=1, le=512, description="rings between the poles (thesis 2.0: 18)")
         radii_mode: Literal["thesis", "gaussian"] = Field("gaussian", description="how the normalised radius field is drawn")
-        radius_frame: Literal["affine", "radial"] = Field("affine", description="the size-free field: 'affine' = the parent "
-                                                          "mapped onto the unit sphere by its principal-length ellipsoid "
-                                                          "(DNA vector affine_node_radii); 'radial' (the thesis) = node radii "
-                                                          "over that ellipsoid's radius along the same direction")
+        radius_frame: Literal["affine", "radial"] = Field("affine", description="size-free field: 'affine' (parent mapped onto "
+            "the unit sphere) or 'radial' (the thesis)")
         match_lengths: bool = Field(True, description="stretch along the principal axes so a, b, c hit the targets")
         length_iterations: int = Field(2, ge=1, le=10, description="fixed-point passes of the length matching")
-        subdivisions: int = Field(0, ge=0, le=3, description="Loop subdivisions of the node mesh (a smoother, finer surface; "
-                                  "0 = the faceted node mesh of the thesis, which matches the snow parents' V/A and roundness best)")
-        candidates: int = Field(64, ge=1, le=4096, description="radius fields drawn per grow; the one whose V/A and volume best "
-                                "match the targets is kept (1 = the thesis: a single draw)")
-        volume_surface_bias: float = Field(0.0, ge=-0.5, le=0.5, description="relative V/A the polisher is expected to add; the "
-                                           "selection aims at target / (1 + bias)")
+        subdivisions: int = Field(0, ge=0, le=3, description="Loop subdivisions of the node mesh (0: the thesis's faceted mesh)")
+        candidates: int = Field(64, ge=1, le=4096, description="radius fields drawn per grow; the one nearest the V/A and "
+            "volume targets is kept (1: the thesis)")
+        volume_surface_bias: float = Field(0.0, ge=-0.5, le=0.5, description="relative V/A the polisher is expected to add; "
+            "candidates aim at target / (1 + bias)")
         condition_on: list[Literal["volume_surface_ratio", "equivalent_diameter", "roundness", "convexity", "elongation",
                                    "flatness"]] = Field(
             ["volume_surface_ratio", "equivalent_diameter", "roundness", "elongation", "flatness"], description="targets the "
-            "radius field is conditioned on (gaussian mode; through their size-free fractions of the target-length ellipsoid; "
-            "elongation and flatness are read from the target lengths); [] = every parent alike")
-        condition_roundness: Literal["measured", "on_mesh"] = Field("measured", description="the parents' roundness the "
-            "conditioning compares with a roundness target: 'measured' = their DNA's; 'on_mesh' = that of each parent's own "
-            "field on this mesh at its own lengths, as a raw clone is measured (one level set per parent at fit): the mesh "
-            "rounds a field, so parents whose fields give the target on it are sharper than the target")
-        condition_bandwidth: float = Field(0.5, gt=0.0, le=100.0, description="Gaussian kernel width of the conditioning, in "
-                                           "standard deviations of each fraction across the parents")
+            "radius field is conditioned on ([]: every parent alike; docs/cloning.md#embryo)")
+        condition_roundness: Literal["measured", "on_mesh"] = Field("measured", description="parents' roundness the kernel "
+            "compares with the target: their DNA's, or their field's on this mesh")
+        condition_bandwidth: float = Field(0.5, gt=0.0, le=100.0, description="width of the conditioning kernel, in standard "
+            "deviations across the parents")
         length_ratio_bandwidth: float | None = Field(None, gt=0.0, le=100.0, description="kernel width for elongation and "
-                                                     "flatness when conditioned on, in standard deviations (None: "
-                                                     "condition_bandwidth; measured: 1.0 took the snow clones' convexity "
-                                                     "mean error 3.10 -> 3.57 %)")
-        condition_draw: Literal["kernel", "banded"] = Field("kernel", description="how a conditioned field is drawn: "
-            "'kernel' = a combination of the kernel-weighted parents' deviations (its roughness has ~1/sum(w²) degrees of "
-            "freedom); 'banded' = a full-rank draw over all parents, rescaled per spectral band of the mesh Laplacian to the "
-            "kernel's weighted energy and shifted by its weighted mean, both shrunk towards the population's")
-        spectral_band_count: int = Field(8, ge=1, le=64, description="spectral bands of the 'banded' draw (equal numbers of "
-                                         "Laplacian eigenvectors, from the large-scale shape to node-scale roughness)")
-        condition_prior_parents: float = Field(10.0, ge=0.0, le=1e6, description="pseudo-parents of the population's statistics "
-                                               "that the 'banded' draw's kernel mean and band energies are shrunk towards")
+            "flatness, in standard deviations (None: condition_bandwidth)")
+        condition_draw: Literal["kernel", "banded"] = Field("kernel", description="conditioned draw: 'kernel' (weighted "
+            "parents' deviations) or 'banded' (docs/cloning.md#embryo)")
+        spectral_band_count: int = Field(8, ge=1, le=64, description="bands of mesh-Laplacian eigenvectors in the 'banded' draw")
+        condition_prior_parents: float = Field(10.0, ge=0.0, le=1e6, description="pseudo-parents shrinking the 'banded' draw's "
+            "kernel statistics towards the population's")
         condition_bandwidth_select: Literal["fixed", "cross_validated"] = Field("fixed", description="'fixed': "
-            "condition_bandwidth; 'cross_validated': per set of conditioning columns, the bandwidth (0.125-8 sd, or none: "
-            "every parent alike) whose leave-one-out kernel regression best predicts the parents' roughness (log energy of "
-            "their normalised field in each of spectral_band_count Laplacian bands) from their fractions")
-        condition_min_parents: float = Field(0.0, ge=0.0, le=1e6, description="widen the conditioning kernel for a target "
-                                             "until at least this many parents carry its weight (Kish's effective number "
-                                             "1/sum(w²)); 0 = the fixed bandwidth")
+            "condition_bandwidth; 'cross_validated': chosen per column set by leave-one-out")
+        condition_min_parents: float = Field(0.0, ge=0.0, le=1e6, description="widen the kernel per target until this many "
+            "parents carry its weight (0: fixed bandwidth)")
         min_radius_fraction: float = Field(0.05, gt=0.0, lt=1.0, description="floor of a normalised radius (keeps the mesh star-shaped)")
 
     def fit(self, parents) -> "SphericalMeshEmbryo":

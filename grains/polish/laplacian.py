@@ -102,51 +102,35 @@ class LaplacianPolisher(Polisher):
         max_time: float = Field(8.0, gt=0.0, le=1000.0, description="largest diffusion time (in umbrella-step units)")
         initial_time: float = Field(0.5, gt=0.0, le=1000.0, description="first diffusion time tried when bracketing the target")
         max_evaluations: int = Field(6, ge=2, le=100, description="bound on roundness evaluations per clone")
-        measure_on: Literal["levelset", "mesh"] = Field("levelset", description="measure roundness on the clone's level set "
-                                                         "(as the finished clone is measured) or on its mesh")
-        reselect: bool = Field(True, description="when the embryo grew sibling surfaces, smooth them all by the found time "
-                                                 "and keep the one nearest the V/A and diameter targets")
+        measure_on: Literal["levelset", "mesh"] = Field("levelset", description="measure roundness on the clone's level set (as "
+            "its DNA will be) or on its mesh")
+        reselect: bool = Field(True, description="smooth every sibling by the found time and keep the one nearest the V/A and "
+            "diameter targets")
         target_column: str = Field("roundness", min_length=1, description="the target column to reach")
-        keep_lengths: bool = Field(True, description="after smoothing and the volume rescale, stretch along the principal "
-                                   "axes back to the raw clone's principal lengths a, b, c (the embryo's targets), which "
-                                   "smoothing shrinks")
+        keep_lengths: bool = Field(True, description="stretch each smoothed surface back to the raw clone's principal lengths")
         length_iterations: int = Field(2, ge=1, le=10, description="fixed-point passes of that length matching")
-        length_prune_margin: float = Field(0.0, ge=0.0, le=0.5, description="with keep_lengths, relative V/A margin added to "
-                                           "the pruning window (its V/A grid holds the stretch axes fixed, an approximation)")
-        sharper_siblings: int = Field(4, ge=0, le=64, description="when the target roundness is below the raw clone's "
-                                      "(smoothing only rounds), measure up to this many sibling surfaces, nearest the V/A "
-                                      "and diameter targets first, and polish the first one not rounder than the target by more "
-                                      "than sharpen_above (0: keep the raw clone, unreached)")
-        sharpen_above: float | None = Field(None, ge=0.0, le=0.5, description="try sharper siblings when the raw clone's "
-                                            "roundness exceeds the target by more than this (absolute; None: the "
-                                            "tolerance); when every sibling tried is rounder too, the sharpest of them is "
-                                            "kept if it is nearer the target than the raw clone")
-        prune: bool = Field(False, description="stop polishing a clone as soon as its V/A cannot pass the V/A check (see "
-                            "volume_surface_tolerance); off by default since the level set became cheap (6 ms): the V/A "
-                            "grid then costs more than the evaluations it saves (measured: 130 vs 172 ms per accepted "
-                            "snow clone with 64 candidates)")
-        match_volume_surface: bool = Field(True, description="after each smoothing, scale the surface's departures from its "
-                                           "base (its Laplacian modes beyond detail_modes), along each vertex's ray, by the gain "
-                                           "that gives the target V/A exactly, so the roundness search runs on surfaces that "
-                                           "already meet the V/A target (needs a volume_surface_ratio target)")
-        detail_modes: int = Field(9, ge=1, le=100, description="lowest Laplacian eigenmodes that make the base, left unscaled "
-                                  "(9: on a sphere the constant, linear and quadratic modes, an ellipsoid)")
-        max_detail_gain: float = Field(3.0, gt=1.0, le=10.0, description="that gain is bounded to [1/max, max] (and by "
-                                       "min_radius_fraction); beyond, the nearest end is kept and the V/A check decides")
-        min_radius_fraction: float = Field(0.25, ge=0.0, lt=1.0, description="that gain never takes a node's radius "
-                                           "below this fraction of the ellipsoid base's along its ray (deeper pits; "
-                                           "measured on snow: 0.5 cut acceptance to 52 %, 0.1 let a pit reach 0.2 voxels "
-                                           "from the centre)")
-        cap_time_at_volume_surface: bool = Field(True, description="with V/A matching: never smooth beyond the "
-                                                 "diffusion time at which no admissible detail gain restores the V/A "
-                                                 "target (the V/A check would reject the clone); a roundness target "
-                                                 "beyond it is reported unreached instead")
-        volume_surface_slack: float = Field(0.005, ge=0.0, le=0.5, description="relative V/A above the target that "
-                                            "counts as not restored, for cap_time_at_volume_surface")
-        volume_surface_tolerance: float | None = Field(None, gt=0.0, le=1.0, description="relative V/A tolerance of the "
-                                                       "volume_surface check (mode='target'); stop polishing a clone as soon "
-                                                       "as no reachable diffusion time can give any sibling a V/A within it. "
-                                                       "None: never stop early")
+        length_prune_margin: float = Field(0.0, ge=0.0, le=0.5, description="with keep_lengths: relative V/A margin added to "
+            "the pruning window")
+        sharper_siblings: int = Field(4, ge=0, le=64, description="siblings tried when the raw clone is rounder than its target "
+            "(smoothing only rounds)")
+        sharpen_above: float | None = Field(None, ge=0.0, le=0.5, description="roundness above the target beyond which sharper "
+            "siblings are tried (None: the tolerance)")
+        prune: bool = Field(False, description="stop early once V/A cannot pass the check (off: it costs more than it saves; "
+            "docs/cloning.md#polish)")
+        match_volume_surface: bool = Field(True, description="scale the surface's detail by the gain that gives the target V/A "
+            "(docs/cloning.md#polish)")
+        detail_modes: int = Field(9, ge=1, le=100, description="lowest Laplacian modes that make the unscaled base (9: an "
+            "ellipsoid on a sphere)")
+        max_detail_gain: float = Field(3.0, gt=1.0, le=10.0, description="the detail gain is bounded to [1/max, max]; beyond, "
+            "the V/A check decides")
+        min_radius_fraction: float = Field(0.25, ge=0.0, lt=1.0, description="the detail gain keeps every radius above this "
+            "fraction of the base's (deeper pits fold)")
+        cap_time_at_volume_surface: bool = Field(True, description="never smooth past the time at which no admissible gain "
+            "restores the target V/A")
+        volume_surface_slack: float = Field(0.005, ge=0.0, le=0.5, description="relative V/A excess that counts as not "
+            "restored, for cap_time_at_volume_surface")
+        volume_surface_tolerance: float | None = Field(None, gt=0.0, le=1.0, description="V/A tolerance at which pruning gives "
+            "up (the volume_surface check's; None: never)")
 
     def _feasibility(self, shape: Shape, alts: np.ndarray | None, targets: Mapping[str, float]):
         """(grid times, per-interval flag: can the surface the polish would return have a V/A within

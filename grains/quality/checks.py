@@ -55,7 +55,9 @@ class _ReferenceCheck(QualityControl):
 
 
 class VolumeSurfaceCheck(_ReferenceCheck):
-    """Volume-surface ratio QC (thesis section 2.4): accept when |V/A(clone) - ref| / ref <=
+    """Accept a clone whose V/A is within tolerance of its reference (thesis section 2.4).
+
+    Volume-surface ratio QC (thesis section 2.4): accept when |V/A(clone) - ref| / ref <=
     ``tolerance`` (thesis: 1 %). V/A is measured on the clone's mesh
     (grains.descriptors.volume_surface.volume_surface_ratio). ``mode='target'``: ref is the
     clone's own sampled V/A target. ``mode='conditional'`` (the thesis): ref is drawn from the
@@ -74,7 +76,9 @@ class VolumeSurfaceCheck(_ReferenceCheck):
 
 
 class DiameterCheck(_ReferenceCheck):
-    """Grain-diameter QC (the fix the thesis proposes in section 4 for its diameter bias): accept
+    """Accept a clone whose equivalent diameter is within tolerance of its reference.
+
+    Grain-diameter QC (the fix the thesis proposes in section 4 for its diameter bias): accept
     when |D(clone) - ref| / ref <= ``tolerance`` for the equivalent diameter D = (6V/pi)^(1/3).
     ``mode='target'``: ref is the clone's sampled ``equivalent_diameter``; ``mode='conditional'``:
     a draw from the fitted sampler given the clone's measured c."""
@@ -90,7 +94,9 @@ class DiameterCheck(_ReferenceCheck):
 
 
 class DescriptorCheck(QualityControl):
-    """Any descriptor against the clone's own sampled target: accept when
+    """Accept a clone whose descriptor column is within tolerance of its sampled target.
+
+    Any descriptor against the clone's own sampled target: accept when
     |value - target| <= ``tolerance`` x |target| (``relative``, default) or <= ``tolerance``
     (absolute). ``descriptor`` is a registered descriptor's name (e.g. ``convexity``,
     ``roundness``); ``column`` one of its columns (default: its only one, or the one named like
@@ -106,8 +112,8 @@ class DescriptorCheck(QualityControl):
 
     class Params(Params):
         descriptor: str = Field(..., min_length=1, description="registered descriptor that measures the column")
-        column: str | None = Field(None, description="the descriptor's column to check (None: its only column, or the "
-                                   "one named like the descriptor)")
+        column: str | None = Field(None, description="the descriptor's column (None: its only one, or the one named like the "
+            "descriptor)")
         tolerance: float = Field(..., gt=0.0, le=1.0, description="accepted difference from the target")
         relative: bool = Field(True, description="tolerance relative to |target| (else absolute)")
 

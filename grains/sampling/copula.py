@@ -74,18 +74,12 @@ class GaussianCopulaSampler(Sampler):
     class Params(Params):
         columns: list[str] = Field(default_factory=lambda: list(COPULA_COLUMNS), min_length=1,
                                    description="DNA columns drawn jointly")
-        bandwidth: float = Field(1.0, gt=0.0, le=1.0, description="1: the Gaussian copula; below 1: a smoothed "
-                                 "bootstrap in normal-score space, z = sqrt(1 - h²) z_i + h e (z_i a random parent's "
-                                 "standardised scores, e ~ N(0, R)): the same correlation matrix and marginals, and as h "
-                                 "falls more of the parents' non-linear dependence (draws stay near parents' combinations)")
-        size_free: bool = Field(True, description="draw volume_surface_ratio and equivalent_diameter as fractions of "
-                                "the principal-length ellipsoid's and convert back with each draw's lengths (needs the "
-                                "lengths among the columns: c, elongation, flatness or a, b, c; otherwise they are "
-                                "drawn as they are)")
-        size_from: Literal["equivalent_diameter", "c"] = Field("equivalent_diameter", description="size-free mode with "
-                                                               "c, elongation, flatness and equivalent_diameter drawn: "
-                                                               "the size is D (the lengths follow from it, the ratios and "
-                                                               "the volume fraction) or c (D follows)")
+        bandwidth: float = Field(1.0, gt=0.0, le=1.0, description="1: the Gaussian copula; below 1: a smoothed bootstrap that "
+            "keeps more non-linear ties (docs/cloning.md#sampler)")
+        size_free: bool = Field(True, description="draw V/A and volume as fractions of the principal-length ellipsoid's (needs "
+            "the lengths drawn)")
+        size_from: Literal["equivalent_diameter", "c"] = Field("equivalent_diameter", description="in size-free mode, what sets "
+            "the size: the equivalent diameter D or c")
 
     def fit(self, dna) -> "GaussianCopulaSampler":
         cols = list(dict.fromkeys(self.params.columns))

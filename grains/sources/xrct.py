@@ -73,13 +73,13 @@ class XRCTSource(Source):
     """
 
     class Params(GrainMeshingParams):
-        path: str | None = Field(None, description="3-D TIFF, multi-page TIFF stack or folder of 2-D TIFF slices; empty: the bundled snow.tif scan")
+        path: str | None = Field(None, description="3-D TIFF, TIFF stack or folder of 2-D slices; empty: the bundled snow.tif")
         smoothing_sigma: float = Field(1.0, ge=0, le=10, description="Gaussian smoothing of the grey levels before thresholding [voxels]")
         threshold: float | Literal["otsu"] = Field("otsu", description="'otsu' or a grey value separating pores (below) from grains (above)")
         bright_grains: bool = Field(True, description="grains are brighter than pores (False for inverted scans)")
         fill_holes: bool = Field(True, description="fill voids enclosed in the solid before the watershed")
         markers: Literal["h_maxima", "peak_local_max"] = Field("h_maxima", description="watershed seeds: h-maxima of the distance map, or local maxima min_distance apart")
-        h: float = Field(0.9, gt=0, le=50, description="h_maxima markers: a grain is split only where its inscribed radius dips by more than h between two centres [voxels]; larger merges more")
+        h: float = Field(0.9, gt=0, le=50, description="h_maxima markers: split a grain only where its inscribed radius dips by more than h [voxels]")
         min_distance: int = Field(6, ge=1, le=100, description="peak_local_max markers: smallest distance between two grain centres [voxels]")
         distance_sigma: float = Field(0.5, ge=0, le=10, description="Gaussian smoothing of the distance map before picking markers [voxels]")
         compactness: float = Field(0.0, ge=0, description="compact watershed parameter (scikit-image); 0 = classic watershed")
