@@ -75,7 +75,7 @@ class GaussianCopulaSampler(Sampler):
         columns: list[str] = Field(default_factory=lambda: list(COPULA_COLUMNS), min_length=1,
                                    description="DNA columns drawn jointly")
         bandwidth: float = Field(1.0, gt=0.0, le=1.0, description="1: the Gaussian copula; below 1: a smoothed bootstrap that "
-            "keeps more non-linear ties (docs/cloning.md#sampler)")
+            "keeps more non-linear ties (docs/cloning.md#samplers)")
         size_free: bool = Field(True, description="draw V/A and volume as fractions of the principal-length ellipsoid's (needs "
             "the lengths drawn)")
         size_from: Literal["equivalent_diameter", "c"] = Field("equivalent_diameter", description="in size-free mode, what sets "
