@@ -25,8 +25,8 @@ from grains.descriptors.radii import NodeRadii
 from grains.descriptors.roundness import WadellRoundness, wadell_roundness
 from grains.descriptors.star import StarShapedness
 from grains.descriptors.volume_surface import VolumeSurface
+from grains.geometry.sphere_mesh import sphere_mesh
 from grains.sources.xrct import XRCTSource
-from shapeclone.geometry.sphere_mesh import sphere_mesh
 from shapeclone.shape import Shape
 
 DESCRIPTORS = [PrincipalLengths, EquivalentEllipsoid, VolumeSurface, Diameters, Convexity, StarShapedness, WadellRoundness, NodeRadii]
@@ -126,7 +126,7 @@ def main(n_grains: int = 30) -> dict:
     flat["load_avg_1min"] = os.getloadavg()[0]
     flat.update({"ms_wadell_roundness_embryo_1008_faces": 1e3 * float(np.median(ts)), "ms_trimesh_mean_curvature_measure_embryo": trimesh_ms,
                  "faces_median_native": faces["native"], "faces_median_45": faces["45"],
-                 "config_n_grains": len(native), "config_scan": "shapeclone/data/snow/snow.tif",
+                 "config_n_grains": len(native), "config_scan": "grains/data/snow/snow.tif",
                  "machine": f"{platform.machine()} {platform.processor()} {os.cpu_count()} cpus, python {platform.python_version()}"})
     out = Path(__file__).resolve().parent / "results" / "descriptor_speed.json"
     out.parent.mkdir(parents=True, exist_ok=True)

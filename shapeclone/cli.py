@@ -77,7 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _load_population_table(path: str):
-    """A DNA table from a store, a shapeclone DNA CSV or a Sand Atlas CSV (and shapes if a store)."""
+    """A DNA table from a store, a table a registered table reader understands, or a shapeclone DNA
+    CSV (and shapes if a store)."""
     from .population import DNA
 
     p = Path(path)
@@ -87,11 +88,11 @@ def _load_population_table(path: str):
         from .io.store import read_population
 
         return read_population(p)
-    head = p.read_text(errors="replace").splitlines()[:1]
-    if head and head[0].startswith("Particle ID"):
-        from .io.sand_atlas import load_sand_atlas
+    from .io.tables import find_table_reader
 
-        dna, report = load_sand_atlas(p)
+    reader = find_table_reader(p)
+    if reader is not None:
+        dna, _report = reader.read(p)
         return dna, None
     return DNA.from_csv(p), None
 

@@ -7,7 +7,6 @@ and are validated by the plugin's own ``Params`` model, so an error names its pa
 from __future__ import annotations
 
 import copy
-from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
@@ -98,8 +97,22 @@ class RunConfig(_Strict):
         return v
 
 
+def run_config_path(name: str) -> Path:
+    """The YAML file of the run configuration a package registered as ``name`` (group ``shapeclone.runs``)."""
+    runs = registry.available("runs")
+    if name not in runs:
+        registered = ", ".join(sorted(runs)) or "none"
+        raise ConfigError(f"no run configuration named {name!r} is registered (entry-point group shapeclone.runs; "
+                          f"registered: {registered}); pass a YAML config file, e.g. `shapeclone run my.yaml`")
+    path = Path(registry.create("runs", name).path())
+    if not path.is_file():
+        raise ConfigError(f"run configuration {name!r} of {runs[name].package} points at {path}, which is not a file; reinstall that package")
+    return path
+
+
 def default_config_path() -> Path:
-    return Path(str(resources.files("shapeclone") / "configs" / "default.yaml"))
+    """The run ``shapeclone run`` makes with no config: the one registered as ``default``."""
+    return run_config_path("default")
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:

@@ -9,6 +9,8 @@ Data flows through them in this order (see docs/architecture.md)::
     Polisher.polish(shape, t, rng)      -> the clone moved towards its target roundness
     QualityControl.check(shape, t, rng) -> Verdict: keep or reject the clone
     Simulator.run(population, rng)      -> SimulationResult (mechanical test)
+    TableReader.read(path)              -> DNA of a table measured by another tool
+    NamedRun.path()                     -> the YAML file of a packaged run configuration
 
 Conventions shared by every implementation (scikit-learn style):
 
@@ -24,6 +26,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, Mapping
 
 import numpy as np
@@ -102,13 +105,16 @@ class Descriptor(Plugin):
     ``compute(shape)`` returns a dict with exactly those keys (floats). A descriptor that
     produces a per-shape vector (e.g. radii on the spherical mesh) lists it in ``vectors``
     instead and returns a 1-D array under that key.
-    ``summarize(dna)`` may add population-level figures (e.g. the gradation curve).
+    ``summarize(dna)`` may add population-level figures (e.g. percentiles of a size distribution)
+    and ``notes(dna)`` sentences for the printed summary; ``summary_columns`` names the columns
+    worth a correlation table there.
     Raises :class:`shapeclone.errors.ShapeError` for a shape it cannot measure.
     """
 
     kind = "descriptor"
     columns: ClassVar[Mapping[str, str]] = {}
     vectors: ClassVar[Mapping[str, str]] = {}
+    summary_columns: ClassVar[tuple[str, ...]] = ()
 
     @abstractmethod
     def compute(self, shape: "Shape") -> dict[str, Any]:
@@ -116,6 +122,9 @@ class Descriptor(Plugin):
 
     def summarize(self, dna: "DNA") -> dict[str, float]:
         return {}
+
+    def notes(self, dna: "DNA") -> list[str]:
+        return []
 
 
 class Sampler(Plugin):
@@ -245,6 +254,41 @@ class Simulator(Plugin):
         return summarize_runs(results, out_dir)
 
 
+class TableReader(Plugin):
+    """Reads a table of per-shape measurements made by another tool (one row per shape) as DNA.
+
+    ``sniff(path)`` says, from the file's name and header alone, whether this reader understands
+    the file; it never raises for a foreign file. ``read(path)`` returns ``(dna, report)``: the
+    DNA (the table's columns renamed to descriptor columns, units as in ``Descriptor.columns``)
+    and a report dict with at least ``file``, ``rows_read``, ``rows_kept``, ``dropped`` (a list of
+    ``{"line", "id", "reason"}``), ``length_unit`` (the unit of the table's lengths), and
+    ``metadata`` (what the table says about itself: source, sample, instrument, ...; may be empty).
+    Raises :class:`shapeclone.errors.InputError` naming the file, line or column when the table is
+    unusable.
+    """
+
+    kind = "table"
+
+    @abstractmethod
+    def sniff(self, path: str | Path) -> bool:
+        ...
+
+    @abstractmethod
+    def read(self, path: str | Path) -> "tuple[DNA, dict[str, Any]]":
+        ...
+
+
+class NamedRun(Plugin):
+    """A run configuration shipped by a package under a name; ``shapeclone run`` with no config
+    runs the one registered as ``default``. ``path()`` returns its YAML file."""
+
+    kind = "run"
+
+    @abstractmethod
+    def path(self) -> Path:
+        ...
+
+
 @dataclass
 class PolishResult:
     shape: "Shape"
@@ -286,4 +330,6 @@ KINDS: dict[str, type[Plugin]] = {
     "polishers": Polisher,
     "quality_controls": QualityControl,
     "simulators": Simulator,
+    "tables": TableReader,
+    "runs": NamedRun,
 }

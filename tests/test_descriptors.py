@@ -16,7 +16,7 @@ from grains.descriptors.radii import NodeRadii, node_radii
 from grains.descriptors.roundness import WadellRoundness, wadell_roundness
 from grains.descriptors.star import StarShapedness, ray_exits
 from grains.descriptors.volume_surface import VolumeSurface, volume_surface_ratio
-from shapeclone.geometry.sphere_mesh import sphere_mesh
+from grains.geometry.sphere_mesh import sphere_mesh
 from shapeclone.shape import Shape
 
 ALL = [PrincipalLengths, EquivalentEllipsoid, VolumeSurface, Diameters, Convexity, StarShapedness, WadellRoundness, NodeRadii]

@@ -9,9 +9,9 @@ import trimesh
 from grains.embryo.radii import ellipsoid_radius, gaussian_radii, node_correlations
 from grains.embryo.spherical import CloneShape, SphericalMeshEmbryo, is_star_shaped, target_lengths
 from grains.embryo.star_sdf import banded_signed_distance, fast_levelset
+from grains.geometry.sphere_mesh import sphere_mesh
 from shapeclone.errors import ConfigError, InputError
 from shapeclone.geometry.levelset import mesh_to_levelset
-from shapeclone.geometry.sphere_mesh import sphere_mesh
 from shapeclone.population import DNA, Population
 
 pytest.importorskip("open3d")
@@ -379,7 +379,7 @@ def _mixed_parents(flat_lengths=(12.0, 10.0, 4.0), round_lengths=(12.0, 10.0, 9.
 
 
 def test_shape_fractions_read_elongation_and_flatness_from_the_lengths():
-    from shapeclone.geometry.ellipsoid import shape_fractions
+    from grains.geometry.ellipsoid import shape_fractions
 
     L = np.array([[12.0, 9.0, 3.0], [10.0, 10.0, 10.0]])
     f = shape_fractions(L, {}, ("elongation", "flatness"))

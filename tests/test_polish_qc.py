@@ -8,12 +8,12 @@ import trimesh
 
 from grains.descriptors.volume_surface import volume_surface_ratio
 from grains.embryo.spherical import SphericalMeshEmbryo
+from grains.geometry.sphere_mesh import sphere_mesh
 from grains.polish.laplacian import LaplacianPolisher, measured_roundness
 from grains.polish.smoothing import diffuse, graph_laplacian
 from grains.quality.checks import DiameterCheck, VolumeSurfaceCheck
 from grains.sampling.copula import GaussianCopulaSampler
 from shapeclone.errors import InputError
-from shapeclone.geometry.sphere_mesh import sphere_mesh
 from shapeclone.population import DNA, Population
 from test_embryo import ellipsoid_parents
 

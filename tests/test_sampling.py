@@ -194,7 +194,7 @@ def test_rejection_draws_do_not_depend_on_earlier_draws_from_the_table():
 def _ellipsoid_dna(n: int, seed: int, roughness: float = 0.0):
     """DNA of solid ellipsoids with random axes (exactly: V/A the ellipsoid's, D³ = abc), their V/A
     and volume optionally scaled per grain by independent log-normal factors of sd ``roughness``."""
-    from shapeclone.geometry.ellipsoid import ellipsoid_volume_surface
+    from grains.geometry.ellipsoid import ellipsoid_volume_surface
 
     rng = np.random.default_rng(seed)
     a = 20.0 * np.exp(0.2 * rng.standard_normal(n))
@@ -211,7 +211,7 @@ def test_size_free_copula_keeps_the_geometric_tie_between_lengths_volume_and_are
     """V/A and the volume of an ellipsoid follow from its axes; a copula of rank scores does not hold
     that tie, the size-free copula (the default) draws their fractions of the ellipsoid's and
     keeps it exactly (fractions of 1 here)."""
-    from shapeclone.geometry.ellipsoid import ellipsoid_volume_surface
+    from grains.geometry.ellipsoid import ellipsoid_volume_surface
 
     dna = _ellipsoid_dna(400, 5)
     cols = ["c", "elongation", "flatness", "roundness", "volume_surface_ratio", "equivalent_diameter"]
@@ -232,7 +232,7 @@ def test_size_free_copula_keeps_the_geometric_tie_between_lengths_volume_and_are
 
 
 def test_size_free_copula_conditions_on_c_and_refuses_a_given_size():
-    from shapeclone.geometry.ellipsoid import ellipsoid_volume_surface
+    from grains.geometry.ellipsoid import ellipsoid_volume_surface
 
     with pytest.raises(InputError, match="size_from: c"):  # by default c follows from D
         GaussianCopulaSampler().fit(_ellipsoid_dna(300, 9)).sample_given({"c": np.array([8.0])}, np.random.default_rng(1))
@@ -252,7 +252,7 @@ def test_size_free_copula_conditions_on_c_and_refuses_a_given_size():
 
 
 def test_shape_fractions_round_trip():
-    from shapeclone.geometry.ellipsoid import from_shape_fractions, shape_fractions
+    from grains.geometry.ellipsoid import from_shape_fractions, shape_fractions
 
     rng = np.random.default_rng(3)
     L = rng.uniform(5, 20, (50, 3))
@@ -305,7 +305,7 @@ def test_lengths_follow_from_the_drawn_diameter():
     vf = rng.uniform(0.85, 1.0, n)
     a = np.cbrt(D**3 / (vf * e * e * f))
     b, c = e * a, f * e * a
-    from shapeclone.geometry.ellipsoid import ellipsoid_volume_surface
+    from grains.geometry.ellipsoid import ellipsoid_volume_surface
 
     va = ellipsoid_volume_surface(np.column_stack([a, b, c])) * rng.uniform(0.9, 1.0, n)
     dna = DNA({"a": a, "b": b, "c": c, "elongation": e, "flatness": f, "equivalent_diameter": D,

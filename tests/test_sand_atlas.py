@@ -7,8 +7,8 @@ import pytest
 from grains.descriptors.diameters import equivalent_diameter
 from grains.descriptors.principal import shape_ratios
 from grains.descriptors.volume_surface import sphericity_from
+from grains.tables.sand_atlas import load_sand_atlas
 from shapeclone.errors import InputError
-from shapeclone.io.sand_atlas import load_sand_atlas
 
 # rows read / kept, checked by hand (csv module + float() per cell): only ottawa line 1589
 # (Particle ID 1588) is impossible, with True Sphericity 1.0197 > 1.

@@ -219,7 +219,7 @@ def test_narrow_band_distances_equal_the_library_closest_points():
     (three collinear vertices) gives the distance to its segment."""
     from shapeclone.geometry._compiled import narrow_band_sq_distances
     from shapeclone.geometry.levelset import fit_grid, grid_points
-    from shapeclone.geometry.sphere_mesh import sphere_mesh
+    from grains.geometry.sphere_mesh import sphere_mesh
 
     sm = sphere_mesh(28, 18)
     r = 10.0 * (1.0 + 0.15 * np.random.default_rng(3).standard_normal(sm.n_nodes))

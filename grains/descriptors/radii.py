@@ -8,10 +8,10 @@ import trimesh
 from pydantic import Field
 
 from shapeclone.errors import ShapeError
-from shapeclone.geometry.sphere_mesh import SphereMesh, sphere_mesh
 from shapeclone.interfaces import Descriptor, Params
 from shapeclone.shape import Shape
 
+from ..geometry.sphere_mesh import SphereMesh, sphere_mesh
 from .rays import first_hit_distance
 
 

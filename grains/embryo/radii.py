@@ -3,8 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from shapeclone.geometry.ellipsoid import ellipsoid_volume_surface  # noqa: F401 - re-exported
 from shapeclone.geometry.inertia import batch_volume_area
+
+from ..geometry.ellipsoid import ellipsoid_volume_surface  # noqa: F401 - re-exported
 
 
 def ellipsoid_radius(directions: np.ndarray, lengths: np.ndarray) -> np.ndarray:
@@ -180,12 +181,12 @@ def weighted_gaussian_radii(rho: np.ndarray, weights: np.ndarray, rng: np.random
 
 def spectral_bands(n_nodes: int, faces: np.ndarray, n_bands: int) -> tuple[np.ndarray, np.ndarray]:
     """The orthonormal eigenvectors U (n_nodes, n_nodes) of the mesh's graph Laplacian
-    (shapeclone.geometry.laplacian, the polisher's cached basis; ascending eigenvalues, so columns
+    (grains.geometry.laplacian, the polisher's cached basis; ascending eigenvalues, so columns
     run from the large-scale shape to node-scale roughness) and the band (0..n_bands-1) of each
     column: equal counts of eigenvectors per band, each boundary moved to the nearest eigenvalue
     gap so no (numerically) repeated eigenspace is split — a band's projector U_b U_bᵀ then does
     not depend on which basis of a repeated eigenspace eigh returned."""
-    from shapeclone.geometry.laplacian import laplacian_eigenbasis
+    from ..geometry.laplacian import laplacian_eigenbasis
 
     w, U = laplacian_eigenbasis(n_nodes, faces)
     gap_ok = np.r_[True, np.diff(w) > 1e-8 * max(w[-1], 1.0)]  # a boundary may sit before index k

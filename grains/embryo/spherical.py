@@ -10,12 +10,12 @@ from pydantic import Field
 
 from shapeclone.errors import InputError, ShapeError
 from shapeclone.geometry.levelset import LevelSet
-from shapeclone.geometry.sphere_mesh import sphere_mesh
 from shapeclone.interfaces import Embryo, Params
-from shapeclone.geometry.ellipsoid import shape_fractions  # noqa: F401 - re-exported
 from shapeclone.geometry.inertia import batch_volume_area
 from shapeclone.shape import Shape
 
+from ..geometry.ellipsoid import shape_fractions  # noqa: F401 - re-exported
+from ..geometry.sphere_mesh import sphere_mesh
 from .radii import (band_energies, banded_weighted_gaussian_radii, cross_validated_bandwidth, ellipsoid_radius,
                     gaussian_radii, kernel_weights, loop_subdivision_operator, node_correlations,
                     normalised_radii, spectral_bands, thesis_radii, weighted_gaussian_radii)

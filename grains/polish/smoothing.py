@@ -4,7 +4,8 @@ from __future__ import annotations
 import numpy as np
 
 from shapeclone.geometry.inertia import batch_volume_area
-from shapeclone.geometry.laplacian import graph_laplacian, laplacian_eigenbasis  # noqa: F401 - graph_laplacian re-exported
+
+from ..geometry.laplacian import graph_laplacian, laplacian_eigenbasis  # noqa: F401 - graph_laplacian re-exported
 
 
 def diffuse(vertices: np.ndarray, faces: np.ndarray, time: float) -> np.ndarray:

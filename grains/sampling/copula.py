@@ -7,10 +7,10 @@ import numpy as np
 from pydantic import Field
 from scipy import stats
 
-from shapeclone.geometry.ellipsoid import SIZED_COLUMNS, from_shape_fractions, shape_fractions
 from shapeclone.errors import InputError
 from shapeclone.interfaces import Params, Sampler
 
+from ..geometry.ellipsoid import SIZED_COLUMNS, from_shape_fractions, shape_fractions
 from ._common import add_derived_ratios, require_columns, validated_given
 from .pdf import cdf_function, normal_scores, quantile_function
 
@@ -55,7 +55,7 @@ class GaussianCopulaSampler(Sampler):
 
     ``size_free`` (default on, when the lengths are drawn): V/A and the equivalent diameter are
     drawn as their fractions of the principal-length ellipsoid's (V/A over the ellipsoid's V/A,
-    V over its volume; shapeclone.geometry.ellipsoid.shape_fractions) and converted back with
+    V over its volume; grains.geometry.ellipsoid.shape_fractions) and converted back with
     the draw's own lengths. Why: V/A and the volume are nearly fixed by a, b, c (an ellipsoid's
     are exactly), a dependence a Gaussian copula of rank scores does not hold to within a few
     percent. Drawn as they are, the targets' V/A fraction spread 1.8x the parents' and the volume

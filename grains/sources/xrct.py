@@ -9,7 +9,6 @@ import numpy as np
 from pydantic import Field
 from scipy import ndimage
 
-import shapeclone
 from shapeclone.errors import InputError
 from shapeclone.interfaces import Source
 from shapeclone.population import Population
@@ -20,8 +19,8 @@ TIFF_SUFFIXES = (".tif", ".tiff")
 
 
 def bundled_scan() -> Path:
-    """The real 100³ snow micro-CT scan shipped with shapeclone (see its README for attribution)."""
-    return Path(shapeclone.__file__).resolve().parent / "data" / "snow" / "snow.tif"
+    """The real 100³ snow micro-CT scan shipped as data of the grain package (grains/data/snow/README.md: source, licence)."""
+    return Path(__file__).resolve().parent.parent / "data" / "snow" / "snow.tif"
 
 
 def read_volume(path: str | Path) -> np.ndarray:

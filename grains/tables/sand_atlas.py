@@ -1,4 +1,5 @@
-"""Read a Sand Atlas per-grain table (https://sand-atlas.scigem.com) into a DNA table.
+"""Read a Sand Atlas per-grain table (https://sand-atlas.scigem.com) into a DNA table; registered as
+the ``sand_atlas`` table reader (`SandAtlasTable`), so ``shapeclone compare`` reads these files.
 
 Column mapping (Sand Atlas -> shapeclone, lengths in µm as in the file):
 
@@ -30,8 +31,9 @@ import math
 from pathlib import Path
 from typing import Any
 
-from ..errors import InputError
-from ..population import DNA
+from shapeclone.errors import InputError
+from shapeclone.interfaces import TableReader
+from shapeclone.population import DNA
 
 #: Sand Atlas header -> (shapeclone column, unit)
 COLUMNS: dict[str, tuple[str, str]] = {
@@ -50,6 +52,7 @@ ID_COLUMN = "Particle ID"
 POSITIVE = ("volume", "equivalent_diameter", "ellipsoid_a", "ellipsoid_b", "ellipsoid_c")
 UNIT_RATIOS = ("sphericity", "convexity", "flatness", "elongation")
 LENGTH_UNIT = "µm"
+SOURCE = "Sand Atlas (https://sand-atlas.scigem.com)"
 
 
 def row_problem(values: dict[str, float]) -> str:
@@ -72,7 +75,8 @@ def row_problem(values: dict[str, float]) -> str:
 
 def load_sand_atlas(path: str | Path) -> tuple[DNA, dict[str, Any]]:
     """(DNA, report) of a Sand Atlas CSV. ``report``: file, rows_read, rows_kept, dropped (list of
-    {"line", "id", "reason"}), length_unit ("µm"), and column_map (Sand Atlas -> ours)."""
+    {"line", "id", "reason"}), length_unit ("µm"), column_map (Sand Atlas -> ours) and metadata
+    (source, and the sample: the file's name, as the atlas names its downloads)."""
     path = Path(path)
     if not path.exists():
         raise InputError(f"{path}: no such Sand Atlas table")
@@ -121,5 +125,28 @@ def load_sand_atlas(path: str | Path) -> tuple[DNA, dict[str, Any]]:
             cols[k].append(v)
     units = {ours: u for ours, u in COLUMNS.values()}
     report = {"file": str(path), "rows_read": len(rows) - 1, "rows_kept": len(ids), "dropped": dropped,
-              "length_unit": LENGTH_UNIT, "column_map": {k: v[0] for k, v in COLUMNS.items()}}
+              "length_unit": LENGTH_UNIT, "column_map": {k: v[0] for k, v in COLUMNS.items()},
+              "metadata": {"source": SOURCE, "sample": path.stem}}
     return DNA(cols, units, ids=ids), report
+
+
+def has_sand_atlas_header(path: str | Path) -> bool:
+    """Whether the first line of ``path`` is a CSV header naming the Sand Atlas's ``Particle ID``."""
+    try:
+        with open(path, newline="", encoding="utf-8-sig", errors="replace") as fh:
+            first = fh.readline(1 << 16)
+    except OSError:
+        return False
+    return ID_COLUMN in [h.strip() for h in next(csv.reader([first]), [])]
+
+
+class SandAtlasTable(TableReader):
+    """The per-grain CSV tables of the Sand Atlas (https://sand-atlas.scigem.com): volume,
+    equivalent diameter, inertia-ellipsoid axes, sphericity, convexity, flatness, elongation and
+    compactness per grain, in µm."""
+
+    def sniff(self, path: str | Path) -> bool:
+        return has_sand_atlas_header(path)
+
+    def read(self, path: str | Path) -> tuple[DNA, dict[str, Any]]:
+        return load_sand_atlas(path)

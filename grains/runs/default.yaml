@@ -1,5 +1,5 @@
-# shapeclone's embedded default run: clone the grains of the bundled real micro-CT scan (snow.tif,
-# from the spam package, GPL-3.0-or-later; see shapeclone/data/snow/README.md).
+# The grain package's default run (`shapeclone run` with no config): clone the grains of the bundled
+# real micro-CT scan (snow.tif, from the spam package, GPL-3.0-or-later; see grains/data/snow/README.md).
 name: snow-default
 seed: 20180501
 output: shapeclone-results/snow-default
