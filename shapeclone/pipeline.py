@@ -24,8 +24,6 @@ from .interfaces import Descriptor, Embryo, Polisher, QualityControl, Sampler, S
 from .io.store import StoreWriter
 from .population import DNA, Population
 
-SUMMARY_COLUMNS = ("aspect_ratio", "roundness", "volume_surface_ratio", "c", "equivalent_diameter", "sphericity", "convexity")
-
 
 @dataclass
 class RunContext:
@@ -304,9 +302,9 @@ def dna_summary(dna: DNA, pop: Population, descriptors: Sequence[Descriptor]) ->
         extra = d.summarize(dna)
         if extra:
             summary.setdefault("population", {}).update(extra)
-    if "star_shapedness" in dna:
-        star = dna["star_shapedness"]
-        summary["not_star_shaped"] = int(np.sum(star < 1.0))
+    summary["notes"] = [note for d in descriptors for note in d.notes(dna)]
+    # the columns the descriptors name as worth a correlation table, in descriptor order
+    summary["correlation_columns"] = [c for c in dict.fromkeys(c for d in descriptors for c in d.summary_columns) if c in dna]
     return summary
 
 
@@ -317,14 +315,12 @@ def format_summary(summary: dict[str, Any], dna: DNA) -> str:
         lines.append(f"  {name:<24}{s['mean']:>11.4g}{s['std']:>11.4g}{s['min']:>11.4g}{s['max']:>11.4g}")
     if "population" in summary:
         lines.append("  population: " + ", ".join(f"{k} = {v:.4g}" for k, v in summary["population"].items() if isinstance(v, (int, float))))
-    if "not_star_shaped" in summary:
-        lines.append(f"  {summary['not_star_shaped']} of {summary['count']} parents are not star-shaped from their centroid "
-                     "(some rays leave the surface more than once); their node radii take the outermost crossing")
-    cols = [c for c in SUMMARY_COLUMNS if c in dna]
+    lines += [f"  {note}" for note in summary.get("notes", [])]
+    cols = [c for c in summary.get("correlation_columns", []) if c in dna]
     if len(cols) >= 2 and len(dna) > 2:
         corr = dna.correlation(cols)
         w = max(len(c) for c in cols) + 2
-        lines.append("  Pearson correlation (cf. thesis Table 1):")
+        lines.append("  Pearson correlation:")
         lines.append("  " + " " * w + "".join(f"{c[:10]:>11}" for c in cols))
         for i, c in enumerate(cols):
             lines.append("  " + f"{c:<{w}}" + "".join(f"{corr[i, j]:>11.2f}" for j in range(len(cols))))

@@ -22,6 +22,7 @@ class Convexity(Descriptor):
     Atlas' ``Convexity (-)`` column."""
 
     columns = {"convexity": "-"}
+    summary_columns = ("convexity",)
 
     def compute(self, shape: Shape) -> dict[str, Any]:
         return {"convexity": convexity(shape)}

@@ -37,6 +37,7 @@ class Diameters(Descriptor):
     by the core's gradation (shapeclone.report.gradation), the same curve the report draws."""
 
     columns = {"equivalent_diameter": "L", "sieve_diameter": "L"}
+    summary_columns = ("equivalent_diameter",)
 
     def compute(self, shape: Shape) -> dict[str, Any]:
         _a, b, c = principal_lengths(shape)

@@ -53,6 +53,7 @@ class PrincipalLengths(Descriptor):
     set the marching-cubes mesh is used (error about a tenth of the spacing per side)."""
 
     columns = {"a": "L", "b": "L", "c": "L", "aspect_ratio": "-", "elongation": "-", "flatness": "-"}
+    summary_columns = ("aspect_ratio", "c")
 
     def compute(self, shape: Shape) -> dict[str, Any]:
         a, b, c = principal_lengths(shape)

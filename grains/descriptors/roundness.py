@@ -276,6 +276,7 @@ class WadellRoundness(Descriptor):
     mesh, or a zoomed grid search on a bare mesh. Columns: roundness [-], inscribed_radius [L]."""
 
     columns = {"roundness": "-", "inscribed_radius": "L"}
+    summary_columns = ("roundness",)
 
     class Params(Params):
         smoothing_rings: int = Field(1, ge=0, le=5, description="rings of area-weighted averaging of the curvature (damps marching-cubes staircase noise)")

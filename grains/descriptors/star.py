@@ -16,7 +16,7 @@ ray leaves exactly once and the fraction is 0.
 from __future__ import annotations
 
 from functools import lru_cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import trimesh
@@ -26,6 +26,9 @@ from shapeclone.interfaces import Descriptor, Params
 from shapeclone.shape import Shape
 
 from .rays import count_crossings, fibonacci_directions
+
+if TYPE_CHECKING:  # pragma: no cover
+    from shapeclone.population import DNA
 
 
 def ray_exits(shape: Shape, directions: np.ndarray) -> np.ndarray:
@@ -97,3 +100,13 @@ class StarShapedness(Descriptor):
 
     def compute(self, shape: Shape) -> dict[str, Any]:
         return {"star_shapedness": star_shapedness(shape, self.params.n_directions)}
+
+    def summarize(self, dna: "DNA") -> dict[str, float]:
+        return {"not_star_shaped": int(np.sum(dna["star_shapedness"] < 1.0))} if "star_shapedness" in dna else {}
+
+    def notes(self, dna: "DNA") -> list[str]:
+        n = self.summarize(dna).get("not_star_shaped", 0)
+        if not n:
+            return []
+        return [f"{n} of {len(dna)} shapes are not star-shaped from their centroid (some rays leave the surface more "
+                "than once); their node radii take the outermost crossing"]

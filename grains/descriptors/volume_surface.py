@@ -29,6 +29,7 @@ class VolumeSurface(Descriptor):
     slightly (a few tenths of a percent at 20 voxels across, see tests)."""
 
     columns = {"volume": "L^3", "area": "L^2", "volume_surface_ratio": "L", "sphericity": "-"}
+    summary_columns = ("volume_surface_ratio", "sphericity")
 
     def compute(self, shape: Shape) -> dict[str, Any]:
         V, A = float(shape.volume), float(shape.area)
