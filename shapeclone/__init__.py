@@ -20,7 +20,7 @@ __all__ = [
 
 
 def create(kind: str, name: str, **params):
-    """Instantiate a registered plugin by kind and name, e.g. ``create("descriptors", "roundness")``."""
+    """Instantiate a registered plugin by kind and name, e.g. ``create("descriptors", name, **params)``."""
     from .registry import create as _create
 
     return _create(kind, name, params)

@@ -12,7 +12,7 @@ from .errors import ConfigError, InputError, ShapeCloneError
 
 EPILOG_MAIN = """\
 examples:
-  shapeclone run                      # the embedded default: clone the bundled real CT scan
+  shapeclone run                      # the registered default run (shapeclone plugins --kind runs)
   shapeclone run my.yaml --set clone.count=1000 --set clone.workers=2
   shapeclone extract my.yaml          # parents -> store, DNA table, correlations, summary
   shapeclone compare runA/clones.h5 runB/clones.h5 -o cmp/
@@ -30,9 +30,9 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="shapeclone",
-        description="Clone 3-D shapes: learn the morphological DNA of real parents (grains from a CT scan, level sets, "
+        description="Clone 3-D shapes: learn the morphological DNA of real parents (segmented from a CT scan, level sets, "
                     "meshes), generate clones with matching joint statistics, store them as level sets and meshes, "
-                    "prove the match with a report and mechanically with a DEM triaxial test.",
+                    "prove the match with a report and with a simulation of both populations.",
         epilog=EPILOG_MAIN, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
@@ -40,7 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
     config_commands = [
         ("run", "run the steps of a config (extract, clone, compare, simulate)",
          "Run every step listed in the config's `steps:` (default: extract, clone, compare) and print where the results are.",
-         "shapeclone run examples/snow.yaml --set clone.count=500\n  shapeclone run            # embedded default"),
+         "shapeclone run my.yaml --set clone.count=500\n  shapeclone run            # the registered default run"),
         ("extract", "parents -> store, DNA table (CSV), correlation matrices, summary",
          "Load the parents named in the config, measure their DNA and write parents.h5, parents_dna.csv, "
          "parents_correlation_{pearson,spearman}.csv and parents_summary.json; print the summary.",
@@ -48,10 +48,10 @@ def build_parser() -> argparse.ArgumentParser:
         ("clone", "extract, then clone: accepted clones to clones.h5 and clones_dna.csv",
          "Extract the parents, fit the sampler/embryo/polisher/QC and write the requested number of accepted clones.",
          "shapeclone clone my.yaml --set clone.count=2000 --set clone.workers=2"),
-        ("simulate", "mechanical twin test (DEM triaxial) of parents and/or clones",
+        ("simulate", "mechanical twin test (the configured Simulator) of parents and/or clones",
          "Extract (and clone when the clones are simulated), then run the configured Simulator on several packings per population "
          "and write a table of means with confidence intervals.",
-         "shapeclone simulate my.yaml --set simulate.packings=8 --set simulate.simulator.fidelity=clumps"),
+         "shapeclone simulate my.yaml --set simulate.packings=8 --set simulate.workers=2"),
     ]
     for name, help_, description, example in config_commands:
         p = sub.add_parser(name, help=help_, description=description, epilog=f"example:\n  {example}",
@@ -59,7 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
         _add_config_args(p)
     p = sub.add_parser("compare", help="compare two stores or DNA tables and write the likeness report",
                        description="Compare A (reference, e.g. parents) with B (e.g. clones). Each may be a shapeclone store (.h5), "
-                                   "a DNA table (CSV written by shapeclone) or a Sand Atlas table (CSV).",
+                                   "a DNA table (CSV written by shapeclone) or a table a registered table reader "
+                                   "understands (shapeclone plugins --kind tables).",
                        epilog="example:\n  shapeclone compare results/parents.h5 results/clones.h5 -o results/cmp",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("a", help="reference population (store .h5 or table .csv)")
@@ -71,7 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description="List the plugins found through entry points (groups shapeclone.<kind>).",
                        epilog="example:\n  shapeclone plugins\n  shapeclone plugins --kind descriptors --json",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--kind", default=None, help="only this kind (sources, descriptors, samplers, embryos, polishers, quality_controls, simulators)")
+    p.add_argument("--kind", default=None, help="only this kind (sources, descriptors, samplers, embryos, polishers, quality_controls, "
+                                                "simulators, tables, runs)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     return parser
 

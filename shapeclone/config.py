@@ -1,6 +1,6 @@
 """YAML run configuration: read with ``yaml.safe_load``, validated by pydantic.
 
-Stages are chosen by registered name only (``name: xrct``); their parameters sit beside the name
+Stages are chosen by registered name only (``name: <plugin>``); their parameters sit beside the name
 and are validated by the plugin's own ``Params`` model, so an error names its path, e.g.
 ``embryo.azimuthal_zones: must be >= 4, got 2``. No YAML value is ever imported as code.
 """
@@ -67,7 +67,7 @@ class ReportSection(_Strict):
 
 
 class SimulateSection(_Strict):
-    simulator: dict[str, Any] = Field(default_factory=lambda: {"name": "yade_triaxial"})
+    simulator: dict[str, Any] = Field(description="the registered Simulator and its parameters, e.g. {name: my_simulator}")
     packings: int = Field(8, ge=1, description="independent packings (seeds) per population")
     workers: int = Field(2, ge=1, description="packings run in parallel")
     populations: list[Literal["parents", "clones"]] = ["parents", "clones"]

@@ -6,7 +6,7 @@ Data flows through them in this order (see docs/architecture.md)::
     Descriptor.compute(shape)           -> one row of the DNA table per shape
     Sampler.fit(dna).sample(n, rng)     -> target descriptor values for n clones
     Embryo.fit(parents).grow(t, rng)    -> a raw clone Shape for one target row t
-    Polisher.polish(shape, t, rng)      -> the clone moved towards its target roundness
+    Polisher.polish(shape, t, rng)      -> the clone moved towards its targets
     QualityControl.check(shape, t, rng) -> Verdict: keep or reject the clone
     Simulator.run(population, rng)      -> SimulationResult (mechanical test)
     TableReader.read(path)              -> DNA of a table measured by another tool
@@ -103,7 +103,7 @@ class Descriptor(Plugin):
     ``columns`` maps each produced column to its unit: ``"-"`` for dimensionless, ``"L"`` for a
     length, ``"L^2"``/``"L^3"`` for area/volume (the DNA table writes the physical unit).
     ``compute(shape)`` returns a dict with exactly those keys (floats). A descriptor that
-    produces a per-shape vector (e.g. radii on the spherical mesh) lists it in ``vectors``
+    produces a per-shape vector (e.g. one radius per node of a fixed mesh) lists it in ``vectors``
     instead and returns a 1-D array under that key.
     ``summarize(dna)`` may add population-level figures (e.g. percentiles of a size distribution)
     and ``notes(dna)`` sentences for the printed summary; ``summary_columns`` names the columns
@@ -176,7 +176,7 @@ class Embryo(Plugin):
 
 
 class Polisher(Plugin):
-    """Moves a raw clone towards its target (e.g. roundness) without changing its identity.
+    """Moves a raw clone towards its targets (e.g. a surface measure) without changing its identity.
 
     ``polish(shape, targets, rng)`` returns a :class:`PolishResult`.
     """
@@ -216,7 +216,7 @@ class QualityControl(Plugin):
 
 
 class Simulator(Plugin):
-    """A mechanical (or other) test of a population, e.g. a DEM triaxial test.
+    """A mechanical (or other) test of a population, e.g. a discrete-element simulation.
 
     ``run(population, rng, workdir)`` returns a :class:`SimulationResult`. Raises
     :class:`shapeclone.errors.SimulationError` naming the phase and step when the run fails.

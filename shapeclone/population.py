@@ -150,7 +150,7 @@ class Population:
     def on_grid(self, resolution: int = 45, padding: int = 2, method: str = "banded") -> "Population":
         """The same shapes with their level sets recomputed on a ``resolution``³ grid (from the
         mesh), e.g. to measure parents exactly as clones are measured: curvature-based
-        descriptors such as roundness depend on the grid (see docs/descriptors.md). The default
+        descriptors depend on the grid (see docs/descriptors.md). The default
         banded kernel is the one the clones' level sets use."""
         shapes = []
         for s in self.shapes:

@@ -1,8 +1,8 @@
 """Plugin registry: implementations are found through ``importlib.metadata`` entry points.
 
 Each kind has an entry-point group ``shapeclone.<kind>`` (``shapeclone.descriptors``,
-``shapeclone.samplers``, ...). The core registers nothing itself: the bundled grain
-implementations register from the project's pyproject exactly as a third-party package would.
+``shapeclone.samplers``, ...). The core registers nothing itself: the implementations bundled with
+the project register from its pyproject exactly as a third-party package would.
 """
 from __future__ import annotations
 

@@ -107,3 +107,12 @@ def test_summary_of_non_grain_descriptors_carries_no_grain_wording():
     text = format_summary(summary, dna).lower()
     assert summary["correlation_columns"] == [] and summary["notes"] == []
     assert not any(word in text for word in ("thesis", "star-shaped", "grain", "correlation"))
+
+
+def test_a_simulate_section_names_its_simulator():
+    import yaml
+
+    data = config.apply_overrides(yaml.safe_load(config.default_config_path().read_text()),
+                                  ["steps=[extract, simulate]", "simulate.packings=2"])
+    with pytest.raises(ConfigError, match="simulate.simulator: required"):
+        config.validate(data)

@@ -87,7 +87,7 @@ def mesh_integrals(vertices: np.ndarray, faces: np.ndarray) -> MeshIntegrals:
     polynomial sums of D. Eberly, "Polyhedral Mass Properties (Revisited)", Geometric Tools (2002),
     plus the area from the same edge cross products.
 
-    Why not trimesh's ``mass_properties``: it takes ~3 ms on an 8 700-face grain at 45³ (it
+    Why not trimesh's ``mass_properties``: it takes ~3 ms on an 8 700-face mesh at 45³ (it
     gathers (n, 3, 3) triangle arrays and hashes the mesh for its cache); the same sums as one
     compiled pass over the faces (``_compiled.mesh_sums``, numba) take ~0.1 ms. Equal to trimesh to
     rounding (tests/test_shape.py). The vertices are shifted to their mean first, so the sums do
