@@ -114,7 +114,7 @@ def chain(sampler: str = "gaussian_copula", qc_mode: str = "target", tolerance: 
     if baseline:
         polish["keep_lengths"] = False
         embryo_extra["condition_on"] = []
-    # the default run's sampler (shapeclone/configs/default.yaml): the copula smoothed to bandwidth 0.5
+    # the default run's sampler (grains/runs/default.yaml): the copula smoothed to bandwidth 0.5
     s_params = {"bandwidth": 0.5} if sampler == "gaussian_copula" else {"columns": ["aspect_ratio", "c", "roundness", "volume_surface_ratio"]}
     if copula_columns and sampler == "gaussian_copula":
         s_params["columns"] = list(copula_columns)

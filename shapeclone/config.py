@@ -106,7 +106,8 @@ def run_config_path(name: str) -> Path:
                           f"registered: {registered}); pass a YAML config file, e.g. `shapeclone run my.yaml`")
     path = Path(registry.create("runs", name).path())
     if not path.is_file():
-        raise ConfigError(f"run configuration {name!r} of {runs[name].package} points at {path}, which is not a file; reinstall that package")
+        raise ConfigError(f"run configuration {name!r} of {runs[name].package} points at {path}, which is not a file; "
+                          "reinstall that package")
     return path
 
 

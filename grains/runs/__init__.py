@@ -8,8 +8,9 @@ from shapeclone.interfaces import NamedRun
 
 
 class DefaultRun(NamedRun):
-    """Clone the grains of the bundled real micro-CT scan (grains/data/snow/snow.tif) into 300
-    clones and report the match: the run ``shapeclone run`` makes with no config."""
+    """Clone the grains of the bundled snow micro-CT scan into 300 clones and report the match.
+
+    The run ``shapeclone run`` makes with no config; the scan is grains/data/snow/snow.tif."""
 
     def path(self) -> Path:
         return Path(__file__).resolve().parent / "default.yaml"

@@ -141,9 +141,10 @@ def has_sand_atlas_header(path: str | Path) -> bool:
 
 
 class SandAtlasTable(TableReader):
-    """The per-grain CSV tables of the Sand Atlas (https://sand-atlas.scigem.com): volume,
-    equivalent diameter, inertia-ellipsoid axes, sphericity, convexity, flatness, elongation and
-    compactness per grain, in µm."""
+    """Per-grain CSV tables of the Sand Atlas (https://sand-atlas.scigem.com), lengths in µm.
+
+    Volume, equivalent diameter, inertia-ellipsoid axes, sphericity, convexity, flatness,
+    elongation and compactness per grain, mapped to DNA columns as the module docstring tabulates."""
 
     def sniff(self, path: str | Path) -> bool:
         return has_sand_atlas_header(path)
