@@ -21,7 +21,7 @@ examples:
 
 
 def _add_config_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("config", nargs="?", help="YAML run configuration (default: the embedded default run)")
+    p.add_argument("config", nargs="?", help="YAML run configuration (default: the registered default run)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value, e.g. --set clone.count=100 --set embryo.azimuthal_zones=32")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
