@@ -6,9 +6,11 @@ Data flows through them in this order (see docs/architecture.md)::
     Descriptor.compute(shape)           -> one row of the DNA table per shape
     Sampler.fit(dna).sample(n, rng)     -> target descriptor values for n clones
     Embryo.fit(parents).grow(t, rng)    -> a raw clone Shape for one target row t
-    Polisher.polish(shape, t, rng)      -> the clone moved towards its target roundness
+    Polisher.polish(shape, t, rng)      -> the clone moved towards its targets
     QualityControl.check(shape, t, rng) -> Verdict: keep or reject the clone
     Simulator.run(population, rng)      -> SimulationResult (mechanical test)
+    TableReader.read(path)              -> DNA of a table measured by another tool
+    NamedRun.path()                     -> the YAML file of a packaged run configuration
 
 Conventions shared by every implementation (scikit-learn style):
 
@@ -24,6 +26,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, Mapping
 
 import numpy as np
@@ -100,15 +103,18 @@ class Descriptor(Plugin):
     ``columns`` maps each produced column to its unit: ``"-"`` for dimensionless, ``"L"`` for a
     length, ``"L^2"``/``"L^3"`` for area/volume (the DNA table writes the physical unit).
     ``compute(shape)`` returns a dict with exactly those keys (floats). A descriptor that
-    produces a per-shape vector (e.g. radii on the spherical mesh) lists it in ``vectors``
+    produces a per-shape vector (e.g. one radius per node of a fixed mesh) lists it in ``vectors``
     instead and returns a 1-D array under that key.
-    ``summarize(dna)`` may add population-level figures (e.g. the gradation curve).
+    ``summarize(dna)`` may add population-level figures (e.g. percentiles of a size distribution)
+    and ``notes(dna)`` sentences for the printed summary; ``summary_columns`` names the columns
+    worth a correlation table there.
     Raises :class:`shapeclone.errors.ShapeError` for a shape it cannot measure.
     """
 
     kind = "descriptor"
     columns: ClassVar[Mapping[str, str]] = {}
     vectors: ClassVar[Mapping[str, str]] = {}
+    summary_columns: ClassVar[tuple[str, ...]] = ()
 
     @abstractmethod
     def compute(self, shape: "Shape") -> dict[str, Any]:
@@ -116,6 +122,9 @@ class Descriptor(Plugin):
 
     def summarize(self, dna: "DNA") -> dict[str, float]:
         return {}
+
+    def notes(self, dna: "DNA") -> list[str]:
+        return []
 
 
 class Sampler(Plugin):
@@ -167,7 +176,7 @@ class Embryo(Plugin):
 
 
 class Polisher(Plugin):
-    """Moves a raw clone towards its target (e.g. roundness) without changing its identity.
+    """Moves a raw clone towards its targets (e.g. a surface measure) without changing its identity.
 
     ``polish(shape, targets, rng)`` returns a :class:`PolishResult`.
     """
@@ -207,7 +216,7 @@ class QualityControl(Plugin):
 
 
 class Simulator(Plugin):
-    """A mechanical (or other) test of a population, e.g. a DEM triaxial test.
+    """A mechanical (or other) test of a population, e.g. a discrete-element simulation.
 
     ``run(population, rng, workdir)`` returns a :class:`SimulationResult`. Raises
     :class:`shapeclone.errors.SimulationError` naming the phase and step when the run fails.
@@ -243,6 +252,41 @@ class Simulator(Plugin):
             for (name, *_), fut in zip(jobs, futures):
                 results.setdefault(name, []).append(fut.result())
         return summarize_runs(results, out_dir)
+
+
+class TableReader(Plugin):
+    """Reads a table of per-shape measurements made by another tool (one row per shape) as DNA.
+
+    ``sniff(path)`` says, from the file's name and header alone, whether this reader understands
+    the file; it never raises for a foreign file. ``read(path)`` returns ``(dna, report)``: the
+    DNA (the table's columns renamed to descriptor columns, units as in ``Descriptor.columns``)
+    and a report dict with at least ``file``, ``rows_read``, ``rows_kept``, ``dropped`` (a list of
+    ``{"line", "id", "reason"}``), ``length_unit`` (the unit of the table's lengths), and
+    ``metadata`` (what the table says about itself: source, sample, instrument, ...; may be empty).
+    Raises :class:`shapeclone.errors.InputError` naming the file, line or column when the table is
+    unusable.
+    """
+
+    kind = "table"
+
+    @abstractmethod
+    def sniff(self, path: str | Path) -> bool:
+        ...
+
+    @abstractmethod
+    def read(self, path: str | Path) -> "tuple[DNA, dict[str, Any]]":
+        ...
+
+
+class NamedRun(Plugin):
+    """A run configuration shipped by a package under a name; ``shapeclone run`` with no config
+    runs the one registered as ``default``. ``path()`` returns its YAML file."""
+
+    kind = "run"
+
+    @abstractmethod
+    def path(self) -> Path:
+        ...
 
 
 @dataclass
@@ -286,4 +330,6 @@ KINDS: dict[str, type[Plugin]] = {
     "polishers": Polisher,
     "quality_controls": QualityControl,
     "simulators": Simulator,
+    "tables": TableReader,
+    "runs": NamedRun,
 }
