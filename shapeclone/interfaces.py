@@ -65,6 +65,18 @@ class Plugin(ABC):
     def get_params(self) -> dict[str, Any]:
         return self.params.model_dump()
 
+    def set_params(self, **params: Any) -> "Plugin":
+        """Replace some parameters (validated; ``a__b=v`` sets field ``b`` of a nested parameter ``a``)
+        and return self; on a ConfigError the parameters stay as they were."""
+        merged = self.params.model_dump()
+        for key, value in params.items():
+            _set_nested(merged, key.split("__"), value, self.name or type(self).__name__)
+        try:
+            self.params = self.Params(**merged)
+        except ValidationError as exc:
+            raise ConfigError.from_validation(exc, prefix=self.name or type(self).__name__) from None
+        return self
+
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
         return f"{type(self).__name__}({args})"
@@ -77,6 +89,19 @@ class Plugin(ABC):
             raise NotFittedError(
                 f"{type(self).__name__} is not fitted yet: call .fit(...) on the parents first"
             )
+
+
+def _set_nested(params: dict[str, Any], path: list[str], value: Any, label: str) -> None:
+    """Set ``params[path[0]][path[1]]... = value``; every step but the last must be a nested parameter."""
+    node = params
+    for depth, key in enumerate(path[:-1]):
+        if not isinstance(node.get(key), dict):
+            where = ".".join([label, *path[: depth + 1]])
+            raise ConfigError(f"{where}: not a nested parameter, so {'__'.join(path)!r} cannot be set; "
+                              f"pass {path[0]}= itself")
+        node[key] = dict(node[key])
+        node = node[key]
+    node[path[-1]] = value
 
 
 class Source(Plugin):

@@ -111,6 +111,11 @@ class DescriptorCheck(QualityControl):
         tolerance: float = Field(..., gt=0.0, le=1.0, description="accepted difference from the target")
         relative: bool = Field(True, description="tolerance relative to |target| (else absolute)")
 
+    @classmethod
+    def _conformance_inputs(cls, workdir) -> dict:
+        """The conformance kit's parameters: a check of the (always registered) volume_surface descriptor."""
+        return {"params": {"descriptor": "volume_surface", "column": "volume_surface_ratio", "tolerance": 0.05}}
+
     def fit(self, parents, sampler) -> "DescriptorCheck":
         from shapeclone import registry
 

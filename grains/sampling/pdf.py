@@ -10,6 +10,7 @@ Two families, used by the registered samplers in this package:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 from scipy import interpolate, stats
@@ -260,11 +261,10 @@ def quantile_function(x: np.ndarray):
     xs = np.sort(np.asarray(x, float))
     p = plotting_positions(len(xs))
     if len(xs) < 2 or _degenerate(xs):
-        c = float(np.mean(xs))
-        return lambda u: np.full(np.shape(u), c)
+        return partial(_constant, value=float(np.mean(xs)))
     # ties make the plotting positions map to repeated x: PCHIP needs strictly increasing p only
     f = interpolate.PchipInterpolator(p, xs, extrapolate=False)
-    return lambda u: f(np.clip(u, p[0], p[-1]))
+    return partial(_clipped, f=f, lo=p[0], hi=p[-1])
 
 
 def cdf_function(x: np.ndarray):
@@ -273,10 +273,19 @@ def cdf_function(x: np.ndarray):
     xs = np.sort(np.asarray(x, float))
     p = plotting_positions(len(xs))
     if len(xs) < 2 or _degenerate(xs):
-        return lambda v: np.full(np.shape(v), 0.5)
+        return partial(_constant, value=0.5)
     ux, inv = np.unique(xs, return_inverse=True)
     up = np.bincount(inv, weights=p) / np.bincount(inv)
-    return lambda v: np.interp(v, ux, up)
+    return partial(np.interp, xp=ux, fp=up)
+
+
+# module-level pieces of the functions above, so a fitted sampler pickles (Dask ships it)
+def _constant(u, value: float) -> np.ndarray:
+    return np.full(np.shape(u), value)
+
+
+def _clipped(u, f, lo: float, hi: float) -> np.ndarray:
+    return f(np.clip(u, lo, hi))
 
 
 def normal_scores(x: np.ndarray) -> np.ndarray:

@@ -61,6 +61,15 @@ def read_labels(path: str | Path, key: str = "") -> np.ndarray:
     return labels
 
 
+def two_balls(n: int, dtype=np.int32) -> np.ndarray:
+    """An n³ volume with two labelled balls (1 and 2) clear of its faces, e.g. a source's test input."""
+    x, y, z = np.mgrid[:n, :n, :n] * (24.0 / n)
+    labels = np.zeros((n, n, n), dtype)
+    labels[(x - 7) ** 2 + (y - 7) ** 2 + (z - 8) ** 2 <= 16] = 1
+    labels[(x - 16) ** 2 + (y - 15) ** 2 + (z - 14) ** 2 <= 22] = 2
+    return labels
+
+
 class LabelledVolumeSource(Source):
     """Parents from an integer label volume (0 = background, one positive label per grain).
 
@@ -74,6 +83,13 @@ class LabelledVolumeSource(Source):
     class Params(GrainMeshingParams):
         path: str = Field(..., min_length=1, description="label volume: .tif/.tiff, .npy or .npz (integer labels, 0 = background)")
         key: str = Field("", description="array name inside a .npz holding several arrays")
+
+    @classmethod
+    def _conformance_inputs(cls, workdir: Path) -> dict:
+        """The conformance kit's input: a 24³ .npy label volume holding two balls."""
+        path = Path(workdir) / "two_balls.npy"
+        np.save(path, two_balls(24, dtype=np.int32))
+        return {"params": {"path": str(path)}}
 
     def load(self) -> Population:
         p = self.params

@@ -30,6 +30,15 @@ class MeshFolderSource(Source):
         scale: float = Field(1.0, gt=0, description="factor applied to the coordinates of every mesh")
         length_unit: str = Field("", description="physical unit of the (scaled) coordinates, e.g. mm")
 
+    @classmethod
+    def _conformance_inputs(cls, workdir: Path) -> dict:
+        """The conformance kit's input: a folder holding two of its analytic shapes as STL files."""
+        from shapeclone.testing import kit_shapes
+
+        for shape in kit_shapes(2):
+            shape.save(Path(workdir) / f"{shape.meta['id']}.stl")
+        return {"params": {"path": str(workdir)}}
+
     def load(self) -> Population:
         p = self.params
         folder = Path(p.path)

@@ -38,6 +38,18 @@ class StoreSource(Source):
         limit: int | None = Field(None, ge=1, description="read only the first `limit` shapes (by index); empty: all")
         length_unit: str = Field("", description="unit of lengths; empty: the unit recorded in the store")
 
+    @classmethod
+    def _conformance_inputs(cls, workdir: Path) -> dict:
+        """The conformance kit's input: a store holding two of its analytic shapes."""
+        from shapeclone.io.store import StoreWriter
+        from shapeclone.testing import kit_shapes
+
+        path = Path(workdir) / "kit.h5"
+        with StoreWriter(path, length_unit="mm", overwrite=True) as writer:
+            for shape in kit_shapes(2):
+                writer.append(shape)
+        return {"params": {"path": str(path)}}
+
     def load(self) -> Population:
         p = self.params
         path = Path(p.path)

@@ -84,6 +84,17 @@ class XRCTSource(Source):
         distance_sigma: float = Field(0.5, ge=0, le=10, description="Gaussian smoothing of the distance map before picking markers [voxels]")
         compactness: float = Field(0.0, ge=0, description="compact watershed parameter (scikit-image); 0 = classic watershed")
 
+    @classmethod
+    def _conformance_inputs(cls, workdir: Path) -> dict:
+        """The conformance kit's input: a 32³ grey TIFF of two bright balls in a dark pore space."""
+        import tifffile
+
+        from .labelled import two_balls
+
+        path = Path(workdir) / "two_balls.tif"
+        tifffile.imwrite(path, np.where(two_balls(32) > 0, 200, 40).astype(np.uint8))
+        return {"params": {"path": str(path)}}
+
     def load(self) -> Population:
         p = self.params
         path = Path(p.path) if p.path else bundled_scan()
