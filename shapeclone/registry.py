@@ -3,9 +3,18 @@
 Each kind has an entry-point group ``shapeclone.<kind>`` (``shapeclone.descriptors``,
 ``shapeclone.samplers``, ...). The core registers nothing itself: the bundled grain
 implementations register from the project's pyproject exactly as a third-party package would.
+
+A broken plugin disables itself, not the host: an entry point with a malformed name or value, a
+name another package took first, or a module that fails to import (SystemExit included) is
+disabled with one warning naming it and its package; the others keep working. Clash rule: the
+``shapeclone`` distribution (the bundled grains) keeps its names; among other packages the one
+whose distribution name sorts first (case-insensitively) keeps a name.
 """
 from __future__ import annotations
 
+import inspect
+import logging
+import re
 from dataclasses import dataclass
 from difflib import get_close_matches
 from functools import lru_cache
@@ -16,6 +25,11 @@ from .errors import ConfigError, UnknownPluginError
 from .interfaces import KINDS, Plugin
 
 GROUP_PREFIX = "shapeclone."
+HOST = "shapeclone"  # the distribution whose entry points win every name clash
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.-]*$")
+_VALUE = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_][\w.]*(\s*\[[^\]]*\])?$")
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -27,16 +41,43 @@ class PluginInfo:
     version: str
 
     def load(self) -> type[Plugin]:
-        ep = EntryPoint(name=self.name, value=self.value, group=GROUP_PREFIX + self.kind)
-        try:
-            cls = ep.load()
-        except (ImportError, AttributeError) as exc:
-            raise ConfigError(f"plugin {self.kind}.{self.name} from {self.package} cannot be loaded ({self.value}): {exc}") from exc
-        base = KINDS[self.kind]
-        if not (isinstance(cls, type) and issubclass(cls, base)):
-            raise ConfigError(f"plugin {self.kind}.{self.name} ({self.value}) from {self.package} is not a {base.__name__} subclass")
-        cls.name = self.name
-        return cls
+        """The plugin class; a plugin that fails to load raises ConfigError (warned once, then cached)."""
+        outcome = _load(self)
+        if isinstance(outcome, ConfigError):
+            raise outcome
+        outcome.name = self.name
+        return outcome
+
+    @property
+    def label(self) -> str:
+        return f"{self.kind}.{self.name} from {self.package} {self.version} ({self.value})"
+
+
+@lru_cache(maxsize=None)
+def _load(info: PluginInfo) -> type[Plugin] | ConfigError:
+    ep = EntryPoint(name=info.name, value=info.value, group=GROUP_PREFIX + info.kind)
+    try:
+        cls = ep.load()
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:  # SystemExit and any failure in a plugin's import disable that plugin only
+        return _disable(info, f"cannot be loaded: {type(exc).__name__}: {exc}")
+    problem = _class_problem(info.kind, cls)
+    return _disable(info, problem) if problem else cls
+
+
+def _class_problem(kind: str, cls: Any) -> str:
+    base = KINDS[kind]
+    if not (isinstance(cls, type) and issubclass(cls, base)):
+        return f"is not a {base.__name__} subclass"
+    if inspect.isabstract(cls):
+        return f"does not implement {', '.join(sorted(cls.__abstractmethods__))}"
+    return ""
+
+
+def _disable(info: PluginInfo, reason: str) -> ConfigError:
+    log.warning("shapeclone: plugin %s disabled: %s", info.label, reason)
+    return ConfigError(f"plugin {info.label} is disabled: {reason}")
 
 
 def _check_kind(kind: str) -> str:
@@ -47,28 +88,57 @@ def _check_kind(kind: str) -> str:
     return kind
 
 
+def _entries(kind: str) -> list[PluginInfo]:
+    """The group's entry points, once each, in the clash rule's order (the host first, then by package)."""
+    try:
+        eps = list(entry_points(group=GROUP_PREFIX + kind))
+    except Exception as exc:  # unreadable installed metadata must not stop the host
+        log.warning("shapeclone: entry points of %s%s unreadable: %s", GROUP_PREFIX, kind, exc)
+        return []
+    infos = set()
+    for ep in eps:
+        dist = getattr(ep, "dist", None)
+        pkg = (dist.metadata["Name"] or "?") if dist is not None else "?"
+        infos.add(PluginInfo(kind, ep.name, ep.value, pkg, dist.version if dist is not None else "?"))
+    return sorted(infos, key=lambda i: (i.package != HOST, i.package.lower(), i.name, i.value))
+
+
 @lru_cache(maxsize=None)
-def _discover() -> dict[str, dict[str, PluginInfo]]:
+def _discover() -> tuple[dict[str, dict[str, PluginInfo]], dict[str, list[tuple[PluginInfo, str]]]]:
+    """(kind -> name -> usable entry, kind -> [(disabled entry, reason)])."""
     found: dict[str, dict[str, PluginInfo]] = {k: {} for k in KINDS}
+    disabled: dict[str, list[tuple[PluginInfo, str]]] = {k: [] for k in KINDS}
     for kind in KINDS:
-        for ep in entry_points(group=GROUP_PREFIX + kind):
-            dist = getattr(ep, "dist", None)
-            pkg = dist.metadata["Name"] if dist is not None else "?"
-            ver = dist.version if dist is not None else "?"
-            if ep.name in found[kind] and found[kind][ep.name].value != ep.value:
-                other = found[kind][ep.name]
-                raise ConfigError(f"plugin name clash: {kind}.{ep.name} is registered by {other.package} ({other.value}) and {pkg} ({ep.value})")
-            found[kind][ep.name] = PluginInfo(kind, ep.name, ep.value, pkg, ver)
-    return found
+        for info in _entries(kind):
+            first = found[kind].get(info.name)
+            if first is not None and first.value == info.value:
+                continue  # the same class registered twice (e.g. two copies of one distribution's metadata)
+            if first is not None:
+                reason = f"the name {kind}.{info.name} is taken by {first.package} ({first.value})"
+            elif not _NAME.match(info.name) or not _VALUE.match(info.value):
+                reason = "malformed entry point (name: letters, digits, _ . -; value: 'module:Class')"
+            else:
+                found[kind][info.name] = info
+                continue
+            log.warning("shapeclone: plugin %s disabled: %s", info.label, reason)
+            disabled[kind].append((info, reason))
+    return found, disabled
 
 
 def refresh() -> None:
-    """Forget cached discovery (after installing a plugin in the same process)."""
+    """Forget cached discovery and loads (after installing a plugin in the same process)."""
     _discover.cache_clear()
+    _load.cache_clear()
 
 
 def available(kind: str) -> dict[str, PluginInfo]:
-    return dict(_discover()[_check_kind(kind)])
+    """The usable entry points of ``kind`` by name (disabled ones left out; see :func:`disabled`)."""
+    return dict(_discover()[0][_check_kind(kind)])
+
+
+def disabled(kind: str | None = None) -> list[tuple[PluginInfo, str]]:
+    """Entry points disabled at discovery (clash, malformed), with the reason."""
+    return [d for k, items in _discover()[1].items() if kind in (None, k) for d in items]
 
 
 def get(kind: str, name: str, path: str | None = None) -> type[Plugin]:
@@ -79,7 +149,10 @@ def get(kind: str, name: str, path: str | None = None) -> type[Plugin]:
         where = f"{path}: " if path else ""
         hint = f"did you mean {', '.join(repr(c) for c in close)}?" if close else f"registered {kind}: {', '.join(sorted(plugins)) or '(none)'}"
         raise UnknownPluginError(f"{where}unknown {kind[:-1] if kind.endswith('s') else kind} {name!r}; {hint}")
-    return plugins[name].load()
+    try:
+        return plugins[name].load()
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") if path else exc from None
 
 
 def create(kind: str, name: str, params: Mapping[str, Any] | None = None, path: str | None = None) -> Plugin:
@@ -114,8 +187,10 @@ def describe_params(cls: type[Plugin]) -> list[dict[str, Any]]:
 
 
 def list_plugins() -> list[dict[str, Any]]:
+    """One row per entry point, disabled ones included with their ``error``."""
     rows = []
-    for kind, plugins in _discover().items():
+    found, off = _discover()
+    for kind, plugins in found.items():
         for name, info in sorted(plugins.items()):
             entry: dict[str, Any] = {"kind": kind, "name": name, "package": info.package, "version": info.version, "value": info.value}
             try:
@@ -123,6 +198,9 @@ def list_plugins() -> list[dict[str, Any]]:
                 entry["summary"] = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
                 entry["params"] = describe_params(cls)
             except Exception as exc:  # a broken plugin must not hide the others; report it
-                entry["error"] = f"{type(exc).__name__}: {exc}"
+                entry["error"] = str(exc)
             rows.append(entry)
+        for info, reason in off[kind]:
+            rows.append({"kind": kind, "name": info.name, "package": info.package, "version": info.version, "value": info.value,
+                         "error": f"disabled: {reason}"})
     return rows
