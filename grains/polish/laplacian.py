@@ -199,6 +199,11 @@ class LaplacianPolisher(Polisher):
                 return float(prm.tolerance)
         return None
 
+    @classmethod
+    def _conformance_inputs(cls, workdir) -> dict:
+        """The conformance kit polishes raw clones of the spherical-mesh embryo (they carry sibling surfaces)."""
+        return {"embryo": "spherical_mesh"}
+
     def polish(self, shape: Shape, targets: Mapping[str, float], rng: np.random.Generator) -> PolishResult:
         res = self._polish(shape, targets)
         col = self.params.target_column
@@ -211,11 +216,11 @@ class LaplacianPolisher(Polisher):
         if col not in targets:
             return PolishResult(shape, True, 0, {}, f"no {col!r} target: not polished")
         target = float(targets[col])
-        # take the embryo's sibling surfaces off the clone (they would otherwise travel with it
-        # to the store and between workers: 32 x 506 x 3 floats each)
+        # polish a copy without the embryo's sibling surfaces (they would otherwise travel with it
+        # to the store and between workers: 32 x 506 x 3 floats each); the input keeps them
         alts = getattr(shape, "alternatives", None)
         if alts is not None:
-            shape.alternatives = None
+            shape = shape.with_vertices(shape.mesh.vertices)
         v0 = np.asarray(shape.mesh.vertices, float)
         faces = np.asarray(shape.mesh.faces)
         vol0 = float(shape.volume)

@@ -155,8 +155,12 @@ class PolisherDriver(Driver):
     def inputs(self, kit, cls):
         parents = kit.parents()
         i = min(6, len(parents.shapes) - 1)  # a capsule, polished on a coarse grid: a few cheap evaluations
-        s = parents.shapes[i]
-        shape = type(s)(mesh=s.mesh.copy(), meta=dict(s.meta), levelset_resolution=24, validate=False)
+        embryo = (kit.inputs(cls) or {}).get("embryo")
+        if embryo is not None:  # the hook names the embryo whose raw clones this polisher expects
+            shape = kit.grown(embryo, i)
+        else:
+            s = parents.shapes[i]
+            shape = type(s)(mesh=s.mesh.copy(), meta=dict(s.meta), levelset_resolution=24, validate=False)
         return {"parents": parents, "shape": shape, "targets": kit.targets(i)}
 
     def fit(self, obj, inp):

@@ -106,6 +106,13 @@ class Kit:
         dna = self._measured.dna
         return {c: float(v[i % len(v)]) for c, v in dna.columns.items()} if dna is not None else {}
 
+    def grown(self, embryo: str | Any, i: int) -> Any:
+        """A raw clone for parent ``i``'s targets from ``embryo`` (a registered name or an instance) fitted on the parents."""
+        from .. import registry
+
+        obj = registry.create("embryos", embryo) if isinstance(embryo, str) else embryo
+        return obj.fit(self.parents()).grow(self.targets(i), np.random.default_rng(i))
+
     def sampler(self, parents: Population) -> ResamplingSampler:
         return ResamplingSampler().fit(parents.dna)
 
