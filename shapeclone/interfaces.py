@@ -15,6 +15,7 @@ Conventions shared by every implementation (scikit-learn style):
 * The constructor only stores parameters. Parameters are declared as a pydantic model in the
   nested class ``Params``; ``Plugin(**params)`` validates them and keeps them in ``self.params``.
   Unknown or out-of-range parameters raise :class:`shapeclone.errors.ConfigError`.
+  ``get_params()`` / ``set_params(**params)`` read and replace them (``a__b`` reaches into a nested one).
 * ``fit(...)`` learns from parents and returns ``self``; produce-methods take a
   ``numpy.random.Generator`` that the caller passes in (never a global seed). Calling a
   produce-method before ``fit`` raises :class:`shapeclone.errors.NotFittedError`.

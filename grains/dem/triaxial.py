@@ -134,6 +134,16 @@ class YadeTriaxial(Simulator):
         servo_trace: bool = Field(False, description="write WORKDIR/servo_trace.npz: per lateral servo call while shearing, each side wall's force, target, contacts, position, velocity and integral velocity, and the grains' kinetic energy, fastest grain and deepest grain-grain overlap (diagnostics, docs/dem.md)")
 
     # ------------------------------------------------------------------ public
+    @classmethod
+    def _conformance_inputs(cls, workdir) -> dict | None:
+        """The conformance kit's run: 8 sphere grains to 2 % axial strain; None without the yade executable."""
+        import shutil
+
+        if shutil.which("yade") is None:
+            return None
+        return {"params": {"n_grains": 8, "fidelity": "spheres", "max_axial_strain": 0.02, "inertial_number": 5e-3,
+                           "sigma3_tolerance": 0.5}}
+
     def run(self, population, rng: np.random.Generator, workdir: str | None = None) -> SimulationResult:
         P = self.params
         root = Path(workdir) if workdir else Path(tempfile.mkdtemp(prefix="yade_triaxial_"))

@@ -17,6 +17,11 @@ from ._kit import Kit
 UNITS = ("-", "L", "L^2", "L^3", "L^-1", "L^-2", "rad", "deg")
 
 
+def _timing(key: str) -> bool:
+    """A key holding seconds (``..._s``, ``seconds_...``): provenance that two runs need not agree on."""
+    return key.endswith("_s") or "seconds" in key
+
+
 def _finite_real(value: Any) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)) and math.isfinite(float(value))
 
@@ -207,8 +212,7 @@ class SourceDriver(Driver):
         return obj.load()
 
     def comparable(self, out):
-        # a report's timings (keys naming "seconds") are provenance, not output
-        report = {k: v for k, v in out.report.items() if "seconds" not in k}
+        report = {k: v for k, v in out.report.items() if not _timing(k)}
         return {"shapes": out.shapes, "dna": out.dna, "name": out.name, "length_unit": out.length_unit, "report": report}
 
     def validate(self, obj, out, inp):
@@ -223,10 +227,15 @@ class SimulatorDriver(Driver):
         return None if kit.inputs(cls) is not None else "no _conformance_inputs hook asks for a run"
 
     def inputs(self, kit, cls):
-        return {"population": kit.parents()}
+        return {"population": kit.parents(), "workdir": str(kit.workdir)}
 
     def produce(self, obj, inp, rng):
-        return obj.run(inp["population"], rng, None)
+        import tempfile
+
+        return obj.run(inp["population"], rng, tempfile.mkdtemp(prefix="run-", dir=inp["workdir"]))
+
+    def comparable(self, out):
+        return {"scalars": {k: v for k, v in out.scalars.items() if not _timing(k)}, "series": out.series}
 
     def validate(self, obj, out, inp):
         assert isinstance(out, SimulationResult), f"run returned {type(out).__name__}, not a SimulationResult"

@@ -118,8 +118,9 @@ class Kit:
 
     @property
     def workdir(self) -> Path:
-        if self._workdir is None:
-            self._workdir = Path(tempfile.mkdtemp(prefix="shapeclone-conformance-"))
+        if self._workdir is None:  # removed with the kit
+            self._tmp = tempfile.TemporaryDirectory(prefix="shapeclone-conformance-")
+            self._workdir = Path(self._tmp.name)
         return self._workdir
 
     def inputs(self, cls: type[Plugin]) -> dict[str, Any] | None:
