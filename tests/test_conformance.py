@@ -21,6 +21,15 @@ def test_the_kit_covers_every_kind_and_the_example_plugin():
     assert {k for k, _ in found} <= set(KINDS)
 
 
+def test_every_registered_plugin_loads():
+    from shapeclone import registry
+
+    assert registry.disabled() == []
+    for kind in KINDS:
+        for info in registry.available(kind).values():
+            assert info.load() in PLUGINS
+
+
 @parametrize_with_checks(PLUGINS)
 def test_registered_plugin(plugin, check):
     check(plugin)
