@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from pydantic import BaseModel, ConfigDict, Field
 
-from shapeclone import Descriptor, Sampler, Source
+from shapeclone import Descriptor, Embryo, Sampler, Shape, Source
 from shapeclone.errors import ConfigError
 from shapeclone.interfaces import KINDS, Params
 from shapeclone.testing import check_plugin, kit_shapes, parametrize_with_checks, registered_plugins
@@ -219,3 +219,28 @@ def test_required_parameters_need_the_hook_or_params():
         check_plugin(NeedsPath)
     results = check_plugin(NeedsPath, params={"path": "x"})
     assert results["set_params"] == "passed" and results["output_contract"].startswith("skipped")
+
+
+class VolumeSphere(Embryo):
+    """Grows the sphere of the target volume; needs the parents measured with _Volume."""
+
+    @classmethod
+    def _conformance_inputs(cls, workdir):
+        return {"descriptors": [_Volume()]}
+
+    def fit(self, parents):
+        self.mean_volume_ = float(np.mean(parents.dna["kit_volume"]))  # KeyError without the declared descriptor
+        self._fitted = True
+        return self
+
+    def grow(self, targets, rng):
+        self._require_fitted()
+        import trimesh
+
+        radius = (3 * targets.get("kit_volume", self.mean_volume_) / (4 * np.pi)) ** (1 / 3)
+        return Shape(mesh=trimesh.creation.icosphere(2, radius * (1 + 0.01 * rng.random())))
+
+
+def test_an_embryo_declares_the_descriptors_its_parents_need():
+    results = check_plugin(VolumeSphere)
+    assert set(results.values()) == {"passed"} and len(results) == 12  # with fit_returns_self and not_fitted_error

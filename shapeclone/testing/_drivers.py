@@ -66,7 +66,7 @@ class Driver:
 
 class DescriptorDriver(Driver):
     def inputs(self, kit, cls):
-        return {"shapes": kit.parents().shapes}
+        return {"shapes": kit.parents(cls).shapes}
 
     def produce(self, obj, inp, rng):
         return [obj.compute(s) for s in inp["shapes"]]
@@ -104,7 +104,7 @@ class SamplerDriver(Driver):
     fits = True
 
     def inputs(self, kit, cls):
-        return {"dna": kit.parents().dna}
+        return {"dna": kit.parents(cls).dna}
 
     def fit(self, obj, inp):
         return obj.fit(inp["dna"])
@@ -140,7 +140,7 @@ class EmbryoDriver(Driver):
     fits = True
 
     def inputs(self, kit, cls):
-        return {"parents": kit.parents(), "targets": kit.targets(1)}
+        return {"parents": kit.parents(cls), "targets": kit.targets(1, cls)}
 
     def fit(self, obj, inp):
         return obj.fit(inp["parents"])
@@ -158,15 +158,15 @@ class PolisherDriver(Driver):
     fits = True
 
     def inputs(self, kit, cls):
-        parents = kit.parents()
+        parents = kit.parents(cls)
         i = min(6, len(parents.shapes) - 1)  # a capsule, polished on a coarse grid: a few cheap evaluations
         embryo = (kit.inputs(cls) or {}).get("embryo")
         if embryo is not None:  # the hook names the embryo whose raw clones this polisher expects
-            shape = kit.grown(embryo, i)
+            shape = kit.grown(embryo, i, cls)
         else:
             s = parents.shapes[i]
             shape = type(s)(mesh=s.mesh.copy(), meta=dict(s.meta), levelset_resolution=24, validate=False)
-        return {"parents": parents, "shape": shape, "targets": kit.targets(i)}
+        return {"parents": parents, "shape": shape, "targets": kit.targets(i, cls)}
 
     def fit(self, obj, inp):
         return obj.fit(inp["parents"])
@@ -187,9 +187,9 @@ class QualityControlDriver(Driver):
     fits = True
 
     def inputs(self, kit, cls):
-        parents = kit.parents()
-        return {"parents": parents, "sampler": kit.sampler(parents), "shape": kit.parents().shapes[1],
-                "targets": kit.targets(1)}
+        parents = kit.parents(cls)
+        return {"parents": parents, "sampler": kit.sampler(parents), "shape": kit.parents(cls).shapes[1],
+                "targets": kit.targets(1, cls)}
 
     def fit(self, obj, inp):
         return obj.fit(inp["parents"], inp["sampler"])
@@ -227,7 +227,7 @@ class SimulatorDriver(Driver):
         return None if kit.inputs(cls) is not None else "no _conformance_inputs hook asks for a run"
 
     def inputs(self, kit, cls):
-        return {"population": kit.parents(), "workdir": str(kit.workdir)}
+        return {"population": kit.parents(cls), "workdir": str(kit.workdir)}
 
     def produce(self, obj, inp, rng):
         import tempfile

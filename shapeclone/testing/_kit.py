@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import logging
 import tempfile
-from functools import cached_property
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -87,31 +86,42 @@ class Kit:
         self._workdir = Path(workdir) if workdir is not None else None
         self.params = dict(params or {})
         self._inputs: dict[type, dict[str, Any] | None] = {}
+        self._populations: dict[tuple, Population] = {}
 
-    @cached_property
-    def _measured(self) -> Population:
-        return self._parents if self._parents is not None else measured(kit_shapes(), registered_descriptors())
+    def _measured(self, cls: type | None) -> Population:
+        """The caller's parents, or the kit's shapes measured with the descriptors ``cls``'s hook names
+        (registered names or instances; default: every registered descriptor), measured once."""
+        from .. import registry
 
-    def parents(self) -> Population:
-        """A fresh Population of the kit's parents (new Shape objects, the same data)."""
-        p = self._measured
+        if self._parents is not None:
+            return self._parents
+        names = tuple((self.inputs(cls) or {}).get("descriptors") or ()) if cls is not None else ()
+        if names not in self._populations:
+            chosen = [registry.create("descriptors", n) if isinstance(n, str) else n for n in names] if names else None
+            self._populations[names] = measured(kit_shapes(), chosen or registered_descriptors())
+        return self._populations[names]
+
+    def parents(self, cls: type | None = None) -> Population:
+        """A fresh Population of the parents for ``cls`` (new Shape objects, the same data)."""
+        p = self._measured(cls)
         dna = p.dna
         copy = DNA({k: v.copy() for k, v in dna.columns.items()}, dict(dna.units),
                    {k: v.copy() for k, v in dna.vectors.items()}, list(dna.ids)) if dna is not None else None
-        shapes = [type(s)(mesh=s.mesh.copy(), meta=dict(s.meta), validate=False) for s in p.shapes]
+        shapes = [type(s)(mesh=s.mesh.copy(), meta=dict(s.meta), levelset_resolution=s.levelset_resolution, validate=False)
+                  for s in p.shapes]
         return Population(shapes=shapes, dna=copy, name=p.name, length_unit=p.length_unit, report=dict(p.report))
 
-    def targets(self, i: int) -> dict[str, float]:
+    def targets(self, i: int, cls: type | None = None) -> dict[str, float]:
         """Parent ``i``'s DNA columns as one row of targets."""
-        dna = self._measured.dna
+        dna = self._measured(cls).dna
         return {c: float(v[i % len(v)]) for c, v in dna.columns.items()} if dna is not None else {}
 
-    def grown(self, embryo: str | Any, i: int) -> Any:
+    def grown(self, embryo: str | Any, i: int, cls: type | None = None) -> Any:
         """A raw clone for parent ``i``'s targets from ``embryo`` (a registered name or an instance) fitted on the parents."""
         from .. import registry
 
         obj = registry.create("embryos", embryo) if isinstance(embryo, str) else embryo
-        return obj.fit(self.parents()).grow(self.targets(i), np.random.default_rng(i))
+        return obj.fit(self.parents(cls)).grow(self.targets(i, cls), np.random.default_rng(i))
 
     def sampler(self, parents: Population) -> ResamplingSampler:
         return ResamplingSampler().fit(parents.dna)
