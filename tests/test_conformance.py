@@ -7,7 +7,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from shapeclone import Descriptor, Embryo, Sampler, Shape, Source
 from shapeclone.errors import ConfigError
-from shapeclone.interfaces import KINDS, Params
+from shapeclone.interfaces import KINDS, Params, QualityControl, Verdict
 from shapeclone.testing import check_plugin, kit_shapes, parametrize_with_checks, registered_plugins
 from shapeclone.testing._drivers import kind_of
 
@@ -75,12 +75,12 @@ class BadUnit(_Volume):
     columns = {"kit_volume": "mm^3"}
 
 
-class MutatesShape(_Volume):
-    """Moves the shape it measures."""
+class WritesTargets(QualityControl):
+    """Notes its measurement in the clone's targets."""
 
-    def compute(self, shape):
-        shape.mesh.vertices += 1.0
-        return {"kit_volume": float(shape.volume)}
+    def check(self, shape, targets, rng):
+        targets["measured_volume"] = float(shape.volume)
+        return Verdict(True, "writes_targets")
 
 
 class _Bootstrap(Sampler):
@@ -152,7 +152,7 @@ class AcceptsAnything(_Volume):
 @pytest.mark.parametrize("cls, rule, detail", [
     (MissingColumn, "output_contract", "missing ['kit_area']"),
     (BadUnit, "output_contract", "units {'kit_volume': 'mm^3'}"),
-    (MutatesShape, "inputs_not_mutated", "shapes[0].mesh.vertices changed"),
+    (WritesTargets, "inputs_not_mutated", "a produce-method changed its input: inputs.targets.measured_volume appeared"),
     (FitReturnsNone, "fit_returns_self", "fit returned None"),
     (StandardisesInPlace, "inputs_not_mutated", "fit changed its input: inputs.dna.columns.c changed"),
     (NotPicklable, "pickle_fitted", "Can't pickle"),
