@@ -217,7 +217,7 @@ def test_required_parameters_need_the_hook_or_params():
     with pytest.raises(AssertionError, match=r"NeedsPath breaks 'params_round_trip'.*required parameters \['path'\].*"
                                              r"_conformance_inputs"):
         check_plugin(NeedsPath)
-    results = check_plugin(NeedsPath, params={"path": "x"})
+    results = check_plugin(NeedsPath(path="x"))
     assert results["set_params"] == "passed" and results["output_contract"].startswith("skipped")
 
 

@@ -10,7 +10,7 @@ from typing import Any, Callable, Iterable, Iterator
 import numpy as np
 
 from ..errors import ConfigError, NotFittedError
-from ..interfaces import KINDS
+from ..interfaces import KINDS, Plugin
 from ..interfaces import Params as BaseParams
 from ._drivers import Driver, driver_for, kind_of
 from ._kit import Kit
@@ -261,10 +261,13 @@ def check_plugin(cls: type, *, params: dict[str, Any] | None = None, parents: An
                  slow: bool = True) -> dict[str, str]:
     """Run every applicable check on the plugin class ``cls``; return check name -> "passed" or "skipped: ...".
 
+    ``cls`` may be an instance: its class is checked with its parameters.
     ``params``: constructor parameters (over those of the class's ``_conformance_inputs`` hook);
     ``parents``: a measured Population to fit on instead of the kit's analytic shapes; ``slow``:
     also the slow checks (a simulator's run). Raises one AssertionError naming the plugin and every
     broken rule."""
+    if isinstance(cls, Plugin):
+        cls, params = type(cls), {**cls.get_params(), **(params or {})}
     kit = Kit(parents=parents, workdir=workdir, params=params) if (params or parents is not None or workdir) else default_kit()
     results, failures = {}, []
     for check in checks_for(cls):
