@@ -15,6 +15,8 @@ examples:
   shapeclone run                      # the embedded default: clone the bundled real CT scan
   shapeclone run my.yaml --set clone.count=1000 --set clone.workers=2
   shapeclone extract my.yaml          # parents -> store, DNA table, correlations, summary
+  shapeclone run my.yaml --first-clone 1000 --set output=r1   # clones 1000.. of the same chain
+  shapeclone merge r0 r1 -o all       # ranges of one chain -> one run folder
   shapeclone compare runA/clones.h5 runB/clones.h5 -o cmp/
   shapeclone plugins                  # every registered implementation and its parameters
 """
@@ -57,6 +59,11 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_, description=description, epilog=f"example:\n  {example}",
                            formatter_class=argparse.RawDescriptionHelpFormatter)
         _add_config_args(p)
+        if name in ("run", "clone"):
+            p.add_argument("--first-clone", type=int, default=None, metavar="K",
+                           help="make clones K .. K+count-1, exactly those a run of K+count makes (same as --set clone.first_clone=K); "
+                                "join such ranges with `shapeclone merge`")
+    _add_merge_parser(sub)
     p = sub.add_parser("compare", help="compare two stores or DNA tables and write the likeness report",
                        description="Compare A (reference, e.g. parents) with B (e.g. clones). Each may be a shapeclone store (.h5), "
                                    "a DNA table (CSV written by shapeclone) or a Sand Atlas table (CSV).",
@@ -74,6 +81,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--kind", default=None, help="only this kind (sources, descriptors, samplers, embryos, polishers, quality_controls, simulators)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     return parser
+
+
+def _add_merge_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("merge", help="join the run folders of several clone ranges of one chain into one run folder",
+                       description="Join run folders made with `shapeclone run --first-clone K` (ranges of one chain: the same "
+                                   "config apart from the clone count, first clone, output and workers) into one folder holding "
+                                   "the parents' files and every clone's store entry, DNA row and targets. Ranges of another "
+                                   "chain, overlapping ranges and missing clones are refused.",
+                       epilog="example:\n  shapeclone run my.yaml --set clone.count=500 --set output=r0\n"
+                              "  shapeclone run my.yaml --set clone.count=500 --first-clone 500 --set output=r1\n"
+                              "  shapeclone merge r0 r1 -o all",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders of the ranges (any order)")
+    p.add_argument("-o", "--output", required=True, help="the merged run folder")
+    p.add_argument("--force", action="store_true", help="replace the files of an existing output folder")
+
+
+def cmd_merge(args: argparse.Namespace) -> int:
+    from .ranges import merge_runs
+
+    out = merge_runs(args.runs, args.output, force=args.force)
+    record = json.loads((out / "clone_run.json").read_text())
+    print(f"merged {len(args.runs)} ranges: clones {record['first_clone']}..{record['first_clone'] + record['clones'] - 1} in {out}")
+    return 0
 
 
 def _load_population_table(path: str):
@@ -147,7 +178,10 @@ def cmd_run(args: argparse.Namespace, steps: Sequence[str] | None) -> int:
     from . import config
     from .pipeline import Pipeline
 
-    run = config.load(args.config, args.overrides)  # validates everything before anything is written
+    overrides = list(args.overrides)
+    if getattr(args, "first_clone", None) is not None:
+        overrides.append(f"clone.first_clone={args.first_clone}")
+    run = config.load(args.config, overrides)  # validates everything before anything is written
     out = Path(run.config.output)
     if steps is None:
         steps = run.config.steps
@@ -173,6 +207,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return cmd_plugins(args)
         if args.command == "compare":
             return cmd_compare(args)
+        if args.command == "merge":
+            return cmd_merge(args)
         steps = {"run": None, "extract": ["extract"], "clone": ["extract", "clone"], "simulate": ["extract", "simulate"]}[args.command]
         if args.command == "simulate":
             from . import config as _cfg

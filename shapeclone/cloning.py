@@ -11,33 +11,59 @@ from __future__ import annotations
 import time
 from collections import Counter
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable, Iterator, Sequence
+from typing import Any, Callable, Iterable, Iterator, Literal, Sequence
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from .errors import InputError, SamplingError, ShapeError
+from .errors import InputError, SamplingError, ShapeError, format_pydantic_error
 from .interfaces import Descriptor, Embryo, Polisher, QualityControl, Sampler
 from .population import DNA, Population
 from .shape import Shape
 
+EXHAUSTED_TARGETS = ("redraw", "keep_nearest")
 
-@dataclass(frozen=True)
-class CloneSettings:
-    count: int = 300
-    max_attempts_per_clone: int = 200
-    attempts_per_target: int = 1
-    require_polish_target: bool = False
-    unreached_patience: int = 0
-    exhausted_targets: str = "redraw"
-    levelset_resolution: int = 45
-    levelset_padding: int = 2
-    measure_vectors: bool = False
 
-    def __post_init__(self) -> None:
+class CloneSettings(BaseModel):
+    """The clone loop's settings; the ``clone:`` section of a run config extends it (``config.CloneSection``)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    count: int = Field(300, ge=1, description="number of accepted clones to make")
+    max_attempts_per_clone: int = Field(200, ge=1, description="rejected candidates allowed per clone before the run stops")
+    attempts_per_target: int = Field(1, ge=1, description="candidates grown for one sampled target set before new targets are "
+                                     "drawn (1 = the thesis; larger keeps the sampled distribution: docs/cloning.md)")
+    require_polish_target: bool = Field(False, description="reject a clone whose polish could not reach its target instead of "
+                                        "keeping it")
+    unreached_patience: int = Field(0, ge=0, description="with require_polish_target: after this many misses on one target set "
+                                    "keep the nearest that passed every check (0 = off; at most attempts_per_target)")
+    exhausted_targets: Literal[EXHAUSTED_TARGETS] = Field(  # type: ignore[valid-type]
+        "redraw", description="when every attempt on one target set was rejected: 'redraw' targets, or 'keep_nearest' "
+        "attempt (needs attempts_per_target >= 2; docs/cloning.md)")
+    levelset_resolution: int = Field(45, ge=8, le=512, description="grid points per axis of each clone's level set")
+    levelset_padding: int = Field(2, ge=1, le=16, description="empty cells between the clone and the grid border")
+    measure_vectors: bool = Field(False, description="also measure vector descriptors (node radii) of clones")
+
+    def __init__(self, **data: Any) -> None:
+        try:
+            super().__init__(**data)
+        except ValidationError as exc:  # Python use: the same sentences as a config error, as InputError
+            raise InputError("\n".join(_settings_problem(e) for e in exc.errors())) from None
+
+    @model_validator(mode="after")
+    def _patience_within_one_target_set(self) -> "CloneSettings":
         problem = (unreached_patience_problem(self.unreached_patience, self.attempts_per_target)
                    or exhausted_targets_problem(self.exhausted_targets, self.attempts_per_target))
         if problem:
-            raise InputError(f"clone.{problem}")
+            raise ValueError(problem)
+        return self
+
+
+def _settings_problem(err: dict) -> str:
+    """One line of a CloneSettings error: a cross-field rule's own sentence, else the config's wording."""
+    if err.get("type") == "value_error" and not err.get("loc"):
+        return "clone." + err["msg"].removeprefix("Value error, ")
+    return format_pydantic_error(err, "clone")
 
 
 def unreached_patience_problem(patience: int, attempts_per_target: int) -> str | None:
@@ -47,9 +73,6 @@ def unreached_patience_problem(patience: int, attempts_per_target: int) -> str |
         return None
     return (f"unreached_patience = {patience} must be between 0 (off) and attempts_per_target = {attempts_per_target}: "
             f"the misses it counts are those of one target set")
-
-
-EXHAUSTED_TARGETS = ("redraw", "keep_nearest")
 
 
 def exhausted_targets_problem(mode: str, attempts_per_target: int) -> str | None:

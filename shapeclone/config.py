@@ -12,10 +12,10 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from . import registry
-from .cloning import EXHAUSTED_TARGETS, exhausted_targets_problem, unreached_patience_problem
+from .cloning import CloneSettings
 from .errors import ConfigError
 
 STEPS = ("extract", "clone", "compare", "simulate")
@@ -25,39 +25,16 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
-class CloneSection(_Strict):
-    count: int = Field(300, ge=1, description="number of accepted clones to make")
+class CloneSection(CloneSettings):
+    """The ``clone:`` section: the clone loop's settings plus where the run makes and keeps its clones."""
+
+    first_clone: int = Field(0, ge=0, description="index of the first clone: a run makes clones first_clone .. "
+                             "first_clone + count - 1 exactly as one longer run does (`shapeclone merge` joins such ranges)")
     workers: int = Field(1, ge=1, description="worker processes (Dask distributed local cluster)")
     scheduler: str | None = Field(None, description="address of an existing Dask scheduler to use instead of a local cluster")
-    max_attempts_per_clone: int = Field(200, ge=1, description="rejected candidates allowed per clone before the run stops")
-    attempts_per_target: int = Field(1, ge=1, description="candidates grown for one sampled target set before new targets "
-                                     "are drawn (1 = the thesis: new targets after every rejection, so the checks select "
-                                     "targets and bias the clones towards easy ones; larger keeps the sampled "
-                                     "distribution, see docs/cloning.md)")
-    require_polish_target: bool = Field(False, description="reject a clone whose polish could not reach its target (e.g. a raw "
-                                        "clone already rounder than its roundness target) instead of keeping it")
-    unreached_patience: int = Field(0, ge=0, description="with require_polish_target: after this many misses of the polish "
-                                    "target on one target set, keep the nearest of them that passed every check instead of "
-                                    "growing on (0 = off: the targets the embryo cannot reach are redrawn, which biases the "
-                                    "clones towards easy targets); at most attempts_per_target")
-    exhausted_targets: Literal[EXHAUSTED_TARGETS] = Field(  # type: ignore[valid-type]
-        "redraw", description="when all attempts_per_target attempts on one target set were rejected: 'redraw' new "
-        "targets (the targets the chain reaches least often are then dropped, which biases the clones), or "
-        "'keep_nearest': accept the attempt whose worst check error over its tolerance was smallest (needs "
-        "attempts_per_target >= 2)")
-    levelset_resolution: int = Field(45, ge=8, le=512, description="grid points per axis of each clone's level set")
-    levelset_padding: int = Field(2, ge=1, le=16, description="empty cells between the clone and the grid border")
     store_meshes: bool = Field(True, description="store each clone's mesh beside its level set")
-    measure_vectors: bool = Field(False, description="also measure vector descriptors (node radii) of clones")
-    measure_parents_on_clone_grid: bool = Field(True, description="measure the parents on level sets at the clones' resolution, so both are measured alike")
-
-    @model_validator(mode="after")
-    def _patience_within_one_target_set(self) -> "CloneSection":
-        problem = (unreached_patience_problem(self.unreached_patience, self.attempts_per_target)
-                   or exhausted_targets_problem(self.exhausted_targets, self.attempts_per_target))
-        if problem:
-            raise ValueError(problem)
-        return self
+    measure_parents_on_clone_grid: bool = Field(True, description="measure the parents on level sets at the clones' "
+                                                "resolution, so both are measured alike (docs/architecture.md)")
 
 
 class ReportSection(_Strict):
@@ -86,7 +63,7 @@ class RunConfig(_Strict):
     embryo: dict[str, Any] | None = None
     polisher: dict[str, Any] | None = None
     quality_control: list[dict[str, Any]] = []
-    clone: CloneSection = CloneSection()
+    clone: CloneSection = Field(default_factory=CloneSection)
     report: ReportSection = ReportSection()
     simulate: SimulateSection | None = None
 
@@ -149,13 +126,24 @@ def _index(node: list, p: str, key: str) -> int:
 
 def validate(data: dict[str, Any]) -> "ValidatedRun":
     """Check the whole config, structure and every stage's parameters, collecting all errors."""
+    cfg = parse(data)
+    problems: list[str] = []
+    stages = build_stages(cfg, problems)
+    if problems:
+        raise ConfigError("\n".join(problems), problems)
+    return ValidatedRun(cfg, stages, data)
+
+
+def parse(data: dict[str, Any]) -> RunConfig:
+    """The config's structure (sections, the clone settings and their cross-field rules), no plugin built yet."""
     try:
-        cfg = RunConfig(**data)
+        return RunConfig(**data)
     except ValidationError as exc:
         raise ConfigError.from_validation(exc) from None
-    problems: list[str] = []
-    stages: dict[str, Any] = {}
 
+
+def build_stages(cfg: RunConfig, problems: list[str]) -> dict[str, Any]:
+    """Every stage instance the config names (None where one failed; its problems appended)."""
     def build(kind: str, section: dict[str, Any], path: str) -> Any:
         params = {k: v for k, v in section.items() if k != "name"}
         try:
@@ -164,47 +152,68 @@ def validate(data: dict[str, Any]) -> "ValidatedRun":
             problems.extend(exc.problems)
             return None
 
-    stages["source"] = build("sources", cfg.parents, "parents")
-    descs = []
-    for i, d in enumerate(cfg.descriptors):
-        section = {"name": d} if isinstance(d, str) else d
-        if "name" not in section:
-            problems.append(f"descriptors.{i}: needs a 'name:'")
-            continue
-        descs.append(build("descriptors", section, f"descriptors.{i}"))
-    stages["descriptors"] = descs
-    needs_cloner = "clone" in cfg.steps or ("simulate" in cfg.steps and cfg.simulate and "clones" in cfg.simulate.populations)
+    def build_list(kind: str, sections: list[Any], path: str) -> list[Any]:
+        out = []
+        for i, item in enumerate(sections):
+            section = {"name": item} if isinstance(item, str) else item
+            if "name" not in section:
+                problems.append(f"{path}.{i}: needs a 'name:'")
+                continue
+            out.append(build(kind, section, f"{path}.{i}"))
+        return out
+
+    stages = {"source": build("sources", cfg.parents, "parents"), "descriptors": build_list("descriptors", cfg.descriptors, "descriptors")}
+    stages.update(_chain_stages(cfg, build, problems))
+    stages["quality_controls"] = build_list("quality_controls", cfg.quality_control, "quality_control")
+    stages["simulator"] = _simulator_stage(cfg, build, problems)
+    return stages
+
+
+def _chain_stages(cfg: RunConfig, build: Any, problems: list[str]) -> dict[str, Any]:
+    """Sampler, embryo and polisher; the first two are required when the run clones."""
+    sim = cfg.simulate
+    needs_cloner = "clone" in cfg.steps or ("simulate" in cfg.steps and sim is not None and "clones" in sim.populations)
+    stages: dict[str, Any] = {}
     for key, kind in (("sampler", "samplers"), ("embryo", "embryos"), ("polisher", "polishers")):
         section = getattr(cfg, key)
-        if section is None:
-            if needs_cloner and key != "polisher":
-                problems.append(f"{key}: required when steps include 'clone'")
-            stages[key] = None
-        else:
-            stages[key] = build(kind, section, key)
-    qcs = []
-    for i, q in enumerate(cfg.quality_control):
-        if "name" not in q:
-            problems.append(f"quality_control.{i}: needs a 'name:'")
-            continue
-        qcs.append(build("quality_controls", q, f"quality_control.{i}"))
-    stages["quality_controls"] = qcs
-    if "simulate" in cfg.steps:
-        if cfg.simulate is None:
-            problems.append("simulate: required when steps include 'simulate'")
-            stages["simulator"] = None
-        else:
-            sec = cfg.simulate.simulator
-            if "name" not in sec:
-                problems.append("simulate.simulator: needs a 'name:'")
-                stages["simulator"] = None
-            else:
-                stages["simulator"] = build("simulators", sec, "simulate.simulator")
-    else:
-        stages["simulator"] = None
-    if problems:
-        raise ConfigError("\n".join(problems), problems)
-    return ValidatedRun(cfg, stages, data)
+        if section is None and needs_cloner and key != "polisher":
+            problems.append(f"{key}: required when steps include 'clone'")
+        stages[key] = None if section is None else build(kind, section, key)
+    return stages
+
+
+def _simulator_stage(cfg: RunConfig, build: Any, problems: list[str]) -> Any:
+    if "simulate" not in cfg.steps:
+        return None
+    if cfg.simulate is None:
+        problems.append("simulate: required when steps include 'simulate'")
+        return None
+    if "name" not in cfg.simulate.simulator:
+        problems.append("simulate.simulator: needs a 'name:'")
+        return None
+    return build("simulators", cfg.simulate.simulator, "simulate.simulator")
+
+
+def stage_section(plugin: Any) -> dict[str, Any]:
+    """The config section that names ``plugin`` and its parameters (for a pipeline built in Python)."""
+    name = getattr(plugin, "name", "") or type(plugin).__name__
+    params = plugin.params.model_dump(mode="json") if hasattr(plugin, "params") else {}
+    return {"name": name, **params}
+
+
+def run_config(stages: dict[str, Any], **fields: Any) -> RunConfig:
+    """A validated RunConfig for stage instances built in Python plus keyword settings (seed, output,
+    clone=CloneSettings(...) or a dict, report={...}, ...), through the same rules as a YAML run."""
+    data = {k: (v.model_dump() if isinstance(v, BaseModel) else v) for k, v in fields.items()}
+    data.setdefault("parents", stage_section(stages["source"]))
+    data.setdefault("descriptors", [stage_section(d) for d in stages["descriptors"]])
+    for key in ("sampler", "embryo", "polisher"):
+        if stages.get(key) is not None:
+            data.setdefault(key, stage_section(stages[key]))
+    data.setdefault("quality_control", [stage_section(q) for q in stages.get("quality_controls") or ()])
+    if stages.get("simulator") is not None:
+        data.setdefault("simulate", {}).setdefault("simulator", stage_section(stages["simulator"]))
+    return parse(data)
 
 
 class ValidatedRun:
@@ -218,6 +227,11 @@ class ValidatedRun:
     @property
     def yaml_text(self) -> str:
         return yaml.safe_dump(self.raw, sort_keys=False)
+
+
+def yaml_text(cfg: RunConfig) -> str:
+    """The validated config as YAML that re-runs (every default written out)."""
+    return yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False)
 
 
 def load(path: str | Path | None = None, overrides: list[str] | None = None) -> ValidatedRun:

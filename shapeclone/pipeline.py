@@ -14,15 +14,18 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import numpy as np
 
-from .cloning import CloneRun, CloneSettings, Cloner
+from .cloning import CloneRun, Cloner
 from .errors import ConfigError
 from .interfaces import Descriptor, Embryo, Polisher, QualityControl, Sampler, Simulator, Source
 from .io.store import StoreWriter
 from .population import DNA, Population
+
+if TYPE_CHECKING:
+    from .config import RunConfig
 
 SUMMARY_COLUMNS = ("aspect_ratio", "roundness", "volume_surface_ratio", "c", "equivalent_diameter", "sphericity", "convexity")
 
@@ -122,7 +125,7 @@ def clone(ctx: RunContext) -> None:
     try:
         # Only the gallery's clones stay in memory; the rest are in the store (memory flat in n).
         run = pipe.cloner.clone(pipe.clone_settings.count, seed=pipe.seed, workers=pipe.workers, scheduler=pipe.scheduler,
-                                on_clone=commit, progress=pipe.progress, keep_shapes=pipe.report_gallery)
+                                on_clone=commit, progress=pipe.progress, keep_shapes=pipe.report_gallery, start=pipe.first_clone)
     finally:
         writer.close()  # every committed clone stays readable even when the run fails
     ctx.clone_run = run
@@ -130,10 +133,26 @@ def clone(ctx: RunContext) -> None:
     ctx.files["clones_dna"] = str(run.population.dna.to_csv(ctx.output / "clones_dna.csv", ctx.parents.length_unit if ctx.parents else ""))
     summ = run.summary()
     summ["selection"] = run.selection()
+    summ["first_clone"] = pipe.first_clone
+    summ["sentinel_clone_0"] = sentinel_clone_0(pipe, run)
     (ctx.output / "clone_run.json").write_text(json.dumps(summ, indent=2, default=float))
     ctx.files["targets"] = str(write_targets(ctx.output / "targets.csv", run.targets_table()))
-    ctx.log(f"clones: {summ['clones']} accepted of {summ['attempts']} candidates (acceptance {summ['acceptance_rate']:.1%}), "
-            f"{summ['ms_per_clone']:.1f} ms per clone, {summ['clones_per_second']:.1f} clones/s with {pipe.workers} worker(s)"
+    ctx.log(_clone_message(summ, pipe.workers))
+
+
+def sentinel_clone_0(pipe: "Pipeline", run: CloneRun) -> dict[str, float]:
+    """Clone 0's DNA row, by which ``shapeclone merge`` knows ranges came from one fitted chain
+    (made again, one clone, when this range starts later)."""
+    if pipe.first_clone == 0:
+        dna = run.population.dna
+    else:
+        dna = pipe.cloner.clone(1, seed=pipe.seed, workers=1, progress=False, keep_shapes=0).population.dna
+    return {k: float(dna[k][0]) for k in dna.names}
+
+
+def _clone_message(summ: dict[str, Any], workers: int) -> str:
+    return (f"clones: {summ['clones']} accepted of {summ['attempts']} candidates (acceptance {summ['acceptance_rate']:.1%}), "
+            f"{summ['ms_per_clone']:.1f} ms per clone, {summ['clones_per_second']:.1f} clones/s with {workers} worker(s)"
             + ("; sampler acceptance " + ", ".join(f"{k} {v:.1%}" for k, v in summ["sampler_acceptance"].items()) if summ["sampler_acceptance"] else "")
             + (f"; {summ['polish_target_unreached']} kept with their polish target unreached" if summ["polish_target_unreached"] else "")
             + (f"; {summ['kept_nearest']} kept at their target set's nearest miss" if summ["kept_nearest"] else ""))
@@ -187,53 +206,61 @@ STAGES: list[Stage] = [
 
 
 class Pipeline:
-    """parents -> DNA -> fitted sampler/embryo -> clone -> polish -> QC -> store -> compare -> simulate."""
+    """parents -> DNA -> fitted sampler/embryo -> clone -> polish -> QC -> store -> compare -> simulate.
+
+    ``Pipeline(source, descriptors, sampler, embryo, ..., seed=5, clone=CloneSettings(count=20))``:
+    the keywords are the run config's fields (``shapeclone.config.RunConfig``), validated as a
+    YAML run is; or ``config=`` a validated RunConfig. ``Pipeline.from_config(config.load(path))``
+    is the YAML route.
+    """
 
     def __init__(self, source: Source, descriptors: Sequence[Descriptor], sampler: Sampler | None = None, embryo: Embryo | None = None,
                  polisher: Polisher | None = None, quality_controls: Sequence[QualityControl] = (), simulator: Simulator | None = None,
-                 clone: CloneSettings = CloneSettings(), seed: int = 0, output: str | Path = "shapeclone-results",
-                 workers: int = 1, scheduler: str | None = None, store_meshes: bool = True, progress: bool = True,
-                 report_gallery: int = 5, report_bootstrap: int = 2000, report_formats: Sequence[str] = ("png", "svg"),
-                 simulate_packings: int = 8, simulate_workers: int = 2, simulate_populations: Sequence[str] = ("parents", "clones"),
-                 config_text: str = "", name: str = "shapeclone-run", measure_grid: int | None = 45) -> None:
+                 *, config: "RunConfig | None" = None, progress: bool = True, config_text: str | None = None, **settings: Any) -> None:
+        from . import config as _config
+
         self.source = source
         self.descriptors = list(descriptors)
         self.sampler, self.embryo, self.polisher = sampler, embryo, polisher
         self.quality_controls = list(quality_controls)
         self.simulator = simulator
-        self.clone_settings = clone
-        self.seed = int(seed)
-        self.output = Path(output)
-        self.workers, self.scheduler = int(workers), scheduler
-        self.store_meshes, self.progress = store_meshes, progress
-        self.report_gallery, self.report_bootstrap, self.report_formats = report_gallery, report_bootstrap, list(report_formats)
-        self.simulate_packings, self.simulate_workers = simulate_packings, simulate_workers
-        self.simulate_populations = list(simulate_populations)
-        self.config_text = config_text
-        self.name = name
+        if config is None:
+            stages = {"source": source, "descriptors": self.descriptors, "sampler": sampler, "embryo": embryo, "polisher": polisher,
+                      "quality_controls": self.quality_controls, "simulator": simulator}
+            config = _config.run_config(stages, **settings)
+        elif settings:
+            raise ConfigError(f"Pipeline: pass either config= or keyword settings, not both (got {', '.join(settings)})")
+        self.config = config
+        self.config_text = config_text if config_text is not None else _config.yaml_text(config)
+        self.progress = progress
         self.cloner: Cloner | None = None
-        self.measure_grid = measure_grid
 
     @classmethod
     def from_config(cls, run: Any, progress: bool = True) -> "Pipeline":
         """From a :class:`shapeclone.config.ValidatedRun`."""
-        c, s = run.config, run.stages
-        sim = c.simulate
-        return cls(
-            source=s["source"], descriptors=s["descriptors"], sampler=s["sampler"], embryo=s["embryo"], polisher=s["polisher"],
-            quality_controls=s["quality_controls"], simulator=s["simulator"],
-            clone=CloneSettings(count=c.clone.count, max_attempts_per_clone=c.clone.max_attempts_per_clone,
-                                attempts_per_target=c.clone.attempts_per_target,
-                                require_polish_target=c.clone.require_polish_target,
-                                unreached_patience=c.clone.unreached_patience,
-                                exhausted_targets=c.clone.exhausted_targets,
-                                levelset_resolution=c.clone.levelset_resolution, levelset_padding=c.clone.levelset_padding,
-                                measure_vectors=c.clone.measure_vectors),
-            seed=c.seed, output=c.output, workers=c.clone.workers, scheduler=c.clone.scheduler, store_meshes=c.clone.store_meshes,
-            progress=progress, report_gallery=c.report.gallery, report_bootstrap=c.report.bootstrap, report_formats=c.report.formats,
-            simulate_packings=sim.packings if sim else 8, simulate_workers=sim.workers if sim else 2,
-            simulate_populations=sim.populations if sim else ("parents", "clones"), config_text=run.yaml_text, name=c.name,
-            measure_grid=c.clone.levelset_resolution if c.clone.measure_parents_on_clone_grid else None)
+        return cls(**run.stages, config=run.config, config_text=run.yaml_text, progress=progress)
+
+    # readable names over the config, for the stages
+    clone_settings = property(lambda self: self.config.clone)
+    seed = property(lambda self: self.config.seed)
+    name = property(lambda self: self.config.name)
+    output = property(lambda self: Path(self.config.output))
+    workers = property(lambda self: self.config.clone.workers)
+    scheduler = property(lambda self: self.config.clone.scheduler)
+    store_meshes = property(lambda self: self.config.clone.store_meshes)
+    first_clone = property(lambda self: self.config.clone.first_clone)
+    report_gallery = property(lambda self: self.config.report.gallery)
+    report_bootstrap = property(lambda self: self.config.report.bootstrap)
+    report_formats = property(lambda self: list(self.config.report.formats))
+    simulate_packings = property(lambda self: self.config.simulate.packings if self.config.simulate else 8)
+    simulate_workers = property(lambda self: self.config.simulate.workers if self.config.simulate else 2)
+    simulate_populations = property(lambda self: list(self.config.simulate.populations) if self.config.simulate else ["parents", "clones"])
+
+    @property
+    def measure_grid(self) -> int | None:
+        """The grid the parents are measured on (the clones' resolution), None: their native grid."""
+        c = self.config.clone
+        return c.levelset_resolution if c.measure_parents_on_clone_grid else None
 
     def run(self, steps: Sequence[str] = ("extract", "clone", "compare"), log: Callable[[str], None] = print) -> RunContext:
         steps = list(steps)
@@ -250,7 +277,7 @@ class Pipeline:
             stage.run(ctx)
             ctx.timings[stage.name] = time.perf_counter() - t0
         meta = {"name": self.name, "seed": self.seed, "steps": steps, "files": ctx.files, "timings_s": ctx.timings,
-                "versions": versions(), "machine": machine()}
+                "versions": versions(), "machine": machine(), "config": self.config.model_dump(mode="json")}
         (self.output / "run.json").write_text(json.dumps(meta, indent=2, default=str))
         ctx.files["run"] = str(self.output / "run.json")
         return ctx
