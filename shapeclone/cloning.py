@@ -50,6 +50,9 @@ class CloneSettings(BaseModel):
         except ValidationError as exc:  # Python use: the same sentences as a config error, as InputError
             raise InputError("\n".join(_settings_problem(e) for e in exc.errors())) from None
 
+    # nested in a RunConfig, pydantic validates the section without this __init__, so its errors keep their config paths
+    __init__.__pydantic_base_init__ = True  # type: ignore[attr-defined]
+
     @model_validator(mode="after")
     def _patience_within_one_target_set(self) -> "CloneSettings":
         problem = (unreached_patience_problem(self.unreached_patience, self.attempts_per_target)

@@ -9,8 +9,6 @@ in order and returns the context.
 from __future__ import annotations
 
 import json
-import platform
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +21,7 @@ from .errors import ConfigError
 from .interfaces import Descriptor, Embryo, Polisher, QualityControl, Sampler, Simulator, Source
 from .io.store import StoreWriter
 from .population import DNA, Population
+from .provenance import machine, versions  # noqa: F401 - run.json's provenance (and importable from here)
 
 if TYPE_CHECKING:
     from .config import RunConfig
@@ -366,21 +365,3 @@ def write_matrix(path: Path, names: Sequence[str], M: np.ndarray) -> None:
         w.writerow([""] + list(names))
         for n, row in zip(names, np.atleast_2d(M)):
             w.writerow([n] + [f"{x:.6f}" for x in row])
-
-
-def versions() -> dict[str, str]:
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {"python": sys.version.split()[0]}
-    for pkg in ("shapeclone", "numpy", "scipy", "trimesh", "manifold3d", "h5py", "scikit-image", "pydantic", "dask", "matplotlib"):
-        try:
-            out[pkg] = version(pkg)
-        except PackageNotFoundError:
-            pass
-    return out
-
-
-def machine() -> dict[str, Any]:
-    import os
-
-    return {"platform": platform.platform(), "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count()}

@@ -138,10 +138,49 @@ def test_yaml_values_are_never_code(tmp_path):
 
 
 def test_every_subcommand_help_has_an_example():
-    for cmd in ([], ["run"], ["extract"], ["clone"], ["compare"], ["simulate"], ["plugins"]):
+    for cmd in ([], ["run"], ["extract"], ["clone"], ["compare"], ["simulate"], ["plugins"], ["merge"]):
         out = subprocess.run([sys.executable, "-m", "shapeclone", *cmd, "--help"], capture_output=True, text=True)
         assert out.returncode == 0
         assert "example" in out.stdout
+
+
+def test_benchmark_configs_validate():
+    for path in sorted((Path(__file__).resolve().parents[1] / "benchmarks" / "configs").glob("*.yaml")):
+        run = validate(yaml.safe_load(path.read_text()))
+        assert run.stages["sampler"] is not None and run.config.clone.levelset_resolution == 45, path
+
+
+def test_the_clone_settings_are_declared_once_and_the_config_section_extends_them():
+    from shapeclone.cloning import CloneSettings
+    from shapeclone.config import CloneSection
+
+    assert issubclass(CloneSection, CloneSettings)
+    own = set(CloneSection.__annotations__)  # the fields the config section adds
+    assert own == {"first_clone", "workers", "scheduler", "store_meshes", "measure_parents_on_clone_grid"}
+    assert not own & set(CloneSettings.model_fields) and len(CloneSettings.model_fields) == 9
+    assert all(f.description for f in CloneSection.model_fields.values())
+
+
+def test_pipeline_takes_the_validated_config_and_python_keywords_go_through_the_same_rules():
+    from shapeclone.cloning import CloneSettings
+    from shapeclone.config import RunConfig
+    from shapeclone.pipeline import Pipeline
+
+    run = validate(apply_overrides(_default(), ["clone.first_clone=7", "seed=11"]))
+    pipe = Pipeline.from_config(run, progress=False)
+    assert pipe.config is run.config and pipe.clone_settings is run.config.clone
+    assert (pipe.seed, pipe.first_clone, pipe.workers, pipe.measure_grid, pipe.report_gallery) == (11, 7, 2, 45, 5)
+    s = run.stages
+    kw = dict(source=s["source"], descriptors=s["descriptors"], sampler=s["sampler"], embryo=s["embryo"], polisher=s["polisher"],
+              quality_controls=s["quality_controls"])
+    py = Pipeline(**kw, clone=CloneSettings(count=2, levelset_resolution=30), seed=5, report={"gallery": 0})
+    assert isinstance(py.config, RunConfig) and (py.clone_settings.count, py.measure_grid, py.report_gallery) == (2, 30, 0)
+    again = validate(yaml.safe_load(py.config_text))  # its config text re-runs: the same config, the same stages
+    assert again.config == py.config and again.stages["embryo"].params == s["embryo"].params
+    with pytest.raises(ConfigError, match="clone.count: must be >= 1, got 0"):
+        Pipeline(**kw, clone={"count": 0})
+    with pytest.raises(ConfigError, match="clone: Value error, unreached_patience = 3"):
+        Pipeline(**kw, clone={"unreached_patience": 3})
 
 
 def test_example_configs_validate():

@@ -1,0 +1,26 @@
+# The default chain (shapeclone's default run) on the bundled scan's grains, as the benchmarks run it.
+# nice .venv/bin/python benchmarks/clone_accuracy.py benchmarks/configs/snow-default.yaml --set clone.count=300
+name: snow-default
+seed: 2018
+output: shapeclone-results/bench-snow-default
+steps: [extract, clone]
+parents: {name: xrct}   # the bundled scan, lengths in voxels
+descriptors:
+  - principal_lengths
+  - volume_surface
+  - diameters
+  - roundness
+  - convexity
+  - {name: node_radii, azimuthal_zones: 28, polar_zones: 18}   # on the embryo's mesh
+sampler: {name: gaussian_copula, bandwidth: 0.5}
+embryo: {name: spherical_mesh, azimuthal_zones: 28, polar_zones: 18}
+polisher: {name: laplacian}
+quality_control:
+  - {name: volume_surface, tolerance: 0.01, mode: target}
+clone:
+  count: 300
+  workers: 1
+  max_attempts_per_clone: 1000
+  levelset_resolution: 45
+  levelset_padding: 2
+report: {gallery: 0}
