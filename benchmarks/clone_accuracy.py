@@ -201,7 +201,7 @@ def print_table(title: str, res: dict) -> None:
     print(f"max |corr(clones) - corr(parents)| = {res['max_corr_diff']:.3f} (noise95 {res['noise95_2s_max_corr_diff']:.3f}) at "
           f"{res['max_corr_pair']}: parents {res['max_corr_parents']:+.2f}, clones {res['max_corr_clones']:+.2f}; pairs beyond "
           f"{CORR_LIMIT}: {res['corr_pairs_over_limit']} (noise95 {res['noise95_2s_corr_pairs_over_limit']:.0f})"
-          + ("".join(f"; {n}" for n in res["corr_pairs_over_limit_names"])))
+          + "".join(f"; {n}" for n in res["corr_pairs_over_limit_names"][:5]) + ("; ..." if res["corr_pairs_over_limit"] > 5 else ""))
     split = res["correlation_split"]
     if split:
         print(f"split: targets vs parents {split['targets_max_corr_diff']:.3f}, clones vs their targets {split['chain_max_corr_diff']:.3f} "

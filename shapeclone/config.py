@@ -204,7 +204,7 @@ def stage_section(plugin: Any) -> dict[str, Any]:
 def run_config(stages: dict[str, Any], **fields: Any) -> RunConfig:
     """A validated RunConfig for stage instances built in Python plus keyword settings (seed, output,
     clone=CloneSettings(...) or a dict, report={...}, ...), through the same rules as a YAML run."""
-    data = {k: (v.model_dump() if isinstance(v, BaseModel) else v) for k, v in fields.items()}
+    data = {k: (v.model_dump() if isinstance(v, BaseModel) else str(v) if isinstance(v, Path) else v) for k, v in fields.items()}
     data.setdefault("parents", stage_section(stages["source"]))
     data.setdefault("descriptors", [stage_section(d) for d in stages["descriptors"]])
     for key in ("sampler", "embryo", "polisher"):
