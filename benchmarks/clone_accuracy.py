@@ -21,6 +21,7 @@ import importlib
 import json
 import sys
 import tempfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -235,7 +236,7 @@ def flat(case: str, res: dict) -> dict:
 
 def parse_args(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("configs", nargs="*", type=Path, default=DEFAULT_CONFIGS, help="run configs, one per case (default: "
+    ap.add_argument("configs", nargs="*", type=Path, help="run configs, one per case (default, without --from-run: "
                     "benchmarks/configs/snow-default.yaml and synthetic-default.yaml)")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="[CASE:]KEY=VALUE",
                     help="override a config value, for every case or for CASE only (e.g. --set synthetic:parents.count=200)")
@@ -252,17 +253,17 @@ def parse_args(argv=None) -> argparse.Namespace:
 def main(argv=None) -> None:
     args = parse_args(argv)
     from_run = dict(item.split("=", 1) for item in args.from_run)
-    rng = np.random.default_rng(args.seed)
     out: dict = {"config_resamples": args.resamples, "config_seed": args.seed,
                  **{f"machine_{k}": v for k, v in (provenance.machine() | provenance.load()).items()},
                  **{f"version_{k}": v for k, v in provenance.versions().items()}}
     with tempfile.TemporaryDirectory(prefix="clone_accuracy-") as tmp:
         runs = args.runs_dir or Path(tmp)
-        configs = args.configs + [Path(f"{case}-from-run") for case in from_run if case not in map(case_name, args.configs)]
+        configs = (args.configs or ([] if from_run else DEFAULT_CONFIGS)) + [Path(f"{case}-from-run") for case in from_run if case not in map(case_name, args.configs)]
         for path in configs:
             case = case_name(path)
             folder = Path(from_run[case]) if case in from_run else run_chain(path, case_overrides(args.sets, case), runs / case, not args.quiet)
             data = read_run(folder)
+            rng = np.random.default_rng([args.seed, zlib.crc32(case.encode())])  # a case's figures whatever the other cases
             res = case_figures(data, args.resamples, rng)
             print_table(f"{case}: {data['config'].get('name')} ({folder})", res)
             out.update(flat(case, res))
