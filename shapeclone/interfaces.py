@@ -9,6 +9,7 @@ Data flows through them in this order (see docs/architecture.md)::
     Polisher.polish(shape, t, rng)      -> the clone moved towards its target roundness
     QualityControl.check(shape, t, rng) -> Verdict: keep or reject the clone
     Simulator.run(population, rng)      -> SimulationResult (mechanical test)
+    ReportSection.contribute(comp, rng) -> ReportContribution (sections, summary rows, verdict items)
 
 Conventions shared by every implementation (scikit-learn style):
 
@@ -245,6 +246,67 @@ class Simulator(Plugin):
         return summarize_runs(results, out_dir)
 
 
+class ReportSection(Plugin):
+    """Adds sections, summary rows and verdict items to the likeness report (``shapeclone.report``).
+
+    ``applies(comparison)`` says whether it has anything to add (e.g. only when both tables have
+    the columns it reads); ``contribute(comparison, rng)`` returns a :class:`ReportContribution`.
+    ``comparison`` is a :class:`shapeclone.report.Comparison`: ``dna_a``/``dna_b`` (both tables),
+    ``labels``, ``units`` (in the run's length unit), ``descriptors`` (per-column statistics),
+    ``settings`` (``n_boot``, ``confidence``). Numbers only: figures are returned as zero-argument
+    callables that build a ``matplotlib.figure.Figure`` when the report is written.
+    """
+
+    kind = "report_section"
+
+    def applies(self, comparison: Any) -> bool:
+        return True
+
+    @abstractmethod
+    def contribute(self, comparison: Any, rng: np.random.Generator) -> "ReportContribution":
+        ...
+
+
+@dataclass
+class SectionContent:
+    """One report section: ``tables`` name -> rows; ``figures`` name -> callable returning a
+    matplotlib Figure, or the path of a PNG/SVG; ``captions`` name -> caption of a table or figure;
+    ``placement`` "summary" shows it in the summary, "body" after the descriptor statistics."""
+
+    title: str
+    text: str = ""
+    tables: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
+    figures: dict[str, Any] = field(default_factory=dict)
+    captions: dict[str, str] = field(default_factory=dict)
+    placement: str = "body"
+
+
+@dataclass
+class VerdictItem:
+    """One figure the verdict judges: ``value`` against ``band`` (low, high); ``test`` "noise"
+    (outside the sampling-noise band) or "ks" (a rejected test)."""
+
+    figure: str
+    value: float
+    band: tuple[float, float]
+    inside: bool
+    test: str = "noise"
+    unit: str = "%"
+
+
+@dataclass
+class ReportContribution:
+    """What one :class:`ReportSection` adds: sections, rows of the summary table (keys
+    ``figure``, ``unit``, the two labels, ``error_pct``, ``noise_band_pct``, ``within_noise``),
+    verdict items, notes and JSON-ready ``data`` (written to comparison.json)."""
+
+    sections: list[SectionContent] = field(default_factory=list)
+    summary_rows: list[dict[str, Any]] = field(default_factory=list)
+    verdict: list[VerdictItem] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    data: dict[str, Any] = field(default_factory=dict)
+
+
 @dataclass
 class PolishResult:
     shape: "Shape"
@@ -286,4 +348,5 @@ KINDS: dict[str, type[Plugin]] = {
     "polishers": Polisher,
     "quality_controls": QualityControl,
     "simulators": Simulator,
+    "report_sections": ReportSection,
 }

@@ -453,8 +453,10 @@ def compare_mechanics(populations: dict, simulator: Simulator, packings: int = 8
     text = (f"Drained triaxial test on Yade ({P.fidelity}, {P.n_grains} grains, {packings} packings per population, "
             f"confining pressure {P.confining_pressure_Pa:g} Pa, to {100 * P.max_axial_strain:g} % axial strain): means with "
             f"Student-t 95 % intervals over packings; differences against {names[0]} with Welch's 95 % interval.")
+    from grains.report.mechanics import triaxial_report_fields
+
     report = {**summary, "table": table, "files": files, "packings": packings, "seed": seed,
-              "simulator": simulator.get_params(), "text": text, "tables": {"mechanics": rows},
+              "simulator": simulator.get_params(), **triaxial_report_fields(summary, text), "tables": {"mechanics": rows},
               "figures": {"friction mobilisation (mean, min-max band over packings)": str(fig)}}
     (out / "mechanics.json").write_text(json.dumps(report, indent=1, default=float))
     import csv

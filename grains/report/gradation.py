@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import InputError
+from shapeclone.errors import InputError
 
 WEIGHTINGS = ("count", "mass")
 PERCENTS = (10.0, 30.0, 60.0)
@@ -96,3 +96,21 @@ def gradation(diameters: np.ndarray, column: str = "equivalent_diameter", weight
     return Gradation(column, weighting, ds, passing, dp,
                      uniformity_coefficient(dp["D10"], dp["D60"]),
                      curvature_coefficient(dp["D10"], dp["D30"], dp["D60"]))
+
+
+def gradation_noise(d: np.ndarray, volumes: np.ndarray | None, n_new: int, column: str, weighting: str,
+                    n_resamples: int, rng: np.random.Generator, confidence: float = 0.95) -> dict[str, float]:
+    """|error| (%) of D10/D30/D60/Cu/Cc below which two samples drawn from ``d`` (sizes len(d) and
+    ``n_new``) fall in ``confidence`` of draws: the gradation's sampling-noise threshold."""
+    from shapeclone.report.stats import error_pct, noise_band
+
+    keys = ("D10", "D30", "D60", "Cu", "Cc")
+    errs = {k: np.empty(n_resamples) for k in keys}
+    for r in range(n_resamples):
+        ia = rng.integers(0, d.size, d.size)
+        ib = rng.integers(0, d.size, n_new)
+        ga = gradation(d[ia], column, weighting, None if volumes is None else volumes[ia]).summary()
+        gb = gradation(d[ib], column, weighting, None if volumes is None else volumes[ib]).summary()
+        for k in keys:
+            errs[k][r] = error_pct(gb[k], ga[k])
+    return {k: noise_band(v, confidence)[2] for k, v in errs.items()}

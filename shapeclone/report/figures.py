@@ -1,4 +1,4 @@
-"""Matplotlib figures of a `Comparison` (thesis Figs 8-12), built without pyplot's global state.
+"""Matplotlib figures of a `Comparison`, built without pyplot's global state.
 
 Each function returns a ``matplotlib.figure.Figure`` of a fixed size (inches) so that the saved
 PNG is exactly ``size * DPI`` pixels; ``save_figure`` writes it in every requested format.
@@ -18,7 +18,6 @@ from .stats import Comparison
 DPI = 100
 COLORS = ("#1f77b4", "#d62728")  # a (parents), b (clones)
 HISTOGRAM_SIZE = (6.4, 4.0)
-GRADATION_SIZE = (6.4, 4.4)
 MAX_HISTOGRAM_BINS = 40
 MAX_SCATTER_PAIRS = 12
 
@@ -35,12 +34,12 @@ def save_figure(fig: Figure, stem: Path, formats: Sequence[str] = ("png", "svg")
     return out
 
 
-def _axis_label(name: str, unit: str) -> str:
+def axis_label(name: str, unit: str) -> str:
     return name.replace("_", " ") + ("" if unit in ("-", "") else f" [{unit}]")
 
 
 def histogram_figure(comp: Comparison, column: str) -> Figure:
-    """Overlaid density histograms and Gaussian KDEs of one descriptor (thesis Figs 8-11)."""
+    """Overlaid density histograms and Gaussian KDEs of one descriptor, with mean lines."""
     x, y = comp.values[column]
     row = comp.descriptors[column]
     fig = Figure(figsize=HISTOGRAM_SIZE, layout="constrained")
@@ -58,35 +57,12 @@ def histogram_figure(comp: Comparison, column: str) -> Figure:
             except np.linalg.LinAlgError:  # degenerate (e.g. two distinct values): histogram only
                 pass
         ax.axvline(np.mean(data), color=color, ls="--", lw=1)
-    ax.set_xlabel(_axis_label(column, comp.units.get(column, "-")))
+    ax.set_xlabel(axis_label(column, comp.units.get(column, "-")))
     ax.set_ylabel("probability density")
     ax.set_title(f"{column.replace('_', ' ')}: mean error {row['mean_error_pct']:+.2f} %, "
                  f"std error {row['std_error_pct']:+.2f} %, KS {row['ks_statistic']:.3f} (p={row['ks_pvalue']:.2g})",
                  fontsize=9)
     ax.legend(fontsize=8)
-    return fig
-
-
-def gradation_figure(comp: Comparison, column: str) -> Figure:
-    """Percentage passing against log diameter with D10/D30/D60 marked (thesis Fig. 12)."""
-    g = comp.gradation[column]
-    fig = Figure(figsize=GRADATION_SIZE, layout="constrained")
-    ax = fig.add_subplot()
-    for side, label, color in (("a", comp.labels[0], COLORS[0]), ("b", comp.labels[1], COLORS[1])):
-        gr = g[side]
-        ax.step(gr.diameters, gr.percent_passing, where="post", color=color,
-                label=f"{label}: Cu={gr.cu:.3f}, Cc={gr.cc:.3f}")
-        for key in ("D10", "D30", "D60"):
-            ax.plot([gr.d[key]], [float(key[1:])], "o", color=color, ms=4)
-    for p in (10, 30, 60):
-        ax.axhline(p, color="0.7", lw=0.6, ls=":")
-    ax.set_xscale("log")
-    ax.set_ylim(0, 100)
-    ax.set_xlabel(_axis_label(column, comp.units.get(column, "-")) + " (log scale)")
-    ax.set_ylabel(f"percentage passing by {comp.gradation_weighting} [%]")
-    e = g["errors_pct"]
-    ax.set_title(f"gradation of {column.replace('_', ' ')}: Cu error {e['Cu']:+.2f} %, Cc error {e['Cc']:+.2f} %", fontsize=9)
-    ax.legend(fontsize=8, loc="lower right")
     return fig
 
 
@@ -132,8 +108,8 @@ def scatter_figure(comp: Comparison, threshold: float = 0.3, method: str = "pear
         i, j = cols.index(c1), cols.index(c2)
         for X, label, color in ((Xa, comp.labels[0], COLORS[0]), (Xb, comp.labels[1], COLORS[1])):
             ax.scatter(X[:, i], X[:, j], s=4, alpha=0.4, color=color, label=label, rasterized=True)
-        ax.set_xlabel(_axis_label(c1, comp.units.get(c1, "-")), fontsize=8)
-        ax.set_ylabel(_axis_label(c2, comp.units.get(c2, "-")), fontsize=8)
+        ax.set_xlabel(axis_label(c1, comp.units.get(c1, "-")), fontsize=8)
+        ax.set_ylabel(axis_label(c2, comp.units.get(c2, "-")), fontsize=8)
         ax.set_title(f"r: {r:+.2f} vs {rb[i, j]:+.2f}", fontsize=8)
         ax.tick_params(labelsize=7)
     axes[0].legend(fontsize=7, markerscale=3)

@@ -1,4 +1,4 @@
-"""Offscreen rendering of shapes for the gallery (thesis Fig. 13): matplotlib mplot3d, no display.
+"""Offscreen rendering of shapes for the gallery: matplotlib mplot3d, no display.
 
 Every shape is drawn in its principal frame (a along x, c along z), from the same view and at the
 same scale, so sizes and forms compare directly between the two rows.

@@ -1,14 +1,16 @@
 """`compare`: the statistics that show (or refute) that population b is like population a.
 
 Everything here is numbers; figures and HTML are in ``figures``, ``render`` and ``html``.
-Errors are signed percentages of a's value: ``100 * (b - a) / |a|``; the thesis tables quote
-their magnitudes.
+Errors are signed percentages of a's value: ``100 * (b - a) / |a|``. Sections that know a family
+of shapes (e.g. the grains' gradation) come from ``report_sections`` plugins (``sections``).
 """
 from __future__ import annotations
 
 import csv
 import json
+import logging
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
@@ -18,10 +20,9 @@ from scipy import stats
 
 from ..errors import InputError
 from ..population import DNA
-from .gradation import WEIGHTINGS, Gradation, gradation
-from .thesis import THESIS_ERRORS, THESIS_GRADATION
 
-GRADATION_COLUMNS = ("equivalent_diameter", "sieve_diameter")
+log = logging.getLogger(__name__)
+
 CORRELATION_METHODS = ("pearson", "spearman")
 #: how many resampled values the noise-band resampler holds in memory at once
 _RESAMPLE_CHUNK_VALUES = 4_000_000
@@ -36,7 +37,7 @@ def error_pct(value: float, reference: float) -> float:
 
 
 def sample_std(x: np.ndarray, axis: int = -1) -> np.ndarray:
-    """Sample standard deviation (ddof=1), the thesis's and MATLAB's ``std``."""
+    """Sample standard deviation (ddof=1), as MATLAB's ``std``."""
     return np.std(x, ddof=1, axis=axis)
 
 
@@ -112,22 +113,6 @@ def descriptor_statistics(x: np.ndarray, y: np.ndarray, n_boot: int, rng: np.ran
     return row
 
 
-def gradation_noise(d: np.ndarray, volumes: np.ndarray | None, n_new: int, column: str, weighting: str,
-                    n_resamples: int, rng: np.random.Generator, confidence: float = 0.95) -> dict[str, float]:
-    """|error| (%) of D10/D30/D60/Cu/Cc below which two samples drawn from ``d`` (sizes len(d) and
-    ``n_new``) fall in ``confidence`` of draws: the gradation's sampling-noise threshold."""
-    keys = ("D10", "D30", "D60", "Cu", "Cc")
-    errs = {k: np.empty(n_resamples) for k in keys}
-    for r in range(n_resamples):
-        ia = rng.integers(0, d.size, d.size)
-        ib = rng.integers(0, d.size, n_new)
-        ga = gradation(d[ia], column, weighting, None if volumes is None else volumes[ia]).summary()
-        gb = gradation(d[ib], column, weighting, None if volumes is None else volumes[ib]).summary()
-        for k in keys:
-            errs[k][r] = error_pct(gb[k], ga[k])
-    return {k: noise_band(v, confidence)[2] for k, v in errs.items()}
-
-
 def correlation_matrix(X: np.ndarray, method: str) -> np.ndarray:
     """(k, k) Pearson or Spearman matrix of the columns of X. Spearman is Pearson of the ranks
     (scipy.stats.rankdata, ties averaged): scipy.stats.spearmanr returns a scalar, not a matrix,
@@ -137,14 +122,54 @@ def correlation_matrix(X: np.ndarray, method: str) -> np.ndarray:
     return np.corrcoef(X, rowvar=False)
 
 
+def _batch_correlation(X: np.ndarray, method: str) -> np.ndarray:
+    """(B, k, k) correlation matrices of a (B, n, k) stack of samples."""
+    if method == "spearman":
+        X = stats.rankdata(X, axis=1)
+    Z = X - X.mean(axis=1, keepdims=True)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        Z = Z / np.sqrt((Z * Z).sum(axis=1, keepdims=True))
+    return np.matmul(Z.transpose(0, 2, 1), Z)
+
+
+def correlation_noise(X: np.ndarray, n_new: int, method: str, n_resamples: int, rng: np.random.Generator,
+                      confidence: float = 0.95) -> np.ndarray:
+    """(k, k) ``confidence`` quantile of |r_b − r_a| between two samples of sizes len(X) and ``n_new``
+    both drawn (rows, with replacement) from X: each pair's two-sample sampling-noise band."""
+    n, k = X.shape
+    batch = max(1, _RESAMPLE_CHUNK_VALUES // max(max(n, n_new) * k, 1))
+    diffs, done = [], 0
+    while done < n_resamples:
+        m = min(batch, n_resamples - done)
+        ra = _batch_correlation(X[rng.integers(0, n, (m, n))], method)
+        rb = _batch_correlation(X[rng.integers(0, n, (m, n_new))], method)
+        diffs.append(np.abs(rb - ra))
+        done += m
+    d = np.concatenate(diffs)
+    with np.errstate(invalid="ignore"):
+        return np.nanpercentile(np.where(np.isfinite(d), d, np.nan), 100 * confidence, axis=0)
+
+
+_LENGTH = re.compile(r"(?<![A-Za-z])L(?![A-Za-z])")
+
+
+def physical_unit(unit: str, length_unit: str | None) -> str:
+    """A DNA unit with its length placeholder ``L`` written as ``length_unit`` ("L^2" -> "mm^2")."""
+    if not length_unit or unit in ("-", ""):
+        return unit
+    return _LENGTH.sub(length_unit, unit)
+
+
 # -- the comparison --------------------------------------------------------------------------
 @dataclass
 class Comparison:
     """The statistics of population b (e.g. clones) against population a (e.g. parents).
 
     ``descriptors``: column -> statistics row (see ``descriptor_statistics``); ``correlation``:
-    method -> {"a", "b", "difference" (b - a)} matrices over ``correlation_columns``;
-    ``gradation``: column -> {"a": Gradation, "b": Gradation, "errors_pct", "noise_abs_pct"}.
+    method -> {"a", "b", "difference" (b - a), "noise_abs" (each pair's two-sample band)} over
+    ``correlation_columns``; ``units`` in the run's ``length_unit``; ``contributions``: plugin
+    name -> :class:`shapeclone.interfaces.ReportContribution` of each ``report_sections`` plugin
+    that applied; ``verdict()``: what falls outside its noise band or is rejected by KS.
     """
 
     labels: tuple[str, str]
@@ -154,61 +179,41 @@ class Comparison:
     descriptors: dict[str, dict[str, Any]]
     correlation_columns: list[str]
     correlation: dict[str, dict[str, np.ndarray]]
-    gradation: dict[str, dict[str, Any]]
-    gradation_weighting: str
     settings: dict[str, Any]
     notes: list[str] = field(default_factory=list)
+    length_unit: str = ""
+    contributions: dict[str, Any] = field(default_factory=dict)
     values: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict, repr=False)
     correlated_values: tuple[np.ndarray, np.ndarray] = field(default=(np.zeros((0, 0)), np.zeros((0, 0))), repr=False)
+    dna_a: DNA | None = field(default=None, repr=False)
+    dna_b: DNA | None = field(default=None, repr=False)
 
     # -- tables -----------------------------------------------------------------------------
     @property
     def tables(self) -> dict[str, list[dict[str, Any]]]:
-        """Every table as a list of plain-dict rows (JSON/CSV ready; nan stays float nan)."""
-        return {
-            "descriptors": self.descriptor_table(),
-            "thesis_table4_mean_errors": self.thesis_table("mean"),
-            "thesis_table5_std_errors": self.thesis_table("std"),
-            "gradation": self.gradation_table(),
-            "correlations": self.correlation_table(),
-        }
+        """Every table (the core's, then each section plugin's) as plain-dict rows (nan stays nan)."""
+        out = {"summary": self.summary_table(), "descriptors": self.descriptor_table(), "correlations": self.correlation_table()}
+        for contribution in self.contributions.values():
+            for section in contribution.sections:
+                out.update(section.tables)
+        return out
 
     def descriptor_table(self) -> list[dict[str, Any]]:
         return [{"descriptor": c, "unit": self.units.get(c, "-"), **self.descriptors[c]} for c in self.columns]
 
-    def thesis_table(self, which: str) -> list[dict[str, Any]]:
-        """Thesis Table 4 (``which="mean"``) or Table 5 (``"std"``): our |error| beside GSC 2.0's."""
+    def summary_table(self) -> list[dict[str, Any]]:
+        """Mean and std of every descriptor (then the plugins' summary rows): both values, the
+        error and its noise band."""
+        la, lb = self.labels
         rows = []
         for c in self.columns:
             r = self.descriptors[c]
-            thesis = THESIS_ERRORS.get(c)
-            err = r[f"{which}_error_pct"]
-            rows.append({
-                "descriptor": c,
-                "thesis_name": thesis[0] if thesis else "",
-                f"{which}_error_pct": err,
-                f"abs_{which}_error_pct": abs(err) if np.isfinite(err) else float("nan"),
-                "noise_abs_pct": r[f"{which}_error_noise_abs_pct"],
-                "within_noise": r[f"{which}_within_noise"],
-                "thesis_gsc2_pct": (thesis[1] if which == "mean" else thesis[2]) if thesis else float("nan"),
-            })
-        return rows
-
-    def gradation_table(self) -> list[dict[str, Any]]:
-        rows = []
-        la, lb = self.labels
-        for col, g in self.gradation.items():
-            sa, sb = g["a"].summary(), g["b"].summary()
-            for key in ("D10", "D30", "D60", "Cu", "Cc"):
-                thesis_ok = col == "equivalent_diameter" and key in ("Cu", "Cc") and self.gradation_weighting == "count"
-                rows.append({
-                    "column": col, "weighting": self.gradation_weighting, "quantity": key,
-                    la: sa[key], lb: sb[key], "error_pct": g["errors_pct"][key],
-                    "noise_abs_pct": g["noise_abs_pct"].get(key, float("nan")),
-                    "thesis_parents": THESIS_GRADATION["parents"][key] if thesis_ok else float("nan"),
-                    "thesis_clones": THESIS_GRADATION["clones"][key] if thesis_ok else float("nan"),
-                    "thesis_error_pct": THESIS_GRADATION["error_pct"][key] if thesis_ok else float("nan"),
-                })
+            for key in ("mean", "std"):
+                rows.append({"figure": f"{c} {key}", "unit": self.units.get(c, "-"), la: r[f"{key}_a"], lb: r[f"{key}_b"],
+                             "error_pct": r[f"{key}_error_pct"], "noise_band_pct": r[f"{key}_error_noise_abs_pct"],
+                             "within_noise": r[f"{key}_within_noise"]})
+        for contribution in self.contributions.values():
+            rows += contribution.summary_rows
         return rows
 
     def correlation_table(self) -> list[dict[str, Any]]:
@@ -220,6 +225,7 @@ class Comparison:
                 for m, mats in self.correlation.items():
                     row[f"{m}_a"], row[f"{m}_b"] = float(mats["a"][i, j]), float(mats["b"][i, j])
                     row[f"{m}_difference"] = float(mats["difference"][i, j])
+                    row[f"{m}_noise_abs"] = float(mats["noise_abs"][i, j])
                 rows.append(row)
         return rows
 
@@ -231,20 +237,24 @@ class Comparison:
                  if np.isfinite(mat[i, j]) and abs(mat[i, j]) > threshold]
         return sorted(pairs, key=lambda p: -abs(p[2]))
 
+    def verdict(self) -> dict[str, Any]:
+        """{"matched", "outside", "rejected", ...}: see :func:`shapeclone.report.verdict.verdict`."""
+        from .verdict import verdict
+
+        return verdict(self)
+
     # -- output -----------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         return _jsonable({
-            "labels": list(self.labels), "sizes": self.sizes, "units": self.units,
-            "settings": self.settings, "notes": self.notes, "tables": self.tables,
+            "labels": list(self.labels), "sizes": self.sizes, "units": self.units, "length_unit": self.length_unit,
+            "verdict": self.verdict(), "settings": self.settings, "notes": self.notes, "tables": self.tables,
             "correlation_columns": self.correlation_columns,
             "correlation_matrices": {m: {k: v.tolist() for k, v in mats.items()} for m, mats in self.correlation.items()},
-            "gradation_curves": {col: {side: {"diameters": g[side].diameters.tolist(),
-                                              "percent_passing": g[side].percent_passing.tolist()}
-                                       for side in ("a", "b")} for col, g in self.gradation.items()},
+            "sections": {name: c.data for name, c in self.contributions.items() if c.data},
         })
 
     def to_json(self, path: str | Path) -> Path:
-        """All tables, matrices and curves as JSON (nan written as null)."""
+        """All tables, matrices and the verdict as JSON (nan written as null)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(self.to_dict(), indent=1, allow_nan=False))
@@ -300,26 +310,9 @@ def shared_numeric_columns(a: DNA, b: DNA, columns: Sequence[str] | None) -> lis
     return list(columns)
 
 
-def compare(a: DNA, b: DNA, labels: tuple[str, str] = ("parents", "clones"), columns: Sequence[str] | None = None,
-            n_boot: int = 2000, rng: np.random.Generator | int | None = None, gradation_weighting: str = "count",
-            gradation_columns: Sequence[str] | None = None, confidence: float = 0.95) -> Comparison:
-    """Compare DNA table ``b`` against reference ``a`` (see ``Comparison``).
-
-    Non-finite entries (dirty rows) are dropped per column for the univariate statistics and per
-    row (all compared columns finite) for correlations. ``n_boot`` resamples are used both for a's
-    bootstrap intervals and for the sampling-noise bands. ``rng``: a Generator, or a seed; the
-    default seed 0 makes a report reproducible. ``gradation_weighting``: "count" (default, as the
-    thesis's Fig. 12) or "mass" (by the ``volume`` column when both tables have it, else by d³).
-    """
-    if gradation_weighting not in WEIGHTINGS:
-        raise InputError(f"compare: gradation_weighting must be one of {', '.join(WEIGHTINGS)}, got {gradation_weighting!r}")
-    if n_boot < 10:
-        raise InputError(f"compare: n_boot must be >= 10, got {n_boot}")
-    rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(0 if rng is None else rng)
-    labels = (str(labels[0]), str(labels[1]))
-    if labels[0] == labels[1]:
-        raise InputError(f"compare: the two labels must differ, got {labels!r}")
-    notes: list[str] = []
+def _descriptor_step(a: DNA, b: DNA, columns: Sequence[str] | None, labels: tuple[str, str], n_boot: int,
+                     rng: np.random.Generator, confidence: float, notes: list[str]):
+    """Univariate statistics of every shared column with >= 2 finite values in each table."""
     descriptors, values, kept = {}, {}, []
     for c in shared_numeric_columns(a, b, columns):
         x, y = a.columns[c], b.columns[c]
@@ -336,12 +329,14 @@ def compare(a: DNA, b: DNA, labels: tuple[str, str] = ("parents", "clones"), col
     if not kept:
         raise InputError(f"compare: tables share no numeric column with >= 2 finite values "
                          f"(a has {', '.join(a.names) or 'none'}; b has {', '.join(b.names) or 'none'})")
+    return descriptors, values, kept
 
-    # correlations: varying columns only, rows finite in every one of them
-    def finite_rows(d: DNA) -> np.ndarray:
-        return np.all(np.isfinite(d.matrix(kept)), axis=1)
 
-    Xa, Xb = a.matrix(kept)[finite_rows(a)], b.matrix(kept)[finite_rows(b)]
+def _correlation_step(a: DNA, b: DNA, kept: list[str], n_boot: int, rng: np.random.Generator, confidence: float,
+                      notes: list[str]):
+    """Correlation matrices over the varying columns, rows finite in every one of them, with
+    each pair's two-sample noise band from resampling a."""
+    Xa, Xb = (d.matrix(kept)[np.all(np.isfinite(d.matrix(kept)), axis=1)] for d in (a, b))
     corr_cols = [c for i, c in enumerate(kept) if len(Xa) > 2 and len(Xb) > 2 and np.ptp(Xa[:, i]) > 0 and np.ptp(Xb[:, i]) > 0]
     for c in kept:
         if c not in corr_cols:
@@ -349,44 +344,55 @@ def compare(a: DNA, b: DNA, labels: tuple[str, str] = ("parents", "clones"), col
     idx = [kept.index(c) for c in corr_cols]
     Xa, Xb = Xa[:, idx], Xb[:, idx]
     correlation = {}
-    if len(corr_cols) >= 2:
-        for m in CORRELATION_METHODS:
-            ca, cb = correlation_matrix(Xa, m), correlation_matrix(Xb, m)
-            correlation[m] = {"a": ca, "b": cb, "difference": cb - ca}
-    else:
-        corr_cols = []
+    if len(corr_cols) < 2:
+        return [], correlation, (Xa, Xb)
+    for m in CORRELATION_METHODS:
+        ca, cb = correlation_matrix(Xa, m), correlation_matrix(Xb, m)
+        correlation[m] = {"a": ca, "b": cb, "difference": cb - ca,
+                          "noise_abs": correlation_noise(Xa, len(Xb), m, n_boot, rng, confidence)}
+    return corr_cols, correlation, (Xa, Xb)
 
-    grad: dict[str, dict[str, Any]] = {}
-    gcols = [c for c in (gradation_columns or GRADATION_COLUMNS) if c in descriptors]
-    for col in gcols:
-        use_volume = gradation_weighting == "mass" and "volume" in a.columns and "volume" in b.columns
-        da, db = a.columns[col], b.columns[col]
-        va = a.columns["volume"] if use_volume else None
-        vb = b.columns["volume"] if use_volume else None
-        ok_a = np.isfinite(da) & (da > 0) & (np.isfinite(va) if va is not None else True)
-        ok_b = np.isfinite(db) & (db > 0) & (np.isfinite(vb) if vb is not None else True)
-        if ok_a.sum() < 2 or ok_b.sum() < 2:
-            notes.append(f"gradation of {col}: skipped, fewer than 2 positive diameters")
-            continue
-        va = va[ok_a] if va is not None else None
-        vb = vb[ok_b] if vb is not None else None
-        ga = gradation(da[ok_a], col, gradation_weighting, va)
-        gb = gradation(db[ok_b], col, gradation_weighting, vb)
-        sa, sb = ga.summary(), gb.summary()
-        grad[col] = {"a": ga, "b": gb, "errors_pct": {k: error_pct(sb[k], sa[k]) for k in sa},
-                     "noise_abs_pct": gradation_noise(da[ok_a], va, int(ok_b.sum()), col, gradation_weighting,
-                                                      n_boot, rng, confidence)}
-        if gradation_weighting == "mass" and not use_volume:
-            notes.append(f"gradation of {col}: mass weighted by {col}³ (no volume column in both tables)")
 
-    return Comparison(
+def _units(a: DNA, b: DNA, kept: list[str], length_unit: str | None, notes: list[str]) -> dict[str, str]:
+    units = {c: physical_unit(a.units.get(c, "-"), length_unit) for c in kept}
+    for c in kept:
+        ub = physical_unit(b.units.get(c, "-"), length_unit)
+        if ub != units[c] and ub != "-" and units[c] != "-":
+            notes.append(f"{c}: units differ ({units[c]} in a, {ub} in b); values are compared as they are")
+    if not length_unit and any(_LENGTH.search(u) for u in units.values()):
+        notes.append("lengths are in L: the tables carry no length unit (pass length_unit)")
+    return units
+
+
+def compare(a: DNA, b: DNA, labels: tuple[str, str] = ("parents", "clones"), columns: Sequence[str] | None = None,
+            n_boot: int = 2000, rng: np.random.Generator | int | None = None, confidence: float = 0.95,
+            length_unit: str | None = None, sections: Sequence[Any] | None = None) -> Comparison:
+    """Compare DNA table ``b`` against reference ``a`` (see ``Comparison``).
+
+    Non-finite entries (dirty rows) are dropped per column for the univariate statistics and per
+    row (all compared columns finite) for correlations. ``n_boot`` resamples are used both for a's
+    bootstrap intervals and for the sampling-noise bands. ``rng``: a Generator, or a seed; the
+    default seed 0 makes a report reproducible. ``length_unit`` replaces the units' ``L`` (e.g.
+    "mm"). ``sections``: ``report_sections`` plugins (instances or registered names); default every
+    registered one, each used where it ``applies``.
+    """
+    if n_boot < 10:
+        raise InputError(f"compare: n_boot must be >= 10, got {n_boot}")
+    rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(0 if rng is None else rng)
+    labels = (str(labels[0]), str(labels[1]))
+    if labels[0] == labels[1]:
+        raise InputError(f"compare: the two labels must differ, got {labels!r}")
+    notes: list[str] = []
+    descriptors, values, kept = _descriptor_step(a, b, columns, labels, n_boot, rng, confidence, notes)
+    corr_cols, correlation, correlated = _correlation_step(a, b, kept, n_boot, rng, confidence, notes)
+    comp = Comparison(
         labels=labels, sizes={labels[0]: len(a), labels[1]: len(b)}, columns=kept,
-        units={c: a.units.get(c, "-") for c in kept}, descriptors=descriptors,
-        correlation_columns=corr_cols, correlation=correlation, gradation=grad,
-        gradation_weighting=gradation_weighting,
+        units=_units(a, b, kept, length_unit, notes), descriptors=descriptors,
+        correlation_columns=corr_cols, correlation=correlation, length_unit=length_unit or "",
         settings={"n_boot": n_boot, "confidence": confidence, "bootstrap_method": "BCa",
-                  "error_definition": "100 * (b - a) / |a|", "std": "sample (ddof=1)",
-                  "gradation_weighting": gradation_weighting,
-                  "gradation_interpolation": "linear in log diameter, Hazen plotting position"},
-        notes=notes, values=values, correlated_values=(Xa, Xb),
-    )
+                  "error_definition": "100 * (b - a) / |a|", "std": "sample (ddof=1)"},
+        notes=notes, values=values, correlated_values=correlated, dna_a=a, dna_b=b)
+    from .sections import contribute_all
+
+    comp.contributions = contribute_all(comp, sections, rng)
+    return comp

@@ -1,0 +1,61 @@
+"""The verdict: every figure of a comparison that falls outside its sampling-noise band or whose
+distribution KS rejects, from the core statistics and the section plugins' verdict items.
+
+Each band is the ``confidence`` (95 %) two-sample band of that figure under resampling of a, so
+even an exact copy puts about 5 % of many figures outside by chance: the verdict says how many
+were tested beside how many fell outside.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..interfaces import VerdictItem
+
+
+def descriptor_items(comp: Any) -> list[VerdictItem]:
+    """Mean and std error of every descriptor against ±its noise band; KS p against 1 − confidence."""
+    alpha = 1.0 - comp.settings["confidence"]
+    items = []
+    for c in comp.columns:
+        r = comp.descriptors[c]
+        for key in ("mean", "std"):
+            mag = r[f"{key}_error_noise_abs_pct"]
+            items.append(VerdictItem(f"{c} {key}", r[f"{key}_error_pct"], (-mag, mag), bool(r[f"{key}_within_noise"])))
+        p = r["ks_pvalue"]
+        items.append(VerdictItem(f"{c} distribution (KS D = {r['ks_statistic']:.3f})", p, (alpha, 1.0),
+                                 bool(np.isfinite(p) and p >= alpha), test="ks", unit="p"))
+    return items
+
+
+def correlation_items(comp: Any, method: str = "pearson") -> list[VerdictItem]:
+    """The change of every pair's correlation b − a against that pair's two-sample noise band."""
+    mats = comp.correlation.get(method)
+    if not mats:
+        return []
+    cols = comp.correlation_columns
+    items = []
+    for i in range(len(cols)):
+        for j in range(i + 1, len(cols)):
+            d, band = float(mats["difference"][i, j]), float(mats["noise_abs"][i, j])
+            inside = bool(np.isfinite(d) and np.isfinite(band) and abs(d) <= band)
+            items.append(VerdictItem(f"{method} r({cols[i]}, {cols[j]}) change", d, (-band, band), inside, unit="r"))
+    return items
+
+
+def _entry(item: VerdictItem) -> dict[str, Any]:
+    return {"figure": item.figure, "value": item.value, "band": [item.band[0], item.band[1]], "unit": item.unit}
+
+
+def verdict(comp: Any) -> dict[str, Any]:
+    """{"matched": bool, "outside": [...], "rejected": [...], "tested_bands", "tested_ks", "confidence"}; each entry
+    {"figure", "value", "band": [low, high], "unit"}. Correlations are judged on Pearson's r."""
+    items = descriptor_items(comp) + correlation_items(comp)
+    for contribution in comp.contributions.values():
+        items += contribution.verdict
+    outside = [_entry(i) for i in items if i.test != "ks" and not i.inside]
+    rejected = [_entry(i) for i in items if i.test == "ks" and not i.inside]
+    n_ks = sum(i.test == "ks" for i in items)
+    return {"matched": not outside and not rejected, "outside": outside, "rejected": rejected,
+            "tested_bands": len(items) - n_ks, "tested_ks": n_ks, "confidence": comp.settings["confidence"]}
