@@ -35,9 +35,9 @@ from scipy import stats
 from shapeclone import registry
 from shapeclone.cloning import Cloner, CloneSettings, dna_from_meta
 from shapeclone.population import Population
-from shapeclone.report.gradation import gradation
-from shapeclone.report.stats import error_pct, gradation_noise
-from shapeclone.report.thesis import THESIS_GRADATION
+from grains.report.gradation import gradation, gradation_noise
+from shapeclone.report.stats import error_pct
+from grains.report.thesis import THESIS_GRADATION
 
 THESIS = {  # GSC 2.0 (thesis section 4): |error| in % of mean and std, clones vs parents
     "aspect_ratio": (5.64, 10.17), "roundness": (5.16, 13.35), "equivalent_diameter": (10.41, 38.69),

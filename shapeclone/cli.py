@@ -67,6 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", default="shapeclone-compare", help="output folder (default: shapeclone-compare)")
     p.add_argument("--labels", nargs=2, default=None, metavar=("A", "B"), help="names shown in the report")
     p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
+    p.add_argument("--force", action="store_true", help="replace a report already in the output folder (all its files)")
     p = sub.add_parser("plugins", help="list every registered implementation by kind, with its package and parameters",
                        description="List the plugins found through entry points (groups shapeclone.<kind>).",
                        epilog="example:\n  shapeclone plugins\n  shapeclone plugins --kind descriptors --json",
@@ -96,17 +97,35 @@ def _load_population_table(path: str):
     return DNA.from_csv(p), None
 
 
+def _store_length_unit(path: str) -> str:
+    """The length unit a store records ("" for a table: its header already names the unit)."""
+    if Path(path).suffix != ".h5":
+        return ""
+    from .io.store import read_attrs
+
+    return str(read_attrs(path).get("length_unit", "") or "")
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
     import numpy as np
 
     from .report import compare, write_report
+    from .report.html import existing_report
 
+    for path in (args.a, args.b):  # before anything is computed or written
+        if not Path(path).exists() and not Path(str(path) + ".parts").exists():
+            raise InputError(f"{path}: no such file")
+    out = Path(args.output)
+    found = existing_report(out)
+    if found is not None and not args.force:
+        raise InputError(f"{out} already holds a report ({found.name}); pass --force to replace it or choose another -o folder")
     a, shapes_a = _load_population_table(args.a)
     b, shapes_b = _load_population_table(args.b)
     labels = tuple(args.labels) if args.labels else (Path(args.a).stem, Path(args.b).stem)
-    comp = compare(a, b, labels=labels, rng=np.random.default_rng(args.seed))
-    index = write_report(comp, Path(args.output), shapes_a=shapes_a[:5] if shapes_a else None,
-                         shapes_b=shapes_b[:5] if shapes_b else None, seed=args.seed)
+    unit = _store_length_unit(args.a) or _store_length_unit(args.b) or None
+    comp = compare(a, b, labels=labels, rng=np.random.default_rng(args.seed), length_unit=unit)
+    index = write_report(comp, out, shapes_a=shapes_a[:5] if shapes_a else None,
+                         shapes_b=shapes_b[:5] if shapes_b else None, seed=args.seed, overwrite=args.force)
     print(f"report: {index}")
     return 0
 

@@ -145,12 +145,13 @@ def compare_stage(ctx: RunContext) -> None:
     assert ctx.parents is not None and ctx.clones is not None
     pipe = ctx.pipeline
     comp = compare(ctx.parents.dna, ctx.clones.dna, labels=("parents", "clones"), n_boot=pipe.report_bootstrap,
-                   rng=np.random.default_rng(pipe.seed))
+                   rng=np.random.default_rng(pipe.seed), length_unit=ctx.parents.length_unit)
     ctx.comparison = comp
     n = pipe.report_gallery
+    # the run's output guard (run.json, `overwrite`) has decided already: replace any earlier report whole
     index = write_report(comp, ctx.output / "report", shapes_a=ctx.parents.shapes[:n] if n else None,
-                         shapes_b=ctx.clones.shapes[:n] if n else None, config=pipe.config_text, seed=pipe.seed,
-                         timings=ctx.timings, formats=tuple(pipe.report_formats),
+                         shapes_b=ctx.clones.shapes[:n] if n else None, config=pipe.config_text or None, seed=pipe.seed,
+                         timings=ctx.timings, formats=tuple(pipe.report_formats), overwrite=True,
                          extra_sections=_selection_section(ctx) + _mechanics_section(ctx))
     ctx.files["report"] = str(index)
 
@@ -258,7 +259,12 @@ class Pipeline:
 
 # -- helpers ----------------------------------------------------------------------------------
 def _mechanics_section(ctx: RunContext) -> list[dict[str, Any]]:
-    return [{"title": "mechanics", **ctx.mechanics}] if ctx.mechanics else []
+    """The simulation result as a report section, titled by the simulator (its result's "title")."""
+    if not ctx.mechanics:
+        return []
+    sim = ctx.pipeline.simulator
+    default = f"Simulation ({sim.name or type(sim).__name__})" if sim is not None else "Simulation"
+    return [{**ctx.mechanics, "title": ctx.mechanics.get("title") or default}]
 
 
 def _selection_section(ctx: RunContext) -> list[dict[str, Any]]:

@@ -206,7 +206,7 @@ def test_star_shapedness_of_non_star_and_convex():
 # -- gradation -----------------------------------------------------------------------------
 def test_gradation_summary_is_the_core_gradation_by_mass():
     from shapeclone import DNA
-    from shapeclone.report.gradation import percent_passing_curve
+    from grains.report.gradation import percent_passing_curve
 
     d = np.array([1.0, 2.0, 3.0, 4.0])
     _, p = percent_passing_curve(d)  # by count, Hazen positions (i - 1/2) / n

@@ -3,7 +3,10 @@ from __future__ import annotations
 
 import base64
 import csv
+import html
 import json
+import logging
+import re
 import struct
 from html.parser import HTMLParser
 from pathlib import Path
@@ -11,14 +14,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+import yaml
 from scipy import stats
 
 from shapeclone.errors import InputError
+from shapeclone.interfaces import ReportContribution, ReportSection, SectionContent, VerdictItem
 from shapeclone.population import DNA
-from shapeclone.report import compare, gradation, write_report
-from shapeclone.report.figures import DPI, GRADATION_SIZE, HISTOGRAM_SIZE
-from shapeclone.report.gradation import curvature_coefficient, uniformity_coefficient
-from shapeclone.report.thesis import THESIS_ERRORS
+from shapeclone.report import compare, write_report
+from shapeclone.report.figures import DPI, HISTOGRAM_SIZE
 from shapeclone.shape import Shape
 
 
@@ -65,7 +68,10 @@ def test_population_against_itself_is_a_perfect_match(rng):
         assert row["mean_within_noise"] and row["std_within_noise"]
     for mats in c.correlation.values():
         assert np.array_equal(mats["difference"], np.zeros_like(mats["difference"]))
-    assert all(v == 0 for v in c.gradation["equivalent_diameter"]["errors_pct"].values())
+    assert all(v == 0 for v in c.contributions["gradation"].data["columns"]["equivalent_diameter"]["errors_pct"].values())
+    v = c.verdict()
+    assert v["matched"] and v["outside"] == [] and v["rejected"] == []
+    assert v["tested_bands"] == 2 * len(c.columns) + len(c.columns) * (len(c.columns) - 1) // 2 + 5 * 1  # + D10..Cc
 
 
 def test_one_sigma_shift_gives_the_analytic_ks_and_leaves_the_noise_band(rng):
@@ -103,48 +109,6 @@ def test_bad_input_names_the_column():
         compare(a, b)
     with pytest.raises(InputError, match=r"column 'v' is not in table b"):
         compare(a, b, columns=["v"])
-    with pytest.raises(InputError, match="gradation_weighting"):
-        compare(a, a, gradation_weighting="volume")
-
-
-# -- gradation -------------------------------------------------------------------------------
-def test_gradation_of_log_uniform_diameters_matches_the_analytic_curve(rng):
-    d0, d1, n = 1.0, 8.0, 20000
-    d = np.exp(rng.uniform(np.log(d0), np.log(d1), n))
-    g = gradation(d)
-    # log-uniform: P(D <= x) = ln(x/d0)/ln(d1/d0)  ->  D_p = d0 (d1/d0)^(p/100)
-    for p in (10, 30, 60):
-        assert g.d[f"D{p}"] == pytest.approx(d0 * (d1 / d0) ** (p / 100), rel=0.02)
-    assert g.cu == pytest.approx(8 ** 0.5, rel=0.03)  # (d1/d0)^(0.6-0.1)
-    assert g.cc == pytest.approx(8 ** -0.1, rel=0.03)  # (d1/d0)^(0.6-0.6-0.1)
-    # by mass: pdf ~ 1/x times mass ~ x^3 -> passing (x^3 - d0^3)/(d1^3 - d0^3)
-    gm = gradation(d, weighting="mass")
-    for p in (10, 30, 60):
-        assert gm.d[f"D{p}"] == pytest.approx((d0 ** 3 + p / 100 * (d1 ** 3 - d0 ** 3)) ** (1 / 3), rel=0.02)
-    # an explicit volume column gives the same curve as d^3 when volume ~ d^3
-    assert gradation(d, weighting="mass", volumes=np.pi / 6 * d ** 3).d == pytest.approx(gm.d)
-    assert np.all(np.diff(g.percent_passing) > 0) and 0 < g.percent_passing[0] < g.percent_passing[-1] < 100
-
-
-def test_gradation_coefficients_definitions():
-    assert uniformity_coefficient(1.0, 3.0) == 3.0
-    assert curvature_coefficient(1.0, 2.0, 4.0) == 1.0  # D30^2/(D60 D10), not the thesis's D30/(D60 D10)
-    assert curvature_coefficient(2.0, 3.0, 6.0) == pytest.approx(0.75)
-    with pytest.raises(InputError, match="weighting"):
-        gradation([1.0, 2.0], weighting="sieve")
-
-
-def test_thesis_tables_carry_the_published_figures(rng):
-    c = compare(synthetic_dna(rng, 200), synthetic_dna(rng, 150, 0.1), n_boot=100, rng=rng)
-    t4 = {r["descriptor"]: r for r in c.tables["thesis_table4_mean_errors"]}
-    t5 = {r["descriptor"]: r for r in c.tables["thesis_table5_std_errors"]}
-    assert t4["aspect_ratio"]["thesis_gsc2_pct"] == 5.64 and t5["aspect_ratio"]["thesis_gsc2_pct"] == 10.17
-    assert t4["roundness"]["thesis_gsc2_pct"] == 5.16 and t5["equivalent_diameter"]["thesis_gsc2_pct"] == 38.69
-    assert np.isnan(t4["flatness"]["thesis_gsc2_pct"])
-    assert t4["aspect_ratio"]["abs_mean_error_pct"] == pytest.approx(abs(c.descriptors["aspect_ratio"]["mean_error_pct"]))
-    grad = {r["quantity"]: r for r in c.tables["gradation"]}
-    assert grad["Cu"]["thesis_parents"] == 1.26 and grad["Cc"]["thesis_error_pct"] == 4.28
-    assert set(THESIS_ERRORS) <= {"aspect_ratio", "roundness", "equivalent_diameter", "volume_surface_ratio"}
 
 
 # -- the written report ----------------------------------------------------------------------
@@ -189,7 +153,7 @@ class ReportParser(HTMLParser):
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     rng = np.random.default_rng(7)
-    comp = compare(synthetic_dna(rng, 150), synthetic_dna(rng, 120, 0.1), n_boot=100, rng=rng)
+    comp = compare(synthetic_dna(rng, 150), synthetic_dna(rng, 120, 0.1), n_boot=100, rng=rng, length_unit="mm")
     shapes_a = [Shape(mesh=trimesh.creation.icosphere(2, radius=1.0)), Shape(mesh=trimesh.creation.box((2.0, 1.0, 0.5)))]
     shapes_b = [Shape(mesh=trimesh.creation.icosphere(1, radius=0.9).apply_scale((1.4, 1.0, 0.8)))]
     out = tmp_path_factory.mktemp("report")
@@ -220,7 +184,8 @@ def test_report_lists_and_contains_every_figure_and_table(report):
         assert p.rows[tid] == n + 1  # header row + data rows
     assert p.tables["table-descriptors"] == len(comp.columns)
     assert p.tables["table-extra0_triaxial"] == 1
-    assert {"summary", "gradation", "correlation", "gallery", "provenance", "config", "image-check"} <= p.ids
+    assert {"verdict", "summary", "section-gradation-0", "section-thesis_tables-0", "correlation", "gallery", "provenance",
+            "config", "image-check"} <= p.ids
     text = index.read_text()
     assert "gaussian_copula" in text and ">42<" in text and "peak friction angle" in text
     assert (out / "config.yaml").read_text().startswith("sampler:")
@@ -232,6 +197,8 @@ def test_report_figures_are_images_of_the_expected_size(report):
     _, index = report
     figs = index.parent / "figures"
     assert png_size(figs / "histogram_aspect_ratio.png") == (round(HISTOGRAM_SIZE[0] * DPI), round(HISTOGRAM_SIZE[1] * DPI))
+    from grains.report.figures import GRADATION_SIZE
+
     assert png_size(figs / "gradation_equivalent_diameter.png") == (round(GRADATION_SIZE[0] * DPI), round(GRADATION_SIZE[1] * DPI))
     for png in figs.glob("*.png"):
         pixels = matplotlib.image.imread(png)
@@ -291,7 +258,7 @@ def test_real_sand_halves_are_within_noise_and_two_sands_are_not(shared_data):
     # error lies inside its sampling-noise band (largest: volume mean +1.1 % vs a ~1.8 % band)
     for c, row in halves.descriptors.items():
         assert row["mean_within_noise"] and row["std_within_noise"], c
-    assert abs(halves.gradation["equivalent_diameter"]["errors_pct"]["Cu"]) < 2.0  # measured 0.40 %
+    assert abs(halves.contributions["gradation"].data["columns"]["equivalent_diameter"]["errors_pct"]["Cu"]) < 2.0
     # rounded Ottawa against angular Hostun: the sphericity and convexity distributions barely overlap
     # (measured KS 0.945 and 0.955, p ~ 1e-65); hostun grains are also ~31 % smaller in equivalent diameter
     two = compare(ottawa, hostun, labels=("ottawa", "hostun"), n_boot=100, rng=np.random.default_rng(1))
@@ -312,7 +279,7 @@ def test_svg_only_report_embeds_svg_and_bad_formats_are_refused(tmp_path, rng):
     assert set(p.images) == {"histogram_x", "histogram_y", "correlation_pearson", "correlation_spearman"}
     assert all(src.startswith("data:image/svg+xml;base64,") for src in p.images.values())
     assert not list((tmp_path / "svg" / "figures").glob("*.png"))
-    assert "gradation" not in p.ids and "gallery" not in p.ids  # no diameter column, no shapes
+    assert not any(i.startswith("section-") for i in p.ids) and "gallery" not in p.ids  # no diameter column, no shapes
 
 
 def test_correlation_matrices_match_scipy(rng):
@@ -330,3 +297,168 @@ def test_correlation_matrices_match_scipy(rng):
     two = compare(DNA({"x": X[:, 0], "y": X[:, 1]}), DNA({"x": X[:, 0], "y": X[:, 1]}), n_boot=20, rng=rng)
     assert two.correlation["spearman"]["a"].shape == (2, 2)
     assert two.correlation["spearman"]["a"][0, 1] == pytest.approx(stats.spearmanr(X[:, 0], X[:, 1]).statistic)
+
+
+# -- verdict, units, config, overwrite, plugins ----------------------------------------------
+def test_correlation_noise_band_has_the_analytic_width(rng):
+    # sample r of a bivariate normal has sd (1 - rho²)/sqrt(n); the change between two samples of
+    # n_a and n_b drawn from one population has sd (1 - rho²) sqrt(1/n_a + 1/n_b), 95 % of |change| below 1.96 sd
+    from shapeclone.report.stats import correlation_noise
+
+    n_a, n_b = 600, 400
+    for rho in (0.0, 0.8):
+        X = rng.multivariate_normal([0, 0], [[1, rho], [rho, 1]], n_a)
+        band = correlation_noise(X, n_b, "pearson", 2000, rng)
+        assert band[0, 1] == band[1, 0]
+        assert band[0, 1] == pytest.approx(1.96 * (1 - rho ** 2) * np.sqrt(1 / n_a + 1 / n_b), rel=0.15)
+        assert band[0, 0] == pytest.approx(0.0, abs=1e-9)  # r(x, x) is 1 in every sample
+
+
+def test_verdict_names_what_falls_outside_in_the_box_and_the_json(report):
+    comp, index = report
+    data = json.loads((index.parent / "comparison.json").read_text())
+    v = data["verdict"]
+    assert set(v) >= {"matched", "outside", "rejected"} and v["matched"] is False
+    outside = {e["figure"]: e for e in v["outside"]}
+    # b's aspect ratio is shifted by 0.1 (≈ +6.7 % of 1.5) against a noise band of a few %
+    row = comp.descriptors["aspect_ratio"]
+    assert outside["aspect_ratio mean"]["value"] == pytest.approx(row["mean_error_pct"])
+    assert outside["aspect_ratio mean"]["band"] == pytest.approx([-row["mean_error_noise_abs_pct"], row["mean_error_noise_abs_pct"]])
+    assert abs(outside["aspect_ratio mean"]["value"]) > outside["aspect_ratio mean"]["band"][1]
+    for e in v["outside"] + v["rejected"]:
+        assert set(e) == {"figure", "value", "band", "unit"}
+    rejected = [e for e in v["rejected"] if e["figure"].startswith("aspect_ratio distribution")]
+    assert rejected and rejected[0]["value"] == pytest.approx(row["ks_pvalue"]) and row["ks_pvalue"] < 0.05
+    # every figure that is inside its band is not listed
+    assert "roundness mean" not in outside and comp.descriptors["roundness"]["mean_within_noise"]
+    text = index.read_text()
+    assert text.index('id="verdict"') < text.index('id="contents"') < text.index('id="summary"')
+    assert 'data-matched="false"' in text and "aspect_ratio mean: +" in text
+
+
+def test_units_print_as_the_length_unit(report):
+    from shapeclone.report.figures import histogram_figure
+
+    comp, index = report
+    out = index.parent
+    data = json.loads((out / "comparison.json").read_text())
+    assert data["units"]["equivalent_diameter"] == "mm" and data["units"]["volume"] == "mm^3" and data["length_unit"] == "mm"
+    rows = {r["descriptor"]: r for r in data["tables"]["descriptors"]}
+    assert rows["volume"]["unit"] == "mm^3" and rows["aspect_ratio"]["unit"] == "-"
+    assert histogram_figure(comp, "volume").axes[0].get_xlabel() == "volume [mm^3]"
+    text = index.read_text()
+    assert "mm^3" in text and ">L<" not in text and "L^3" not in text
+    assert not any(e.get("unit") in ("L", "L^3") for e in data["tables"]["summary"])
+
+
+def test_length_unit_replaces_only_the_placeholder():
+    from shapeclone.report.stats import physical_unit
+
+    assert physical_unit("L^2", "mm") == "mm^2" and physical_unit("L", "µm") == "µm"
+    assert physical_unit("-", "mm") == "-" and physical_unit("L^3", None) == "L" + "^3"
+    assert physical_unit("Lux/L", "mm") == "Lux/mm"
+
+
+def test_a_report_on_objects_that_are_not_grains_has_no_grain_section(tmp_path, rng):
+    def table(n):
+        return DNA({"length": rng.lognormal(0, 0.3, n), "area": rng.lognormal(1, 0.3, n), "brightness": rng.normal(5, 1, n)},
+                   {"length": "L", "area": "L^2", "brightness": "-"})
+
+    comp = compare(table(150), table(140), labels=("cells", "simulated"), n_boot=100, rng=rng, length_unit="µm")
+    assert comp.contributions == {}
+    index = write_report(comp, tmp_path / "r", formats=("png",))
+    text = re.sub(r'src="data:[^"]*"', "", index.read_text()).lower()  # the words, not the images' base64
+    for word in ("thesis", "gradation", "triaxial", "grain", "gsc"):
+        assert word not in text, word
+    data = json.loads((tmp_path / "r" / "comparison.json").read_text())
+    assert set(data["tables"]) == {"summary", "descriptors", "correlations"} and data["sections"] == {}
+    assert data["units"] == {"length": "µm", "area": "µm^2", "brightness": "-"}
+
+
+def test_config_block_is_yaml_that_loads_back_and_validates(tmp_path, rng):
+    from shapeclone import config
+
+    cfg = config.read_yaml(config.default_config_path())
+    comp = compare(DNA({"x": rng.normal(size=40)}), DNA({"x": rng.normal(size=30)}), n_boot=20, rng=rng)
+    for i, given in enumerate((cfg, yaml.safe_dump(cfg, sort_keys=False))):  # a mapping, or the run's YAML text
+        index = write_report(comp, tmp_path / f"r{i}", config=given, formats=("svg",))
+        written = (tmp_path / f"r{i}" / "config.yaml").read_text()
+        assert yaml.safe_load(written) == cfg
+        config.validate(yaml.safe_load(written))
+        block = re.search(r'<pre id="config">(.*?)</pre>', index.read_text(), re.S).group(1)
+        assert yaml.safe_load(html.unescape(block)) == cfg
+
+
+def test_a_report_is_not_overwritten_without_overwrite_and_then_replaced_whole(tmp_path, rng):
+    big = compare(DNA({"x": rng.normal(size=40), "y": rng.normal(size=40)}), DNA({"x": rng.normal(size=30), "y": rng.normal(size=30)}),
+                  n_boot=20, rng=rng)
+    small = compare(DNA({"z": rng.normal(size=40)}), DNA({"z": rng.normal(size=30)}), n_boot=20, rng=rng)
+    out = tmp_path / "r"
+    write_report(big, out, config={"a": 1}, formats=("png",))
+    with pytest.raises(InputError, match=r"already holds a report \(index.html\); pass --force"):
+        write_report(small, out, formats=("png",))
+    assert (out / "figures" / "histogram_x.png").exists()  # the refused call changed nothing
+    write_report(small, out, formats=("png",), overwrite=True)
+    assert sorted(p.name for p in (out / "figures").iterdir()) == ["histogram_z.png"]
+    assert not (out / "config.yaml").exists() and not (out / "tables" / "correlations.csv").read_text().strip().count("\n")
+
+
+def test_figure_rendering_logs_a_heartbeat(tmp_path, rng, caplog):
+    comp = compare(DNA({"x": rng.normal(size=40), "y": rng.normal(size=40)}), DNA({"x": rng.normal(size=30), "y": rng.normal(size=30)}),
+                   n_boot=20, rng=rng)
+    with caplog.at_level(logging.INFO, logger="shapeclone.report"):
+        write_report(comp, tmp_path / "r", formats=("png",))
+    msgs = [r.getMessage() for r in caplog.records if r.name == "shapeclone.report.html"]
+    assert "report: 2 histograms ..." in msgs and any(m.startswith("report: 2 histograms done in") for m in msgs)
+    assert any(m.startswith("report: correlation figures done in") for m in msgs)
+
+
+class _Sizes(ReportSection):
+    """A third-party section: the ratio of the two populations' total of column ``x``."""
+
+    def applies(self, comparison):
+        return "x" in comparison.descriptors
+
+    def contribute(self, comparison, rng):
+        ta, tb = float(np.sum(comparison.dna_a["x"])), float(np.sum(comparison.dna_b["x"]))
+        item = VerdictItem("total x ratio", tb / ta, (0.9, 1.1), 0.9 <= tb / ta <= 1.1, unit="")
+        return ReportContribution(sections=[SectionContent("Totals", "Sum of x.", {"totals": [{"a": ta, "b": tb}]})],
+                                  summary_rows=[{"figure": "total x", "a": ta, "b": tb}], verdict=[item], data={"ratio": tb / ta})
+
+
+class _Broken(ReportSection):
+    def contribute(self, comparison, rng):
+        raise RuntimeError("boom")
+
+
+def test_a_section_plugin_adds_sections_summary_rows_and_verdict_items(tmp_path, monkeypatch):
+    a, b = DNA({"x": np.arange(1.0, 41.0)}), DNA({"x": 2 * np.arange(1.0, 41.0)})
+    comp = compare(a, b, n_boot=20, rng=0, sections=[_Sizes()])
+    assert comp.contributions["_Sizes"].data == {"ratio": 2.0}
+    v = comp.verdict()
+    assert {"figure": "total x ratio", "value": 2.0, "band": [0.9, 1.1], "unit": ""} in v["outside"]
+    assert comp.summary_table()[-1] == {"figure": "total x", "a": 820.0, "b": 1640.0}
+    index = write_report(comp, tmp_path / "r", formats=("svg",))
+    assert 'id="table-totals"' in index.read_text() and "total x ratio: +2" in index.read_text()
+    with pytest.raises(RuntimeError, match="boom"):  # passed explicitly: its error is the caller's
+        compare(a, b, n_boot=20, sections=[_Broken()])
+    from shapeclone.report import sections
+
+    monkeypatch.setattr(sections, "discovered_sections", lambda notes: [_Broken(), _Sizes()])
+    found = compare(a, b, n_boot=20)  # found by discovery: a broken plugin is left out, with a note
+    assert list(found.contributions) == ["_Sizes"]
+    assert any("'_Broken' failed and is left out: RuntimeError: boom" in n for n in found.notes)
+
+
+def test_the_core_mechanics_section_is_generic():
+    from shapeclone.interfaces import SimulationResult
+    from shapeclone.mechanics import summarize_runs
+    from shapeclone.report.mechanics import mechanics_section
+
+    runs = {"a": [SimulationResult(scalars={"drag": 1.0}), SimulationResult(scalars={"drag": 3.0})],
+            "b": [SimulationResult(scalars={"drag": 11.0}), SimulationResult(scalars={"drag": 13.0})]}
+    sec = mechanics_section(summarize_runs(runs))
+    assert sec["title"] == "Simulation" and "triaxial" not in str(sec).lower()
+    rows = sec["tables"]["mechanics_means_ci"]
+    assert rows[0] == {"population": "a", "runs": 2, "drag": "2 [-10.7, 14.7]"}  # 2 ± t(0.975, 1)·sqrt(2)/sqrt(2)
+    assert "b − a: zero is outside the 95 % interval of drag." in sec["text"]

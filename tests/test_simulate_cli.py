@@ -62,6 +62,7 @@ def test_mechanics_section_rows_from_summarize_runs():
     # two runs per population: mean 31, sd sqrt(2); Student-t 95 % half-width t(0.975, 1)*sd/sqrt(2) = 12.706
     from shapeclone.interfaces import SimulationResult
     from shapeclone.mechanics import summarize_runs
+    from grains.report.mechanics import triaxial_report_fields
     from shapeclone.report.mechanics import is_mechanics_result, mechanics_section
 
     runs = {"parents": [SimulationResult(scalars={"peak_friction_angle_deg": 30.0, "sigma1_at_peak_Pa": 4e5}),
@@ -70,7 +71,7 @@ def test_mechanics_section_rows_from_summarize_runs():
                        SimulationResult(scalars={"peak_friction_angle_deg": 33.0, "sigma1_at_peak_Pa": 4.4e5})]}
     summary = summarize_runs(runs)
     assert is_mechanics_result(summary) and not is_mechanics_result({"text": "x"})
-    sec = mechanics_section(summary)
+    sec = mechanics_section({**summary, **triaxial_report_fields(summary, "")})
     rows = sec["tables"]["mechanics_means_ci"]
     assert [r["population"] for r in rows] == ["parents", "clones", "clones − parents"]
     assert rows[0]["peak friction angle [deg]"] == "31 [18.3, 43.7]"

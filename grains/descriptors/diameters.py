@@ -34,7 +34,7 @@ class Diameters(Descriptor):
     the smallest square opening the grain (as an ellipsoid of its principal lengths b, c) passes
     through turned diagonally. ``summarize`` gives D10, D30, D50, D60, Cu = D60/D10,
     Cc = D30²/(D60 D10) of both, percent passing BY MASS (weights = the grains' volumes), computed
-    by the core's gradation (shapeclone.report.gradation), the same curve the report draws."""
+    by the grain gradation (grains.report.gradation), the same curve the report draws."""
 
     columns = {"equivalent_diameter": "L", "sieve_diameter": "L"}
 
@@ -43,7 +43,7 @@ class Diameters(Descriptor):
         return {"equivalent_diameter": float(equivalent_diameter(shape.volume)), "sieve_diameter": float(sieve_diameter_from(b, c))}
 
     def summarize(self, dna: "DNA") -> dict[str, float]:
-        from shapeclone.report.gradation import gradation
+        from grains.report.gradation import gradation
 
         out: dict[str, float] = {}
         volumes = dna["volume"] if "volume" in dna else None
