@@ -44,3 +44,53 @@ def test_compare_store_with_sand_atlas_table(tmp_path, shared_data):
 def test_compare_missing_file_is_exit_2(tmp_path, capsys):
     assert main(["compare", str(tmp_path / "nope.csv"), str(tmp_path / "nope2.csv")]) == 2
     assert "nope.csv: no such file" in capsys.readouterr().err
+
+
+def _tables(tmp_path, columns=("roundness", "aspect_ratio")):
+    rng = np.random.default_rng(4)
+    paths = []
+    for name in ("a", "b"):
+        dna = DNA({c: rng.normal(0.7, 0.05, 80) for c in columns}, {c: "-" for c in columns})
+        paths.append(str(dna.to_csv(tmp_path / f"{name}_{len(columns)}.csv")))
+    return paths
+
+
+def test_compare_refuses_an_existing_report_without_force_and_replaces_it_whole(tmp_path, capsys):
+    out = tmp_path / "out"
+    two, one = _tables(tmp_path), _tables(tmp_path, ("sphericity",))
+    assert main(["compare", *two, "-o", str(out)]) == 0
+    assert (out / "figures" / "histogram_aspect_ratio.png").exists()
+    before = (out / "comparison.json").read_text()
+    capsys.readouterr()
+    assert main(["compare", *one, "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"{out} already holds a report" in err and "--force" in err and "Traceback" not in err
+    assert (out / "comparison.json").read_text() == before  # nothing touched
+    assert main(["compare", *one, "-o", str(out), "--force"]) == 0
+    assert sorted(p.stem for p in (out / "figures").glob("*.png")) == ["histogram_sphericity"]  # no stale figure
+    assert {p.stem for p in (out / "tables").glob("*.csv")} == {"summary", "descriptors", "correlations", "run", "versions"}
+    assert list(json.loads((out / "comparison.json").read_text())["units"]) == ["sphericity"]
+
+
+def test_compare_with_a_missing_input_leaves_no_output_folder(tmp_path, capsys):
+    present = _tables(tmp_path)[1]
+    for args in ([str(tmp_path / "missing.h5"), present], [present, str(tmp_path / "missing.h5")]):
+        assert main(["compare", *args, "-o", str(tmp_path / "out")]) == 2
+        assert "missing.h5: no such file" in capsys.readouterr().err
+        assert not (tmp_path / "out").exists()
+
+
+def test_compare_of_stores_prints_their_length_unit(tmp_path):
+    paths = []
+    for k, name in enumerate(("a", "b")):
+        path = tmp_path / f"{name}.h5"
+        with StoreWriter(path, length_unit="mm", attrs={"units": {"equivalent_diameter": "L", "volume": "L^3"}}) as w:
+            for i in range(6):
+                s = Shape(mesh=trimesh.creation.icosphere(2, 1.0 + 0.1 * i + 0.05 * k), levelset_resolution=12)
+                d = 2.0 + 0.2 * i + 0.1 * k
+                s.meta.update({"id": f"s{i}", "descriptors": {"equivalent_diameter": d, "volume": np.pi / 6 * d ** 3}})
+                w.append(s)
+        paths.append(str(path))
+    assert main(["compare", *paths, "-o", str(tmp_path / "cmp")]) == 0
+    data = json.loads((tmp_path / "cmp" / "comparison.json").read_text())
+    assert data["units"] == {"equivalent_diameter": "mm", "volume": "mm^3"} and data["length_unit"] == "mm"
