@@ -221,19 +221,24 @@ def _item_list(entries: list[Mapping[str, Any]]) -> str:
     return f"<ul>{shown}{more}</ul>"
 
 
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
 def verdict_box(verdict: Mapping[str, Any], labels: tuple[str, str]) -> str:
     """The box at the top of the report: matched, or which figures are outside / rejected."""
     conf, out, rej = verdict["confidence"], verdict["outside"], verdict["rejected"]
     alpha = 100 * (1 - conf)
     nb, nk = verdict["tested_bands"], verdict["tested_ks"]
     if verdict["matched"]:
-        head = f"Matched: {labels[1]} are like {labels[0]}"
+        head = f"Matched: {labels[1]} like {labels[0]} within sampling noise"
     else:
-        head = f"Not matched: {len(out)} figures outside their noise band, {len(rej)} distributions rejected by KS"
+        head = (f"Not matched: {_count(len(out), 'figure')} beyond the {100 * conf:.0f} % noise band, "
+                f"{_count(len(rej), 'distribution')} rejected by KS")
     parts = [f'<div id="verdict" class="{"matched" if verdict["matched"] else "unmatched"}" '
              f'data-matched="{str(bool(verdict["matched"])).lower()}"><h2>{html.escape(head)}</h2>',
              f"<p>{nb} figures (descriptor means and standard deviations, Pearson correlations, section figures) were "
-             f"tested against their {100 * conf:.0f} % two-sample noise bands and {nk} distributions by KS at "
+             f"tested against their {100 * conf:.0f} % two-sample noise bands and {_count(nk, 'distribution')} by KS at "
              f"{alpha:.0f} %. Chance alone, with {labels[1]} exactly like {labels[0]}, would put about {alpha / 100 * nb:.1f} "
              f"figures outside and reject about {alpha / 100 * nk:.1f} distributions.</p>"]
     if out:
