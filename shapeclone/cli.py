@@ -126,6 +126,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
     comp = compare(a, b, labels=labels, rng=np.random.default_rng(args.seed), length_unit=unit)
     index = write_report(comp, out, shapes_a=shapes_a[:5] if shapes_a else None,
                          shapes_b=shapes_b[:5] if shapes_b else None, seed=args.seed, overwrite=args.force)
+    from .report.verdict import verdict_line
+
+    print(verdict_line(comp.verdict()))
     print(f"report: {index}")
     return 0
 

@@ -154,6 +154,9 @@ def compare_stage(ctx: RunContext) -> None:
                          timings=ctx.timings, formats=tuple(pipe.report_formats), overwrite=True,
                          extra_sections=_selection_section(ctx) + _mechanics_section(ctx))
     ctx.files["report"] = str(index)
+    from .report.verdict import verdict_line
+
+    ctx.log(verdict_line(comp.verdict()))
 
 
 def simulate_stage(ctx: RunContext) -> None:

@@ -59,6 +59,7 @@ def test_compare_refuses_an_existing_report_without_force_and_replaces_it_whole(
     out = tmp_path / "out"
     two, one = _tables(tmp_path), _tables(tmp_path, ("sphericity",))
     assert main(["compare", *two, "-o", str(out)]) == 0
+    assert capsys.readouterr().out.startswith("verdict: ")
     assert (out / "figures" / "histogram_aspect_ratio.png").exists()
     before = (out / "comparison.json").read_text()
     capsys.readouterr()

@@ -462,3 +462,13 @@ def test_the_core_mechanics_section_is_generic():
     rows = sec["tables"]["mechanics_means_ci"]
     assert rows[0] == {"population": "a", "runs": 2, "drag": "2 [-10.7, 14.7]"}  # 2 ± t(0.975, 1)·sqrt(2)/sqrt(2)
     assert "b − a: zero is outside the 95 % interval of drag." in sec["text"]
+
+
+def test_verdict_line_for_the_terminal():
+    from shapeclone.report.verdict import verdict_line
+
+    ok = {"matched": True, "outside": [], "rejected": [], "tested_bands": 12, "tested_ks": 4}
+    assert verdict_line(ok) == "verdict: matched (12 figures within their noise bands, no KS rejection)"
+    bad = {**ok, "matched": False, "outside": [{"figure": f"f{i}"} for i in range(6)], "rejected": [{"figure": "g"}]}
+    assert verdict_line(bad) == ("verdict: not matched: 6 of 12 figures outside their noise bands, 1 of 4 distributions "
+                                 "rejected by KS (f0, f1, f2, f3, f4, … (2 more))")

@@ -59,3 +59,13 @@ def verdict(comp: Any) -> dict[str, Any]:
     n_ks = sum(i.test == "ks" for i in items)
     return {"matched": not outside and not rejected, "outside": outside, "rejected": rejected,
             "tested_bands": len(items) - n_ks, "tested_ks": n_ks, "confidence": comp.settings["confidence"]}
+
+
+def verdict_line(v: dict[str, Any]) -> str:
+    """One line for a terminal: matched, or how many figures are outside / rejected."""
+    if v["matched"]:
+        return f"verdict: matched ({v['tested_bands']} figures within their noise bands, no KS rejection)"
+    names = [e["figure"] for e in v["outside"] + v["rejected"]]
+    shown = ", ".join(names[:5]) + (f", … ({len(names) - 5} more)" if len(names) > 5 else "")
+    return (f"verdict: not matched: {len(v['outside'])} of {v['tested_bands']} figures outside their noise bands, "
+            f"{len(v['rejected'])} of {v['tested_ks']} distributions rejected by KS ({shown})")
