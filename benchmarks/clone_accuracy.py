@@ -43,7 +43,7 @@ POLISH_REACH = 0.0051  # a roundness miss beyond the polisher's reach (unreached
 
 def thesis_errors() -> dict:
     """GSC 2.0's |errors| per descriptor, wherever the grain tables live (printed beside ours only)."""
-    for module in ("shapeclone.report.thesis", "grains.report.thesis", "grains.thesis"):
+    for module in ("grains.report.thesis",):
         try:
             return importlib.import_module(module).THESIS_ERRORS
         except (ImportError, AttributeError):
@@ -164,13 +164,13 @@ def polish_misses(targets: DNA, clones: DNA, column: str = "roundness") -> dict:
 
 
 def gradation_figures(comp) -> dict:
-    """D10 ... Cc of equivalent_diameter by count, if this report's comparison gives the gradation."""
-    g = (getattr(comp, "gradation", None) or {}).get("equivalent_diameter")
+    """D10 ... Cc of equivalent_diameter by count, from the report's gradation section (when registered)."""
+    contribution = getattr(comp, "contributions", {}).get("gradation")
+    g = contribution.data.get("columns", {}).get("equivalent_diameter") if contribution else None
     if not g:
         return {}
-    sa, sb = g["a"].summary(), g["b"].summary()
-    return {k: {"parents": sa[k], "clones": sb[k], "err_pct": abs(g["errors_pct"][k]), "noise95_2s_err_pct": g["noise_abs_pct"].get(k)}
-            for k in sa}
+    return {k: {"parents": g["a"][k], "clones": g["b"][k], "err_pct": abs(g["errors_pct"][k]),
+                "noise95_2s_err_pct": g["noise_abs_pct"].get(k)} for k in g["errors_pct"]}
 
 
 def case_figures(data: dict, resamples: int, rng: np.random.Generator) -> dict:

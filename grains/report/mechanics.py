@@ -1,0 +1,47 @@
+"""The triaxial test's report labels (thesis §5: Tables 8-10 and Fig. 15) for the core's generic
+simulation section: its title, the metrics shown with their labels and units, and the headline
+on the peak friction angle. ``grains.dem.triaxial.compare_mechanics`` puts them in its result."""
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+from shapeclone.report.mechanics import differences, is_finite
+
+TRIAXIAL_TITLE = "Mechanics: triaxial test (thesis §5, Tables 8–10, Fig. 15)"
+
+#: scalar -> (label, unit, factor to that unit); shown in this order when present
+TRIAXIAL_METRICS: dict[str, tuple[str, str, float]] = {
+    "peak_friction_angle_deg": ("peak friction angle", "deg", 1.0),
+    "axial_strain_at_peak": ("axial strain at peak", "%", 100.0),
+    "sigma1_at_peak_Pa": ("σ1 at peak", "kPa", 1e-3),
+    "hydro_porosity": ("porosity after hydrostatic", "", 1.0),
+    "hydro_coordination": ("coordination after hydrostatic", "", 1.0),
+    "hydro_p_Pa": ("p after hydrostatic", "kPa", 1e-3),
+    "hydro_J2_Pa2": ("J2 after hydrostatic", "kPa²", 1e-6),
+}
+
+
+def peak_difference_sentence(result: Mapping[str, Any]) -> str:
+    """The headline: the difference of the peak friction angle with its interval, and whether
+    the interval contains zero."""
+    parts = []
+    for of, diff in differences(result).items():
+        d = diff.get("peak_friction_angle_deg")
+        if not d or not is_finite(d["difference"]):
+            continue
+        s = f"Peak friction angle {of}: {d['difference']:+.2f}°"
+        if is_finite(d["ci_low"]) and is_finite(d["ci_high"]):
+            inside = d["ci_low"] <= 0.0 <= d["ci_high"]
+            s += (f" (95 % CI [{d['ci_low']:+.2f}, {d['ci_high']:+.2f}]°: "
+                  + ("zero is inside the interval, no detectable difference" if inside else "zero is outside the interval") + ")")
+        s1 = diff.get("sigma1_at_peak_Pa")
+        if s1 and is_finite(s1.get("relative_percent")):
+            s += f"; σ1 at peak {s1['relative_percent']:+.1f} %"
+        parts.append(s + ".")
+    return " ".join(parts)
+
+
+def triaxial_report_fields(summary: Mapping[str, Any], text: str) -> dict[str, Any]:
+    """"title", "metrics" and "text" (``text`` and the headline) for a triaxial run_many result."""
+    return {"title": TRIAXIAL_TITLE, "metrics": TRIAXIAL_METRICS,
+            "text": " ".join(t for t in (text, peak_difference_sentence(summary)) if t)}
