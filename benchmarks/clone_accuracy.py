@@ -299,8 +299,7 @@ def rebuilt_parents(parents: Population, cl: Cloner, limit: int = 500) -> Popula
         for desc in cl.descriptors:
             if not desc.vectors:
                 measured.update({c: float(v) for c, v in desc.compute(shape).items() if c in desc.columns})
-        rows.append(shape)
-        shape.meta["descriptors"] = measured
+        rows.append(shape.with_meta(descriptors=measured))
     return Population(shapes=[], dna=dna_from_meta(rows), name="rebuilt parents")
 
 

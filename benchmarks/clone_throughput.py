@@ -61,7 +61,7 @@ def stage_breakdown(cl, n_accept: int, seed: int) -> dict[str, float]:
         times["qc"].append(t4 - t3)
         if ok:
             accepted += 1
-            shape.levelset_resolution, shape.levelset_padding = 45, 2
+            shape = shape.on_grid(45, 2)
             t5 = time.perf_counter()
             shape.levelset  # noqa: B018
             t6 = time.perf_counter()

@@ -209,7 +209,8 @@ class Cloner:
                 targets = {k: float(np.asarray(v).ravel()[0]) for k, v in self.sampler.sample(1, rng).items()}
                 kept, nearest, unreached_tries = None, None, 0
             try:
-                shape = self.embryo.grow(targets, rng)
+                # the clone's output grid from the start: the polisher measures on the grid the clone is measured on
+                shape = self.embryo.grow(targets, rng).on_grid(self.settings.levelset_resolution, self.settings.levelset_padding)
                 reached = True
                 polish: dict[str, float] = {}
                 gap = float("nan")
@@ -269,8 +270,7 @@ class Cloner:
                   rejections: Counter, rejected: list, t0: float, kept_nearest: bool = False) -> CloneOutcome:
         """The accepted clone: its output level set and measured descriptors computed here (in the
         worker), its record in ``shape.meta``."""
-        shape.levelset_resolution = self.settings.levelset_resolution
-        shape.levelset_padding = self.settings.levelset_padding
+        shape = shape.on_grid(self.settings.levelset_resolution, self.settings.levelset_padding)
         shape.levelset  # noqa: B018 - compute the output level set now, in the worker
         measured: dict[str, float] = {}
         vectors: dict[str, np.ndarray] = {}
@@ -280,7 +280,7 @@ class Cloner:
             row = d.compute(shape)
             measured.update({c: float(row[c]) for c in d.columns})
             vectors.update({v: np.asarray(row[v]) for v in d.vectors})
-        shape.meta.update({
+        shape = shape.with_meta(**{
             "id": f"clone-{index:06d}",
             "seed": {"entropy": seed.entropy, "spawn_key": list(seed.spawn_key)},
             "targets": targets,

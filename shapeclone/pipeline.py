@@ -71,9 +71,9 @@ def measure_parents(ctx: RunContext) -> None:
     ctx.parents.dna = dna
     ctx.measured_parents = measured
     ctx.parents.report["measured_on_grid"] = pipe.measure_grid or "native"
-    for s, i in zip(ctx.parents.shapes, range(len(dna))):
-        s.meta["descriptors"] = {k: float(v[i]) for k, v in dna.columns.items()}
-        s.meta["vectors"] = {k: v[i] for k, v in dna.vectors.items()}
+    ctx.parents.shapes = [s.with_meta(descriptors={k: float(v[i]) for k, v in dna.columns.items()},
+                                      vectors={k: v[i] for k, v in dna.vectors.items()})
+                          for s, i in zip(ctx.parents.shapes, range(len(dna)))]
 
 
 def store_parents(ctx: RunContext) -> None:

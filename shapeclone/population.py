@@ -152,11 +152,7 @@ class Population:
         mesh), e.g. to measure parents exactly as clones are measured: curvature-based
         descriptors such as roundness depend on the grid (see docs/descriptors.md). The default
         banded kernel is the one the clones' level sets use."""
-        shapes = []
-        for s in self.shapes:
-            t = s.with_levelset(resolution, padding, method=method)
-            t.meta = dict(s.meta)
-            shapes.append(t)
+        shapes = [s.with_levelset(resolution, padding, method=method) for s in self.shapes]
         return Population(shapes=shapes, name=self.name, length_unit=self.length_unit, report=dict(self.report))
 
     def measure(self, descriptors: Iterable["Descriptor"], progress: bool = False) -> DNA:

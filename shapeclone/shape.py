@@ -1,9 +1,11 @@
 """`Shape`: one closed 3-D object, as a triangle mesh and/or a signed-distance level set."""
 from __future__ import annotations
 
+import dataclasses
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from types import MappingProxyType
+from typing import Any, Iterable, Mapping
 
 import numpy as np
 import trimesh
@@ -16,39 +18,73 @@ MESH_SUFFIXES = (".stl", ".ply", ".obj")
 
 
 class Shape:
-    """One closed 3-D object.
+    """One closed 3-D object, immutable.
 
     Built from a mesh (``Shape(mesh=...)``), a level set (``Shape(levelset=...)``) or both. The
     missing representation is derived on first use: SDF -> mesh by marching cubes, mesh -> SDF by
     exact signed distance on a ``levelset_resolution``³ grid. Derived quantities are cached
     properties computed from the mesh (trimesh's exact mass properties of the closed surface).
 
-    ``meta`` holds provenance (source file, label, seed, targets, ...). A Shape is treated as
-    immutable: transforms return new shapes.
+    A Shape never changes: its mesh arrays, level-set values and derived arrays are read-only
+    (the Shape takes the mesh it is given and freezes its arrays), ``meta`` (provenance: source
+    file, label, seed, targets, ...) is a read-only mapping, and no attribute can be set.
+    Operations return new shapes: :meth:`with_meta`, :meth:`with_levelset`, :meth:`on_grid`,
+    :meth:`transformed` and the transforms built on it.
     """
 
     def __init__(
         self,
         mesh: trimesh.Trimesh | None = None,
         levelset: LevelSet | None = None,
-        meta: dict[str, Any] | None = None,
+        meta: Mapping[str, Any] | None = None,
         levelset_resolution: int = 45,
         levelset_padding: int = 2,
         validate: bool = True,
     ) -> None:
         if mesh is None and levelset is None:
             raise ShapeError("a Shape needs a mesh or a level set")
+        state = self.__dict__
         if mesh is not None:
             if not isinstance(mesh, trimesh.Trimesh):
                 raise ShapeError(f"mesh must be a trimesh.Trimesh, got {type(mesh).__name__}")
-            self.__dict__["mesh"] = mesh
             if validate:
                 check_mesh(mesh)
+            state["mesh"] = freeze_mesh(mesh)
         if levelset is not None:
-            self.__dict__["levelset"] = levelset
-        self.meta: dict[str, Any] = dict(meta or {})
-        self.levelset_resolution = int(levelset_resolution)
-        self.levelset_padding = int(levelset_padding)
+            state["levelset"] = levelset
+        state["meta"] = frozen_meta(meta or {})
+        state["levelset_resolution"] = int(levelset_resolution)
+        state["levelset_padding"] = int(levelset_padding)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError(f"a Shape is immutable: cannot set {name!r}; use with_meta(...), with_levelset(...), on_grid(...) "
+                             f"or a transform, which return a new Shape")
+
+    def __delattr__(self, name: str) -> None:
+        raise AttributeError(f"a Shape is immutable: cannot delete {name!r}")
+
+    def __getstate__(self) -> dict[str, Any]:
+        # a mappingproxy does not pickle (Dask ships shapes between processes)
+        return {**self.__dict__, "meta": thawed(self.meta)}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # unpickled arrays are writeable again: freeze them as the constructor does
+        self.__dict__.update({k: frozen_value(v) for k, v in state.items()})
+        self.__dict__["meta"] = frozen_meta(state.get("meta", {}))
+        if "mesh" in state:
+            freeze_mesh(state["mesh"])
+
+    def _derive(self, drop: Iterable[str] = (), **attributes: Any) -> "Shape":
+        """A new shape of this class sharing this one's state and caches, less ``drop``, with ``attributes``."""
+        new = object.__new__(type(self))
+        new.__dict__.update({k: v for k, v in self.__dict__.items() if k not in set(drop)})
+        new.__dict__.update(attributes)
+        return new
+
+    def with_meta(self, **fields: Any) -> "Shape":
+        """A new shape with ``fields`` merged into ``meta``, sharing the mesh, the level set and
+        every cached derived quantity."""
+        return self._derive(meta=frozen_meta({**self.meta, **fields}))
 
     # -- constructors -------------------------------------------------------------------
     @classmethod
@@ -94,7 +130,7 @@ class Shape:
     # -- representations ----------------------------------------------------------------
     @cached_property
     def mesh(self) -> trimesh.Trimesh:
-        return levelset_to_mesh(self.__dict__["levelset"])
+        return freeze_mesh(levelset_to_mesh(self.__dict__["levelset"]))
 
     @cached_property
     def levelset(self) -> LevelSet:
@@ -114,7 +150,7 @@ class Shape:
         # one pass over the faces gives volume, area, centroid and inertia (unit density: mass ==
         # volume), 4x faster than trimesh's mass_properties (geometry/inertia.py)
         m = self.mesh
-        return mesh_integrals(m.vertices, m.faces)
+        return frozen_value(mesh_integrals(m.vertices, m.faces))
 
     @property
     def volume(self) -> float:
@@ -135,14 +171,14 @@ class Shape:
 
     @cached_property
     def principal_frame(self) -> PrincipalFrame:
-        return principal_frame(self.inertia, self.centroid)
+        return frozen_value(principal_frame(self.inertia, self.centroid))
 
     @cached_property
     def principal_extents(self) -> np.ndarray:
         """Extent (max - min) of the mesh vertices along each principal axis, in the frame's axis
         order (longest inertia axis first)."""
         f = self.principal_frame
-        return extents_along(self.mesh.vertices, f.axes, f.centroid)
+        return frozen_value(extents_along(self.mesh.vertices, f.axes, f.centroid))
 
     @cached_property
     def hull_volume(self) -> float:
@@ -158,7 +194,7 @@ class Shape:
 
     @property
     def bounds(self) -> np.ndarray:
-        return np.asarray(self.mesh.bounds)
+        return frozen_value(np.asarray(self.mesh.bounds))
 
     # -- transforms ---------------------------------------------------------------------
     def transformed(self, matrix: np.ndarray) -> "Shape":
@@ -195,12 +231,24 @@ class Shape:
 
     def with_levelset(self, resolution: int | None = None, padding: int | None = None, spacing: float | None = None,
                       method: str = "exact") -> "Shape":
-        """A copy whose level set is recomputed from the mesh at the given resolution
-        (``method``: "exact" or "banded", see :func:`mesh_to_levelset`)."""
+        """A new shape whose level set is recomputed from the mesh at the given resolution
+        (``method``: "exact" or "banded", see :func:`mesh_to_levelset`), sharing the mesh and its
+        derived quantities."""
         res = resolution or self.levelset_resolution
         pad = self.levelset_padding if padding is None else padding
         ls = mesh_to_levelset(self.mesh, res, pad, spacing=spacing, method=method)
-        return Shape(mesh=self.mesh, levelset=ls, meta=dict(self.meta), levelset_resolution=res, levelset_padding=pad, validate=False)
+        return Shape(mesh=self.mesh, levelset=ls, meta=self.meta, levelset_resolution=res, levelset_padding=pad, validate=False)
+
+    def on_grid(self, resolution: int, padding: int) -> "Shape":
+        """This shape with its level set derived on first use at ``resolution``³ with ``padding``
+        cells, by this class's rule (a subclass may use a faster kernel), sharing the mesh and its
+        derived quantities; ``self`` when that is the grid it already has or will derive."""
+        resolution, padding = int(resolution), int(padding)
+        same = resolution == self.levelset_resolution and padding == self.levelset_padding
+        if same and (not self.has_levelset or self.levelset.shape == (resolution,) * 3):
+            return self
+        self.mesh  # noqa: B018 - the mesh the new level set derives from (it may derive from the old one)
+        return self._derive(drop=("levelset",), levelset_resolution=resolution, levelset_padding=padding)
 
     def __repr__(self) -> str:
         parts = []
@@ -209,6 +257,75 @@ class Shape:
         if self.has_levelset:
             parts.append(f"levelset={self.levelset.shape}")
         return f"Shape({', '.join(parts)})"
+
+
+def freeze_mesh(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """``mesh`` with its vertex and face arrays made read-only (trimesh's cache stays valid, as
+    the data it is keyed on can no longer change)."""
+    for name in ("vertices", "faces"):
+        arr = mesh._data.get(name)
+        if arr is not None:
+            arr.flags.writeable = False
+    return mesh
+
+
+class FrozenDict(dict):
+    """A dict that refuses changes (a nested value of ``Shape.meta``; JSON-serialisable)."""
+
+    def _refuse(self, *args: Any, **kw: Any) -> None:
+        raise TypeError("Shape.meta is read-only: use shape.with_meta(...) for a shape with other metadata")
+
+    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = __ior__ = _refuse
+
+    def __reduce__(self):
+        return (FrozenDict, (dict(self),))
+
+
+class FrozenList(list):
+    """A list that refuses changes (a nested value of ``Shape.meta``; equal to the same list)."""
+
+    def _refuse(self, *args: Any, **kw: Any) -> None:
+        raise TypeError("Shape.meta is read-only: use shape.with_meta(...) for a shape with other metadata")
+
+    __setitem__ = __delitem__ = append = extend = insert = pop = remove = clear = sort = reverse = __iadd__ = __imul__ = _refuse
+
+    def __reduce__(self):
+        return (FrozenList, (list(self),))
+
+
+def frozen_value(value: Any) -> Any:
+    """``value`` made read-only: arrays as read-only views, dicts and lists as frozen copies
+    (recursively), frozen dataclasses of arrays with their arrays read-only; others as they are."""
+    if isinstance(value, np.ndarray):
+        if not value.flags.writeable:
+            return value
+        view = value.view()
+        view.flags.writeable = False
+        return view
+    if isinstance(value, (dict, MappingProxyType)):
+        return FrozenDict({k: frozen_value(v) for k, v in value.items()})
+    if isinstance(value, list):
+        return FrozenList(frozen_value(v) for v in value)
+    if dataclasses.is_dataclass(value) and not isinstance(value, type) and value.__dataclass_params__.frozen:
+        for f in dataclasses.fields(value):
+            object.__setattr__(value, f.name, frozen_value(getattr(value, f.name)))
+    return value
+
+
+def frozen_meta(meta: Mapping[str, Any]) -> Mapping[str, Any]:
+    """A read-only mapping over a private, deeply frozen copy of ``meta``."""
+    return MappingProxyType({k: frozen_value(v) for k, v in meta.items()})
+
+
+def thawed(value: Any) -> Any:
+    """A plain, mutable deep copy of frozen metadata (dicts and lists; arrays copied)."""
+    if isinstance(value, (dict, MappingProxyType)):
+        return {k: thawed(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [thawed(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.copy()
+    return value
 
 
 def check_mesh(mesh: trimesh.Trimesh) -> None:

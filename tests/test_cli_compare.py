@@ -32,8 +32,8 @@ def test_compare_store_with_sand_atlas_table(tmp_path, shared_data):
     path = tmp_path / "s.h5"
     with StoreWriter(path) as w:
         for i in range(5):
-            s = Shape(mesh=trimesh.creation.icosphere(3, 1.0 + 0.1 * i), levelset_resolution=16)
-            s.meta.update({"id": f"s{i}", "descriptors": {"sphericity": 0.99 - 0.01 * i, "convexity": 0.98}})
+            s = Shape(mesh=trimesh.creation.icosphere(3, 1.0 + 0.1 * i), levelset_resolution=16,
+                      meta={"id": f"s{i}", "descriptors": {"sphericity": 0.99 - 0.01 * i, "convexity": 0.98}})
             w.append(s)
     out = tmp_path / "cmp"
     assert main(["compare", str(shared_data / "sand-atlas" / "hostun-0000005.csv"), str(path), "-o", str(out)]) == 0

@@ -92,8 +92,7 @@ def test_fast_levelset_matches_open3d():
     emb = SphericalMeshEmbryo().fit(ellipsoid_parents(40, noise=0.06, seed=4))
     shape = emb.grow({"a": 20.0, "b": 14.0, "c": 9.0}, np.random.default_rng(5))
     ref = mesh_to_levelset(shape.mesh, 45, 2)
-    shape.levelset_resolution, shape.levelset_padding = 45, 2
-    fast = shape.levelset
+    fast = shape.on_grid(45, 2).levelset
     assert fast.shape == (45, 45, 45)
     np.testing.assert_allclose(fast.origin, ref.origin)
     assert fast.spacing == pytest.approx(ref.spacing)

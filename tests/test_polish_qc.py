@@ -147,8 +147,7 @@ def test_volume_surface_pruning_rarely_changes_an_outcome():
         for dr in (0.08, 0.12):
             t = {"a": 20.0, "b": 14.0, "c": 10.0, "roundness": raw_r + dr, "volume_surface_ratio": raw_va * va_factor}
             for prune in (True, False):
-                shape = grown.with_vertices(grown.mesh.vertices)
-                shape.alternatives = grown.alternatives
+                shape = grown.with_vertices(grown.mesh.vertices).with_alternatives(grown.alternatives)
                 # keep_lengths=False: see test_pruning_with_kept_lengths_rarely_changes_a_verdict
                 res = LaplacianPolisher(prune=prune, volume_surface_tolerance=0.01 if prune else None, match_volume_surface=False,
                                         keep_lengths=False).polish(shape, t, np.random.default_rng(0))
@@ -243,8 +242,7 @@ def test_pruning_with_kept_lengths_rarely_changes_a_verdict():
             t = {"a": 20.0, "b": 14.0, "c": 10.0, "roundness": raw_r + dr, "volume_surface_ratio": raw_va * va_factor}
             ok = {}
             for prune in (True, False):
-                shape = grown.with_vertices(grown.mesh.vertices)
-                shape.alternatives = grown.alternatives
+                shape = grown.with_vertices(grown.mesh.vertices).with_alternatives(grown.alternatives)
                 res = LaplacianPolisher(prune=prune, volume_surface_tolerance=0.01 if prune else None,
                                         match_volume_surface=False).polish(shape, t, np.random.default_rng(0))
                 ok[prune] = qc.check(res.shape, t, np.random.default_rng(0)).accepted
@@ -266,8 +264,7 @@ def test_a_target_below_the_raw_roundness_is_met_by_a_sharper_sibling():
     t = dict(targets, roundness=float(raw.min()) + 0.003)  # below the primary's, above the sharpest sibling's
 
     def polish(**kw):
-        shape = grown.with_vertices(grown.mesh.vertices)
-        shape.alternatives = grown.alternatives
+        shape = grown.with_vertices(grown.mesh.vertices).with_alternatives(grown.alternatives)
         return LaplacianPolisher(tolerance=0.005, **kw).polish(shape, t, np.random.default_rng(0))
 
     kept = polish(sharper_siblings=0)
@@ -287,8 +284,7 @@ def test_a_target_below_every_sibling_keeps_the_sharpest_one_measured():
     raw = np.array([measured_roundness(grown.with_vertices(v)) for v in grown.alternatives])
 
     def polish(t, **kw):
-        shape = grown.with_vertices(grown.mesh.vertices)
-        shape.alternatives = grown.alternatives
+        shape = grown.with_vertices(grown.mesh.vertices).with_alternatives(grown.alternatives)
         return LaplacianPolisher(**kw).polish(shape, dict(targets, roundness=t), np.random.default_rng(0))
 
     below_all = polish(float(raw.min()) - 0.03, tolerance=0.005, sharper_siblings=16)
@@ -388,7 +384,7 @@ def test_detail_gain_does_not_fold_the_surface(rough_clone):
     # (without the smoothing cap, which here would stop at t = 0.105, where a gain of 2.99 still
     # meets V/A: the gain at its bound is what is tested)
     res = LaplacianPolisher(cap_time_at_volume_surface=False).polish(rough_clone, t, np.random.default_rng(0))
-    v, f = np.asarray(res.shape.mesh.vertices), np.asarray(res.shape.mesh.faces)
+    v, f = np.array(res.shape.mesh.vertices), np.array(res.shape.mesh.faces)  # open3d takes writeable arrays
     assert inward_facing_counts(v[None], f)[0] == 0
     m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v), o3d.utility.Vector3iVector(f.astype(np.int32)))
     assert not m.is_self_intersecting()

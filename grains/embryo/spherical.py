@@ -14,7 +14,7 @@ from shapeclone.geometry.sphere_mesh import sphere_mesh
 from shapeclone.interfaces import Embryo, Params
 from shapeclone.geometry.ellipsoid import shape_fractions  # noqa: F401 - re-exported
 from shapeclone.geometry.inertia import batch_volume_area
-from shapeclone.shape import Shape
+from shapeclone.shape import Shape, frozen_value
 
 from .radii import (band_energies, banded_weighted_gaussian_radii, cross_validated_bandwidth, ellipsoid_radius,
                     gaussian_radii, kernel_weights, loop_subdivision_operator, node_correlations,
@@ -31,8 +31,9 @@ class CloneShape(Shape):
     exact distance within 2 spacings of the surface, exact sign everywhere, distance through the
     nearest band point beyond; honours ``levelset_resolution`` and ``levelset_padding``.
 
-    ``alternatives`` (k, n_vertices, 3), when set by the embryo, holds sibling surfaces on the same
-    topology grown for the same targets (row 0 is this mesh); a polisher may pick among them."""
+    ``alternatives`` (k, n_vertices, 3), when set by the embryo (:meth:`with_alternatives`), holds
+    sibling surfaces on the same topology grown for the same targets (row 0 is this mesh); a
+    polisher may pick among them."""
 
     alternatives: np.ndarray | None = None
 
@@ -45,6 +46,10 @@ class CloneShape(Shape):
         mesh = trimesh.Trimesh(np.asarray(vertices, float), self.mesh.faces, process=False)
         return CloneShape(mesh=mesh, meta=dict(self.meta if meta is None else meta), levelset_resolution=self.levelset_resolution,
                           levelset_padding=self.levelset_padding, validate=False)
+
+    def with_alternatives(self, alternatives: np.ndarray | None) -> "CloneShape":
+        """This clone with other sibling surfaces (None: none), sharing everything else."""
+        return self._derive(alternatives=None if alternatives is None else frozen_value(np.asarray(alternatives, float)))
 
 
 def target_lengths(targets: Mapping[str, float], intermediate_fraction: float) -> np.ndarray:
@@ -364,8 +369,7 @@ class SphericalMeshEmbryo(Embryo):
         if not is_star_shaped(verts, faces, star_centre):
             raise ShapeError("the embryo is not star-shaped about the origin of its radii")
         shape = CloneShape(mesh=mesh, meta={"targets": dict(targets), "embryo": "spherical_mesh"}, validate=False)
-        shape.alternatives = fine if len(fine) > 1 else None
-        return shape
+        return shape.with_alternatives(fine if len(fine) > 1 else None)
 
 
 @lru_cache(maxsize=8)

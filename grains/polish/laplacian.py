@@ -215,7 +215,7 @@ class LaplacianPolisher(Polisher):
         # to the store and between workers: 32 x 506 x 3 floats each)
         alts = getattr(shape, "alternatives", None)
         if alts is not None:
-            shape.alternatives = None
+            shape = shape.with_alternatives(None)
         v0 = np.asarray(shape.mesh.vertices, float)
         faces = np.asarray(shape.mesh.faces)
         vol0 = float(shape.volume)

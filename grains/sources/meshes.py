@@ -51,7 +51,7 @@ class MeshFolderSource(Source):
                 continue
             if p.scale != 1.0:
                 shape = shape.scaled(p.scale)
-            shape.meta.update({"id": f.stem, "source": str(f)})
+            shape = shape.with_meta(id=f.stem, source=str(f))
             if "repaired" in shape.meta:
                 repaired.append(str(f))
             shapes.append(shape)

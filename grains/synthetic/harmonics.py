@@ -81,9 +81,7 @@ class SphericalHarmonicParticles:
     def population(self, n: int, rng: np.random.Generator) -> Population:
         shapes = []
         for i in range(n):
-            s = self.shape(rng)
-            s.meta["id"] = f"sh-{i:05d}"
-            shapes.append(s)
+            shapes.append(self.shape(rng).with_meta(id=f"sh-{i:05d}"))
         return Population(shapes=shapes, name="synthetic_harmonics", report={"generator": repr(self)})
 
 

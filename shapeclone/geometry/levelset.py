@@ -17,7 +17,7 @@ from ..errors import ShapeError
 
 @dataclass(frozen=True)
 class LevelSet:
-    """A signed-distance field sampled on a regular, isotropic grid."""
+    """A signed-distance field sampled on a regular, isotropic grid; immutable (read-only arrays)."""
 
     values: np.ndarray  # (nx, ny, nz) float32, negative inside
     origin: np.ndarray  # (3,) position of grid point (0, 0, 0)
@@ -31,9 +31,13 @@ class LevelSet:
             raise ShapeError("level set values contain NaN or infinity")
         if not (np.isfinite(self.spacing) and self.spacing > 0):
             raise ShapeError(f"level set spacing must be > 0, got {self.spacing}")
-        object.__setattr__(self, "values", values)
-        object.__setattr__(self, "origin", np.asarray(self.origin, dtype=float).reshape(3))
+        object.__setattr__(self, "values", _read_only(values))
+        object.__setattr__(self, "origin", _read_only(np.asarray(self.origin, dtype=float).reshape(3)))
         object.__setattr__(self, "spacing", float(self.spacing))
+
+    def __setstate__(self, state: dict) -> None:
+        # unpickled arrays are writeable again
+        self.__dict__.update(state, values=_read_only(state["values"]), origin=_read_only(state["origin"]))
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -61,6 +65,13 @@ class LevelSet:
         inner[1:-1, 1:-1, 1:-1] = True
         mask = (np.abs(self.values) < band * self.spacing) & inner
         return norm[mask]
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    """A read-only view of ``array`` (the caller's array itself is left writeable)."""
+    view = array.view()
+    view.flags.writeable = False
+    return view
 
 
 def grid_points(origin: np.ndarray, spacing: float, shape: tuple[int, ...]) -> np.ndarray:
