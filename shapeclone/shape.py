@@ -26,7 +26,8 @@ class Shape:
     properties computed from the mesh (trimesh's exact mass properties of the closed surface).
 
     A Shape never changes: its mesh arrays, level-set values and derived arrays are read-only
-    (the Shape takes the mesh it is given and freezes its arrays), ``meta`` (provenance: source
+    (the Shape takes the mesh it is given and freezes its arrays; trimesh's in-place operations
+    such as ``apply_transform`` belong on a ``mesh.copy()``), ``meta`` (provenance: source
     file, label, seed, targets, ...) is a read-only mapping, and no attribute can be set.
     Operations return new shapes: :meth:`with_meta`, :meth:`with_levelset`, :meth:`on_grid`,
     :meth:`transformed` and the transforms built on it.

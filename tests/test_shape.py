@@ -1,6 +1,8 @@
 """Mesh <-> level set round trips on analytic shapes, at two resolutions with tightening tolerances."""
 from __future__ import annotations
 
+import operator
+
 import numpy as np
 import pytest
 import trimesh
@@ -297,3 +299,71 @@ def test_banded_distance_on_a_grid_that_cuts_the_mesh():
     near = dist < 1.5 * spacing
     assert np.abs(np.abs(phi[near]) - dist[near]).max() < 1e-3 * spacing
     assert 0.2 < inside.mean() < 0.8  # the grid really cuts the shape
+
+
+def _measured_sphere() -> Shape:
+    s = Shape(mesh=trimesh.creation.icosphere(3, 2.0), meta={"id": "ball", "targets": {"roundness": 0.5}, "seed": {"spawn_key": [3]},
+                                                             "vectors": {"r": np.ones(4)}}, levelset_resolution=20)
+    s.levelset, s.principal_frame, s.principal_extents  # noqa: B018 - cached
+    return s
+
+
+def test_a_shape_cannot_be_changed():
+    s = _measured_sphere()
+    volume, values = s.volume, s.levelset.values.copy()
+    for array in (s.mesh.vertices, s.mesh.faces, s.levelset.values, s.levelset.origin, s.centroid, s.inertia,
+                  s.principal_frame.axes, s.principal_extents, s.bounds, s.meta["vectors"]["r"]):
+        with pytest.raises(ValueError, match="read-only"):
+            array[0] = 0
+    for change in (lambda: operator.setitem(s.meta, "id", "x"), lambda: s.meta["targets"].__setitem__("roundness", 0.9),
+                   lambda: s.meta["targets"].update(a=1.0), lambda: s.meta["seed"]["spawn_key"].append(4)):
+        with pytest.raises(TypeError):
+            change()
+    for name in ("levelset_resolution", "levelset_padding", "meta", "mesh", "levelset"):
+        with pytest.raises(AttributeError, match="immutable"):
+            setattr(s, name, None)
+    assert s.volume == volume and np.array_equal(s.levelset.values, values) and s.levelset_resolution == 20
+    assert s.meta["seed"] == {"spawn_key": [3]} and s.meta["targets"] == {"roundness": 0.5}
+    # trimesh keeps working on the frozen arrays: a copy is writeable, the original unchanged
+    moved = s.translated([1.0, 0.0, 0.0])
+    np.testing.assert_allclose(moved.centroid, s.centroid + [1.0, 0.0, 0.0], atol=1e-12)
+    assert moved.volume == pytest.approx(volume) and moved.meta["targets"] == s.meta["targets"]
+
+
+def test_with_meta_is_a_new_shape_sharing_the_data_and_caches():
+    s = _measured_sphere()
+    t = s.with_meta(id="other", descriptors={"volume": 1.0})
+    assert t is not s and type(t) is type(s)
+    assert s.meta["id"] == "ball" and "descriptors" not in s.meta
+    assert t.meta["id"] == "other" and t.meta["targets"] == {"roundness": 0.5} and t.meta["descriptors"] == {"volume": 1.0}
+    assert t.mesh is s.mesh and t.levelset is s.levelset and t.principal_frame is s.principal_frame
+    assert t.levelset_resolution == s.levelset_resolution == 20
+    with pytest.raises(TypeError):
+        t.meta["descriptors"]["volume"] = 2.0
+
+
+def test_on_grid_and_with_levelset_change_the_grid_of_a_new_shape():
+    s = _measured_sphere()
+    assert s.on_grid(20, 2) is s
+    t = s.on_grid(30, 3)
+    assert (t.levelset_resolution, t.levelset_padding) == (30, 3) and t.levelset.shape == (30, 30, 30)
+    assert s.levelset.shape == (20, 20, 20) and s.levelset_resolution == 20
+    assert t.mesh is s.mesh and t.volume == s.volume
+    u = s.with_levelset(24)
+    assert u.levelset.shape == (24, 24, 24) and u.levelset_resolution == 24 and u.meta["id"] == "ball"
+    # a shape made from a level set only: its mesh is derived (from that grid) before the regrid
+    v = Shape(levelset=s.levelset).on_grid(30, 2)
+    assert v.levelset.shape == (30, 30, 30) and v.volume == pytest.approx(s.volume, rel=0.05)
+
+
+def test_a_pickled_shape_stays_immutable():
+    import pickle
+
+    s = _measured_sphere()
+    t = pickle.loads(pickle.dumps(s))
+    assert t.meta["seed"] == s.meta["seed"] and np.array_equal(t.meta["vectors"]["r"], s.meta["vectors"]["r"])
+    assert np.array_equal(t.levelset.values, s.levelset.values) and t.volume == s.volume
+    for array in (t.mesh.vertices, t.levelset.values, t.centroid, t.meta["vectors"]["r"]):
+        assert not array.flags.writeable
+    with pytest.raises(TypeError):
+        t.meta["targets"]["roundness"] = 1.0
