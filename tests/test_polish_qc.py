@@ -514,3 +514,41 @@ def test_descriptor_check_says_what_is_missing():
         DescriptorCheck(descriptor="principal_lengths", tolerance=0.01).fit(None, sampler)
     # roundness also writes inscribed_radius: the column named like the descriptor is the default
     assert DescriptorCheck(descriptor="roundness", tolerance=0.01).fit(None, sampler).column_ == "roundness"
+
+
+@pytest.mark.parametrize("func, lo, hi, xtol, calls", [
+    (lambda x: x ** 3 - 2.0 * x - 5.0, 2.0, 3.0, 1e-12, 30),        # Newton's cubic
+    (lambda x: np.cos(x) - x, 0.0, 1.0, 1e-12, 12),
+    (lambda x: np.exp(-x) - 0.2, 0.0, 10.0, 1e-12, 20),            # falling
+    (lambda x: np.tanh(20.0 * (x - 0.3)), -1.0, 1.0, 1e-12, 30),   # steep: plain regula falsi stalls here, Illinois does not
+    (lambda x: (x - 0.7) ** 5, 0.0, 1.0, 1e-3, 200),               # flat at its root: slow, the budget bounds it
+])
+def test_illinois_finds_the_root_brentq_finds(func, lo, hi, xtol, calls):
+    from scipy.optimize import brentq
+
+    from grains.polish.roots import illinois_root
+
+    ref = brentq(func, lo, hi, xtol=1e-14, maxiter=1000)
+    made = []
+    root = illinois_root(lambda x: made.append(x) or func(x), lo, hi, xtol=1e-12, max_evaluations=200)
+    assert root == pytest.approx(ref, abs=xtol)
+    assert len(made) <= calls
+
+
+def test_illinois_halves_the_stale_end_and_keeps_the_bracket():
+    """The rule: the secant crossing of the level; a repeated side halves the other end's distance to the level."""
+    from grains.polish.roots import Illinois
+
+    search = Illinois(0.0, -1.0, 1.0, 3.0, level=0.0)  # y = 4x - 1 + ..., secant at 0.25
+    assert search.next_x() == pytest.approx(0.25)
+    search.update(0.25, -0.5)  # lo replaced
+    search.update(0.4, -0.1)   # lo again: hi's distance halved
+    assert (search.lo, search.y_lo, search.hi, search.y_hi) == (0.4, -0.1, 1.0, 1.5)
+    level = Illinois(0.0, 0.5, 2.0, 0.9, level=0.6)  # the same around a level
+    x = level.next_x()
+    assert x == pytest.approx(0.5) and 0.0 < x < 2.0
+    level.update(x, 0.7)
+    assert (level.hi, level.y_hi) == (x, 0.7) and level.straddles
+    with pytest.raises(ValueError, match="bracket"):
+        from grains.polish.roots import illinois_root
+        illinois_root(lambda x: x * x + 1.0, -1.0, 1.0)

@@ -12,6 +12,7 @@ from shapeclone.geometry.inertia import extents_along
 from shapeclone.interfaces import Params, PolishResult, Polisher
 from shapeclone.shape import Shape
 
+from .roots import Illinois
 from .smoothing import (batch_volume_area, batch_volumes, detail_gain_for_volume_surface, diffuse, diffuse_batch, rescale_batch,
                         rescale_volume, split_detail, stretch_batch, volume_surface_after_diffusion, window_intervals)
 
@@ -210,257 +211,13 @@ class LaplacianPolisher(Polisher):
         col = self.params.target_column
         if col not in targets:
             return PolishResult(shape, True, 0, {}, f"no {col!r} target: not polished")
-        target = float(targets[col])
-        # take the embryo's sibling surfaces off the clone (they would otherwise travel with it
-        # to the store and between workers: 32 x 506 x 3 floats each)
-        alts = getattr(shape, "alternatives", None)
-        if alts is not None:
-            shape = shape.with_alternatives(None)
-        v0 = np.asarray(shape.mesh.vertices, float)
-        faces = np.asarray(shape.mesh.faces)
-        vol0 = float(shape.volume)
-
-        match_va = self.params.match_volume_surface and "volume_surface_ratio" in targets
-        target_va = float(targets.get("volume_surface_ratio", np.nan))
-        gains: dict[float, float] = {}  # diffusion time -> detail gain of the surface made there
-        too_smooth: dict[float, bool] = {}  # diffusion time -> no admissible gain gives back the V/A target there
-
-        def finish(x: np.ndarray, approximate: bool = False) -> np.ndarray:
-            """The volume rescale and length matching of one surface (exact) or a batch (the
-            lengths matched along the raw clone's axes, for bracketing)."""
-            if approximate:
-                x = rescale_batch(x, faces, np.full(len(x), vol0))
-                return x if lengths0 is None else stretch_batch(x, axes0, lengths0)
-            x = rescale_volume(x, faces, vol0)
-            return x if lengths0 is None else match_principal_lengths(x, faces, lengths0, self.params.length_iterations)
-
-        def make(t: float) -> Shape:
-            if t == 0.0 and not match_va:
-                return shape
-            v = diffuse(v0, faces, t) if t > 0.0 else v0
-            if match_va:
-                base, _ = split_detail(v, faces, self.params.detail_modes)
-                gains[t], v, va = detail_gain_for_volume_surface(v, base, faces, target_va, finish,
-                                                                 self.params.max_detail_gain,
-                                                                 min_radius_fraction=self.params.min_radius_fraction)
-                too_smooth[t] = va > target_va * (1.0 + self.params.volume_surface_slack)
-            else:
-                v = finish(v)
-            if hasattr(shape, "with_vertices"):
-                return shape.with_vertices(v)
-            return Shape(mesh=trimesh.Trimesh(v, faces, process=False), meta=dict(shape.meta),
-                         levelset_resolution=shape.levelset_resolution, levelset_padding=shape.levelset_padding, validate=False)
-
-        def frame_of(v: np.ndarray):
-            return self._length_frame(v, faces) or (None, None)
-
-        axes0, lengths0 = frame_of(v0)
-
-        capped_at: list[float] = []  # the diffusion time smoothing was capped at (cap_time_at_volume_surface)
-
-        def info(t: float, r: float) -> dict[str, float]:
-            out = {col: r, "diffusion_time": t}
-            if t in gains:
-                out["detail_gain"] = gains[t]
-            if capped_at:
-                out["volume_surface_time_cap"] = capped_at[0]
-            return out
-
-        # -- pruning by V/A (see the class docstring) -------------------------------------------
-        prune = self.va_tolerance is not None and "volume_surface_ratio" in targets and not match_va
-        if prune:
-            grid, open_interval = self._feasibility(shape, alts, targets)
-
-        def va_misses(s: Shape) -> bool:
-            return abs(float(s.volume / s.area) - target_va) > self.va_tolerance * target_va
-
-        def hopeless(lo: float, hi: float) -> bool:
-            """No sibling can meet the V/A tolerance at any time in [lo, hi]."""
-            if not prune:
-                return False
-            meets = (grid[1:] >= lo) & (grid[:-1] <= hi)
-            return not np.any(open_interval & meets)
-
-        def abandon(t: float, s: Shape | None, r: float, evals: int) -> PolishResult | None:
-            s = make(t) if s is None else s
-            if not va_misses(s):  # never hand back an unfinished surface that would pass
-                return None
-            return PolishResult(s, False, evals, {col: r, "diffusion_time": t},
-                                f"stopped after {evals} evaluations: no diffusion time that can give {col} {target:.4f} gives "
-                                f"a V/A within {self.va_tolerance:.2%} of {target_va:.5g}")
-
-        evals = 0
-        lo_t = 0.0
-        first_hi = min(self.params.initial_time, self.params.max_time)
-        known: dict[float, tuple[Shape, float]] = {}
-        if prune and va_misses(shape):
-            if hopeless(0.0, self.params.max_time):
-                return abandon(0.0, shape, float("nan"), 0)
-            # the raw clone fails, so only a final time inside the open intervals can pass: when
-            # they all end before the first bracket time, try their end first (one evaluation
-            # settles "too little smoothing there" and otherwise is the bracket's upper end)
-            end = float(grid[np.nonzero(open_interval)[0][-1] + 1])
-            if end < first_hi:
-                end_s = make(end)
-                end_r = measured_roundness(end_s, self.params.measure_on)
-                evals += 1
-                if end_r < target - self.params.tolerance:
-                    res = abandon(end, end_s, end_r, evals)
-                    if res is not None:
-                        return res
-                known[end] = (end_s, end_r)
-                first_hi = end
-        start = make(0.0)  # the raw clone (with match_va: at the detail gain that meets the V/A target)
-        lo_r = measured_roundness(start, self.params.measure_on)
-        evals += 1
-        margin = self.params.tolerance if self.params.sharpen_above is None else self.params.sharpen_above
-        above = target + margin
-        if lo_r > above and alts is not None and self.params.sharper_siblings > 0:
-            # the raw clone is already rounder than the target: on snow and synthetic parents a
-            # quarter of the attempts, and in every one measured (40 each) some of the 64 siblings
-            # were not (43 % / 60 % of them); polish the first such one instead (ranked as the
-            # embryo ranks them, so the V/A and diameter targets stay as near as they can).
-            # Measured (500 synthetic clones / 200 snow clones): unreached targets 180 -> 110 /
-            # 95 -> 66, roundness mean error 0.89 -> 0.35 % (band 0.57) / 0.13 -> 1.03 % (1.64),
-            # roundness KS p 0.002 -> 0.08 / 0.88 -> 0.34, acceptance about the same, +17 % time
-            primary = (shape, v0, vol0, axes0, lengths0, gains.get(0.0))
-            sharpest = None  # the sharpest sibling measured: (roundness, index, raw shape, made surface, state, gain)
-            for k in self._sibling_order(alts, faces, targets)[: self.params.sharper_siblings]:
-                if not hasattr(shape, "with_vertices"):
-                    break
-                shape = primary[0].with_vertices(alts[k])
-                v0, vol0 = np.asarray(alts[k], float), float(shape.volume)
-                axes0, lengths0 = frame_of(v0)
-                cand = make(0.0)
-                r_k = measured_roundness(cand, self.params.measure_on)
-                evals += 1
-                if r_k <= above:
-                    start, lo_r = cand, r_k
-                    alts = alts[np.r_[k, np.delete(np.arange(len(alts)), k)]]  # row 0: the new primary
-                    known.clear()  # smoothed versions of the previous primary
-                    first_hi = min(self.params.initial_time, self.params.max_time)
-                    if prune:
-                        grid, open_interval = self._feasibility(shape, alts, targets)
-                    break
-                if sharpest is None or r_k < sharpest[0]:
-                    sharpest = (r_k, k, shape, cand, v0, vol0, axes0, lengths0, gains.get(0.0))
-            else:  # every sibling tried is rounder too
-                if sharpest is not None and sharpest[0] < lo_r:
-                    # keep the sharpest sibling: nearer the target than the raw clone
-                    lo_r, k, shape, start, v0, vol0, axes0, lengths0, g = sharpest
-                    alts = alts[np.r_[k, np.delete(np.arange(len(alts)), k)]]
-                    known.clear()
-                    if g is not None:
-                        gains[0.0] = g
-                else:  # keep the primary
-                    shape, v0, vol0, axes0, lengths0 = primary[:5]
-                    if primary[5] is not None:
-                        gains[0.0] = primary[5]
-        # every measured surface: an unreached target keeps the least smoothed one of those whose
-        # roundness is within the tolerance of the nearest (below), not the most smoothed
-        tried = [(0.0, start, lo_r)]
-
-        def least_smoothed_nearest() -> tuple[float, Shape, float]:
-            """Why: roundness(t) is not monotone on flat clones. Measured on 400 synthetic attempts,
-            12 of 102 with flatness < 0.65 were smoothed to the V/A cap (t 2.9-4.8, detail gain at its
-            bound 3) for a target they still missed, often by more than the raw clone did, and left
-            fully convex (0.998-1.000 against the parents' 0.977)."""
-            gap = min(abs(r - target) for _t, _s, r in tried)
-            return min((x for x in tried if abs(x[2] - target) <= gap + self.params.tolerance), key=lambda x: x[0])
-
-        if abs(lo_r - target) <= self.params.tolerance:
-            return PolishResult(start, True, 0, info(0.0, lo_r))
-        if lo_r > target:
-            return PolishResult(start, False, 0, info(0.0, lo_r),
-                                f"target {col} {target:.4f} is below the raw clone's {lo_r:.4f} (gap {lo_r - target:+.4f}); smoothing only rounds")
-        if hopeless(0.0, self.params.max_time):
-            res = abandon(self.params.max_time, None, lo_r, evals)
-            if res is not None:
-                return res
-        # bracket: from initial_time, growing 4x per step up to max_time (most targets bracket at
-        # the first step, which saves the max_time evaluation)
-        hi_t = first_hi
-        while True:
-            if hi_t in known:
-                hi_s, hi_r = known.pop(hi_t)
-            else:
-                hi_s = make(hi_t)
-                if match_va and self.params.cap_time_at_volume_surface and too_smooth.get(hi_t, False) \
-                        and too_smooth.get(lo_t) is False:  # (when even lo_t misses V/A, the check decides)
-                    # smoothing that far leaves too little area for any admissible gain to restore
-                    # the V/A target, and the V/A check would reject the clone: smooth only as far
-                    # as V/A can still be met (bisection on the cheap gain solve, no level set)
-                    hi_t, hi_s = self._largest_time_meeting_volume_surface(make, too_smooth, lo_t, hi_t)
-                    capped_at.append(hi_t)
-                    hi_r = measured_roundness(hi_s, self.params.measure_on)
-                    evals += 1
-                    tried.append((hi_t, hi_s, hi_r))
-                    if hi_r < target - self.params.tolerance:
-                        kept_t, kept_s, kept_r = least_smoothed_nearest()
-                        return PolishResult(kept_s, False, evals, info(kept_t, kept_r),
-                                            f"target {col} {target:.4f} is above {hi_r:.4f}, reached at diffusion time "
-                                            f"{hi_t:.4g}, beyond which the V/A target {target_va:.5g} cannot be met "
-                                            f"(gap {target - hi_r:+.4f}); kept diffusion time {kept_t:.4g}, {col} {kept_r:.4f}")
-                    break
-                hi_r = measured_roundness(hi_s, self.params.measure_on)
-                evals += 1
-                tried.append((hi_t, hi_s, hi_r))
-            if hi_r >= target - self.params.tolerance or hi_t >= self.params.max_time or evals >= self.params.max_evaluations:
-                break
-            lo_t, lo_r = hi_t, hi_r
-            if hopeless(hi_t, self.params.max_time):  # the final time lies beyond hi_t
-                res = abandon(hi_t, hi_s, hi_r, evals)
-                if res is not None:
-                    return res
-            hi_t = min(4.0 * hi_t, self.params.max_time)
-        if hi_r < target - self.params.tolerance and hi_t >= self.params.max_time:
-            kept_t, kept_s, kept_r = least_smoothed_nearest()
-            return PolishResult(kept_s, False, evals, info(kept_t, kept_r),
-                                f"target {col} {target:.4f} is above {hi_r:.4f} reached at diffusion time {hi_t} (gap "
-                                f"{target - hi_r:+.4f}); kept diffusion time {kept_t:.4g}, {col} {kept_r:.4f}")
-        best = (abs(hi_r - target), hi_t, hi_s, hi_r)
-        side = 0
-        while evals < self.params.max_evaluations and best[0] > self.params.tolerance:
-            if hopeless(lo_t, hi_t):  # the final time lies in [lo_t, hi_t] (roundness is monotone in t)
-                res = abandon(best[1], best[2], best[3], evals)
-                if res is not None:
-                    return res
-                prune = False  # a grid artefact: finish as without pruning
-            # Illinois regula falsi on f(t) = roundness(t) - target, bracketed in [lo_t, hi_t]
-            flo, fhi = lo_r - target, hi_r - target
-            t = hi_t - fhi * (hi_t - lo_t) / (fhi - flo) if fhi != flo else 0.5 * (lo_t + hi_t)
-            if not (lo_t < t < hi_t):
-                t = 0.5 * (lo_t + hi_t)
-            s = make(t)
-            r = measured_roundness(s, self.params.measure_on)
-            evals += 1
-            tried.append((t, s, r))
-            if abs(r - target) < best[0]:
-                best = (abs(r - target), t, s, r)
-            if r < target:
-                lo_t, lo_r = t, r
-                if side == -1:
-                    hi_r = target + 0.5 * (hi_r - target)
-                side = -1
-            else:
-                hi_t, hi_r = t, r
-                if side == 1:
-                    lo_r = target + 0.5 * (lo_r - target)
-                side = 1
-        gap, t, s, r = best
-        if gap > self.params.tolerance:
-            t, s, r = least_smoothed_nearest()
-            gap = abs(r - target)
-        # with match_va the V/A is met on the surface itself: no re-selection among siblings for it
-        if alts is not None and self.params.reselect and not match_va and (
-                "volume_surface_ratio" in targets or "equivalent_diameter" in targets):
-            s, r, t, evals = self._reselect(alts, faces, t, s, r, targets, target, evals,
-                                            skip_if=va_misses if self.va_tolerance is not None and
-                                            "volume_surface_ratio" in targets else None)
-            gap = abs(r - target)
-        reached = bool(gap <= self.params.tolerance)
-        msg = "" if reached else f"{col} {r:.4f} after {evals} evaluations, target {target:.4f} (gap {target - r:+.4f})"
-        return PolishResult(s, reached, evals, info(t, r), msg)
+        run = _PolishRun(self, shape, targets)
+        done = run.start()
+        if done is None:
+            done = run.bracket()
+        if done is None:
+            done = run.refine()
+        return done if isinstance(done, PolishResult) else run.finish_search(*done)
 
     @staticmethod
     def _largest_time_meeting_volume_surface(make, too_smooth: dict, lo: float, hi: float, iterations: int = 8):
@@ -507,3 +264,295 @@ class LaplacianPolisher(Polisher):
         rk = measured_roundness(cand, self.params.measure_on)
         evals += 1
         return cand, rk, t, evals
+
+
+class _PolishRun:
+    """One polish of one clone (LaplacianPolisher's docstring): the raw surface and its state,
+    the surfaces made and measured so far, and the search's steps, each returning the finished
+    :class:`PolishResult` when it settles the polish, else None (or what the next step needs).
+
+    Steps: :meth:`start` (pruning bounds, the raw clone, a sharper sibling), :meth:`bracket`
+    (from ``initial_time``, x4 per step), :meth:`refine` (Illinois regula falsi in the diffusion
+    time), :meth:`finish_search` (the nearest surface, sibling re-selection)."""
+
+    def __init__(self, polisher: LaplacianPolisher, shape: Shape, targets: Mapping[str, float]) -> None:
+        p = self.params = polisher.params
+        self.polisher, self.targets = polisher, targets
+        self.col, self.target = p.target_column, float(targets[p.target_column])
+        # take the embryo's sibling surfaces off the clone (they would otherwise travel with it
+        # to the store and between workers: 32 x 506 x 3 floats each)
+        self.alts = getattr(shape, "alternatives", None)
+        if self.alts is not None:
+            shape = shape.with_alternatives(None)
+        self.faces = np.asarray(shape.mesh.faces)
+        self.match_va = p.match_volume_surface and "volume_surface_ratio" in targets
+        self.target_va = float(targets.get("volume_surface_ratio", np.nan))
+        self.gains: dict[float, float] = {}  # diffusion time -> detail gain of the surface made there
+        self.too_smooth: dict[float, bool] = {}  # diffusion time -> no admissible gain gives back the V/A target there
+        self.capped_at: list[float] = []  # the diffusion time smoothing was capped at (cap_time_at_volume_surface)
+        self.set_raw(shape, np.asarray(shape.mesh.vertices, float))
+        self.va_tolerance = polisher.va_tolerance
+        self.prune = self.va_tolerance is not None and "volume_surface_ratio" in targets and not self.match_va
+        if self.prune:
+            self.grid, self.open_interval = polisher._feasibility(shape, self.alts, targets)
+        self.evals = 0
+        self.known: dict[float, tuple[Shape, float]] = {}  # surfaces made and measured before the bracket
+        self.tried: list[tuple[float, Shape, float]] = []  # every measured surface: (time, surface, roundness)
+
+    def set_raw(self, shape: Shape, v0: np.ndarray) -> None:
+        """The raw surface smoothing starts from, its volume and its principal frame."""
+        self.shape, self.v0, self.vol0 = shape, v0, float(shape.volume)
+        self.axes0, self.lengths0 = self.polisher._length_frame(v0, self.faces) or (None, None)
+
+    # -- surfaces --------------------------------------------------------------------------------
+    def finish(self, x: np.ndarray, approximate: bool = False) -> np.ndarray:
+        """The volume rescale and length matching of one surface (exact) or a batch (the
+        lengths matched along the raw clone's axes, for bracketing)."""
+        faces = self.faces
+        if approximate:
+            x = rescale_batch(x, faces, np.full(len(x), self.vol0))
+            return x if self.lengths0 is None else stretch_batch(x, self.axes0, self.lengths0)
+        x = rescale_volume(x, faces, self.vol0)
+        return x if self.lengths0 is None else match_principal_lengths(x, faces, self.lengths0, self.params.length_iterations)
+
+    def make(self, t: float) -> Shape:
+        """The raw surface smoothed for diffusion time ``t`` and finished (with V/A matching: at
+        the detail gain that meets the V/A target)."""
+        p, faces, shape = self.params, self.faces, self.shape
+        if t == 0.0 and not self.match_va:
+            return shape
+        v = diffuse(self.v0, faces, t) if t > 0.0 else self.v0
+        if self.match_va:
+            base, _ = split_detail(v, faces, p.detail_modes)
+            self.gains[t], v, va = detail_gain_for_volume_surface(v, base, faces, self.target_va, self.finish, p.max_detail_gain,
+                                                                  min_radius_fraction=p.min_radius_fraction)
+            self.too_smooth[t] = va > self.target_va * (1.0 + p.volume_surface_slack)
+        else:
+            v = self.finish(v)
+        if hasattr(shape, "with_vertices"):
+            return shape.with_vertices(v)
+        return Shape(mesh=trimesh.Trimesh(v, faces, process=False), meta=dict(shape.meta),
+                     levelset_resolution=shape.levelset_resolution, levelset_padding=shape.levelset_padding, validate=False)
+
+    def measure(self, s: Shape, t: float | None = None) -> float:
+        """The roundness of ``s`` (one evaluation), recorded as tried at time ``t`` when given."""
+        r = measured_roundness(s, self.params.measure_on)
+        self.evals += 1
+        if t is not None:
+            self.tried.append((t, s, r))
+        return r
+
+    def info(self, t: float, r: float) -> dict[str, float]:
+        out = {self.col: r, "diffusion_time": t}
+        if t in self.gains:
+            out["detail_gain"] = self.gains[t]
+        if self.capped_at:
+            out["volume_surface_time_cap"] = self.capped_at[0]
+        return out
+
+    def least_smoothed_nearest(self) -> tuple[float, Shape, float]:
+        """The least smoothed of the measured surfaces whose roundness is within the tolerance of
+        the nearest. Why: roundness(t) is not monotone on flat clones. Measured on 400 synthetic attempts,
+        12 of 102 with flatness < 0.65 were smoothed to the V/A cap (t 2.9-4.8, detail gain at its
+        bound 3) for a target they still missed, often by more than the raw clone did, and left
+        fully convex (0.998-1.000 against the parents' 0.977)."""
+        target = self.target
+        gap = min(abs(r - target) for _t, _s, r in self.tried)
+        return min((x for x in self.tried if abs(x[2] - target) <= gap + self.params.tolerance), key=lambda x: x[0])
+
+    def unreached_nearest(self, why: str) -> PolishResult:
+        kept_t, kept_s, kept_r = self.least_smoothed_nearest()
+        return PolishResult(kept_s, False, self.evals, self.info(kept_t, kept_r),
+                            f"{why}; kept diffusion time {kept_t:.4g}, {self.col} {kept_r:.4f}")
+
+    # -- pruning by V/A (see the LaplacianPolisher docstring) ----------------------------------------
+    def va_misses(self, s: Shape) -> bool:
+        return abs(float(s.volume / s.area) - self.target_va) > self.va_tolerance * self.target_va
+
+    def hopeless(self, lo: float, hi: float) -> bool:
+        """No sibling can meet the V/A tolerance at any time in [lo, hi]."""
+        if not self.prune:
+            return False
+        meets = (self.grid[1:] >= lo) & (self.grid[:-1] <= hi)
+        return not np.any(self.open_interval & meets)
+
+    def abandon(self, t: float, s: Shape | None, r: float) -> PolishResult | None:
+        s = self.make(t) if s is None else s
+        if not self.va_misses(s):  # never hand back an unfinished surface that would pass
+            return None
+        return PolishResult(s, False, self.evals, {self.col: r, "diffusion_time": t},
+                            f"stopped after {self.evals} evaluations: no diffusion time that can give {self.col} {self.target:.4f} "
+                            f"gives a V/A within {self.va_tolerance:.2%} of {self.target_va:.5g}")
+
+    # -- the steps -------------------------------------------------------------------------------
+    def start(self) -> PolishResult | None:
+        """Pruning's first bound, the raw clone measured (or a sharper sibling instead), and the
+        ends that settle the polish before any bracket: within the tolerance, below the raw clone, hopeless."""
+        p, target = self.params, self.target
+        self.lo_t = 0.0
+        self.first_hi = min(p.initial_time, p.max_time)
+        if self.prune and self.va_misses(self.shape):
+            res = self.pruned_first_bound()
+            if res is not None:
+                return res
+        self.start_s = self.make(0.0)  # the raw clone (with match_va: at the detail gain that meets the V/A target)
+        self.lo_r = self.measure(self.start_s)
+        margin = p.tolerance if p.sharpen_above is None else p.sharpen_above
+        if self.lo_r > target + margin and self.alts is not None and p.sharper_siblings > 0:
+            self.sharper_sibling(target + margin)
+        lo_r, start = self.lo_r, self.start_s
+        self.tried.append((0.0, start, lo_r))
+        if abs(lo_r - target) <= p.tolerance:
+            return PolishResult(start, True, 0, self.info(0.0, lo_r))
+        if lo_r > target:
+            return PolishResult(start, False, 0, self.info(0.0, lo_r),
+                                f"target {self.col} {target:.4f} is below the raw clone's {lo_r:.4f} (gap {lo_r - target:+.4f}); "
+                                f"smoothing only rounds")
+        if self.hopeless(0.0, p.max_time):
+            return self.abandon(p.max_time, None, lo_r)
+        return None
+
+    def pruned_first_bound(self) -> PolishResult | None:
+        """The raw clone fails V/A, so only a final time inside the open intervals can pass: when
+        they all end before the first bracket time, try their end first (one evaluation settles
+        "too little smoothing there" and otherwise is the bracket's upper end)."""
+        p = self.params
+        if self.hopeless(0.0, p.max_time):
+            return self.abandon(0.0, self.shape, float("nan"))
+        end = float(self.grid[np.nonzero(self.open_interval)[0][-1] + 1])
+        if end < self.first_hi:
+            end_s = self.make(end)
+            end_r = self.measure(end_s)
+            if end_r < self.target - p.tolerance:
+                res = self.abandon(end, end_s, end_r)
+                if res is not None:
+                    return res
+            self.known[end] = (end_s, end_r)
+            self.first_hi = end
+        return None
+
+    def sharper_sibling(self, above: float) -> None:
+        """The raw clone is already rounder than the target: on snow and synthetic parents a
+        quarter of the attempts, and in every one measured (40 each) some of the 64 siblings
+        were not (43 % / 60 % of them); polish the first such one instead (ranked as the
+        embryo ranks them, so the V/A and diameter targets stay as near as they can).
+        Measured (500 synthetic clones / 200 snow clones): unreached targets 180 -> 110 /
+        95 -> 66, roundness mean error 0.89 -> 0.35 % (band 0.57) / 0.13 -> 1.03 % (1.64),
+        roundness KS p 0.002 -> 0.08 / 0.88 -> 0.34, acceptance about the same, +17 % time.
+        When every sibling tried is rounder too, the sharpest is kept if nearer the target."""
+        p, alts = self.params, self.alts
+        primary = (self.shape, self.v0, self.gains.get(0.0))
+        sharpest = None  # the sharpest sibling measured: (roundness, index, raw shape, made surface, gain)
+        for k in self.polisher._sibling_order(alts, self.faces, self.targets)[: p.sharper_siblings]:
+            if not hasattr(self.shape, "with_vertices"):
+                return
+            shape = primary[0].with_vertices(alts[k])
+            self.set_raw(shape, np.asarray(alts[k], float))
+            cand = self.make(0.0)
+            r_k = self.measure(cand)
+            if r_k <= above:
+                self.start_s, self.lo_r = cand, r_k
+                self.promote(k)
+                self.first_hi = min(p.initial_time, p.max_time)
+                if self.prune:
+                    self.grid, self.open_interval = self.polisher._feasibility(shape, self.alts, self.targets)
+                return
+            if sharpest is None or r_k < sharpest[0]:
+                sharpest = (r_k, k, shape, cand, self.gains.get(0.0))
+        if sharpest is not None and sharpest[0] < self.lo_r:  # keep the sharpest sibling: nearer the target than the raw clone
+            self.lo_r, k, shape, self.start_s, gain = sharpest
+            self.set_raw(shape, np.asarray(alts[k], float))
+            self.promote(k)
+        else:  # keep the primary
+            gain = primary[2]
+            self.set_raw(primary[0], primary[1])
+        if gain is not None:
+            self.gains[0.0] = gain
+
+    def promote(self, k: int) -> None:
+        """Sibling ``k`` becomes the primary (row 0); smoothed versions of the previous one are dropped."""
+        self.alts = self.alts[np.r_[k, np.delete(np.arange(len(self.alts)), k)]]
+        self.known.clear()
+
+    def bracket(self) -> PolishResult | None:
+        """Bracket the target: from initial_time, growing 4x per step up to max_time (most targets
+        bracket at the first step, which saves the max_time evaluation); sets lo/hi ends."""
+        p, target = self.params, self.target
+        lo_t, lo_r, hi_t = self.lo_t, self.lo_r, self.first_hi
+        while True:
+            if hi_t in self.known:
+                hi_s, hi_r = self.known.pop(hi_t)
+            else:
+                hi_s = self.make(hi_t)
+                if self.match_va and p.cap_time_at_volume_surface and self.too_smooth.get(hi_t, False) \
+                        and self.too_smooth.get(lo_t) is False:  # (when even lo_t misses V/A, the check decides)
+                    res = self.capped(lo_t, hi_t)
+                    if isinstance(res, PolishResult):
+                        return res
+                    hi_t, hi_s, hi_r = res
+                    break
+                hi_r = self.measure(hi_s, hi_t)
+            if hi_r >= target - p.tolerance or hi_t >= p.max_time or self.evals >= p.max_evaluations:
+                break
+            lo_t, lo_r = hi_t, hi_r
+            if self.hopeless(hi_t, p.max_time):  # the final time lies beyond hi_t
+                res = self.abandon(hi_t, hi_s, hi_r)
+                if res is not None:
+                    return res
+            hi_t = min(4.0 * hi_t, p.max_time)
+        self.lo_t, self.lo_r, self.hi = lo_t, lo_r, (hi_t, hi_s, hi_r)
+        if hi_r < target - p.tolerance and hi_t >= p.max_time:
+            return self.unreached_nearest(f"target {self.col} {target:.4f} is above {hi_r:.4f} reached at diffusion time {hi_t} "
+                                          f"(gap {target - hi_r:+.4f})")
+        return None
+
+    def capped(self, lo_t: float, hi_t: float) -> PolishResult | tuple[float, Shape, float]:
+        """Smoothing to ``hi_t`` leaves too little area for any admissible gain to restore the V/A
+        target, and the V/A check would reject the clone: smooth only as far as V/A can still be
+        met (bisection on the cheap gain solve, no level set); (time, surface, roundness) there."""
+        hi_t, hi_s = self.polisher._largest_time_meeting_volume_surface(self.make, self.too_smooth, lo_t, hi_t)
+        self.capped_at.append(hi_t)
+        hi_r = self.measure(hi_s, hi_t)
+        if hi_r < self.target - self.params.tolerance:
+            return self.unreached_nearest(f"target {self.col} {self.target:.4f} is above {hi_r:.4f}, reached at diffusion time "
+                                          f"{hi_t:.4g}, beyond which the V/A target {self.target_va:.5g} cannot be met "
+                                          f"(gap {self.target - hi_r:+.4f})")
+        return hi_t, hi_s, hi_r
+
+    def refine(self) -> PolishResult | tuple:
+        """Illinois regula falsi on roundness(t) - target in the bracket, until the tolerance or
+        the evaluation budget; the best (gap, time, surface, roundness)."""
+        p, target = self.params, self.target
+        hi_t, hi_s, hi_r = self.hi
+        best = (abs(hi_r - target), hi_t, hi_s, hi_r)
+        search = Illinois(self.lo_t, self.lo_r, hi_t, hi_r, level=target)
+        while self.evals < p.max_evaluations and best[0] > p.tolerance:
+            if self.hopeless(search.lo, search.hi):  # the final time lies in [lo, hi] (roundness is monotone in t)
+                res = self.abandon(best[1], best[2], best[3])
+                if res is not None:
+                    return res
+                self.prune = False  # a grid artefact: finish as without pruning
+            t = search.next_x()
+            s = self.make(t)
+            r = self.measure(s, t)
+            if abs(r - target) < best[0]:
+                best = (abs(r - target), t, s, r)
+            search.update(t, r)
+        return best
+
+    def finish_search(self, gap: float, t: float, s: Shape, r: float) -> PolishResult:
+        """The nearest surface found (the least smoothed near one when the target was missed),
+        re-selected among the siblings for V/A and diameter when that is on."""
+        p, target, targets = self.params, self.target, self.targets
+        if gap > p.tolerance:
+            t, s, r = self.least_smoothed_nearest()
+            gap = abs(r - target)
+        # with match_va the V/A is met on the surface itself: no re-selection among siblings for it
+        if self.alts is not None and p.reselect and not self.match_va and (
+                "volume_surface_ratio" in targets or "equivalent_diameter" in targets):
+            skip_if = self.va_misses if self.va_tolerance is not None and "volume_surface_ratio" in targets else None
+            s, r, t, self.evals = self.polisher._reselect(self.alts, self.faces, t, s, r, targets, target, self.evals, skip_if=skip_if)
+            gap = abs(r - target)
+        reached = bool(gap <= p.tolerance)
+        msg = "" if reached else f"{self.col} {r:.4f} after {self.evals} evaluations, target {target:.4f} (gap {target - r:+.4f})"
+        return PolishResult(s, reached, self.evals, self.info(t, r), msg)

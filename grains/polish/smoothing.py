@@ -6,6 +6,8 @@ import numpy as np
 from shapeclone.geometry.inertia import batch_volume_area
 from shapeclone.geometry.laplacian import graph_laplacian, laplacian_eigenbasis  # noqa: F401 - graph_laplacian re-exported
 
+from .roots import Illinois
+
 
 def diffuse(vertices: np.ndarray, faces: np.ndarray, time: float) -> np.ndarray:
     """Vertex positions after Laplacian (heat) smoothing for diffusion ``time``:
@@ -146,7 +148,7 @@ def detail_gain_for_volume_surface(vertices: np.ndarray, base: np.ndarray, faces
     ``target``: (g, finished vertices, its V/A). Larger g means a rougher surface, hence more area
     for the volume and a lower V/A. A grid of gains is finished in one batch with the axes held
     (``finish(batch, approximate=True)``), the crossing of the target nearest g = 1 is bracketed
-    there, and the exact finish refines it by the Illinois regula falsi to ``rtol`` relative V/A.
+    there, and the exact finish refines it by the Illinois regula falsi (grains.polish.roots) to ``rtol`` relative V/A.
     When the target lies outside what the gains reach, the nearest end is returned (its V/A then
     misses the target; the quality control decides). The gains are limited to the run around
     g = 1 on the grid where no radius falls below ``min_radius_fraction`` of the base's; along
@@ -223,23 +225,10 @@ def detail_gain_for_volume_surface(vertices: np.ndarray, base: np.ndarray, faces
         else:
             hi_i += 1
             fhi = exact(float(gains[hi_i]))
-    lo, hi = np.log(gains[lo_i]), np.log(gains[hi_i])
-    side = 0
-    for _ in range(iterations):  # Illinois regula falsi in log gain
-        if best[0] <= rtol * target or np.sign(flo) == np.sign(fhi):
+    search = Illinois(np.log(gains[lo_i]), flo, np.log(gains[hi_i]), fhi)  # in log gain
+    for _ in range(iterations):
+        if best[0] <= rtol * target or not search.straddles:
             break
-        s = hi - fhi * (hi - lo) / (fhi - flo)
-        if not (min(lo, hi) < s < max(lo, hi)):
-            s = 0.5 * (lo + hi)
-        fs = exact(float(np.exp(s)))
-        if np.sign(fs) == np.sign(flo):
-            lo, flo = s, fs
-            if side == -1:
-                fhi *= 0.5
-            side = -1
-        else:
-            hi, fhi = s, fs
-            if side == 1:
-                flo *= 0.5
-            side = 1
+        s = search.next_x()
+        search.update(s, exact(float(np.exp(s))))
     return best[1], best[2], best[3]
