@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
 import numpy as np
@@ -118,6 +118,110 @@ class CloneRun:
         }
 
 
+@dataclass
+class Candidate:
+    """One attempt's clone: the shape, what the polisher measured and set, whether it reached its
+    target (and by how much it missed, ``gap``), the quality controls' verdicts, and ``excess``:
+    its worst failed check's error over that check's tolerance (nan when none failed)."""
+
+    shape: Shape
+    polish: dict[str, float] = field(default_factory=dict)
+    reached: bool = True
+    gap: float = float("nan")
+    verdicts: list = field(default_factory=list)
+    excess: float = float("nan")
+    kept_nearest: bool = False  # accepted as its target set's nearest rejected attempt
+
+
+class AttemptLog:
+    """The rejections of one clone's attempts: counted per check, one record per rejected attempt
+    (with the targets it was grown for)."""
+
+    def __init__(self, index: int) -> None:
+        self.index, self.t0 = index, time.perf_counter()
+        self.rejections: Counter[str] = Counter()
+        self.rejected: list[dict[str, Any]] = []
+        self.targets: dict[str, float] = {}
+        self.counted: list[str] = []  # the rejection reasons counted for the latest attempt
+
+    def reject(self, reason: str, attempt: int, also: Sequence[str] = ()) -> None:
+        self.counted[:] = [reason, *also]
+        for r in self.counted:
+            self.rejections[r] += 1
+        self.rejected.append({"clone": self.index, "attempt": attempt, "outcome": reason, **self.targets})
+
+    def unreject(self) -> None:
+        """The latest attempt's rejection is replaced by the accepted clone (kept from this
+        attempt or an earlier one of its target set): attempts - 1 rejections, as for any clone."""
+        for r in self.counted:
+            self.rejections[r] -= 1
+            if not self.rejections[r]:
+                del self.rejections[r]
+        self.rejected.pop()
+
+
+@dataclass
+class TargetSetPolicy:
+    """What follows a rejected attempt, within one target set of ``attempts_per_target`` attempts.
+
+    ``patience`` (clone.unreached_patience with require_polish_target): after that many polishes
+    that missed their target, accept the nearest of them that passed every check. ``keep_nearest``
+    (clone.exhausted_targets): at the set's last attempt, none having passed, accept its nearest
+    attempt (that kept polish miss first: it passed every check), never drop the target set. Why:
+    redrawing drops the targets the chain reaches least often, and they are not random (on 2000
+    synthetic parents with a 0.2 % convexity check, 5 % of the least convex quarter: the accepted
+    targets' convexity mean moved +0.014 %, half its band)."""
+
+    attempts_per_target: int = 1
+    patience: int = 0
+    keep_nearest: bool = False
+    kept: Candidate | None = None  # the nearest polish miss that passed every check (ranked by gap)
+    nearest: Candidate | None = None  # the attempt that missed its checks by the least (ranked by excess)
+    unreached_tries: int = 0
+
+    @classmethod
+    def from_settings(cls, settings: CloneSettings) -> "TargetSetPolicy":
+        return cls(settings.attempts_per_target, settings.unreached_patience if settings.require_polish_target else 0,
+                   settings.exhausted_targets == "keep_nearest")
+
+    def new_set(self, attempt: int) -> bool:
+        """True when ``attempt`` starts a new target set (its candidates forgotten)."""
+        if (attempt - 1) % self.attempts_per_target:
+            return False
+        self.kept, self.nearest, self.unreached_tries = None, None, 0
+        return True
+
+    def unreached(self, cand: Candidate, check: Callable[[Shape], list]) -> Candidate | None:
+        """A polish that missed its target: the kept miss to accept now, or None. ``check`` runs
+        the quality controls, only on a miss nearer than the kept one."""
+        if not self.patience:
+            return None
+        self.unreached_tries += 1
+        if self.kept is None or cand.gap < self.kept.gap:
+            verdicts = check(cand.shape)
+            if all(v.accepted for v in verdicts):
+                self.kept = replace(cand, verdicts=verdicts, reached=False)
+        if self.unreached_tries < self.patience or self.kept is None:
+            return None
+        return self.kept
+
+    def rejected(self, cand: Candidate, failed: Sequence) -> None:
+        """An attempt some check rejected (``failed``: those verdicts), remembered when nearest;
+        a check that does not report its excess (nan) never lets its clone be kept."""
+        if not self.keep_nearest:
+            return
+        worst = max(float(v.excess) if np.isfinite(v.excess) else np.inf for v in failed)
+        if np.isfinite(worst) and (self.nearest is None or worst < self.nearest.excess):
+            self.nearest = replace(cand, excess=worst, reached=bool(cand.reached))
+
+    def exhausted(self, attempt: int) -> Candidate | None:
+        """At the last attempt of a target set none of whose attempts passed: with keep_nearest,
+        its nearest candidate to accept (None otherwise)."""
+        if not self.keep_nearest or attempt % self.attempts_per_target != 0 or (self.kept is None and self.nearest is None):
+            return None
+        return self.kept if self.kept is not None else replace(self.nearest, kept_nearest=True)
+
+
 class Cloner:
     """The fitted chain sampler -> embryo -> polisher -> quality controls (+ descriptors).
 
@@ -153,124 +257,61 @@ class Cloner:
 
     # -- one clone ------------------------------------------------------------------------
     def clone_one(self, index: int, seed: np.random.SeedSequence) -> CloneOutcome:
+        """Clone ``index`` from its own seed: attempts (:meth:`_attempt`) until one is accepted, or
+        the target-set policy keeps a candidate, or ``max_attempts_per_clone`` is spent."""
         if not self.fitted:
             raise SamplingError("Cloner is not fitted: call .fit(parents) first")
-        t0 = time.perf_counter()
+        log = AttemptLog(index)
         rng = np.random.default_rng(seed)
-        rejections: Counter[str] = Counter()
-        rejected: list[dict[str, Any]] = []
-        targets: dict[str, float] = {}
-
-        counted: list[str] = []  # the rejection reasons counted for the latest attempt
-
-        def reject(reason: str, attempt: int, also: Sequence[str] = ()) -> None:
-            counted[:] = [reason, *also]
-            for r in counted:
-                rejections[r] += 1
-            rejected.append({"clone": index, "attempt": attempt, "outcome": reason, **targets})
-
-        def unreject() -> None:
-            """The latest attempt's rejection is replaced by the accepted clone (kept from this
-            attempt or an earlier one of its target set): attempts - 1 rejections, as for any clone."""
-            for r in counted:
-                rejections[r] -= 1
-                if not rejections[r]:
-                    del rejections[r]
-            rejected.pop()
-
-        apt = self.settings.attempts_per_target
-        patience = self.settings.unreached_patience if self.settings.require_polish_target else 0
-        keep_nearest = self.settings.exhausted_targets == "keep_nearest"
-        # candidates of this target set, each (rank, shape, polish, verdicts, reached, gap):
-        # with patience, the nearest unreached polish that passed every check (rank: its gap);
-        # with keep_nearest, the attempt that missed its checks by the least (rank: its worst
-        # check error over that check's tolerance)
-        kept: tuple | None = None
-        nearest: tuple | None = None
-        unreached_tries = 0
-
-        def exhausted(attempt: int) -> CloneOutcome | None:
-            """With keep_nearest, at the last attempt of a target set none of whose attempts passed:
-            its nearest attempt accepted (the patience's kept polish miss first: it passed every
-            check). Why: redrawing drops the targets the chain reaches least often, and they are
-            not random (on 2000 synthetic parents with a 0.2 % convexity check, 5 % of the least
-            convex quarter: the accepted targets' convexity mean moved +0.014 %, half its band)."""
-            if not keep_nearest or attempt % apt != 0 or (kept is None and nearest is None):
-                return None
-            unreject()
-            _, shape, polish, verdicts, reached, gap = kept or nearest
-            return self._accepted(index, seed, shape, targets, polish, verdicts, reached, gap, attempt, rejections,
-                                  rejected, t0, kept_nearest=kept is None)
-
+        policy = TargetSetPolicy.from_settings(self.settings)
         for attempt in range(1, self.settings.max_attempts_per_clone + 1):
             # new targets every ``attempts_per_target`` attempts: between draws a rejection only
             # replaces the shape, so the checks cannot favour targets that are easy to pass
-            if (attempt - 1) % apt == 0:
-                targets = {k: float(np.asarray(v).ravel()[0]) for k, v in self.sampler.sample(1, rng).items()}
-                kept, nearest, unreached_tries = None, None, 0
-            try:
-                # the clone's output grid from the start: the polisher measures on the grid the clone is measured on
-                shape = self.embryo.grow(targets, rng).on_grid(self.settings.levelset_resolution, self.settings.levelset_padding)
-                reached = True
-                polish: dict[str, float] = {}
-                gap = float("nan")
-                if self.polisher is not None:
-                    res = self.polisher.polish(shape, targets, rng)
-                    shape, reached, gap = res.shape, res.reached, res.gap
-                    polish = {k: float(v) for k, v in res.measured.items()}
-                    if not reached and self.settings.require_polish_target:
-                        # e.g. a raw clone already rounder than its target: keeping it would bias
-                        # the clones' roundness upwards; grow another one instead
-                        reject("polish target unreached", attempt)
-                        if not patience:
-                            if (out := exhausted(attempt)) is not None:
-                                return out
-                            continue
-                        # ... but drawing new targets after that drops the targets the embryo
-                        # cannot reach (elongated sharp ones) and biases the other columns: after
-                        # ``patience`` misses, keep the nearest of them that passed every check
-                        unreached_tries += 1
-                        if kept is None or gap < kept[0]:  # a miss no nearer than the kept one needs no checks
-                            verdicts = [qc.check(shape, targets, rng) for qc in self.quality_controls]
-                            if all(v.accepted for v in verdicts):
-                                kept = (gap, shape, polish, verdicts, False, gap)
-                        if unreached_tries < patience or kept is None:
-                            if (out := exhausted(attempt)) is not None:
-                                return out
-                            continue
-                        _, shape, polish, verdicts, _, gap = kept
-                        unreject()
-                        return self._accepted(index, seed, shape, targets, polish, verdicts, False, gap, attempt,
-                                              rejections, rejected, t0)
-            except ShapeError as exc:  # a degenerate embryo is a rejected candidate, not a crash
-                reject(f"invalid shape: {type(exc).__name__}", attempt)
-                if (out := exhausted(attempt)) is not None:
-                    return out
-                continue
-            verdicts = [qc.check(shape, targets, rng) for qc in self.quality_controls]
-            failed = [v for v in verdicts if not v.accepted]
-            if failed:
-                # the record names the first failed check; every failed check is counted
-                reject(failed[0].check, attempt, [v.check for v in failed[1:]])
-                if keep_nearest:
-                    # a check that does not report its excess (nan) never lets its clone be kept
-                    worst = max(float(v.excess) if np.isfinite(v.excess) else np.inf for v in failed)
-                    if np.isfinite(worst) and (nearest is None or worst < nearest[0]):
-                        nearest = (worst, shape, polish, verdicts, bool(reached), gap)
-                if (out := exhausted(attempt)) is not None:
-                    return out
-                continue
-            return self._accepted(index, seed, shape, targets, polish, verdicts, bool(reached), gap, attempt, rejections,
-                                  rejected, t0)
-        return CloneOutcome(index, None, self.settings.max_attempts_per_clone, dict(rejections), time.perf_counter() - t0,
-                            rejected=rejected)
+            if policy.new_set(attempt):
+                log.targets = {k: float(np.asarray(v).ravel()[0]) for k, v in self.sampler.sample(1, rng).items()}
+            chosen = self._attempt(attempt, log, policy, rng)
+            if chosen is None and (chosen := policy.exhausted(attempt)) is not None:
+                log.unreject()
+            if chosen is not None:
+                return self._accepted(index, seed, chosen, log, attempt)
+        return CloneOutcome(index, None, self.settings.max_attempts_per_clone, dict(log.rejections), time.perf_counter() - log.t0,
+                            rejected=log.rejected)
 
-    def _accepted(self, index: int, seed: np.random.SeedSequence, shape: Shape, targets: dict[str, float],
-                  polish: dict[str, float], verdicts: list, reached: bool, gap: float, attempt: int,
-                  rejections: Counter, rejected: list, t0: float, kept_nearest: bool = False) -> CloneOutcome:
-        """The accepted clone: its output level set and measured descriptors computed here (in the
-        worker), its record in ``shape.meta``."""
-        shape = shape.on_grid(self.settings.levelset_resolution, self.settings.levelset_padding)
+    def _attempt(self, attempt: int, log: "AttemptLog", policy: "TargetSetPolicy", rng: np.random.Generator) -> "Candidate | None":
+        """One attempt for ``log.targets``: grow -> polish -> quality controls. The candidate to
+        accept, or None (the rejection recorded in ``log``, the candidate offered to ``policy``)."""
+        targets = log.targets
+        try:
+            # the clone's output grid from the start: the polisher measures on the grid the clone is measured on
+            shape = self.embryo.grow(targets, rng).on_grid(self.settings.levelset_resolution, self.settings.levelset_padding)
+            cand = Candidate(shape)
+            if self.polisher is not None:
+                res = self.polisher.polish(shape, targets, rng)
+                cand = Candidate(res.shape, {k: float(v) for k, v in res.measured.items()}, res.reached, res.gap)
+                if not cand.reached and self.settings.require_polish_target:
+                    # e.g. a raw clone already rounder than its target: keeping it would bias the
+                    # clones' roundness upwards; grow another one instead (or keep a near miss: policy)
+                    log.reject("polish target unreached", attempt)
+                    kept = policy.unreached(cand, lambda s: [qc.check(s, targets, rng) for qc in self.quality_controls])
+                    if kept is not None:
+                        log.unreject()
+                    return kept
+        except ShapeError as exc:  # a degenerate embryo is a rejected candidate, not a crash
+            log.reject(f"invalid shape: {type(exc).__name__}", attempt)
+            return None
+        cand.verdicts = [qc.check(cand.shape, targets, rng) for qc in self.quality_controls]
+        failed = [v for v in cand.verdicts if not v.accepted]
+        if not failed:
+            return cand
+        # the record names the first failed check; every failed check is counted
+        log.reject(failed[0].check, attempt, [v.check for v in failed[1:]])
+        policy.rejected(cand, failed)
+        return None
+
+    def _accepted(self, index: int, seed: np.random.SeedSequence, cand: "Candidate", log: "AttemptLog", attempt: int) -> CloneOutcome:
+        """The accepted clone on the output grid, its descriptors measured here (in the worker),
+        its record in ``meta``."""
+        shape = cand.shape.on_grid(self.settings.levelset_resolution, self.settings.levelset_padding)
         shape.levelset  # noqa: B018 - compute the output level set now, in the worker
         measured: dict[str, float] = {}
         vectors: dict[str, np.ndarray] = {}
@@ -280,21 +321,22 @@ class Cloner:
             row = d.compute(shape)
             measured.update({c: float(row[c]) for c in d.columns})
             vectors.update({v: np.asarray(row[v]) for v in d.vectors})
+        reached = bool(cand.reached)
         shape = shape.with_meta(**{
             "id": f"clone-{index:06d}",
             "seed": {"entropy": seed.entropy, "spawn_key": list(seed.spawn_key)},
-            "targets": targets,
+            "targets": log.targets,
             "descriptors": measured,
             "vectors": vectors,
             "attempts": attempt,
-            "polish_reached": bool(reached),
-            "polish_gap": float(gap),
-            "polish": polish,  # what the polisher measured and set: e.g. roundness, diffusion_time, detail_gain
-            "checks": {v.check: v.measured | {"ref_" + k: r for k, r in v.reference.items()} for v in verdicts},
+            "polish_reached": reached,
+            "polish_gap": float(cand.gap),
+            "polish": cand.polish,  # what the polisher measured and set: e.g. roundness, diffusion_time, detail_gain
+            "checks": {v.check: v.measured | {"ref_" + k: r for k, r in v.reference.items()} for v in cand.verdicts},
             # kept at its target set's nearest rejected attempt (clone.exhausted_targets = 'keep_nearest')
-            "kept_nearest": bool(kept_nearest),
+            "kept_nearest": bool(cand.kept_nearest),
         })
-        return CloneOutcome(index, shape, attempt, dict(rejections), time.perf_counter() - t0, bool(reached), rejected)
+        return CloneOutcome(index, shape, attempt, dict(log.rejections), time.perf_counter() - log.t0, reached, log.rejected)
 
     def _batch(self, indices: Sequence[int], seeds: Sequence[np.random.SeedSequence]) -> list[CloneOutcome]:
         # One BLAS thread everywhere: multi-threaded BLAS reductions round differently from
