@@ -181,16 +181,8 @@ def detail_gain_for_volume_surface(vertices: np.ndarray, base: np.ndarray, faces
     # centre: along fixed rays a triangle's triple product det[p1, p2, p3] only scales by r1 r2 r3,
     # and the finish (rescale, stretch) is affine about the vertex mean (tested)
     one = int(np.flatnonzero(gains == 1.0)[0])
-    rb_pos = np.maximum(rb, 1e-9 * r.max())
-    shallowest = (grid_radii / rb_pos[None]).min(axis=1)
-    ok = shallowest >= min(min_radius_fraction, float(shallowest[one]))
-    first, last = one, one
-    while first > 0 and ok[first - 1]:
-        first -= 1
-    while last < len(gains) - 1 and ok[last + 1]:
-        last += 1
+    first, last = _admissible_run(grid_radii / np.maximum(rb, 1e-9 * r.max())[None], one, min_radius_fraction)
     gains, f = gains[first:last + 1], f[first:last + 1]
-    cross = np.nonzero(np.sign(f[:-1]) != np.sign(f[1:]))[0]
 
     best: list = [np.inf, 1.0, None, np.nan]  # |V/A - target|, gain, vertices, V/A of the best exact finish
 
@@ -202,15 +194,47 @@ def detail_gain_for_volume_surface(vertices: np.ndarray, base: np.ndarray, faces
             best[:] = [abs(va - target), g, x, va]
         return va - target
 
+    ends = _exact_bracket(gains, f, one - first, exact)
+    if ends is None:
+        return best[1], best[2], best[3]
+    lo_i, flo, hi_i, fhi = ends
+    search = Illinois(np.log(gains[lo_i]), flo, np.log(gains[hi_i]), fhi)  # in log gain
+    for _ in range(iterations):
+        if best[0] <= rtol * target or not search.straddles:
+            break
+        s = search.next_x()
+        search.update(s, exact(float(np.exp(s))))
+    return best[1], best[2], best[3]
+
+
+def _admissible_run(depth: np.ndarray, one: int, min_radius_fraction: float) -> tuple[int, int]:
+    """(first, last): the run of grid gains around g = 1 (index ``one``) where no node's radius
+    falls below ``min_radius_fraction`` of the base's (``depth``: radius over base radius, one
+    row per gain), or below its value at g = 1."""
+    shallowest = depth.min(axis=1)
+    ok = shallowest >= min(min_radius_fraction, float(shallowest[one]))
+    first, last = one, one
+    while first > 0 and ok[first - 1]:
+        first -= 1
+    while last < len(ok) - 1 and ok[last + 1]:
+        last += 1
+    return first, last
+
+
+def _exact_bracket(gains: np.ndarray, f: np.ndarray, one: int, exact) -> tuple[int, float, int, float] | None:
+    """(lo, f_lo, hi, f_hi): grid indices whose exact finishes (``exact(g)``: V/A - target)
+    straddle the target, from the batch's values ``f`` (the crossing nearest g = 1, index ``one``);
+    None when the target lies beyond what the gains reach."""
+    cross = np.nonzero(np.sign(f[:-1]) != np.sign(f[1:]))[0]
     if len(cross) == 0:  # unreachable on the batch: the end nearest the target...
-        j, k = int(np.argmin(np.abs(f))), one - first
+        j = int(np.argmin(np.abs(f)))
         fj = exact(float(gains[j]))
-        fk = exact(float(gains[k])) if j != k else fj
+        fk = exact(float(gains[one])) if j != one else fj
         if np.sign(fj) == np.sign(fk):
-            return best[1], best[2], best[3]
+            return None
         # ...unless the exact finish crosses between it and g = 1 (the batch held the axes fixed,
         # which at large gains can move V/A by a few percent): refine there
-        (lo_i, flo), (hi_i, fhi) = sorted([(j, fj), (k, fk)])
+        (lo_i, flo), (hi_i, fhi) = sorted([(j, fj), (one, fk)])
     else:
         i = int(cross[np.argmin(np.abs(np.log(gains[cross] * gains[cross + 1]) / 2))])
         lo_i, hi_i = i, i + 1
@@ -225,10 +249,4 @@ def detail_gain_for_volume_surface(vertices: np.ndarray, base: np.ndarray, faces
         else:
             hi_i += 1
             fhi = exact(float(gains[hi_i]))
-    search = Illinois(np.log(gains[lo_i]), flo, np.log(gains[hi_i]), fhi)  # in log gain
-    for _ in range(iterations):
-        if best[0] <= rtol * target or not search.straddles:
-            break
-        s = search.next_x()
-        search.update(s, exact(float(np.exp(s))))
-    return best[1], best[2], best[3]
+    return lo_i, flo, hi_i, fhi
