@@ -77,8 +77,8 @@ class Shape:
 
     def _derive(self, drop: Iterable[str] = (), **attributes: Any) -> "Shape":
         """A new shape of this class sharing this one's state and caches, less ``drop``, with ``attributes``."""
-        new = object.__new__(type(self))
-        new.__dict__.update({k: v for k, v in self.__dict__.items() if k not in set(drop)})
+        new, drop = object.__new__(type(self)), set(drop)
+        new.__dict__.update({k: v for k, v in self.__dict__.items() if k not in drop})
         new.__dict__.update(attributes)
         return new
 
@@ -238,7 +238,7 @@ class Shape:
         res = resolution or self.levelset_resolution
         pad = self.levelset_padding if padding is None else padding
         ls = mesh_to_levelset(self.mesh, res, pad, spacing=spacing, method=method)
-        return Shape(mesh=self.mesh, levelset=ls, meta=self.meta, levelset_resolution=res, levelset_padding=pad, validate=False)
+        return self._derive(levelset=ls, levelset_resolution=int(res), levelset_padding=int(pad))
 
     def on_grid(self, resolution: int, padding: int) -> "Shape":
         """This shape with its level set derived on first use at ``resolution``³ with ``padding``
