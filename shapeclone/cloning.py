@@ -180,7 +180,7 @@ class TargetSetPolicy:
     unreached_tries: int = 0
 
     @classmethod
-    def from_settings(cls, settings: CloneSettings) -> "TargetSetPolicy":
+    def from_settings(cls, settings: CloneSettings) -> TargetSetPolicy:
         return cls(settings.attempts_per_target, settings.unreached_patience if settings.require_polish_target else 0,
                    settings.exhausted_targets == "keep_nearest")
 
@@ -277,7 +277,7 @@ class Cloner:
         return CloneOutcome(index, None, self.settings.max_attempts_per_clone, dict(log.rejections), time.perf_counter() - log.t0,
                             rejected=log.rejected)
 
-    def _attempt(self, attempt: int, log: "AttemptLog", policy: "TargetSetPolicy", rng: np.random.Generator) -> "Candidate | None":
+    def _attempt(self, attempt: int, log: AttemptLog, policy: TargetSetPolicy, rng: np.random.Generator) -> Candidate | None:
         """One attempt for ``log.targets``: grow -> polish -> quality controls. The candidate to
         accept, or None (the rejection recorded in ``log``, the candidate offered to ``policy``)."""
         targets = log.targets
@@ -308,7 +308,7 @@ class Cloner:
         policy.rejected(cand, failed)
         return None
 
-    def _accepted(self, index: int, seed: np.random.SeedSequence, cand: "Candidate", log: "AttemptLog", attempt: int) -> CloneOutcome:
+    def _accepted(self, index: int, seed: np.random.SeedSequence, cand: Candidate, log: AttemptLog, attempt: int) -> CloneOutcome:
         """The accepted clone on the output grid, its descriptors measured here (in the worker),
         its record in ``meta``."""
         shape = cand.shape.on_grid(self.settings.levelset_resolution, self.settings.levelset_padding)
@@ -322,20 +322,20 @@ class Cloner:
             measured.update({c: float(row[c]) for c in d.columns})
             vectors.update({v: np.asarray(row[v]) for v in d.vectors})
         reached = bool(cand.reached)
-        shape = shape.with_meta(**{
-            "id": f"clone-{index:06d}",
-            "seed": {"entropy": seed.entropy, "spawn_key": list(seed.spawn_key)},
-            "targets": log.targets,
-            "descriptors": measured,
-            "vectors": vectors,
-            "attempts": attempt,
-            "polish_reached": reached,
-            "polish_gap": float(cand.gap),
-            "polish": cand.polish,  # what the polisher measured and set: e.g. roundness, diffusion_time, detail_gain
-            "checks": {v.check: v.measured | {"ref_" + k: r for k, r in v.reference.items()} for v in cand.verdicts},
+        shape = shape.with_meta(
+            id=f"clone-{index:06d}",
+            seed={"entropy": seed.entropy, "spawn_key": list(seed.spawn_key)},
+            targets=log.targets,
+            descriptors=measured,
+            vectors=vectors,
+            attempts=attempt,
+            polish_reached=reached,
+            polish_gap=float(cand.gap),
+            polish=cand.polish,  # what the polisher measured and set: e.g. roundness, diffusion_time, detail_gain
+            checks={v.check: v.measured | {"ref_" + k: r for k, r in v.reference.items()} for v in cand.verdicts},
             # kept at its target set's nearest rejected attempt (clone.exhausted_targets = 'keep_nearest')
-            "kept_nearest": bool(cand.kept_nearest),
-        })
+            kept_nearest=bool(cand.kept_nearest),
+        )
         return CloneOutcome(index, shape, attempt, dict(log.rejections), time.perf_counter() - log.t0, reached, log.rejected)
 
     def _batch(self, indices: Sequence[int], seeds: Sequence[np.random.SeedSequence]) -> list[CloneOutcome]:

@@ -2,10 +2,11 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterable, Mapping
 from functools import cached_property
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 import numpy as np
 import trimesh
@@ -75,14 +76,14 @@ class Shape:
         if "mesh" in state:
             freeze_mesh(state["mesh"])
 
-    def _derive(self, drop: Iterable[str] = (), **attributes: Any) -> "Shape":
+    def _derive(self, drop: Iterable[str] = (), **attributes: Any) -> Shape:
         """A new shape of this class sharing this one's state and caches, less ``drop``, with ``attributes``."""
         new, drop = object.__new__(type(self)), set(drop)
         new.__dict__.update({k: v for k, v in self.__dict__.items() if k not in drop})
         new.__dict__.update(attributes)
         return new
 
-    def with_meta(self, **fields: Any) -> "Shape":
+    def with_meta(self, **fields: Any) -> Shape:
         """A new shape with ``fields`` merged into ``meta``, sharing the mesh, the level set and
         every cached derived quantity."""
         return self._derive(meta=frozen_meta({**self.meta, **fields}))
@@ -240,7 +241,7 @@ class Shape:
         ls = mesh_to_levelset(self.mesh, res, pad, spacing=spacing, method=method)
         return self._derive(levelset=ls, levelset_resolution=int(res), levelset_padding=int(pad))
 
-    def on_grid(self, resolution: int, padding: int) -> "Shape":
+    def on_grid(self, resolution: int, padding: int) -> Shape:
         """This shape with its level set derived on first use at ``resolution``³ with ``padding``
         cells, by this class's rule (a subclass may use a faster kernel), sharing the mesh and its
         derived quantities; ``self`` when that is the grid it already has or will derive."""

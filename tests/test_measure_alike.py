@@ -43,7 +43,7 @@ def small_chain(snow):
 @pytest.mark.parametrize("resolution", [30, 45, 60])
 def test_clones_store_and_are_measured_on_the_grid_parents_are_measured_on(small_chain, resolution, tmp_path):
     from shapeclone import config
-    from shapeclone.cloning import CloneSettings, Cloner
+    from shapeclone.cloning import Cloner, CloneSettings
     from shapeclone.io.store import StoreWriter, read_shapes
 
     run, parents = small_chain

@@ -1,7 +1,7 @@
 """The Illinois variant of regula falsi: the one root finder of the polish (diffusion time, detail gain)."""
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
