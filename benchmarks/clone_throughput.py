@@ -56,7 +56,7 @@ def stage_breakdown(cl: Cloner, n_accept: int, seed: int) -> dict[str, float]:
         if ok:
             accepted += 1
             t5 = time.perf_counter()
-            shape = shape.with_levelset(resolution=s.levelset_resolution, padding=s.levelset_padding)
+            shape = shape.on_grid(s.levelset_resolution, s.levelset_padding)  # the clone loop's own grid step
             shape.levelset  # noqa: B018
             t6 = time.perf_counter()
             for d in cl.descriptors:

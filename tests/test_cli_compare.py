@@ -32,8 +32,8 @@ def test_compare_store_with_sand_atlas_table(tmp_path, shared_data):
     path = tmp_path / "s.h5"
     with StoreWriter(path) as w:
         for i in range(5):
-            s = Shape(mesh=trimesh.creation.icosphere(3, 1.0 + 0.1 * i), levelset_resolution=16)
-            s.meta.update({"id": f"s{i}", "descriptors": {"sphericity": 0.99 - 0.01 * i, "convexity": 0.98}})
+            s = Shape(mesh=trimesh.creation.icosphere(3, 1.0 + 0.1 * i), levelset_resolution=16,
+                      meta={"id": f"s{i}", "descriptors": {"sphericity": 0.99 - 0.01 * i, "convexity": 0.98}})
             w.append(s)
     out = tmp_path / "cmp"
     assert main(["compare", str(shared_data / "sand-atlas" / "hostun-0000005.csv"), str(path), "-o", str(out)]) == 0
@@ -87,10 +87,9 @@ def test_compare_of_stores_prints_their_length_unit(tmp_path):
         path = tmp_path / f"{name}.h5"
         with StoreWriter(path, length_unit="mm", attrs={"units": {"equivalent_diameter": "L", "volume": "L^3"}}) as w:
             for i in range(6):
-                s = Shape(mesh=trimesh.creation.icosphere(2, 1.0 + 0.1 * i + 0.05 * k), levelset_resolution=12)
                 d = 2.0 + 0.2 * i + 0.1 * k
-                s.meta.update({"id": f"s{i}", "descriptors": {"equivalent_diameter": d, "volume": np.pi / 6 * d ** 3}})
-                w.append(s)
+                meta = {"id": f"s{i}", "descriptors": {"equivalent_diameter": d, "volume": np.pi / 6 * d ** 3}}
+                w.append(Shape(mesh=trimesh.creation.icosphere(2, 1.0 + 0.1 * i + 0.05 * k), levelset_resolution=12, meta=meta))
         paths.append(str(path))
     assert main(["compare", *paths, "-o", str(tmp_path / "cmp")]) == 0
     data = json.loads((tmp_path / "cmp" / "comparison.json").read_text())
