@@ -333,7 +333,7 @@ def test_compiled_inscribed_climb_equals_the_cKDTree_climb(shared_data):
 def test_star_shapedness_from_inward_faces_equals_casting_every_triangle(shared_data):
     """A ray from inside crosses 1 + 2 × (inward-facing triangles hit) times, so casting the rays
     against the inward-facing triangles alone gives exactly the fraction of rays that cross the
-    whole mesh once (open3d on every triangle): on the slotted slab, on the real grains (about a
+    whole mesh once (every triangle cast): on the slotted slab, on the real grains (about a
     third of them not star-shaped at 45³) at native resolution and at 45³."""
     from grains.descriptors.rays import fibonacci_directions
     from grains.descriptors.star import star_shapedness
@@ -350,10 +350,10 @@ def test_star_shapedness_from_inward_faces_equals_casting_every_triangle(shared_
     assert min(values) < 0.95 and sum(v < 1 for v in values) >= 5  # the equality is tested on non-star shapes
 
 
-def test_centroid_outside_gives_star_shapedness_zero_and_one_ray_counts_match_open3d():
+def test_centroid_outside_gives_star_shapedness_zero_and_one_ray_counts_match_the_whole_mesh_count():
     """A thin spherical shell's centroid lies in its hollow: no ray leaves the solid exactly once
     (each crosses the inner and the outer wall), so star-shapedness is 0; and the compiled
-    one-ray crossing count equals open3d's on random rays through the slotted slab."""
+    one-ray crossing count equals the whole-mesh count on random rays through the slotted slab."""
     from grains.descriptors.rays import count_crossings
     from grains.descriptors.star import crossings_along, star_shapedness
 

@@ -1,5 +1,5 @@
 """Embryo: an all-identical ellipsoid population is cloned back exactly, seeds reproduce, the fast
-level-set kernel agrees with open3d's exact signed distance."""
+level-set kernel agrees with the exact signed distance."""
 from __future__ import annotations
 
 import numpy as np
@@ -13,8 +13,6 @@ from shapeclone.errors import ConfigError, InputError
 from shapeclone.geometry.levelset import mesh_to_levelset
 from shapeclone.geometry.sphere_mesh import sphere_mesh
 from shapeclone.population import DNA, Population
-
-pytest.importorskip("open3d")
 
 AXES = np.array([12.0, 8.0, 5.0])  # full principal lengths a, b, c
 
@@ -88,7 +86,7 @@ def test_node_correlations_of_a_smooth_field_are_high():
     assert np.median(w) > 0.95
 
 
-def test_fast_levelset_matches_open3d():
+def test_fast_levelset_matches_the_exact_field():
     emb = SphericalMeshEmbryo().fit(ellipsoid_parents(40, noise=0.06, seed=4))
     shape = emb.grow({"a": 20.0, "b": 14.0, "c": 9.0}, np.random.default_rng(5))
     ref = mesh_to_levelset(shape.mesh, 45, 2)

@@ -17,8 +17,6 @@ from shapeclone.geometry.sphere_mesh import sphere_mesh
 from shapeclone.population import DNA, Population
 from test_embryo import ellipsoid_parents
 
-pytest.importorskip("open3d")
-
 
 @pytest.fixture(scope="module")
 def rough_clone():
@@ -378,10 +376,9 @@ def test_inward_facing_triangles_count_folds():
 def test_detail_gain_does_not_fold_the_surface(rough_clone):
     """A V/A target far below the clone's needs the largest gain: applied along each vertex's ray
     (not to the vertex positions, which folded the surface: 186 triangles facing the centre here
-    at gain 3) the clone stays star-shaped (no self-intersection, open3d) and misses V/A, which
+    at gain 3) the clone stays star-shaped (every ray from its centroid crosses the surface once: no fold) and misses V/A, which
     the quality control then rejects; a tight min_radius_fraction stops the gain earlier."""
-    import open3d as o3d
-
+    from grains.descriptors.rays import count_crossings, fibonacci_directions
     from grains.polish.smoothing import inward_facing_counts
 
     t = {"roundness": measured_roundness(rough_clone) + 0.03, "volume_surface_ratio": 0.8 * volume_surface_ratio(rough_clone)}
@@ -390,8 +387,7 @@ def test_detail_gain_does_not_fold_the_surface(rough_clone):
     res = LaplacianPolisher(cap_time_at_volume_surface=False).polish(rough_clone, t, np.random.default_rng(0))
     v, f = np.asarray(res.shape.mesh.vertices), np.asarray(res.shape.mesh.faces)
     assert inward_facing_counts(v[None], f)[0] == 0
-    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v), o3d.utility.Vector3iVector(f.astype(np.int32)))
-    assert not m.is_self_intersecting()
+    assert np.all(count_crossings(res.shape.mesh, res.shape.centroid, fibonacci_directions(4000)) == 1)
     assert res.measured["detail_gain"] == pytest.approx(3.0)
     assert volume_surface_ratio(res.shape) > 1.01 * t["volume_surface_ratio"]
     tight = LaplacianPolisher(min_radius_fraction=0.95, cap_time_at_volume_surface=False).polish(rough_clone, t,

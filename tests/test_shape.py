@@ -138,7 +138,7 @@ def test_population_on_grid_keeps_meta_and_mesh():
 
 @pytest.mark.parametrize("make", [SPHERE[0], ELLIPSOID[0], CUBE[0]], ids=["sphere", "ellipsoid", "cube"])
 def test_banded_levelset_matches_the_exact_one(make):
-    """The default banded kernel against open3d's exact field on every grid point."""
+    """The default banded kernel against the exact field on every grid point."""
     mesh = make()
     exact = mesh_to_levelset(mesh, 32, 2, method="exact")
     banded = mesh_to_levelset(mesh, 32, 2, method="banded")
@@ -184,15 +184,12 @@ def test_mesh_integrals_equal_trimesh_mass_properties(make):
         np.testing.assert_allclose(got.centroid, (50.0, -20.0, 7.0), atol=1e-9)
 
 
-def test_scanline_occupancy_equals_open3d_per_point_parity():
-    """Ray parity along the grid's z lines gives open3d's per-point compute_occupancy on every
-    node of meshes in general position (a rotated, offset ellipsoid and capsule, a slotted
-    non-convex slab); on an axis-aligned icosphere, whose pole vertex the centre line hits, the
-    suspect lines fall back to the per-point rays (no node differs off the surface), as do the lines
-    lying in an axis-aligned box's faces."""
-    import open3d as o3d
-
-    from shapeclone.geometry.levelset import fit_grid, grid_points, scanline_occupancy
+def test_scanline_occupancy_equals_trimesh_contains():
+    """Ray parity along the grid's z lines gives trimesh's per-point ``contains`` on every node off
+    the surface of meshes in general position (a rotated, offset ellipsoid and capsule); on an
+    axis-aligned icosphere, whose pole vertex the centre line hits, the suspect lines take the
+    parity along x or y or the winding number, as do the lines lying in an axis-aligned box's faces."""
+    from shapeclone.geometry.levelset import banded_signed_distance, fit_grid, grid_points, scanline_occupancy
 
     R = np.eye(4)
     R[:3, :3] = Rotation.from_euler("xyz", [0.3, 0.9, -0.4]).as_matrix()
@@ -202,12 +199,9 @@ def test_scanline_occupancy_equals_open3d_per_point_parity():
               trimesh.creation.box((2.0, 2.0, 2.0))]  # grid lines lie in its faces, seen edge-on
     for mesh in meshes:
         origin, spacing, shape = fit_grid(mesh.bounds, 37, 2)
-        scene = o3d.t.geometry.RaycastingScene()
-        scene.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)), o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)))
-        pts = grid_points(origin, spacing, shape).astype(np.float32)
-        reference = scene.compute_occupancy(o3d.core.Tensor(pts)).numpy().reshape(shape).astype(bool)
+        reference = mesh.contains(grid_points(origin, spacing, shape)).reshape(shape)
         got = scanline_occupancy(mesh.vertices, mesh.faces, origin, spacing, shape)
-        off_surface = (scene.compute_distance(o3d.core.Tensor(pts)).numpy() > 1e-3 * spacing).reshape(shape)
+        off_surface = np.abs(banded_signed_distance(mesh.vertices, mesh.faces, origin, spacing, shape)) > 1e-3 * spacing
         assert np.array_equal(got[off_surface], reference[off_surface])
         assert 0.05 < got.mean() < 0.7  # the box fills 65 % of its grid
 
@@ -276,24 +270,18 @@ def test_band_extension_distances_equal_scipys_feature_transform():
 
 def test_banded_distance_on_a_grid_that_cuts_the_mesh():
     """A grid holding only part of the shape (a user-given origin and size): crossings below the
-    grid still set the parity and triangles outside it still give the band, so the sign equals
-    open3d's per-point parity and the band its exact distances."""
-    import open3d as o3d
-
+    grid still set the parity and triangles outside it still give the band, so the sign and the
+    band's distances are trimesh's exact signed distance."""
     from shapeclone.geometry.levelset import banded_signed_distance, grid_points
 
     R = np.eye(4)
     R[:3, :3] = Rotation.from_euler("xyz", [0.2, -0.5, 0.9]).as_matrix()
-    mesh = trimesh.creation.icosphere(4, 1.0).apply_scale([1.4, 1.0, 0.8]).apply_transform(R)
+    mesh = trimesh.creation.icosphere(3, 1.0).apply_scale([1.4, 1.0, 0.8]).apply_transform(R)
     origin, spacing, shape = np.array([-0.3, -1.3, -0.2]), 0.05, (30, 40, 30)  # z from -0.2: the lower part is cut off
     phi = banded_signed_distance(mesh.vertices, mesh.faces, origin, spacing, shape)
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)), o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)))
-    pts = grid_points(origin, spacing, shape).astype(np.float32)
-    inside = scene.compute_occupancy(o3d.core.Tensor(pts)).numpy().reshape(shape).astype(bool)
-    dist = scene.compute_distance(o3d.core.Tensor(pts)).numpy().reshape(shape)
-    off = dist > 1e-3 * spacing
-    assert np.array_equal((phi < 0)[off], inside[off])
-    near = dist < 1.5 * spacing
-    assert np.abs(np.abs(phi[near]) - dist[near]).max() < 1e-3 * spacing
-    assert 0.2 < inside.mean() < 0.8  # the grid really cuts the shape
+    ref = -trimesh.proximity.signed_distance(mesh, grid_points(origin, spacing, shape)).reshape(shape)
+    off = np.abs(ref) > 1e-3 * spacing
+    assert np.array_equal((phi < 0)[off], (ref < 0)[off])
+    near = np.abs(ref) < 1.5 * spacing
+    assert np.abs(phi[near] - ref[near]).max() < 1e-5 * spacing
+    assert 0.2 < (ref < 0).mean() < 0.8  # the grid really cuts the shape

@@ -5,14 +5,15 @@ grid point (i, j, k) sits at ``origin + spacing * (i, j, k)``; the spacing is is
 """
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
-from scipy import ndimage
 
 from ..errors import ShapeError
+
+if TYPE_CHECKING:
+    import trimesh
 
 
 @dataclass(frozen=True)
@@ -86,129 +87,59 @@ def fit_grid(bounds: np.ndarray, resolution: int = 45, padding: int = 2) -> tupl
     return origin, spacing, (resolution, resolution, resolution)
 
 
-def open3d_or_none():
-    """The open3d module, or None where it cannot be imported (it needs libusb-1.0)."""
-    try:
-        import open3d  # noqa: F401
-        return open3d
-    except Exception:  # ImportError, or OSError for a missing libusb
-        return None
-
-
-def open3d_scene(vertices: np.ndarray, faces: np.ndarray):
-    """An open3d RaycastingScene holding the mesh (needs open3d: a clear error without it)."""
-    o3d = open3d_or_none()
-    if o3d is None:
-        raise ShapeError("this level-set path needs open3d (pip install open3d; apt-get install libusb-1.0-0)")
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, np.float32)), o3d.core.Tensor(np.asarray(faces, np.uint32)))
-    return scene
-
-
 def scanline_occupancy(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, spacing: float,
-                       shape: tuple[int, int, int], scene=None) -> np.ndarray:
+                       shape: tuple[int, int, int]) -> np.ndarray:
     """Inside mask of a closed mesh on the grid, by ray parity along each z line of the grid: every
     triangle's xy projection lists the lines through it, each crossing flips the parity of the
     nodes above it (compiled: ``_compiled.scanline_parity``).
 
-    Why: open3d's ``compute_occupancy`` casts one ray per grid point, 91 125 rays for a 45³ grid
-    (~10 ms); the 2 025 lines give the same parity (a closed surface is crossed an even number of
-    times along a whole line, so the crossings below a point have the parity of those above) for
-    ~0.3 ms (open3d's ``list_intersections`` on the lines took ~1.2 ms on both cores). A line that
-    may have grazed an edge or a vertex (within 1e-7 spacings of one in projection, through a
-    triangle seen edge-on, or an odd crossing count) falls back to ``compute_occupancy`` for its
-    points (``scene``: an open3d RaycastingScene of the mesh, built here when needed). Tested equal
-    to ``compute_occupancy`` in tests/test_shape.py.
+    Why: one ray per grid point costs 91 125 rays for a 45³ grid; the 2 025 lines give the same
+    parity (a closed surface is crossed an even number of times along a whole line, so the
+    crossings below a point have the parity of those above). A line that may have grazed an edge
+    or a vertex (within 1e-7 spacings of one in projection, through a triangle seen edge-on, or an
+    odd crossing count) takes the parity along x or y instead, and where those graze too, each
+    point's generalized winding number (``distance.grid_occupancy``). Tested against trimesh's
+    ``contains`` in tests/test_shape.py.
     """
-    from ._compiled import scanline_parity  # numba, imported on first use
+    from .distance import grid_occupancy  # numba, imported on first use
 
-    nx, ny, nz = (int(n) for n in shape)
-    inside, suspect = scanline_parity(np.ascontiguousarray(vertices, dtype=float), np.ascontiguousarray(faces, dtype=np.int64),
-                                      np.asarray(origin, float), float(spacing), nx, ny, nz)
-    if suspect.any():
-        import open3d as o3d
-
-        scene = open3d_scene(vertices, faces) if scene is None else scene
-        ii, jj = np.nonzero(suspect)
-        k = np.arange(nz)
-        pts = np.column_stack([np.repeat(origin[0] + spacing * ii, nz), np.repeat(origin[1] + spacing * jj, nz),
-                               np.tile(origin[2] + spacing * k, len(ii))]).astype(np.float32)
-        inside[ii, jj] = scene.compute_occupancy(o3d.core.Tensor(pts)).numpy().reshape(len(ii), nz).astype(bool)
-    return inside
+    return grid_occupancy(vertices, faces, origin, spacing, shape)
 
 
 def banded_signed_distance(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, spacing: float,
-                           shape: tuple[int, int, int], band: float = 2.0) -> np.ndarray:
-    """Signed distance (negative inside) of a closed mesh on the grid ``origin + spacing*(i,j,k)``:
-    exact within ``band`` spacings of the surface, cheap and |grad phi| = 1 beyond.
+                           shape: tuple[int, int, int], band: float = 2.0, exact: bool = False) -> np.ndarray:
+    """Signed distance (negative inside, float64) of a closed mesh on the grid ``origin + spacing*(i,j,k)``:
+    exact within ``band`` spacings of the surface; beyond, exact with ``exact``, else cheap with |grad phi| = 1.
 
-    Why: open3d's exact signed distance on every grid point costs 80-180 ms per 45³ grid on one
-    core, but only points near the zero level need the exact value (marching cubes and DEM
-    contacts live there); the rest needs the right sign and a unit-gradient field. So:
-    1. sign, exact: ray parity along the grid's z lines (:func:`scanline_occupancy`);
+    Why: only points near the zero level need the exact value (marching cubes and DEM contacts
+    live there); the rest needs the right sign and a unit-gradient field. So:
+    1. sign, exact: ray parity along the grid's lines (:func:`scanline_occupancy`); a node on the
+       surface takes its winding number's answer;
     2. band and its distances, exact: every triangle visits the grid points of its bounding box
-       grown by ``band`` spacings (compiled, ``_compiled.narrow_band_sq_distances``; tested
-       equal to open3d's ``compute_distance``), so the band is every grid point within ``band``
-       spacings of the surface, sub-voxel spikes included; ``band`` >= 1 puts both ends of every
-       grid edge that crosses the surface in it;
+       grown by ``band`` spacings (compiled, ``_compiled.narrow_band_sq_distances``), so the band
+       is every grid point within ``band`` spacings of the surface, sub-voxel spikes included;
+       ``band`` >= 1 puts both ends of every grid edge that crosses the surface in it;
     3. beyond: |phi(nearest band point)| + distance to it (the band's exact Euclidean feature
        transform, compiled: ``_compiled.extend_beyond_band``), an upper bound of the true
-       distance, exact along straight normals.
-    Measured: exact wherever |phi| < one spacing (all marching cubes reads), at most one spacing
-    too large further out (deep inside a sphere, diagonally off a cube's edges).
-    Tested against the exact field in tests/test_shape.py.
+       distance, exact along straight normals, at most one spacing too large (deep inside a
+       sphere, diagonally off a cube's edges); with ``exact``, that bound starts a nearest-triangle
+       query in a bounding-volume hierarchy (``distance.exact_beyond_band``).
+    Tested against trimesh's exact ``proximity.signed_distance`` in tests/test_distance.py.
     """
     if not band >= 1.0:
         raise ValueError(f"band must be >= 1 spacing (both ends of a grid edge crossing the surface lie within one), got {band}")
-    inside = scanline_occupancy(vertices, faces, np.asarray(origin, float), spacing, shape)
-    if not inside.any() or inside.all():
-        import open3d as o3d
+    from .distance import signed_distance  # numba, imported on first use
 
-        scene = open3d_scene(vertices, faces)
-        pts = grid_points(np.asarray(origin, float), spacing, shape).astype(np.float32)
-        d = scene.compute_distance(o3d.core.Tensor(pts)).numpy().reshape(shape)
-        return np.where(inside, -d, d)
-    # exact distances on the band: every triangle visits the grid points of its box grown by the
-    # band (compiled; ~2.4 ms per 45³ clone grid where open3d's compute_distance on the band
-    # took ~12 ms, and no seeding or dilation is needed: a node next to a sign change lies within
-    # one spacing of the surface, and sub-voxel spikes are reached by their own triangles)
-    from ._compiled import extend_beyond_band, narrow_band_sq_distances  # numba, imported on first use
-
-    radius = float(band) * spacing
-    d2 = narrow_band_sq_distances(np.ascontiguousarray(vertices, dtype=float), np.ascontiguousarray(faces, dtype=np.int64),
-                                  np.asarray(origin, float), float(spacing), int(shape[0]), int(shape[1]), int(shape[2]), radius)
-    in_band = d2 <= radius * radius
-    d = np.sqrt(d2[in_band])
-    # a node on the surface (a grid line lying in a flat face) has no parity of its own: take the
-    # per-point ray's answer, as the exact kernel's sign does. Any other node's crossing lies at
-    # least its distance away along its line, so the float64 parity is exact down to ~1e-7
-    # spacings (a 1e-3 threshold sent ~5 band nodes of almost every clone grid to open3d)
-    on_surface = d < 1e-7 * spacing
-    if on_surface.any():
-        flat = np.flatnonzero(in_band.ravel())[on_surface]
-        ijk = np.column_stack(np.unravel_index(flat, shape))
-        pts = (np.asarray(origin, float) + spacing * ijk).astype(np.float32)
-        import open3d as o3d
-
-        np.put(inside, flat, open3d_scene(vertices, faces).compute_occupancy(o3d.core.Tensor(pts)).numpy().astype(bool))
-    phi = np.where(inside, -1.0, 1.0)  # the sign everywhere, the distance in the band
-    phi[in_band] *= d
-    if not in_band.all():
-        # beyond the band: the exact Euclidean feature transform of the band (compiled; scipy's
-        # distance_transform_edt with indices gives the same distances in ~2.5x the time)
-        phi = extend_beyond_band(phi, in_band, float(spacing))
-    return phi
+    return signed_distance(vertices, faces, origin, spacing, shape, band=band, exact=exact)
 
 
-def mesh_to_levelset(mesh: trimesh.Trimesh, resolution: int = 45, padding: int = 2, spacing: float | None = None,
+def mesh_to_levelset(mesh: "trimesh.Trimesh", resolution: int = 45, padding: int = 2, spacing: float | None = None,
                      method: str = "exact") -> LevelSet:
     """Signed distance of a closed mesh on a grid (cubic ``resolution``³ fitted to the mesh, or
-    the given ``spacing``).
+    the given ``spacing``), by :func:`banded_signed_distance`.
 
-    ``method="banded"``: :func:`banded_signed_distance`, exact within two spacings of
-    the surface, 4x faster. ``method="exact"`` (default): open3d's RaycastingScene on every point (exact
-    point-triangle distance, sign by ray parity). Without open3d both fall back to trimesh's
-    proximity queries (exact, much slower).
+    ``method="exact"`` (default): exact on every grid point. ``method="banded"``: exact within
+    two spacings of the surface, an upper bound beyond (several times faster).
     """
     if method not in ("banded", "exact"):
         raise ValueError(f"method must be 'banded' or 'exact', got {method!r}")
@@ -219,22 +150,13 @@ def mesh_to_levelset(mesh: trimesh.Trimesh, resolution: int = 45, padding: int =
         n = np.ceil((hi - lo) / spacing).astype(int) + 1 + 2 * padding
         origin = 0.5 * (lo + hi) - spacing * (n - 1) / 2.0
         shape = tuple(int(x) for x in n)
-    o3d = open3d_or_none()
-    if o3d is not None and method == "banded":
-        sd = banded_signed_distance(mesh.vertices, mesh.faces, origin, spacing, shape)
-        return LevelSet(sd.astype(np.float32), origin, spacing)
-    pts = grid_points(origin, spacing, shape)
-    if o3d is not None:
-        scene = open3d_scene(mesh.vertices, mesh.faces)
-        sd = scene.compute_signed_distance(o3d.core.Tensor(pts.astype(np.float32)), nsamples=3).numpy()
-    else:
-        warnings.warn("open3d is not importable; falling back to trimesh's slow signed distance", RuntimeWarning, stacklevel=2)
-        sd = -trimesh.proximity.signed_distance(mesh, pts)  # trimesh: positive inside
-    return LevelSet(sd.reshape(shape).astype(np.float32), origin, spacing)
+    sd = banded_signed_distance(mesh.vertices, mesh.faces, origin, spacing, shape, exact=method == "exact")
+    return LevelSet(sd.astype(np.float32), origin, spacing)
 
 
-def levelset_to_mesh(ls: LevelSet, level: float = 0.0) -> trimesh.Trimesh:
+def levelset_to_mesh(ls: LevelSet, level: float = 0.0) -> "trimesh.Trimesh":
     """Marching cubes (scikit-image, Lewiner) of the zero level; outward-facing triangles."""
+    import trimesh
     from skimage.measure import marching_cubes
 
     v = ls.values
@@ -267,6 +189,8 @@ def occupancy_to_levelset(mask: np.ndarray, spacing: float = 1.0, origin=(0.0, 0
     The zero level lies half way between inside and outside voxel centres. ``smooth_sigma`` (in
     voxels) applies a Gaussian to the field before re-distancing-free use; keep 0 for exact EDT.
     """
+    from scipy import ndimage
+
     mask = np.asarray(mask, dtype=bool)
     if not mask.any():
         raise ShapeError("occupancy mask is empty")
