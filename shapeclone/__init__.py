@@ -3,13 +3,22 @@
     parents (Source) -> DNA (Descriptor) -> fitted Sampler / Embryo -> clone -> polish (Polisher)
     -> QC (QualityControl) -> store -> compare/report -> simulate (Simulator)
 """
-from .errors import ConfigError, InputError, NotFittedError, SamplingError, ShapeCloneError, ShapeError, SimulationError
-from .geometry.levelset import LevelSet
-from .interfaces import Descriptor, Embryo, Polisher, QualityControl, Sampler, Simulator, Source
-from .population import DNA, Population
-from .shape import Shape
+from importlib import import_module
+from importlib.metadata import PackageNotFoundError, version
 
-__version__ = "0.1.0"
+from .errors import ConfigError, InputError, NotFittedError, SamplingError, ShapeCloneError, ShapeError, SimulationError
+
+try:
+    __version__ = version("shapeclone")
+except PackageNotFoundError:  # run from a source tree that was never installed
+    __version__ = "0+unknown"
+
+# imported on first use, as scikit-image does, so that `import shapeclone` and the CLI start at once
+_LAZY = {
+    "Shape": ".shape", "LevelSet": ".geometry.levelset", "Population": ".population", "DNA": ".population",
+    "Source": ".interfaces", "Descriptor": ".interfaces", "Sampler": ".interfaces", "Embryo": ".interfaces",
+    "Polisher": ".interfaces", "QualityControl": ".interfaces", "Simulator": ".interfaces",
+}
 
 __all__ = [
     "Shape", "LevelSet", "Population", "DNA",
@@ -32,3 +41,15 @@ def plugins(kind: str | None = None):
     from .registry import available
 
     return available(kind) if kind else {k: available(k) for k in KINDS}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(import_module(_LAZY[name], __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'shapeclone' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))

@@ -6,11 +6,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import trimesh
+from ._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 
 from .errors import InputError, ShapeError
 from .geometry.inertia import MeshIntegrals, PrincipalFrame, extents_along, mesh_integrals, principal_frame
 from .geometry.levelset import LevelSet, levelset_to_mesh, mesh_to_levelset
+
+trimesh = module("trimesh")
 
 MESH_SUFFIXES = (".stl", ".ply", ".obj")
 

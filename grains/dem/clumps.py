@@ -22,11 +22,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import ndimage, sparse
-from scipy.spatial import cKDTree
+from shapeclone._lazy import attribute, module  # imported on first use: `shapeclone plugins` starts at once
 
 from shapeclone.errors import ShapeError
 from shapeclone.geometry.levelset import LevelSet, grid_points, levelset_to_mesh
+
+ndimage, sparse = module("scipy.ndimage"), module("scipy.sparse")
+cKDTree = attribute("scipy.spatial", "cKDTree")
 
 
 @dataclass

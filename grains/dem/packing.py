@@ -10,10 +10,12 @@ checks again that no contact exists after the first step).
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
-from scipy.spatial.transform import Rotation
+from shapeclone._lazy import attribute  # imported on first use: `shapeclone plugins` starts at once
 
 from shapeclone.errors import SimulationError
+
+cKDTree = attribute("scipy.spatial", "cKDTree")
+Rotation = attribute("scipy.spatial.transform", "Rotation")
 
 
 def draw_grains(n_shapes: int, n_grains: int, rng: np.random.Generator) -> np.ndarray:

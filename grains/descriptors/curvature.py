@@ -17,8 +17,10 @@ cylinders and ellipsoids (tests/test_descriptors.py).
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
-import trimesh
+from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
+
+sp = module("scipy.sparse")
+trimesh = module("trimesh")
 
 
 def vertex_adjacency_matrix(n_vertices: int, edges: np.ndarray) -> sp.csr_matrix:

@@ -4,7 +4,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import trimesh
+from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from pydantic import Field
 
 from shapeclone.errors import ShapeError
@@ -13,6 +13,8 @@ from shapeclone.interfaces import Descriptor, Params
 from shapeclone.shape import Shape
 
 from .rays import first_hit_distance
+
+trimesh = module("trimesh")
 
 
 def outermost_radii(shape: Shape, local_directions: np.ndarray) -> np.ndarray:

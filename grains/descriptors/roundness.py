@@ -46,8 +46,8 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
+from shapeclone._lazy import attribute  # imported on first use: `shapeclone plugins` starts at once
 from pydantic import Field
-from scipy.spatial import cKDTree
 
 from shapeclone.errors import ShapeError
 from shapeclone.geometry.levelset import LevelSet
@@ -55,6 +55,8 @@ from shapeclone.interfaces import Descriptor, Params
 from shapeclone.shape import Shape
 
 from .curvature import levelset_principal_curvatures, principal_curvatures, vertex_areas
+
+cKDTree = attribute("scipy.spatial", "cKDTree")
 
 
 def mesh_inscribed_radius(vertices: np.ndarray, faces: np.ndarray, vertex_normals: np.ndarray,

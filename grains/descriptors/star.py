@@ -19,13 +19,15 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
-import trimesh
+from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from pydantic import Field
 
 from shapeclone.interfaces import Descriptor, Params
 from shapeclone.shape import Shape
 
 from .rays import count_crossings, fibonacci_directions
+
+trimesh = module("trimesh")
 
 
 def ray_exits(shape: Shape, directions: np.ndarray) -> np.ndarray:

@@ -5,7 +5,7 @@ from functools import cached_property, lru_cache
 from typing import Literal, Mapping
 
 import numpy as np
-import trimesh
+from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from pydantic import Field
 
 from shapeclone.errors import InputError, ShapeError
@@ -19,6 +19,8 @@ from shapeclone.shape import Shape
 from .radii import (band_energies, banded_weighted_gaussian_radii, cross_validated_bandwidth, ellipsoid_radius,
                     gaussian_radii, kernel_weights, loop_subdivision_operator, node_correlations,
                     normalised_radii, spectral_bands, thesis_radii, weighted_gaussian_radii)
+
+trimesh = module("trimesh")
 
 CONDITIONING_COLUMNS = ("volume_surface_ratio", "equivalent_diameter", "roundness", "convexity")
 

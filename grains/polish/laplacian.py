@@ -4,7 +4,7 @@ from __future__ import annotations
 from typing import Literal, Mapping
 
 import numpy as np
-import trimesh
+from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from pydantic import Field
 
 from grains.embryo.spherical import match_principal_lengths, principal_axes_of, target_match_cost
@@ -14,6 +14,8 @@ from shapeclone.shape import Shape
 
 from .smoothing import (batch_volume_area, batch_volumes, detail_gain_for_volume_surface, diffuse, diffuse_batch, rescale_batch,
                         rescale_volume, split_detail, stretch_batch, volume_surface_after_diffusion, window_intervals)
+
+trimesh = module("trimesh")
 
 
 def measured_roundness(shape: Shape, on: str = "levelset") -> float:

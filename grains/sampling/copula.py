@@ -4,8 +4,8 @@ from __future__ import annotations
 from typing import Literal, Mapping
 
 import numpy as np
+from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from pydantic import Field
-from scipy import stats
 
 from shapeclone.geometry.ellipsoid import SIZED_COLUMNS, from_shape_fractions, shape_fractions
 from shapeclone.errors import InputError
@@ -13,6 +13,8 @@ from shapeclone.interfaces import Params, Sampler
 
 from ._common import add_derived_ratios, require_columns, validated_given
 from .pdf import cdf_function, normal_scores, quantile_function
+
+stats = module("scipy.stats")
 
 # the lengths as c and the two ratios b/a, c/b (within (0, 1]): a >= b >= c holds for every draw
 # without sorting, which would move the marginals (see _common.add_derived_ratios)

@@ -12,9 +12,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import interpolate, stats
+from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 
 from shapeclone.errors import SamplingError
+
+interpolate, stats = module("scipy.interpolate"), module("scipy.stats")
 
 #: which scipy call turns the histogram into a PDF for each interpolation method
 INTERPOLATORS = {

@@ -11,14 +11,16 @@ from __future__ import annotations
 from typing import Any, Sequence
 
 import numpy as np
-import trimesh
+from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from pydantic import Field
-from scipy import ndimage
 
 from shapeclone.errors import InputError, ShapeError
 from shapeclone.interfaces import Params
 from shapeclone.geometry.levelset import mesh_to_levelset
 from shapeclone.shape import Shape, check_mesh
+
+trimesh = module("trimesh")
+ndimage = module("scipy.ndimage")
 
 
 # -- binarisation and watershed ---------------------------------------------------------------

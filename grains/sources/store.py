@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import h5py
+h5py = module("h5py")
 from pydantic import Field
 
 from shapeclone.errors import InputError

@@ -6,8 +6,8 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
+from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from pydantic import Field
-from scipy import ndimage
 
 import shapeclone
 from shapeclone.errors import InputError
@@ -15,6 +15,8 @@ from shapeclone.interfaces import Source
 from shapeclone.population import Population
 
 from .segmentation import GrainMeshingParams, binarize, equivalent_diameter, labels_to_shapes, neck_ratios, watershed_split
+
+ndimage = module("scipy.ndimage")
 
 TIFF_SUFFIXES = (".tif", ".tiff")
 

@@ -5,7 +5,9 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-import scipy.sparse as sp
+from .._lazy import module  # imported on first use: `shapeclone plugins` starts at once
+
+sp = module("scipy.sparse")
 
 
 def graph_laplacian(n_vertices: int, faces: np.ndarray) -> sp.csr_matrix:

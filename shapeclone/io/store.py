@@ -25,13 +25,15 @@ import time
 from pathlib import Path
 from typing import Any, Iterator, Mapping
 
-import h5py
 import numpy as np
-import trimesh
+from .._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 
 from ..errors import InputError
 from ..geometry.levelset import LevelSet
 from ..shape import Shape
+
+h5py = module("h5py")
+trimesh = module("trimesh")
 
 FORMAT = "shapeclone-store"
 VERSION = 1
