@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 import textwrap
 from pathlib import Path
@@ -34,6 +35,11 @@ def build_parser() -> argparse.ArgumentParser:
                     "meshes), generate clones with matching joint statistics, store them as level sets and meshes, "
                     "prove the match with a report and mechanically with a DEM triaxial test.",
         epilog=EPILOG_MAIN, formatter_class=argparse.RawDescriptionHelpFormatter)
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"shapeclone {__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log lines (-v: debug)")
+    parser.add_argument("-q", "--quiet", action="count", default=0, help="fewer log lines (-q: warnings only, -qq: errors only)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     # (name, one-line help, description, examples) of the subcommands that read a run config
@@ -162,9 +168,28 @@ def cmd_run(args: argparse.Namespace, steps: Sequence[str] | None) -> int:
     return 0
 
 
+def configure_logging(verbosity: int = 0) -> None:
+    """One stderr handler for the ``shapeclone`` and ``grains`` loggers: INFO (steps and heartbeats)
+    at verbosity 0, DEBUG above, WARNING at -1, ERROR below; Dask's own loggers only for errors."""
+    level = logging.DEBUG if verbosity > 0 else {0: logging.INFO, -1: logging.WARNING}.get(verbosity, logging.ERROR)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(asctime)s %(message)s", "%H:%M:%S"))
+    for name in ("shapeclone", "grains"):
+        log = logging.getLogger(name)
+        for old in [h for h in log.handlers if getattr(h, "_shapeclone_cli", False)]:
+            log.removeHandler(old)
+        handler._shapeclone_cli = True  # type: ignore[attr-defined]
+        log.addHandler(handler)
+        log.setLevel(level)
+        log.propagate = False
+    for name in ("distributed", "tornado", "bokeh"):
+        logging.getLogger(name).setLevel(logging.ERROR)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    configure_logging(args.verbose - args.quiet)
     if args.command is None:
         parser.print_help()
         return 2
