@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import csv
+import logging
 import re
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterable, Iterator, Mapping, Sequence
@@ -14,6 +16,8 @@ from .errors import InputError, ShapeError
 if TYPE_CHECKING:  # pragma: no cover
     from .interfaces import Descriptor
     from .shape import Shape
+
+log = logging.getLogger(__name__)
 
 _HEADER = re.compile(r"^\s*(?P<name>[^\[]+?)\s*(\[(?P<unit>[^\]]*)\])?\s*$")
 
@@ -176,6 +180,8 @@ class Population:
             from tqdm import tqdm
 
             it = tqdm(self.shapes, desc=f"measuring {self.name}", unit="shape")
+        log.info("measuring %d %s shapes with %d descriptors", len(self.shapes), self.name, len(descriptors))
+        t0 = time.perf_counter()
         for i, shape in enumerate(it):
             for d in descriptors:
                 try:
@@ -186,6 +192,7 @@ class Population:
                     columns[c].append(float(row[c]))
                 for v in d.vectors:
                     vectors[v].append(np.asarray(row[v], float))
+        log.info("measured %d %s shapes in %.1f s", len(self.shapes), self.name, time.perf_counter() - t0)
         ids = [shape_id(s, i) for i, s in enumerate(self.shapes)]
         self.dna = DNA(columns, units, {k: np.vstack(v) if v else np.zeros((0, 0)) for k, v in vectors.items()}, ids)
         return self.dna

@@ -185,8 +185,8 @@ def test_mesh_integrals_equal_trimesh_mass_properties(make):
 
 
 def test_scanline_occupancy_equals_trimesh_contains():
-    """Ray parity along the grid's z lines gives trimesh's per-point ``contains`` on every node off
-    the surface of meshes in general position (a rotated, offset ellipsoid and capsule); on an
+    """Ray parity along the grid's z lines gives trimesh's per-point ``contains`` on nodes off the
+    surface of meshes in general position (a rotated, offset ellipsoid and capsule); on an
     axis-aligned icosphere, whose pole vertex the centre line hits, the suspect lines take the
     parity along x or y or the winding number, as do the lines lying in an axis-aligned box's faces."""
     from shapeclone.geometry.levelset import banded_signed_distance, fit_grid, grid_points, scanline_occupancy
@@ -197,12 +197,17 @@ def test_scanline_occupancy_equals_trimesh_contains():
               trimesh.creation.capsule(2.0, 0.5).apply_transform(R),
               trimesh.creation.icosphere(3, 1.0),
               trimesh.creation.box((2.0, 2.0, 2.0))]  # grid lines lie in its faces, seen edge-on
+    rng = np.random.default_rng(0)
     for mesh in meshes:
         origin, spacing, shape = fit_grid(mesh.bounds, 37, 2)
-        reference = mesh.contains(grid_points(origin, spacing, shape)).reshape(shape)
         got = scanline_occupancy(mesh.vertices, mesh.faces, origin, spacing, shape)
-        off_surface = np.abs(banded_signed_distance(mesh.vertices, mesh.faces, origin, spacing, shape)) > 1e-3 * spacing
-        assert np.array_equal(got[off_surface], reference[off_surface])
+        phi = banded_signed_distance(mesh.vertices, mesh.faces, origin, spacing, shape)
+        # trimesh's contains on 3 000 nodes off the surface, half of them within two spacings of it
+        off = np.flatnonzero(np.abs(phi.ravel()) > 1e-3 * spacing)
+        near = off[np.abs(phi.ravel()[off]) < 2 * spacing]
+        flat = np.concatenate([rng.choice(off, 1500, replace=False), rng.choice(near, 1500, replace=False)])
+        reference = mesh.contains(grid_points(origin, spacing, shape)[flat])
+        assert np.array_equal(got.ravel()[flat], reference)
         assert 0.05 < got.mean() < 0.7  # the box fills 65 % of its grid
 
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import tempfile
 import time
 from pathlib import Path
@@ -17,6 +18,8 @@ from . import mechanics
 from .clumps import clump_from_levelset
 from .packing import check_no_overlap, draw_grains, jittered_lattice, random_rotations, random_sequential_packing
 from .yade_run import check_log, run_yade_scene
+
+log = logging.getLogger(__name__)
 
 LADDER = ("spheres", "clumps", "levelset")
 
@@ -390,7 +393,10 @@ COMPARED = ("peak_friction_angle_deg", "axial_strain_at_peak", "sigma1_at_peak_P
 
 def _one_packing(args):
     simulator, population, seed, workdir = args
+    log.info("DEM packing %s started", Path(workdir).name)
+    t0 = time.perf_counter()
     res = simulator.run(population, np.random.default_rng(seed), workdir)
+    log.info("DEM packing %s finished in %.0f s", Path(workdir).name, time.perf_counter() - t0)
     return res.scalars, {k: res.series[k] for k in ("axial_strain", "friction_angle_deg")}
 
 

@@ -1,6 +1,7 @@
 """`XRCTSource`: parent grains segmented from a grey-level X-ray CT volume."""
 from __future__ import annotations
 
+import logging
 import time
 from pathlib import Path
 from typing import Literal
@@ -56,6 +57,8 @@ def read_volume(path: str | Path) -> np.ndarray:
         raise InputError(f"{path}: volume of shape {volume.shape} is too thin to hold whole grains")
     return volume
 
+log = logging.getLogger(__name__)
+
 
 class XRCTSource(Source):
     """Parents segmented from an X-ray CT volume (bright grains in dark pores).
@@ -99,11 +102,14 @@ class XRCTSource(Source):
         if solid == 0.0 or solid == 1.0:
             side = "below" if solid == 0.0 else "above"
             raise InputError(f"{path}: every voxel is {side} the threshold {t:g} (grey range {lo:g}..{hi:g}); pass threshold= a value inside that range")
+        log.info("segmenting %s (%s voxels): threshold %g, watershed", path.name, "x".join(map(str, volume.shape)), t)
         labels = watershed_split(mask, p.markers, p.h, p.min_distance, p.distance_sigma, p.compactness)
         t_seg = time.perf_counter()
+        log.info("segmented in %.1f s; meshing the grains", t_seg - t0)
         shapes, report = labels_to_shapes(labels, p.voxel_size, (0.0, 0.0, 0.0), p.drop_border, p.min_voxels,
                                           p.surface_sigma, id_prefix=p.id_prefix or path.stem, source=str(path))
         t_end = time.perf_counter()
+        log.info("%d whole grains meshed in %.1f s", len(shapes), t_end - t_seg)
         if not shapes:
             raise InputError(
                 f"{path}: no whole grains found ({report['labels_found']} labels: {report['dropped_border']} touch the border, "
