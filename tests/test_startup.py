@@ -37,6 +37,13 @@ def test_package_and_cli_import_no_heavy_library(argv):
     assert res.stdout.strip().splitlines()[-1:] in ([], [""]), f"imported at start: {res.stdout.strip()}"
 
 
+def test_every_bundled_plugin_loads_with_deferred_imports():
+    from shapeclone.registry import list_plugins
+
+    rows = list_plugins()
+    assert len(rows) >= 20 and not {f"{r['kind']}:{r['name']}": r["error"] for r in rows if "error" in r}
+
+
 def test_lazy_names_resolve():
     assert shapeclone.Shape.__name__ == "Shape" and shapeclone.LevelSet.__name__ == "LevelSet"
     assert {"Shape", "Population", "Descriptor"} <= set(dir(shapeclone))

@@ -215,7 +215,7 @@ def crossings_along(vertices, faces, origin, e1, e2, d):
     """Number of triangles the half-line origin + t·d (t > 0) passes through: the 2-D
     point-in-triangle test in the plane spanned by the unit vectors ``e1``, ``e2`` normal to the
     unit ``d``, then the sign of the depth at the crossing. A ray through an edge or a vertex is
-    not counted. Tested against open3d's count of the same ray."""
+    not counted. Tested against the whole-mesh ray count (grains.descriptors.rays)."""
     n = vertices.shape[0]
     x = np.empty(n)
     y = np.empty(n)

@@ -73,7 +73,7 @@ def radii_volume_error(shape: Shape, radii: np.ndarray, mesh: SphereMesh) -> flo
 class NodeRadii(Descriptor):
     """node_radii: for each node of the spherical embryo mesh (``sphere_mesh(azimuthal_zones,
     polar_zones)``, node directions in the shape's principal frame: +x longest, +z shortest), the
-    distance from the centroid to the OUTERMOST surface crossing along that direction (open3d
+    distance from the centroid to the OUTERMOST surface crossing along that direction (compiled
     ray cast from outside back to the centroid). radii_volume_error = V(star reconstruction)/V - 1
     measures what the star-shaped reconstruction from these radii gets wrong. affine_node_radii:
     the same rays' field in the frame of the principal-length ellipsoid (:func:`affine_node_radii`,

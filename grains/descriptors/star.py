@@ -7,7 +7,7 @@ enters. A planar triangle faces the same way for every ray from the centroid c: 
 n · (x - c) is the same at each of its points x. So the number of crossings is 1 + 2 × (the
 number of *inward-facing* triangles, n · (x - c) < 0, that the ray hits), and a direction leaves
 once exactly when it hits none of them. Those triangles are a few per thousand on the snow grains
-(median 0.09 % at 45³), so casting the rays against them alone, with the same open3d ray caster,
+(median 0.09 % at 45³), so casting the rays against them alone, with the same ray caster,
 gives the same fraction for a tenth of the cost of casting against the whole mesh (2.8 -> ~0.3 ms
 per 45³ grain; equal results in tests/test_descriptors.py, timings in
 benchmarks/descriptor_speed.py). When the centroid is outside the solid (winding number 0) no
@@ -39,8 +39,8 @@ def ray_exits(shape: Shape, directions: np.ndarray) -> np.ndarray:
 def crossings_along(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, direction: np.ndarray) -> int:
     """Number of triangles the half-line origin + t·direction (t > 0) passes through (compiled
     2-D point-in-triangle test, :func:`grains.descriptors.kernels.crossings_along`). One ray
-    against a whole mesh: building open3d's BVH for it costs ~2.5 ms per 45³ grain, this ~0.05 ms
-    (tested against open3d's count in tests/test_descriptors.py)."""
+    against a whole mesh: ~0.05 ms
+    (tested against the whole-mesh count in tests/test_descriptors.py)."""
     from .kernels import crossings_along as kernel
 
     d = np.asarray(direction, float) / np.linalg.norm(direction)
@@ -89,7 +89,7 @@ class StarShapedness(Descriptor):
     """star_shapedness = fraction of a fixed quasi-uniform (Fibonacci spiral) set of directions
     from the centroid whose ray leaves the surface exactly once. 1 for convex shapes and any
     shape star-shaped about its centroid; < 1 when some rays cross the surface three or more
-    times, 0 when the centroid lies outside the solid. Computed by casting the rays (open3d)
+    times, 0 when the centroid lies outside the solid. Computed by casting the rays (compiled)
     against the inward-facing triangles only: a ray leaves once exactly when it hits none."""
 
     columns = {"star_shapedness": "-"}

@@ -1,14 +1,13 @@
 """The clones' level set: the core's banded signed distance on the grid fitted to the clone.
 
 The kernel itself lives in ``shapeclone.geometry.levelset.banded_signed_distance`` (its steps
-are documented there and in docs/cloning.md, "Level-set kernel"). Why it exists: open3d's exact
-``compute_signed_distance`` on every grid point (the reference path in
-``shapeclone.geometry.levelset.mesh_to_levelset``) costs 80-180 ms per 45³ grid on one core,
-more than the rest of a clone, but only the points near the zero level need the exact distance
-(the DEM contact and the marching-cubes surface live there); the rest needs the right sign and
-a field with |grad phi| = 1. The compiled kernel (sign by scanline parity, exact distances on a
-two-spacing band, the far field through the nearest band point) takes ~6 ms per 45³ clone grid.
-Tested against the full open3d field in tests/test_embryo.py and tests/test_shape.py.
+are documented there and in docs/cloning.md, "Level-set kernel"). Why it exists: the exact
+signed distance on every grid point (``method="exact"`` of
+``shapeclone.geometry.levelset.mesh_to_levelset``) costs ~200 ms per 45³ grid on one core, more
+than the rest of a clone, but only the points near the zero level need the exact distance (the
+DEM contact and the marching-cubes surface live there); the rest needs the right sign and a
+field with |grad phi| = 1. The banded kernel takes ~14 ms per 45³ grid
+(benchmarks/levelset_speed.py). Tested against trimesh's exact field in tests/test_distance.py.
 """
 from __future__ import annotations
 

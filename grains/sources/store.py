@@ -3,13 +3,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-h5py = module("h5py")
 from pydantic import Field
 
 from shapeclone.errors import InputError
 from shapeclone.interfaces import Params, Source
 from shapeclone.io.store import read_shapes
 from shapeclone.population import Population
+from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
+
+h5py = module("h5py")
 
 
 def store_length_unit(path: Path) -> str:

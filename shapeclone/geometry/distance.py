@@ -227,8 +227,11 @@ def signed_distance(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray,
 @njit(cache=True)
 def ray_hits(V, F, O, D, first):
     """Per ray origin O[r] + t D[r], t > 0 (Moller-Trumbore, float64): the number of triangles
-    crossed, or with ``first`` the smallest t (inf where it misses)."""
+    crossed, or with ``first`` the smallest t (inf where it misses). For ``first`` the triangles
+    grow by 1e-9 of their size, so that a ray through a shared edge or vertex never slips between
+    its triangles by rounding (a count would count such a ray twice instead)."""
     out = np.zeros(O.shape[0]) if not first else np.full(O.shape[0], np.inf)
+    tol = 1e-9 if first else 0.0
     for r in range(O.shape[0]):
         ox, oy, oz = O[r, 0], O[r, 1], O[r, 2]
         dx, dy, dz = D[r, 0], D[r, 1], D[r, 2]
@@ -243,11 +246,11 @@ def ray_hits(V, F, O, D, first):
             inv = 1.0 / det
             tx, ty, tz = ox - ax, oy - ay, oz - az
             u = (tx * px + ty * py + tz * pz) * inv
-            if u < 0.0 or u > 1.0:
+            if u < -tol or u > 1.0 + tol:
                 continue
             qx, qy, qz = ty * e1z - tz * e1y, tz * e1x - tx * e1z, tx * e1y - ty * e1x
             v = (dx * qx + dy * qy + dz * qz) * inv
-            if v < 0.0 or u + v > 1.0:
+            if v < -tol or u + v > 1.0 + tol:
                 continue
             t = (e2x * qx + e2y * qy + e2z * qz) * inv
             if t <= 0.0:
