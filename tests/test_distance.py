@@ -88,6 +88,7 @@ def test_ray_hits_equal_trimesh_ray_queries():
     np.testing.assert_allclose(ray_hits(V, F, origins, directions, True), t, rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_real_snow_grains_at_45_equal_trimesh(shared_data):
     """Ten segmented snow grains on their 45³ grids: the exact field against trimesh at 2 000 nodes each
     (half of them within two spacings of the surface), and the banded field exact there."""
