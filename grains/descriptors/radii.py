@@ -4,7 +4,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import trimesh
+from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from pydantic import Field
 
 from shapeclone.errors import ShapeError
@@ -13,6 +13,8 @@ from shapeclone.shape import Shape
 
 from ..geometry.sphere_mesh import SphereMesh, sphere_mesh
 from .rays import first_hit_distance
+
+trimesh = module("trimesh")
 
 
 def outermost_radii(shape: Shape, local_directions: np.ndarray) -> np.ndarray:
@@ -73,7 +75,7 @@ class NodeRadii(Descriptor):
 
     node_radii: for each node of the spherical embryo mesh (``sphere_mesh(azimuthal_zones,
     polar_zones)``, node directions in the shape's principal frame: +x longest, +z shortest), the
-    distance from the centroid to the OUTERMOST surface crossing along that direction (open3d
+    distance from the centroid to the OUTERMOST surface crossing along that direction (compiled
     ray cast from outside back to the centroid). radii_volume_error = V(star reconstruction)/V - 1
     measures what the star-shaped reconstruction from these radii gets wrong. affine_node_radii:
     the same rays' field in the frame of the principal-length ellipsoid (:func:`affine_node_radii`,
