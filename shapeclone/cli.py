@@ -228,12 +228,15 @@ def cmd_run(args: argparse.Namespace, steps: Sequence[str] | None) -> int:
 
 
 def configure_logging(verbosity: int = 0) -> None:
-    """One stderr handler for the ``shapeclone`` and ``grains`` loggers: INFO (steps and heartbeats)
-    at verbosity 0, DEBUG above, WARNING at -1, ERROR below; Dask's own loggers only for errors."""
+    """One stderr handler for the ``shapeclone`` logger and each registered plugin package's: INFO
+    (steps and heartbeats) at verbosity 0, DEBUG above, WARNING at -1, ERROR below; Dask's own
+    loggers only for errors."""
+    from .registry import plugin_packages
+
     level = logging.DEBUG if verbosity > 0 else {0: logging.INFO, -1: logging.WARNING}.get(verbosity, logging.ERROR)
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("%(asctime)s %(message)s", "%H:%M:%S"))
-    for name in ("shapeclone", "grains"):
+    for name in dict.fromkeys(("shapeclone", *plugin_packages())):
         log = logging.getLogger(name)
         for old in [h for h in log.handlers if getattr(h, "_shapeclone_cli", False)]:
             log.removeHandler(old)

@@ -263,20 +263,29 @@ class Pipeline:
         c = self.config.clone
         return c.levelset_resolution if c.measure_parents_on_clone_grid else None
 
-    def run(self, steps: Sequence[str] = ("extract", "clone", "compare"), log: Callable[[str], None] = print) -> RunContext:
-        steps = list(steps)
-        if ("clone" in steps or "compare" in steps or "simulate" in steps) and "extract" not in steps:
-            steps.insert(0, "extract")  # the later steps need the parents and their DNA
-        if "compare" in steps and "clone" not in steps:
-            raise ConfigError("steps: 'compare' needs 'clone' in the same run (or use `shapeclone compare A B` on stored results)")
-        self.output.mkdir(parents=True, exist_ok=True)
-        ctx = RunContext(self, self.output, log=log)
+    def _run_stages(self, ctx: RunContext, steps: Sequence[str]) -> None:
         for stage in STAGES:
             if stage.step not in steps:
                 continue
             t0 = time.perf_counter()
             stage.run(ctx)
             ctx.timings[stage.name] = time.perf_counter() - t0
+
+    def run(self, steps: Sequence[str] = ("extract", "clone", "compare"), log: Callable[[str], None] = print) -> RunContext:
+        steps = list(steps)
+        if ("clone" in steps or "compare" in steps or "simulate" in steps) and "extract" not in steps:
+            steps.insert(0, "extract")  # the later steps need the parents and their DNA
+        if "compare" in steps and "clone" not in steps:
+            raise ConfigError("steps: 'compare' needs 'clone' in the same run (or use `shapeclone compare A B` on stored results)")
+        created = not self.output.exists()
+        self.output.mkdir(parents=True, exist_ok=True)
+        ctx = RunContext(self, self.output, log=log)
+        try:
+            self._run_stages(ctx, steps)
+        except BaseException:
+            if created and not any(self.output.iterdir()):  # a run that failed before writing leaves no empty folder
+                self.output.rmdir()
+            raise
         meta = {"name": self.name, "seed": self.seed, "steps": steps, "files": ctx.files, "timings_s": ctx.timings,
                 "versions": versions(), "machine": machine(), "config": self.config.model_dump(mode="json")}
         (self.output / "run.json").write_text(json.dumps(meta, indent=2, default=str))

@@ -141,6 +141,11 @@ def disabled(kind: str | None = None) -> list[tuple[PluginInfo, str]]:
     return [d for k, items in _discover()[1].items() if kind in (None, k) for d in items]
 
 
+def plugin_packages() -> list[str]:
+    """The top-level module of every usable plugin (its logger is the parent of the plugin's loggers)."""
+    return sorted({info.value.split(":")[0].split(".")[0] for kind in _discover()[0].values() for info in kind.values()})
+
+
 def get(kind: str, name: str, path: str | None = None) -> type[Plugin]:
     """The plugin class registered as ``name`` for ``kind``; a misspelt name lists close matches."""
     plugins = available(kind)

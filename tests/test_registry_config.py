@@ -126,6 +126,15 @@ def test_cli_bad_config_exits_2_and_writes_nothing(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+def test_cli_missing_parents_file_exits_2_and_leaves_no_output_folder(tmp_path):
+    from shapeclone.cli import main
+
+    out = tmp_path / "out"
+    code = main(["run", "--set", f"output={out}", "--set", f"parents.path={tmp_path / 'missing.tif'}", "--no-progress"])
+    assert code == 2
+    assert not out.exists()
+
+
 def test_yaml_values_are_never_code(tmp_path):
     path = tmp_path / "evil.yaml"
     path.write_text("parents: !!python/object/apply:os.system ['echo pwned']\n")

@@ -21,6 +21,11 @@ class SyntheticHarmonicsSource(Source):
         diameter_median: float = Field(20.0, gt=0, description="median equivalent diameter (model units)")
         diameter_log_sd: float = Field(0.15, ge=0, description="standard deviation of the log equivalent diameter")
 
+    @classmethod
+    def _conformance_inputs(cls, workdir) -> dict:
+        """The conformance kit's input: three small parents."""
+        return {"params": {"count": 3, "l_max": 6}}
+
     def load(self) -> Population:
         from grains.synthetic import SphericalHarmonicParticles
 

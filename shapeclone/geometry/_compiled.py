@@ -310,29 +310,8 @@ def scanline_parity(V, F, origin, spacing, nx, ny, nz):
         lbc = np.sqrt((cx - bx) ** 2 + (cy - by) ** 2)
         lca = np.sqrt((ax - cx) ** 2 + (ay - cy) ** 2)
         longest = max(lab, lbc, lca)
-        if abs(area2) <= eps * longest:
-            # seen edge-on: lines on its projected segment lie in its plane
-            for i in range(i0, i1 + 1):
-                px = origin[0] + spacing * i
-                for j in range(j0, j1 + 1):
-                    py = origin[1] + spacing * j
-                    if longest == 0.0:
-                        near = abs(px - ax) <= eps and abs(py - ay) <= eps
-                    else:
-                        # distance from p to the longest projected edge's segment
-                        if longest == lab:
-                            ux, uy, vx, vy = ax, ay, bx, by
-                        elif longest == lbc:
-                            ux, uy, vx, vy = bx, by, cx, cy
-                        else:
-                            ux, uy, vx, vy = cx, cy, ax, ay
-                        dx, dy = vx - ux, vy - uy
-                        s = ((px - ux) * dx + (py - uy) * dy) / (longest * longest)
-                        s = min(max(s, 0.0), 1.0)
-                        qx, qy = ux + s * dx - px, uy + s * dy - py
-                        near = qx * qx + qy * qy <= eps * eps
-                    if near:
-                        suspect[i, j] = True
+        if abs(area2) <= eps * longest:  # seen edge-on: lines on its projected segment lie in its plane
+            _mark_edge_on(suspect, ax, ay, bx, by, cx, cy, lab, lbc, longest, i0, i1, j0, j1, origin, spacing, eps)
             continue
         sign = 1.0 if area2 > 0.0 else -1.0
         for i in range(i0, i1 + 1):
@@ -353,6 +332,38 @@ def scanline_parity(V, F, origin, spacing, nx, ny, nz):
                 k = min(max(k, 0), nz)
                 flips[i, j, k] ^= 1
                 count[i, j] += 1
+    return _parity_inside(flips, count, suspect, nx, ny, nz), suspect
+
+
+@njit(cache=True)
+def _mark_edge_on(suspect, ax, ay, bx, by, cx, cy, lab, lbc, longest, i0, i1, j0, j1, origin, spacing, eps):
+    """Mark the z lines within ``eps`` of an edge-on triangle's projected (longest) edge as suspect."""
+    for i in range(i0, i1 + 1):
+        px = origin[0] + spacing * i
+        for j in range(j0, j1 + 1):
+            py = origin[1] + spacing * j
+            if longest == 0.0:
+                near = abs(px - ax) <= eps and abs(py - ay) <= eps
+            else:
+                # distance from p to the longest projected edge's segment
+                if longest == lab:
+                    ux, uy, vx, vy = ax, ay, bx, by
+                elif longest == lbc:
+                    ux, uy, vx, vy = bx, by, cx, cy
+                else:
+                    ux, uy, vx, vy = cx, cy, ax, ay
+                dx, dy = vx - ux, vy - uy
+                s = ((px - ux) * dx + (py - uy) * dy) / (longest * longest)
+                s = min(max(s, 0.0), 1.0)
+                qx, qy = ux + s * dx - px, uy + s * dy - py
+                near = qx * qx + qy * qy <= eps * eps
+            if near:
+                suspect[i, j] = True
+
+
+@njit(cache=True)
+def _parity_inside(flips, count, suspect, nx, ny, nz):
+    """Inside flags from the per-line parity flips; a line with an odd crossing count is suspect."""
     inside = np.zeros((nx, ny, nz), np.bool_)
     for i in range(nx):
         for j in range(ny):
@@ -362,4 +373,4 @@ def scanline_parity(V, F, origin, spacing, nx, ny, nz):
             for k in range(nz):
                 p ^= flips[i, j, k]
                 inside[i, j, k] = p == 1
-    return inside, suspect
+    return inside

@@ -16,12 +16,13 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
-from scipy import stats
 
+from .._lazy import module
 from ..errors import InputError
 from ..population import DNA
 
 log = logging.getLogger(__name__)
+stats = module("scipy.stats")  # imported on first use: `shapeclone plugins` starts at once
 
 CORRELATION_METHODS = ("pearson", "spearman")
 #: how many resampled values the noise-band resampler holds in memory at once
