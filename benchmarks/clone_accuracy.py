@@ -13,6 +13,7 @@ equivalent_diameter by count when the report gives it.
 Run (small): nice .venv/bin/python benchmarks/clone_accuracy.py --set snow:clone.count=30 --set synthetic:parents.count=200 --set synthetic:clone.count=100
 Run (headline): see benchmarks/configs/synthetic-accurate.yaml
 """
+
 from __future__ import annotations
 
 import argparse
@@ -35,8 +36,19 @@ from shapeclone.report.stats import correlation_matrix
 
 HERE = Path(__file__).parent
 DEFAULT_CONFIGS = [HERE / "configs" / "snow-default.yaml", HERE / "configs" / "synthetic-default.yaml"]
-COMPARED = ["a", "b", "c", "aspect_ratio", "elongation", "flatness", "roundness", "volume_surface_ratio",
-            "equivalent_diameter", "sphericity", "convexity"]
+COMPARED = [
+    "a",
+    "b",
+    "c",
+    "aspect_ratio",
+    "elongation",
+    "flatness",
+    "roundness",
+    "volume_surface_ratio",
+    "equivalent_diameter",
+    "sphericity",
+    "convexity",
+]
 CORR_LIMIT = 0.05  # "every correlation within 0.05 of the parents'"
 POLISH_REACH = 0.0051  # a roundness miss beyond the polisher's reach (unreached at tolerance 0.005)
 
@@ -88,18 +100,31 @@ def read_run(folder: Path) -> dict:
     names = [k for k in next(iter(accepted.values()), {}) if k not in skip]
     targets = DNA({k: np.array([float(accepted[i][k] or "nan") for i in clones.ids]) for k in names}, ids=list(clones.ids))
     run = json.loads((folder / "run.json").read_text())
-    return {"parents": DNA.from_csv(folder / "parents_dna.csv"), "clones": clones, "targets": targets,
-            "record": json.loads((folder / "clone_run.json").read_text()), "config": run.get("config", {})}
+    return {
+        "parents": DNA.from_csv(folder / "parents_dna.csv"),
+        "clones": clones,
+        "targets": targets,
+        "record": json.loads((folder / "clone_run.json").read_text()),
+        "config": run.get("config", {}),
+    }
 
 
 # -- the figures -------------------------------------------------------------------------------
 def descriptor_figures(comp) -> dict:
     out = {}
     for c, r in comp.descriptors.items():
-        out[c] = {"parents_mean": r["mean_a"], "parents_std": r["std_a"], "clones_mean": r["mean_b"], "clones_std": r["std_b"],
-                  "mean_err_pct": abs(r["mean_error_pct"]), "std_err_pct": abs(r["std_error_pct"]),
-                  "noise95_2s_mean_err_pct": r["mean_error_noise_abs_pct"], "noise95_2s_std_err_pct": r["std_error_noise_abs_pct"],
-                  "ks": r["ks_statistic"], "ks_p": r["ks_pvalue"]}
+        out[c] = {
+            "parents_mean": r["mean_a"],
+            "parents_std": r["std_a"],
+            "clones_mean": r["mean_b"],
+            "clones_std": r["std_b"],
+            "mean_err_pct": abs(r["mean_error_pct"]),
+            "std_err_pct": abs(r["std_error_pct"]),
+            "noise95_2s_mean_err_pct": r["mean_error_noise_abs_pct"],
+            "noise95_2s_std_err_pct": r["std_error_noise_abs_pct"],
+            "ks": r["ks_statistic"],
+            "ks_p": r["ks_pvalue"],
+        }
     return out
 
 
@@ -111,10 +136,17 @@ def correlation_figures(comp) -> dict:
     k = int(np.nanargmax(D))
     i, j = iu[0][k], iu[1][k]
     over = [n for n in range(len(D)) if D[n] > CORR_LIMIT]
-    return {"max_corr_diff": float(D[k]), "max_corr_pair": f"{cols[i]}~{cols[j]}", "max_corr_parents": float(m["a"][i, j]),
-            "max_corr_clones": float(m["b"][i, j]), "corr_pairs_over_limit": len(over),
-            "corr_pairs_over_limit_names": [f"{cols[iu[0][n]]}~{cols[iu[1][n]]} {m['a'][iu[0][n], iu[1][n]]:+.3f} -> "
-                                            f"{m['b'][iu[0][n], iu[1][n]]:+.3f}" for n in over]}
+    return {
+        "max_corr_diff": float(D[k]),
+        "max_corr_pair": f"{cols[i]}~{cols[j]}",
+        "max_corr_parents": float(m["a"][i, j]),
+        "max_corr_clones": float(m["b"][i, j]),
+        "corr_pairs_over_limit": len(over),
+        "corr_pairs_over_limit_names": [
+            f"{cols[iu[0][n]]}~{cols[iu[1][n]]} {m['a'][iu[0][n], iu[1][n]]:+.3f} -> {m['b'][iu[0][n], iu[1][n]]:+.3f}"
+            for n in over
+        ],
+    }
 
 
 def correlation_noise(X: np.ndarray, n_new: int, resamples: int, rng: np.random.Generator) -> dict:
@@ -127,8 +159,10 @@ def correlation_noise(X: np.ndarray, n_new: int, resamples: int, rng: np.random.
         D = np.abs(correlation_matrix(A, "pearson") - correlation_matrix(B, "pearson"))[iu]
         largest.append(np.nanmax(D))
         over.append(np.sum(D > CORR_LIMIT))
-    return {"noise95_2s_max_corr_diff": float(np.percentile(largest, 95)),
-            "noise95_2s_corr_pairs_over_limit": float(np.percentile(over, 95))}
+    return {
+        "noise95_2s_max_corr_diff": float(np.percentile(largest, 95)),
+        "noise95_2s_corr_pairs_over_limit": float(np.percentile(over, 95)),
+    }
 
 
 def correlation_split(parents: DNA, targets: DNA, clones: DNA) -> dict:
@@ -142,11 +176,15 @@ def correlation_split(parents: DNA, targets: DNA, clones: DNA) -> dict:
     rp, rt, rc = (correlation_matrix(M, "pearson") for M in (parents.matrix(cols), T[keep], C[keep]))
     iu = np.triu_indices(len(cols), 1)
     worst = np.argsort(-np.abs(rc - rt)[iu])[:3]
-    return {"targets_max_corr_diff": float(np.abs(rt - rp)[iu].max()), "chain_max_corr_diff": float(np.abs(rc - rt)[iu].max()),
-            "targets_corr_pairs_over_limit": int(np.sum(np.abs(rt - rp)[iu] > CORR_LIMIT)),
-            "chain_corr_pairs_over_limit": int(np.sum(np.abs(rc - rt)[iu] > CORR_LIMIT)),
-            "chain_worst_pairs": [f"{cols[iu[0][k]]}~{cols[iu[1][k]]} {rp[iu][k]:+.3f} / {rt[iu][k]:+.3f} / {rc[iu][k]:+.3f}"
-                                  for k in worst]}
+    return {
+        "targets_max_corr_diff": float(np.abs(rt - rp)[iu].max()),
+        "chain_max_corr_diff": float(np.abs(rc - rt)[iu].max()),
+        "targets_corr_pairs_over_limit": int(np.sum(np.abs(rt - rp)[iu] > CORR_LIMIT)),
+        "chain_corr_pairs_over_limit": int(np.sum(np.abs(rc - rt)[iu] > CORR_LIMIT)),
+        "chain_worst_pairs": [
+            f"{cols[iu[0][k]]}~{cols[iu[1][k]]} {rp[iu][k]:+.3f} / {rt[iu][k]:+.3f} / {rc[iu][k]:+.3f}" for k in worst
+        ],
+    }
 
 
 def polish_misses(targets: DNA, clones: DNA, column: str = "roundness") -> dict:
@@ -156,8 +194,12 @@ def polish_misses(targets: DNA, clones: DNA, column: str = "roundness") -> dict:
         return {}
     t = np.asarray(targets[column], float)
     m = np.asarray(clones[column], float) - t
-    out = {"miss_mean": float(m.mean()), "miss_sd": float(m.std(ddof=1)), f"beyond_{POLISH_REACH}_share": float(np.mean(np.abs(m) > POLISH_REACH)),
-           "miss_corr_target": float(np.corrcoef(m, t)[0, 1])}
+    out = {
+        "miss_mean": float(m.mean()),
+        "miss_sd": float(m.std(ddof=1)),
+        f"beyond_{POLISH_REACH}_share": float(np.mean(np.abs(m) > POLISH_REACH)),
+        "miss_corr_target": float(np.corrcoef(m, t)[0, 1]),
+    }
     if "elongation" in targets.columns and np.all(np.isfinite(targets["elongation"])):
         out["miss_corr_elongation_target"] = float(np.corrcoef(m, targets["elongation"])[0, 1])
     return out
@@ -169,8 +211,15 @@ def gradation_figures(comp) -> dict:
     g = contribution.data.get("columns", {}).get("equivalent_diameter") if contribution else None
     if not g:
         return {}
-    return {k: {"parents": g["a"][k], "clones": g["b"][k], "err_pct": abs(g["errors_pct"][k]),
-                "noise95_2s_err_pct": g["noise_abs_pct"].get(k)} for k in g["errors_pct"]}
+    return {
+        k: {
+            "parents": g["a"][k],
+            "clones": g["b"][k],
+            "err_pct": abs(g["errors_pct"][k]),
+            "noise95_2s_err_pct": g["noise_abs_pct"].get(k),
+        }
+        for k in g["errors_pct"]
+    }
 
 
 def case_figures(data: dict, resamples: int, rng: np.random.Generator) -> dict:
@@ -178,14 +227,28 @@ def case_figures(data: dict, resamples: int, rng: np.random.Generator) -> dict:
     cols = [c for c in COMPARED if c in parents.columns and c in clones.columns]
     comp = compare(parents, clones, columns=cols, n_boot=resamples, rng=rng)
     Xa = comp.correlated_values[0]
-    res = {"rows": descriptor_figures(comp), **correlation_figures(comp), **correlation_noise(Xa, len(clones), resamples, rng.spawn(1)[0]),
-           "correlation_split": correlation_split(parents, targets, clones), "polish_misses": polish_misses(targets, clones),
-           "gradation": gradation_figures(comp), "selection": {r["target"]: r for r in rec.get("selection", [])}}
-    res.update({"n_parents": len(parents), "n_clones": len(clones), "acceptance_rate": rec["acceptance_rate"],
-                "ms_per_clone": rec["ms_per_clone"], "workers": data["config"].get("clone", {}).get("workers"),
-                "polish_target_unreached": rec["polish_target_unreached"], "kept_nearest": rec["kept_nearest"],
-                "rejections": rec["rejections"], "ranges": [f"{r['first_clone']}..{r['first_clone'] + r['clones'] - 1}"
-                                                            for r in rec.get("ranges", [])]})
+    res = {
+        "rows": descriptor_figures(comp),
+        **correlation_figures(comp),
+        **correlation_noise(Xa, len(clones), resamples, rng.spawn(1)[0]),
+        "correlation_split": correlation_split(parents, targets, clones),
+        "polish_misses": polish_misses(targets, clones),
+        "gradation": gradation_figures(comp),
+        "selection": {r["target"]: r for r in rec.get("selection", [])},
+    }
+    res.update(
+        {
+            "n_parents": len(parents),
+            "n_clones": len(clones),
+            "acceptance_rate": rec["acceptance_rate"],
+            "ms_per_clone": rec["ms_per_clone"],
+            "workers": data["config"].get("clone", {}).get("workers"),
+            "polish_target_unreached": rec["polish_target_unreached"],
+            "kept_nearest": rec["kept_nearest"],
+            "rejections": rec["rejections"],
+            "ranges": [f"{r['first_clone']}..{r['first_clone'] + r['clones'] - 1}" for r in rec.get("ranges", [])],
+        }
+    )
     return res
 
 
@@ -193,37 +256,74 @@ def case_figures(data: dict, resamples: int, rng: np.random.Generator) -> dict:
 def print_table(title: str, res: dict) -> None:
     thesis = thesis_errors()
     print(f"\n== {title} ==  (|error| %, two-sample noise95 in brackets)")
-    print(f"{'descriptor':22s} {'parents':>17s} {'clones':>17s} {'mean err %':>15s} {'std err %':>15s} {'KS':>6s} {'KS p':>8s}  thesis mean/std %")
+    print(
+        f"{'descriptor':22s} {'parents':>17s} {'clones':>17s} {'mean err %':>15s} {'std err %':>15s} {'KS':>6s} {'KS p':>8s}  thesis mean/std %"
+    )
     for c, r in res["rows"].items():
         th = thesis.get(c)
-        print(f"{c:22s} {r['parents_mean']:8.4f}±{r['parents_std']:<8.4f} {r['clones_mean']:8.4f}±{r['clones_std']:<8.4f} "
-              f"{r['mean_err_pct']:6.2f} ({r['noise95_2s_mean_err_pct']:5.2f}) {r['std_err_pct']:6.2f} ({r['noise95_2s_std_err_pct']:5.2f}) "
-              f"{r['ks']:6.3f} {r['ks_p']:8.3g}  {'' if th is None else f'{th[1]:.2f} / {th[2]:.2f}'}")
-    print(f"max |corr(clones) - corr(parents)| = {res['max_corr_diff']:.3f} (noise95 {res['noise95_2s_max_corr_diff']:.3f}) at "
-          f"{res['max_corr_pair']}: parents {res['max_corr_parents']:+.2f}, clones {res['max_corr_clones']:+.2f}; pairs beyond "
-          f"{CORR_LIMIT}: {res['corr_pairs_over_limit']} (noise95 {res['noise95_2s_corr_pairs_over_limit']:.0f})"
-          + "".join(f"; {n}" for n in res["corr_pairs_over_limit_names"][:5]) + ("; ..." if res["corr_pairs_over_limit"] > 5 else ""))
+        print(
+            f"{c:22s} {r['parents_mean']:8.4f}±{r['parents_std']:<8.4f} {r['clones_mean']:8.4f}±{r['clones_std']:<8.4f} "
+            f"{r['mean_err_pct']:6.2f} ({r['noise95_2s_mean_err_pct']:5.2f}) {r['std_err_pct']:6.2f} ({r['noise95_2s_std_err_pct']:5.2f}) "
+            f"{r['ks']:6.3f} {r['ks_p']:8.3g}  {'' if th is None else f'{th[1]:.2f} / {th[2]:.2f}'}"
+        )
+    print(
+        f"max |corr(clones) - corr(parents)| = {res['max_corr_diff']:.3f} (noise95 {res['noise95_2s_max_corr_diff']:.3f}) at "
+        f"{res['max_corr_pair']}: parents {res['max_corr_parents']:+.2f}, clones {res['max_corr_clones']:+.2f}; pairs beyond "
+        f"{CORR_LIMIT}: {res['corr_pairs_over_limit']} (noise95 {res['noise95_2s_corr_pairs_over_limit']:.0f})"
+        + "".join(f"; {n}" for n in res["corr_pairs_over_limit_names"][:5])
+        + ("; ..." if res["corr_pairs_over_limit"] > 5 else "")
+    )
     split = res["correlation_split"]
     if split:
-        print(f"split: targets vs parents {split['targets_max_corr_diff']:.3f}, clones vs their targets {split['chain_max_corr_diff']:.3f} "
-              f"(worst, parents / targets / clones: {'; '.join(split['chain_worst_pairs'])})")
+        print(
+            f"split: targets vs parents {split['targets_max_corr_diff']:.3f}, clones vs their targets {split['chain_max_corr_diff']:.3f} "
+            f"(worst, parents / targets / clones: {'; '.join(split['chain_worst_pairs'])})"
+        )
     if res["polish_misses"]:
         pm = res["polish_misses"]
-        print(f"roundness miss {pm['miss_mean']:+.5f} (sd {pm['miss_sd']:.5f}), beyond {POLISH_REACH}: {pm[f'beyond_{POLISH_REACH}_share']:.1%}")
+        print(
+            f"roundness miss {pm['miss_mean']:+.5f} (sd {pm['miss_sd']:.5f}), beyond {POLISH_REACH}: {pm[f'beyond_{POLISH_REACH}_share']:.1%}"
+        )
     if res["gradation"]:
-        print("gradation by count, parents / clones (|error| %, noise95 %): " + ", ".join(
-            f"{k} {g['parents']:.4g} / {g['clones']:.4g} ({g['err_pct']:.2f}, {g['noise95_2s_err_pct']:.2f})" for k, g in res["gradation"].items()))
+        print(
+            "gradation by count, parents / clones (|error| %, noise95 %): "
+            + ", ".join(
+                f"{k} {g['parents']:.4g} / {g['clones']:.4g} ({g['err_pct']:.2f}, {g['noise95_2s_err_pct']:.2f})"
+                for k, g in res["gradation"].items()
+            )
+        )
     print(f"clones {res['n_clones']}, acceptance {res['acceptance_rate']:.1%}, {res['ms_per_clone']:.0f} ms/clone wall")
 
 
 def flat(case: str, res: dict) -> dict:
     """The case's figures as flat, unit-suffixed keys ``CASE_...``."""
-    out = {f"{case}_{k}": res[k] for k in ("n_parents", "n_clones", "acceptance_rate", "ms_per_clone", "workers", "max_corr_diff",
-                                          "noise95_2s_max_corr_diff", "max_corr_pair", "max_corr_parents", "max_corr_clones",
-                                          "corr_pairs_over_limit", "corr_pairs_over_limit_names", "noise95_2s_corr_pairs_over_limit",
-                                          "polish_target_unreached", "kept_nearest", "ranges")}
-    groups = {"": res["rows"], "gradation_": res["gradation"], "correlation_": {"": res["correlation_split"]},
-              "polish_roundness_": {"": res["polish_misses"]}}
+    out = {
+        f"{case}_{k}": res[k]
+        for k in (
+            "n_parents",
+            "n_clones",
+            "acceptance_rate",
+            "ms_per_clone",
+            "workers",
+            "max_corr_diff",
+            "noise95_2s_max_corr_diff",
+            "max_corr_pair",
+            "max_corr_parents",
+            "max_corr_clones",
+            "corr_pairs_over_limit",
+            "corr_pairs_over_limit_names",
+            "noise95_2s_corr_pairs_over_limit",
+            "polish_target_unreached",
+            "kept_nearest",
+            "ranges",
+        )
+    }
+    groups = {
+        "": res["rows"],
+        "gradation_": res["gradation"],
+        "correlation_": {"": res["correlation_split"]},
+        "polish_roundness_": {"": res["polish_misses"]},
+    }
     for prefix, table in groups.items():
         for name, row in table.items():
             for k, v in row.items():
@@ -236,12 +336,28 @@ def flat(case: str, res: dict) -> dict:
 
 def parse_args(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("configs", nargs="*", type=Path, help="run configs, one per case (default, without --from-run: "
-                    "benchmarks/configs/snow-default.yaml and synthetic-default.yaml)")
-    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="[CASE:]KEY=VALUE",
-                    help="override a config value, for every case or for CASE only (e.g. --set synthetic:parents.count=200)")
-    ap.add_argument("--from-run", action="append", default=[], metavar="CASE=DIR", help="read this finished run folder "
-                    "for CASE instead of running its chain (e.g. ranges joined by `shapeclone merge`)")
+    ap.add_argument(
+        "configs",
+        nargs="*",
+        type=Path,
+        help="run configs, one per case (default, without --from-run: "
+        "benchmarks/configs/snow-default.yaml and synthetic-default.yaml)",
+    )
+    ap.add_argument(
+        "--set",
+        dest="sets",
+        action="append",
+        default=[],
+        metavar="[CASE:]KEY=VALUE",
+        help="override a config value, for every case or for CASE only (e.g. --set synthetic:parents.count=200)",
+    )
+    ap.add_argument(
+        "--from-run",
+        action="append",
+        default=[],
+        metavar="CASE=DIR",
+        help="read this finished run folder for CASE instead of running its chain (e.g. ranges joined by `shapeclone merge`)",
+    )
     ap.add_argument("--runs-dir", type=Path, default=None, help="keep the run folders here (default: a temporary folder)")
     ap.add_argument("--resamples", type=int, default=300, help="bootstrap resamples of the noise bands")
     ap.add_argument("--seed", type=int, default=2018, help="seed of the noise bands' resampling")
@@ -253,15 +369,24 @@ def parse_args(argv=None) -> argparse.Namespace:
 def main(argv=None) -> None:
     args = parse_args(argv)
     from_run = dict(item.split("=", 1) for item in args.from_run)
-    out: dict = {"config_resamples": args.resamples, "config_seed": args.seed,
-                 **{f"machine_{k}": v for k, v in (provenance.machine() | provenance.load()).items()},
-                 **{f"version_{k}": v for k, v in provenance.versions().items()}}
+    out: dict = {
+        "config_resamples": args.resamples,
+        "config_seed": args.seed,
+        **{f"machine_{k}": v for k, v in (provenance.machine() | provenance.load()).items()},
+        **{f"version_{k}": v for k, v in provenance.versions().items()},
+    }
     with tempfile.TemporaryDirectory(prefix="clone_accuracy-") as tmp:
         runs = args.runs_dir or Path(tmp)
-        configs = (args.configs or ([] if from_run else DEFAULT_CONFIGS)) + [Path(f"{case}-from-run") for case in from_run if case not in map(case_name, args.configs)]
+        configs = (args.configs or ([] if from_run else DEFAULT_CONFIGS)) + [
+            Path(f"{case}-from-run") for case in from_run if case not in map(case_name, args.configs)
+        ]
         for path in configs:
             case = case_name(path)
-            folder = Path(from_run[case]) if case in from_run else run_chain(path, case_overrides(args.sets, case), runs / case, not args.quiet)
+            folder = (
+                Path(from_run[case])
+                if case in from_run
+                else run_chain(path, case_overrides(args.sets, case), runs / case, not args.quiet)
+            )
             data = read_run(folder)
             rng = np.random.default_rng([args.seed, zlib.crc32(case.encode())])  # a case's figures whatever the other cases
             res = case_figures(data, args.resamples, rng)

@@ -9,6 +9,7 @@ and measured once, by the first chain's pipeline stages; every chain must measur
 Targets (docs/cloning.md): <= 50 ms per accepted clone on one core, <= 25 ms with two workers.
 Run: nice .venv/bin/python benchmarks/clone_throughput.py [--clones 40] [--set KEY=VALUE]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -76,8 +77,12 @@ def timed_run(cl: Cloner, n: int, seed: int, workers: int) -> dict[str, float]:
         arrivals.append(time.perf_counter() - t0)
         attempts += outcome.attempts
     first = int(np.searchsorted(arrivals, arrivals[0], side="right"))
-    return {"ms_per_clone": 1e3 * arrivals[-1] / n, "steady_ms_per_clone": 1e3 * (arrivals[-1] - arrivals[first - 1]) / max(n - first, 1),
-            "acceptance_rate": n / attempts, "peak_rss_mib": provenance.peak_rss_mib()}
+    return {
+        "ms_per_clone": 1e3 * arrivals[-1] / n,
+        "steady_ms_per_clone": 1e3 * (arrivals[-1] - arrivals[first - 1]) / max(n - first, 1),
+        "acceptance_rate": n / attempts,
+        "peak_rss_mib": provenance.peak_rss_mib(),
+    }
 
 
 def main() -> None:
@@ -96,21 +101,34 @@ def main() -> None:
         measure_parents(ctx)
         fit_cloner(ctx)  # the measured parents, with their DNA, for every chain's fit
     parents = ctx.measured_parents
-    out: dict = {"config_clones": args.clones, "config_seed": args.seed, "config_parents": f"{runs[args.chains[0]].config.parents['name']} "
-                 f"({len(parents)} shapes)", **{f"machine_{k}": v for k, v in (provenance.machine() | provenance.load()).items()},
-                 **{f"version_{k}": v for k, v in provenance.versions().items()}}
-    print(f"{'chain':16s} {'workers':>7s} {'ms/accepted clone':>18s} {'steady ms/clone':>15s} {'acceptance':>10s} {'peak MiB':>9s}")
+    out: dict = {
+        "config_clones": args.clones,
+        "config_seed": args.seed,
+        "config_parents": f"{runs[args.chains[0]].config.parents['name']} ({len(parents)} shapes)",
+        **{f"machine_{k}": v for k, v in (provenance.machine() | provenance.load()).items()},
+        **{f"version_{k}": v for k, v in provenance.versions().items()},
+    }
+    print(
+        f"{'chain':16s} {'workers':>7s} {'ms/accepted clone':>18s} {'steady ms/clone':>15s} {'acceptance':>10s} {'peak MiB':>9s}"
+    )
     for name, run in runs.items():
         out[f"config_{name}_yaml"] = run.yaml_text
         for w in args.workers:
             s = config.validate(run.raw).stages  # fresh, unfitted stages for each run
-            cl = Cloner(s["sampler"], s["embryo"], s["polisher"], s["quality_controls"], s["descriptors"], run.config.clone).fit(parents)
+            cl = Cloner(s["sampler"], s["embryo"], s["polisher"], s["quality_controls"], s["descriptors"], run.config.clone).fit(
+                parents
+            )
             r = timed_run(cl, args.clones, args.seed, w)
             out.update({f"{name}_w{w}_{k}": v for k, v in r.items()})
-            print(f"{name:16s} {w:7d} {r['ms_per_clone']:18.0f} {r['steady_ms_per_clone']:15.0f} {r['acceptance_rate']:10.1%} {r['peak_rss_mib']:9.0f}")
+            print(
+                f"{name:16s} {w:7d} {r['ms_per_clone']:18.0f} {r['steady_ms_per_clone']:15.0f} {r['acceptance_rate']:10.1%} {r['peak_rss_mib']:9.0f}"
+            )
         br = stage_breakdown(cl, max(5, args.clones // 4), args.seed)
         out.update({f"{name}_{k}": v for k, v in br.items()})
-        print("   stages (median ms): " + ", ".join(f"{k.replace('_ms_median', '')} {v:.1f}" for k, v in br.items() if k.endswith("median")))
+        print(
+            "   stages (median ms): "
+            + ", ".join(f"{k.replace('_ms_median', '')} {v:.1f}" for k, v in br.items() if k.endswith("median"))
+        )
     Path(args.output).parent.mkdir(parents=True, exist_ok=True)
     Path(args.output).write_text(json.dumps(out, indent=1, sort_keys=True))
     print(f"wrote {args.output}")

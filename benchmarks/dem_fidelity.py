@@ -19,6 +19,7 @@ Targets (issue): 1000 grains hydrostatic+triaxial <= 2 min at clump fidelity on 
 speed settings below, which it records) and merges its keys into the existing results JSON
 instead of replacing the ladder's.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -58,18 +59,27 @@ def load_population(kind: str):
 
 def machine() -> dict:
     try:
-        yade_version = subprocess.run(["yade", "--version"], capture_output=True, text=True, timeout=60).stdout.strip().splitlines()[-1]
+        yade_version = (
+            subprocess.run(["yade", "--version"], capture_output=True, text=True, timeout=60).stdout.strip().splitlines()[-1]
+        )
     except Exception:  # yade missing: the run below fails with a clear SimulationError anyway
         yade_version = "unknown"
-    return {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(), "python": platform.python_version(),
-            "yade": yade_version, "load_avg_1min": os.getloadavg()[0]}
+    return {
+        "cpu": platform.processor() or platform.machine(),
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "yade": yade_version,
+        "load_avg_1min": os.getloadavg()[0],
+    }
 
 
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--grains", type=int, default=125, help="grains per scene")
     ap.add_argument("--strain", type=float, default=0.20, help="final axial strain")
-    ap.add_argument("--inertial", type=float, default=None, help="inertial number of the triaxial loading (default: the simulator's)")
+    ap.add_argument(
+        "--inertial", type=float, default=None, help="inertial number of the triaxial loading (default: the simulator's)"
+    )
     ap.add_argument("--clump-spheres", type=int, default=None, help="max spheres per clump (default: the simulator's)")
     ap.add_argument("--surface-nodes", type=int, default=200)
     ap.add_argument("--levels", nargs="+", default=list(LADDER), choices=list(LADDER))
@@ -78,21 +88,46 @@ def main(argv=None) -> dict:
     ap.add_argument("--workdir", default=None)
     ap.add_argument("--target", action="store_true", help="time the 1000-grain clump case alone (20 %% strain); merge into --out")
     ap.add_argument("--threads", type=int, default=1, help="OpenMP threads of each Yade run")
-    ap.add_argument("--mass-floor", type=float, default=None, help="selective mass scaling: mass floor as a fraction of the mean grain mass (default: the simulator's)")
+    ap.add_argument(
+        "--mass-floor",
+        type=float,
+        default=None,
+        help="selective mass scaling: mass floor as a fraction of the mean grain mass (default: the simulator's)",
+    )
     ap.add_argument("--clump-coverage", type=float, default=1.0, help="stop adding clump spheres at this coverage")
-    ap.add_argument("--record-strain", type=float, default=None, help="axial strain between recorded samples (0: every 100 steps; default: the simulator's)")
+    ap.add_argument(
+        "--record-strain",
+        type=float,
+        default=None,
+        help="axial strain between recorded samples (0: every 100 steps; default: the simulator's)",
+    )
     ap.add_argument("--pressure-tol", type=float, default=0.02, help="relative tolerance of the hydrostatic pressure")
-    ap.add_argument("--compaction-friction", type=float, default=None, help="inter-grain friction during compaction [deg] (None: the default)")
+    ap.add_argument(
+        "--compaction-friction", type=float, default=None, help="inter-grain friction during compaction [deg] (None: the default)"
+    )
     ap.add_argument("--out", default=str(RESULTS / "dem_fidelity.json"))
     ap.add_argument("--sigma3-tol", type=float, default=None, help="sigma3 guard (default: the simulator's)")
-    ap.add_argument("--max-overlap", type=float, default=None, help="blow-up guard: largest overlap / smaller diameter (default: the simulator's)")
-    ap.add_argument("--twin", default=None, help="folder with parents.h5 and clones.h5: run the parents-vs-clones comparison "
-                                                  "(1000 clumps, --packings per population, --strain) and write results/dem_twin_snow.{json,png}")
+    ap.add_argument(
+        "--max-overlap",
+        type=float,
+        default=None,
+        help="blow-up guard: largest overlap / smaller diameter (default: the simulator's)",
+    )
+    ap.add_argument(
+        "--twin",
+        default=None,
+        help="folder with parents.h5 and clones.h5: run the parents-vs-clones comparison "
+        "(1000 clumps, --packings per population, --strain) and write results/dem_twin_snow.{json,png}",
+    )
     ap.add_argument("--packings", type=int, default=8, help="--twin: packings per population")
     ap.add_argument("--workers", type=int, default=2, help="--twin: Yade runs at a time")
     ap.add_argument("--twin-grains", type=int, default=1000, help="--twin: grains per packing")
-    ap.add_argument("--levelset-125", action="store_true", help="the level-set target: --grains (125) level-set grains at the "
-                    "simulator's level-set defaults, hydrostatic + triaxial to --strain, once per --seeds; writes results/dem_levelset_125.json")
+    ap.add_argument(
+        "--levelset-125",
+        action="store_true",
+        help="the level-set target: --grains (125) level-set grains at the "
+        "simulator's level-set defaults, hydrostatic + triaxial to --strain, once per --seeds; writes results/dem_levelset_125.json",
+    )
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="--levelset-125: packing seeds")
     args = ap.parse_args(argv)
     if args.twin:
@@ -107,32 +142,76 @@ def main(argv=None) -> dict:
     rows = {}
     for level in args.levels:
         extra = {} if args.compaction_friction is None else {"compaction_friction_deg": args.compaction_friction}
-        optional = {"inertial_number": args.inertial, "clump_spheres": args.clump_spheres, "mass_floor_fraction": args.mass_floor,
-                    "record_every_strain": args.record_strain, "sigma3_tolerance": args.sigma3_tol,
-                    "max_overlap_fraction": args.max_overlap}
+        optional = {
+            "inertial_number": args.inertial,
+            "clump_spheres": args.clump_spheres,
+            "mass_floor_fraction": args.mass_floor,
+            "record_every_strain": args.record_strain,
+            "sigma3_tolerance": args.sigma3_tol,
+            "max_overlap_fraction": args.max_overlap,
+        }
         extra.update({k: v for k, v in optional.items() if v is not None})
-        sim = YadeTriaxial(n_grains=args.grains, fidelity=level, max_axial_strain=args.strain, surface_nodes=args.surface_nodes,
-                           threads=args.threads, clump_target_coverage=args.clump_coverage, pressure_tol=args.pressure_tol, **extra)
+        sim = YadeTriaxial(
+            n_grains=args.grains,
+            fidelity=level,
+            max_axial_strain=args.strain,
+            surface_nodes=args.surface_nodes,
+            threads=args.threads,
+            clump_target_coverage=args.clump_coverage,
+            pressure_tol=args.pressure_tol,
+            **extra,
+        )
         load_before = os.getloadavg()[0]
         t0 = time.perf_counter()
         res = sim.run(pop, np.random.default_rng(args.seed), str(work / level))
         wall = time.perf_counter() - t0
         s = res.scalars
-        rows[level] = {"wall_s": wall, "yade_s": s["wall_time_s"] - s["build_time_s"], "build_s": s["build_time_s"],
-                       "peak_friction_deg": s["peak_friction_angle_deg"], "strain_at_peak": s["axial_strain_at_peak"],
-                       "hydro_porosity": s["hydro_porosity"], "hydro_porosity_grain_volume": s["hydro_porosity_grain_volume"],
-                       "hydro_pressure_Pa": s["hydro_pressure_walls_Pa"], "mixing_s": s["mixing_wall_time_s"],
-                       "hydro_s": s["hydro_wall_time_s"], "triaxial_s": s["triaxial_wall_time_s"], "steps": s["total_steps"], "hydro_steps": s["hydro_steps"],
-                       "inertial_number": s["inertial_number"], "inertial_number_max": s["inertial_number_max"],
-                       "dt_s": s["dt_s"], "clump_mean_spheres": s.get("clump_mean_spheres", float("nan")),
-                       "load_avg_1min_before": load_before, "load_avg_1min_after": os.getloadavg()[0],
-                       **{k: s.get(k, float("nan")) for k in ("loose_steps", "compaction_steps", "settling_steps", "triaxial_steps",
-                                                              "peak_friction_angle_deg", "axial_strain_at_peak", "hydro_coordination",
-                                                              "sigma1_at_peak_Pa", "sigma3_max_rel_error", "sigma3_mean_rel_error")}}
-        print(f"   I = {s['inertial_number']:.2g} (max per grain {s['inertial_number_max']:.2g}), dt = {s['dt_s']:.3g} s, "
-              f"{int(s['hydro_steps'])} hydrostatic steps, load {load_before:.1f} -> {os.getloadavg()[0]:.1f}", flush=True)
-        print(f"{level:9s} wall {wall:8.1f} s   peak phi {s['peak_friction_angle_deg']:6.2f} deg at {100 * s['axial_strain_at_peak']:5.2f} %"
-              f"   porosity {s['hydro_porosity']:.3f}   steps {int(s['total_steps'])}", flush=True)
+        rows[level] = {
+            "wall_s": wall,
+            "yade_s": s["wall_time_s"] - s["build_time_s"],
+            "build_s": s["build_time_s"],
+            "peak_friction_deg": s["peak_friction_angle_deg"],
+            "strain_at_peak": s["axial_strain_at_peak"],
+            "hydro_porosity": s["hydro_porosity"],
+            "hydro_porosity_grain_volume": s["hydro_porosity_grain_volume"],
+            "hydro_pressure_Pa": s["hydro_pressure_walls_Pa"],
+            "mixing_s": s["mixing_wall_time_s"],
+            "hydro_s": s["hydro_wall_time_s"],
+            "triaxial_s": s["triaxial_wall_time_s"],
+            "steps": s["total_steps"],
+            "hydro_steps": s["hydro_steps"],
+            "inertial_number": s["inertial_number"],
+            "inertial_number_max": s["inertial_number_max"],
+            "dt_s": s["dt_s"],
+            "clump_mean_spheres": s.get("clump_mean_spheres", float("nan")),
+            "load_avg_1min_before": load_before,
+            "load_avg_1min_after": os.getloadavg()[0],
+            **{
+                k: s.get(k, float("nan"))
+                for k in (
+                    "loose_steps",
+                    "compaction_steps",
+                    "settling_steps",
+                    "triaxial_steps",
+                    "peak_friction_angle_deg",
+                    "axial_strain_at_peak",
+                    "hydro_coordination",
+                    "sigma1_at_peak_Pa",
+                    "sigma3_max_rel_error",
+                    "sigma3_mean_rel_error",
+                )
+            },
+        }
+        print(
+            f"   I = {s['inertial_number']:.2g} (max per grain {s['inertial_number_max']:.2g}), dt = {s['dt_s']:.3g} s, "
+            f"{int(s['hydro_steps'])} hydrostatic steps, load {load_before:.1f} -> {os.getloadavg()[0]:.1f}",
+            flush=True,
+        )
+        print(
+            f"{level:9s} wall {wall:8.1f} s   peak phi {s['peak_friction_angle_deg']:6.2f} deg at {100 * s['axial_strain_at_peak']:5.2f} %"
+            f"   porosity {s['hydro_porosity']:.3f}   steps {int(s['total_steps'])}",
+            flush=True,
+        )
     finest = args.levels[-1]
     out = {}
     for level, r in rows.items():
@@ -151,11 +230,30 @@ def main(argv=None) -> dict:
     if args.target:
         r = rows["clumps"]
         n = args.grains
-        for key in ("inertial_number", "inertial_number_max", "dt_s", "clump_mean_spheres", "hydro_steps", "steps", "mixing_s", "hydro_s",
-                    "triaxial_s", "hydro_porosity_grain_volume", "hydro_pressure_Pa", "loose_steps", "compaction_steps", "settling_steps",
-                    "triaxial_steps", "axial_strain_at_peak", "hydro_coordination",
-                    "sigma1_at_peak_Pa", "sigma3_max_rel_error", "sigma3_mean_rel_error",
-                    "load_avg_1min_before", "load_avg_1min_after"):
+        for key in (
+            "inertial_number",
+            "inertial_number_max",
+            "dt_s",
+            "clump_mean_spheres",
+            "hydro_steps",
+            "steps",
+            "mixing_s",
+            "hydro_s",
+            "triaxial_s",
+            "hydro_porosity_grain_volume",
+            "hydro_pressure_Pa",
+            "loose_steps",
+            "compaction_steps",
+            "settling_steps",
+            "triaxial_steps",
+            "axial_strain_at_peak",
+            "hydro_coordination",
+            "sigma1_at_peak_Pa",
+            "sigma3_max_rel_error",
+            "sigma3_mean_rel_error",
+            "load_avg_1min_before",
+            "load_avg_1min_after",
+        ):
             out[f"{key}_clumps_{n}"] = r[key]
         out = {k: v for k, v in out.items() if not k.startswith(("peak_diff_to_", "speedup_vs_"))}
         report = json.loads(Path(args.out).read_text()) if Path(args.out).exists() else {}
@@ -199,8 +297,14 @@ def levelset_target(args) -> dict:
     work = Path(args.workdir or tempfile.mkdtemp(prefix="dem_levelset_"))
     out, failures = {}, {}
     for seed in args.seeds:
-        sim = YadeTriaxial(n_grains=args.grains, fidelity="levelset", max_axial_strain=args.strain, surface_nodes=args.surface_nodes,
-                           threads=args.threads, niceness=10)
+        sim = YadeTriaxial(
+            n_grains=args.grains,
+            fidelity="levelset",
+            max_axial_strain=args.strain,
+            surface_nodes=args.surface_nodes,
+            threads=args.threads,
+            niceness=10,
+        )
         load_before = os.getloadavg()[0]
         t0 = time.perf_counter()
         try:
@@ -212,20 +316,36 @@ def levelset_target(args) -> dict:
             continue
         wall = time.perf_counter() - t0
         s = res.scalars
-        row = {"wall_s": wall, "yade_s": s["wall_time_s"] - s["build_time_s"], "build_s": s["build_time_s"],
-               "loose_s": s["loose_wall_time_s"], "hydro_s": s["hydro_wall_time_s"], "triaxial_s": s["triaxial_wall_time_s"],
-               "hydro_steps": s["hydro_steps"], "triaxial_steps": s["triaxial_steps"], "dt_s": s["dt_s"],
-               "peak_friction_deg": s["peak_friction_angle_deg"], "peak_friction_raw_deg": s.get("peak_friction_angle_raw_deg", float("nan")),
-               "axial_strain_at_peak": s["axial_strain_at_peak"], "sigma1_at_peak_Pa": s["sigma1_at_peak_Pa"],
-               "sigma3_max_rel_error": s["sigma3_max_rel_error"], "sigma3_mean_rel_error": s["sigma3_mean_rel_error"],
-               "sigma3_max_rel_error_windowed": s["sigma3_max_rel_error_windowed"],
-               "hydro_porosity": s["hydro_porosity"], "hydro_coordination": s["hydro_coordination"],
-               "load_avg_1min_before": load_before, "load_avg_1min_after": os.getloadavg()[0]}
+        row = {
+            "wall_s": wall,
+            "yade_s": s["wall_time_s"] - s["build_time_s"],
+            "build_s": s["build_time_s"],
+            "loose_s": s["loose_wall_time_s"],
+            "hydro_s": s["hydro_wall_time_s"],
+            "triaxial_s": s["triaxial_wall_time_s"],
+            "hydro_steps": s["hydro_steps"],
+            "triaxial_steps": s["triaxial_steps"],
+            "dt_s": s["dt_s"],
+            "peak_friction_deg": s["peak_friction_angle_deg"],
+            "peak_friction_raw_deg": s.get("peak_friction_angle_raw_deg", float("nan")),
+            "axial_strain_at_peak": s["axial_strain_at_peak"],
+            "sigma1_at_peak_Pa": s["sigma1_at_peak_Pa"],
+            "sigma3_max_rel_error": s["sigma3_max_rel_error"],
+            "sigma3_mean_rel_error": s["sigma3_mean_rel_error"],
+            "sigma3_max_rel_error_windowed": s["sigma3_max_rel_error_windowed"],
+            "hydro_porosity": s["hydro_porosity"],
+            "hydro_coordination": s["hydro_coordination"],
+            "load_avg_1min_before": load_before,
+            "load_avg_1min_after": os.getloadavg()[0],
+        }
         out.update({f"{k}_seed{seed}": v for k, v in row.items()})
-        print(f"seed {seed}: {wall:6.1f} s (hydrostatic {row['hydro_s']:.0f} s / {int(row['hydro_steps'])} steps, triaxial "
-              f"{row['triaxial_s']:.0f} s / {int(row['triaxial_steps'])} steps)  peak {row['peak_friction_deg']:.1f} deg at "
-              f"{100 * row['axial_strain_at_peak']:.1f} %  sigma3 error mean {100 * row['sigma3_mean_rel_error']:.1f} % "
-              f"max {100 * row['sigma3_max_rel_error']:.1f} % (0.5 % window {100 * row['sigma3_max_rel_error_windowed']:.1f} %)", flush=True)
+        print(
+            f"seed {seed}: {wall:6.1f} s (hydrostatic {row['hydro_s']:.0f} s / {int(row['hydro_steps'])} steps, triaxial "
+            f"{row['triaxial_s']:.0f} s / {int(row['triaxial_steps'])} steps)  peak {row['peak_friction_deg']:.1f} deg at "
+            f"{100 * row['axial_strain_at_peak']:.1f} %  sigma3 error mean {100 * row['sigma3_mean_rel_error']:.1f} % "
+            f"max {100 * row['sigma3_max_rel_error']:.1f} % (0.5 % window {100 * row['sigma3_max_rel_error_windowed']:.1f} %)",
+            flush=True,
+        )
     done = [s for s in args.seeds if f"peak_friction_deg_seed{s}" in out]
     if done:
         out["wall_s_max"] = max(out[f"wall_s_seed{s}"] for s in done)
@@ -233,11 +353,19 @@ def levelset_target(args) -> dict:
         out["sigma3_mean_rel_error_max"] = max(out[f"sigma3_mean_rel_error_seed{s}"] for s in done)
         out["sigma3_max_rel_error_windowed_max"] = max(out[f"sigma3_max_rel_error_windowed_seed{s}"] for s in done)
     out["failures"] = failures
-    out["config"] = {"grains": args.grains, "population": args.population, "seeds": args.seeds, "max_axial_strain": args.strain,
-                     "surface_nodes": args.surface_nodes, "threads": args.threads, "niceness": 10,
-                     "levelset_defaults": LEVELSET_DEFAULTS, "simulator": sim.level_params("levelset").model_dump(),
-                     "command": f"nice -n 10 .venv/bin/python benchmarks/dem_fidelity.py --levelset-125 --threads {args.threads} "
-                                f"--seeds {' '.join(map(str, args.seeds))}"}
+    out["config"] = {
+        "grains": args.grains,
+        "population": args.population,
+        "seeds": args.seeds,
+        "max_axial_strain": args.strain,
+        "surface_nodes": args.surface_nodes,
+        "threads": args.threads,
+        "niceness": 10,
+        "levelset_defaults": LEVELSET_DEFAULTS,
+        "simulator": sim.level_params("levelset").model_dump(),
+        "command": f"nice -n 10 .venv/bin/python benchmarks/dem_fidelity.py --levelset-125 --threads {args.threads} "
+        f"--seeds {' '.join(map(str, args.seeds))}",
+    }
     out["machine"] = machine()
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "dem_levelset_125.json").write_text(json.dumps(out, indent=1, default=float))
@@ -248,10 +376,9 @@ def twin(args) -> dict:
     """Parents vs clones: compare_mechanics on the two stores, flattened into dem_twin_snow.json."""
     import shutil
 
+    from grains.dem.triaxial import compare_mechanics
     from shapeclone.io.store import read_population
     from shapeclone.population import Population
-
-    from grains.dem.triaxial import compare_mechanics
 
     pops = {}
     for name in ("parents", "clones"):
@@ -263,8 +390,13 @@ def twin(args) -> dict:
     t0 = time.perf_counter()
     rep = compare_mechanics(pops, sim, packings=args.packings, seed=args.seed, workers=args.workers, out_dir=work)
     wall = time.perf_counter() - t0
-    out = {"wall_s_total": wall, "packings_per_population": args.packings, "n_grains": args.twin_grains,
-           "n_parents": len(pops["parents"].shapes), "n_clones": len(pops["clones"].shapes)}
+    out = {
+        "wall_s_total": wall,
+        "packings_per_population": args.packings,
+        "n_grains": args.twin_grains,
+        "n_parents": len(pops["parents"].shapes),
+        "n_clones": len(pops["clones"].shapes),
+    }
     for name, metrics in rep["table"].items():
         for m, t in metrics.items():
             for k in ("mean", "std", "ci_low", "ci_high"):
@@ -277,23 +409,38 @@ def twin(args) -> dict:
     runs = {}
     for d in sorted(work.glob("*_packing*")):
         r = json.loads((d / "result.json").read_text())
-        runs[d.name] = {k: r[k] for k in ("wall_time_s", "sigma3_max_rel_error", "sigma3_mean_rel_error", "hydro_porosity", "total_steps")}
+        runs[d.name] = {
+            k: r[k] for k in ("wall_time_s", "sigma3_max_rel_error", "sigma3_mean_rel_error", "hydro_porosity", "total_steps")
+        }
     out["sigma3_max_rel_error_all_runs"] = max(r["sigma3_max_rel_error"] for r in runs.values())
     out["sigma3_mean_rel_error_median"] = float(np.median([r["sigma3_mean_rel_error"] for r in runs.values()]))
     out["wall_s_per_run_median"] = float(np.median([r["wall_time_s"] for r in runs.values()]))
     out["runs"] = runs
-    out["config"] = {"simulator": sim.get_params(), "stores": str(args.twin), "seed": args.seed, "workers": args.workers,
-                     "load_avg_1min_before": load_before, "load_avg_1min_after": os.getloadavg()[0]}
+    out["config"] = {
+        "simulator": sim.get_params(),
+        "stores": str(args.twin),
+        "seed": args.seed,
+        "workers": args.workers,
+        "load_avg_1min_before": load_before,
+        "load_avg_1min_after": os.getloadavg()[0],
+    }
     out["machine"] = machine()
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "dem_twin_snow.json").write_text(json.dumps(out, indent=1, default=float))
     shutil.copy(rep["files"]["figure"], RESULTS / "dem_twin_snow.png")
     print(f"{'metric':26s} {'parents':>28s} {'clones':>28s} {'clones - parents':>32s}")
     for m in ("peak_friction_angle_deg", "sigma1_at_peak_Pa", "axial_strain_at_peak", "hydro_porosity", "hydro_coordination"):
-        row = [f"{rep['table'][n][m]['mean']:.4g} [{rep['table'][n][m]['ci_low']:.4g}, {rep['table'][n][m]['ci_high']:.4g}]" for n in ("parents", "clones")]
+        row = [
+            f"{rep['table'][n][m]['mean']:.4g} [{rep['table'][n][m]['ci_low']:.4g}, {rep['table'][n][m]['ci_high']:.4g}]"
+            for n in ("parents", "clones")
+        ]
         d = rep["differences"]["clones - parents"][m]
-        print(f"{m:26s} {row[0]:>28s} {row[1]:>28s} {d['difference']:+.4g} [{d['ci_low']:+.4g}, {d['ci_high']:+.4g}] ({d['relative_percent']:+.1f} %)")
-    print(f"wall {wall:.0f} s for {2 * args.packings} runs; sigma3 max error over all runs {100 * out['sigma3_max_rel_error_all_runs']:.1f} %")
+        print(
+            f"{m:26s} {row[0]:>28s} {row[1]:>28s} {d['difference']:+.4g} [{d['ci_low']:+.4g}, {d['ci_high']:+.4g}] ({d['relative_percent']:+.1f} %)"
+        )
+    print(
+        f"wall {wall:.0f} s for {2 * args.packings} runs; sigma3 max error over all runs {100 * out['sigma3_max_rel_error_all_runs']:.1f} %"
+    )
     return out
 
 

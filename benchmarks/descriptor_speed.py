@@ -6,6 +6,7 @@ on the 506-node / 1008-face embryo mesh (mesh path), and trimesh's ball-measure 
 (the library alternative to our curvature kernel) on the same mesh.
 Run: nice .venv/bin/python benchmarks/descriptor_speed.py [n_grains]
 """
+
 from __future__ import annotations
 
 import json
@@ -29,7 +30,16 @@ from grains.geometry.sphere_mesh import sphere_mesh
 from grains.sources.xrct import XRCTSource
 from shapeclone.shape import Shape
 
-DESCRIPTORS = [PrincipalLengths, EquivalentEllipsoid, VolumeSurface, Diameters, Convexity, StarShapedness, WadellRoundness, NodeRadii]
+DESCRIPTORS = [
+    PrincipalLengths,
+    EquivalentEllipsoid,
+    VolumeSurface,
+    Diameters,
+    Convexity,
+    StarShapedness,
+    WadellRoundness,
+    NodeRadii,
+]
 
 
 def fresh(shape: Shape) -> Shape:
@@ -102,32 +112,50 @@ def main(n_grains: int = 30) -> dict:
     ts = []
     for _ in range(50):
         e = Shape(mesh=embryo.mesh.copy(), validate=False)
-        t = time.perf_counter(); wadell_roundness(e); ts.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        wadell_roundness(e)
+        ts.append(time.perf_counter() - t)
     t = time.perf_counter()
     trimesh.curvature.discrete_mean_curvature_measure(embryo.mesh, embryo.mesh.vertices, 0.2)
     trimesh_ms = 1e3 * (time.perf_counter() - t)
-    faces = {"native": float(np.median([len(s.mesh.faces) for s in native])), "45": float(np.median([len(s.mesh.faces) for s in at45]))}
+    faces = {
+        "native": float(np.median([len(s.mesh.faces) for s in native])),
+        "45": float(np.median([len(s.mesh.faces) for s in at45])),
+    }
     print(f"{'descriptor':22s} {'native ms':>10s} {'45^3 ms':>10s} {'45^3 CPU ms':>12s}")
     for k in res["native"]:
         print(f"{k:22s} {res['native'][k]:10.2f} {res['45'][k]:10.2f} {cpu['45'][k]:12.2f}")
     total = {r: sum(v for k, v in cpu[r].items() if k != "NodeRadii") for r in cpu}
-    print(f"{'all but NodeRadii':22s} {sum(v for k, v in res['native'].items() if k != 'NodeRadii'):10.2f} "
-          f"{sum(v for k, v in res['45'].items() if k != 'NodeRadii'):10.2f} {total['45']:12.2f}")
+    print(
+        f"{'all but NodeRadii':22s} {sum(v for k, v in res['native'].items() if k != 'NodeRadii'):10.2f} "
+        f"{sum(v for k, v in res['45'].items() if k != 'NodeRadii'):10.2f} {total['45']:12.2f}"
+    )
     for key in ("together", "together_with_mass_properties"):
-        print(f"{'all but NodeRadii, ' + key.replace('_', ' '):22s} {'':10s} {'':10s} {together['45'][key]:12.2f}   (native CPU {together['native'][key]:.2f})")
+        print(
+            f"{'all but NodeRadii, ' + key.replace('_', ' '):22s} {'':10s} {'':10s} {together['45'][key]:12.2f}   (native CPU {together['native'][key]:.2f})"
+        )
     print(f"first descriptor pass in this process (numba kernels loaded or compiled): {first_pass_s:.2f} s")
     print(f"median faces: native {faces['native']:.0f}, 45^3 {faces['45']:.0f}")
-    print(f"wadell_roundness on the 1008-face embryo mesh: {1e3 * np.median(ts):.2f} ms; trimesh mean-curvature measure: {trimesh_ms:.1f} ms")
+    print(
+        f"wadell_roundness on the 1008-face embryo mesh: {1e3 * np.median(ts):.2f} ms; trimesh mean-curvature measure: {trimesh_ms:.1f} ms"
+    )
     flat = {f"ms_per_grain_{k}_{r}": v for r, d in res.items() for k, v in d.items()}
     flat.update({f"cpu_ms_per_grain_{k}_{r}": v for r, d in cpu.items() for k, v in d.items()})
     flat.update({f"cpu_ms_per_grain_all_but_radii_{r}": v for r, v in total.items()})
     flat.update({f"cpu_ms_per_grain_all_but_radii_{k}_{r}": v for r, d in together.items() for k, v in d.items()})
     flat["s_first_descriptor_pass_in_process"] = first_pass_s
     flat["load_avg_1min"] = os.getloadavg()[0]
-    flat.update({"ms_wadell_roundness_embryo_1008_faces": 1e3 * float(np.median(ts)), "ms_trimesh_mean_curvature_measure_embryo": trimesh_ms,
-                 "faces_median_native": faces["native"], "faces_median_45": faces["45"],
-                 "config_n_grains": len(native), "config_scan": "grains/data/snow/snow.tif",
-                 "machine": f"{platform.machine()} {platform.processor()} {os.cpu_count()} cpus, python {platform.python_version()}"})
+    flat.update(
+        {
+            "ms_wadell_roundness_embryo_1008_faces": 1e3 * float(np.median(ts)),
+            "ms_trimesh_mean_curvature_measure_embryo": trimesh_ms,
+            "faces_median_native": faces["native"],
+            "faces_median_45": faces["45"],
+            "config_n_grains": len(native),
+            "config_scan": "grains/data/snow/snow.tif",
+            "machine": f"{platform.machine()} {platform.processor()} {os.cpu_count()} cpus, python {platform.python_version()}",
+        }
+    )
     out = Path(__file__).resolve().parent / "results" / "descriptor_speed.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(flat, indent=2))

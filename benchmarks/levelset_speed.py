@@ -7,6 +7,7 @@ imported: pip install ".[open3d]") and trimesh's exact proximity.signed_distance
 Max abs differences are in grid spacings, against trimesh on those nodes.
 Run: nice .venv/bin/python benchmarks/levelset_speed.py [--grains 10] [--trimesh-points 2000]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -46,8 +47,12 @@ def measure(mesh: trimesh.Trimesh, o3d, n_ref: int, rng: np.random.Generator) ->
     origin, spacing, shape = fit_grid(mesh.bounds, 45, 2)
     pts = grid_points(origin, spacing, shape)
     row = {}
-    row["kernel_exact_ms"], exact = _median_ms(lambda: banded_signed_distance(mesh.vertices, mesh.faces, origin, spacing, shape, exact=True))
-    row["kernel_banded_ms"], banded = _median_ms(lambda: banded_signed_distance(mesh.vertices, mesh.faces, origin, spacing, shape))
+    row["kernel_exact_ms"], exact = _median_ms(
+        lambda: banded_signed_distance(mesh.vertices, mesh.faces, origin, spacing, shape, exact=True)
+    )
+    row["kernel_banded_ms"], banded = _median_ms(
+        lambda: banded_signed_distance(mesh.vertices, mesh.faces, origin, spacing, shape)
+    )
     flat = rng.choice(pts.shape[0], n_ref, replace=False)
     t = time.perf_counter()
     ref = -trimesh.proximity.signed_distance(mesh, pts[flat])  # trimesh: positive inside
@@ -56,10 +61,14 @@ def measure(mesh: trimesh.Trimesh, o3d, n_ref: int, rng: np.random.Generator) ->
     row["kernel_exact_vs_trimesh_max_abs_diff_spacings"] = float(np.abs(exact.ravel()[flat] - ref).max() / spacing)
     row["kernel_banded_vs_trimesh_near_max_abs_diff_spacings"] = float(np.abs(banded.ravel()[flat] - ref)[near].max() / spacing)
     if o3d is not None:
+
         def o3d_sdf():
             scene = o3d.t.geometry.RaycastingScene()
-            scene.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)), o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)))
+            scene.add_triangles(
+                o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)), o3d.core.Tensor(np.asarray(mesh.faces, np.uint32))
+            )
             return scene.compute_signed_distance(o3d.core.Tensor(pts.astype(np.float32)), nsamples=3).numpy().reshape(shape)
+
         row["open3d_ms"], phi3 = _median_ms(o3d_sdf)
         row["open3d_vs_trimesh_max_abs_diff_spacings"] = float(np.abs(phi3.ravel()[flat] - ref).max() / spacing)
         row["kernel_exact_vs_open3d_max_abs_diff_spacings"] = float(np.abs(exact - phi3).max() / spacing)
@@ -78,15 +87,25 @@ def main() -> None:
     shapes = XRCTSource().load().shapes[: args.grains]
     rows = [measure(s.mesh, o3d, args.trimesh_points, rng) for s in shapes]
     keys = rows[0].keys()
-    flat = {f"median_{k}" if k.endswith("_ms") else f"max_{k}": (float(np.median([r[k] for r in rows])) if k.endswith("_ms")
-                                                                 else float(np.max([r[k] for r in rows]))) for k in keys}
+    flat = {
+        f"median_{k}" if k.endswith("_ms") else f"max_{k}": (
+            float(np.median([r[k] for r in rows])) if k.endswith("_ms") else float(np.max([r[k] for r in rows]))
+        )
+        for k in keys
+    }
     flat = {k.replace("_ms", "_ms_per_grid"): v for k, v in flat.items()}
     if o3d is not None:
         flat["ratio_open3d_to_kernel_exact"] = flat["median_open3d_ms_per_grid"] / flat["median_kernel_exact_ms_per_grid"]
     flat["ratio_trimesh_to_kernel_exact"] = flat["median_trimesh_ms_per_grid"] / flat["median_kernel_exact_ms_per_grid"]
-    flat.update({"config_grains": len(rows), "config_grid": "45^3", "config_trimesh_points_per_grain": args.trimesh_points,
-                 "config_open3d": o3d.__version__ if o3d is not None else "not importable",
-                 "machine": f"{platform.machine()} {platform.processor()} {os.cpu_count()} cpus, python {platform.python_version()}"})
+    flat.update(
+        {
+            "config_grains": len(rows),
+            "config_grid": "45^3",
+            "config_trimesh_points_per_grain": args.trimesh_points,
+            "config_open3d": o3d.__version__ if o3d is not None else "not importable",
+            "machine": f"{platform.machine()} {platform.processor()} {os.cpu_count()} cpus, python {platform.python_version()}",
+        }
+    )
     print(f"{'measure':58s} value")
     for k, v in flat.items():
         print(f"{k:58s} {v:.4g}" if isinstance(v, float) else f"{k:58s} {v}")

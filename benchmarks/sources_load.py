@@ -5,6 +5,7 @@ its own timers), meshing + native signed distance per grain, re-gridding the par
 clones' 45³ grid (what the pipeline measures), and writing / reading the HDF5 store.
 Run: nice .venv/bin/python benchmarks/sources_load.py [repetitions]
 """
+
 from __future__ import annotations
 
 import json

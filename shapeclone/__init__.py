@@ -1,8 +1,9 @@
 """shapeclone: clone 3-D shapes from the morphological DNA of real parents.
 
-    parents (Source) -> DNA (Descriptor) -> fitted Sampler / Embryo -> clone -> polish (Polisher)
-    -> QC (QualityControl) -> store -> compare/report -> simulate (Simulator)
+parents (Source) -> DNA (Descriptor) -> fitted Sampler / Embryo -> clone -> polish (Polisher)
+-> QC (QualityControl) -> store -> compare/report -> simulate (Simulator)
 """
+
 from importlib import import_module
 from importlib.metadata import PackageNotFoundError, version
 
@@ -15,16 +16,40 @@ except PackageNotFoundError:  # run from a source tree that was never installed
 
 # imported on first use, as scikit-image does, so that `import shapeclone` and the CLI start at once
 _LAZY = {
-    "Shape": ".shape", "LevelSet": ".geometry.levelset", "Population": ".population", "DNA": ".population",
-    "Source": ".interfaces", "Descriptor": ".interfaces", "Sampler": ".interfaces", "Embryo": ".interfaces",
-    "Polisher": ".interfaces", "QualityControl": ".interfaces", "Simulator": ".interfaces",
+    "Shape": ".shape",
+    "LevelSet": ".geometry.levelset",
+    "Population": ".population",
+    "DNA": ".population",
+    "Source": ".interfaces",
+    "Descriptor": ".interfaces",
+    "Sampler": ".interfaces",
+    "Embryo": ".interfaces",
+    "Polisher": ".interfaces",
+    "QualityControl": ".interfaces",
+    "Simulator": ".interfaces",
 }
 
 __all__ = [
-    "Shape", "LevelSet", "Population", "DNA",
-    "Source", "Descriptor", "Sampler", "Embryo", "Polisher", "QualityControl", "Simulator",
-    "ShapeCloneError", "ConfigError", "InputError", "NotFittedError", "SamplingError", "ShapeError", "SimulationError",
-    "create", "plugins",
+    "Shape",
+    "LevelSet",
+    "Population",
+    "DNA",
+    "Source",
+    "Descriptor",
+    "Sampler",
+    "Embryo",
+    "Polisher",
+    "QualityControl",
+    "Simulator",
+    "ShapeCloneError",
+    "ConfigError",
+    "InputError",
+    "NotFittedError",
+    "SamplingError",
+    "ShapeError",
+    "SimulationError",
+    "create",
+    "plugins",
 ]
 
 

@@ -1,3 +1,5 @@
-from shapeclone.cli import main
 import sys
+
+from shapeclone.cli import main
+
 sys.exit(main())

@@ -3,6 +3,7 @@
 first use, so that ``import shapeclone``, ``shapeclone --help`` and ``shapeclone plugins`` start at once.
 Not ``lazy_loader.load`` itself: it imports a submodule's parent package at once (``scipy`` for
 ``scipy.sparse``) and has no deferred ``from module import name``."""
+
 from __future__ import annotations
 
 from importlib import import_module

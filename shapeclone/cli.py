@@ -1,4 +1,5 @@
 """The ``shapeclone`` command line (argparse)."""
+
 from __future__ import annotations
 
 import argparse
@@ -6,8 +7,8 @@ import json
 import logging
 import sys
 import textwrap
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 from .errors import ConfigError, InputError, ShapeCloneError
 
@@ -25,8 +26,14 @@ examples:
 
 def _add_config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("config", nargs="?", help="YAML run configuration (default: the registered default run)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a config value, e.g. --set clone.count=100 --set embryo.azimuthal_zones=32")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config value, e.g. --set clone.count=100 --set embryo.azimuthal_zones=32",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
@@ -34,9 +41,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="shapeclone",
         description="Clone 3-D shapes: learn the morphological DNA of real parents (segmented from a CT scan, level sets, "
-                    "meshes), generate clones with matching joint statistics, store them as level sets and meshes, "
-                    "prove the match with a report and with a simulation of both populations.",
-        epilog=EPILOG_MAIN, formatter_class=argparse.RawDescriptionHelpFormatter)
+        "meshes), generate clones with matching joint statistics, store them as level sets and meshes, "
+        "prove the match with a report and with a simulation of both populations.",
+        epilog=EPILOG_MAIN,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     from . import __version__
 
     parser.add_argument("--version", action="version", version=f"shapeclone {__version__}")
@@ -46,62 +55,96 @@ def build_parser() -> argparse.ArgumentParser:
 
     # (name, one-line help, description, examples) of the subcommands that read a run config
     config_commands = [
-        ("run", "run the steps of a config (extract, clone, compare, simulate)",
-         "Run every step listed in the config's `steps:` (default: extract, clone, compare) and print where the results are.",
-         "shapeclone run my.yaml --set clone.count=500\n  shapeclone run            # the registered default run"),
-        ("extract", "parents -> store, DNA table (CSV), correlation matrices, summary",
-         "Load the parents named in the config, measure their DNA and write parents.h5, parents_dna.csv, "
-         "parents_correlation_{pearson,spearman}.csv and parents_summary.json; print the summary.",
-         "shapeclone extract my.yaml --set parents.path=scan.tif --set parents.voxel_size=0.012"),
-        ("clone", "extract, then clone: accepted clones to clones.h5 and clones_dna.csv",
-         "Extract the parents, fit the sampler/embryo/polisher/QC and write the requested number of accepted clones.",
-         "shapeclone clone my.yaml --set clone.count=2000 --set clone.workers=2"),
-        ("simulate", "mechanical twin test (the configured Simulator) of parents and/or clones",
-         "Extract (and clone when the clones are simulated), then run the configured Simulator on several packings per population "
-         "and write a table of means with confidence intervals.",
-         "shapeclone simulate my.yaml --set simulate.packings=8 --set simulate.workers=2"),
+        (
+            "run",
+            "run the steps of a config (extract, clone, compare, simulate)",
+            "Run every step listed in the config's `steps:` (default: extract, clone, compare) and print where the results are.",
+            "shapeclone run my.yaml --set clone.count=500\n  shapeclone run            # the registered default run",
+        ),
+        (
+            "extract",
+            "parents -> store, DNA table (CSV), correlation matrices, summary",
+            "Load the parents named in the config, measure their DNA and write parents.h5, parents_dna.csv, "
+            "parents_correlation_{pearson,spearman}.csv and parents_summary.json; print the summary.",
+            "shapeclone extract my.yaml --set parents.path=scan.tif --set parents.voxel_size=0.012",
+        ),
+        (
+            "clone",
+            "extract, then clone: accepted clones to clones.h5 and clones_dna.csv",
+            "Extract the parents, fit the sampler/embryo/polisher/QC and write the requested number of accepted clones.",
+            "shapeclone clone my.yaml --set clone.count=2000 --set clone.workers=2",
+        ),
+        (
+            "simulate",
+            "mechanical twin test (the configured Simulator) of parents and/or clones",
+            "Extract (and clone when the clones are simulated), then run the configured Simulator on several packings per population "
+            "and write a table of means with confidence intervals.",
+            "shapeclone simulate my.yaml --set simulate.packings=8 --set simulate.workers=2",
+        ),
     ]
     for name, help_, description, example in config_commands:
-        p = sub.add_parser(name, help=help_, description=description, epilog=f"example:\n  {example}",
-                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        p = sub.add_parser(
+            name,
+            help=help_,
+            description=description,
+            epilog=f"example:\n  {example}",
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
         _add_config_args(p)
         if name in ("run", "clone"):
-            p.add_argument("--first-clone", type=int, default=None, metavar="K",
-                           help="make clones K .. K+count-1, exactly those a run of K+count makes (same as --set clone.first_clone=K); "
-                                "join such ranges with `shapeclone merge`")
+            p.add_argument(
+                "--first-clone",
+                type=int,
+                default=None,
+                metavar="K",
+                help="make clones K .. K+count-1, exactly those a run of K+count makes (same as --set clone.first_clone=K); "
+                "join such ranges with `shapeclone merge`",
+            )
     _add_merge_parser(sub)
-    p = sub.add_parser("compare", help="compare two stores or DNA tables and write the likeness report",
-                       description="Compare A (reference, e.g. parents) with B (e.g. clones). Each may be a shapeclone store (.h5), "
-                                   "a DNA table (CSV written by shapeclone) or a table a registered table reader "
-                                   "understands (shapeclone plugins --kind tables).",
-                       epilog="example:\n  shapeclone compare results/parents.h5 results/clones.h5 -o results/cmp",
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser(
+        "compare",
+        help="compare two stores or DNA tables and write the likeness report",
+        description="Compare A (reference, e.g. parents) with B (e.g. clones). Each may be a shapeclone store (.h5), "
+        "a DNA table (CSV written by shapeclone) or a table a registered table reader "
+        "understands (shapeclone plugins --kind tables).",
+        epilog="example:\n  shapeclone compare results/parents.h5 results/clones.h5 -o results/cmp",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("a", help="reference population (store .h5 or table .csv)")
     p.add_argument("b", help="population compared with it")
     p.add_argument("-o", "--output", default="shapeclone-compare", help="output folder (default: shapeclone-compare)")
     p.add_argument("--labels", nargs=2, default=None, metavar=("A", "B"), help="names shown in the report")
     p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
     p.add_argument("--force", action="store_true", help="replace a report already in the output folder (all its files)")
-    p = sub.add_parser("plugins", help="list every registered implementation by kind, with its package and parameters",
-                       description="List the plugins found through entry points (groups shapeclone.<kind>).",
-                       epilog="example:\n  shapeclone plugins\n  shapeclone plugins --kind descriptors --json",
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--kind", default=None, help="only this kind (sources, descriptors, samplers, embryos, polishers, quality_controls, "
-                                                "simulators, tables, runs)")
+    p = sub.add_parser(
+        "plugins",
+        help="list every registered implementation by kind, with its package and parameters",
+        description="List the plugins found through entry points (groups shapeclone.<kind>).",
+        epilog="example:\n  shapeclone plugins\n  shapeclone plugins --kind descriptors --json",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--kind",
+        default=None,
+        help="only this kind (sources, descriptors, samplers, embryos, polishers, quality_controls, simulators, tables, runs)",
+    )
     p.add_argument("--json", action="store_true", help="machine-readable output")
     return parser
 
 
 def _add_merge_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("merge", help="join the run folders of several clone ranges of one chain into one run folder",
-                       description="Join run folders made with `shapeclone run --first-clone K` (ranges of one chain: the same "
-                                   "config apart from the clone count, first clone, output and workers) into one folder holding "
-                                   "the parents' files and every clone's store entry, DNA row and targets. Ranges of another "
-                                   "chain, overlapping ranges and missing clones are refused.",
-                       epilog="example:\n  shapeclone run my.yaml --set clone.count=500 --set output=r0\n"
-                              "  shapeclone run my.yaml --set clone.count=500 --first-clone 500 --set output=r1\n"
-                              "  shapeclone merge r0 r1 -o all",
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser(
+        "merge",
+        help="join the run folders of several clone ranges of one chain into one run folder",
+        description="Join run folders made with `shapeclone run --first-clone K` (ranges of one chain: the same "
+        "config apart from the clone count, first clone, output and workers) into one folder holding "
+        "the parents' files and every clone's store entry, DNA row and targets. Ranges of another "
+        "chain, overlapping ranges and missing clones are refused.",
+        epilog="example:\n  shapeclone run my.yaml --set clone.count=500 --set output=r0\n"
+        "  shapeclone run my.yaml --set clone.count=500 --first-clone 500 --set output=r1\n"
+        "  shapeclone merge r0 r1 -o all",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders of the ranges (any order)")
     p.add_argument("-o", "--output", required=True, help="the merged run folder")
     p.add_argument("--force", action="store_true", help="replace the files of an existing output folder")
@@ -112,7 +155,9 @@ def cmd_merge(args: argparse.Namespace) -> int:
 
     out = merge_runs(args.runs, args.output, force=args.force)
     record = json.loads((out / "clone_run.json").read_text())
-    print(f"merged {len(args.runs)} ranges: clones {record['first_clone']}..{record['first_clone'] + record['clones'] - 1} in {out}")
+    print(
+        f"merged {len(args.runs)} ranges: clones {record['first_clone']}..{record['first_clone'] + record['clones'] - 1} in {out}"
+    )
     return 0
 
 
@@ -164,8 +209,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
     labels = tuple(args.labels) if args.labels else (Path(args.a).stem, Path(args.b).stem)
     unit = _store_length_unit(args.a) or _store_length_unit(args.b) or None
     comp = compare(a, b, labels=labels, rng=np.random.default_rng(args.seed), length_unit=unit)
-    index = write_report(comp, out, shapes_a=shapes_a[:5] if shapes_a else None,
-                         shapes_b=shapes_b[:5] if shapes_b else None, seed=args.seed, overwrite=args.force)
+    index = write_report(
+        comp,
+        out,
+        shapes_a=shapes_a[:5] if shapes_a else None,
+        shapes_b=shapes_b[:5] if shapes_b else None,
+        seed=args.seed,
+        overwrite=args.force,
+    )
     from .report.verdict import verdict_line
 
     print(verdict_line(comp.verdict()))
@@ -262,7 +313,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             return cmd_compare(args)
         if args.command == "merge":
             return cmd_merge(args)
-        steps = {"run": None, "extract": ["extract"], "clone": ["extract", "clone"], "simulate": ["extract", "simulate"]}[args.command]
+        steps = {"run": None, "extract": ["extract"], "clone": ["extract", "clone"], "simulate": ["extract", "simulate"]}[
+            args.command
+        ]
         if args.command == "simulate":
             from . import config as _cfg
 

@@ -6,12 +6,14 @@ every check accepts it, so the result is the same bit for bit whatever the numbe
 the order in which workers finish. Scale-out uses Dask distributed (a local cluster of processes,
 or an existing scheduler given by address).
 """
+
 from __future__ import annotations
 
 import time
 from collections import Counter
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable, Iterable, Iterator, Literal, Sequence
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -31,15 +33,26 @@ class CloneSettings(BaseModel):
 
     count: int = Field(300, ge=1, description="number of accepted clones to make")
     max_attempts_per_clone: int = Field(200, ge=1, description="rejected candidates allowed per clone before the run stops")
-    attempts_per_target: int = Field(1, ge=1, description="candidates grown for one sampled target set before new targets are "
-                                     "drawn (1 = the thesis; larger keeps the sampled distribution: docs/cloning.md)")
-    require_polish_target: bool = Field(False, description="reject a clone whose polish could not reach its target instead of "
-                                        "keeping it")
-    unreached_patience: int = Field(0, ge=0, description="with require_polish_target: after this many misses on one target set "
-                                    "keep the nearest that passed every check (0 = off; at most attempts_per_target)")
+    attempts_per_target: int = Field(
+        1,
+        ge=1,
+        description="candidates grown for one sampled target set before new targets are "
+        "drawn (1 = the thesis; larger keeps the sampled distribution: docs/cloning.md)",
+    )
+    require_polish_target: bool = Field(
+        False, description="reject a clone whose polish could not reach its target instead of keeping it"
+    )
+    unreached_patience: int = Field(
+        0,
+        ge=0,
+        description="with require_polish_target: after this many misses on one target set "
+        "keep the nearest that passed every check (0 = off; at most attempts_per_target)",
+    )
     exhausted_targets: Literal[EXHAUSTED_TARGETS] = Field(  # type: ignore[valid-type]
-        "redraw", description="when every attempt on one target set was rejected: 'redraw' targets, or 'keep_nearest' "
-        "attempt (needs attempts_per_target >= 2; docs/cloning.md)")
+        "redraw",
+        description="when every attempt on one target set was rejected: 'redraw' targets, or 'keep_nearest' "
+        "attempt (needs attempts_per_target >= 2; docs/cloning.md)",
+    )
     levelset_resolution: int = Field(45, ge=8, le=512, description="grid points per axis of each clone's level set")
     levelset_padding: int = Field(2, ge=1, le=16, description="empty cells between the clone and the grid border")
     measure_vectors: bool = Field(False, description="also measure vector descriptors (node radii) of clones")
@@ -54,9 +67,10 @@ class CloneSettings(BaseModel):
     __init__.__pydantic_base_init__ = True  # type: ignore[attr-defined]
 
     @model_validator(mode="after")
-    def _patience_within_one_target_set(self) -> "CloneSettings":
-        problem = (unreached_patience_problem(self.unreached_patience, self.attempts_per_target)
-                   or exhausted_targets_problem(self.exhausted_targets, self.attempts_per_target))
+    def _patience_within_one_target_set(self) -> CloneSettings:
+        problem = unreached_patience_problem(self.unreached_patience, self.attempts_per_target) or exhausted_targets_problem(
+            self.exhausted_targets, self.attempts_per_target
+        )
         if problem:
             raise ValueError(problem)
         return self
@@ -74,8 +88,10 @@ def unreached_patience_problem(patience: int, attempts_per_target: int) -> str |
     the one rule behind CloneSettings and the config's clone section."""
     if 0 <= patience <= attempts_per_target:
         return None
-    return (f"unreached_patience = {patience} must be between 0 (off) and attempts_per_target = {attempts_per_target}: "
-            f"the misses it counts are those of one target set")
+    return (
+        f"unreached_patience = {patience} must be between 0 (off) and attempts_per_target = {attempts_per_target}: "
+        f"the misses it counts are those of one target set"
+    )
 
 
 def exhausted_targets_problem(mode: str, attempts_per_target: int) -> str | None:
@@ -84,8 +100,10 @@ def exhausted_targets_problem(mode: str, attempts_per_target: int) -> str | None
     if mode not in EXHAUSTED_TARGETS:
         return f"exhausted_targets = {mode!r} must be one of {list(EXHAUSTED_TARGETS)}"
     if mode == "keep_nearest" and attempts_per_target < 2:
-        return (f"exhausted_targets = 'keep_nearest' needs attempts_per_target >= 2 (it is {attempts_per_target}): with one "
-                f"attempt per target set it would keep every rejected clone, i.e. switch the quality controls off")
+        return (
+            f"exhausted_targets = 'keep_nearest' needs attempts_per_target >= 2 (it is {attempts_per_target}): with one "
+            f"attempt per target set it would keep every rejected clone, i.e. switch the quality controls off"
+        )
     return None
 
 
@@ -207,8 +225,11 @@ class TargetSetPolicy:
 
     @classmethod
     def from_settings(cls, settings: CloneSettings) -> TargetSetPolicy:
-        return cls(settings.attempts_per_target, settings.unreached_patience if settings.require_polish_target else 0,
-                   settings.exhausted_targets == "keep_nearest")
+        return cls(
+            settings.attempts_per_target,
+            settings.unreached_patience if settings.require_polish_target else 0,
+            settings.exhausted_targets == "keep_nearest",
+        )
 
     def new_set(self, attempt: int) -> bool:
         """True when ``attempt`` starts a new target set (its candidates forgotten)."""
@@ -255,17 +276,24 @@ class Cloner:
     stage; ``clone(n, seed, workers)`` returns a :class:`CloneRun`.
     """
 
-    def __init__(self, sampler: Sampler, embryo: Embryo, polisher: Polisher | None, quality_controls: Sequence[QualityControl],
-                 descriptors: Sequence[Descriptor], settings: CloneSettings = CloneSettings()) -> None:
+    def __init__(
+        self,
+        sampler: Sampler,
+        embryo: Embryo,
+        polisher: Polisher | None,
+        quality_controls: Sequence[QualityControl],
+        descriptors: Sequence[Descriptor],
+        settings: CloneSettings | None = None,
+    ) -> None:
         self.sampler = sampler
         self.embryo = embryo
         self.polisher = polisher
         self.quality_controls = list(quality_controls)
         self.descriptors = list(descriptors)
-        self.settings = settings
+        self.settings = CloneSettings() if settings is None else settings
         self.fitted = False
 
-    def fit(self, parents: Population) -> "Cloner":
+    def fit(self, parents: Population) -> Cloner:
         if len(parents) == 0:
             raise SamplingError("cannot fit a cloner on an empty population of parents")
         if parents.dna is None:
@@ -300,8 +328,14 @@ class Cloner:
                 log.unreject()
             if chosen is not None:
                 return self._accepted(index, seed, chosen, log, attempt)
-        return CloneOutcome(index, None, self.settings.max_attempts_per_clone, dict(log.rejections), time.perf_counter() - log.t0,
-                            rejected=log.rejected)
+        return CloneOutcome(
+            index,
+            None,
+            self.settings.max_attempts_per_clone,
+            dict(log.rejections),
+            time.perf_counter() - log.t0,
+            rejected=log.rejected,
+        )
 
     def _attempt(self, attempt: int, log: AttemptLog, policy: TargetSetPolicy, rng: np.random.Generator) -> Candidate | None:
         """One attempt for ``log.targets``: grow -> polish -> quality controls. The candidate to
@@ -374,8 +408,15 @@ class Cloner:
             return [self.clone_one(i, s) for i, s in zip(indices, seeds)]
 
     # -- many clones ------------------------------------------------------------------------
-    def iter_clones(self, n: int, seed: int | np.random.SeedSequence = 0, workers: int = 1, scheduler: str | None = None,
-                    batch_size: int = 8, start: int = 0) -> Iterator[CloneOutcome]:
+    def iter_clones(
+        self,
+        n: int,
+        seed: int | np.random.SeedSequence = 0,
+        workers: int = 1,
+        scheduler: str | None = None,
+        batch_size: int = 8,
+        start: int = 0,
+    ) -> Iterator[CloneOutcome]:
         """Yield outcomes as they finish (order may differ between worker counts; each clone's
         content does not). Clones ``start`` .. ``start + n - 1``: clone i is made from child i of
         the seed whatever ``start`` and ``n``, so runs of consecutive ranges add up to one run."""
@@ -402,8 +443,9 @@ class Cloner:
             # 1.83 -> 2.23 s in one process); memory stays flat without it (the clones' arrays
             # are freed as they go). None unsets it for the workers this cluster spawns.
             with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
-                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                                       silence_logs=40)
+                cluster = LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=40
+                )
             client = Client(cluster)
         else:
             client = Client(scheduler)
@@ -421,9 +463,17 @@ class Cloner:
             if cluster is not None:
                 cluster.close()
 
-    def clone(self, n: int | None = None, seed: int = 0, workers: int = 1, scheduler: str | None = None,
-              on_clone: Callable[[Shape], None] | None = None, progress: bool = True, keep_shapes: int | None = None,
-              start: int = 0) -> CloneRun:
+    def clone(
+        self,
+        n: int | None = None,
+        seed: int = 0,
+        workers: int = 1,
+        scheduler: str | None = None,
+        on_clone: Callable[[Shape], None] | None = None,
+        progress: bool = True,
+        keep_shapes: int | None = None,
+        start: int = 0,
+    ) -> CloneRun:
         """Make ``n`` accepted clones. ``on_clone`` receives each clone as it is accepted (e.g. a
         store writer). ``keep_shapes``: None keeps every clone's Shape in the returned population;
         an integer k keeps only the first k clones (the DNA table always has every clone), so memory
@@ -454,7 +504,8 @@ class Cloner:
                     rate = len(rows) / max(attempts, 1)
                     raise SamplingError(
                         f"clone {out.index} was rejected {out.attempts} times (clone.max_attempts_per_clone); overall acceptance rate so far "
-                        f"{rate:.2%}; rejections by check: {dict(rejections)}. Loosen the quality-control tolerance or raise the bound.")
+                        f"{rate:.2%}; rejections by check: {dict(rejections)}. Loosen the quality-control tolerance or raise the bound."
+                    )
                 unreached += 0 if out.polish_reached else 1
                 nearest += 1 if out.shape.meta.get("kept_nearest") else 0
                 rows[out.index] = _DNARow(out.shape.meta)
@@ -474,8 +525,18 @@ class Cloner:
         pop = Population(shapes=shapes, dna=dna, name="clones", length_unit=getattr(self, "length_unit", ""))
         seconds = time.perf_counter() - t0
         accepted = [{"clone": i, "attempt": rows[i].attempts, "outcome": "accepted", **rows[i].targets} for i in sorted(rows)]
-        return CloneRun(pop, attempts, dict(rejections), seconds, n / max(attempts, 1), dict(self.sampler.acceptance_rates), unreached,
-                        rejected, accepted, nearest)
+        return CloneRun(
+            pop,
+            attempts,
+            dict(rejections),
+            seconds,
+            n / max(attempts, 1),
+            dict(self.sampler.acceptance_rates),
+            unreached,
+            rejected,
+            accepted,
+            nearest,
+        )
 
 
 class _DNARow:
@@ -518,11 +579,20 @@ def selection_bias(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         xs, acc = x[ok], accepted[ok]
         if len(xs) == 0:
             continue
-        row: dict[str, Any] = {"target": c, "n_sampled": int(len(xs)), "n_accepted": int(acc.sum()),
-                               "sampled_mean": float(xs.mean()), "accepted_mean": float(xs[acc].mean()) if acc.any() else float("nan"),
-                               "sampled_std": float(xs.std(ddof=1)) if len(xs) > 1 else float("nan"),
-                               "accepted_std": float(xs[acc].std(ddof=1)) if acc.sum() > 1 else float("nan")}
-        row["mean_shift_pct"] = 100.0 * (row["accepted_mean"] - row["sampled_mean"]) / abs(row["sampled_mean"]) if row["sampled_mean"] else float("nan")
+        row: dict[str, Any] = {
+            "target": c,
+            "n_sampled": int(len(xs)),
+            "n_accepted": int(acc.sum()),
+            "sampled_mean": float(xs.mean()),
+            "accepted_mean": float(xs[acc].mean()) if acc.any() else float("nan"),
+            "sampled_std": float(xs.std(ddof=1)) if len(xs) > 1 else float("nan"),
+            "accepted_std": float(xs[acc].std(ddof=1)) if acc.sum() > 1 else float("nan"),
+        }
+        row["mean_shift_pct"] = (
+            100.0 * (row["accepted_mean"] - row["sampled_mean"]) / abs(row["sampled_mean"])
+            if row["sampled_mean"]
+            else float("nan")
+        )
         row["std_ratio"] = row["accepted_std"] / row["sampled_std"] if row["sampled_std"] else float("nan")
         row["ks_accepted_vs_rejected"] = float(ks_2samp(xs[acc], xs[~acc]).statistic) if acc.any() and (~acc).any() else 0.0
         edges = np.quantile(xs, [0.25, 0.5, 0.75])

@@ -4,6 +4,7 @@ Stages are chosen by registered name only (``name: <plugin>``); their parameters
 and are validated by the plugin's own ``Params`` model, so an error names its path, e.g.
 ``embryo.azimuthal_zones: must be >= 4, got 2``. No YAML value is ever imported as code.
 """
+
 from __future__ import annotations
 
 import copy
@@ -27,13 +28,20 @@ class _Strict(BaseModel):
 class CloneSection(CloneSettings):
     """The ``clone:`` section: the clone loop's settings plus where the run makes and keeps its clones."""
 
-    first_clone: int = Field(0, ge=0, description="index of the first clone: a run makes clones first_clone .. "
-                             "first_clone + count - 1 exactly as one longer run does (`shapeclone merge` joins such ranges)")
+    first_clone: int = Field(
+        0,
+        ge=0,
+        description="index of the first clone: a run makes clones first_clone .. "
+        "first_clone + count - 1 exactly as one longer run does (`shapeclone merge` joins such ranges)",
+    )
     workers: int = Field(1, ge=1, description="worker processes (Dask distributed local cluster)")
     scheduler: str | None = Field(None, description="address of an existing Dask scheduler to use instead of a local cluster")
     store_meshes: bool = Field(True, description="store each clone's mesh beside its level set")
-    measure_parents_on_clone_grid: bool = Field(True, description="measure the parents on level sets at the clones' "
-                                                "resolution, so both are measured alike (docs/architecture.md)")
+    measure_parents_on_clone_grid: bool = Field(
+        True,
+        description="measure the parents on level sets at the clones' "
+        "resolution, so both are measured alike (docs/architecture.md)",
+    )
 
 
 class ReportSection(_Strict):
@@ -79,12 +87,15 @@ def run_config_path(name: str) -> Path:
     runs = registry.available("runs")
     if name not in runs:
         registered = ", ".join(sorted(runs)) or "none"
-        raise ConfigError(f"no run configuration named {name!r} is registered (entry-point group shapeclone.runs; "
-                          f"registered: {registered}); pass a YAML config file, e.g. `shapeclone run my.yaml`")
+        raise ConfigError(
+            f"no run configuration named {name!r} is registered (entry-point group shapeclone.runs; "
+            f"registered: {registered}); pass a YAML config file, e.g. `shapeclone run my.yaml`"
+        )
     path = Path(registry.create("runs", name).path())
     if not path.is_file():
-        raise ConfigError(f"run configuration {name!r} of {runs[name].package} points at {path}, which is not a file; "
-                          "reinstall that package")
+        raise ConfigError(
+            f"run configuration {name!r} of {runs[name].package} points at {path}, which is not a file; reinstall that package"
+        )
     return path
 
 
@@ -138,7 +149,7 @@ def _index(node: list, p: str, key: str) -> int:
     return int(p)
 
 
-def validate(data: dict[str, Any]) -> "ValidatedRun":
+def validate(data: dict[str, Any]) -> ValidatedRun:
     """Check the whole config, structure and every stage's parameters, collecting all errors."""
     cfg = parse(data)
     problems: list[str] = []
@@ -158,6 +169,7 @@ def parse(data: dict[str, Any]) -> RunConfig:
 
 def build_stages(cfg: RunConfig, problems: list[str]) -> dict[str, Any]:
     """Every stage instance the config names (None where one failed; its problems appended)."""
+
     def build(kind: str, section: dict[str, Any], path: str) -> Any:
         params = {k: v for k, v in section.items() if k != "name"}
         try:
@@ -176,7 +188,10 @@ def build_stages(cfg: RunConfig, problems: list[str]) -> dict[str, Any]:
             out.append(build(kind, section, f"{path}.{i}"))
         return out
 
-    stages = {"source": build("sources", cfg.parents, "parents"), "descriptors": build_list("descriptors", cfg.descriptors, "descriptors")}
+    stages = {
+        "source": build("sources", cfg.parents, "parents"),
+        "descriptors": build_list("descriptors", cfg.descriptors, "descriptors"),
+    }
     stages.update(_chain_stages(cfg, build, problems))
     stages["quality_controls"] = build_list("quality_controls", cfg.quality_control, "quality_control")
     stages["simulator"] = _simulator_stage(cfg, build, problems)

@@ -1,4 +1,5 @@
 """Exceptions that tell the user what to pass instead."""
+
 from __future__ import annotations
 
 from typing import Any
@@ -20,7 +21,7 @@ class ConfigError(ShapeCloneError, ValueError):
         self.problems = problems or [message]
 
     @classmethod
-    def from_validation(cls, exc: Any, prefix: str = "") -> "ConfigError":
+    def from_validation(cls, exc: Any, prefix: str = "") -> ConfigError:
         problems = [format_pydantic_error(err, prefix) for err in exc.errors()]
         return cls("\n".join(problems), problems)
 

@@ -24,12 +24,14 @@ Conventions shared by every implementation (scikit-learn style):
   produce-method before ``fit`` raises :class:`shapeclone.errors.NotFittedError`.
 * Lengths are in the physical unit of the parents (e.g. mm, or voxels when no voxel size is given).
 """
+
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar, Mapping
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError
@@ -70,7 +72,7 @@ class Plugin(ABC):
     def get_params(self) -> dict[str, Any]:
         return self.params.model_dump()
 
-    def set_params(self, **params: Any) -> "Plugin":
+    def set_params(self, **params: Any) -> Plugin:
         """Replace some parameters (validated; ``a__b=v`` sets field ``b`` of a nested parameter ``a``)
         and return self; on a ConfigError the parameters stay as they were."""
         merged = self.params.model_dump()
@@ -91,9 +93,7 @@ class Plugin(ABC):
 
     def _require_fitted(self) -> None:
         if not self._fitted:
-            raise NotFittedError(
-                f"{type(self).__name__} is not fitted yet: call .fit(...) on the parents first"
-            )
+            raise NotFittedError(f"{type(self).__name__} is not fitted yet: call .fit(...) on the parents first")
 
 
 def _set_nested(params: dict[str, Any], path: list[str], value: Any, label: str) -> None:
@@ -102,8 +102,7 @@ def _set_nested(params: dict[str, Any], path: list[str], value: Any, label: str)
     for depth, key in enumerate(path[:-1]):
         if not isinstance(node.get(key), dict):
             where = ".".join([label, *path[: depth + 1]])
-            raise ConfigError(f"{where}: not a nested parameter, so {'__'.join(path)!r} cannot be set; "
-                              f"pass {path[0]}= itself")
+            raise ConfigError(f"{where}: not a nested parameter, so {'__'.join(path)!r} cannot be set; pass {path[0]}= itself")
         node[key] = dict(node[key])
         node = node[key]
     node[path[-1]] = value
@@ -120,8 +119,7 @@ class Source(Plugin):
     kind = "source"
 
     @abstractmethod
-    def load(self) -> "Population":
-        ...
+    def load(self) -> Population: ...
 
 
 class Descriptor(Plugin):
@@ -144,13 +142,12 @@ class Descriptor(Plugin):
     summary_columns: ClassVar[tuple[str, ...]] = ()
 
     @abstractmethod
-    def compute(self, shape: "Shape") -> dict[str, Any]:
-        ...
+    def compute(self, shape: Shape) -> dict[str, Any]: ...
 
-    def summarize(self, dna: "DNA") -> dict[str, float]:
+    def summarize(self, dna: DNA) -> dict[str, float]:
         return {}
 
-    def notes(self, dna: "DNA") -> list[str]:
+    def notes(self, dna: DNA) -> list[str]:
         return []
 
 
@@ -166,18 +163,13 @@ class Sampler(Plugin):
     kind = "sampler"
 
     @abstractmethod
-    def fit(self, dna: "DNA") -> "Sampler":
-        ...
+    def fit(self, dna: DNA) -> Sampler: ...
 
     @abstractmethod
-    def sample(self, n: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
-        ...
+    def sample(self, n: int, rng: np.random.Generator) -> dict[str, np.ndarray]: ...
 
     @abstractmethod
-    def sample_given(
-        self, given: Mapping[str, np.ndarray], rng: np.random.Generator
-    ) -> dict[str, np.ndarray]:
-        ...
+    def sample_given(self, given: Mapping[str, np.ndarray], rng: np.random.Generator) -> dict[str, np.ndarray]: ...
 
     @property
     def acceptance_rates(self) -> dict[str, float]:
@@ -194,12 +186,10 @@ class Embryo(Plugin):
     kind = "embryo"
 
     @abstractmethod
-    def fit(self, parents: "Population") -> "Embryo":
-        ...
+    def fit(self, parents: Population) -> Embryo: ...
 
     @abstractmethod
-    def grow(self, targets: Mapping[str, float], rng: np.random.Generator) -> "Shape":
-        ...
+    def grow(self, targets: Mapping[str, float], rng: np.random.Generator) -> Shape: ...
 
 
 class Polisher(Plugin):
@@ -210,18 +200,17 @@ class Polisher(Plugin):
 
     kind = "polisher"
 
-    def fit(self, parents: "Population") -> "Polisher":
+    def fit(self, parents: Population) -> Polisher:
         self._fitted = True
         return self
 
-    def bind_quality_controls(self, quality_controls: "list[QualityControl]") -> None:
+    def bind_quality_controls(self, quality_controls: list[QualityControl]) -> None:
         """Told by the clone loop which checks will judge its output, so a polisher may stop
         early on a candidate that cannot pass them (it must never skip the checks themselves)."""
         self.quality_controls = list(quality_controls)
 
     @abstractmethod
-    def polish(self, shape: "Shape", targets: Mapping[str, float], rng: np.random.Generator) -> "PolishResult":
-        ...
+    def polish(self, shape: Shape, targets: Mapping[str, float], rng: np.random.Generator) -> PolishResult: ...
 
 
 class QualityControl(Plugin):
@@ -233,13 +222,12 @@ class QualityControl(Plugin):
 
     kind = "quality_control"
 
-    def fit(self, parents: "Population", sampler: Sampler) -> "QualityControl":
+    def fit(self, parents: Population, sampler: Sampler) -> QualityControl:
         self._fitted = True
         return self
 
     @abstractmethod
-    def check(self, shape: "Shape", targets: Mapping[str, float], rng: np.random.Generator) -> "Verdict":
-        ...
+    def check(self, shape: Shape, targets: Mapping[str, float], rng: np.random.Generator) -> Verdict: ...
 
 
 class Simulator(Plugin):
@@ -252,11 +240,16 @@ class Simulator(Plugin):
     kind = "simulator"
 
     @abstractmethod
-    def run(self, population: "Population", rng: np.random.Generator, workdir: str | None = None) -> "SimulationResult":
-        ...
+    def run(self, population: Population, rng: np.random.Generator, workdir: str | None = None) -> SimulationResult: ...
 
-    def run_many(self, populations: Mapping[str, "Population"], packings: int = 8, seed: int = 0, workers: int = 2,
-                 out_dir: str | None = None) -> dict[str, Any]:
+    def run_many(
+        self,
+        populations: Mapping[str, Population],
+        packings: int = 8,
+        seed: int = 0,
+        workers: int = 2,
+        out_dir: str | None = None,
+    ) -> dict[str, Any]:
         """Several independent runs (seeds) per population, ``workers`` at a time, and a table of
         means with 95 % confidence intervals; with two populations, their difference.
 
@@ -269,7 +262,7 @@ class Simulator(Plugin):
 
         root = np.random.SeedSequence(seed)
         jobs = []
-        for p, (name, pop) in enumerate(populations.items()):
+        for name, pop in populations.items():
             for k, child in enumerate(root.spawn(packings)):
                 wd = str(Path(out_dir) / name / f"packing-{k:02d}") if out_dir else None
                 jobs.append((name, k, pop, child, wd))
@@ -297,12 +290,10 @@ class TableReader(Plugin):
     kind = "table"
 
     @abstractmethod
-    def sniff(self, path: str | Path) -> bool:
-        ...
+    def sniff(self, path: str | Path) -> bool: ...
 
     @abstractmethod
-    def read(self, path: str | Path) -> "tuple[DNA, dict[str, Any]]":
-        ...
+    def read(self, path: str | Path) -> tuple[DNA, dict[str, Any]]: ...
 
 
 class NamedRun(Plugin):
@@ -312,8 +303,7 @@ class NamedRun(Plugin):
     kind = "run"
 
     @abstractmethod
-    def path(self) -> Path:
-        ...
+    def path(self) -> Path: ...
 
 
 class ReportSection(Plugin):
@@ -333,8 +323,7 @@ class ReportSection(Plugin):
         return True
 
     @abstractmethod
-    def contribute(self, comparison: Any, rng: np.random.Generator) -> "ReportContribution":
-        ...
+    def contribute(self, comparison: Any, rng: np.random.Generator) -> ReportContribution: ...
 
 
 @dataclass
@@ -379,7 +368,7 @@ class ReportContribution:
 
 @dataclass
 class PolishResult:
-    shape: "Shape"
+    shape: Shape
     reached: bool
     iterations: int
     measured: dict[str, float] = field(default_factory=dict)

@@ -1,9 +1,11 @@
 """Aggregation of repeated simulations: means with confidence intervals and differences."""
+
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from scipy import stats
@@ -33,8 +35,12 @@ def difference_ci(a: Sequence[float], b: Sequence[float], level: float = 0.95) -
     dof = (va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1)) if se > 0 else len(a) + len(b) - 2
     d = float(b.mean() - a.mean())
     half = float(stats.t.ppf(0.5 + level / 2, dof) * se)
-    return {"difference": d, "ci_low": d - half, "ci_high": d + half,
-            "relative_percent": 100.0 * d / abs(a.mean()) if a.mean() != 0 else float("nan")}
+    return {
+        "difference": d,
+        "ci_low": d - half,
+        "ci_high": d + half,
+        "relative_percent": 100.0 * d / abs(a.mean()) if a.mean() != 0 else float("nan"),
+    }
 
 
 def summarize_runs(results: Mapping[str, Sequence[Any]], out_dir: str | None = None) -> dict[str, Any]:
@@ -50,8 +56,10 @@ def summarize_runs(results: Mapping[str, Sequence[Any]], out_dir: str | None = N
     for b in names[1:]:
         a = names[0]
         keys = sorted(set(table[a]) & set(table[b]))
-        out["differences"][f"{b} - {a}"] = {k: difference_ci([r.scalars.get(k, np.nan) for r in results[a]],
-                                                             [r.scalars.get(k, np.nan) for r in results[b]]) for k in keys}
+        out["differences"][f"{b} - {a}"] = {
+            k: difference_ci([r.scalars.get(k, np.nan) for r in results[a]], [r.scalars.get(k, np.nan) for r in results[b]])
+            for k in keys
+        }
     out["runs"] = {name: [r.scalars for r in runs] for name, runs in results.items()}
     if out_dir:
         Path(out_dir).mkdir(parents=True, exist_ok=True)

@@ -6,17 +6,19 @@ Build it in Python from stage instances, or from YAML (`Pipeline.from_config`). 
 and writes the shared :class:`RunContext`; `Pipeline.run()` runs the stages of the chosen steps
 in order and returns the context.
 """
+
 from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .cloning import CloneRun, Cloner
+from .cloning import Cloner, CloneRun
 from .errors import ConfigError
 from .interfaces import Descriptor, Embryo, Polisher, QualityControl, Sampler, Simulator, Source
 from .io.store import StoreWriter
@@ -29,7 +31,7 @@ if TYPE_CHECKING:
 
 @dataclass
 class RunContext:
-    pipeline: "Pipeline"
+    pipeline: Pipeline
     output: Path
     parents: Population | None = None
     measured_parents: Population | None = None  # the parents as measured (on the clones' grid)
@@ -57,8 +59,10 @@ def load_parents(ctx: RunContext) -> None:
     pop = ctx.pipeline.source.load()
     ctx.parents = pop
     rep = pop.report
-    ctx.log(f"parents: {len(pop)} shapes from {ctx.pipeline.source.name or type(ctx.pipeline.source).__name__}"
-            + (f" ({_fmt_report(rep)})" if rep else ""))
+    ctx.log(
+        f"parents: {len(pop)} shapes from {ctx.pipeline.source.name or type(ctx.pipeline.source).__name__}"
+        + (f" ({_fmt_report(rep)})" if rep else "")
+    )
 
 
 def measure_parents(ctx: RunContext) -> None:
@@ -71,9 +75,12 @@ def measure_parents(ctx: RunContext) -> None:
     ctx.parents.dna = dna
     ctx.measured_parents = measured
     ctx.parents.report["measured_on_grid"] = pipe.measure_grid or "native"
-    ctx.parents.shapes = [s.with_meta(descriptors={k: float(v[i]) for k, v in dna.columns.items()},
-                                      vectors={k: v[i] for k, v in dna.vectors.items()})
-                          for s, i in zip(ctx.parents.shapes, range(len(dna)))]
+    ctx.parents.shapes = [
+        s.with_meta(
+            descriptors={k: float(v[i]) for k, v in dna.columns.items()}, vectors={k: v[i] for k, v in dna.vectors.items()}
+        )
+        for s, i in zip(ctx.parents.shapes, range(len(dna)))
+    ]
 
 
 def store_parents(ctx: RunContext) -> None:
@@ -81,8 +88,13 @@ def store_parents(ctx: RunContext) -> None:
     assert ctx.parents is not None and ctx.parents.dna is not None
     out = ctx.output
     pipe = ctx.pipeline
-    with StoreWriter(out / "parents.h5", config_text=pipe.config_text, length_unit=ctx.parents.length_unit, overwrite=True,
-                     attrs={"population": "parents", "report": ctx.parents.report, "units": ctx.parents.dna.units}) as w:
+    with StoreWriter(
+        out / "parents.h5",
+        config_text=pipe.config_text,
+        length_unit=ctx.parents.length_unit,
+        overwrite=True,
+        attrs={"population": "parents", "report": ctx.parents.report, "units": ctx.parents.dna.units},
+    ) as w:
         for s in ctx.parents.shapes:
             w.append(s)
     ctx.files["parents_store"] = str(out / "parents.h5")
@@ -112,22 +124,41 @@ def fit_cloner(ctx: RunContext) -> None:
 def clone(ctx: RunContext) -> None:
     pipe = ctx.pipeline
     assert pipe.cloner is not None
-    writer = StoreWriter(ctx.output / "clones.h5", config_text=pipe.config_text, length_unit=ctx.parents.length_unit if ctx.parents else "",
-                         with_mesh=pipe.store_meshes, overwrite=True, attrs={"population": "clones", "seed": pipe.seed,
-                                "units": {c: u for d in pipe.descriptors for c, u in d.columns.items()}})
+    writer = StoreWriter(
+        ctx.output / "clones.h5",
+        config_text=pipe.config_text,
+        length_unit=ctx.parents.length_unit if ctx.parents else "",
+        with_mesh=pipe.store_meshes,
+        overwrite=True,
+        attrs={
+            "population": "clones",
+            "seed": pipe.seed,
+            "units": {c: u for d in pipe.descriptors for c, u in d.columns.items()},
+        },
+    )
 
     def commit(shape: Any) -> None:
         writer.append(shape, index=int(shape.meta["id"].rsplit("-", 1)[-1]))
 
     try:
         # Only the gallery's clones stay in memory; the rest are in the store (memory flat in n).
-        run = pipe.cloner.clone(pipe.clone_settings.count, seed=pipe.seed, workers=pipe.workers, scheduler=pipe.scheduler,
-                                on_clone=commit, progress=pipe.progress, keep_shapes=pipe.report_gallery, start=pipe.first_clone)
+        run = pipe.cloner.clone(
+            pipe.clone_settings.count,
+            seed=pipe.seed,
+            workers=pipe.workers,
+            scheduler=pipe.scheduler,
+            on_clone=commit,
+            progress=pipe.progress,
+            keep_shapes=pipe.report_gallery,
+            start=pipe.first_clone,
+        )
     finally:
         writer.close()  # every committed clone stays readable even when the run fails
     ctx.clone_run = run
     ctx.files["clones_store"] = str(ctx.output / "clones.h5")
-    ctx.files["clones_dna"] = str(run.population.dna.to_csv(ctx.output / "clones_dna.csv", ctx.parents.length_unit if ctx.parents else ""))
+    ctx.files["clones_dna"] = str(
+        run.population.dna.to_csv(ctx.output / "clones_dna.csv", ctx.parents.length_unit if ctx.parents else "")
+    )
     summ = run.summary()
     summ["selection"] = run.selection()
     summ["first_clone"] = pipe.first_clone
@@ -137,7 +168,7 @@ def clone(ctx: RunContext) -> None:
     ctx.log(_clone_message(summ, pipe.workers))
 
 
-def sentinel_clone_0(pipe: "Pipeline", run: CloneRun) -> dict[str, float]:
+def sentinel_clone_0(pipe: Pipeline, run: CloneRun) -> dict[str, float]:
     """Clone 0's DNA row, by which ``shapeclone merge`` knows ranges came from one fitted chain
     (made again, one clone, when this range starts later)."""
     if pipe.first_clone == 0:
@@ -148,11 +179,21 @@ def sentinel_clone_0(pipe: "Pipeline", run: CloneRun) -> dict[str, float]:
 
 
 def _clone_message(summ: dict[str, Any], workers: int) -> str:
-    return (f"clones: {summ['clones']} accepted of {summ['attempts']} candidates (acceptance {summ['acceptance_rate']:.1%}), "
-            f"{summ['ms_per_clone']:.1f} ms per clone, {summ['clones_per_second']:.1f} clones/s with {workers} worker(s)"
-            + ("; sampler acceptance " + ", ".join(f"{k} {v:.1%}" for k, v in summ["sampler_acceptance"].items()) if summ["sampler_acceptance"] else "")
-            + (f"; {summ['polish_target_unreached']} kept with their polish target unreached" if summ["polish_target_unreached"] else "")
-            + (f"; {summ['kept_nearest']} kept at their target set's nearest miss" if summ["kept_nearest"] else ""))
+    return (
+        f"clones: {summ['clones']} accepted of {summ['attempts']} candidates (acceptance {summ['acceptance_rate']:.1%}), "
+        f"{summ['ms_per_clone']:.1f} ms per clone, {summ['clones_per_second']:.1f} clones/s with {workers} worker(s)"
+        + (
+            "; sampler acceptance " + ", ".join(f"{k} {v:.1%}" for k, v in summ["sampler_acceptance"].items())
+            if summ["sampler_acceptance"]
+            else ""
+        )
+        + (
+            f"; {summ['polish_target_unreached']} kept with their polish target unreached"
+            if summ["polish_target_unreached"]
+            else ""
+        )
+        + (f"; {summ['kept_nearest']} kept at their target set's nearest miss" if summ["kept_nearest"] else "")
+    )
 
 
 def compare_stage(ctx: RunContext) -> None:
@@ -160,15 +201,29 @@ def compare_stage(ctx: RunContext) -> None:
 
     assert ctx.parents is not None and ctx.clones is not None
     pipe = ctx.pipeline
-    comp = compare(ctx.parents.dna, ctx.clones.dna, labels=("parents", "clones"), n_boot=pipe.report_bootstrap,
-                   rng=np.random.default_rng(pipe.seed), length_unit=ctx.parents.length_unit)
+    comp = compare(
+        ctx.parents.dna,
+        ctx.clones.dna,
+        labels=("parents", "clones"),
+        n_boot=pipe.report_bootstrap,
+        rng=np.random.default_rng(pipe.seed),
+        length_unit=ctx.parents.length_unit,
+    )
     ctx.comparison = comp
     n = pipe.report_gallery
     # the run's output guard (run.json, `overwrite`) has decided already: replace any earlier report whole
-    index = write_report(comp, ctx.output / "report", shapes_a=ctx.parents.shapes[:n] if n else None,
-                         shapes_b=ctx.clones.shapes[:n] if n else None, config=pipe.config_text or None, seed=pipe.seed,
-                         timings=ctx.timings, formats=tuple(pipe.report_formats), overwrite=True,
-                         extra_sections=_selection_section(ctx) + _mechanics_section(ctx))
+    index = write_report(
+        comp,
+        ctx.output / "report",
+        shapes_a=ctx.parents.shapes[:n] if n else None,
+        shapes_b=ctx.clones.shapes[:n] if n else None,
+        config=pipe.config_text or None,
+        seed=pipe.seed,
+        timings=ctx.timings,
+        formats=tuple(pipe.report_formats),
+        overwrite=True,
+        extra_sections=_selection_section(ctx) + _mechanics_section(ctx),
+    )
     ctx.files["report"] = str(index)
     from .report.verdict import verdict_line
 
@@ -187,10 +242,17 @@ def simulate_stage(ctx: RunContext) -> None:
         if name == "clones":  # the clone run keeps only a few shapes in memory: read them all back
             from .io.store import read_shapes
 
-            pop = Population(shapes=read_shapes(ctx.files["clones_store"]), dna=pop.dna, name="clones", length_unit=pop.length_unit)
+            pop = Population(
+                shapes=read_shapes(ctx.files["clones_store"]), dna=pop.dna, name="clones", length_unit=pop.length_unit
+            )
         pops[name] = pop
-    result = pipe.simulator.run_many(pops, packings=pipe.simulate_packings, seed=pipe.seed, workers=pipe.simulate_workers,
-                                     out_dir=str(ctx.output / "mechanics"))
+    result = pipe.simulator.run_many(
+        pops,
+        packings=pipe.simulate_packings,
+        seed=pipe.seed,
+        workers=pipe.simulate_workers,
+        out_dir=str(ctx.output / "mechanics"),
+    )
     ctx.mechanics = result
     ctx.files["mechanics"] = str(ctx.output / "mechanics")
 
@@ -215,9 +277,21 @@ class Pipeline:
     is the YAML route.
     """
 
-    def __init__(self, source: Source, descriptors: Sequence[Descriptor], sampler: Sampler | None = None, embryo: Embryo | None = None,
-                 polisher: Polisher | None = None, quality_controls: Sequence[QualityControl] = (), simulator: Simulator | None = None,
-                 *, config: "RunConfig | None" = None, progress: bool = True, config_text: str | None = None, **settings: Any) -> None:
+    def __init__(
+        self,
+        source: Source,
+        descriptors: Sequence[Descriptor],
+        sampler: Sampler | None = None,
+        embryo: Embryo | None = None,
+        polisher: Polisher | None = None,
+        quality_controls: Sequence[QualityControl] = (),
+        simulator: Simulator | None = None,
+        *,
+        config: RunConfig | None = None,
+        progress: bool = True,
+        config_text: str | None = None,
+        **settings: Any,
+    ) -> None:
         from . import config as _config
 
         self.source = source
@@ -226,8 +300,15 @@ class Pipeline:
         self.quality_controls = list(quality_controls)
         self.simulator = simulator
         if config is None:
-            stages = {"source": source, "descriptors": self.descriptors, "sampler": sampler, "embryo": embryo, "polisher": polisher,
-                      "quality_controls": self.quality_controls, "simulator": simulator}
+            stages = {
+                "source": source,
+                "descriptors": self.descriptors,
+                "sampler": sampler,
+                "embryo": embryo,
+                "polisher": polisher,
+                "quality_controls": self.quality_controls,
+                "simulator": simulator,
+            }
             config = _config.run_config(stages, **settings)
         elif settings:
             raise ConfigError(f"Pipeline: pass either config= or keyword settings, not both (got {', '.join(settings)})")
@@ -237,7 +318,7 @@ class Pipeline:
         self.cloner: Cloner | None = None
 
     @classmethod
-    def from_config(cls, run: Any, progress: bool = True) -> "Pipeline":
+    def from_config(cls, run: Any, progress: bool = True) -> Pipeline:
         """From a :class:`shapeclone.config.ValidatedRun`."""
         return cls(**run.stages, config=run.config, config_text=run.yaml_text, progress=progress)
 
@@ -255,7 +336,9 @@ class Pipeline:
     report_formats = property(lambda self: list(self.config.report.formats))
     simulate_packings = property(lambda self: self.config.simulate.packings if self.config.simulate else 8)
     simulate_workers = property(lambda self: self.config.simulate.workers if self.config.simulate else 2)
-    simulate_populations = property(lambda self: list(self.config.simulate.populations) if self.config.simulate else ["parents", "clones"])
+    simulate_populations = property(
+        lambda self: list(self.config.simulate.populations) if self.config.simulate else ["parents", "clones"]
+    )
 
     @property
     def measure_grid(self) -> int | None:
@@ -276,7 +359,9 @@ class Pipeline:
         if ("clone" in steps or "compare" in steps or "simulate" in steps) and "extract" not in steps:
             steps.insert(0, "extract")  # the later steps need the parents and their DNA
         if "compare" in steps and "clone" not in steps:
-            raise ConfigError("steps: 'compare' needs 'clone' in the same run (or use `shapeclone compare A B` on stored results)")
+            raise ConfigError(
+                "steps: 'compare' needs 'clone' in the same run (or use `shapeclone compare A B` on stored results)"
+            )
         created = not self.output.exists()
         self.output.mkdir(parents=True, exist_ok=True)
         ctx = RunContext(self, self.output, log=log)
@@ -286,8 +371,16 @@ class Pipeline:
             if created and not any(self.output.iterdir()):  # a run that failed before writing leaves no empty folder
                 self.output.rmdir()
             raise
-        meta = {"name": self.name, "seed": self.seed, "steps": steps, "files": ctx.files, "timings_s": ctx.timings,
-                "versions": versions(), "machine": machine(), "config": self.config.model_dump(mode="json")}
+        meta = {
+            "name": self.name,
+            "seed": self.seed,
+            "steps": steps,
+            "files": ctx.files,
+            "timings_s": ctx.timings,
+            "versions": versions(),
+            "machine": machine(),
+            "config": self.config.model_dump(mode="json"),
+        }
         (self.output / "run.json").write_text(json.dumps(meta, indent=2, default=str))
         ctx.files["run"] = str(self.output / "run.json")
         return ctx
@@ -310,13 +403,17 @@ def _selection_section(ctx: RunContext) -> list[dict[str, Any]]:
         return []
     n = len(run.population)
     rows = [{k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()} for r in run.selection()]
-    return [{"title": "Quality-control selection of targets",
-             "text": f"{run.attempts} target sets were sampled for {n} clones ({len(run.rejected_targets)} rejected; "
-                     f"clone.attempts_per_target = {ctx.pipeline.clone_settings.attempts_per_target}). A check that rejects some "
-                     f"targets more often than others shifts the accepted clones away from the sampled distribution: "
-                     f"mean_shift_pct is 100·(accepted − sampled)/|sampled| and acceptance_q1..q4 the acceptance rate in each "
-                     f"quartile of the sampled values. Every attempt is in targets.csv.",
-             "tables": {"target_selection": rows}}]
+    return [
+        {
+            "title": "Quality-control selection of targets",
+            "text": f"{run.attempts} target sets were sampled for {n} clones ({len(run.rejected_targets)} rejected; "
+            f"clone.attempts_per_target = {ctx.pipeline.clone_settings.attempts_per_target}). A check that rejects some "
+            f"targets more often than others shifts the accepted clones away from the sampled distribution: "
+            f"mean_shift_pct is 100·(accepted − sampled)/|sampled| and acceptance_q1..q4 the acceptance rate in each "
+            f"quartile of the sampled values. Every attempt is in targets.csv.",
+            "tables": {"target_selection": rows},
+        }
+    ]
 
 
 def write_targets(path: Path, rows: Sequence[dict[str, Any]]) -> Path:
@@ -340,8 +437,14 @@ def dna_summary(dna: DNA, pop: Population, descriptors: Sequence[Descriptor]) ->
     summary: dict[str, Any] = {"count": len(dna), "length_unit": pop.length_unit, "source_report": pop.report, "columns": {}}
     for name in dna.names:
         v = dna[name]
-        summary["columns"][name] = {"unit": dna.units.get(name, "-"), "mean": float(np.nanmean(v)), "std": float(np.nanstd(v, ddof=1)) if len(v) > 1 else 0.0,
-                                    "min": float(np.nanmin(v)), "median": float(np.nanmedian(v)), "max": float(np.nanmax(v))}
+        summary["columns"][name] = {
+            "unit": dna.units.get(name, "-"),
+            "mean": float(np.nanmean(v)),
+            "std": float(np.nanstd(v, ddof=1)) if len(v) > 1 else 0.0,
+            "min": float(np.nanmin(v)),
+            "median": float(np.nanmedian(v)),
+            "max": float(np.nanmax(v)),
+        }
     for d in descriptors:
         extra = d.summarize(dna)
         if extra:
@@ -353,12 +456,17 @@ def dna_summary(dna: DNA, pop: Population, descriptors: Sequence[Descriptor]) ->
 
 
 def format_summary(summary: dict[str, Any], dna: DNA) -> str:
-    lines = [f"DNA of {summary['count']} parents (lengths in {summary['length_unit'] or 'model units'}):",
-             f"  {'descriptor':<24}{'mean':>11}{'std':>11}{'min':>11}{'max':>11}"]
+    lines = [
+        f"DNA of {summary['count']} parents (lengths in {summary['length_unit'] or 'model units'}):",
+        f"  {'descriptor':<24}{'mean':>11}{'std':>11}{'min':>11}{'max':>11}",
+    ]
     for name, s in summary["columns"].items():
         lines.append(f"  {name:<24}{s['mean']:>11.4g}{s['std']:>11.4g}{s['min']:>11.4g}{s['max']:>11.4g}")
     if "population" in summary:
-        lines.append("  population: " + ", ".join(f"{k} = {v:.4g}" for k, v in summary["population"].items() if isinstance(v, (int, float))))
+        lines.append(
+            "  population: "
+            + ", ".join(f"{k} = {v:.4g}" for k, v in summary["population"].items() if isinstance(v, (int, float)))
+        )
     lines += [f"  {note}" for note in summary.get("notes", [])]
     cols = [c for c in summary.get("correlation_columns", []) if c in dna]
     if len(cols) >= 2 and len(dna) > 2:

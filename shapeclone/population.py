@@ -1,13 +1,15 @@
 """`Population` (shapes + their DNA) and `DNA` (the descriptor table)."""
+
 from __future__ import annotations
 
 import csv
 import logging
 import re
 import time
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterable, Iterator, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,8 +31,13 @@ class DNA:
     ``vectors``: name -> (n, k) arrays (e.g. per-node radii); ``ids``: one identifier per row.
     """
 
-    def __init__(self, columns: Mapping[str, Sequence[float]] | None = None, units: Mapping[str, str] | None = None,
-                 vectors: Mapping[str, np.ndarray] | None = None, ids: Sequence[str] | None = None) -> None:
+    def __init__(
+        self,
+        columns: Mapping[str, Sequence[float]] | None = None,
+        units: Mapping[str, str] | None = None,
+        vectors: Mapping[str, np.ndarray] | None = None,
+        ids: Sequence[str] | None = None,
+    ) -> None:
         self.columns: dict[str, np.ndarray] = {k: np.asarray(v, float) for k, v in (columns or {}).items()}
         lengths = {len(v) for v in self.columns.values()} | {len(v) for v in (vectors or {}).values()}
         if len(lengths) > 1:
@@ -67,10 +74,14 @@ class DNA:
         names = list(names or self.names)
         return np.column_stack([self[n] for n in names]) if names else np.zeros((len(self), 0))
 
-    def subset(self, index: np.ndarray | Sequence[int]) -> "DNA":
+    def subset(self, index: np.ndarray | Sequence[int]) -> DNA:
         index = np.asarray(index)
-        return DNA({k: v[index] for k, v in self.columns.items()}, self.units,
-                   {k: v[index] for k, v in self.vectors.items()}, [self.ids[i] for i in np.arange(len(self))[index]])
+        return DNA(
+            {k: v[index] for k, v in self.columns.items()},
+            self.units,
+            {k: v[index] for k, v in self.vectors.items()},
+            [self.ids[i] for i in np.arange(len(self))[index]],
+        )
 
     def correlation(self, names: Sequence[str] | None = None, method: str = "pearson") -> np.ndarray:
         from scipy import stats
@@ -101,7 +112,7 @@ class DNA:
         return path
 
     @classmethod
-    def from_csv(cls, path: str | Path) -> "DNA":
+    def from_csv(cls, path: str | Path) -> DNA:
         path = Path(path)
         if not path.exists():
             raise InputError(f"{path}: no such DNA table")
@@ -115,7 +126,7 @@ class DNA:
             m = _HEADER.match(h)
             name = m.group("name") if m else h
             names.append(name)
-            units[name] = (m.group("unit") if m and m.group("unit") is not None else "-")
+            units[name] = m.group("unit") if m and m.group("unit") is not None else "-"
         cols = {n: [] for n in names}
         for r, row in enumerate(body, start=2):
             if len(row) != len(header):
@@ -128,7 +139,9 @@ class DNA:
         return cls(cols, units, ids=[row[0] for row in body])
 
     def __repr__(self) -> str:
-        return f"DNA({len(self)} rows x {len(self.columns)} columns{', vectors ' + ', '.join(self.vectors) if self.vectors else ''})"
+        return (
+            f"DNA({len(self)} rows x {len(self.columns)} columns{', vectors ' + ', '.join(self.vectors) if self.vectors else ''})"
+        )
 
 
 @dataclass
@@ -138,7 +151,7 @@ class Population:
     A clone run's population may hold the DNA of every clone but only the first few shapes
     (the rest are in the store); ``len`` counts the DNA rows."""
 
-    shapes: list["Shape"] = field(default_factory=list)
+    shapes: list[Shape] = field(default_factory=list)
     dna: DNA | None = None
     name: str = "population"
     length_unit: str = ""
@@ -148,10 +161,10 @@ class Population:
         # the DNA has every member; ``shapes`` may hold only some (a clone run keeps a few in memory)
         return len(self.dna) if self.dna is not None else len(self.shapes)
 
-    def __iter__(self) -> Iterator["Shape"]:
+    def __iter__(self) -> Iterator[Shape]:
         return iter(self.shapes)
 
-    def on_grid(self, resolution: int = 45, padding: int = 2, method: str = "banded") -> "Population":
+    def on_grid(self, resolution: int = 45, padding: int = 2, method: str = "banded") -> Population:
         """The same shapes with their level sets recomputed on a ``resolution``³ grid (from the
         mesh), e.g. to measure parents exactly as clones are measured: curvature-based
         descriptors depend on the grid (see docs/descriptors.md). The default
@@ -159,7 +172,7 @@ class Population:
         shapes = [s.with_levelset(resolution, padding, method=method) for s in self.shapes]
         return Population(shapes=shapes, name=self.name, length_unit=self.length_unit, report=dict(self.report))
 
-    def measure(self, descriptors: Iterable["Descriptor"], progress: bool = False) -> DNA:
+    def measure(self, descriptors: Iterable[Descriptor], progress: bool = False) -> DNA:
         """Compute every descriptor for every shape; sets and returns ``self.dna``."""
         descriptors = list(descriptors)
         columns: dict[str, list[float]] = {}
@@ -194,5 +207,5 @@ class Population:
         return self.dna
 
 
-def shape_id(shape: "Shape", index: int) -> str:
+def shape_id(shape: Shape, index: int) -> str:
     return str(shape.meta.get("id", index))

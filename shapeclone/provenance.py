@@ -1,4 +1,5 @@
 """Where a figure came from: package versions, the machine and its load (run.json, benchmarks)."""
+
 from __future__ import annotations
 
 import os
@@ -6,8 +7,20 @@ import platform
 import sys
 from typing import Any
 
-PACKAGES = ("shapeclone", "numpy", "scipy", "trimesh", "manifold3d", "h5py", "scikit-image", "pydantic", "dask", "matplotlib",
-            "numba", "open3d")
+PACKAGES = (
+    "shapeclone",
+    "numpy",
+    "scipy",
+    "trimesh",
+    "manifold3d",
+    "h5py",
+    "scikit-image",
+    "pydantic",
+    "dask",
+    "matplotlib",
+    "numba",
+    "open3d",
+)
 
 
 def versions(packages: tuple[str, ...] = PACKAGES) -> dict[str, str]:

@@ -6,24 +6,41 @@ config apart from how many clones, which ones, where and on how many workers; th
 DNA; the same clone 0) and that they tile one block of indices, then joins the clones' stores, DNA
 and targets tables and copies the parents' files of the first range.
 """
+
 from __future__ import annotations
 
 import csv
 import json
 import shutil
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import h5py
 
 from .errors import InputError
 
 #: config keys that do not change which clones a chain makes
-RANGE_KEYS = ("output", "overwrite", "steps", "report", "simulate", "name",
-              "clone.count", "clone.first_clone", "clone.workers", "clone.scheduler")
-PARENT_FILES = ("parents.h5", "parents_dna.csv", "parents_summary.json", "parents_correlation_pearson.csv",
-                "parents_correlation_spearman.csv")
+RANGE_KEYS = (
+    "output",
+    "overwrite",
+    "steps",
+    "report",
+    "simulate",
+    "name",
+    "clone.count",
+    "clone.first_clone",
+    "clone.workers",
+    "clone.scheduler",
+)
+PARENT_FILES = (
+    "parents.h5",
+    "parents_dna.csv",
+    "parents_summary.json",
+    "parents_correlation_pearson.csv",
+    "parents_correlation_spearman.csv",
+)
 
 
 @dataclass
@@ -82,13 +99,17 @@ def check_one_chain(ranges: Sequence[RangeRun]) -> None:
         other = _chain(r.config)
         diff = sorted(k for k in set(chain) | set(other) if chain.get(k) != other.get(k))
         if diff:
-            raise InputError(f"{r.path}: made by another chain than {ref.path}; differing settings: "
-                             + ", ".join(f"{k} = {other.get(k)!r} (there: {chain.get(k)!r})" for k in diff))
+            raise InputError(
+                f"{r.path}: made by another chain than {ref.path}; differing settings: "
+                + ", ".join(f"{k} = {other.get(k)!r} (there: {chain.get(k)!r})" for k in diff)
+            )
         if (r.path / "parents_dna.csv").read_bytes() != parents_dna:
             raise InputError(f"{r.path}: its parents' DNA differs from that of {ref.path} (other parents or other code)")
         if r.record.get("sentinel_clone_0") != ref.record.get("sentinel_clone_0"):
-            raise InputError(f"{r.path}: its clone 0 differs from that of {ref.path}: not the same fitted chain "
-                             f"(other code or package versions), so its clones are not those of one run")
+            raise InputError(
+                f"{r.path}: its clone 0 differs from that of {ref.path}: not the same fitted chain "
+                f"(other code or package versions), so its clones are not those of one run"
+            )
     ordered = sorted(ranges, key=lambda r: r.first)
     for a, b in zip(ordered, ordered[1:]):
         if b.first < a.first + a.count:
@@ -116,9 +137,14 @@ def merge_runs(paths: Sequence[str | Path], out: str | Path, force: bool = False
     concat_csv([r.path / "targets.csv" for r in ranges], out / "targets.csv")
     record = _merged_record(ranges, out / "targets.csv")
     (out / "clone_run.json").write_text(json.dumps(record, indent=2, default=float))
-    run = {"name": config.get("name"), "seed": config.get("seed"), "merged_from": [str(r.path) for r in ranges],
-           "ranges": [f"{r.first}..{r.first + r.count - 1}" for r in ranges], "config": config,
-           "files": {p.stem: str(p) for p in sorted(out.iterdir()) if p.is_file()}}
+    run = {
+        "name": config.get("name"),
+        "seed": config.get("seed"),
+        "merged_from": [str(r.path) for r in ranges],
+        "ranges": [f"{r.first}..{r.first + r.count - 1}" for r in ranges],
+        "config": config,
+        "files": {p.stem: str(p) for p in sorted(out.iterdir()) if p.is_file()},
+    }
     (out / "run.json").write_text(json.dumps(run, indent=2, default=str))
     return out
 
@@ -148,15 +174,30 @@ def _merged_record(ranges: Sequence[RangeRun], targets_csv: Path) -> dict[str, A
         for k, v in r.get("rejections", {}).items():
             rejections[k] = rejections.get(k, 0) + v
     with open(targets_csv, newline="") as fh:
-        rows = [{k: (v if k == "outcome" else int(v) if k in ("clone", "attempt") else float(v) if v != "" else float("nan"))
-                 for k, v in row.items()} for row in csv.DictReader(fh)]
-    return {"clones": n, "attempts": attempts, "acceptance_rate": n / max(attempts, 1), "rejections": rejections,
-            "seconds": seconds, "ms_per_clone": 1000.0 * seconds / max(n, 1),  # the ranges' wall times one after another
-            "clones_per_second": n / seconds if seconds > 0 else float("inf"),
-            "polish_target_unreached": sum(r.get("polish_target_unreached", 0) for r in recs),
-            "kept_nearest": sum(r.get("kept_nearest", 0) for r in recs), "selection": selection_bias(rows),
-            "first_clone": ranges[0].first, "sentinel_clone_0": recs[0].get("sentinel_clone_0"),
-            "ranges": [{"first_clone": r.first, "clones": r.count, "seconds": r.record["seconds"], "path": str(r.path)} for r in ranges]}
+        rows = [
+            {
+                k: (v if k == "outcome" else int(v) if k in ("clone", "attempt") else float(v) if v != "" else float("nan"))
+                for k, v in row.items()
+            }
+            for row in csv.DictReader(fh)
+        ]
+    return {
+        "clones": n,
+        "attempts": attempts,
+        "acceptance_rate": n / max(attempts, 1),
+        "rejections": rejections,
+        "seconds": seconds,
+        "ms_per_clone": 1000.0 * seconds / max(n, 1),  # the ranges' wall times one after another
+        "clones_per_second": n / seconds if seconds > 0 else float("inf"),
+        "polish_target_unreached": sum(r.get("polish_target_unreached", 0) for r in recs),
+        "kept_nearest": sum(r.get("kept_nearest", 0) for r in recs),
+        "selection": selection_bias(rows),
+        "first_clone": ranges[0].first,
+        "sentinel_clone_0": recs[0].get("sentinel_clone_0"),
+        "ranges": [
+            {"first_clone": r.first, "clones": r.count, "seconds": r.record["seconds"], "path": str(r.path)} for r in ranges
+        ],
+    }
 
 
 def merge_stores(paths: Sequence[Path], out: Path, config_text: str) -> Path:

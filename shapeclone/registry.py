@@ -10,16 +10,18 @@ disabled with one warning naming it and its package; the others keep working. Cl
 ``shapeclone`` distribution (the bundled implementations) keeps its names; among other packages the one
 whose distribution name sorts first (case-insensitively) keeps a name.
 """
+
 from __future__ import annotations
 
 import inspect
 import logging
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 from difflib import get_close_matches
-from functools import lru_cache
+from functools import cache
 from importlib.metadata import EntryPoint, entry_points
-from typing import Any, Mapping
+from typing import Any
 
 from .errors import ConfigError, UnknownPluginError
 from .interfaces import KINDS, Plugin
@@ -53,7 +55,7 @@ class PluginInfo:
         return f"{self.kind}.{self.name} from {self.package} {self.version} ({self.value})"
 
 
-@lru_cache(maxsize=None)
+@cache
 def _load(info: PluginInfo) -> type[Plugin] | ConfigError:
     ep = EntryPoint(name=info.name, value=info.value, group=GROUP_PREFIX + info.kind)
     try:
@@ -103,7 +105,7 @@ def _entries(kind: str) -> list[PluginInfo]:
     return sorted(infos, key=lambda i: (i.package != HOST, i.package.lower(), i.name, i.value))
 
 
-@lru_cache(maxsize=None)
+@cache
 def _discover() -> tuple[dict[str, dict[str, PluginInfo]], dict[str, list[tuple[PluginInfo, str]]]]:
     """(kind -> name -> usable entry, kind -> [(disabled entry, reason)])."""
     found: dict[str, dict[str, PluginInfo]] = {k: {} for k in KINDS}
@@ -152,7 +154,11 @@ def get(kind: str, name: str, path: str | None = None) -> type[Plugin]:
     if name not in plugins:
         close = get_close_matches(name, plugins, n=3, cutoff=0.5)
         where = f"{path}: " if path else ""
-        hint = f"did you mean {', '.join(repr(c) for c in close)}?" if close else f"registered {kind}: {', '.join(sorted(plugins)) or '(none)'}"
+        hint = (
+            f"did you mean {', '.join(repr(c) for c in close)}?"
+            if close
+            else f"registered {kind}: {', '.join(sorted(plugins)) or '(none)'}"
+        )
         raise UnknownPluginError(f"{where}unknown {kind[:-1] if kind.endswith('s') else kind} {name!r}; {hint}")
     try:
         return plugins[name].load()
@@ -168,7 +174,7 @@ def create(kind: str, name: str, params: Mapping[str, Any] | None = None, path: 
     except ConfigError as exc:
         if path:
             # The plugin prefixes its own name; re-prefix with the config path instead.
-            problems = [path + p[len(cls.name):] if p.startswith(cls.name) else f"{path}.{p}" for p in exc.problems]
+            problems = [path + p[len(cls.name) :] if p.startswith(cls.name) else f"{path}.{p}" for p in exc.problems]
             raise ConfigError("\n".join(problems), problems) from None
         raise
 
@@ -186,8 +192,16 @@ def describe_params(cls: type[Plugin]) -> list[dict[str, Any]]:
                 if val is not None:
                     constraints.append(f"{op} {val}")
         default = None if f.is_required() else f.get_default(call_default_factory=True)
-        out.append({"name": fname, "type": tname, "default": default, "required": f.is_required(),
-                    "constraints": constraints, "description": f.description or ""})
+        out.append(
+            {
+                "name": fname,
+                "type": tname,
+                "default": default,
+                "required": f.is_required(),
+                "constraints": constraints,
+                "description": f.description or "",
+            }
+        )
     return out
 
 
@@ -197,7 +211,13 @@ def list_plugins() -> list[dict[str, Any]]:
     found, off = _discover()
     for kind, plugins in found.items():
         for name, info in sorted(plugins.items()):
-            entry: dict[str, Any] = {"kind": kind, "name": name, "package": info.package, "version": info.version, "value": info.value}
+            entry: dict[str, Any] = {
+                "kind": kind,
+                "name": name,
+                "package": info.package,
+                "version": info.version,
+                "value": info.value,
+            }
             try:
                 cls = info.load()
                 entry["summary"] = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
@@ -206,6 +226,14 @@ def list_plugins() -> list[dict[str, Any]]:
                 entry["error"] = str(exc)
             rows.append(entry)
         for info, reason in off[kind]:
-            rows.append({"kind": kind, "name": info.name, "package": info.package, "version": info.version, "value": info.value,
-                         "error": f"disabled: {reason}"})
+            rows.append(
+                {
+                    "kind": kind,
+                    "name": info.name,
+                    "package": info.package,
+                    "version": info.version,
+                    "value": info.value,
+                    "error": f"disabled: {reason}",
+                }
+            )
     return rows

@@ -1,4 +1,5 @@
 """`Shape`: one closed 3-D object, as a triangle mesh and/or a signed-distance level set."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -9,8 +10,8 @@ from types import MappingProxyType
 from typing import Any
 
 import numpy as np
-from ._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 
+from ._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from .errors import InputError, ShapeError
 from .geometry.inertia import MeshIntegrals, PrincipalFrame, extents_along, mesh_integrals, principal_frame
 from .geometry.levelset import LevelSet, levelset_to_mesh, mesh_to_levelset
@@ -61,8 +62,10 @@ class Shape:
         state["levelset_padding"] = int(levelset_padding)
 
     def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"a Shape is immutable: cannot set {name!r}; use with_meta(...), with_levelset(...), on_grid(...) "
-                             f"or a transform, which return a new Shape")
+        raise AttributeError(
+            f"a Shape is immutable: cannot set {name!r}; use with_meta(...), with_levelset(...), on_grid(...) "
+            f"or a transform, which return a new Shape"
+        )
 
     def __delattr__(self, name: str) -> None:
         raise AttributeError(f"a Shape is immutable: cannot delete {name!r}")
@@ -92,15 +95,15 @@ class Shape:
 
     # -- constructors -------------------------------------------------------------------
     @classmethod
-    def from_mesh(cls, vertices: np.ndarray, faces: np.ndarray, **kw: Any) -> "Shape":
+    def from_mesh(cls, vertices: np.ndarray, faces: np.ndarray, **kw: Any) -> Shape:
         return cls(mesh=trimesh.Trimesh(np.asarray(vertices, float), np.asarray(faces, np.int64), process=True), **kw)
 
     @classmethod
-    def from_levelset(cls, values: np.ndarray, origin=(0.0, 0.0, 0.0), spacing: float = 1.0, **kw: Any) -> "Shape":
+    def from_levelset(cls, values: np.ndarray, origin=(0.0, 0.0, 0.0), spacing: float = 1.0, **kw: Any) -> Shape:
         return cls(levelset=LevelSet(values, np.asarray(origin, float), spacing), **kw)
 
     @classmethod
-    def load(cls, path: str | Path, repair: bool = False, **kw: Any) -> "Shape":
+    def load(cls, path: str | Path, repair: bool = False, **kw: Any) -> Shape:
         """Load an STL/PLY/OBJ mesh. Invalid meshes raise ShapeError naming the file unless
         ``repair=True`` (manifold3d), which is recorded in ``meta['repaired']``."""
         path = Path(path)
@@ -201,30 +204,36 @@ class Shape:
         return frozen_value(np.asarray(self.mesh.bounds))
 
     # -- transforms ---------------------------------------------------------------------
-    def transformed(self, matrix: np.ndarray) -> "Shape":
+    def transformed(self, matrix: np.ndarray) -> Shape:
         """Apply a 4x4 homogeneous transform (rigid or affine) to the mesh."""
         m = self.mesh.copy()
         m.apply_transform(np.asarray(matrix, float))
-        return Shape(mesh=m, meta=dict(self.meta), levelset_resolution=self.levelset_resolution, levelset_padding=self.levelset_padding, validate=False)
+        return Shape(
+            mesh=m,
+            meta=dict(self.meta),
+            levelset_resolution=self.levelset_resolution,
+            levelset_padding=self.levelset_padding,
+            validate=False,
+        )
 
-    def translated(self, offset) -> "Shape":
+    def translated(self, offset) -> Shape:
         T = np.eye(4)
         T[:3, 3] = offset
         return self.transformed(T)
 
-    def rotated(self, rotation: np.ndarray, about=None) -> "Shape":
+    def rotated(self, rotation: np.ndarray, about=None) -> Shape:
         about = self.centroid if about is None else np.asarray(about, float)
         T = np.eye(4)
         T[:3, :3] = rotation
         T[:3, 3] = about - rotation @ about
         return self.transformed(T)
 
-    def scaled(self, factor: float | np.ndarray) -> "Shape":
+    def scaled(self, factor: float | np.ndarray) -> Shape:
         T = np.eye(4)
         T[:3, :3] = np.diag(np.broadcast_to(np.asarray(factor, float), (3,)))
         return self.transformed(T)
 
-    def in_principal_frame(self) -> "Shape":
+    def in_principal_frame(self) -> Shape:
         """This shape moved so its centroid is the origin and its principal axes are x, y, z
         (x the longest dimension, z the shortest)."""
         f = self.principal_frame
@@ -233,8 +242,9 @@ class Shape:
         T[:3, 3] = -f.axes @ f.centroid
         return self.transformed(T)
 
-    def with_levelset(self, resolution: int | None = None, padding: int | None = None, spacing: float | None = None,
-                      method: str = "exact") -> "Shape":
+    def with_levelset(
+        self, resolution: int | None = None, padding: int | None = None, spacing: float | None = None, method: str = "exact"
+    ) -> Shape:
         """A new shape whose level set is recomputed from the mesh at the given resolution
         (``method``: "exact" or "banded", see :func:`mesh_to_levelset`), sharing the mesh and its
         derived quantities."""

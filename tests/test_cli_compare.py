@@ -1,4 +1,5 @@
 """`shapeclone compare` between any two stores or tables (DNA CSV, Sand Atlas CSV, HDF5 store)."""
+
 from __future__ import annotations
 
 import json
@@ -13,7 +14,10 @@ from shapeclone.io.store import StoreWriter
 
 def test_compare_two_dna_tables(tmp_path):
     rng = np.random.default_rng(3)
-    a = DNA({"roundness": rng.normal(0.7, 0.05, 300), "aspect_ratio": rng.normal(0.6, 0.1, 300)}, {"roundness": "-", "aspect_ratio": "-"})
+    a = DNA(
+        {"roundness": rng.normal(0.7, 0.05, 300), "aspect_ratio": rng.normal(0.6, 0.1, 300)},
+        {"roundness": "-", "aspect_ratio": "-"},
+    )
     b = DNA({"roundness": a["roundness"] * 1.10, "aspect_ratio": a["aspect_ratio"]}, {"roundness": "-", "aspect_ratio": "-"})
     a.to_csv(tmp_path / "a.csv")
     b.to_csv(tmp_path / "b.csv")
@@ -32,8 +36,11 @@ def test_compare_store_with_sand_atlas_table(tmp_path, shared_data):
     path = tmp_path / "s.h5"
     with StoreWriter(path) as w:
         for i in range(5):
-            s = Shape(mesh=trimesh.creation.icosphere(3, 1.0 + 0.1 * i), levelset_resolution=16,
-                      meta={"id": f"s{i}", "descriptors": {"sphericity": 0.99 - 0.01 * i, "convexity": 0.98}})
+            s = Shape(
+                mesh=trimesh.creation.icosphere(3, 1.0 + 0.1 * i),
+                levelset_resolution=16,
+                meta={"id": f"s{i}", "descriptors": {"sphericity": 0.99 - 0.01 * i, "convexity": 0.98}},
+            )
             w.append(s)
     out = tmp_path / "cmp"
     assert main(["compare", str(shared_data / "sand-atlas" / "hostun-0000005.csv"), str(path), "-o", str(out)]) == 0
@@ -88,7 +95,7 @@ def test_compare_of_stores_prints_their_length_unit(tmp_path):
         with StoreWriter(path, length_unit="mm", attrs={"units": {"equivalent_diameter": "L", "volume": "L^3"}}) as w:
             for i in range(6):
                 d = 2.0 + 0.2 * i + 0.1 * k
-                meta = {"id": f"s{i}", "descriptors": {"equivalent_diameter": d, "volume": np.pi / 6 * d ** 3}}
+                meta = {"id": f"s{i}", "descriptors": {"equivalent_diameter": d, "volume": np.pi / 6 * d**3}}
                 w.append(Shape(mesh=trimesh.creation.icosphere(2, 1.0 + 0.1 * i + 0.05 * k), levelset_resolution=12, meta=meta))
         paths.append(str(path))
     assert main(["compare", *paths, "-o", str(tmp_path / "cmp")]) == 0

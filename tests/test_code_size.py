@@ -1,4 +1,5 @@
 """The core stays in small parts: no function or method of `shapeclone/` over 60 lines of code (its docstring not counted)."""
+
 from __future__ import annotations
 
 import ast
@@ -14,8 +15,13 @@ def long_functions(source: str, limit: int = LIMIT) -> list[tuple[str, int]]:
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
             first = node.body[0]
-            doc = first.end_lineno - first.lineno + 1 if isinstance(first, ast.Expr) and isinstance(
-                getattr(first, "value", None), ast.Constant) and isinstance(first.value.value, str) else 0
+            doc = (
+                first.end_lineno - first.lineno + 1
+                if isinstance(first, ast.Expr)
+                and isinstance(getattr(first, "value", None), ast.Constant)
+                and isinstance(first.value.value, str)
+                else 0
+            )
             lines = node.end_lineno - node.lineno + 1 - doc
             if lines > limit:
                 out.append((node.name, lines))
@@ -30,6 +36,9 @@ def test_the_checker_counts_code_not_docstrings():
 
 
 def test_no_core_function_is_over_60_lines():
-    found = [f"{p.relative_to(CORE.parent)}: {name} ({n} lines)" for p in sorted(CORE.rglob("*.py"))
-             for name, n in long_functions(p.read_text())]
+    found = [
+        f"{p.relative_to(CORE.parent)}: {name} ({n} lines)"
+        for p in sorted(CORE.rglob("*.py"))
+        for name, n in long_functions(p.read_text())
+    ]
     assert not found, "split these into named steps: " + "; ".join(found)

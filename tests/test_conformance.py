@@ -1,4 +1,5 @@
 """The conformance kit (shapeclone.testing) on every registered plugin, and on broken plugins it must catch."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -17,7 +18,9 @@ PLUGINS = registered_plugins()
 def test_the_kit_covers_every_kind_and_the_example_plugin():
     found = {(kind_of(cls), cls.name) for cls in PLUGINS}
     assert ("descriptors", "compactness") in found  # the third-party style package in plugins/
-    assert {"sources", "descriptors", "samplers", "embryos", "polishers", "quality_controls", "simulators"} <= {k for k, _ in found}
+    assert {"sources", "descriptors", "samplers", "embryos", "polishers", "quality_controls", "simulators"} <= {
+        k for k, _ in found
+    }
     assert {k for k, _ in found} <= set(KINDS)
 
 
@@ -149,19 +152,22 @@ class AcceptsAnything(_Volume):
         model_config = ConfigDict(extra="allow")
 
 
-@pytest.mark.parametrize("cls, rule, detail", [
-    (MissingColumn, "output_contract", "missing ['kit_area']"),
-    (BadUnit, "output_contract", "units {'kit_volume': 'mm^3'}"),
-    (WritesTargets, "inputs_not_mutated", "a produce-method changed its input: inputs.targets.measured_volume appeared"),
-    (FitReturnsNone, "fit_returns_self", "fit returned None"),
-    (StandardisesInPlace, "inputs_not_mutated", "fit changed its input: inputs.dna.columns.c changed"),
-    (NotPicklable, "pickle_fitted", "Can't pickle"),
-    (GlobalRandom, "same_seed_same_output", "output.sample.c changed"),
-    (BusyConstructor, "constructor_stores_only_params", "the constructor sets ['table_']"),
-    (BusyConstructor, "not_fitted_error", "did not raise NotFittedError"),
-    (AcceptsAnything, "unknown_parameter_refused", "did not raise ConfigError"),
-    (AcceptsAnything, "params_model", "does not subclass shapeclone.interfaces.Params"),
-])
+@pytest.mark.parametrize(
+    "cls, rule, detail",
+    [
+        (MissingColumn, "output_contract", "missing ['kit_area']"),
+        (BadUnit, "output_contract", "units {'kit_volume': 'mm^3'}"),
+        (WritesTargets, "inputs_not_mutated", "a produce-method changed its input: inputs.targets.measured_volume appeared"),
+        (FitReturnsNone, "fit_returns_self", "fit returned None"),
+        (StandardisesInPlace, "inputs_not_mutated", "fit changed its input: inputs.dna.columns.c changed"),
+        (NotPicklable, "pickle_fitted", "Can't pickle"),
+        (GlobalRandom, "same_seed_same_output", "output.sample.c changed"),
+        (BusyConstructor, "constructor_stores_only_params", "the constructor sets ['table_']"),
+        (BusyConstructor, "not_fitted_error", "did not raise NotFittedError"),
+        (AcceptsAnything, "unknown_parameter_refused", "did not raise ConfigError"),
+        (AcceptsAnything, "params_model", "does not subclass shapeclone.interfaces.Params"),
+    ],
+)
 def test_the_kit_catches_a_broken_plugin(cls, rule, detail):
     with pytest.raises(AssertionError) as exc:
         check_plugin(cls)
@@ -214,8 +220,11 @@ class NeedsPath(Source):
 
 
 def test_required_parameters_need_the_hook_or_params():
-    with pytest.raises(AssertionError, match=r"NeedsPath breaks 'params_round_trip'.*required parameters \['path'\].*"
-                                             r"_conformance_inputs"):
+    with pytest.raises(
+        AssertionError,
+        match=r"NeedsPath breaks 'params_round_trip'.*required parameters \['path'\].*"
+        r"_conformance_inputs",
+    ):
         check_plugin(NeedsPath)
     results = check_plugin(NeedsPath(path="x"))
     assert results["set_params"] == "passed" and results["output_contract"].startswith("skipped")

@@ -1,4 +1,5 @@
 """Tests of grains/dem: clump generator, packing, mechanics and real (small) Yade runs."""
+
 from __future__ import annotations
 
 import shutil
@@ -7,15 +8,14 @@ import numpy as np
 import pytest
 import trimesh
 
-from shapeclone.errors import SimulationError
-from shapeclone.population import Population
-from shapeclone.shape import Shape
-
 from grains.dem import mechanics
 from grains.dem.clumps import clump_from_levelset
 from grains.dem.packing import check_no_overlap, jittered_lattice, random_sequential_packing
 from grains.dem.triaxial import YadeTriaxial, check_levelset
 from grains.dem.yade_run import check_log, run_yade_scene, yade_levelset_properties
+from shapeclone.errors import SimulationError
+from shapeclone.population import Population
+from shapeclone.shape import Shape
 
 yade = pytest.mark.skipif(shutil.which("yade") is None, reason="yade is not installed")
 
@@ -133,8 +133,12 @@ FAST = dict(max_axial_strain=0.05, inertial_number=5e-3, record_every=100, sigma
 @pytest.fixture(scope="module")
 def spheres_pop() -> Population:
     # polydisperse spheres (radius 0.7-1.2): monodisperse ones crystallise in a small box
-    return Population(shapes=[Shape(mesh=trimesh.creation.icosphere(subdivisions=2, radius=r), levelset_resolution=20)
-                              for r in (0.7, 0.85, 1.0, 1.2)])
+    return Population(
+        shapes=[
+            Shape(mesh=trimesh.creation.icosphere(subdivisions=2, radius=r), levelset_resolution=20)
+            for r in (0.7, 0.85, 1.0, 1.2)
+        ]
+    )
 
 
 @yade
@@ -243,7 +247,8 @@ def test_auto_fidelity_climbs_ladder_and_reports_choice(spheres_pop, tmp_path):
     ladder = json.loads(open(res.files["auto_ladder"]).read())
     assert [step["fidelity"] for step in ladder["ladder"]] == ["spheres", "clumps"]
     assert ladder["ladder"][1]["change_deg"] == pytest.approx(
-        abs(ladder["ladder"][1]["peak_friction_angle_deg"] - ladder["ladder"][0]["peak_friction_angle_deg"]))
+        abs(ladder["ladder"][1]["peak_friction_angle_deg"] - ladder["ladder"][0]["peak_friction_angle_deg"])
+    )
     assert ladder["chosen"] == "spheres" and "89.0 deg" in ladder["reason"]
 
 
@@ -267,7 +272,10 @@ def test_compare_mechanics_table_and_figure(spheres_pop, tmp_path):
     from shapeclone.report import compare, write_report
     from shapeclone.report.mechanics import format_interval
 
-    dna = {name: DNA({"volume": [s.volume for s in pop.shapes] * 3}) for name, pop in (("parents", spheres_pop), ("clones", elongated))}
+    dna = {
+        name: DNA({"volume": [s.volume for s in pop.shapes] * 3})
+        for name, pop in (("parents", spheres_pop), ("clones", elongated))
+    }
     comparison = compare(dna["parents"], dna["clones"], n_boot=50, rng=np.random.default_rng(0))
     index = write_report(comparison, tmp_path / "report", formats=("png",), extra_sections={"mechanics": out})
     page = index.read_text()
@@ -322,8 +330,13 @@ def test_windowed_sigma3_check_still_catches_a_lagging_servo(tmp_path):
     # one-node contact average out, docs/dem.md); a servo that really lags (proportional only:
     # sigma3 drifts to +65 % on these 27 clumps) is sustained, so the window must still catch it.
     pop = Population(shapes=[ellipsoid((1.6, 1.0, 0.8), res=25)])
-    lagging = YadeTriaxial(n_grains=27, fidelity="clumps", clump_spheres=6, servo_integral_gain=0.0,
-                           **dict(FAST, sigma3_tolerance=0.10, sigma3_check_window_strain=0.005))
+    lagging = YadeTriaxial(
+        n_grains=27,
+        fidelity="clumps",
+        clump_spheres=6,
+        servo_integral_gain=0.0,
+        **dict(FAST, sigma3_tolerance=0.10, sigma3_check_window_strain=0.005),
+    )
     with pytest.raises(SimulationError, match="mean of the last") as exc:
         lagging.run(pop, np.random.default_rng(1), str(tmp_path / "p"))
     assert exc.value.phase == "triaxial" and exc.value.step > 0
@@ -337,8 +350,14 @@ def test_levelset_servo_trace_and_hydrostatic_checkpoint(tmp_path):
     import json
 
     pop = Population(shapes=[ellipsoid((1.3, 1.0, 0.9), res=20)])
-    sim = YadeTriaxial(n_grains=8, fidelity="levelset", levelset_resolution=16, surface_nodes=50, servo_trace=True,
-                       **dict(FAST, max_axial_strain=0.02))
+    sim = YadeTriaxial(
+        n_grains=8,
+        fidelity="levelset",
+        levelset_resolution=16,
+        surface_nodes=50,
+        servo_trace=True,
+        **dict(FAST, max_axial_strain=0.02),
+    )
     scene, arrays = sim.build_scene(pop, "levelset", 8, np.random.default_rng(0))
     assert scene["sigma3_check_window_strain"] == 0.005 and scene["servo_trace"] is True
     state = tmp_path / "hydro.yade.gz"

@@ -1,12 +1,13 @@
 """Descriptors proven on analytic shapes at two resolutions (tolerances tighten with resolution),
 on invariances, and on the real snow scan."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 import trimesh
-from scipy.special import ellipeinc, ellipkinc
 from scipy.spatial.transform import Rotation
+from scipy.special import ellipeinc, ellipkinc
 
 from grains.descriptors.convexity import Convexity
 from grains.descriptors.curvature import principal_curvatures
@@ -38,9 +39,11 @@ def sphere_sdf(R):
 
 def rounded_box_sdf(L, r):
     """Exact SDF of the cube [-L, L]³ with edges and corners rounded to radius r."""
+
     def f(P):
         q = np.abs(P) - (L - r)
         return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0) - r
+
     return f
 
 
@@ -100,7 +103,11 @@ def test_ellipsoid_mesh(sub, tol):
     s = ellipsoid_mesh(a, b, c, sub)
     np.testing.assert_allclose(principal_lengths(s), [2 * a, 2 * b, 2 * c], rtol=1e-9)  # vertices lie on the axes' tips
     pl = PrincipalLengths().compute(s)
-    assert pl["aspect_ratio"] == pytest.approx(c / a) and pl["elongation"] == pytest.approx(b / a) and pl["flatness"] == pytest.approx(c / b)
+    assert (
+        pl["aspect_ratio"] == pytest.approx(c / a)
+        and pl["elongation"] == pytest.approx(b / a)
+        and pl["flatness"] == pytest.approx(c / b)
+    )
     vs = VolumeSurface().compute(s)
     assert vs["volume"] == pytest.approx(4 / 3 * np.pi * a * b * c, rel=3 * tol)
     assert vs["area"] == pytest.approx(ellipsoid_area(a, b, c), rel=3 * tol)
@@ -205,8 +212,8 @@ def test_star_shapedness_of_non_star_and_convex():
 
 # -- gradation -----------------------------------------------------------------------------
 def test_gradation_summary_is_the_core_gradation_by_mass():
-    from shapeclone import DNA
     from grains.report.gradation import percent_passing_curve
+    from shapeclone import DNA
 
     d = np.array([1.0, 2.0, 3.0, 4.0])
     _, p = percent_passing_curve(d)  # by count, Hazen positions (i - 1/2) / n
@@ -311,13 +318,17 @@ def test_compiled_inscribed_climb_equals_the_cKDTree_climb(shared_data):
     trial point exactly as scipy's cKDTree does, so the two climbs end at the same sphere: on
     analytic ellipsoids and on the real snow grains at 45³ (where they differ, the pruning is
     wrong)."""
+    from scipy.spatial import cKDTree
+
     from grains.descriptors.kernels import nearest_distances
     from grains.descriptors.roundness import levelset_mesh_inscribed_radius, levelset_mesh_inscribed_radius_reference
     from grains.sources.xrct import XRCTSource
-    from scipy.spatial import cKDTree
 
     shapes = [levelset_shape(lambda P: (np.linalg.norm(P / np.array([1.0, 0.6, 0.35]), axis=-1) - 1.0) * 0.35, 45, 1.2)[0]]
-    shapes += [Shape(levelset=s.with_levelset(45).levelset) for s in XRCTSource(path=str(shared_data / "xrct" / "snow.tif")).load().shapes[:12]]
+    shapes += [
+        Shape(levelset=s.with_levelset(45).levelset)
+        for s in XRCTSource(path=str(shared_data / "xrct" / "snow.tif")).load().shapes[:12]
+    ]
     for s in shapes:
         m = s.mesh
         r_fast, c_fast = levelset_mesh_inscribed_radius(s.levelset, m.vertices, m.faces)
@@ -388,8 +399,9 @@ def test_hull_volume_equals_scipy_qhull(shared_data):
 def test_hull_volume_is_qhulls_and_degenerate_hulls_are_zero():
     s = Shape(mesh=trimesh.creation.box((1.0, 2.0, 3.0)))
     assert s.hull_volume == pytest.approx(6.0, rel=1e-12)
-    flat = Shape(mesh=trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], [[0, 1, 2], [1, 3, 2]], process=False),
-                 validate=False)
+    flat = Shape(
+        mesh=trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], [[0, 1, 2], [1, 3, 2]], process=False), validate=False
+    )
     assert flat.hull_volume == 0.0
 
 
@@ -406,8 +418,9 @@ def _star_mesh_of(sdf, azimuthal: int, polar: int):
         mid = 0.5 * (lo + hi)
         inside = sdf(mid[:, None] * d) < 0
         lo, hi = np.where(inside, mid, lo), np.where(inside, hi, mid)
-    s = CloneShape(mesh=trimesh.Trimesh(lo[:, None] * d, sm.faces, process=False), validate=False, levelset_resolution=45,
-                   levelset_padding=2)
+    s = CloneShape(
+        mesh=trimesh.Trimesh(lo[:, None] * d, sm.faces, process=False), validate=False, levelset_resolution=45, levelset_padding=2
+    )
     s.levelset  # noqa: B018 - the level-set path, as clones are measured
     return s
 
@@ -437,6 +450,7 @@ def test_midpoint_subdivision_is_trimesh_subdivide():
     m.vertices *= np.array([1.0, 0.7, 0.4])
     V, F = midpoint_subdivision(m.vertices, m.faces)
     v2, f2 = trimesh.remesh.subdivide(m.vertices, m.faces)
+
     def triangles(V, F):  # each triangle as its corners in cyclic order from the smallest: the winding is kept
         out = set()
         for tri in np.round(V[F], 12).tolist():
@@ -447,4 +461,6 @@ def test_midpoint_subdivision_is_trimesh_subdivide():
     assert V.shape == v2.shape and F.shape == f2.shape
     assert triangles(V, F) == triangles(v2, f2)
     sub = trimesh.Trimesh(V, F, process=False)
-    assert sub.is_winding_consistent and sub.is_watertight and sub.volume == pytest.approx(trimesh.Trimesh(v2, f2).volume, rel=1e-12)
+    assert (
+        sub.is_winding_consistent and sub.is_watertight and sub.volume == pytest.approx(trimesh.Trimesh(v2, f2).volume, rel=1e-12)
+    )

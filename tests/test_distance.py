@@ -1,5 +1,6 @@
 """The compiled signed distance, inside test and ray casting (shapeclone.geometry.distance) against
 trimesh's exact queries: analytic shapes and real snow grains."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -20,7 +21,9 @@ def _rotated(mesh: trimesh.Trimesh, angles, offset=(0.0, 0.0, 0.0)) -> trimesh.T
 MESHES = {
     "sphere": lambda: trimesh.creation.icosphere(3, 1.0),  # axis-aligned: grid lines hit its pole vertices
     "box": lambda: trimesh.creation.box((1.0, 2.0, 3.0)),  # grid lines lie in its faces
-    "rotated_ellipsoid": lambda: _rotated(trimesh.creation.icosphere(3, 1.0).apply_scale([1.5, 1.0, 0.6]), [0.3, 0.9, -0.4], (0.31, -0.17, 2.2)),
+    "rotated_ellipsoid": lambda: _rotated(
+        trimesh.creation.icosphere(3, 1.0).apply_scale([1.5, 1.0, 0.6]), [0.3, 0.9, -0.4], (0.31, -0.17, 2.2)
+    ),
     "torus": lambda: _rotated(trimesh.creation.torus(1.0, 0.3), [0.2, -0.5, 0.9]),
 }
 
@@ -99,8 +102,12 @@ def test_real_snow_grains_at_45_equal_trimesh(shared_data):
         mesh = s.mesh
         ls = mesh_to_levelset(mesh, 45, 2)
         banded = mesh_to_levelset(mesh, 45, 2, method="banded")
-        flat = np.concatenate([rng.choice(ls.values.size, 1000, replace=False),
-                               rng.choice(np.flatnonzero(np.abs(ls.values) < 2 * ls.spacing), 1000)])
+        flat = np.concatenate(
+            [
+                rng.choice(ls.values.size, 1000, replace=False),
+                rng.choice(np.flatnonzero(np.abs(ls.values) < 2 * ls.spacing), 1000),
+            ]
+        )
         ref = _reference(mesh, ls.grid_points()[flat])
         got = ls.values.ravel()[flat]
         assert np.abs(got - ref).max() < 1e-5 * ls.spacing + 1e-6 * np.abs(ref).max()  # float32 storage

@@ -1,5 +1,6 @@
 """Embryo: an all-identical ellipsoid population is cloned back exactly, seeds reproduce, the fast
 level-set kernel agrees with the exact signed distance."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -146,8 +147,11 @@ def test_weighted_gaussian_radii_equal_weights_and_concentrated_weights():
     rng = np.random.default_rng(3)
     rho = 1.0 + 0.1 * rng.standard_normal((30, 6))
     # equal weights: the same draw as gaussian_radii from the same generator state
-    np.testing.assert_allclose(weighted_gaussian_radii(rho, np.full(30, 1 / 30), np.random.default_rng(9), 5),
-                               gaussian_radii(rho, np.random.default_rng(9), 5), rtol=1e-12)
+    np.testing.assert_allclose(
+        weighted_gaussian_radii(rho, np.full(30, 1 / 30), np.random.default_rng(9), 5),
+        gaussian_radii(rho, np.random.default_rng(9), 5),
+        rtol=1e-12,
+    )
     # a target at an isolated parent's feature: that parent carries (almost) all the weight
     features = np.r_[np.zeros(29), 10.0][:, None]
     w = kernel_weights(features, np.array([10.0]), 0.5)
@@ -166,12 +170,12 @@ def test_kernel_widens_until_enough_parents_carry_the_weight():
     features = np.arange(100.0)[:, None]
     narrow = kernel_weights(features, np.array([50.0]), 0.05)
     # Gaussian weights of width s on a unit grid: 1/sum(w²) -> 2 sqrt(pi) s = 5.12 for s = 0.05 x 28.87
-    assert 1.0 / np.sum(narrow ** 2) == pytest.approx(2.0 * np.sqrt(np.pi) * 0.05 * np.arange(100.0).std(), abs=0.05)
+    assert 1.0 / np.sum(narrow**2) == pytest.approx(2.0 * np.sqrt(np.pi) * 0.05 * np.arange(100.0).std(), abs=0.05)
     wide = kernel_weights(features, np.array([50.0]), 0.05, min_effective=20)
-    assert 1.0 / np.sum(wide ** 2) == pytest.approx(20.0, rel=1e-5)
+    assert 1.0 / np.sum(wide**2) == pytest.approx(20.0, rel=1e-5)
     assert int(np.argmax(wide)) == 50 and wide[40] == pytest.approx(wide[60])
     every = kernel_weights(features, np.array([50.0]), 0.05, min_effective=1e6)
-    assert 1.0 / np.sum(every ** 2) == pytest.approx(100.0, rel=1e-3)
+    assert 1.0 / np.sum(every**2) == pytest.approx(100.0, rel=1e-3)
     np.testing.assert_array_equal(kernel_weights(features, np.array([50.0]), 0.05, min_effective=3), narrow)
 
 
@@ -214,8 +218,12 @@ def test_conditioned_field_follows_the_target_roughness():
     from grains.descriptors.radii import affine_node_radii
 
     A = np.array([affine_node_radii(m, sm) for m in meshes])
-    parents = Population(dna=DNA({"a": L[:, 0], "b": L[:, 1], "c": L[:, 2], "volume_surface_ratio": va}, vectors={"node_radii": R,
-                                                                                                      "affine_node_radii": A}))
+    parents = Population(
+        dna=DNA(
+            {"a": L[:, 0], "b": L[:, 1], "c": L[:, 2], "volume_surface_ratio": va},
+            vectors={"node_radii": R, "affine_node_radii": A},
+        )
+    )
     frac = shape_fractions(L, {"volume_surface_ratio": va})["volume_surface_ratio"]
     np.testing.assert_allclose(frac, va / ellipsoid_volume_surface(L))
     assert frac[20:].max() < frac[:20].min()  # the rough half is less compact for its lengths
@@ -276,8 +284,12 @@ def test_banded_draw_equals_gaussian_radii_for_equal_weights():
     U, band = spectral_bands(sm.n_nodes, sm.faces, 8)
     rho = rough_and_smooth_fields()
     n = len(rho)
-    np.testing.assert_allclose(banded_weighted_gaussian_radii(rho, np.full(n, 1 / n), U, band, 0.0, np.random.default_rng(9), 4),
-                               gaussian_radii(rho, np.random.default_rng(9), 4), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        banded_weighted_gaussian_radii(rho, np.full(n, 1 / n), U, band, 0.0, np.random.default_rng(9), 4),
+        gaussian_radii(rho, np.random.default_rng(9), 4),
+        rtol=0,
+        atol=1e-12,
+    )
 
 
 def test_banded_draw_has_full_rank_roughness_and_follows_the_weighted_parents():
@@ -293,8 +305,9 @@ def test_banded_draw_has_full_rank_roughness_and_follows_the_weighted_parents():
     w2 = np.zeros(len(rho))
     w2[[40, 41]] = 0.5
     kernel = band_energies(weighted_gaussian_radii(rho, w2, np.random.default_rng(1), 400) - rho.mean(0), U, band)[:, -1]
-    banded = band_energies(banded_weighted_gaussian_radii(rho, w2, U, band, 0.0, np.random.default_rng(1), 400) - rho.mean(0),
-                           U, band)[:, -1]
+    banded = band_energies(
+        banded_weighted_gaussian_radii(rho, w2, U, band, 0.0, np.random.default_rng(1), 400) - rho.mean(0), U, band
+    )[:, -1]
     cv = lambda x: x.std() / x.mean()  # noqa: E731
     assert cv(kernel) > 0.8  # measured 1.03 (a chi-square with 1 degree of freedom has 1.41)
     # measured 0.28: the full-rank draw combines all 60 parents' deviations, whose top-band energy
@@ -303,13 +316,15 @@ def test_banded_draw_has_full_rank_roughness_and_follows_the_weighted_parents():
     # conditioning kept: weights on the 30 rough parents give their top-band energy, not the mean of all
     rough = np.r_[np.zeros(30), np.full(30, 1 / 30)]
     top = band_energies(rho - rho.mean(0), U, band)[:, -1]  # each parent's fluctuation energy, top band
-    drawn = band_energies(banded_weighted_gaussian_radii(rho, rough, U, band, 0.0, np.random.default_rng(2), 200) - rho.mean(0),
-                          U, band)[:, -1]
+    drawn = band_energies(
+        banded_weighted_gaussian_radii(rho, rough, U, band, 0.0, np.random.default_rng(2), 200) - rho.mean(0), U, band
+    )[:, -1]
     assert drawn.mean() == pytest.approx(top[30:].mean(), rel=0.1)  # measured +2.6 %; all parents' mean is ~half
     assert top[30:].mean() > 1.8 * top.mean()  # measured 1.97
     # shrinkage: with prior_parents = ess the target energy is halfway between the rough and all parents'
-    half = band_energies(banded_weighted_gaussian_radii(rho, rough, U, band, 30.0, np.random.default_rng(2), 200) - rho.mean(0),
-                         U, band)[:, -1]
+    half = band_energies(
+        banded_weighted_gaussian_radii(rho, rough, U, band, 30.0, np.random.default_rng(2), 200) - rho.mean(0), U, band
+    )[:, -1]
     assert half.mean() == pytest.approx(0.5 * (drawn.mean() + top.sum() / (len(rho) - 1)), rel=0.1)  # measured -0.4 %
 
 
@@ -345,8 +360,8 @@ def test_one_relief_on_many_axes_is_cloned_onto_new_axes():
     """Parents: one boxy shape stretched to 20 different axes. In the affine frame every parent has
     the same field, so a clone on new axes is that shape stretched to them (V/A exact to the mesh);
     in the radial frame the parents' fields differ with their axes and the clone is not."""
-    from grains.descriptors.radii import NodeRadii
     from grains.descriptors.principal import PrincipalLengths
+    from grains.descriptors.radii import NodeRadii
 
     rng = np.random.default_rng(3)
     shapes = [_superellipsoid(np.sort(rng.uniform(6, 20, 3))[::-1], subdivisions=4) for _ in range(20)]

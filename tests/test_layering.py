@@ -1,5 +1,6 @@
 """The core knows no grain: no module under shapeclone/ imports `grains` (lazily or by name), and
 the core's package data holds no grain data."""
+
 from __future__ import annotations
 
 import ast
@@ -32,13 +33,22 @@ def grain_imports(source: str, filename: str = "<string>") -> list[str]:
     return found
 
 
-@pytest.mark.parametrize("source,hits", [
-    ("import grains", 1), ("import grains.sources.xrct as x", 1), ("from grains.tables import sand_atlas", 1),
-    ("def f():\n    from grains import runs\n", 1), ("import importlib\nimportlib.import_module('grains.runs')", 1),
-    ("__import__('grains')", 1), ("EP = 'grains.runs:DefaultRun'", 1),
-    ("import grainsize", 0), ("from .geometry import levelset", 0), ("x = 'the grains of a scan'", 0),
-    ("from shapeclone.grains import x", 0),
-])
+@pytest.mark.parametrize(
+    "source,hits",
+    [
+        ("import grains", 1),
+        ("import grains.sources.xrct as x", 1),
+        ("from grains.tables import sand_atlas", 1),
+        ("def f():\n    from grains import runs\n", 1),
+        ("import importlib\nimportlib.import_module('grains.runs')", 1),
+        ("__import__('grains')", 1),
+        ("EP = 'grains.runs:DefaultRun'", 1),
+        ("import grainsize", 0),
+        ("from .geometry import levelset", 0),
+        ("x = 'the grains of a scan'", 0),
+        ("from shapeclone.grains import x", 0),
+    ],
+)
 def test_the_checker_sees_every_kind_of_import(source, hits):
     assert len(grain_imports(source)) == hits
 
@@ -54,5 +64,9 @@ def test_the_core_ships_no_grain_data():
     data = [p.relative_to(ROOT) for p in CORE.rglob("*") if p.is_file() and p.suffix.lower() in DATA_SUFFIXES]
     assert data == []
     package_data = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"].get("package-data", {})
-    assert not [pat for pat in package_data.get("shapeclone", []) if pat.startswith(("data", "configs")) or pat.endswith((".tif", ".yaml"))]
+    assert not [
+        pat
+        for pat in package_data.get("shapeclone", [])
+        if pat.startswith(("data", "configs")) or pat.endswith((".tif", ".yaml"))
+    ]
     assert {"data/snow/*", "runs/*.yaml"} <= set(package_data["grains"])

@@ -1,5 +1,6 @@
 """Parents are measured on the clones' grid: on the real scan this removes roundness's spurious
 dependence on grain size (a resolution artefact at the native 1-voxel spacing)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -51,8 +52,14 @@ def test_clones_store_and_are_measured_on_the_grid_parents_are_measured_on(small
     measured = parents.on_grid(resolution, 2)  # as pipeline.measure_parents does
     assert all(p.levelset.shape == (resolution,) * 3 for p in measured)
     measured.measure(s["descriptors"])
-    cloner = Cloner(s["sampler"], s["embryo"], s["polisher"], s["quality_controls"], s["descriptors"],
-                    CloneSettings(count=2, levelset_resolution=resolution)).fit(measured)
+    cloner = Cloner(
+        s["sampler"],
+        s["embryo"],
+        s["polisher"],
+        s["quality_controls"],
+        s["descriptors"],
+        CloneSettings(count=2, levelset_resolution=resolution),
+    ).fit(measured)
     with StoreWriter(tmp_path / "clones.h5") as w:
         made = cloner.clone(2, seed=5, progress=False, on_clone=w.append)
     roundness = next(d for d in s["descriptors"] if "roundness" in d.columns)
@@ -61,7 +68,9 @@ def test_clones_store_and_are_measured_on_the_grid_parents_are_measured_on(small
     for clone, stored in zip(made.population.shapes, back):
         # fit_grid: a cubic grid of `resolution` points per axis, the longest extent spanning resolution - 1 - 2 * padding cells
         assert stored.levelset.shape == (resolution,) * 3
-        assert stored.levelset.spacing == pytest.approx(float(np.ptp(stored.mesh.vertices, axis=0).max()) / (resolution - 5), rel=1e-6)
+        assert stored.levelset.spacing == pytest.approx(
+            float(np.ptp(stored.mesh.vertices, axis=0).max()) / (resolution - 5), rel=1e-6
+        )
         recorded = stored.meta["descriptors"]["roundness"]
         assert roundness.compute(stored)["roundness"] == pytest.approx(recorded, abs=1e-12)
         # the polisher measured the roundness it reached on that same grid

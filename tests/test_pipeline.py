@@ -1,4 +1,5 @@
 """The whole loop on the bundled real scan, in Python and from YAML; reproducibility across workers."""
+
 from __future__ import annotations
 
 import json
@@ -7,10 +8,9 @@ import sys
 
 import numpy as np
 import pytest
-import yaml
 
 from shapeclone import config
-from shapeclone.cloning import CloneSettings, Cloner
+from shapeclone.cloning import Cloner, CloneSettings
 from shapeclone.errors import InputError
 from shapeclone.io.store import read_shapes
 from shapeclone.pipeline import Pipeline
@@ -30,8 +30,14 @@ def parents():
 
 def _cloner(run) -> Cloner:
     s = config.validate(run.raw).stages  # fresh, unfitted stage instances
-    return Cloner(s["sampler"], s["embryo"], s["polisher"], s["quality_controls"], s["descriptors"],
-                  CloneSettings(count=3, levelset_resolution=45))
+    return Cloner(
+        s["sampler"],
+        s["embryo"],
+        s["polisher"],
+        s["quality_controls"],
+        s["descriptors"],
+        CloneSettings(count=3, levelset_resolution=45),
+    )
 
 
 def test_same_seed_same_clones_whatever_the_workers(parents):
@@ -70,8 +76,21 @@ def test_a_range_of_clones_is_the_same_as_those_of_the_whole_run(parents):
 
 def test_yaml_run_writes_store_tables_and_report(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.run([sys.executable, "-m", "shapeclone", "run", "--no-progress", "--set", f"output={out}", *sum((["--set", f] for f in FAST), [])],
-                          capture_output=True, text=True, timeout=900)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "shapeclone",
+            "run",
+            "--no-progress",
+            "--set",
+            f"output={out}",
+            *sum((["--set", f] for f in FAST), []),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "results:" in proc.stdout and str(out / "report" / "index.html") in proc.stdout
     clones = read_shapes(out / "clones.h5")
@@ -116,19 +135,33 @@ def test_yaml_run_writes_store_tables_and_report(tmp_path):
     if clone_run["attempts"] > 6:
         assert "Quality-control selection of targets" in (out / "report" / "index.html").read_text()
     # a second run into the same folder is refused rather than overwriting results
-    again = subprocess.run([sys.executable, "-m", "shapeclone", "run", "--no-progress", "--set", f"output={out}"], capture_output=True, text=True)
+    again = subprocess.run(
+        [sys.executable, "-m", "shapeclone", "run", "--no-progress", "--set", f"output={out}"], capture_output=True, text=True
+    )
     assert again.returncode == 2 and "already holds a run" in again.stderr
 
 
 def test_python_pipeline_equals_yaml_pipeline(parents, tmp_path):
     run, pop = parents
     s = config.validate(run.raw).stages
-    pipe = Pipeline(source=s["source"], descriptors=s["descriptors"], sampler=s["sampler"], embryo=s["embryo"], polisher=s["polisher"],
-                    quality_controls=s["quality_controls"], clone=CloneSettings(count=2), seed=5, output=tmp_path / "py", progress=False)
+    pipe = Pipeline(
+        source=s["source"],
+        descriptors=s["descriptors"],
+        sampler=s["sampler"],
+        embryo=s["embryo"],
+        polisher=s["polisher"],
+        quality_controls=s["quality_controls"],
+        clone=CloneSettings(count=2),
+        seed=5,
+        output=tmp_path / "py",
+        progress=False,
+    )
     ctx = pipe.run(["extract", "clone"], log=lambda m: None)
     assert len(ctx.clones) == 2
     assert len(ctx.parents) == len(pop)
-    yaml_pipe = Pipeline.from_config(config.validate(config.apply_overrides(run.raw, ["clone.count=2", "seed=5", f"output={tmp_path / 'y'}"])), progress=False)
+    yaml_pipe = Pipeline.from_config(
+        config.validate(config.apply_overrides(run.raw, ["clone.count=2", "seed=5", f"output={tmp_path / 'y'}"])), progress=False
+    )
     ctx2 = yaml_pipe.run(["extract", "clone"], log=lambda m: None)
     for a, b in zip(ctx.clones.shapes, ctx2.clones.shapes):
         assert np.array_equal(a.mesh.vertices, b.mesh.vertices)
@@ -139,8 +172,14 @@ def test_attempt_bound_is_a_clear_error_with_the_acceptance_rate(parents):
 
     run, pop = parents
     s = config.validate(config.apply_overrides(run.raw, ["quality_control.0.tolerance=1e-9"])).stages
-    cloner = Cloner(s["sampler"], s["embryo"], s["polisher"], s["quality_controls"], s["descriptors"],
-                    CloneSettings(count=1, max_attempts_per_clone=2)).fit(pop)
+    cloner = Cloner(
+        s["sampler"],
+        s["embryo"],
+        s["polisher"],
+        s["quality_controls"],
+        s["descriptors"],
+        CloneSettings(count=1, max_attempts_per_clone=2),
+    ).fit(pop)
     with pytest.raises(SamplingError, match=r"rejected 2 times .*acceptance rate so far 0\.00%.*volume_surface"):
         cloner.clone(1, seed=1, progress=False)
 
@@ -152,8 +191,18 @@ def test_every_sampled_target_is_recorded_and_kept_targets_are_not_reselected(pa
     run, pop = parents
     s = config.validate(run.raw).stages
     K = 40
-    keep = Cloner(s["sampler"], s["embryo"], s["polisher"], s["quality_controls"], s["descriptors"],
-                  CloneSettings(count=4, attempts_per_target=K)).fit(pop).clone(4, seed=5, progress=False)
+    keep = (
+        Cloner(
+            s["sampler"],
+            s["embryo"],
+            s["polisher"],
+            s["quality_controls"],
+            s["descriptors"],
+            CloneSettings(count=4, attempts_per_target=K),
+        )
+        .fit(pop)
+        .clone(4, seed=5, progress=False)
+    )
     table = keep.targets_table()
     assert len(table) == keep.attempts
     assert sum(r["outcome"] == "accepted" for r in table) == 4
@@ -168,8 +217,18 @@ def test_every_sampled_target_is_recorded_and_kept_targets_are_not_reselected(pa
         assert len({next(iter(v)) for v in blocks.values()}) == len(blocks)  # a new set per block
     if keep.attempts > 4:  # the thesis behaviour draws new targets after each rejection
         s = config.validate(run.raw).stages
-        redraw = Cloner(s["sampler"], s["embryo"], s["polisher"], s["quality_controls"], s["descriptors"],
-                        CloneSettings(count=4, attempts_per_target=1)).fit(pop).clone(4, seed=5, progress=False)
+        redraw = (
+            Cloner(
+                s["sampler"],
+                s["embryo"],
+                s["polisher"],
+                s["quality_controls"],
+                s["descriptors"],
+                CloneSettings(count=4, attempts_per_target=1),
+            )
+            .fit(pop)
+            .clone(4, seed=5, progress=False)
+        )
         rows = [r for r in redraw.targets_table() if r["clone"] == 0]
         assert len({r["a"] for r in rows}) == len(rows)
 
@@ -178,8 +237,10 @@ def test_selection_bias_of_a_check_that_rejects_large_targets():
     from shapeclone.cloning import selection_bias
 
     # targets c = 1..8, a check that accepts only c <= 4: sampled mean 4.5, accepted mean 2.5
-    rows = [{"clone": i, "attempt": 1, "outcome": "accepted" if c <= 4 else "volume_surface", "c": float(c)}
-            for i, c in enumerate(range(1, 9))]
+    rows = [
+        {"clone": i, "attempt": 1, "outcome": "accepted" if c <= 4 else "volume_surface", "c": float(c)}
+        for i, c in enumerate(range(1, 9))
+    ]
     (row,) = selection_bias(rows)
     assert row["target"] == "c" and row["n_sampled"] == 8 and row["n_accepted"] == 4
     assert row["mean_shift_pct"] == pytest.approx(100 * (2.5 - 4.5) / 4.5)
@@ -191,8 +252,18 @@ def test_selection_bias_of_a_check_that_rejects_large_targets():
 def test_require_polish_target_keeps_only_clones_that_reached_it(parents):
     run, pop = parents
     s = config.validate(run.raw).stages
-    res = Cloner(s["sampler"], s["embryo"], s["polisher"], s["quality_controls"], s["descriptors"],
-                 CloneSettings(count=3, require_polish_target=True)).fit(pop).clone(3, seed=8, progress=False)
+    res = (
+        Cloner(
+            s["sampler"],
+            s["embryo"],
+            s["polisher"],
+            s["quality_controls"],
+            s["descriptors"],
+            CloneSettings(count=3, require_polish_target=True),
+        )
+        .fit(pop)
+        .clone(3, seed=8, progress=False)
+    )
     assert all(c.meta["polish_reached"] for c in res.population.shapes)
     assert res.polish_unreached == 0
     outcomes = {r["outcome"] for r in res.targets_table()}
@@ -210,10 +281,14 @@ def test_unreached_patience_keeps_the_nearest_miss_that_passed_every_check(paren
     misses; the others reached their targets; the counts stay attempts - 1 rejections per clone."""
     run, pop = parents
     s = config.validate(run.raw).stages
-    settings = CloneSettings(count=8, require_polish_target=True, unreached_patience=3, attempts_per_target=40,
-                             max_attempts_per_clone=40)
-    res = Cloner(s["sampler"], s["embryo"], s["polisher"], s["quality_controls"], s["descriptors"],
-                 settings).fit(pop).clone(8, seed=8, progress=False)
+    settings = CloneSettings(
+        count=8, require_polish_target=True, unreached_patience=3, attempts_per_target=40, max_attempts_per_clone=40
+    )
+    res = (
+        Cloner(s["sampler"], s["embryo"], s["polisher"], s["quality_controls"], s["descriptors"], settings)
+        .fit(pop)
+        .clone(8, seed=8, progress=False)
+    )
     tol = s["polisher"].params.tolerance
     table = res.targets_table()
     kept = [c for c in res.population.shapes if not c.meta["polish_reached"]]
@@ -264,8 +339,15 @@ def test_keep_nearest_accepts_the_attempt_that_missed_its_checks_by_the_least(pa
         pass
 
     raw = json.loads(json.dumps(run.raw))
-    raw["sampler"]["columns"] = ["c", "elongation", "flatness", "roundness", "volume_surface_ratio", "equivalent_diameter",
-                                 "convexity"]
+    raw["sampler"]["columns"] = [
+        "c",
+        "elongation",
+        "flatness",
+        "roundness",
+        "volume_surface_ratio",
+        "equivalent_diameter",
+        "convexity",
+    ]
     s = config.validate(raw).stages
     checks = [LoggedVolumeSurface(tolerance=0.03), LoggedDescriptor(descriptor="convexity", tolerance=0.0002)]
     settings = CloneSettings(count=6, attempts_per_target=5, max_attempts_per_clone=5, exhausted_targets="keep_nearest")
@@ -277,7 +359,7 @@ def test_keep_nearest_accepts_the_attempt_that_missed_its_checks_by_the_least(pa
         out = cl.clone_one(i, seed)
         assert out.shape is not None, "keep_nearest never gives a target set up while a rejected attempt is at hand"
         meta = out.shape.meta
-        attempts = [log[k:k + 2] for k in range(0, len(log), 2)]  # each attempt: the V/A check, then convexity
+        attempts = [log[k : k + 2] for k in range(0, len(log), 2)]  # each attempt: the V/A check, then convexity
         assert len(attempts) == meta["attempts"] == len(out.rejected) + 1
         assert len({r["convexity"] for r in out.rejected} | {meta["targets"]["convexity"]}) == 1
         worst = [max(v.excess for v in a if not v.accepted) if not all(v.accepted for v in a) else 0.0 for a in attempts]
@@ -306,13 +388,30 @@ def test_a_descriptor_check_from_the_config_keeps_every_target_it_draws(parents)
     and each clone's attempts all carry the one target set its generator drew first."""
     run, pop = parents
     raw = json.loads(json.dumps(run.raw))
-    raw["sampler"]["columns"] = ["c", "elongation", "flatness", "roundness", "volume_surface_ratio", "equivalent_diameter",
-                                 "convexity"]
+    raw["sampler"]["columns"] = [
+        "c",
+        "elongation",
+        "flatness",
+        "roundness",
+        "volume_surface_ratio",
+        "equivalent_diameter",
+        "convexity",
+    ]
     raw["quality_control"].append({"name": "descriptor", "descriptor": "convexity", "tolerance": 0.005})
     s = config.validate(raw).stages
     assert [type(q).__name__ for q in s["quality_controls"]] == ["VolumeSurfaceCheck", "DescriptorCheck"]
-    res = Cloner(s["sampler"], s["embryo"], s["polisher"], s["quality_controls"], s["descriptors"],
-                 CloneSettings(count=3, attempts_per_target=300, max_attempts_per_clone=300)).fit(pop).clone(3, seed=8, progress=False)
+    res = (
+        Cloner(
+            s["sampler"],
+            s["embryo"],
+            s["polisher"],
+            s["quality_controls"],
+            s["descriptors"],
+            CloneSettings(count=3, attempts_per_target=300, max_attempts_per_clone=300),
+        )
+        .fit(pop)
+        .clone(3, seed=8, progress=False)
+    )
     for clone in res.population.shapes:
         target, measured = clone.meta["targets"]["convexity"], clone.meta["descriptors"]["convexity"]
         assert abs(measured - target) <= 0.005 * target

@@ -1,5 +1,6 @@
 """The hooks through which grains (or any family) reach the core: table readers for `compare`, the
 registered default run, and the descriptors' own summary columns and notes."""
+
 from __future__ import annotations
 
 import logging
@@ -18,12 +19,16 @@ from shapeclone.io.tables import find_table_reader
 from shapeclone.pipeline import dna_summary, format_summary
 from shapeclone.registry import PluginInfo
 
-SAND_ATLAS_HEADER = ("Particle ID,Volume (µm³),Equivalent Diameter (µm),Major Axis Length (µm),Middle Axis Length (µm),"
-                     "Minor Axis Length (µm),True Sphericity (-),Convexity (-),Flatness (-),Elongation (-),Compactness (-)")
+SAND_ATLAS_HEADER = (
+    "Particle ID,Volume (µm³),Equivalent Diameter (µm),Major Axis Length (µm),Middle Axis Length (µm),"
+    "Minor Axis Length (µm),True Sphericity (-),Convexity (-),Flatness (-),Elongation (-),Compactness (-)"
+)
 
 
 def _sand_atlas_csv(path, bom: bool = False):
-    path.write_text(("\ufeff" if bom else "") + SAND_ATLAS_HEADER + "\n1,1000,12.4,20,15,10,0.8,0.9,0.667,0.75,0.1\n", encoding="utf-8")
+    path.write_text(
+        ("\ufeff" if bom else "") + SAND_ATLAS_HEADER + "\n1,1000,12.4,20,15,10,0.8,0.9,0.667,0.75,0.1\n", encoding="utf-8"
+    )
     return path
 
 
@@ -76,8 +81,16 @@ def _dna(n: int = 30, seed: int = 0) -> DNA:
     rng = np.random.default_rng(seed)
     a = rng.uniform(10, 20, n)
     c = a * rng.uniform(0.3, 0.6, n)
-    cols = {"a": a, "b": 0.5 * (a + c), "c": c, "aspect_ratio": c / a, "volume": a * c * c,
-            "volume_surface_ratio": c / 6, "sphericity": rng.uniform(0.7, 0.9, n), "star_shapedness": np.r_[np.ones(n - 3), 0.9, 0.8, 0.7]}
+    cols = {
+        "a": a,
+        "b": 0.5 * (a + c),
+        "c": c,
+        "aspect_ratio": c / a,
+        "volume": a * c * c,
+        "volume_surface_ratio": c / 6,
+        "sphericity": rng.uniform(0.7, 0.9, n),
+        "star_shapedness": np.r_[np.ones(n - 3), 0.9, 0.8, 0.7],
+    }
     return DNA(cols)
 
 
@@ -112,7 +125,8 @@ def test_summary_of_non_grain_descriptors_carries_no_grain_wording():
 def test_a_simulate_section_names_its_simulator():
     import yaml
 
-    data = config.apply_overrides(yaml.safe_load(config.default_config_path().read_text()),
-                                  ["steps=[extract, simulate]", "simulate.packings=2"])
+    data = config.apply_overrides(
+        yaml.safe_load(config.default_config_path().read_text()), ["steps=[extract, simulate]", "simulate.packings=2"]
+    )
     with pytest.raises(ConfigError, match="simulate.simulator: required"):
         config.validate(data)

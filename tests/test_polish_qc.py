@@ -1,10 +1,12 @@
 """Polisher reaches reachable roundness targets and reports unreachable ones; the quality
 controls accept and reject exactly at their tolerance."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 import trimesh
+from test_embryo import ellipsoid_parents
 
 from grains.descriptors.volume_surface import volume_surface_ratio
 from grains.embryo.spherical import SphericalMeshEmbryo
@@ -15,7 +17,6 @@ from grains.quality.checks import DiameterCheck, VolumeSurfaceCheck
 from grains.sampling.copula import GaussianCopulaSampler
 from shapeclone.errors import InputError
 from shapeclone.population import DNA, Population
-from test_embryo import ellipsoid_parents
 
 
 @pytest.fixture(scope="module")
@@ -39,11 +40,15 @@ def test_polisher_reaches_a_reachable_target(rough_clone):
     # a target the smoothing provably attains: the roundness after diffusion time 1
     from grains.polish.smoothing import rescale_volume
 
-    v = rescale_volume(diffuse(rough_clone.mesh.vertices, rough_clone.mesh.faces, 1.0), rough_clone.mesh.faces, rough_clone.volume)
+    v = rescale_volume(
+        diffuse(rough_clone.mesh.vertices, rough_clone.mesh.faces, 1.0), rough_clone.mesh.faces, rough_clone.volume
+    )
     target = measured_roundness(rough_clone.with_vertices(v))
     assert target > measured_roundness(rough_clone) + 0.05
     # keep_lengths=False: the volume-preserving polisher (no stretch back to the raw lengths)
-    res = LaplacianPolisher(tolerance=0.02, keep_lengths=False).polish(rough_clone, {"roundness": target}, np.random.default_rng(0))
+    res = LaplacianPolisher(tolerance=0.02, keep_lengths=False).polish(
+        rough_clone, {"roundness": target}, np.random.default_rng(0)
+    )
     assert res.reached, res.message
     assert abs(res.measured["roundness"] - target) <= 0.02
     assert abs(measured_roundness(res.shape) - target) <= 0.02
@@ -72,7 +77,9 @@ def test_polisher_reports_unreachable_targets(rough_clone):
 def sphere_clone():
     sm = sphere_mesh(28, 18)
     r = np.full((3, sm.n_nodes), 5.0)
-    pop = Population(dna=DNA({"a": [10.0] * 3, "b": [10.0] * 3, "c": [10.0] * 3}, vectors={"node_radii": r, "affine_node_radii": r / 5.0}))
+    pop = Population(
+        dna=DNA({"a": [10.0] * 3, "b": [10.0] * 3, "c": [10.0] * 3}, vectors={"node_radii": r, "affine_node_radii": r / 5.0})
+    )
     return SphericalMeshEmbryo().fit(pop).grow({"a": 10.0, "b": 10.0, "c": 10.0}, np.random.default_rng(0))
 
 
@@ -147,8 +154,9 @@ def test_volume_surface_pruning_rarely_changes_an_outcome():
             for prune in (True, False):
                 shape = grown.with_vertices(grown.mesh.vertices).with_alternatives(grown.alternatives)
                 # keep_lengths=False: see test_pruning_with_kept_lengths_rarely_changes_a_verdict
-                res = LaplacianPolisher(prune=prune, volume_surface_tolerance=0.01 if prune else None, match_volume_surface=False,
-                                        keep_lengths=False).polish(shape, t, np.random.default_rng(0))
+                res = LaplacianPolisher(
+                    prune=prune, volume_surface_tolerance=0.01 if prune else None, match_volume_surface=False, keep_lengths=False
+                ).polish(shape, t, np.random.default_rng(0))
                 ok = qc.check(res.shape, t, np.random.default_rng(0)).accepted
                 verdicts[prune].append((ok, res.reached if ok else None))
                 evals[prune] += res.iterations
@@ -193,8 +201,9 @@ def test_polished_clone_keeps_the_embryos_principal_lengths(rough_clone):
     kept = LaplacianPolisher(tolerance=0.02).polish(rough_clone, {"roundness": target}, np.random.default_rng(0))
     assert kept.reached, kept.message
     np.testing.assert_allclose(principal_lengths(kept.shape), targets, rtol=1e-5)
-    free = LaplacianPolisher(tolerance=0.02, keep_lengths=False).polish(rough_clone, {"roundness": target},
-                                                                         np.random.default_rng(0))
+    free = LaplacianPolisher(tolerance=0.02, keep_lengths=False).polish(
+        rough_clone, {"roundness": target}, np.random.default_rng(0)
+    )
     shrink = 1.0 - principal_lengths(free.shape) / targets
     assert shrink[0] > 0.01  # measured: a and b shrink by several % at this roundness without it
 
@@ -241,8 +250,9 @@ def test_pruning_with_kept_lengths_rarely_changes_a_verdict():
             ok = {}
             for prune in (True, False):
                 shape = grown.with_vertices(grown.mesh.vertices).with_alternatives(grown.alternatives)
-                res = LaplacianPolisher(prune=prune, volume_surface_tolerance=0.01 if prune else None,
-                                        match_volume_surface=False).polish(shape, t, np.random.default_rng(0))
+                res = LaplacianPolisher(
+                    prune=prune, volume_surface_tolerance=0.01 if prune else None, match_volume_surface=False
+                ).polish(shape, t, np.random.default_rng(0))
                 ok[prune] = qc.check(res.shape, t, np.random.default_rng(0)).accepted
                 evals[prune] += res.iterations
             differ += ok[True] != ok[False]
@@ -321,7 +331,6 @@ def test_detail_gain_meets_the_target_volume_surface_ratio(rough_clone, factor):
     scaled so its V/A is the target: the polished clone meets V/A to 2e-4 and its roundness
     target, keeps the embryo's lengths, and a larger gain (rougher) is needed for a lower V/A."""
     from grains.descriptors.principal import principal_lengths
-
     from grains.embryo.spherical import match_principal_lengths
 
     faces = rough_clone.mesh.faces
@@ -386,8 +395,9 @@ def test_detail_gain_does_not_fold_the_surface(rough_clone):
     assert np.all(count_crossings(res.shape.mesh, res.shape.centroid, fibonacci_directions(4000)) == 1)
     assert res.measured["detail_gain"] == pytest.approx(3.0)
     assert volume_surface_ratio(res.shape) > 1.01 * t["volume_surface_ratio"]
-    tight = LaplacianPolisher(min_radius_fraction=0.95, cap_time_at_volume_surface=False).polish(rough_clone, t,
-                                                                                                 np.random.default_rng(0))
+    tight = LaplacianPolisher(min_radius_fraction=0.95, cap_time_at_volume_surface=False).polish(
+        rough_clone, t, np.random.default_rng(0)
+    )
     assert 1.0 <= tight.measured["detail_gain"] < 3.0
     assert volume_surface_ratio(tight.shape) > volume_surface_ratio(res.shape)  # less detail, less area
 
@@ -404,8 +414,9 @@ def test_a_radial_gain_turns_no_triangle_towards_the_centre(rough_clone):
     stretch = np.diag([1.3, 1.0, 0.8])
     for target in (0.9, 0.97, 1.05):
         va = volume_surface_ratio(rough_clone.with_vertices(v))
-        g, x, _ = detail_gain_for_volume_surface(v, base, faces, target * va,
-                                                 lambda b, approximate=False: (b - b.mean(axis=-2, keepdims=True)) @ stretch)
+        g, x, _ = detail_gain_for_volume_surface(
+            v, base, faces, target * va, lambda b, approximate=False: (b - b.mean(axis=-2, keepdims=True)) @ stretch
+        )
         assert inward_facing_counts(x[None], faces)[0] == before
 
 
@@ -481,14 +492,21 @@ def l_prism():
     return Shape(mesh=trimesh.boolean.union([long_bar, foot], engine="manifold"))
 
 
-@pytest.mark.parametrize("relative,tolerance,target,accepted", [
-    (True, 0.001, 6 / 7 * 1.0009, True), (True, 0.001, 6 / 7 * 1.0011, False),
-    (False, 0.002, 6 / 7 - 0.0019, True), (False, 0.002, 6 / 7 + 0.0021, False)])
+@pytest.mark.parametrize(
+    "relative,tolerance,target,accepted",
+    [
+        (True, 0.001, 6 / 7 * 1.0009, True),
+        (True, 0.001, 6 / 7 * 1.0011, False),
+        (False, 0.002, 6 / 7 - 0.0019, True),
+        (False, 0.002, 6 / 7 + 0.0021, False),
+    ],
+)
 def test_descriptor_check_compares_a_measured_descriptor_with_its_target(l_prism, relative, tolerance, target, accepted):
     from grains.quality.checks import DescriptorCheck
 
     sampler = GaussianCopulaSampler(columns=["c", "convexity"]).fit(
-        DNA({"c": np.linspace(1.0, 2.0, 50), "convexity": np.linspace(0.8, 0.95, 50)}))
+        DNA({"c": np.linspace(1.0, 2.0, 50), "convexity": np.linspace(0.8, 0.95, 50)})
+    )
     qc = DescriptorCheck(descriptor="convexity", tolerance=tolerance, relative=relative).fit(None, sampler)
     v = qc.check(l_prism, {"convexity": target}, np.random.default_rng(0))
     assert v.measured["convexity"] == pytest.approx(6 / 7, abs=1e-12)
@@ -501,7 +519,8 @@ def test_descriptor_check_says_what_is_missing():
     from grains.quality.checks import DescriptorCheck
 
     sampler = GaussianCopulaSampler(columns=["c", "roundness"]).fit(
-        DNA({"c": np.linspace(1.0, 2.0, 50), "roundness": np.linspace(0.3, 0.7, 50)}))
+        DNA({"c": np.linspace(1.0, 2.0, 50), "roundness": np.linspace(0.3, 0.7, 50)})
+    )
     with pytest.raises(InputError, match="does not draw it.*add 'convexity' to the sampler's columns"):
         DescriptorCheck(descriptor="convexity", tolerance=0.01).fit(None, sampler)
     with pytest.raises(InputError, match="has no column 'sphericity'"):
@@ -512,13 +531,16 @@ def test_descriptor_check_says_what_is_missing():
     assert DescriptorCheck(descriptor="roundness", tolerance=0.01).fit(None, sampler).column_ == "roundness"
 
 
-@pytest.mark.parametrize("func, lo, hi, xtol, calls", [
-    (lambda x: x ** 3 - 2.0 * x - 5.0, 2.0, 3.0, 1e-12, 30),        # Newton's cubic
-    (lambda x: np.cos(x) - x, 0.0, 1.0, 1e-12, 12),
-    (lambda x: np.exp(-x) - 0.2, 0.0, 10.0, 1e-12, 20),            # falling
-    (lambda x: np.tanh(20.0 * (x - 0.3)), -1.0, 1.0, 1e-12, 30),   # steep: plain regula falsi stalls here, Illinois does not
-    (lambda x: (x - 0.7) ** 5, 0.0, 1.0, 1e-3, 200),               # flat at its root: slow, the budget bounds it
-])
+@pytest.mark.parametrize(
+    "func, lo, hi, xtol, calls",
+    [
+        (lambda x: x**3 - 2.0 * x - 5.0, 2.0, 3.0, 1e-12, 30),  # Newton's cubic
+        (lambda x: np.cos(x) - x, 0.0, 1.0, 1e-12, 12),
+        (lambda x: np.exp(-x) - 0.2, 0.0, 10.0, 1e-12, 20),  # falling
+        (lambda x: np.tanh(20.0 * (x - 0.3)), -1.0, 1.0, 1e-12, 30),  # steep: plain regula falsi stalls here, Illinois does not
+        (lambda x: (x - 0.7) ** 5, 0.0, 1.0, 1e-3, 200),  # flat at its root: slow, the budget bounds it
+    ],
+)
 def test_illinois_finds_the_root_brentq_finds(func, lo, hi, xtol, calls):
     from scipy.optimize import brentq
 
@@ -538,7 +560,7 @@ def test_illinois_halves_the_stale_end_and_keeps_the_bracket():
     search = Illinois(0.0, -1.0, 1.0, 3.0, level=0.0)  # y = 4x - 1 + ..., secant at 0.25
     assert search.next_x() == pytest.approx(0.25)
     search.update(0.25, -0.5)  # lo replaced
-    search.update(0.4, -0.1)   # lo again: hi's distance halved
+    search.update(0.4, -0.1)  # lo again: hi's distance halved
     assert (search.lo, search.y_lo, search.hi, search.y_hi) == (0.4, -0.1, 1.0, 1.5)
     level = Illinois(0.0, 0.5, 2.0, 0.9, level=0.6)  # the same around a level
     x = level.next_x()
@@ -547,4 +569,5 @@ def test_illinois_halves_the_stale_end_and_keeps_the_bracket():
     assert (level.hi, level.y_hi) == (x, 0.7) and level.straddles
     with pytest.raises(ValueError, match="bracket"):
         from grains.polish.roots import illinois_root
+
         illinois_root(lambda x: x * x + 1.0, -1.0, 1.0)

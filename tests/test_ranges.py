@@ -1,4 +1,5 @@
 """Clones made in ranges (`shapeclone run --first-clone K`) and joined (`shapeclone merge`) equal one run."""
+
 from __future__ import annotations
 
 import json
@@ -11,11 +12,18 @@ import yaml
 from shapeclone.cli import main
 from shapeclone.io.store import read_shapes
 
-TINY = {"seed": 3, "steps": ["extract", "clone"], "parents": {"name": "synthetic_harmonics", "count": 12, "seed": 1},
-        "descriptors": ["principal_lengths", "volume_surface", "diameters", "roundness", "node_radii"],
-        "sampler": {"name": "gaussian_copula", "bandwidth": 0.5}, "embryo": {"name": "spherical_mesh"},
-        "polisher": {"name": "laplacian"}, "quality_control": [{"name": "volume_surface", "tolerance": 0.03}],
-        "clone": {"count": 4, "workers": 1, "levelset_resolution": 24}, "report": {"gallery": 0}}
+TINY = {
+    "seed": 3,
+    "steps": ["extract", "clone"],
+    "parents": {"name": "synthetic_harmonics", "count": 12, "seed": 1},
+    "descriptors": ["principal_lengths", "volume_surface", "diameters", "roundness", "node_radii"],
+    "sampler": {"name": "gaussian_copula", "bandwidth": 0.5},
+    "embryo": {"name": "spherical_mesh"},
+    "polisher": {"name": "laplacian"},
+    "quality_control": [{"name": "volume_surface", "tolerance": 0.03}],
+    "clone": {"count": 4, "workers": 1, "levelset_resolution": 24},
+    "report": {"gallery": 0},
+}
 
 
 def _run(cfg: Path, out: Path, *extra: str) -> None:
@@ -56,10 +64,12 @@ def test_merged_ranges_equal_one_run(runs):
 def test_merge_refuses_ranges_of_another_chain_overlaps_and_gaps(runs, tmp_path, capsys):
     cfg, d = runs
     _run(cfg, tmp_path / "seed4", "--set", "clone.count=2", "--first-clone", "2", "--set", "seed=4")
-    cases = [([d / "r0", tmp_path / "seed4"], "made by another chain", "seed = 4 (there: 3)"),
-             ([d / "r0", d / "whole"], "overlaps", "clones 0..1"),
-             ([d / "whole", d / "r1"], "overlaps", "clones 2..3"),
-             ([d / "r0", tmp_path / "nowhere"], "not a finished clone run", "nowhere")]
+    cases = [
+        ([d / "r0", tmp_path / "seed4"], "made by another chain", "seed = 4 (there: 3)"),
+        ([d / "r0", d / "whole"], "overlaps", "clones 0..1"),
+        ([d / "whole", d / "r1"], "overlaps", "clones 2..3"),
+        ([d / "r0", tmp_path / "nowhere"], "not a finished clone run", "nowhere"),
+    ]
     for i, (dirs, what, detail) in enumerate(cases):
         out = tmp_path / f"m{i}"
         assert main(["merge", *map(str, dirs), "-o", str(out)]) == 2

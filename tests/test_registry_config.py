@@ -1,4 +1,5 @@
 """Plugin discovery through real entry points; YAML validation errors with exact messages."""
+
 from __future__ import annotations
 
 import subprocess
@@ -68,13 +69,19 @@ def test_default_config_validates():
     assert len(run.stages["descriptors"]) == 8
 
 
-@pytest.mark.parametrize("override,message", [
-    ("embryo.azimuthal_zones=2", "embryo.azimuthal_zones: must be >= 4, got 2"),
-    ("clone.count=0", "clone.count: must be >= 1, got 0"),
-    ("clone.colour=red", "clone.colour: unknown key"),
-    ("embryo.polar_zones=many", "embryo.polar_zones: Input should be a valid integer, unable to parse string as an integer, got 'many'"),
-    ("sampler.name=gaussian_copla", "sampler: unknown sampler 'gaussian_copla'; did you mean 'gaussian_copula'?"),
-])
+@pytest.mark.parametrize(
+    "override,message",
+    [
+        ("embryo.azimuthal_zones=2", "embryo.azimuthal_zones: must be >= 4, got 2"),
+        ("clone.count=0", "clone.count: must be >= 1, got 0"),
+        ("clone.colour=red", "clone.colour: unknown key"),
+        (
+            "embryo.polar_zones=many",
+            "embryo.polar_zones: Input should be a valid integer, unable to parse string as an integer, got 'many'",
+        ),
+        ("sampler.name=gaussian_copla", "sampler: unknown sampler 'gaussian_copla'; did you mean 'gaussian_copula'?"),
+    ],
+)
 def test_validation_errors_name_the_path(override, message):
     with pytest.raises(ConfigError) as exc:
         validate(apply_overrides(_default(), [override]))
@@ -84,14 +91,18 @@ def test_validation_errors_name_the_path(override, message):
 def test_unreached_patience_travels_from_the_config_and_is_bounded_by_one_target_set():
     from shapeclone.pipeline import Pipeline
 
-    run = validate(apply_overrides(_default(), ["clone.require_polish_target=true", "clone.attempts_per_target=10",
-                                                "clone.unreached_patience=3"]))
+    run = validate(
+        apply_overrides(
+            _default(), ["clone.require_polish_target=true", "clone.attempts_per_target=10", "clone.unreached_patience=3"]
+        )
+    )
     settings = Pipeline.from_config(run, progress=False).clone_settings
     assert (settings.require_polish_target, settings.attempts_per_target, settings.unreached_patience) == (True, 10, 3)
     with pytest.raises(ConfigError) as exc:
         validate(apply_overrides(_default(), ["clone.unreached_patience=3"]))
-    assert any(p.startswith("clone: ") and "unreached_patience = 3" in p and "attempts_per_target = 1" in p
-               for p in exc.value.problems)
+    assert any(
+        p.startswith("clone: ") and "unreached_patience = 3" in p and "attempts_per_target = 1" in p for p in exc.value.problems
+    )
 
 
 def test_exhausted_targets_travels_from_the_config_and_needs_two_attempts_per_target():
@@ -180,8 +191,14 @@ def test_pipeline_takes_the_validated_config_and_python_keywords_go_through_the_
     assert pipe.config is run.config and pipe.clone_settings is run.config.clone
     assert (pipe.seed, pipe.first_clone, pipe.workers, pipe.measure_grid, pipe.report_gallery) == (11, 7, 2, 45, 5)
     s = run.stages
-    kw = dict(source=s["source"], descriptors=s["descriptors"], sampler=s["sampler"], embryo=s["embryo"], polisher=s["polisher"],
-              quality_controls=s["quality_controls"])
+    kw = dict(
+        source=s["source"],
+        descriptors=s["descriptors"],
+        sampler=s["sampler"],
+        embryo=s["embryo"],
+        polisher=s["polisher"],
+        quality_controls=s["quality_controls"],
+    )
     py = Pipeline(**kw, clone=CloneSettings(count=2, levelset_resolution=30), seed=5, report={"gallery": 0})
     assert isinstance(py.config, RunConfig) and (py.clone_settings.count, py.measure_grid, py.report_gallery) == (2, 30, 0)
     again = validate(yaml.safe_load(py.config_text))  # its config text re-runs: the same config, the same stages

@@ -1,4 +1,5 @@
 """shapeclone.report: statistics against scipy/numpy and analytic results; the report's files."""
+
 from __future__ import annotations
 
 import base64
@@ -29,9 +30,16 @@ def synthetic_dna(rng: np.random.Generator, n: int, shift: float = 0.0) -> DNA:
     """Correlated grain-like columns: flatness follows aspect ratio, volume follows diameter."""
     d = np.exp(rng.uniform(np.log(1.0), np.log(4.0), n))
     ar = rng.normal(1.5 + shift, 0.2, n)
-    return DNA({"equivalent_diameter": d, "aspect_ratio": ar, "flatness": 0.8 - 0.3 * ar + rng.normal(0, 0.05, n),
-                "volume": np.pi / 6 * d ** 3, "roundness": rng.uniform(0.2, 0.8, n)},
-               {"equivalent_diameter": "L", "volume": "L^3"})
+    return DNA(
+        {
+            "equivalent_diameter": d,
+            "aspect_ratio": ar,
+            "flatness": 0.8 - 0.3 * ar + rng.normal(0, 0.05, n),
+            "volume": np.pi / 6 * d**3,
+            "roundness": rng.uniform(0.2, 0.8, n),
+        },
+        {"equivalent_diameter": "L", "volume": "L^3"},
+    )
 
 
 # -- statistics ------------------------------------------------------------------------------
@@ -95,8 +103,12 @@ def test_dirty_rows_are_dropped_and_noted(rng):
     x = rng.normal(1.0, 0.1, 50)
     x[[3, 7]] = np.nan
     x[9] = np.inf
-    c = compare(DNA({"v": x, "w": rng.normal(size=50)}), DNA({"v": rng.normal(1.0, 0.1, 40), "w": rng.normal(size=40)}),
-                n_boot=100, rng=rng)
+    c = compare(
+        DNA({"v": x, "w": rng.normal(size=50)}),
+        DNA({"v": rng.normal(1.0, 0.1, 40), "w": rng.normal(size=40)}),
+        n_boot=100,
+        rng=rng,
+    )
     assert c.descriptors["v"]["n_a"] == 47
     assert c.descriptors["v"]["mean_a"] == pytest.approx(np.mean(x[np.isfinite(x)]))
     assert any("dropped 3 non-finite" in note for note in c.notes)
@@ -157,10 +169,18 @@ def report(tmp_path_factory):
     shapes_a = [Shape(mesh=trimesh.creation.icosphere(2, radius=1.0)), Shape(mesh=trimesh.creation.box((2.0, 1.0, 0.5)))]
     shapes_b = [Shape(mesh=trimesh.creation.icosphere(1, radius=0.9).apply_scale((1.4, 1.0, 0.8)))]
     out = tmp_path_factory.mktemp("report")
-    index = write_report(comp, out, shapes_a, shapes_b, config={"sampler": {"name": "gaussian_copula", "bins": 50}},
-                         seed=42, timings={"clone": 1.25},
-                         extra_sections=[{"title": "Mechanical test", "text": "peak friction angle",
-                                          "tables": {"triaxial": [{"phi_peak_deg": 38.2}]}}])
+    index = write_report(
+        comp,
+        out,
+        shapes_a,
+        shapes_b,
+        config={"sampler": {"name": "gaussian_copula", "bins": 50}},
+        seed=42,
+        timings={"clone": 1.25},
+        extra_sections=[
+            {"title": "Mechanical test", "text": "peak friction angle", "tables": {"triaxial": [{"phi_peak_deg": 38.2}]}}
+        ],
+    )
     return comp, index
 
 
@@ -171,8 +191,13 @@ def test_report_lists_and_contains_every_figure_and_table(report):
     p.feed(index.read_text())
     manifest = json.loads(p.manifest)
     assert manifest == json.loads((out / "manifest.json").read_text())
-    expected_figures = ({f"histogram_{c}" for c in comp.columns} | {"gradation_equivalent_diameter", "correlation_pearson",
-                        "correlation_spearman", "scatter_pairs", "gallery"})
+    expected_figures = {f"histogram_{c}" for c in comp.columns} | {
+        "gradation_equivalent_diameter",
+        "correlation_pearson",
+        "correlation_spearman",
+        "scatter_pairs",
+        "gallery",
+    }
     assert set(manifest["figures"]) == expected_figures == set(p.images)
     for name, src in p.images.items():
         assert src.startswith("data:image/png;base64,")
@@ -184,8 +209,17 @@ def test_report_lists_and_contains_every_figure_and_table(report):
         assert p.rows[tid] == n + 1  # header row + data rows
     assert p.tables["table-descriptors"] == len(comp.columns)
     assert p.tables["table-extra0_triaxial"] == 1
-    assert {"verdict", "summary", "section-gradation-0", "section-thesis_tables-0", "correlation", "gallery", "provenance",
-            "config", "image-check"} <= p.ids
+    assert {
+        "verdict",
+        "summary",
+        "section-gradation-0",
+        "section-thesis_tables-0",
+        "correlation",
+        "gallery",
+        "provenance",
+        "config",
+        "image-check",
+    } <= p.ids
     text = index.read_text()
     assert "gaussian_copula" in text and ">42<" in text and "peak friction angle" in text
     assert (out / "config.yaml").read_text().startswith("sampler:")
@@ -199,16 +233,19 @@ def test_report_figures_are_images_of_the_expected_size(report):
     assert png_size(figs / "histogram_aspect_ratio.png") == (round(HISTOGRAM_SIZE[0] * DPI), round(HISTOGRAM_SIZE[1] * DPI))
     from grains.report.figures import GRADATION_SIZE
 
-    assert png_size(figs / "gradation_equivalent_diameter.png") == (round(GRADATION_SIZE[0] * DPI), round(GRADATION_SIZE[1] * DPI))
+    assert png_size(figs / "gradation_equivalent_diameter.png") == (
+        round(GRADATION_SIZE[0] * DPI),
+        round(GRADATION_SIZE[1] * DPI),
+    )
     for png in figs.glob("*.png"):
         pixels = matplotlib.image.imread(png)
         assert pixels.shape[0] > 100 and pixels.shape[1] > 100
         assert pixels[..., :3].std() > 0.05, f"{png.name} is blank"
     gallery = matplotlib.image.imread(figs / "gallery.png")[..., :3]
     # the parents row is drawn in blue, the clones row in red: both rows hold shaded pixels
-    top, bottom = gallery[: gallery.shape[0] // 2], gallery[gallery.shape[0] // 2:]
-    assert ((top[..., 2] > top[..., 0] + 0.2)).sum() > 1000
-    assert ((bottom[..., 0] > bottom[..., 2] + 0.2)).sum() > 500
+    top, bottom = gallery[: gallery.shape[0] // 2], gallery[gallery.shape[0] // 2 :]
+    assert (top[..., 2] > top[..., 0] + 0.2).sum() > 1000
+    assert (bottom[..., 0] > bottom[..., 2] + 0.2).sum() > 500
 
 
 def test_report_tables_as_csv_and_json_round_trip(report):
@@ -228,9 +265,14 @@ def test_report_tables_as_csv_and_json_round_trip(report):
 
 
 # -- real data -------------------------------------------------------------------------------
-SAND_ATLAS_COLUMNS = {"Volume (µm³)": ("volume", "L^3"), "Equivalent Diameter (µm)": ("equivalent_diameter", "L"),
-                      "True Sphericity (-)": ("sphericity", "-"), "Convexity (-)": ("convexity", "-"),
-                      "Flatness (-)": ("flatness", "-"), "Elongation (-)": ("elongation", "-")}
+SAND_ATLAS_COLUMNS = {
+    "Volume (µm³)": ("volume", "L^3"),
+    "Equivalent Diameter (µm)": ("equivalent_diameter", "L"),
+    "True Sphericity (-)": ("sphericity", "-"),
+    "Convexity (-)": ("convexity", "-"),
+    "Flatness (-)": ("flatness", "-"),
+    "Elongation (-)": ("elongation", "-"),
+}
 
 
 def load_sand_atlas(path: Path) -> DNA:
@@ -244,8 +286,11 @@ def load_sand_atlas(path: Path) -> DNA:
         except (TypeError, ValueError):
             return np.nan
 
-    return DNA({name: [number(r.get(head)) for r in rows] for head, (name, _) in SAND_ATLAS_COLUMNS.items()},
-               {name: unit for name, unit in SAND_ATLAS_COLUMNS.values()}, ids=[r["Particle ID"] for r in rows])
+    return DNA(
+        {name: [number(r.get(head)) for r in rows] for head, (name, _) in SAND_ATLAS_COLUMNS.items()},
+        {name: unit for name, unit in SAND_ATLAS_COLUMNS.values()},
+        ids=[r["Particle ID"] for r in rows],
+    )
 
 
 def test_real_sand_halves_are_within_noise_and_two_sands_are_not(shared_data):
@@ -269,8 +314,12 @@ def test_real_sand_halves_are_within_noise_and_two_sands_are_not(shared_data):
 
 
 def test_svg_only_report_embeds_svg_and_bad_formats_are_refused(tmp_path, rng):
-    comp = compare(DNA({"x": rng.normal(size=60), "y": rng.normal(size=60)}),
-                   DNA({"x": rng.normal(size=50), "y": rng.normal(size=50)}), n_boot=50, rng=rng)
+    comp = compare(
+        DNA({"x": rng.normal(size=60), "y": rng.normal(size=60)}),
+        DNA({"x": rng.normal(size=50), "y": rng.normal(size=50)}),
+        n_boot=50,
+        rng=rng,
+    )
     with pytest.raises(InputError, match="formats must be"):
         write_report(comp, tmp_path / "bad", formats=("jpg",))
     index = write_report(comp, tmp_path / "svg", formats=("svg",))
@@ -310,7 +359,7 @@ def test_correlation_noise_band_has_the_analytic_width(rng):
         X = rng.multivariate_normal([0, 0], [[1, rho], [rho, 1]], n_a)
         band = correlation_noise(X, n_b, "pearson", 2000, rng)
         assert band[0, 1] == band[1, 0]
-        assert band[0, 1] == pytest.approx(1.96 * (1 - rho ** 2) * np.sqrt(1 / n_a + 1 / n_b), rel=0.15)
+        assert band[0, 1] == pytest.approx(1.96 * (1 - rho**2) * np.sqrt(1 / n_a + 1 / n_b), rel=0.15)
         assert band[0, 0] == pytest.approx(0.0, abs=1e-9)  # r(x, x) is 1 in every sample
 
 
@@ -323,7 +372,9 @@ def test_verdict_names_what_falls_outside_in_the_box_and_the_json(report):
     # b's aspect ratio is shifted by 0.1 (≈ +6.7 % of 1.5) against a noise band of a few %
     row = comp.descriptors["aspect_ratio"]
     assert outside["aspect_ratio mean"]["value"] == pytest.approx(row["mean_error_pct"])
-    assert outside["aspect_ratio mean"]["band"] == pytest.approx([-row["mean_error_noise_abs_pct"], row["mean_error_noise_abs_pct"]])
+    assert outside["aspect_ratio mean"]["band"] == pytest.approx(
+        [-row["mean_error_noise_abs_pct"], row["mean_error_noise_abs_pct"]]
+    )
     assert abs(outside["aspect_ratio mean"]["value"]) > outside["aspect_ratio mean"]["band"][1]
     for e in v["outside"] + v["rejected"]:
         assert set(e) == {"figure", "value", "band", "unit"}
@@ -361,8 +412,10 @@ def test_length_unit_replaces_only_the_placeholder():
 
 def test_a_report_on_objects_that_are_not_grains_has_no_grain_section(tmp_path, rng):
     def table(n):
-        return DNA({"length": rng.lognormal(0, 0.3, n), "area": rng.lognormal(1, 0.3, n), "brightness": rng.normal(5, 1, n)},
-                   {"length": "L", "area": "L^2", "brightness": "-"})
+        return DNA(
+            {"length": rng.lognormal(0, 0.3, n), "area": rng.lognormal(1, 0.3, n), "brightness": rng.normal(5, 1, n)},
+            {"length": "L", "area": "L^2", "brightness": "-"},
+        )
 
     comp = compare(table(150), table(140), labels=("cells", "simulated"), n_boot=100, rng=rng, length_unit="µm")
     assert comp.contributions == {}
@@ -390,8 +443,12 @@ def test_config_block_is_yaml_that_loads_back_and_validates(tmp_path, rng):
 
 
 def test_a_report_is_not_overwritten_without_overwrite_and_then_replaced_whole(tmp_path, rng):
-    big = compare(DNA({"x": rng.normal(size=40), "y": rng.normal(size=40)}), DNA({"x": rng.normal(size=30), "y": rng.normal(size=30)}),
-                  n_boot=20, rng=rng)
+    big = compare(
+        DNA({"x": rng.normal(size=40), "y": rng.normal(size=40)}),
+        DNA({"x": rng.normal(size=30), "y": rng.normal(size=30)}),
+        n_boot=20,
+        rng=rng,
+    )
     small = compare(DNA({"z": rng.normal(size=40)}), DNA({"z": rng.normal(size=30)}), n_boot=20, rng=rng)
     out = tmp_path / "r"
     write_report(big, out, config={"a": 1}, formats=("png",))
@@ -404,8 +461,12 @@ def test_a_report_is_not_overwritten_without_overwrite_and_then_replaced_whole(t
 
 
 def test_figure_rendering_logs_a_heartbeat(tmp_path, rng, caplog):
-    comp = compare(DNA({"x": rng.normal(size=40), "y": rng.normal(size=40)}), DNA({"x": rng.normal(size=30), "y": rng.normal(size=30)}),
-                   n_boot=20, rng=rng)
+    comp = compare(
+        DNA({"x": rng.normal(size=40), "y": rng.normal(size=40)}),
+        DNA({"x": rng.normal(size=30), "y": rng.normal(size=30)}),
+        n_boot=20,
+        rng=rng,
+    )
     with caplog.at_level(logging.INFO, logger="shapeclone.report"):
         write_report(comp, tmp_path / "r", formats=("png",))
     msgs = [r.getMessage() for r in caplog.records if r.name == "shapeclone.report.html"]
@@ -422,8 +483,12 @@ class _Sizes(ReportSection):
     def contribute(self, comparison, rng):
         ta, tb = float(np.sum(comparison.dna_a["x"])), float(np.sum(comparison.dna_b["x"]))
         item = VerdictItem("total x ratio", tb / ta, (0.9, 1.1), 0.9 <= tb / ta <= 1.1, unit="")
-        return ReportContribution(sections=[SectionContent("Totals", "Sum of x.", {"totals": [{"a": ta, "b": tb}]})],
-                                  summary_rows=[{"figure": "total x", "a": ta, "b": tb}], verdict=[item], data={"ratio": tb / ta})
+        return ReportContribution(
+            sections=[SectionContent("Totals", "Sum of x.", {"totals": [{"a": ta, "b": tb}]})],
+            summary_rows=[{"figure": "total x", "a": ta, "b": tb}],
+            verdict=[item],
+            data={"ratio": tb / ta},
+        )
 
 
 class _Broken(ReportSection):
@@ -455,8 +520,10 @@ def test_the_core_mechanics_section_is_generic():
     from shapeclone.mechanics import summarize_runs
     from shapeclone.report.mechanics import mechanics_section
 
-    runs = {"a": [SimulationResult(scalars={"drag": 1.0}), SimulationResult(scalars={"drag": 3.0})],
-            "b": [SimulationResult(scalars={"drag": 11.0}), SimulationResult(scalars={"drag": 13.0})]}
+    runs = {
+        "a": [SimulationResult(scalars={"drag": 1.0}), SimulationResult(scalars={"drag": 3.0})],
+        "b": [SimulationResult(scalars={"drag": 11.0}), SimulationResult(scalars={"drag": 13.0})],
+    }
     sec = mechanics_section(summarize_runs(runs))
     assert sec["title"] == "Simulation" and "triaxial" not in str(sec).lower()
     rows = sec["tables"]["mechanics_means_ci"]
@@ -470,5 +537,7 @@ def test_verdict_line_for_the_terminal():
     ok = {"matched": True, "outside": [], "rejected": [], "tested_bands": 12, "tested_ks": 4}
     assert verdict_line(ok) == "verdict: matched (12 figures within their noise bands, no KS rejection)"
     bad = {**ok, "matched": False, "outside": [{"figure": f"f{i}"} for i in range(6)], "rejected": [{"figure": "g"}]}
-    assert verdict_line(bad) == ("verdict: not matched: 6 of 12 figures outside their noise bands, 1 of 4 distributions "
-                                 "rejected by KS (f0, f1, f2, f3, f4, … (2 more))")
+    assert verdict_line(bad) == (
+        "verdict: not matched: 6 of 12 figures outside their noise bands, 1 of 4 distributions "
+        "rejected by KS (f0, f1, f2, f3, f4, … (2 more))"
+    )

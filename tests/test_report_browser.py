@@ -1,4 +1,5 @@
 """The HTML report renders in real headless Chromium: every image decodes, every table is present."""
+
 from __future__ import annotations
 
 import re
@@ -17,9 +18,18 @@ from shapeclone.shape import Shape
 
 pytestmark = pytest.mark.browser
 
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                  "--hide-scrollbars", "--mute-audio"]
+CHROMIUM_FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--hide-scrollbars",
+    "--mute-audio",
+]
 WINDOW = (1280, 2400)
 
 
@@ -43,8 +53,15 @@ def report(tmp_path_factory) -> Path:
     def table(n, shift):
         d = np.exp(rng.uniform(0.0, np.log(3.0), n))
         ar = rng.normal(1.5 + shift, 0.2, n)
-        return DNA({"equivalent_diameter": d, "aspect_ratio": ar, "flatness": 1 - 0.3 * ar + rng.normal(0, 0.05, n),
-                    "roundness": rng.uniform(0.2, 0.8, n)}, {"equivalent_diameter": "L"})
+        return DNA(
+            {
+                "equivalent_diameter": d,
+                "aspect_ratio": ar,
+                "flatness": 1 - 0.3 * ar + rng.normal(0, 0.05, n),
+                "roundness": rng.uniform(0.2, 0.8, n),
+            },
+            {"equivalent_diameter": "L"},
+        )
 
     comp = compare(table(120, 0.0), table(100, 0.05), n_boot=100, rng=rng)
     shapes = [Shape(mesh=trimesh.creation.icosphere(1)), Shape(mesh=trimesh.creation.box((1.5, 1.0, 0.6)))]
@@ -70,8 +87,10 @@ def test_every_image_decodes_and_every_table_is_in_the_rendered_dom(report, tmp_
 
 def test_screenshot_renders_a_full_page(report, tmp_path):
     shot = tmp_path / "report.png"
-    proc = run_chromium([f"--screenshot={shot}", f"--window-size={WINDOW[0]},{WINDOW[1]}", "--virtual-time-budget=10000",
-                         report.as_uri()], tmp_path / "profile")
+    proc = run_chromium(
+        [f"--screenshot={shot}", f"--window-size={WINDOW[0]},{WINDOW[1]}", "--virtual-time-budget=10000", report.as_uri()],
+        tmp_path / "profile",
+    )
     assert proc.returncode == 0 and shot.exists(), proc.stderr[-2000:]
     data = shot.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n"

@@ -1,5 +1,6 @@
 """The grain sections of the report (grains.report): gradation maths against analytic curves, the
 gradation and thesis-table plugins as registered through ``shapeclone.report_sections``."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -17,9 +18,16 @@ from shapeclone.report import compare
 def synthetic_dna(rng: np.random.Generator, n: int, shift: float = 0.0) -> DNA:
     d = np.exp(rng.uniform(np.log(1.0), np.log(4.0), n))
     ar = rng.normal(1.5 + shift, 0.2, n)
-    return DNA({"equivalent_diameter": d, "aspect_ratio": ar, "flatness": 0.8 - 0.3 * ar + rng.normal(0, 0.05, n),
-                "volume": np.pi / 6 * d ** 3, "roundness": rng.uniform(0.2, 0.8, n)},
-               {"equivalent_diameter": "L", "volume": "L^3"})
+    return DNA(
+        {
+            "equivalent_diameter": d,
+            "aspect_ratio": ar,
+            "flatness": 0.8 - 0.3 * ar + rng.normal(0, 0.05, n),
+            "volume": np.pi / 6 * d**3,
+            "roundness": rng.uniform(0.2, 0.8, n),
+        },
+        {"equivalent_diameter": "L", "volume": "L^3"},
+    )
 
 
 def test_gradation_of_log_uniform_diameters_matches_the_analytic_curve(rng):
@@ -29,14 +37,14 @@ def test_gradation_of_log_uniform_diameters_matches_the_analytic_curve(rng):
     # log-uniform: P(D <= x) = ln(x/d0)/ln(d1/d0)  ->  D_p = d0 (d1/d0)^(p/100)
     for p in (10, 30, 60):
         assert g.d[f"D{p}"] == pytest.approx(d0 * (d1 / d0) ** (p / 100), rel=0.02)
-    assert g.cu == pytest.approx(8 ** 0.5, rel=0.03)  # (d1/d0)^(0.6-0.1)
-    assert g.cc == pytest.approx(8 ** -0.1, rel=0.03)  # (d1/d0)^(0.6-0.6-0.1)
+    assert g.cu == pytest.approx(8**0.5, rel=0.03)  # (d1/d0)^(0.6-0.1)
+    assert g.cc == pytest.approx(8**-0.1, rel=0.03)  # (d1/d0)^(0.6-0.6-0.1)
     # by mass: pdf ~ 1/x times mass ~ x^3 -> passing (x^3 - d0^3)/(d1^3 - d0^3)
     gm = gradation(d, weighting="mass")
     for p in (10, 30, 60):
-        assert gm.d[f"D{p}"] == pytest.approx((d0 ** 3 + p / 100 * (d1 ** 3 - d0 ** 3)) ** (1 / 3), rel=0.02)
+        assert gm.d[f"D{p}"] == pytest.approx((d0**3 + p / 100 * (d1**3 - d0**3)) ** (1 / 3), rel=0.02)
     # an explicit volume column gives the same curve as d^3 when volume ~ d^3
-    assert gradation(d, weighting="mass", volumes=np.pi / 6 * d ** 3).d == pytest.approx(gm.d)
+    assert gradation(d, weighting="mass", volumes=np.pi / 6 * d**3).d == pytest.approx(gm.d)
     assert np.all(np.diff(g.percent_passing) > 0) and 0 < g.percent_passing[0] < g.percent_passing[-1] < 100
 
 
@@ -89,7 +97,9 @@ def test_gradation_section_gives_summary_rows_verdict_items_and_its_noise_band(r
     assert col["noise_abs_pct"]["D60"] == pytest.approx(band["D60"], rel=0.3)  # two runs of one resampler
     items = {i.figure: i for i in g.verdict}
     d60 = items["gradation D60 of equivalent_diameter (count)"]
-    assert d60.band == (-col["noise_abs_pct"]["D60"], col["noise_abs_pct"]["D60"]) and d60.inside == (abs(d60.value) <= d60.band[1])
+    assert d60.band == (-col["noise_abs_pct"]["D60"], col["noise_abs_pct"]["D60"]) and d60.inside == (
+        abs(d60.value) <= d60.band[1]
+    )
     outside = {e["figure"] for e in c.verdict()["outside"]}
     assert {f"gradation D{p} of equivalent_diameter (count)" for p in (10, 30, 60)} <= outside  # +30 % is far outside
     rows = {r["figure"]: r for r in c.summary_table()}

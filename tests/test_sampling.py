@@ -1,5 +1,6 @@
 """Samplers: a known bivariate distribution is reproduced (KS, correlation), conditional draws
 match the analytic conditional, and the edges where the methods break are handled."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -125,8 +126,8 @@ def test_pdf_of_a_uniform_is_flat_and_normalised():
 
 
 def test_copula_length_targets_are_ordered_and_ratios_consistent():
-    from shapeclone import DNA
     from grains.sampling.copula import GaussianCopulaSampler
+    from shapeclone import DNA
 
     rng = np.random.default_rng(4)
     # overlapping marginals: independent draws would give b > a or c > b often
@@ -203,8 +204,18 @@ def _ellipsoid_dna(n: int, seed: int, roughness: float = 0.0):
     L = np.column_stack([a, b, c])
     va = ellipsoid_volume_surface(L) * np.exp(roughness * rng.standard_normal(n))
     d = np.cbrt(a * b * c * np.exp(roughness * rng.standard_normal(n)))
-    return DNA({"a": a, "b": b, "c": c, "elongation": b / a, "flatness": c / b, "volume_surface_ratio": va,
-                "equivalent_diameter": d, "roundness": rng.uniform(0.5, 0.8, n)})
+    return DNA(
+        {
+            "a": a,
+            "b": b,
+            "c": c,
+            "elongation": b / a,
+            "flatness": c / b,
+            "volume_surface_ratio": va,
+            "equivalent_diameter": d,
+            "roundness": rng.uniform(0.5, 0.8, n),
+        }
+    )
 
 
 def test_size_free_copula_keeps_the_geometric_tie_between_lengths_volume_and_area():
@@ -245,7 +256,9 @@ def test_size_free_copula_conditions_on_c_and_refuses_a_given_size():
     with pytest.raises(InputError, match="'volume_surface_ratio'.*size_free: false"):
         s.sample_given({"volume_surface_ratio": np.array([2.0])}, np.random.default_rng(1))
     plain = GaussianCopulaSampler(size_free=False).fit(_ellipsoid_dna(300, 9))
-    assert plain.sample_given({"volume_surface_ratio": np.array([2.0])}, np.random.default_rng(1))["volume_surface_ratio"][0] == 2.0
+    assert (
+        plain.sample_given({"volume_surface_ratio": np.array([2.0])}, np.random.default_rng(1))["volume_surface_ratio"][0] == 2.0
+    )
     # no lengths among the columns: V/A is drawn as it is
     only = GaussianCopulaSampler(columns=["roundness", "volume_surface_ratio"]).fit(_ellipsoid_dna(300, 9))
     assert only.size_free_columns_ == []
@@ -256,8 +269,11 @@ def test_shape_fractions_round_trip():
 
     rng = np.random.default_rng(3)
     L = rng.uniform(5, 20, (50, 3))
-    vals = {"volume_surface_ratio": rng.uniform(1, 3, 50), "equivalent_diameter": rng.uniform(5, 15, 50),
-            "roundness": rng.uniform(0.4, 0.9, 50)}
+    vals = {
+        "volume_surface_ratio": rng.uniform(1, 3, 50),
+        "equivalent_diameter": rng.uniform(5, 15, 50),
+        "roundness": rng.uniform(0.4, 0.9, 50),
+    }
     back = from_shape_fractions(L, shape_fractions(L, vals))
     for k, v in vals.items():
         np.testing.assert_allclose(back[k], v, rtol=1e-12)
@@ -308,8 +324,18 @@ def test_lengths_follow_from_the_drawn_diameter():
     from grains.geometry.ellipsoid import ellipsoid_volume_surface
 
     va = ellipsoid_volume_surface(np.column_stack([a, b, c])) * rng.uniform(0.9, 1.0, n)
-    dna = DNA({"a": a, "b": b, "c": c, "elongation": e, "flatness": f, "equivalent_diameter": D,
-               "volume_surface_ratio": va, "roundness": rng.uniform(0.5, 0.8, n)})
+    dna = DNA(
+        {
+            "a": a,
+            "b": b,
+            "c": c,
+            "elongation": e,
+            "flatness": f,
+            "equivalent_diameter": D,
+            "volume_surface_ratio": va,
+            "roundness": rng.uniform(0.5, 0.8, n),
+        }
+    )
     spread = {}
     for size_from in ("equivalent_diameter", "c"):
         t = GaussianCopulaSampler(size_from=size_from).fit(dna).sample(40000, np.random.default_rng(22))

@@ -1,4 +1,5 @@
 """The Sand Atlas loader on the real tables, and a cross-check of our definitions against theirs."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -12,8 +13,13 @@ from shapeclone.errors import InputError
 
 # rows read / kept, checked by hand (csv module + float() per cell): only ottawa line 1589
 # (Particle ID 1588) is impossible, with True Sphericity 1.0197 > 1.
-EXPECTED = {"ottawa-0000009": (3367, 3366), "hostun-0000005": (54, 54), "LECA-0000006": (598, 598),
-            "caicos-0000001": (75, 75), "couscous-0000003": (81, 81)}
+EXPECTED = {
+    "ottawa-0000009": (3367, 3366),
+    "hostun-0000005": (54, 54),
+    "LECA-0000006": (598, 598),
+    "caicos-0000001": (75, 75),
+    "couscous-0000003": (81, 81),
+}
 
 
 @pytest.mark.parametrize("name", sorted(EXPECTED))
@@ -30,9 +36,17 @@ def test_real_tables_load_and_dirty_rows_are_reported(shared_data, name):
 def test_dirty_rows_of_every_kind(tmp_path):
     header = "Particle ID,Volume (µm³),Equivalent Diameter (µm),Major Axis Length (µm),Middle Axis Length (µm),Minor Axis Length (µm),True Sphericity (-),Convexity (-),Flatness (-),Elongation (-),Compactness (-)"
     good = "1,1000,12.4,20,15,10,0.8,0.9,0.667,0.75,0.1"
-    lines = [header, good, "2,abc,12.4,20,15,10,0.8,0.9,0.667,0.75,0.1", "3,-5,12.4,20,15,10,0.8,0.9,0.667,0.75,0.1",
-             "4,1000,12.4,20,15,10,nan,0.9,0.667,0.75,0.1", "5,1000,12.4,20,15,10,0.8,1.3,0.667,0.75,0.1",
-             "6,1000,12.4,20", "1,1000,12.4,20,15,10,0.8,0.9,0.667,0.75,0.1", ""]
+    lines = [
+        header,
+        good,
+        "2,abc,12.4,20,15,10,0.8,0.9,0.667,0.75,0.1",
+        "3,-5,12.4,20,15,10,0.8,0.9,0.667,0.75,0.1",
+        "4,1000,12.4,20,15,10,nan,0.9,0.667,0.75,0.1",
+        "5,1000,12.4,20,15,10,0.8,1.3,0.667,0.75,0.1",
+        "6,1000,12.4,20",
+        "1,1000,12.4,20,15,10,0.8,0.9,0.667,0.75,0.1",
+        "",
+    ]
     p = tmp_path / "dirty.csv"
     p.write_text("\n".join(lines) + "\n", encoding="utf-8")
     dna, rep = load_sand_atlas(p)

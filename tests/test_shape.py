@@ -1,4 +1,5 @@
 """Mesh <-> level set round trips on analytic shapes, at two resolutions with tightening tolerances."""
+
 from __future__ import annotations
 
 import operator
@@ -6,8 +7,8 @@ import operator
 import numpy as np
 import pytest
 import trimesh
-from scipy.special import ellipeinc, ellipkinc
 from scipy.spatial.transform import Rotation
+from scipy.special import ellipeinc, ellipkinc
 
 from shapeclone import Shape, ShapeError
 from shapeclone.geometry.levelset import LevelSet, levelset_to_mesh, mesh_to_levelset
@@ -18,7 +19,10 @@ def ellipsoid_area(a: float, b: float, c: float) -> float:
     a, b, c = sorted([a, b, c], reverse=True)
     phi = np.arccos(c / a)
     m = (a * a * (b * b - c * c)) / (b * b * (a * a - c * c))
-    return float(2 * np.pi * c * c + 2 * np.pi * a * b / np.sin(phi) * (ellipeinc(phi, m) * np.sin(phi) ** 2 + ellipkinc(phi, m) * np.cos(phi) ** 2))
+    return float(
+        2 * np.pi * c * c
+        + 2 * np.pi * a * b / np.sin(phi) * (ellipeinc(phi, m) * np.sin(phi) ** 2 + ellipkinc(phi, m) * np.cos(phi) ** 2)
+    )
 
 
 # (mesh, exact volume, exact area); the icosphere's own error (~1e-4) is far below the tolerances.
@@ -86,7 +90,9 @@ def test_invalid_meshes_are_errors_not_numbers(tmp_path):
     inverted.invert()
     with pytest.raises(ShapeError, match="inside-out"):
         Shape(mesh=inverted)
-    flat = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], [[0, 1, 2], [1, 3, 2], [0, 2, 1], [1, 2, 3]], process=False)
+    flat = trimesh.Trimesh(
+        [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], [[0, 1, 2], [1, 3, 2], [0, 2, 1], [1, 2, 3]], process=False
+    )
     with pytest.raises(ShapeError):
         Shape(mesh=flat)
     # two overlapping boxes in one mesh: closed and consistently wound, but self-intersecting
@@ -160,11 +166,21 @@ def test_banded_levelset_matches_the_exact_one(make):
     assert np.max(np.abs(banded.values - exact.values)) < 1.01 * h
 
 
-@pytest.mark.parametrize("make", [
-    lambda: trimesh.creation.box((1.0, 2.0, 3.0)).apply_translation((50.0, -20.0, 7.0)),
-    lambda: trimesh.creation.icosphere(3, radius=2.0),
-    lambda: trimesh.creation.capsule(2.0, 0.5).apply_transform(np.block([[Rotation.from_euler("xyz", [0.4, -1.1, 0.7]).as_matrix(), np.zeros((3, 1))], [np.zeros((1, 3)), np.ones((1, 1))]])),
-])
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: trimesh.creation.box((1.0, 2.0, 3.0)).apply_translation((50.0, -20.0, 7.0)),
+        lambda: trimesh.creation.icosphere(3, radius=2.0),
+        lambda: trimesh.creation.capsule(2.0, 0.5).apply_transform(
+            np.block(
+                [
+                    [Rotation.from_euler("xyz", [0.4, -1.1, 0.7]).as_matrix(), np.zeros((3, 1))],
+                    [np.zeros((1, 3)), np.ones((1, 1))],
+                ]
+            )
+        ),
+    ],
+)
 def test_mesh_integrals_equal_trimesh_mass_properties(make):
     """Shape's volume, area, centroid and inertia (geometry.inertia.mesh_integrals, Eberly's
     divergence-theorem sums) equal trimesh's mass_properties and area to rounding, and the box's
@@ -195,10 +211,12 @@ def test_scanline_occupancy_equals_trimesh_contains():
 
     R = np.eye(4)
     R[:3, :3] = Rotation.from_euler("xyz", [0.3, 0.9, -0.4]).as_matrix()
-    meshes = [trimesh.creation.icosphere(4, 1.0).apply_scale([1.5, 1.0, 0.6]).apply_transform(R).apply_translation((0.31, -0.17, 2.2)),
-              trimesh.creation.capsule(2.0, 0.5).apply_transform(R),
-              trimesh.creation.icosphere(3, 1.0),
-              trimesh.creation.box((2.0, 2.0, 2.0))]  # grid lines lie in its faces, seen edge-on
+    meshes = [
+        trimesh.creation.icosphere(4, 1.0).apply_scale([1.5, 1.0, 0.6]).apply_transform(R).apply_translation((0.31, -0.17, 2.2)),
+        trimesh.creation.capsule(2.0, 0.5).apply_transform(R),
+        trimesh.creation.icosphere(3, 1.0),
+        trimesh.creation.box((2.0, 2.0, 2.0)),
+    ]  # grid lines lie in its faces, seen edge-on
     rng = np.random.default_rng(0)
     for mesh in meshes:
         origin, spacing, shape = fit_grid(mesh.bounds, 37, 2)
@@ -218,17 +236,18 @@ def test_narrow_band_distances_equal_the_library_closest_points():
     grown box) against trimesh's closest points: on a rough 1008-face star mesh, exact for every
     grid point within the radius, nothing within the radius missed; and a zero-area triangle
     (three collinear vertices) gives the distance to its segment."""
+    from grains.geometry.sphere_mesh import sphere_mesh
     from shapeclone.geometry._compiled import narrow_band_sq_distances
     from shapeclone.geometry.levelset import fit_grid, grid_points
-    from grains.geometry.sphere_mesh import sphere_mesh
 
     sm = sphere_mesh(28, 18)
     r = 10.0 * (1.0 + 0.15 * np.random.default_rng(3).standard_normal(sm.n_nodes))
     mesh = trimesh.Trimesh(sm.directions * r[:, None] * [1.0, 0.7, 0.5], sm.faces, process=False)
     origin, h, shape = fit_grid(mesh.bounds, 30, 2)
     radius = 2.0 * h
-    d = np.sqrt(narrow_band_sq_distances(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64), origin, h,
-                                         *shape, radius)).ravel()
+    d = np.sqrt(
+        narrow_band_sq_distances(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64), origin, h, *shape, radius)
+    ).ravel()
     pts = grid_points(origin, h, shape)
     near = d <= radius
     _, ref, _ = trimesh.proximity.closest_point(mesh, pts[near])
@@ -295,8 +314,11 @@ def test_banded_distance_on_a_grid_that_cuts_the_mesh():
 
 
 def _measured_sphere() -> Shape:
-    s = Shape(mesh=trimesh.creation.icosphere(3, 2.0), meta={"id": "ball", "targets": {"roundness": 0.5}, "seed": {"spawn_key": [3]},
-                                                             "vectors": {"r": np.ones(4)}}, levelset_resolution=20)
+    s = Shape(
+        mesh=trimesh.creation.icosphere(3, 2.0),
+        meta={"id": "ball", "targets": {"roundness": 0.5}, "seed": {"spawn_key": [3]}, "vectors": {"r": np.ones(4)}},
+        levelset_resolution=20,
+    )
     s.levelset, s.principal_frame, s.principal_extents  # noqa: B018 - cached
     return s
 
@@ -304,12 +326,26 @@ def _measured_sphere() -> Shape:
 def test_a_shape_cannot_be_changed():
     s = _measured_sphere()
     volume, values = s.volume, s.levelset.values.copy()
-    for array in (s.mesh.vertices, s.mesh.faces, s.levelset.values, s.levelset.origin, s.centroid, s.inertia,
-                  s.principal_frame.axes, s.principal_extents, s.bounds, s.meta["vectors"]["r"]):
+    for array in (
+        s.mesh.vertices,
+        s.mesh.faces,
+        s.levelset.values,
+        s.levelset.origin,
+        s.centroid,
+        s.inertia,
+        s.principal_frame.axes,
+        s.principal_extents,
+        s.bounds,
+        s.meta["vectors"]["r"],
+    ):
         with pytest.raises(ValueError, match="read-only"):
             array[0] = 0
-    for change in (lambda: operator.setitem(s.meta, "id", "x"), lambda: s.meta["targets"].__setitem__("roundness", 0.9),
-                   lambda: s.meta["targets"].update(a=1.0), lambda: s.meta["seed"]["spawn_key"].append(4)):
+    for change in (
+        lambda: operator.setitem(s.meta, "id", "x"),
+        lambda: s.meta["targets"].__setitem__("roundness", 0.9),
+        lambda: s.meta["targets"].update(a=1.0),
+        lambda: s.meta["seed"]["spawn_key"].append(4),
+    ):
         with pytest.raises(TypeError):
             change()
     for name in ("levelset_resolution", "levelset_padding", "meta", "mesh", "levelset"):

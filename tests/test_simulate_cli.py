@@ -1,5 +1,6 @@
 """`shapeclone simulate CONFIG` end to end: YAML -> mesh parents -> yade_triaxial.run_many ->
 compare_mechanics' table, summary and figure (a tiny scene: spheres, 2 packings, 27 grains)."""
+
 from __future__ import annotations
 
 import json
@@ -28,12 +29,25 @@ def test_simulate_command_writes_mechanics_table_and_figure(tmp_path):
         m.export(meshes / f"grain{k}.stl")
     out = tmp_path / "run"
     config = {
-        "name": "tiny-simulate", "seed": 7, "output": str(out), "steps": ["extract", "simulate"],
+        "name": "tiny-simulate",
+        "seed": 7,
+        "output": str(out),
+        "steps": ["extract", "simulate"],
         "parents": {"name": "mesh_folder", "path": str(meshes), "length_unit": "mm"},
         "descriptors": ["principal_lengths"],
-        "simulate": {"packings": 2, "workers": 2, "populations": ["parents"],
-                     "simulator": {"name": "yade_triaxial", "fidelity": "spheres", "n_grains": 27, "packing_gap": 0.2,
-                                   "max_axial_strain": 0.03, "inertial_number": 5e-3}},
+        "simulate": {
+            "packings": 2,
+            "workers": 2,
+            "populations": ["parents"],
+            "simulator": {
+                "name": "yade_triaxial",
+                "fidelity": "spheres",
+                "n_grains": 27,
+                "packing_gap": 0.2,
+                "max_axial_strain": 0.03,
+                "inertial_number": 5e-3,
+            },
+        },
     }
     path = tmp_path / "tiny.yaml"
     path.write_text(yaml.safe_dump(config))
@@ -60,15 +74,21 @@ def test_simulate_command_writes_mechanics_table_and_figure(tmp_path):
 
 def test_mechanics_section_rows_from_summarize_runs():
     # two runs per population: mean 31, sd sqrt(2); Student-t 95 % half-width t(0.975, 1)*sd/sqrt(2) = 12.706
+    from grains.report.mechanics import triaxial_report_fields
     from shapeclone.interfaces import SimulationResult
     from shapeclone.mechanics import summarize_runs
-    from grains.report.mechanics import triaxial_report_fields
     from shapeclone.report.mechanics import is_mechanics_result, mechanics_section
 
-    runs = {"parents": [SimulationResult(scalars={"peak_friction_angle_deg": 30.0, "sigma1_at_peak_Pa": 4e5}),
-                        SimulationResult(scalars={"peak_friction_angle_deg": 32.0, "sigma1_at_peak_Pa": 4e5})],
-            "clones": [SimulationResult(scalars={"peak_friction_angle_deg": 31.0, "sigma1_at_peak_Pa": 4.2e5}),
-                       SimulationResult(scalars={"peak_friction_angle_deg": 33.0, "sigma1_at_peak_Pa": 4.4e5})]}
+    runs = {
+        "parents": [
+            SimulationResult(scalars={"peak_friction_angle_deg": 30.0, "sigma1_at_peak_Pa": 4e5}),
+            SimulationResult(scalars={"peak_friction_angle_deg": 32.0, "sigma1_at_peak_Pa": 4e5}),
+        ],
+        "clones": [
+            SimulationResult(scalars={"peak_friction_angle_deg": 31.0, "sigma1_at_peak_Pa": 4.2e5}),
+            SimulationResult(scalars={"peak_friction_angle_deg": 33.0, "sigma1_at_peak_Pa": 4.4e5}),
+        ],
+    }
     summary = summarize_runs(runs)
     assert is_mechanics_result(summary) and not is_mechanics_result({"text": "x"})
     sec = mechanics_section({**summary, **triaxial_report_fields(summary, "")})

@@ -3,6 +3,7 @@
 Synthetic volumes hold spheres of known radii (analytic volumes); the real-scan test uses the
 bundled snow.tif with figures measured once (see the comments there).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -16,8 +17,8 @@ from grains.sources.meshes import MeshFolderSource
 from grains.sources.segmentation import binarize, equivalent_diameter, labels_to_shapes, neck_ratios, segment, watershed_split
 from grains.sources.store import StoreSource
 from grains.sources.xrct import XRCTSource
-from shapeclone.errors import ConfigError, InputError, ShapeError
 from shapeclone import registry
+from shapeclone.errors import ConfigError, InputError, ShapeError
 
 # Interior spheres (centre, radius) in a 64³ volume: two isolated, one touching pair (centres 15
 # apart, radii 8 and 7: they overlap by 0 voxels at the contact plane, so they merge in the mask
@@ -37,7 +38,7 @@ def sphere_labels(spheres, shape=SHAPE) -> np.ndarray:
 
 
 def sphere_volume(r: float) -> float:
-    return 4.0 / 3.0 * np.pi * r ** 3
+    return 4.0 / 3.0 * np.pi * r**3
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +67,7 @@ def test_xrct_synthetic_spheres(synthetic_ct):
     assert r["dropped_small"] == 0 and r["dropped_invalid"] == 0
     assert pop.length_unit == "mm"
     # Match each shape to its sphere by centroid (physical units: voxel centre i at 0.5*i).
-    for (c, rad) in INTERIOR:
+    for c, rad in INTERIOR:
         centre = 0.5 * np.array(c, float)
         shape = min(pop.shapes, key=lambda s: np.linalg.norm(s.centroid - centre))
         assert np.linalg.norm(shape.centroid - centre) < 0.5  # within one voxel
@@ -270,6 +271,7 @@ def test_store_round_trip(tmp_path):
 
 
 # -- the real scan --------------------------------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def snow():

@@ -1,5 +1,6 @@
 """First contact: the package and the CLI start without the heavy libraries, --version and -v/-q
 work, and the README's Python tour runs as written (open3d is nowhere in the default path)."""
+
 from __future__ import annotations
 
 import os

@@ -1,4 +1,5 @@
 """The HDF5 store: round trip, and a writer killed with SIGKILL loses no committed shape."""
+
 from __future__ import annotations
 
 import os
@@ -18,9 +19,17 @@ from shapeclone.io.store import StoreWriter, read_config, read_shapes, store_dna
 
 
 def _shape(i: int) -> Shape:
-    return Shape(mesh=trimesh.creation.icosphere(2, radius=1.0 + 0.1 * i), levelset_resolution=16,
-                 meta={"id": f"s{i:03d}", "seed": {"entropy": 7, "spawn_key": [i]}, "descriptors": {"volume": 1.0 + i},
-                       "targets": {"roundness": 0.5}, "vectors": {"node_radii": np.arange(5.0) + i}})
+    return Shape(
+        mesh=trimesh.creation.icosphere(2, radius=1.0 + 0.1 * i),
+        levelset_resolution=16,
+        meta={
+            "id": f"s{i:03d}",
+            "seed": {"entropy": 7, "spawn_key": [i]},
+            "descriptors": {"volume": 1.0 + i},
+            "targets": {"roundness": 0.5},
+            "vectors": {"node_radii": np.arange(5.0) + i},
+        },
+    )
 
 
 def test_round_trip(tmp_path):

@@ -1,4 +1,5 @@
 """The synthetic spherical-harmonic parents as a registered source: a benchmark chain is then all YAML."""
+
 from __future__ import annotations
 
 import numpy as np

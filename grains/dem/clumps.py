@@ -17,13 +17,14 @@ Measures of fidelity: ``coverage`` (fraction of the grain volume inside the unio
 distance from the grain's surface (marching-cubes vertices) to the union's surface, as a fraction
 of the grain's volume-equivalent diameter (mean and max).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import numpy as np
-from shapeclone._lazy import attribute, module  # imported on first use: `shapeclone plugins` starts at once
 
+from shapeclone._lazy import attribute, module  # imported on first use: `shapeclone plugins` starts at once
 from shapeclone.errors import ShapeError
 from shapeclone.geometry.levelset import LevelSet, grid_points, levelset_to_mesh
 
@@ -50,8 +51,9 @@ class ClumpFit:
         return int(len(self.radii))
 
 
-def medial_candidates(values: np.ndarray, origin: np.ndarray, spacing: float, min_radius_fraction: float = 0.1,
-                      max_candidates: int = 3000) -> tuple[np.ndarray, np.ndarray]:
+def medial_candidates(
+    values: np.ndarray, origin: np.ndarray, spacing: float, min_radius_fraction: float = 0.1, max_candidates: int = 3000
+) -> tuple[np.ndarray, np.ndarray]:
     """Candidate sphere centres (skeleton ∪ local maxima of the inner distance ∪ deep interior) and their
     inscribed radii, largest first."""
     from skimage.morphology import skeletonize
@@ -114,8 +116,9 @@ def coverage_matrix(centers: np.ndarray, radii: np.ndarray, points: np.ndarray) 
     return sparse.csr_matrix((np.ones(len(r), np.float64), (r, c)), shape=(len(centers), len(points)))
 
 
-def max_coverage(A: sparse.csr_matrix, n_spheres: int, min_gain_fraction: float = 0.0, refine_sweeps: int = 3,
-                 target_coverage: float = 1.0) -> list[int]:
+def max_coverage(
+    A: sparse.csr_matrix, n_spheres: int, min_gain_fraction: float = 0.0, refine_sweeps: int = 3, target_coverage: float = 1.0
+) -> list[int]:
     """Indices of up to ``n_spheres`` rows of A whose union covers most columns (greedy, then
     swap refinement). Stops adding when a row gains less than ``min_gain_fraction`` of all columns
     or once the union covers ``target_coverage`` of them."""
@@ -158,8 +161,14 @@ def union_signed_distance(points: np.ndarray, centers: np.ndarray, radii: np.nda
     return d.min(axis=1)
 
 
-def clump_from_levelset(ls: LevelSet, n_spheres: int = 10, min_gain_fraction: float = 0.002,
-                        min_radius_fraction: float = 0.1, refine_sweeps: int = 3, target_coverage: float = 1.0) -> ClumpFit:
+def clump_from_levelset(
+    ls: LevelSet,
+    n_spheres: int = 10,
+    min_gain_fraction: float = 0.002,
+    min_radius_fraction: float = 0.1,
+    refine_sweeps: int = 3,
+    target_coverage: float = 1.0,
+) -> ClumpFit:
     """Fit a clump of at most ``n_spheres`` inscribed spheres to a level set (see module doc);
     fewer when the union already covers ``target_coverage`` of the grain's volume."""
     if n_spheres < 1:
@@ -193,9 +202,13 @@ def measure_clump(ls: LevelSet, centers: np.ndarray, radii: np.ndarray) -> Clump
     sd = np.abs(union_signed_distance(surface, centers, radii))
     d_eq = (6.0 * grain_volume / np.pi) ** (1.0 / 3.0)
     return ClumpFit(
-        centers=np.asarray(centers, float).reshape(-1, 3), radii=np.asarray(radii, float).ravel(),
-        coverage=coverage, excess=excess,
-        surface_error_mean=float(sd.mean() / d_eq), surface_error_max=float(sd.max() / d_eq),
-        union_volume=float(in_union.sum() * cell), grain_volume=grain_volume,
+        centers=np.asarray(centers, float).reshape(-1, 3),
+        radii=np.asarray(radii, float).ravel(),
+        coverage=coverage,
+        excess=excess,
+        surface_error_mean=float(sd.mean() / d_eq),
+        surface_error_max=float(sd.max() / d_eq),
+        union_volume=float(in_union.sum() * cell),
+        grain_volume=grain_volume,
         measures={"equivalent_diameter": float(d_eq), "n_candidates_surface_points": int(len(surface))},
     )

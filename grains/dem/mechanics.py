@@ -2,6 +2,7 @@
 
 Confidence intervals over repeated runs (mean_ci, difference_ci) are the core's
 (:mod:`shapeclone.mechanics`); this module holds only what is specific to a triaxial test."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -38,8 +39,12 @@ def peak(axial_strain: np.ndarray, friction_deg: np.ndarray, sigma1: np.ndarray,
         phi = uniform_filter1d(phi, width, mode="nearest")
         s1 = uniform_filter1d(s1, width, mode="nearest")
     k = int(np.nanargmax(phi))
-    return {"peak_friction_angle_deg": float(phi[k]), "axial_strain_at_peak": float(eps[k]),
-            "sigma1_at_peak_Pa": float(s1[k]), "peak_friction_angle_raw_deg": raw}
+    return {
+        "peak_friction_angle_deg": float(phi[k]),
+        "axial_strain_at_peak": float(eps[k]),
+        "sigma1_at_peak_Pa": float(s1[k]),
+        "peak_friction_angle_raw_deg": raw,
+    }
 
 
 def inertial_number(strain_rate: float, diameter: float, density: float, pressure: float) -> float:

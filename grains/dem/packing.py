@@ -7,11 +7,12 @@ free gap, so circumscribed spheres - and therefore grains - cannot overlap. The 
 :func:`check_no_overlap` verifies this on the placed circumscribed spheres (and the Yade script
 checks again that no contact exists after the first step).
 """
+
 from __future__ import annotations
 
 import numpy as np
-from shapeclone._lazy import attribute  # imported on first use: `shapeclone plugins` starts at once
 
+from shapeclone._lazy import attribute  # imported on first use: `shapeclone plugins` starts at once
 from shapeclone.errors import SimulationError
 
 cKDTree = attribute("scipy.spatial", "cKDTree")
@@ -46,7 +47,9 @@ def lattice_shape(n: int, aspect: float) -> tuple[int, int, int]:
     return best
 
 
-def jittered_lattice(circumradii: np.ndarray, aspect: float, gap: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def jittered_lattice(
+    circumradii: np.ndarray, aspect: float, gap: float, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Centres for grains with the given circumscribed radii, box min and box max.
 
     Lattice cell a = 2 r_max (1 + gap); grain i is jittered by up to (a/2 - r_i) per axis, so its
@@ -79,16 +82,26 @@ def check_no_overlap(centres: np.ndarray, circumradii: np.ndarray, box_min: np.n
         bad = dist < r[pairs[:, 0]] + r[pairs[:, 1]]
         if bad.any():
             i, j = pairs[bad][0]
-            raise SimulationError(f"packing: circumscribed spheres of grains {i} and {j} overlap "
-                                  f"(distance {dist[bad][0]:.4g} < {r[i] + r[j]:.4g}); raise packing_gap", phase="packing", step=0)
+            raise SimulationError(
+                f"packing: circumscribed spheres of grains {i} and {j} overlap "
+                f"(distance {dist[bad][0]:.4g} < {r[i] + r[j]:.4g}); raise packing_gap",
+                phase="packing",
+                step=0,
+            )
     out = (centres - r[:, None] < box_min) | (centres + r[:, None] > box_max)
     if out.any():
         i = int(np.where(out.any(axis=1))[0][0])
         raise SimulationError(f"packing: grain {i} crosses the box walls", phase="packing", step=0)
 
 
-def random_sequential_packing(circumradii: np.ndarray, aspect: float, solid_fraction: float, rng: np.random.Generator,
-                              attempts_per_grain: int = 200, max_box_growth: int = 20) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def random_sequential_packing(
+    circumradii: np.ndarray,
+    aspect: float,
+    solid_fraction: float,
+    rng: np.random.Generator,
+    attempts_per_grain: int = 200,
+    max_box_growth: int = 20,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Centres for grains with the given circumscribed radii in a box of height/width ``aspect``
     whose volume holds the circumscribed spheres at ``solid_fraction``: random sequential addition,
     largest sphere first, each at the first of up to ``attempts_per_grain`` uniform random positions
@@ -106,8 +119,11 @@ def random_sequential_packing(circumradii: np.ndarray, aspect: float, solid_frac
     r = np.asarray(circumradii, float)
     n = len(r)
     if not 0.0 < solid_fraction < 0.5:
-        raise SimulationError(f"packing_solid_fraction must be in (0, 0.5) (random sequential addition jams near 0.38), got {solid_fraction}",
-                              phase="packing", step=0)
+        raise SimulationError(
+            f"packing_solid_fraction must be in (0, 0.5) (random sequential addition jams near 0.38), got {solid_fraction}",
+            phase="packing",
+            step=0,
+        )
     volume = float(np.sum(4.0 / 3.0 * np.pi * r**3)) / solid_fraction
     width = (volume / aspect) ** (1.0 / 3.0)
     size = np.array([width, width, aspect * width])
@@ -152,5 +168,9 @@ def random_sequential_packing(circumradii: np.ndarray, aspect: float, solid_frac
         if ok:
             return centres, np.zeros(3), size
         size = size * 1.03
-    raise SimulationError(f"packing: random sequential addition could not place {n} grains after growing the box "
-                          f"{max_box_growth} times; lower packing_solid_fraction (got {solid_fraction})", phase="packing", step=0)
+    raise SimulationError(
+        f"packing: random sequential addition could not place {n} grains after growing the box "
+        f"{max_box_growth} times; lower packing_solid_fraction (got {solid_fraction})",
+        phase="packing",
+        step=0,
+    )

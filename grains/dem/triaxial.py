@@ -1,4 +1,5 @@
 """The `yade_triaxial` simulator: a drained triaxial test of a population on Yade (thesis §5)."""
+
 from __future__ import annotations
 
 import json
@@ -6,7 +7,7 @@ import logging
 import tempfile
 import time
 from pathlib import Path
-from typing import Literal, Optional
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
@@ -36,8 +37,14 @@ LADDER = ("spheres", "clumps", "levelset")
 # stayed within 5-22.5 % (five complete runs); so the level-set guard tests that trailing window
 # (25 %: a thin margin, a large burst can still stop a run), the samples' maximum is still reported. The contact lets grains interpenetrate by about the surface-node
 # spacing (~0.12 d at 200 nodes): the level-set overlap guard is 15 %.
-LEVELSET_DEFAULTS = {"compaction_friction_deg": None, "servo_integral_gain": 0.1, "servo_integral_rate_limit": 0.2,
-                     "sigma3_tolerance": 0.25, "sigma3_check_window_strain": 0.005, "max_overlap_fraction": 0.15}
+LEVELSET_DEFAULTS = {
+    "compaction_friction_deg": None,
+    "servo_integral_gain": 0.1,
+    "servo_integral_rate_limit": 0.2,
+    "sigma3_tolerance": 0.25,
+    "sigma3_check_window_strain": 0.005,
+    "max_overlap_fraction": 0.15,
+}
 
 
 class YadeTriaxial(Simulator):
@@ -74,67 +81,165 @@ class YadeTriaxial(Simulator):
 
     class Params(Params):
         n_grains: int = Field(1000, ge=2, description="grains in the sample (thesis: 1000)")
-        fidelity: Literal["spheres", "clumps", "levelset", "auto"] = Field("clumps", description="grain model, or 'auto' to choose on a pilot scene")
-        length_scale: Optional[float] = Field(None, gt=0, description="metres per population length unit; None: scale to mean_diameter_m")
+        fidelity: Literal["spheres", "clumps", "levelset", "auto"] = Field(
+            "clumps", description="grain model, or 'auto' to choose on a pilot scene"
+        )
+        length_scale: float | None = Field(
+            None, gt=0, description="metres per population length unit; None: scale to mean_diameter_m"
+        )
         mean_diameter_m: float = Field(1e-3, gt=0, description="mean volume-equivalent diameter [m] when length_scale is None")
         density: float = Field(2650.0, gt=0, description="grain density [kg/m^3] (quartz)")
-        young_modulus_Pa: float = Field(1e8, gt=0, description="contact modulus: kn = E x mean diameter (kn/(p d) = 1000 at the defaults)")
+        young_modulus_Pa: float = Field(
+            1e8, gt=0, description="contact modulus: kn = E x mean diameter (kn/(p d) = 1000 at the defaults)"
+        )
         shear_ratio: float = Field(0.7, ge=0, le=1, description="ks / kn")
         friction_deg: float = Field(30.0, ge=0, lt=90, description="inter-grain friction angle during triaxial compression [deg]")
-        compaction_friction_deg: Optional[float] = Field(0.0, ge=0, lt=90, description="friction during hydrostatic compression (0: frictionless, dense; None: friction_deg, loose)")
+        compaction_friction_deg: float | None = Field(
+            0.0,
+            ge=0,
+            lt=90,
+            description="friction during hydrostatic compression (0: frictionless, dense; None: friction_deg, loose)",
+        )
         confining_pressure_Pa: float = Field(100e3, gt=0, description="hydrostatic and lateral confining pressure [Pa]")
         sample_aspect: float = Field(2.0, gt=0.2, le=5, description="initial sample height / width (thesis: 2.0-2.1)")
-        packing: Literal["random", "lattice"] = Field("random", description="initial placement: 'random' sequential addition or a jittered 'lattice' (docs/dem.md#how-a-run-goes)")
-        packing_solid_fraction: float = Field(0.3, gt=0, lt=0.5, description="'random' packing: the circumscribed spheres' volume fraction in the initial box")
+        packing: Literal["random", "lattice"] = Field(
+            "random",
+            description="initial placement: 'random' sequential addition or a jittered 'lattice' (docs/dem.md#how-a-run-goes)",
+        )
+        packing_solid_fraction: float = Field(
+            0.3, gt=0, lt=0.5, description="'random' packing: the circumscribed spheres' volume fraction in the initial box"
+        )
         packing_gap: float = Field(0.05, ge=0.0, le=2.0, description="lattice cell = largest circumscribed diameter * (1 + gap)")
-        mixing_distance: Optional[float] = Field(None, ge=0, le=20, description="gravity-free mixing before compaction, in mean diameters (None: 1 for the lattice, else 0)")
+        mixing_distance: float | None = Field(
+            None,
+            ge=0,
+            le=20,
+            description="gravity-free mixing before compaction, in mean diameters (None: 1 for the lattice, else 0)",
+        )
         mixing_speed: float = Field(0.2, gt=0, le=1, description="mixing speed as a fraction of sqrt(p/rho)")
         damping: float = Field(0.2, ge=0, lt=1, description="Yade's local non-viscous damping")
-        compaction_damping: Optional[float] = Field(None, ge=0, lt=1, description="local damping during hydrostatic compaction (None: damping); only its end state matters")
+        compaction_damping: float | None = Field(
+            None,
+            ge=0,
+            lt=1,
+            description="local damping during hydrostatic compaction (None: damping); only its end state matters",
+        )
         dt_factor: float = Field(0.2, gt=0, le=50, description="time step as a multiple of sqrt(m_min/kn)")
-        mass_floor_fraction: float = Field(1.0, ge=0, le=1, description="grains lighter than this fraction of the mean grain mass are raised to it (0: off; docs/dem.md)")
-        inertial_number: float = Field(2.5e-3, gt=0, le=0.5, description="inertial number of the triaxial loading (mean diameter, true density; quasi-static: I << 1e-2)")
-        loose_wall_speed: float = Field(1.0, ge=0, le=2, description="loose compaction: z walls close at this fraction of sqrt(p/rho), grains moving affinely (0: off)")
-        loose_end_coordination: float = Field(1.0, gt=0, le=6, description="loose compaction ends at this many real interactions per grain")
-        compaction_inertial_number: float = Field(1e-2, gt=0, le=1, description="cap of the wall speed during hydrostatic compaction, as an inertial number")
-        max_axial_strain: float = Field(0.20, gt=0, le=0.5, description="axial strain at which the triaxial phase stops (thesis: 20 %)")
-        peak_window_strain: float = Field(0.005, ge=0, le=0.05, description="moving-average window (axial strain) before taking the peak; 0: raw maximum")
-        pressure_tol: float = Field(0.02, gt=0, le=0.5, description="relative tolerance on the mean wall pressure after hydrostatic compression")
-        compaction_plateau_tol: float = Field(1e-3, gt=0, description="porosity plateau that ends the frictionless compaction stage")
-        porosity_plateau_tol: float = Field(2e-4, gt=0, description="max porosity change over plateau_window checks for the plateau")
+        mass_floor_fraction: float = Field(
+            1.0,
+            ge=0,
+            le=1,
+            description="grains lighter than this fraction of the mean grain mass are raised to it (0: off; docs/dem.md)",
+        )
+        inertial_number: float = Field(
+            2.5e-3,
+            gt=0,
+            le=0.5,
+            description="inertial number of the triaxial loading (mean diameter, true density; quasi-static: I << 1e-2)",
+        )
+        loose_wall_speed: float = Field(
+            1.0,
+            ge=0,
+            le=2,
+            description="loose compaction: z walls close at this fraction of sqrt(p/rho), grains moving affinely (0: off)",
+        )
+        loose_end_coordination: float = Field(
+            1.0, gt=0, le=6, description="loose compaction ends at this many real interactions per grain"
+        )
+        compaction_inertial_number: float = Field(
+            1e-2, gt=0, le=1, description="cap of the wall speed during hydrostatic compaction, as an inertial number"
+        )
+        max_axial_strain: float = Field(
+            0.20, gt=0, le=0.5, description="axial strain at which the triaxial phase stops (thesis: 20 %)"
+        )
+        peak_window_strain: float = Field(
+            0.005, ge=0, le=0.05, description="moving-average window (axial strain) before taking the peak; 0: raw maximum"
+        )
+        pressure_tol: float = Field(
+            0.02, gt=0, le=0.5, description="relative tolerance on the mean wall pressure after hydrostatic compression"
+        )
+        compaction_plateau_tol: float = Field(
+            1e-3, gt=0, description="porosity plateau that ends the frictionless compaction stage"
+        )
+        porosity_plateau_tol: float = Field(
+            2e-4, gt=0, description="max porosity change over plateau_window checks for the plateau"
+        )
         plateau_window: int = Field(5, ge=1, description="checks over which the porosity must plateau")
-        unbalanced_force_tol: float = Field(0.02, gt=0, description="unbalanced force for a quiet sphere/clump packing (not used for level sets)")
+        unbalanced_force_tol: float = Field(
+            0.02, gt=0, description="unbalanced force for a quiet sphere/clump packing (not used for level sets)"
+        )
         max_hydrostatic_steps: int = Field(400_000, ge=100, description="step limit of the hydrostatic phase")
         servo_gain: float = Field(0.5, gt=0, le=1, description="fraction of the wall-force error corrected per servo period")
-        servo_integral_gain: float = Field(0.5, ge=0, le=1, description="lateral walls while shearing: integral gain of the held wall velocity (0: proportional only)")
-        servo_integral_rate_limit: float = Field(1.0, ge=0, le=10, description="largest change of the held lateral velocity per servo period, x the axial wall speed (0: none)")
-        sigma3_tolerance: float = Field(0.10, gt=0, le=10, description="the run fails when a recorded sigma3 is off confining_pressure_Pa by more than this fraction")
+        servo_integral_gain: float = Field(
+            0.5,
+            ge=0,
+            le=1,
+            description="lateral walls while shearing: integral gain of the held wall velocity (0: proportional only)",
+        )
+        servo_integral_rate_limit: float = Field(
+            1.0,
+            ge=0,
+            le=10,
+            description="largest change of the held lateral velocity per servo period, x the axial wall speed (0: none)",
+        )
+        sigma3_tolerance: float = Field(
+            0.10,
+            gt=0,
+            le=10,
+            description="the run fails when a recorded sigma3 is off confining_pressure_Pa by more than this fraction",
+        )
         sigma3_check_from_strain: float = Field(0.0, ge=0, le=0.5, description="axial strain from which the sigma3 check applies")
-        sigma3_check_window_strain: float = Field(0.0, ge=0, le=0.05, description="the sigma3 check tests the trailing mean over this much axial strain (0: each sample)")
+        sigma3_check_window_strain: float = Field(
+            0.0,
+            ge=0,
+            le=0.05,
+            description="the sigma3 check tests the trailing mean over this much axial strain (0: each sample)",
+        )
         servo_every: int = Field(10, ge=1, description="steps between servo updates")
         check_every: int = Field(200, ge=10, description="steps between health checks")
         record_every: int = Field(100, ge=10, description="steps between recorded samples when record_every_strain is 0")
-        record_every_strain: float = Field(0.0005, ge=0, le=0.05, description="axial strain between recorded samples (0: use record_every)")
+        record_every_strain: float = Field(
+            0.0005, ge=0, le=0.05, description="axial strain between recorded samples (0: use record_every)"
+        )
         threads: int = Field(1, ge=1, le=64, description="OpenMP threads of the Yade run (yade -jN)")
         clump_spheres: int = Field(5, ge=1, le=200, description="max spheres per clump")
-        clump_min_gain: float = Field(0.002, ge=0, le=0.5, description="stop adding spheres when one covers less than this volume fraction")
-        clump_target_coverage: float = Field(1.0, gt=0, le=1, description="stop adding spheres once the union covers this volume fraction (1: never)")
-        clump_resolution: int = Field(25, ge=8, le=120, description="level-set grid points per axis to fit clumps (odd: a grid point at a symmetric grain's centre)")
-        clump_volume_match: bool = Field(True, description="scale each clump so the union of its spheres has the grain's volume (False: inscribed spheres)")
+        clump_min_gain: float = Field(
+            0.002, ge=0, le=0.5, description="stop adding spheres when one covers less than this volume fraction"
+        )
+        clump_target_coverage: float = Field(
+            1.0, gt=0, le=1, description="stop adding spheres once the union covers this volume fraction (1: never)"
+        )
+        clump_resolution: int = Field(
+            25,
+            ge=8,
+            le=120,
+            description="level-set grid points per axis to fit clumps (odd: a grid point at a symmetric grain's centre)",
+        )
+        clump_volume_match: bool = Field(
+            True, description="scale each clump so the union of its spheres has the grain's volume (False: inscribed spheres)"
+        )
         clump_discretization: int = Field(10, ge=0, description="Yade's grid for the clump mass of overlapping spheres")
         levelset_resolution: int = Field(25, ge=8, le=120, description="grid points per axis of each Yade LevelSet body")
         surface_nodes: int = Field(200, ge=10, description="surface nodes of each LevelSet body (thesis/issue: 200)")
-        levelset_volume_tolerance: float = Field(0.05, gt=0, description="max relative difference of Yade's level-set volume from the grain's")
+        levelset_volume_tolerance: float = Field(
+            0.05, gt=0, description="max relative difference of Yade's level-set volume from the grain's"
+        )
         check_levelsets: bool = Field(True, description="validate level sets in Python before Yade sees them")
         max_overlap_fraction: float = Field(0.10, gt=0, description="blow-up: largest overlap / smaller diameter")
         max_kinetic_energy_ratio: float = Field(0.5, gt=0, description="blow-up: kinetic energy / (p * sample volume)")
-        auto_tolerance_deg: float = Field(1.0, gt=0, description="auto: stop climbing when the peak friction angle changes by less [deg]")
-        auto_pilot_grains: int = Field(125, ge=8, description="auto: grains in the pilot scene (below ~100 packing noise dominates the peak)")
+        auto_tolerance_deg: float = Field(
+            1.0, gt=0, description="auto: stop climbing when the peak friction angle changes by less [deg]"
+        )
+        auto_pilot_grains: int = Field(
+            125, ge=8, description="auto: grains in the pilot scene (below ~100 packing noise dominates the peak)"
+        )
         allowed_warnings: tuple[str, ...] = Field((), description="substrings of Yade WARNING lines to accept")
         timeout_s: float = Field(7200.0, gt=0, description="wall-clock limit of one Yade run [s]")
         niceness: int = Field(0, ge=0, le=19, description="run Yade under nice -n")
         profile: bool = Field(False, description="add Yade's engine timings and the script's Python time to the result")
-        servo_trace: bool = Field(False, description="write WORKDIR/servo_trace.npz, the lateral servo's state per call while shearing (docs/dem.md)")
+        servo_trace: bool = Field(
+            False, description="write WORKDIR/servo_trace.npz, the lateral servo's state per call while shearing (docs/dem.md)"
+        )
 
     # ------------------------------------------------------------------ public
     @classmethod
@@ -144,8 +249,15 @@ class YadeTriaxial(Simulator):
 
         if shutil.which("yade") is None:
             return None
-        return {"params": {"n_grains": 8, "fidelity": "spheres", "max_axial_strain": 0.02, "inertial_number": 5e-3,
-                           "sigma3_tolerance": 0.5}}
+        return {
+            "params": {
+                "n_grains": 8,
+                "fidelity": "spheres",
+                "max_axial_strain": 0.02,
+                "inertial_number": 5e-3,
+                "sigma3_tolerance": 0.5,
+            }
+        }
 
     def run(self, population, rng: np.random.Generator, workdir: str | None = None) -> SimulationResult:
         P = self.params
@@ -156,19 +268,31 @@ class YadeTriaxial(Simulator):
         seed = int(rng.integers(2**63))
         ladder, chosen, why = [], None, ""
         for level in LADDER:
-            res = self._run_level(population, level, min(P.auto_pilot_grains, P.n_grains), np.random.default_rng(seed), root / f"pilot_{level}")
-            ladder.append({"fidelity": level, "peak_friction_angle_deg": res.scalars["peak_friction_angle_deg"], "wall_time_s": res.scalars["wall_time_s"]})
+            res = self._run_level(
+                population, level, min(P.auto_pilot_grains, P.n_grains), np.random.default_rng(seed), root / f"pilot_{level}"
+            )
+            ladder.append(
+                {
+                    "fidelity": level,
+                    "peak_friction_angle_deg": res.scalars["peak_friction_angle_deg"],
+                    "wall_time_s": res.scalars["wall_time_s"],
+                }
+            )
             if len(ladder) >= 2:
                 change = abs(ladder[-1]["peak_friction_angle_deg"] - ladder[-2]["peak_friction_angle_deg"])
                 ladder[-1]["change_deg"] = change
                 if change < P.auto_tolerance_deg:
                     chosen = ladder[-2]["fidelity"]
-                    why = (f"peak friction angle changed by {change:.2f} deg (< {P.auto_tolerance_deg} deg) from {chosen} to {level} "
-                           f"on a {min(P.auto_pilot_grains, P.n_grains)}-grain pilot, so {chosen} is fine enough")
+                    why = (
+                        f"peak friction angle changed by {change:.2f} deg (< {P.auto_tolerance_deg} deg) from {chosen} to {level} "
+                        f"on a {min(P.auto_pilot_grains, P.n_grains)}-grain pilot, so {chosen} is fine enough"
+                    )
                     break
         if chosen is None:
             chosen = LADDER[-1]
-            why = f"peak friction angle still changed by more than {P.auto_tolerance_deg} deg at each step: using the finest level"
+            why = (
+                f"peak friction angle still changed by more than {P.auto_tolerance_deg} deg at each step: using the finest level"
+            )
         (root / "auto_ladder.json").write_text(json.dumps({"ladder": ladder, "chosen": chosen, "reason": why}, indent=1))
         result = self._run_level(population, chosen, P.n_grains, rng, root / f"run_{chosen}")
         result.scalars["auto_level_index"] = float(LADDER.index(chosen))
@@ -204,11 +328,18 @@ class YadeTriaxial(Simulator):
         local = {}
         for u in unique:
             s = shapes[int(u)].in_principal_frame().scaled(scale)
-            info = {"volume": float(s.volume), "d_eq": (6.0 * s.volume / np.pi) ** (1.0 / 3.0),
-                    "r_circ": float(np.linalg.norm(np.asarray(s.mesh.vertices), axis=1).max())}
+            info = {
+                "volume": float(s.volume),
+                "d_eq": (6.0 * s.volume / np.pi) ** (1.0 / 3.0),
+                "r_circ": float(np.linalg.norm(np.asarray(s.mesh.vertices), axis=1).max()),
+            }
             if fidelity == "clumps":
-                fit = clump_from_levelset(s.with_levelset(P.clump_resolution).levelset, P.clump_spheres, P.clump_min_gain,
-                                          target_coverage=P.clump_target_coverage)
+                fit = clump_from_levelset(
+                    s.with_levelset(P.clump_resolution).levelset,
+                    P.clump_spheres,
+                    P.clump_min_gain,
+                    target_coverage=P.clump_target_coverage,
+                )
                 centers, radii, union = fit.centers, fit.radii, fit.union_volume
                 if P.clump_volume_match:
                     # inscribed spheres cover only 60-70 % of a snow grain: a packing of such clumps
@@ -217,8 +348,13 @@ class YadeTriaxial(Simulator):
                     # the volume-equivalent sphere is at the 'spheres' level.
                     grow = (fit.grain_volume / fit.union_volume) ** (1.0 / 3.0)
                     centers, radii, union = centers * grow, radii * grow, union * grow**3
-                info.update(clump_centers=centers, clump_radii=radii, clump_union=union,
-                            clump_coverage=fit.coverage, clump_surface_error=fit.surface_error_mean)
+                info.update(
+                    clump_centers=centers,
+                    clump_radii=radii,
+                    clump_union=union,
+                    clump_coverage=fit.coverage,
+                    clump_surface_error=fit.surface_error_mean,
+                )
                 info["r_circ"] = max(info["r_circ"], float((np.linalg.norm(centers, axis=1) + radii).max()))
             elif fidelity == "levelset":
                 ls = s.with_levelset(P.levelset_resolution).levelset
@@ -228,14 +364,20 @@ class YadeTriaxial(Simulator):
             local[int(u)] = info
         r_circ = np.array([local[int(i)]["r_circ"] for i in index])
         if P.packing == "random":
-            centres, box_min, box_max = random_sequential_packing(r_circ * (1.0 + P.packing_gap), P.sample_aspect, P.packing_solid_fraction, rng)
+            centres, box_min, box_max = random_sequential_packing(
+                r_circ * (1.0 + P.packing_gap), P.sample_aspect, P.packing_solid_fraction, rng
+            )
         else:
             centres, box_min, box_max = jittered_lattice(r_circ, P.sample_aspect, P.packing_gap, rng)
         check_no_overlap(centres, r_circ, box_min, box_max)
         q = rot.as_quat()  # scipy: (x, y, z, w)
-        arrays = {"positions": centres, "quaternions": np.column_stack([q[:, 3], q[:, :3]]),
-                  "volumes": np.array([local[int(i)]["volume"] for i in index]),
-                  "diameters": np.array([local[int(i)]["d_eq"] for i in index]), "parent_index": index.astype(np.int64)}
+        arrays = {
+            "positions": centres,
+            "quaternions": np.column_stack([q[:, 3], q[:, :3]]),
+            "volumes": np.array([local[int(i)]["volume"] for i in index]),
+            "diameters": np.array([local[int(i)]["d_eq"] for i in index]),
+            "parent_index": index.astype(np.int64),
+        }
         if fidelity == "clumps":
             cs = [local[int(i)] for i in index]
             arrays["clump_centers"] = np.concatenate([c["clump_centers"] for c in cs])
@@ -266,29 +408,54 @@ class YadeTriaxial(Simulator):
         mixing_distance = P.mixing_distance if P.mixing_distance is not None else (1.0 if P.packing == "lattice" else 0.0)
         scene = {
             "mixing_steps": int(np.ceil(mixing_distance * d_mean / (v_mix * dt))),
-            "fidelity": fidelity, "density": P.density, "kn": kn, "ks": P.shear_ratio * kn,
+            "fidelity": fidelity,
+            "density": P.density,
+            "kn": kn,
+            "ks": P.shear_ratio * kn,
             "friction_deg": P.friction_deg,
             "compaction_friction_deg": P.friction_deg if P.compaction_friction_deg is None else P.compaction_friction_deg,
-            "confining_pressure": P.confining_pressure_Pa, "damping": P.damping,
-            "compaction_damping": P.damping if P.compaction_damping is None else P.compaction_damping, "dt_factor": P.dt_factor,
+            "confining_pressure": P.confining_pressure_Pa,
+            "damping": P.damping,
+            "compaction_damping": P.damping if P.compaction_damping is None else P.compaction_damping,
+            "dt_factor": P.dt_factor,
             "strain_rate": float(strain_rate),
-            "loose_strain_rate": 2.0 * P.loose_wall_speed * float(np.sqrt(P.confining_pressure_Pa / P.density)) / float(box_max[2] - box_min[2]),
-            "loose_end_coordination": P.loose_end_coordination, "max_wall_speed": 0.5 * compaction_rate * float(box_max[2] - box_min[2]),
-            "max_axial_strain": P.max_axial_strain, "pressure_tol": P.pressure_tol,
-            "porosity_plateau_tol": P.porosity_plateau_tol, "compaction_plateau_tol": P.compaction_plateau_tol, "plateau_window": P.plateau_window,
-            "unbalanced_force_tol": P.unbalanced_force_tol, "max_hydrostatic_steps": P.max_hydrostatic_steps,
-            "servo_gain": P.servo_gain, "servo_integral_gain": P.servo_integral_gain,
-            "servo_integral_rate_limit": P.servo_integral_rate_limit, "sigma3_tolerance": P.sigma3_tolerance,
-            "sigma3_check_from_strain": P.sigma3_check_from_strain, "sigma3_check_window_strain": P.sigma3_check_window_strain,
-            "servo_every": P.servo_every, "check_every": P.check_every,
-            "record_every": P.record_every, "record_every_strain": P.record_every_strain,
-            "mass_floor_kg": mass_floor, "inertial_number_max": inertial_max, "clump_discretization": P.clump_discretization,
-            "surface_nodes": P.surface_nodes, "levelset_volume_tolerance": P.levelset_volume_tolerance,
-            "max_overlap_fraction": P.max_overlap_fraction, "max_kinetic_energy_ratio": P.max_kinetic_energy_ratio,
-            "box_min": box_min.tolist(), "box_max": box_max.tolist(),
-            "length_scale_m": scale, "mean_diameter_m": d_mean,
+            "loose_strain_rate": 2.0
+            * P.loose_wall_speed
+            * float(np.sqrt(P.confining_pressure_Pa / P.density))
+            / float(box_max[2] - box_min[2]),
+            "loose_end_coordination": P.loose_end_coordination,
+            "max_wall_speed": 0.5 * compaction_rate * float(box_max[2] - box_min[2]),
+            "max_axial_strain": P.max_axial_strain,
+            "pressure_tol": P.pressure_tol,
+            "porosity_plateau_tol": P.porosity_plateau_tol,
+            "compaction_plateau_tol": P.compaction_plateau_tol,
+            "plateau_window": P.plateau_window,
+            "unbalanced_force_tol": P.unbalanced_force_tol,
+            "max_hydrostatic_steps": P.max_hydrostatic_steps,
+            "servo_gain": P.servo_gain,
+            "servo_integral_gain": P.servo_integral_gain,
+            "servo_integral_rate_limit": P.servo_integral_rate_limit,
+            "sigma3_tolerance": P.sigma3_tolerance,
+            "sigma3_check_from_strain": P.sigma3_check_from_strain,
+            "sigma3_check_window_strain": P.sigma3_check_window_strain,
+            "servo_every": P.servo_every,
+            "check_every": P.check_every,
+            "record_every": P.record_every,
+            "record_every_strain": P.record_every_strain,
+            "mass_floor_kg": mass_floor,
+            "inertial_number_max": inertial_max,
+            "clump_discretization": P.clump_discretization,
+            "surface_nodes": P.surface_nodes,
+            "levelset_volume_tolerance": P.levelset_volume_tolerance,
+            "max_overlap_fraction": P.max_overlap_fraction,
+            "max_kinetic_energy_ratio": P.max_kinetic_energy_ratio,
+            "box_min": box_min.tolist(),
+            "box_max": box_max.tolist(),
+            "length_scale_m": scale,
+            "mean_diameter_m": d_mean,
             "inertial_number": mechanics.inertial_number(strain_rate, d_mean, P.density, P.confining_pressure_Pa),
-            "profile": P.profile, "servo_trace": P.servo_trace,
+            "profile": P.profile,
+            "servo_trace": P.servo_trace,
         }
         if fidelity == "clumps":
             scene["clump_mean_spheres"] = float(np.mean([len(local[int(i)]["clump_radii"]) for i in index]))
@@ -313,21 +480,37 @@ class YadeTriaxial(Simulator):
         scalars = {k: float(v) for k, v in result.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
         sigma_h = np.asarray(result["hydro_stress_tensor_Pa"])
         inv = mechanics.stress_invariants(sigma_h)
-        scalars.update({"hydro_p_Pa": inv["p"], "hydro_J2_Pa2": inv["J2"], "hydro_q_Pa": inv["q"],
-                        "inertial_number": float(scene["inertial_number"]), "inertial_number_max": float(scene["inertial_number_max"]),
-                        "mass_floor_fraction": P.mass_floor_fraction, "strain_rate_per_s": float(scene["strain_rate"]),
-                        "mean_diameter_m": scene["mean_diameter_m"], "length_scale_m": scene["length_scale_m"],
-                        "build_time_s": t_build, "wall_time_s": time.perf_counter() - t0,
-                        "fidelity_index": float(LADDER.index(fidelity))})
+        scalars.update(
+            {
+                "hydro_p_Pa": inv["p"],
+                "hydro_J2_Pa2": inv["J2"],
+                "hydro_q_Pa": inv["q"],
+                "inertial_number": float(scene["inertial_number"]),
+                "inertial_number_max": float(scene["inertial_number_max"]),
+                "mass_floor_fraction": P.mass_floor_fraction,
+                "strain_rate_per_s": float(scene["strain_rate"]),
+                "mean_diameter_m": scene["mean_diameter_m"],
+                "length_scale_m": scene["length_scale_m"],
+                "build_time_s": t_build,
+                "wall_time_s": time.perf_counter() - t0,
+                "fidelity_index": float(LADDER.index(fidelity)),
+            }
+        )
         for k in ("clump_mean_spheres", "clump_mean_coverage", "clump_mean_surface_error"):
             if k in scene:
                 scalars[k] = scene[k]
         for i, name in enumerate("xyz"):
             for j, name2 in enumerate("xyz"):
                 scalars[f"hydro_sigma_{name}{name2}_Pa"] = float(sigma_h[i, j])
-        scalars.update(mechanics.peak(series["axial_strain"], series["friction_angle_deg"], series["sigma1_Pa"], P.peak_window_strain))
-        files = {"scene": str(workdir / "scene.json"), "log": str(workdir / "yade.log"), "series": str(workdir / "series.npz"),
-                 "result": str(workdir / "result.json")}
+        scalars.update(
+            mechanics.peak(series["axial_strain"], series["friction_angle_deg"], series["sigma1_Pa"], P.peak_window_strain)
+        )
+        files = {
+            "scene": str(workdir / "scene.json"),
+            "log": str(workdir / "yade.log"),
+            "series": str(workdir / "series.npz"),
+            "result": str(workdir / "result.json"),
+        }
         if (workdir / "servo_trace.npz").exists():
             files["servo_trace"] = str(workdir / "servo_trace.npz")
         fig = workdir / "friction_mobilisation.png"
@@ -335,8 +518,10 @@ class YadeTriaxial(Simulator):
         files["figure"] = str(fig)
         warnings = check_log(log, tuple(P.allowed_warnings))
         scalars["yade_warnings"] = float(len(warnings))
-        text = (f"{fidelity}: {n_grains} grains, I = {scene['inertial_number']:.2g}, dt = {result['dt_s']:.3g} s, "
-                f"{result['total_steps']} steps in {result['wall_time_s']:.1f} s\n")
+        text = (
+            f"{fidelity}: {n_grains} grains, I = {scene['inertial_number']:.2g}, dt = {result['dt_s']:.3g} s, "
+            f"{result['total_steps']} steps in {result['wall_time_s']:.1f} s\n"
+        )
         if warnings:
             text += f"{len(warnings)} Yade warning(s) recorded (level-set ray tracing on non-convex grains), e.g. {warnings[0]}\n"
         return SimulationResult(scalars=scalars, series=series, files=files, log=text)
@@ -346,15 +531,25 @@ def check_levelset(ls, label: int | str) -> None:
     """Raise SimulationError (phase 'setup') for a level set Yade would mis-handle silently."""
     v = ls.values
     if not (v < 0).any():
-        raise SimulationError(f"grain {label}: level set has no inside point (all values >= 0); pass a signed distance, negative inside",
-                              phase="setup", step=0)
+        raise SimulationError(
+            f"grain {label}: level set has no inside point (all values >= 0); pass a signed distance, negative inside",
+            phase="setup",
+            step=0,
+        )
     if ls.inside_fraction_at_border() > 0:
-        raise SimulationError(f"grain {label}: level set is inside (< 0) on the grid border; pad the grid (levelset_padding >= 2)",
-                              phase="setup", step=0)
+        raise SimulationError(
+            f"grain {label}: level set is inside (< 0) on the grid border; pad the grid (levelset_padding >= 2)",
+            phase="setup",
+            step=0,
+        )
     g = ls.gradient_norm_near_surface()
     if len(g) == 0 or not (0.7 < float(np.median(g)) < 1.3):
-        raise SimulationError(f"grain {label}: level set is not a signed distance (median |grad phi| near the surface "
-                              f"{float(np.median(g)) if len(g) else float('nan'):.2f}, expected ~1)", phase="setup", step=0)
+        raise SimulationError(
+            f"grain {label}: level set is not a signed distance (median |grad phi| near the surface "
+            f"{float(np.median(g)) if len(g) else float('nan'):.2f}, expected ~1)",
+            phase="setup",
+            step=0,
+        )
 
 
 def health_check_series(series: dict[str, np.ndarray], workdir: Path) -> None:
@@ -363,7 +558,9 @@ def health_check_series(series: dict[str, np.ndarray], workdir: Path) -> None:
         if not np.all(np.isfinite(v)):
             raise SimulationError(f"series {k} of {workdir} has NaN values", phase="triaxial")
     if len(series["axial_strain"]) < 3:
-        raise SimulationError(f"only {len(series['axial_strain'])} samples were recorded in {workdir}; lower record_every", phase="triaxial")
+        raise SimulationError(
+            f"only {len(series['axial_strain'])} samples were recorded in {workdir}; lower record_every", phase="triaxial"
+        )
 
 
 # ---------------------------------------------------------------------- figure
@@ -397,8 +594,16 @@ def plot_mobilisation(curves: dict[str, list[dict[str, np.ndarray]]], path: str 
 
 
 # ---------------------------------------------------------------------- comparison
-COMPARED = ("peak_friction_angle_deg", "axial_strain_at_peak", "sigma1_at_peak_Pa", "hydro_porosity", "hydro_p_Pa", "hydro_J2_Pa2",
-            "hydro_coordination", "hydro_height_m")
+COMPARED = (
+    "peak_friction_angle_deg",
+    "axial_strain_at_peak",
+    "sigma1_at_peak_Pa",
+    "hydro_porosity",
+    "hydro_p_Pa",
+    "hydro_J2_Pa2",
+    "hydro_coordination",
+    "hydro_height_m",
+)
 
 
 def _one_packing(args):
@@ -410,8 +615,9 @@ def _one_packing(args):
     return res.scalars, {k: res.series[k] for k in ("axial_strain", "friction_angle_deg")}
 
 
-def compare_mechanics(populations: dict, simulator: Simulator, packings: int = 8, seed: int = 0, workers: int = 2,
-                      out_dir: str | Path = "mechanics") -> dict:
+def compare_mechanics(
+    populations: dict, simulator: Simulator, packings: int = 8, seed: int = 0, workers: int = 2, out_dir: str | Path = "mechanics"
+) -> dict:
     """Run ``packings`` independent packings (seeds) of each population, in ``workers`` processes
     (each an independent Yade subprocess), and compare them.
 
@@ -456,24 +662,61 @@ def compare_mechanics(populations: dict, simulator: Simulator, packings: int = 8
             vals = [r[0].get(m, np.nan) for r in runs]
             table[name][m] = {**summary["populations"][name].get(m, mean_ci(vals)), "values": vals}
     names = list(populations)
-    fig = plot_mobilisation({name: [r[1] for r in runs] for name, runs in per_pop.items()}, out / "friction_mobilisation.png",
-                            title=f"{simulator.params.n_grains} grains, {packings} packings each")
-    files = {"json": str(out / "mechanics.json"), "csv": str(out / "mechanics.csv"), "summary": str(out / "mechanics_summary.json"),
-             "figure": str(fig)}
-    rows = [{"population": name, "metric": m, "mean": table[name][m]["mean"], "ci95_low": table[name][m]["ci_low"],
-             "ci95_high": table[name][m]["ci_high"], "n": table[name][m]["n"]} for name in names for m in COMPARED]
-    rows += [{"population": key, "metric": m, "mean": diffs[m]["difference"], "ci95_low": diffs[m]["ci_low"],
-              "ci95_high": diffs[m]["ci_high"], "n": packings}
-             for key, diffs in summary["differences"].items() for m in COMPARED if m in diffs]
+    fig = plot_mobilisation(
+        {name: [r[1] for r in runs] for name, runs in per_pop.items()},
+        out / "friction_mobilisation.png",
+        title=f"{simulator.params.n_grains} grains, {packings} packings each",
+    )
+    files = {
+        "json": str(out / "mechanics.json"),
+        "csv": str(out / "mechanics.csv"),
+        "summary": str(out / "mechanics_summary.json"),
+        "figure": str(fig),
+    }
+    rows = [
+        {
+            "population": name,
+            "metric": m,
+            "mean": table[name][m]["mean"],
+            "ci95_low": table[name][m]["ci_low"],
+            "ci95_high": table[name][m]["ci_high"],
+            "n": table[name][m]["n"],
+        }
+        for name in names
+        for m in COMPARED
+    ]
+    rows += [
+        {
+            "population": key,
+            "metric": m,
+            "mean": diffs[m]["difference"],
+            "ci95_low": diffs[m]["ci_low"],
+            "ci95_high": diffs[m]["ci_high"],
+            "n": packings,
+        }
+        for key, diffs in summary["differences"].items()
+        for m in COMPARED
+        if m in diffs
+    ]
     P = simulator.params
-    text = (f"Drained triaxial test on Yade ({P.fidelity}, {P.n_grains} grains, {packings} packings per population, "
-            f"confining pressure {P.confining_pressure_Pa:g} Pa, to {100 * P.max_axial_strain:g} % axial strain): means with "
-            f"Student-t 95 % intervals over packings; differences against {names[0]} with Welch's 95 % interval.")
+    text = (
+        f"Drained triaxial test on Yade ({P.fidelity}, {P.n_grains} grains, {packings} packings per population, "
+        f"confining pressure {P.confining_pressure_Pa:g} Pa, to {100 * P.max_axial_strain:g} % axial strain): means with "
+        f"Student-t 95 % intervals over packings; differences against {names[0]} with Welch's 95 % interval."
+    )
     from grains.report.mechanics import triaxial_report_fields
 
-    report = {**summary, "table": table, "files": files, "packings": packings, "seed": seed,
-              "simulator": simulator.get_params(), **triaxial_report_fields(summary, text), "tables": {"mechanics": rows},
-              "figures": {"friction mobilisation (mean, min-max band over packings)": str(fig)}}
+    report = {
+        **summary,
+        "table": table,
+        "files": files,
+        "packings": packings,
+        "seed": seed,
+        "simulator": simulator.get_params(),
+        **triaxial_report_fields(summary, text),
+        "tables": {"mechanics": rows},
+        "figures": {"friction mobilisation (mean, min-max band over packings)": str(fig)},
+    }
     (out / "mechanics.json").write_text(json.dumps(report, indent=1, default=float))
     import csv
 

@@ -1,4 +1,5 @@
 """Running a Yade batch script as a checked subprocess and reading its results back."""
+
 from __future__ import annotations
 
 import json
@@ -25,7 +26,9 @@ _RECORDED_PATTERNS = ("did not create a boundary node", "boundary nodes instead 
 def yade_executable() -> str:
     exe = shutil.which("yade")
     if exe is None:
-        raise SimulationError("the Yade DEM engine is not on PATH: install it (apt-get install yade) to run yade_triaxial", phase="setup")
+        raise SimulationError(
+            "the Yade DEM engine is not on PATH: install it (apt-get install yade) to run yade_triaxial", phase="setup"
+        )
     return exe
 
 
@@ -46,13 +49,21 @@ def check_log(log: str, allowed_warnings: tuple[str, ...] = ()) -> list[str]:
                 fatal.append(line.strip())
     if fatal:
         shown = "\n  ".join(fatal[:5]) + (f"\n  ... and {len(fatal) - 5} more" if len(fatal) > 5 else "")
-        raise SimulationError(f"Yade logged {len(fatal)} ERROR or unexpected WARNING line(s) (pass allowed_warnings to accept a benign one):\n  {shown}",
-                              phase="setup")
+        raise SimulationError(
+            f"Yade logged {len(fatal)} ERROR or unexpected WARNING line(s) (pass allowed_warnings to accept a benign one):\n  {shown}",
+            phase="setup",
+        )
     return warnings
 
 
-def run_yade_scene(workdir: Path, timeout_s: float, allowed_warnings: tuple[str, ...] = (), niceness: int = 0,
-                   script: str = "triaxial_scene.py", threads: int = 1) -> tuple[dict, dict[str, np.ndarray], str]:
+def run_yade_scene(
+    workdir: Path,
+    timeout_s: float,
+    allowed_warnings: tuple[str, ...] = (),
+    niceness: int = 0,
+    script: str = "triaxial_scene.py",
+    threads: int = 1,
+) -> tuple[dict, dict[str, np.ndarray], str]:
     """Run ``yade -jTHREADS -n -x SCRIPT WORKDIR`` and return (result.json, series.npz arrays, log).
 
     Raises SimulationError naming the phase and step the script reported, for a non-zero exit,
@@ -68,20 +79,27 @@ def run_yade_scene(workdir: Path, timeout_s: float, allowed_warnings: tuple[str,
     except subprocess.TimeoutExpired as exc:
         log = (exc.stdout or "") + (exc.stderr or "") if isinstance(exc.stdout, str) else ""
         (workdir / "yade.log").write_text(log)
-        raise SimulationError(f"Yade ran past the {timeout_s:.0f} s timeout in {workdir}; raise timeout_s or make the scene smaller",
-                              phase="timeout") from None
+        raise SimulationError(
+            f"Yade ran past the {timeout_s:.0f} s timeout in {workdir}; raise timeout_s or make the scene smaller",
+            phase="timeout",
+        ) from None
     log = proc.stdout + proc.stderr
     (workdir / "yade.log").write_text(log)
     result_file = workdir / "result.json"
     result = json.loads(result_file.read_text()) if result_file.exists() else None
     if result is not None and result.get("status") == "failed":
-        raise SimulationError(f"Yade {result['phase']} phase failed at step {result['step']}: {result['reason']} "
-                              f"(state saved in {result.get('state_file') or 'nothing'}; log {workdir / 'yade.log'})",
-                              phase=result["phase"], step=int(result["step"]), state_file=result.get("state_file") or None)
+        raise SimulationError(
+            f"Yade {result['phase']} phase failed at step {result['step']}: {result['reason']} "
+            f"(state saved in {result.get('state_file') or 'nothing'}; log {workdir / 'yade.log'})",
+            phase=result["phase"],
+            step=int(result["step"]),
+            state_file=result.get("state_file") or None,
+        )
     if proc.returncode != 0 or result is None:
         tail = "\n".join(_ANSI.sub("", log).splitlines()[-15:])
-        raise SimulationError(f"Yade exited with code {proc.returncode} without a result in {workdir}; last log lines:\n{tail}",
-                              phase="yade")
+        raise SimulationError(
+            f"Yade exited with code {proc.returncode} without a result in {workdir}; last log lines:\n{tail}", phase="yade"
+        )
     check_log(log, allowed_warnings)
     with np.load(workdir / "series.npz") as z:
         series = {k: np.asarray(z[k]) for k in z.files}
@@ -93,7 +111,12 @@ def yade_levelset_properties(ls, workdir: Path, surface_nodes: int = 200, timeou
     ``ls`` (a shapeclone LevelSet expressed in the grain's principal frame)."""
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
-    np.savez(workdir / "levelset.npz", values=np.asarray(ls.values, float), origin=np.asarray(ls.origin, float),
-             spacing=float(ls.spacing), surface_nodes=int(surface_nodes))
+    np.savez(
+        workdir / "levelset.npz",
+        values=np.asarray(ls.values, float),
+        origin=np.asarray(ls.origin, float),
+        spacing=float(ls.spacing),
+        surface_nodes=int(surface_nodes),
+    )
     result, _series, _log = run_yade_scene(workdir, timeout_s, script="levelset_props.py")
     return result

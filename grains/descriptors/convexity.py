@@ -1,4 +1,5 @@
 """Convexity: volume over convex-hull volume."""
+
 from __future__ import annotations
 
 from typing import Any

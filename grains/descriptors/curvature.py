@@ -14,9 +14,11 @@ squares over its edges (tangent-plane angle theta). The eigenvalues of [[A, B], 
 principal curvatures. Positive = convex (outward normals). Tested against analytic spheres,
 cylinders and ellipsoids (tests/test_descriptors.py).
 """
+
 from __future__ import annotations
 
 import numpy as np
+
 from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 
 sp = module("scipy.sparse")
@@ -114,8 +116,9 @@ def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.bincount(faces.ravel(), np.repeat(area / 3.0, 3), minlength=len(vertices))
 
 
-def levelset_principal_curvatures_reference(values: np.ndarray, origin: np.ndarray, spacing: float, points: np.ndarray,
-                                            sigma: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def levelset_principal_curvatures_reference(
+    values: np.ndarray, origin: np.ndarray, spacing: float, points: np.ndarray, sigma: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
     """The library version of :func:`levelset_principal_curvatures`: derivative fields on the
     whole grid (numpy.gradient twice), scipy map_coordinates to the points, numpy eigh. Kept as
     the reference the fast kernel is tested against (11-16 ms per 45³ grain vs ~3 ms)."""
@@ -145,8 +148,9 @@ def levelset_principal_curvatures_reference(values: np.ndarray, origin: np.ndarr
     return kk.max(axis=1), kk.min(axis=1)
 
 
-def levelset_principal_curvatures(values: np.ndarray, origin: np.ndarray, spacing: float, points: np.ndarray,
-                                  sigma: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def levelset_principal_curvatures(
+    values: np.ndarray, origin: np.ndarray, spacing: float, points: np.ndarray, sigma: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
     """(k1, k2) at ``points`` from a signed-distance grid (phi < 0 inside): the eigenvalues of the
     shape operator P H P / |grad phi| (P = I - n n^T, H the Hessian of phi), with gradient and
     Hessian by central differences of the field Gaussian-smoothed by ``sigma`` voxels (scipy),

@@ -1,4 +1,5 @@
 """Grain diameters (equivalent and sieve) and the population's gradation figures."""
+
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
@@ -43,9 +44,12 @@ class Diameters(Descriptor):
 
     def compute(self, shape: Shape) -> dict[str, Any]:
         _a, b, c = principal_lengths(shape)
-        return {"equivalent_diameter": float(equivalent_diameter(shape.volume)), "sieve_diameter": float(sieve_diameter_from(b, c))}
+        return {
+            "equivalent_diameter": float(equivalent_diameter(shape.volume)),
+            "sieve_diameter": float(sieve_diameter_from(b, c)),
+        }
 
-    def summarize(self, dna: "DNA") -> dict[str, float]:
+    def summarize(self, dna: DNA) -> dict[str, float]:
         from grains.report.gradation import gradation
 
         out: dict[str, float] = {}

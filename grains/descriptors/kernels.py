@@ -18,6 +18,7 @@ One pass over the points in compiled code does the same arithmetic in a few hund
   to a trial point (those within d(centre) + 2·|trial offset| of the centre); the reference is the
   same climb on scipy's cKDTree.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -191,7 +192,6 @@ def pattern_search_inscribed(samples, centre, step, min_step, max_rounds, offset
         else:
             step *= 0.5
     return np.sqrt(radius2), c
-
 
 
 @njit(cache=True)

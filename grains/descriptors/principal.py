@@ -2,6 +2,7 @@
 
 Plain functions first (other engineers call them), the registered Descriptor classes after.
 """
+
 from __future__ import annotations
 
 from typing import Any

@@ -1,12 +1,13 @@
 """Radii of a shape on the embryo's spherical mesh (in the principal frame)."""
+
 from __future__ import annotations
 
 from typing import Any
 
 import numpy as np
-from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from pydantic import Field
 
+from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from shapeclone.errors import ShapeError
 from shapeclone.interfaces import Descriptor, Params
 from shapeclone.shape import Shape
@@ -91,5 +92,8 @@ class NodeRadii(Descriptor):
     def compute(self, shape: Shape) -> dict[str, Any]:
         sm = sphere_mesh(self.params.azimuthal_zones, self.params.polar_zones)
         r = node_radii(shape, sm)
-        return {"node_radii": r, "affine_node_radii": affine_node_radii(shape, sm),
-                "radii_volume_error": radii_volume_error(shape, r, sm)}
+        return {
+            "node_radii": r,
+            "affine_node_radii": affine_node_radii(shape, sm),
+            "radii_volume_error": radii_volume_error(shape, r, sm),
+        }

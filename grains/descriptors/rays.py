@@ -1,5 +1,6 @@
 """Ray casting against a shape's surface: the core's compiled float64 ray/triangle test
 (``shapeclone.geometry.distance.ray_hits``), tested against trimesh's ray queries."""
+
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
@@ -10,21 +11,26 @@ if TYPE_CHECKING:
     import trimesh
 
 
-def _hits(mesh: "trimesh.Trimesh", origins: np.ndarray, directions: np.ndarray, first: bool) -> np.ndarray:
+def _hits(mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.ndarray, first: bool) -> np.ndarray:
     from shapeclone.geometry.distance import ray_hits  # numba, imported on first use
 
     directions = np.ascontiguousarray(directions, dtype=float)
     origins = np.ascontiguousarray(np.broadcast_to(np.asarray(origins, float), directions.shape))
-    return ray_hits(np.ascontiguousarray(mesh.vertices, dtype=float), np.ascontiguousarray(mesh.faces, dtype=np.int64),
-                    origins, directions, first)
+    return ray_hits(
+        np.ascontiguousarray(mesh.vertices, dtype=float),
+        np.ascontiguousarray(mesh.faces, dtype=np.int64),
+        origins,
+        directions,
+        first,
+    )
 
 
-def count_crossings(mesh: "trimesh.Trimesh", origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+def count_crossings(mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
     """Number of surface crossings of each half-line origin + t*direction, t > 0."""
     return _hits(mesh, origins, directions, False).astype(np.int64)
 
 
-def first_hit_distance(mesh: "trimesh.Trimesh", origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+def first_hit_distance(mesh: trimesh.Trimesh, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
     """Distance t to the first surface hit of each ray (unit directions); inf where it misses."""
     return _hits(mesh, origins, directions, True)
 

@@ -40,15 +40,16 @@ Resolution: the curvature of a corner of radius r is resolved when r spans >= ~3
 voxels); sharper corners are measured at about the mesh/voxel scale, so roundness of sharp grains
 is biased upwards at coarse resolution (see docs/descriptors.md).
 """
+
 from __future__ import annotations
 
 from functools import lru_cache
 from typing import Any
 
 import numpy as np
-from shapeclone._lazy import attribute  # imported on first use: `shapeclone plugins` starts at once
 from pydantic import Field
 
+from shapeclone._lazy import attribute  # imported on first use: `shapeclone plugins` starts at once
 from shapeclone.errors import ShapeError
 from shapeclone.geometry.levelset import LevelSet
 from shapeclone.interfaces import Descriptor, Params
@@ -59,8 +60,9 @@ from .curvature import levelset_principal_curvatures, principal_curvatures, vert
 cKDTree = attribute("scipy.spatial", "cKDTree")
 
 
-def mesh_inscribed_radius(vertices: np.ndarray, faces: np.ndarray, vertex_normals: np.ndarray,
-                          grid: int = 9, refinements: int = 2) -> tuple[float, np.ndarray]:
+def mesh_inscribed_radius(
+    vertices: np.ndarray, faces: np.ndarray, vertex_normals: np.ndarray, grid: int = 9, refinements: int = 2
+) -> tuple[float, np.ndarray]:
     """(R, centre) of the largest sphere inside a closed mesh, by grid search on the distance to
     surface samples (vertices and face centroids) then ``refinements`` zoomed grids."""
     V = np.asarray(vertices, float)
@@ -72,7 +74,7 @@ def mesh_inscribed_radius(vertices: np.ndarray, faces: np.ndarray, vertex_normal
     best_r, best_c = -np.inf, 0.5 * (lo + hi)
     half = 0.5 * (hi - lo)
     centre = 0.5 * (lo + hi)
-    for level in range(refinements + 1):
+    for _level in range(refinements + 1):
         axes = [np.linspace(centre[d] - half[d], centre[d] + half[d], grid) for d in range(3)]
         P = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
         dist, nearest = tree.query(P)
@@ -90,9 +92,15 @@ def mesh_inscribed_radius(vertices: np.ndarray, faces: np.ndarray, vertex_normal
     return best_r, np.asarray(best_c)
 
 
-def levelset_mesh_inscribed_radius(ls: LevelSet, vertices: np.ndarray, faces: np.ndarray, candidates: int = 16,
-                                   tolerance: float = 0.02, max_rounds: int = 60,
-                                   vertices_only: bool = True) -> tuple[float, np.ndarray]:
+def levelset_mesh_inscribed_radius(
+    ls: LevelSet,
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    candidates: int = 16,
+    tolerance: float = 0.02,
+    max_rounds: int = 60,
+    vertices_only: bool = True,
+) -> tuple[float, np.ndarray]:
     """(R, centre) of the largest sphere inside a shape that has both a level set and its mesh.
 
     The level set says where to look, the mesh says how far. The ``candidates`` deepest grid
@@ -116,13 +124,15 @@ def levelset_mesh_inscribed_radius(ls: LevelSet, vertices: np.ndarray, faces: np
     samples, nodes = _inscribed_start(ls, vertices, faces, candidates, vertices_only)
     d = nearest_distances(samples, nodes)
     best = int(np.argmax(d))
-    radius, centre = pattern_search_inscribed(samples, nodes[best].copy(), 0.5 * ls.spacing, tolerance * ls.spacing,
-                                              max_rounds, NEIGHBOURS_26)
+    radius, centre = pattern_search_inscribed(
+        samples, nodes[best].copy(), 0.5 * ls.spacing, tolerance * ls.spacing, max_rounds, NEIGHBOURS_26
+    )
     return float(radius), np.asarray(centre)
 
 
-def _inscribed_start(ls: LevelSet, vertices: np.ndarray, faces: np.ndarray, candidates: int,
-                     vertices_only: bool) -> tuple[np.ndarray, np.ndarray]:
+def _inscribed_start(
+    ls: LevelSet, vertices: np.ndarray, faces: np.ndarray, candidates: int, vertices_only: bool
+) -> tuple[np.ndarray, np.ndarray]:
     """(surface samples, the ``candidates`` deepest grid nodes) for the inscribed-sphere climb."""
     V = np.ascontiguousarray(vertices, dtype=float)
     samples = V if vertices_only else np.vstack([V, V[np.asarray(faces)].mean(axis=1)])
@@ -140,9 +150,15 @@ def _inscribed_start(ls: LevelSet, vertices: np.ndarray, faces: np.ndarray, cand
     return samples, np.ascontiguousarray(nodes, dtype=float)
 
 
-def levelset_mesh_inscribed_radius_reference(ls: LevelSet, vertices: np.ndarray, faces: np.ndarray, candidates: int = 16,
-                                             tolerance: float = 0.02, max_rounds: int = 60,
-                                             vertices_only: bool = True) -> tuple[float, np.ndarray]:
+def levelset_mesh_inscribed_radius_reference(
+    ls: LevelSet,
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    candidates: int = 16,
+    tolerance: float = 0.02,
+    max_rounds: int = 60,
+    vertices_only: bool = True,
+) -> tuple[float, np.ndarray]:
     """:func:`levelset_mesh_inscribed_radius` with every nearest-sample distance from scipy's
     cKDTree: the library version the compiled climb is tested against."""
     samples, nodes = _inscribed_start(ls, vertices, faces, candidates, vertices_only)
@@ -164,11 +180,19 @@ def levelset_mesh_inscribed_radius_reference(ls: LevelSet, vertices: np.ndarray,
     return radius, np.asarray(centre)
 
 
-_NEIGHBOURS_26 = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)], float)
+_NEIGHBOURS_26 = np.array(
+    [(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)], float
+)
 
 
-def inscribed_radius(shape: Shape, grid: int = 9, refinements: int = 2, subdivisions: int = 1,
-                     sample_spacing: float = 1.5, surface: tuple[np.ndarray, np.ndarray] | None = None) -> float:
+def inscribed_radius(
+    shape: Shape,
+    grid: int = 9,
+    refinements: int = 2,
+    subdivisions: int = 1,
+    sample_spacing: float = 1.5,
+    surface: tuple[np.ndarray, np.ndarray] | None = None,
+) -> float:
     """Radius of the maximum inscribed sphere: from the level set's deepest nodes refined on the
     mesh (as :func:`sampled_surface` samples it) when the shape has a level set
     (:func:`levelset_mesh_inscribed_radius`), else by a grid search on the mesh
@@ -183,8 +207,9 @@ def inscribed_radius(shape: Shape, grid: int = 9, refinements: int = 2, subdivis
     return mesh_inscribed_radius(m.vertices, m.faces, m.vertex_normals, grid, refinements)[0]
 
 
-def surface_curvatures(shape: Shape, smoothing_rings: int = 1, sigma: float = 1.0,
-                       points: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def surface_curvatures(
+    shape: Shape, smoothing_rings: int = 1, sigma: float = 1.0, points: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """(k1, k2): from the level set's Hessian at ``points`` (default the mesh vertices) when the
     shape has a level set (robust on marching-cubes meshes), else at the mesh vertices from the
     mesh (Euler-formula fit)."""
@@ -245,8 +270,15 @@ def sampled_surface(shape: Shape, subdivisions: int, sample_spacing: float = 1.5
     return np.asarray(V, float), np.asarray(F)
 
 
-def wadell_roundness_details(shape: Shape, smoothing_rings: int = 1, grid: int = 9, refinements: int = 2,
-                             sigma: float = 1.0, subdivisions: int = 1, sample_spacing: float = 1.5) -> dict[str, float]:
+def wadell_roundness_details(
+    shape: Shape,
+    smoothing_rings: int = 1,
+    grid: int = 9,
+    refinements: int = 2,
+    sigma: float = 1.0,
+    subdivisions: int = 1,
+    sample_spacing: float = 1.5,
+) -> dict[str, float]:
     """roundness, inscribed_radius, corner_fraction (area fraction of the surface that is corner)."""
     # the inscribed sphere and the curvatures on one sampled surface (the mesh itself without a level set)
     V, F = sampled_surface(shape, subdivisions, sample_spacing) if shape.has_levelset else (shape.mesh.vertices, shape.mesh.faces)
@@ -262,8 +294,15 @@ def wadell_roundness_details(shape: Shape, smoothing_rings: int = 1, grid: int =
     return {"roundness": roundness, "inscribed_radius": R, "corner_fraction": float(w.sum() / area.sum())}
 
 
-def wadell_roundness(shape: Shape, smoothing_rings: int = 1, grid: int = 9, refinements: int = 2, sigma: float = 1.0,
-                     subdivisions: int = 1, sample_spacing: float = 1.5) -> float:
+def wadell_roundness(
+    shape: Shape,
+    smoothing_rings: int = 1,
+    grid: int = 9,
+    refinements: int = 2,
+    sigma: float = 1.0,
+    subdivisions: int = 1,
+    sample_spacing: float = 1.5,
+) -> float:
     """3-D Wadell roundness of any Shape (mesh or level set) in (0, 1]; see the module docstring."""
     return wadell_roundness_details(shape, smoothing_rings, grid, refinements, sigma, subdivisions, sample_spacing)["roundness"]
 
@@ -283,14 +322,20 @@ class WadellRoundness(Descriptor):
     summary_columns = ("roundness",)
 
     class Params(Params):
-        smoothing_rings: int = Field(1, ge=0, le=5, description="rings of area-weighted curvature averaging (damps marching-cubes staircase noise)")
+        smoothing_rings: int = Field(
+            1, ge=0, le=5, description="rings of area-weighted curvature averaging (damps marching-cubes staircase noise)"
+        )
         grid: int = Field(9, ge=3, le=41, description="candidate centres per axis for the mesh inscribed-sphere search")
         refinements: int = Field(2, ge=0, le=6, description="zoomed grid refinements of the inscribed-sphere centre")
-        sigma: float = Field(1.0, ge=0.0, le=4.0, description="Gaussian smoothing of the level set before its Hessian [voxels] (level-set shapes)")
-        subdivisions: int = Field(1, ge=0, le=3, description="midpoint subdivisions of a coarse mesh before sampling "
-            "(docs/descriptors.md)")
-        sample_spacing: float = Field(1.5, gt=0.0, le=100.0, description="subdivide while the mesh's median edge exceeds this "
-            "many grid spacings")
+        sigma: float = Field(
+            1.0, ge=0.0, le=4.0, description="Gaussian smoothing of the level set before its Hessian [voxels] (level-set shapes)"
+        )
+        subdivisions: int = Field(
+            1, ge=0, le=3, description="midpoint subdivisions of a coarse mesh before sampling (docs/descriptors.md)"
+        )
+        sample_spacing: float = Field(
+            1.5, gt=0.0, le=100.0, description="subdivide while the mesh's median edge exceeds this many grid spacings"
+        )
 
     def compute(self, shape: Shape) -> dict[str, Any]:
         p = self.params

@@ -13,15 +13,16 @@ per 45³ grain; equal results in tests/test_descriptors.py, timings in
 benchmarks/descriptor_speed.py). When the centroid is outside the solid (winding number 0) no
 ray leaves exactly once and the fraction is 0.
 """
+
 from __future__ import annotations
 
 from functools import lru_cache
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from pydantic import Field
 
+from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from shapeclone.interfaces import Descriptor, Params
 from shapeclone.shape import Shape
 
@@ -50,16 +51,25 @@ def crossings_along(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray,
     helper = np.array([1.0, 0.0, 0.0]) if abs(d[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     e1 = np.cross(d, helper)
     e1 /= np.linalg.norm(e1)
-    return int(kernel(np.ascontiguousarray(vertices, dtype=float), np.ascontiguousarray(faces, dtype=np.int64),
-                      np.asarray(origin, float), e1, np.cross(d, e1), d))
+    return int(
+        kernel(
+            np.ascontiguousarray(vertices, dtype=float),
+            np.ascontiguousarray(faces, dtype=np.int64),
+            np.asarray(origin, float),
+            e1,
+            np.cross(d, e1),
+            d,
+        )
+    )
 
 
 def inward_facing(vertices: np.ndarray, faces: np.ndarray, point: np.ndarray) -> np.ndarray:
     """Mask of the triangles whose outward normal points towards ``point`` (n · (x - point) < 0)."""
     from .kernels import inward_facing as kernel
 
-    return kernel(np.ascontiguousarray(vertices, dtype=float), np.ascontiguousarray(faces, dtype=np.int64),
-                  np.asarray(point, float))
+    return kernel(
+        np.ascontiguousarray(vertices, dtype=float), np.ascontiguousarray(faces, dtype=np.int64), np.asarray(point, float)
+    )
 
 
 @lru_cache(maxsize=8)
@@ -105,12 +115,14 @@ class StarShapedness(Descriptor):
     def compute(self, shape: Shape) -> dict[str, Any]:
         return {"star_shapedness": star_shapedness(shape, self.params.n_directions)}
 
-    def summarize(self, dna: "DNA") -> dict[str, float]:
+    def summarize(self, dna: DNA) -> dict[str, float]:
         return {"not_star_shaped": int(np.sum(dna["star_shapedness"] < 1.0))} if "star_shapedness" in dna else {}
 
-    def notes(self, dna: "DNA") -> list[str]:
+    def notes(self, dna: DNA) -> list[str]:
         n = self.summarize(dna).get("not_star_shaped", 0)
         if not n:
             return []
-        return [f"{n} of {len(dna)} shapes are not star-shaped from their centroid (some rays leave the surface more "
-                "than once); their node radii take the outermost crossing"]
+        return [
+            f"{n} of {len(dna)} shapes are not star-shaped from their centroid (some rays leave the surface more "
+            "than once); their node radii take the outermost crossing"
+        ]

@@ -1,4 +1,5 @@
 """Volume, surface area, their ratio and the true (Wadell) sphericity."""
+
 from __future__ import annotations
 
 from typing import Any

@@ -1,4 +1,5 @@
 """Radius fields on the embryo's spherical mesh, as plain functions on arrays."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -74,7 +75,7 @@ def loop_subdivision_operator(n_vertices: int, faces: np.ndarray, iterations: in
         fv, fine_faces = subdivide_loop(basis, np.asarray(faces), iterations=iterations)
         for k in range(3):
             if s0 + k < n_vertices:
-                cols.append(sp.csc_matrix(fv[:, k:k + 1]))
+                cols.append(sp.csc_matrix(fv[:, k : k + 1]))
     S = sp.hstack(cols).tocsr()
     S.data[np.abs(S.data) < 1e-14] = 0.0
     S.eliminate_zeros()
@@ -87,8 +88,9 @@ def star_volume_area(radii: np.ndarray, directions: np.ndarray, faces: np.ndarra
     return batch_volume_area(np.asarray(radii)[..., None] * directions, faces)
 
 
-def kernel_weights(features: np.ndarray, target: np.ndarray, bandwidth: float, min_effective: float = 0.0,
-                   scales: np.ndarray | None = None) -> np.ndarray:
+def kernel_weights(
+    features: np.ndarray, target: np.ndarray, bandwidth: float, min_effective: float = 0.0, scales: np.ndarray | None = None
+) -> np.ndarray:
     """Normalised Gaussian kernel weights (n,) of the rows of ``features`` (n, m) around ``target``
     (m,), each feature in units of its standard deviation across the rows times ``bandwidth``
     (a constant feature is ignored). Far from every row the weights still sum to 1 (the nearest
@@ -210,8 +212,9 @@ def band_energies(fields: np.ndarray, U: np.ndarray, band: np.ndarray) -> np.nda
     return np.stack([np.sum(coeff[:, band == b] ** 2, axis=1) for b in range(int(band.max()) + 1)], axis=1)
 
 
-def banded_weighted_gaussian_radii(rho: np.ndarray, weights: np.ndarray, U: np.ndarray, band: np.ndarray, prior_parents: float,
-                                   rng: np.random.Generator, k: int) -> np.ndarray:
+def banded_weighted_gaussian_radii(
+    rho: np.ndarray, weights: np.ndarray, U: np.ndarray, band: np.ndarray, prior_parents: float, rng: np.random.Generator, k: int
+) -> np.ndarray:
     """A conditioned draw that keeps the parents' full-rank field statistics: the field is
     mean + shift + fluctuation, where
     - the fluctuation is gaussian_radii's full-rank draw about the parents' mean (all n parents:

@@ -1,31 +1,42 @@
 """The GSC embryo: a radius field on the spherical mesh, scaled to the sampled principal lengths."""
+
 from __future__ import annotations
 
+from collections.abc import Mapping
 from functools import cached_property, lru_cache
-from typing import Literal, Mapping
+from typing import Literal
 
 import numpy as np
-from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from pydantic import Field
 
+from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from shapeclone.errors import InputError, ShapeError
+from shapeclone.geometry.inertia import batch_volume_area
 from shapeclone.geometry.levelset import LevelSet
 from shapeclone.interfaces import Embryo, Params
-from shapeclone.geometry.inertia import batch_volume_area
 from shapeclone.shape import Shape, frozen_value
 
 from ..geometry.ellipsoid import shape_fractions  # noqa: F401 - re-exported
 from ..geometry.sphere_mesh import sphere_mesh
-from .radii import (band_energies, banded_weighted_gaussian_radii, cross_validated_bandwidth, ellipsoid_radius,
-                    gaussian_radii, kernel_weights, loop_subdivision_operator, node_correlations,
-                    normalised_radii, spectral_bands, thesis_radii, weighted_gaussian_radii)
+from .radii import (
+    band_energies,
+    banded_weighted_gaussian_radii,
+    cross_validated_bandwidth,
+    ellipsoid_radius,
+    gaussian_radii,
+    kernel_weights,
+    loop_subdivision_operator,
+    node_correlations,
+    normalised_radii,
+    spectral_bands,
+    thesis_radii,
+    weighted_gaussian_radii,
+)
+from .star_sdf import fast_levelset
 
 trimesh = module("trimesh")
 
 CONDITIONING_COLUMNS = ("volume_surface_ratio", "equivalent_diameter", "roundness", "convexity")
-
-
-from .star_sdf import fast_levelset
 
 
 class CloneShape(Shape):
@@ -43,13 +54,18 @@ class CloneShape(Shape):
     def levelset(self) -> LevelSet:
         return fast_levelset(self.mesh.vertices, self.mesh.faces, self.levelset_resolution, self.levelset_padding)
 
-    def with_vertices(self, vertices: np.ndarray, meta: dict | None = None) -> "CloneShape":
+    def with_vertices(self, vertices: np.ndarray, meta: dict | None = None) -> CloneShape:
         """Same topology, new vertex positions (no re-validation: callers keep the star shape)."""
         mesh = trimesh.Trimesh(np.asarray(vertices, float), self.mesh.faces, process=False)
-        return CloneShape(mesh=mesh, meta=dict(self.meta if meta is None else meta), levelset_resolution=self.levelset_resolution,
-                          levelset_padding=self.levelset_padding, validate=False)
+        return CloneShape(
+            mesh=mesh,
+            meta=dict(self.meta if meta is None else meta),
+            levelset_resolution=self.levelset_resolution,
+            levelset_padding=self.levelset_padding,
+            validate=False,
+        )
 
-    def with_alternatives(self, alternatives: np.ndarray | None) -> "CloneShape":
+    def with_alternatives(self, alternatives: np.ndarray | None) -> CloneShape:
         """This clone with other sibling surfaces (None: none), sharing everything else."""
         return self._derive(alternatives=None if alternatives is None else frozen_value(np.asarray(alternatives, float)))
 
@@ -58,8 +74,9 @@ def target_lengths(targets: Mapping[str, float], intermediate_fraction: float) -
     """(a, b, c) from the targets: a, b, c when given; else a = c / aspect_ratio and
     b = elongation * a, or c / flatness, or c + f (a - c) with f the parents' median fraction."""
     if "c" not in targets:
-        raise InputError(f"embryo targets need 'c' (the shortest principal length); got {', '.join(targets)}: add 'c' to the "
-                         f"sampler's columns")
+        raise InputError(
+            f"embryo targets need 'c' (the shortest principal length); got {', '.join(targets)}: add 'c' to the sampler's columns"
+        )
     c = float(targets["c"])
     if "a" in targets:
         a = float(targets["a"])
@@ -88,8 +105,9 @@ def is_star_shaped(vertices: np.ndarray, faces: np.ndarray, centre: np.ndarray) 
     return bool(np.all(np.einsum("ij,ij->i", np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), t[:, 0]) > 0))
 
 
-def target_match_cost(volumes: np.ndarray, areas: np.ndarray, targets: Mapping[str, float],
-                      volume_surface_aim: float | None = None) -> np.ndarray | None:
+def target_match_cost(
+    volumes: np.ndarray, areas: np.ndarray, targets: Mapping[str, float], volume_surface_aim: float | None = None
+) -> np.ndarray | None:
     """Sum of squared log ratios of each surface's V/A (to ``volume_surface_aim``, default the
     target) and equivalent diameter (6V/pi)^(1/3) to the targets present; None when neither is a
     target. The one ranking of candidate surfaces, shared by the embryo's selection and the
@@ -162,67 +180,106 @@ class SphericalMeshEmbryo(Embryo):
         azimuthal_zones: int = Field(28, ge=4, le=512, description="nodes per ring (thesis 2.0: 28)")
         polar_zones: int = Field(18, ge=1, le=512, description="rings between the poles (thesis 2.0: 18)")
         radii_mode: Literal["thesis", "gaussian"] = Field("gaussian", description="how the normalised radius field is drawn")
-        radius_frame: Literal["affine", "radial"] = Field("affine", description="size-free field: 'affine' (parent mapped onto "
-            "the unit sphere) or 'radial' (the thesis)")
+        radius_frame: Literal["affine", "radial"] = Field(
+            "affine", description="size-free field: 'affine' (parent mapped onto the unit sphere) or 'radial' (the thesis)"
+        )
         match_lengths: bool = Field(True, description="stretch along the principal axes so a, b, c hit the targets")
         length_iterations: int = Field(2, ge=1, le=10, description="fixed-point passes of the length matching")
         subdivisions: int = Field(0, ge=0, le=3, description="Loop subdivisions of the node mesh (0: the thesis's faceted mesh)")
-        candidates: int = Field(64, ge=1, le=4096, description="radius fields drawn per grow; the one nearest the V/A and "
-            "volume targets is kept (1: the thesis)")
-        volume_surface_bias: float = Field(0.0, ge=-0.5, le=0.5, description="relative V/A the polisher is expected to add; "
-            "candidates aim at target / (1 + bias)")
-        condition_on: list[Literal["volume_surface_ratio", "equivalent_diameter", "roundness", "convexity", "elongation",
-                                   "flatness"]] = Field(
-            ["volume_surface_ratio", "equivalent_diameter", "roundness", "elongation", "flatness"], description="targets the "
-            "radius field is conditioned on ([]: every parent alike; docs/cloning.md#embryo)")
-        condition_roundness: Literal["measured", "on_mesh"] = Field("measured", description="parents' roundness the kernel "
-            "compares with the target: their DNA's, or their field's on this mesh")
-        condition_bandwidth: float = Field(0.5, gt=0.0, le=100.0, description="width of the conditioning kernel, in standard "
-            "deviations across the parents")
-        length_ratio_bandwidth: float | None = Field(None, gt=0.0, le=100.0, description="kernel width for elongation and "
-            "flatness, in standard deviations (None: condition_bandwidth)")
-        condition_draw: Literal["kernel", "banded"] = Field("kernel", description="conditioned draw: 'kernel' (weighted "
-            "parents' deviations) or 'banded' (docs/cloning.md#embryo)")
+        candidates: int = Field(
+            64,
+            ge=1,
+            le=4096,
+            description="radius fields drawn per grow; the one nearest the V/A and volume targets is kept (1: the thesis)",
+        )
+        volume_surface_bias: float = Field(
+            0.0,
+            ge=-0.5,
+            le=0.5,
+            description="relative V/A the polisher is expected to add; candidates aim at target / (1 + bias)",
+        )
+        condition_on: list[
+            Literal["volume_surface_ratio", "equivalent_diameter", "roundness", "convexity", "elongation", "flatness"]
+        ] = Field(
+            ["volume_surface_ratio", "equivalent_diameter", "roundness", "elongation", "flatness"],
+            description="targets the radius field is conditioned on ([]: every parent alike; docs/cloning.md#embryo)",
+        )
+        condition_roundness: Literal["measured", "on_mesh"] = Field(
+            "measured",
+            description="parents' roundness the kernel compares with the target: their DNA's, or their field's on this mesh",
+        )
+        condition_bandwidth: float = Field(
+            0.5, gt=0.0, le=100.0, description="width of the conditioning kernel, in standard deviations across the parents"
+        )
+        length_ratio_bandwidth: float | None = Field(
+            None,
+            gt=0.0,
+            le=100.0,
+            description="kernel width for elongation and flatness, in standard deviations (None: condition_bandwidth)",
+        )
+        condition_draw: Literal["kernel", "banded"] = Field(
+            "kernel", description="conditioned draw: 'kernel' (weighted parents' deviations) or 'banded' (docs/cloning.md#embryo)"
+        )
         spectral_band_count: int = Field(8, ge=1, le=64, description="bands of mesh-Laplacian eigenvectors in the 'banded' draw")
-        condition_prior_parents: float = Field(10.0, ge=0.0, le=1e6, description="pseudo-parents shrinking the 'banded' draw's "
-            "kernel statistics towards the population's")
-        condition_bandwidth_select: Literal["fixed", "cross_validated"] = Field("fixed", description="'fixed': "
-            "condition_bandwidth; 'cross_validated': chosen per column set by leave-one-out")
-        condition_min_parents: float = Field(0.0, ge=0.0, le=1e6, description="widen the kernel per target until this many "
-            "parents carry its weight (0: fixed bandwidth)")
-        min_radius_fraction: float = Field(0.05, gt=0.0, lt=1.0, description="floor of a normalised radius (keeps the mesh star-shaped)")
+        condition_prior_parents: float = Field(
+            10.0,
+            ge=0.0,
+            le=1e6,
+            description="pseudo-parents shrinking the 'banded' draw's kernel statistics towards the population's",
+        )
+        condition_bandwidth_select: Literal["fixed", "cross_validated"] = Field(
+            "fixed", description="'fixed': condition_bandwidth; 'cross_validated': chosen per column set by leave-one-out"
+        )
+        condition_min_parents: float = Field(
+            0.0,
+            ge=0.0,
+            le=1e6,
+            description="widen the kernel per target until this many parents carry its weight (0: fixed bandwidth)",
+        )
+        min_radius_fraction: float = Field(
+            0.05, gt=0.0, lt=1.0, description="floor of a normalised radius (keeps the mesh star-shaped)"
+        )
 
-    def fit(self, parents) -> "SphericalMeshEmbryo":
+    def fit(self, parents) -> SphericalMeshEmbryo:
         dna = parents.dna
         who = self.name or "spherical_mesh"
         vector = "affine_node_radii" if self.params.radius_frame == "affine" else "node_radii"
         if dna is None or vector not in dna.vectors:
-            fix = " (it writes both node_radii and affine_node_radii), or set radius_frame: radial to use node_radii" \
-                if vector == "affine_node_radii" else ""
-            raise InputError(f"{who}: the parents' DNA has no {vector!r} vector; measure the parents with the node_radii "
-                             f"descriptor{fix}")
+            fix = (
+                " (it writes both node_radii and affine_node_radii), or set radius_frame: radial to use node_radii"
+                if vector == "affine_node_radii"
+                else ""
+            )
+            raise InputError(
+                f"{who}: the parents' DNA has no {vector!r} vector; measure the parents with the node_radii descriptor{fix}"
+            )
         for col in ("a", "b", "c"):
             if col not in dna.columns:
                 raise InputError(f"{who}: the parents' DNA has no column {col!r}; add the principal_lengths descriptor")
         self.mesh_ = sphere_mesh(self.params.azimuthal_zones, self.params.polar_zones)
         R = np.asarray(dna.vectors[vector], float)
         if R.ndim != 2 or R.shape[1] != self.mesh_.n_nodes:
-            raise InputError(f"{who}: {vector} has {R.shape[-1]} nodes per parent but the {self.params.azimuthal_zones} x "
-                             f"({self.params.polar_zones} + 2) mesh has {self.mesh_.n_nodes}; measure node_radii on the same mesh "
-                             f"or set azimuthal_zones/polar_zones to match")
+            raise InputError(
+                f"{who}: {vector} has {R.shape[-1]} nodes per parent but the {self.params.azimuthal_zones} x "
+                f"({self.params.polar_zones} + 2) mesh has {self.mesh_.n_nodes}; measure node_radii on the same mesh "
+                f"or set azimuthal_zones/polar_zones to match"
+            )
         L = dna.matrix(["a", "b", "c"])
         self.rho_ = R.copy() if vector == "affine_node_radii" else normalised_radii(R, L, self.mesh_.directions)
         if not np.all(np.isfinite(self.rho_)) or self.rho_.min() <= 0:
             raise InputError(f"{who}: {vector} contain non-positive or non-finite values")
         self.neighbours_ = self.mesh_.grid_neighbours()
         if self.params.subdivisions:
-            self.subdivision_, self.faces_ = _subdivision(self.params.azimuthal_zones, self.params.polar_zones, self.params.subdivisions)
+            self.subdivision_, self.faces_ = _subdivision(
+                self.params.azimuthal_zones, self.params.polar_zones, self.params.subdivisions
+            )
         else:
             self.faces_ = self.mesh_.faces
         self.weights_ = node_correlations(self.rho_, self.neighbours_)
         if self.params.condition_draw == "banded" or self.params.condition_bandwidth_select == "cross_validated":
-            self.spectral_basis_, self.spectral_band_ = spectral_bands(self.mesh_.n_nodes, self.mesh_.faces,
-                                                                       self.params.spectral_band_count)
+            self.spectral_basis_, self.spectral_band_ = spectral_bands(
+                self.mesh_.n_nodes, self.mesh_.faces, self.params.spectral_band_count
+            )
         self.condition_bandwidth_ = {}  # conditioning columns -> bandwidth (cross-validated, cached)
         with np.errstate(invalid="ignore", divide="ignore"):
             frac = (L[:, 1] - L[:, 2]) / (L[:, 0] - L[:, 2])
@@ -265,8 +322,9 @@ class SphericalMeshEmbryo(Embryo):
         # the length ratios at their own (relative) width
         ratio_width = self.params.length_ratio_bandwidth
         scales = None if ratio_width is None else np.array([ratio_width / bandwidth if c in LENGTH_RATIOS else 1.0 for c in cols])
-        return kernel_weights(features, np.array([float(target[c]) for c in cols]), bandwidth, self.params.condition_min_parents,
-                              scales)
+        return kernel_weights(
+            features, np.array([float(target[c]) for c in cols]), bandwidth, self.params.condition_min_parents, scales
+        )
 
     def bandwidth_for(self, cols: tuple[str, ...]) -> float:
         """The conditioning bandwidth for these columns: ``condition_bandwidth``, or with
@@ -288,8 +346,9 @@ class SphericalMeshEmbryo(Embryo):
         if self.params.radii_mode == "thesis":
             rho = np.vstack([thesis_radii(self.rho_, self.neighbours_, self.weights_, rng) for _ in range(k)])
         elif weights is not None and self.params.condition_draw == "banded":
-            rho = banded_weighted_gaussian_radii(self.rho_, weights, self.spectral_basis_, self.spectral_band_,
-                                                 self.params.condition_prior_parents, rng, k)
+            rho = banded_weighted_gaussian_radii(
+                self.rho_, weights, self.spectral_basis_, self.spectral_band_, self.params.condition_prior_parents, rng, k
+            )
         elif weights is not None:
             rho = weighted_gaussian_radii(self.rho_, weights, rng, k)
         else:

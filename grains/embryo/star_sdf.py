@@ -9,6 +9,7 @@ DEM contact and the marching-cubes surface live there); the rest needs the right
 field with |grad phi| = 1. The banded kernel takes ~14 ms per 45³ grid
 (benchmarks/levelset_speed.py). Tested against trimesh's exact field in tests/test_distance.py.
 """
+
 from __future__ import annotations
 
 import numpy as np

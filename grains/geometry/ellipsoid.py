@@ -1,8 +1,9 @@
 """The ellipsoid of a grain's principal lengths, and the size-free fractions by which the grain
 departs from it, as plain functions on arrays."""
+
 from __future__ import annotations
 
-from typing import Iterable, Mapping
+from collections.abc import Iterable, Mapping
 
 import numpy as np
 
@@ -24,7 +25,9 @@ def ellipsoid_volume_surface(lengths: np.ndarray) -> np.ndarray:
 SIZED_COLUMNS = ("volume_surface_ratio", "equivalent_diameter")
 
 
-def shape_fractions(lengths: np.ndarray, values: Mapping[str, np.ndarray], length_ratios: Iterable[str] = ()) -> dict[str, np.ndarray]:
+def shape_fractions(
+    lengths: np.ndarray, values: Mapping[str, np.ndarray], length_ratios: Iterable[str] = ()
+) -> dict[str, np.ndarray]:
     """Size-free measures of how a grain departs from the ellipsoid of its principal lengths
     (lengths (..., 3)): ``volume_surface_ratio`` -> V/A over the ellipsoid's V/A (roughness: lower
     for rougher, less compact grains), ``equivalent_diameter`` -> V over the ellipsoid's volume,

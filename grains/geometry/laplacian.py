@@ -1,10 +1,12 @@
 """The graph Laplacian of a mesh's edge graph and its eigenbasis, cached per topology (the
 polisher's heat diffusion and the embryo's spectral bands both work in it)."""
+
 from __future__ import annotations
 
 from functools import lru_cache
 
 import numpy as np
+
 from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 
 sp = module("scipy.sparse")

@@ -6,6 +6,7 @@ Node order: north pole (theta = 0, the +z axis), then ``polar`` rings from north
 theta = pi/2) is the longest principal direction and +z (theta = 0) the shortest, as in the thesis
 (section 2.3). The default 28 x (18 + 2) mesh has 28*18 + 2 = 506 nodes.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

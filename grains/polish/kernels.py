@@ -1,4 +1,5 @@
 """Compiled (numba) kernel of the polisher's V/A grid (imported on first use by smoothing.py)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -33,5 +34,7 @@ def stretch_along_axes(V, A, L):
             scale[order[r]] = L[r] / ext[order[r]]
         for i in range(n):
             for d in range(3):
-                out[s, i, d] = c[d] + local[i, 0] * scale[0] * A[0, d] + local[i, 1] * scale[1] * A[1, d] + local[i, 2] * scale[2] * A[2, d]
+                out[s, i, d] = (
+                    c[d] + local[i, 0] * scale[0] * A[0, d] + local[i, 1] * scale[1] * A[1, d] + local[i, 2] * scale[2] * A[2, d]
+                )
     return out

@@ -1,20 +1,33 @@
 """Polishing a clone to its target roundness by volume-preserving Laplacian smoothing."""
+
 from __future__ import annotations
 
-from typing import Literal, Mapping
+from collections.abc import Mapping
+from typing import Literal
 
 import numpy as np
-from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from pydantic import Field
 
 from grains.embryo.spherical import match_principal_lengths, principal_axes_of, target_match_cost
+from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from shapeclone.geometry.inertia import extents_along
-from shapeclone.interfaces import Params, PolishResult, Polisher
+from shapeclone.interfaces import Params, Polisher, PolishResult
 from shapeclone.shape import Shape
 
 from .roots import Illinois
-from .smoothing import (batch_volume_area, batch_volumes, detail_gain_for_volume_surface, diffuse, diffuse_batch, rescale_batch,
-                        rescale_volume, split_detail, stretch_batch, volume_surface_after_diffusion, window_intervals)
+from .smoothing import (
+    batch_volume_area,
+    batch_volumes,
+    detail_gain_for_volume_surface,
+    diffuse,
+    diffuse_batch,
+    rescale_batch,
+    rescale_volume,
+    split_detail,
+    stretch_batch,
+    volume_surface_after_diffusion,
+    window_intervals,
+)
 
 trimesh = module("trimesh")
 
@@ -105,35 +118,55 @@ class LaplacianPolisher(Polisher):
         max_time: float = Field(8.0, gt=0.0, le=1000.0, description="largest diffusion time (in umbrella-step units)")
         initial_time: float = Field(0.5, gt=0.0, le=1000.0, description="first diffusion time tried when bracketing the target")
         max_evaluations: int = Field(6, ge=2, le=100, description="bound on roundness evaluations per clone")
-        measure_on: Literal["levelset", "mesh"] = Field("levelset", description="measure roundness on the clone's level set (as "
-            "its DNA will be) or on its mesh")
-        reselect: bool = Field(True, description="smooth every sibling by the found time and keep the one nearest the V/A and "
-            "diameter targets")
+        measure_on: Literal["levelset", "mesh"] = Field(
+            "levelset", description="measure roundness on the clone's level set (as its DNA will be) or on its mesh"
+        )
+        reselect: bool = Field(
+            True, description="smooth every sibling by the found time and keep the one nearest the V/A and diameter targets"
+        )
         target_column: str = Field("roundness", min_length=1, description="the target column to reach")
         keep_lengths: bool = Field(True, description="stretch each smoothed surface back to the raw clone's principal lengths")
         length_iterations: int = Field(2, ge=1, le=10, description="fixed-point passes of that length matching")
-        length_prune_margin: float = Field(0.0, ge=0.0, le=0.5, description="with keep_lengths: relative V/A margin added to "
-            "the pruning window")
-        sharper_siblings: int = Field(4, ge=0, le=64, description="siblings tried when the raw clone is rounder than its target "
-            "(smoothing only rounds)")
-        sharpen_above: float | None = Field(None, ge=0.0, le=0.5, description="roundness above the target beyond which sharper "
-            "siblings are tried (None: the tolerance)")
-        prune: bool = Field(False, description="stop early once V/A cannot pass the check (off: it costs more than it saves; "
-            "docs/cloning.md#polish)")
-        match_volume_surface: bool = Field(True, description="scale the surface's detail by the gain that gives the target V/A "
-            "(docs/cloning.md#polish)")
-        detail_modes: int = Field(9, ge=1, le=100, description="lowest Laplacian modes that make the unscaled base (9: an "
-            "ellipsoid on a sphere)")
-        max_detail_gain: float = Field(3.0, gt=1.0, le=10.0, description="the detail gain is bounded to [1/max, max]; beyond, "
-            "the V/A check decides")
-        min_radius_fraction: float = Field(0.25, ge=0.0, lt=1.0, description="the detail gain keeps every radius above this "
-            "fraction of the base's (deeper pits fold)")
-        cap_time_at_volume_surface: bool = Field(True, description="never smooth past the time at which no admissible gain "
-            "restores the target V/A")
-        volume_surface_slack: float = Field(0.005, ge=0.0, le=0.5, description="relative V/A excess that counts as not "
-            "restored, for cap_time_at_volume_surface")
-        volume_surface_tolerance: float | None = Field(None, gt=0.0, le=1.0, description="V/A tolerance at which pruning gives "
-            "up (the volume_surface check's; None: never)")
+        length_prune_margin: float = Field(
+            0.0, ge=0.0, le=0.5, description="with keep_lengths: relative V/A margin added to the pruning window"
+        )
+        sharper_siblings: int = Field(
+            4, ge=0, le=64, description="siblings tried when the raw clone is rounder than its target (smoothing only rounds)"
+        )
+        sharpen_above: float | None = Field(
+            None,
+            ge=0.0,
+            le=0.5,
+            description="roundness above the target beyond which sharper siblings are tried (None: the tolerance)",
+        )
+        prune: bool = Field(
+            False,
+            description="stop early once V/A cannot pass the check (off: it costs more than it saves; docs/cloning.md#polish)",
+        )
+        match_volume_surface: bool = Field(
+            True, description="scale the surface's detail by the gain that gives the target V/A (docs/cloning.md#polish)"
+        )
+        detail_modes: int = Field(
+            9, ge=1, le=100, description="lowest Laplacian modes that make the unscaled base (9: an ellipsoid on a sphere)"
+        )
+        max_detail_gain: float = Field(
+            3.0, gt=1.0, le=10.0, description="the detail gain is bounded to [1/max, max]; beyond, the V/A check decides"
+        )
+        min_radius_fraction: float = Field(
+            0.25,
+            ge=0.0,
+            lt=1.0,
+            description="the detail gain keeps every radius above this fraction of the base's (deeper pits fold)",
+        )
+        cap_time_at_volume_surface: bool = Field(
+            True, description="never smooth past the time at which no admissible gain restores the target V/A"
+        )
+        volume_surface_slack: float = Field(
+            0.005, ge=0.0, le=0.5, description="relative V/A excess that counts as not restored, for cap_time_at_volume_surface"
+        )
+        volume_surface_tolerance: float | None = Field(
+            None, gt=0.0, le=1.0, description="V/A tolerance at which pruning gives up (the volume_surface check's; None: never)"
+        )
 
     def _feasibility(self, shape: Shape, alts: np.ndarray | None, targets: Mapping[str, float]):
         """(grid times, per-interval flag: can the surface the polish would return have a V/A within
@@ -315,15 +348,21 @@ class _PolishRun:
         v = diffuse(self.v0, faces, t) if t > 0.0 else self.v0
         if self.match_va:
             base, _ = split_detail(v, faces, p.detail_modes)
-            self.gains[t], v, va = detail_gain_for_volume_surface(v, base, faces, self.target_va, self.finish, p.max_detail_gain,
-                                                                  min_radius_fraction=p.min_radius_fraction)
+            self.gains[t], v, va = detail_gain_for_volume_surface(
+                v, base, faces, self.target_va, self.finish, p.max_detail_gain, min_radius_fraction=p.min_radius_fraction
+            )
             self.too_smooth[t] = va > self.target_va * (1.0 + p.volume_surface_slack)
         else:
             v = self.finish(v)
         if hasattr(shape, "with_vertices"):
             return shape.with_vertices(v)
-        return Shape(mesh=trimesh.Trimesh(v, faces, process=False), meta=dict(shape.meta),
-                     levelset_resolution=shape.levelset_resolution, levelset_padding=shape.levelset_padding, validate=False)
+        return Shape(
+            mesh=trimesh.Trimesh(v, faces, process=False),
+            meta=dict(shape.meta),
+            levelset_resolution=shape.levelset_resolution,
+            levelset_padding=shape.levelset_padding,
+            validate=False,
+        )
 
     def measure(self, s: Shape, t: float | None = None) -> float:
         """The roundness of ``s`` (one evaluation), recorded as tried at time ``t`` when given."""
@@ -353,8 +392,13 @@ class _PolishRun:
 
     def unreached_nearest(self, why: str) -> PolishResult:
         kept_t, kept_s, kept_r = self.least_smoothed_nearest()
-        return PolishResult(kept_s, False, self.evals, self.info(kept_t, kept_r),
-                            f"{why}; kept diffusion time {kept_t:.4g}, {self.col} {kept_r:.4f}")
+        return PolishResult(
+            kept_s,
+            False,
+            self.evals,
+            self.info(kept_t, kept_r),
+            f"{why}; kept diffusion time {kept_t:.4g}, {self.col} {kept_r:.4f}",
+        )
 
     # -- pruning by V/A (see the LaplacianPolisher docstring) ----------------------------------------
     def va_misses(self, s: Shape) -> bool:
@@ -371,9 +415,14 @@ class _PolishRun:
         s = self.make(t) if s is None else s
         if not self.va_misses(s):  # never hand back an unfinished surface that would pass
             return None
-        return PolishResult(s, False, self.evals, {self.col: r, "diffusion_time": t},
-                            f"stopped after {self.evals} evaluations: no diffusion time that can give {self.col} {self.target:.4f} "
-                            f"gives a V/A within {self.va_tolerance:.2%} of {self.target_va:.5g}")
+        return PolishResult(
+            s,
+            False,
+            self.evals,
+            {self.col: r, "diffusion_time": t},
+            f"stopped after {self.evals} evaluations: no diffusion time that can give {self.col} {self.target:.4f} "
+            f"gives a V/A within {self.va_tolerance:.2%} of {self.target_va:.5g}",
+        )
 
     # -- the steps -------------------------------------------------------------------------------
     def start(self) -> PolishResult | None:
@@ -396,9 +445,14 @@ class _PolishRun:
         if abs(lo_r - target) <= p.tolerance:
             return PolishResult(start, True, 0, self.info(0.0, lo_r))
         if lo_r > target:
-            return PolishResult(start, False, 0, self.info(0.0, lo_r),
-                                f"target {self.col} {target:.4f} is below the raw clone's {lo_r:.4f} (gap {lo_r - target:+.4f}); "
-                                f"smoothing only rounds")
+            return PolishResult(
+                start,
+                False,
+                0,
+                self.info(0.0, lo_r),
+                f"target {self.col} {target:.4f} is below the raw clone's {lo_r:.4f} (gap {lo_r - target:+.4f}); "
+                f"smoothing only rounds",
+            )
         if self.hopeless(0.0, p.max_time):
             return self.abandon(p.max_time, None, lo_r)
         return None
@@ -475,8 +529,12 @@ class _PolishRun:
                 hi_s, hi_r = self.known.pop(hi_t)
             else:
                 hi_s = self.make(hi_t)
-                if self.match_va and p.cap_time_at_volume_surface and self.too_smooth.get(hi_t, False) \
-                        and self.too_smooth.get(lo_t) is False:  # (when even lo_t misses V/A, the check decides)
+                if (
+                    self.match_va
+                    and p.cap_time_at_volume_surface
+                    and self.too_smooth.get(hi_t, False)
+                    and self.too_smooth.get(lo_t) is False
+                ):  # (when even lo_t misses V/A, the check decides)
                     res = self.capped(lo_t, hi_t)
                     if isinstance(res, PolishResult):
                         return res
@@ -493,8 +551,9 @@ class _PolishRun:
             hi_t = min(4.0 * hi_t, p.max_time)
         self.lo_t, self.lo_r, self.hi = lo_t, lo_r, (hi_t, hi_s, hi_r)
         if hi_r < target - p.tolerance and hi_t >= p.max_time:
-            return self.unreached_nearest(f"target {self.col} {target:.4f} is above {hi_r:.4f} reached at diffusion time {hi_t} "
-                                          f"(gap {target - hi_r:+.4f})")
+            return self.unreached_nearest(
+                f"target {self.col} {target:.4f} is above {hi_r:.4f} reached at diffusion time {hi_t} (gap {target - hi_r:+.4f})"
+            )
         return None
 
     def capped(self, lo_t: float, hi_t: float) -> PolishResult | tuple[float, Shape, float]:
@@ -505,9 +564,11 @@ class _PolishRun:
         self.capped_at.append(hi_t)
         hi_r = self.measure(hi_s, hi_t)
         if hi_r < self.target - self.params.tolerance:
-            return self.unreached_nearest(f"target {self.col} {self.target:.4f} is above {hi_r:.4f}, reached at diffusion time "
-                                          f"{hi_t:.4g}, beyond which the V/A target {self.target_va:.5g} cannot be met "
-                                          f"(gap {self.target - hi_r:+.4f})")
+            return self.unreached_nearest(
+                f"target {self.col} {self.target:.4f} is above {hi_r:.4f}, reached at diffusion time "
+                f"{hi_t:.4g}, beyond which the V/A target {self.target_va:.5g} cannot be met "
+                f"(gap {self.target - hi_r:+.4f})"
+            )
         return hi_t, hi_s, hi_r
 
     def refine(self) -> PolishResult | tuple:
@@ -539,10 +600,16 @@ class _PolishRun:
             t, s, r = self.least_smoothed_nearest()
             gap = abs(r - target)
         # with match_va the V/A is met on the surface itself: no re-selection among siblings for it
-        if self.alts is not None and p.reselect and not self.match_va and (
-                "volume_surface_ratio" in targets or "equivalent_diameter" in targets):
+        if (
+            self.alts is not None
+            and p.reselect
+            and not self.match_va
+            and ("volume_surface_ratio" in targets or "equivalent_diameter" in targets)
+        ):
             skip_if = self.va_misses if self.va_tolerance is not None and "volume_surface_ratio" in targets else None
-            s, r, t, self.evals = self.polisher._reselect(self.alts, self.faces, t, s, r, targets, target, self.evals, skip_if=skip_if)
+            s, r, t, self.evals = self.polisher._reselect(
+                self.alts, self.faces, t, s, r, targets, target, self.evals, skip_if=skip_if
+            )
             gap = abs(r - target)
         reached = bool(gap <= p.tolerance)
         msg = "" if reached else f"{self.col} {r:.4f} after {self.evals} evaluations, target {target:.4f} (gap {target - r:+.4f})"

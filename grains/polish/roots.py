@@ -1,4 +1,5 @@
 """The Illinois variant of regula falsi: the one root finder of the polish (diffusion time, detail gain)."""
+
 from __future__ import annotations
 
 from collections.abc import Callable

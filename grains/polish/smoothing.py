@@ -1,4 +1,5 @@
 """Laplacian smoothing on a fixed mesh topology as heat diffusion, as plain functions on arrays."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -6,7 +7,6 @@ import numpy as np
 from shapeclone.geometry.inertia import batch_volume_area
 
 from ..geometry.laplacian import graph_laplacian, laplacian_eigenbasis  # noqa: F401 - graph_laplacian re-exported
-
 from .roots import Illinois
 
 
@@ -63,12 +63,14 @@ def stretch_batch(vertices: np.ndarray, axes: np.ndarray, lengths: np.ndarray) -
         v = v.astype(float)
     from .kernels import stretch_along_axes  # numba, imported on first use
 
-    return stretch_along_axes(np.ascontiguousarray(v), np.ascontiguousarray(axes, dtype=float),
-                              np.ascontiguousarray(lengths, dtype=float))
+    return stretch_along_axes(
+        np.ascontiguousarray(v), np.ascontiguousarray(axes, dtype=float), np.ascontiguousarray(lengths, dtype=float)
+    )
 
 
-def volume_surface_after_diffusion(vertices: np.ndarray, faces: np.ndarray, times, axes: np.ndarray | None = None,
-                                   lengths: np.ndarray | None = None) -> np.ndarray:
+def volume_surface_after_diffusion(
+    vertices: np.ndarray, faces: np.ndarray, times, axes: np.ndarray | None = None, lengths: np.ndarray | None = None
+) -> np.ndarray:
     """(len(times), k) V/A of each surface of the batch (k, n, 3) after :func:`diffuse_batch` by
     each time and the rescale to its own raw volume (as the polisher does): a rescale by s turns
     V/A into s V/A, s = (V_raw / V_t)^(1/3), so no vertices need rescaling. One product into the
@@ -95,8 +97,9 @@ def volume_surface_after_diffusion(vertices: np.ndarray, faces: np.ndarray, time
     return np.cbrt(vol0 / vol) * vol / area
 
 
-def window_intervals(times: np.ndarray, values: np.ndarray, low: float, high: float, fixed_cost: np.ndarray | None = None,
-                     aim: float | None = None) -> np.ndarray:
+def window_intervals(
+    times: np.ndarray, values: np.ndarray, low: float, high: float, fixed_cost: np.ndarray | None = None, aim: float | None = None
+) -> np.ndarray:
     """Boolean per interval [times[i], times[i+1]]: whether the column of ``values``
     (len(times), k) that a selection would pick there can lie in [low, high], assuming each
     column is monotone between neighbouring times (then its range there is that of its two end
@@ -139,9 +142,18 @@ def inward_facing_counts(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return ((normal * radial).sum(axis=2) < 0).sum(axis=1)
 
 
-def detail_gain_for_volume_surface(vertices: np.ndarray, base: np.ndarray, faces: np.ndarray, target: float,
-                                   finish, max_gain: float = 3.0, grid: int = 24, rtol: float = 1e-4,
-                                   iterations: int = 10, min_radius_fraction: float = 0.25) -> tuple[float, np.ndarray, float]:
+def detail_gain_for_volume_surface(
+    vertices: np.ndarray,
+    base: np.ndarray,
+    faces: np.ndarray,
+    target: float,
+    finish,
+    max_gain: float = 3.0,
+    grid: int = 24,
+    rtol: float = 1e-4,
+    iterations: int = 10,
+    min_radius_fraction: float = 0.25,
+) -> tuple[float, np.ndarray, float]:
     """Gain g in [1/max_gain, max_gain] on the detail ``vertices - base`` (:func:`split_detail`),
     radially (each vertex's distance from the
     vertex mean becomes rb + g (r - rb), rb that of the base along the same ray), such that the
@@ -183,7 +195,7 @@ def detail_gain_for_volume_surface(vertices: np.ndarray, base: np.ndarray, faces
     # and the finish (rescale, stretch) is affine about the vertex mean (tested)
     one = int(np.flatnonzero(gains == 1.0)[0])
     first, last = _admissible_run(grid_radii / np.maximum(rb, 1e-9 * r.max())[None], one, min_radius_fraction)
-    gains, f = gains[first:last + 1], f[first:last + 1]
+    gains, f = gains[first : last + 1], f[first : last + 1]
 
     best: list = [np.inf, 1.0, None, np.nan]  # |V/A - target|, gain, vertices, V/A of the best exact finish
 

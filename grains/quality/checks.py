@@ -1,7 +1,9 @@
 """Quality controls: accept a finished clone only when it matches its reference within a tolerance."""
+
 from __future__ import annotations
 
-from typing import Literal, Mapping
+from collections.abc import Mapping
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
@@ -24,7 +26,7 @@ def shortest_length(shape: Shape) -> float:
 class _ReferenceCheck(QualityControl):
     column: str = ""
 
-    def fit(self, parents, sampler) -> "_ReferenceCheck":
+    def fit(self, parents, sampler) -> _ReferenceCheck:
         self.sampler_ = sampler
         self._fitted = True
         return self
@@ -36,8 +38,10 @@ class _ReferenceCheck(QualityControl):
         col = self.column
         if self.params.mode == "target":
             if col not in targets:
-                raise InputError(f"{self.name}: mode='target' needs a {col!r} target; add {col!r} to the sampler's columns or "
-                                 f"use mode='conditional'")
+                raise InputError(
+                    f"{self.name}: mode='target' needs a {col!r} target; add {col!r} to the sampler's columns or "
+                    f"use mode='conditional'"
+                )
             return float(targets[col]), {}
         c = shortest_length(shape)
         ref = float(np.asarray(self.sampler_.sample_given({"c": np.array([c])}, rng)[col]).ravel()[0])
@@ -49,9 +53,19 @@ class _ReferenceCheck(QualityControl):
         ref, extra = self.reference(shape, targets, rng)
         err = relative_error(value, ref)
         ok = err <= self.params.tolerance
-        reason = "" if ok else f"{self.column} {value:.5g} is {err:.2%} from the reference {ref:.5g} (tolerance {self.params.tolerance:.2%})"
-        return Verdict(ok, self.name or type(self).__name__, {self.column: value, "relative_error": err} | extra,
-                       {self.column: ref}, reason, excess=err / self.params.tolerance)
+        reason = (
+            ""
+            if ok
+            else f"{self.column} {value:.5g} is {err:.2%} from the reference {ref:.5g} (tolerance {self.params.tolerance:.2%})"
+        )
+        return Verdict(
+            ok,
+            self.name or type(self).__name__,
+            {self.column: value, "relative_error": err} | extra,
+            {self.column: ref},
+            reason,
+            excess=err / self.params.tolerance,
+        )
 
 
 class VolumeSurfaceCheck(_ReferenceCheck):
@@ -67,7 +81,9 @@ class VolumeSurfaceCheck(_ReferenceCheck):
 
     class Params(Params):
         tolerance: float = Field(0.01, gt=0.0, le=1.0, description="relative tolerance on V/A (thesis: 0.01)")
-        mode: Literal["target", "conditional"] = Field("target", description="reference: the target V/A, or a draw given the clone's c")
+        mode: Literal["target", "conditional"] = Field(
+            "target", description="reference: the target V/A, or a draw given the clone's c"
+        )
 
     def measure(self, shape: Shape) -> float:
         from grains.descriptors.volume_surface import volume_surface_ratio
@@ -112,8 +128,9 @@ class DescriptorCheck(QualityControl):
 
     class Params(Params):
         descriptor: str = Field(..., min_length=1, description="registered descriptor that measures the column")
-        column: str | None = Field(None, description="the descriptor's column (None: its only one, or the one named like the "
-            "descriptor)")
+        column: str | None = Field(
+            None, description="the descriptor's column (None: its only one, or the one named like the descriptor)"
+        )
         tolerance: float = Field(..., gt=0.0, le=1.0, description="accepted difference from the target")
         relative: bool = Field(True, description="tolerance relative to |target| (else absolute)")
 
@@ -122,7 +139,7 @@ class DescriptorCheck(QualityControl):
         """The conformance kit's parameters: a check of the (always registered) volume_surface descriptor."""
         return {"params": {"descriptor": "volume_surface", "column": "volume_surface_ratio", "tolerance": 0.05}}
 
-    def fit(self, parents, sampler) -> "DescriptorCheck":
+    def fit(self, parents, sampler) -> DescriptorCheck:
         from shapeclone import registry
 
         self.descriptor_ = registry.create("descriptors", self.params.descriptor, {})
@@ -132,17 +149,23 @@ class DescriptorCheck(QualityControl):
             column = self.params.descriptor  # e.g. roundness (besides its inscribed_radius)
         if column is None:
             if len(columns) != 1:
-                raise InputError(f"{self.name or 'descriptor'} check: descriptor {self.params.descriptor!r} has columns "
-                                 f"{columns}; say which one with column:")
+                raise InputError(
+                    f"{self.name or 'descriptor'} check: descriptor {self.params.descriptor!r} has columns "
+                    f"{columns}; say which one with column:"
+                )
             column = columns[0]
         elif column not in columns:
-            raise InputError(f"{self.name or 'descriptor'} check: descriptor {self.params.descriptor!r} has no column "
-                             f"{column!r}; its columns are {columns}")
+            raise InputError(
+                f"{self.name or 'descriptor'} check: descriptor {self.params.descriptor!r} has no column "
+                f"{column!r}; its columns are {columns}"
+            )
         # one throwaway draw (its own generator: the run's streams are untouched) shows the targets
         sampled = list(sampler.sample(1, np.random.default_rng(0))) if sampler is not None else None
         if sampled is not None and column not in sampled:
-            raise InputError(f"{self.name or 'descriptor'} check on {column!r}: the sampler does not draw it (it draws "
-                             f"{sampled}); add {column!r} to the sampler's columns")
+            raise InputError(
+                f"{self.name or 'descriptor'} check on {column!r}: the sampler does not draw it (it draws "
+                f"{sampled}); add {column!r} to the sampler's columns"
+            )
         self.column_ = column
         self._fitted = True
         return self
@@ -157,7 +180,17 @@ class DescriptorCheck(QualityControl):
         err = relative_error(value, ref) if self.params.relative else abs(value - ref)
         ok = err <= self.params.tolerance
         unit = "relative" if self.params.relative else "absolute"
-        reason = "" if ok else f"{col} {value:.5g} is {err:.3g} ({unit}) from its target {ref:.5g} (tolerance {self.params.tolerance:.3g})"
+        reason = (
+            ""
+            if ok
+            else f"{col} {value:.5g} is {err:.3g} ({unit}) from its target {ref:.5g} (tolerance {self.params.tolerance:.3g})"
+        )
         # named by its column too: several descriptor checks report (and count rejections) apart
-        return Verdict(ok, f"{self.name or 'descriptor'}:{col}", {col: value, "error": err}, {col: ref}, reason,
-                       excess=err / self.params.tolerance)
+        return Verdict(
+            ok,
+            f"{self.name or 'descriptor'}:{col}",
+            {col: value, "error": err},
+            {col: ref},
+            reason,
+            excess=err / self.params.tolerance,
+        )

@@ -1,4 +1,5 @@
 """The gradation figure (thesis Fig. 12), built without pyplot's global state."""
+
 from __future__ import annotations
 
 from typing import Any
@@ -12,8 +13,9 @@ from .gradation import PERCENTS, Gradation
 GRADATION_SIZE = (6.4, 4.4)
 
 
-def gradation_figure(curves: tuple[Gradation, Gradation], labels: tuple[str, str], unit: str,
-                     errors_pct: dict[str, Any]) -> Figure:
+def gradation_figure(
+    curves: tuple[Gradation, Gradation], labels: tuple[str, str], unit: str, errors_pct: dict[str, Any]
+) -> Figure:
     """Percentage passing against log diameter with D10/D30/D60 marked, a and b overlaid."""
     fig = Figure(figsize=GRADATION_SIZE, layout="constrained")
     ax = fig.add_subplot()
@@ -28,7 +30,9 @@ def gradation_figure(curves: tuple[Gradation, Gradation], labels: tuple[str, str
     ax.set_ylim(0, 100)
     ax.set_xlabel(axis_label(column, unit) + " (log scale)")
     ax.set_ylabel(f"percentage passing by {curves[0].weighting} [%]")
-    ax.set_title(f"gradation of {column.replace('_', ' ')}: Cu error {errors_pct['Cu']:+.2f} %, "
-                 f"Cc error {errors_pct['Cc']:+.2f} %", fontsize=9)
+    ax.set_title(
+        f"gradation of {column.replace('_', ' ')}: Cu error {errors_pct['Cu']:+.2f} %, Cc error {errors_pct['Cc']:+.2f} %",
+        fontsize=9,
+    )
     ax.legend(fontsize=8, loc="lower right")
     return fig

@@ -10,6 +10,7 @@ interpolation in log diameter (numpy.interp), the usual way to read a sieve curv
 Cu = D60 / D10 (uniformity) and Cc = D30² / (D60 · D10) (curvature; the thesis printed
 D30 / (D60 · D10), a slip: that ratio is not dimensionless).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -72,11 +73,12 @@ def uniformity_coefficient(d10: float, d60: float) -> float:
 
 def curvature_coefficient(d10: float, d30: float, d60: float) -> float:
     """Cc = D30² / (D60 · D10)."""
-    return d30 ** 2 / (d60 * d10) if d10 > 0 and d60 > 0 else float("nan")
+    return d30**2 / (d60 * d10) if d10 > 0 and d60 > 0 else float("nan")
 
 
-def gradation(diameters: np.ndarray, column: str = "equivalent_diameter", weighting: str = "count",
-              volumes: np.ndarray | None = None) -> Gradation:
+def gradation(
+    diameters: np.ndarray, column: str = "equivalent_diameter", weighting: str = "count", volumes: np.ndarray | None = None
+) -> Gradation:
     """The gradation curve of ``diameters`` with D10, D30, D60, Cu, Cc.
 
     ``weighting="mass"`` weights by ``volumes`` when given (e.g. the DNA's ``volume`` column), else
@@ -90,16 +92,30 @@ def gradation(diameters: np.ndarray, column: str = "equivalent_diameter", weight
     elif volumes is not None:
         w = np.asarray(volumes, float)
     else:
-        w = d ** 3
+        w = d**3
     ds, passing = percent_passing_curve(d, w)
     dp = {f"D{int(p)}": diameter_at_percent(ds, passing, p) for p in PERCENTS}
-    return Gradation(column, weighting, ds, passing, dp,
-                     uniformity_coefficient(dp["D10"], dp["D60"]),
-                     curvature_coefficient(dp["D10"], dp["D30"], dp["D60"]))
+    return Gradation(
+        column,
+        weighting,
+        ds,
+        passing,
+        dp,
+        uniformity_coefficient(dp["D10"], dp["D60"]),
+        curvature_coefficient(dp["D10"], dp["D30"], dp["D60"]),
+    )
 
 
-def gradation_noise(d: np.ndarray, volumes: np.ndarray | None, n_new: int, column: str, weighting: str,
-                    n_resamples: int, rng: np.random.Generator, confidence: float = 0.95) -> dict[str, float]:
+def gradation_noise(
+    d: np.ndarray,
+    volumes: np.ndarray | None,
+    n_new: int,
+    column: str,
+    weighting: str,
+    n_resamples: int,
+    rng: np.random.Generator,
+    confidence: float = 0.95,
+) -> dict[str, float]:
     """|error| (%) of D10/D30/D60/Cu/Cc below which two samples drawn from ``d`` (sizes len(d) and
     ``n_new``) fall in ``confidence`` of draws: the gradation's sampling-noise threshold."""
     from shapeclone.report.stats import error_pct, noise_band

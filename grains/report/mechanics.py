@@ -1,9 +1,11 @@
 """The triaxial test's report labels (thesis §5: Tables 8-10 and Fig. 15) for the core's generic
 simulation section: its title, the metrics shown with their labels and units, and the headline
 on the peak friction angle. ``grains.dem.triaxial.compare_mechanics`` puts them in its result."""
+
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 from shapeclone.report.mechanics import differences, is_finite
 
@@ -32,8 +34,11 @@ def peak_difference_sentence(result: Mapping[str, Any]) -> str:
         s = f"Peak friction angle {of}: {d['difference']:+.2f}°"
         if is_finite(d["ci_low"]) and is_finite(d["ci_high"]):
             inside = d["ci_low"] <= 0.0 <= d["ci_high"]
-            s += (f" (95 % CI [{d['ci_low']:+.2f}, {d['ci_high']:+.2f}]°: "
-                  + ("zero is inside the interval, no detectable difference" if inside else "zero is outside the interval") + ")")
+            s += (
+                f" (95 % CI [{d['ci_low']:+.2f}, {d['ci_high']:+.2f}]°: "
+                + ("zero is inside the interval, no detectable difference" if inside else "zero is outside the interval")
+                + ")"
+            )
         s1 = diff.get("sigma1_at_peak_Pa")
         if s1 and is_finite(s1.get("relative_percent")):
             s += f"; σ1 at peak {s1['relative_percent']:+.1f} %"
@@ -42,6 +47,9 @@ def peak_difference_sentence(result: Mapping[str, Any]) -> str:
 
 
 def triaxial_report_fields(summary: Mapping[str, Any], text: str) -> dict[str, Any]:
-    """"title", "metrics" and "text" (``text`` and the headline) for a triaxial run_many result."""
-    return {"title": TRIAXIAL_TITLE, "metrics": TRIAXIAL_METRICS,
-            "text": " ".join(t for t in (text, peak_difference_sentence(summary)) if t)}
+    """ "title", "metrics" and "text" (``text`` and the headline) for a triaxial run_many result."""
+    return {
+        "title": TRIAXIAL_TITLE,
+        "metrics": TRIAXIAL_METRICS,
+        "text": " ".join(t for t in (text, peak_difference_sentence(summary)) if t),
+    }

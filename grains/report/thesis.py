@@ -4,6 +4,7 @@ Thesis: 2400 clones vs 2400 parents (regolith simulant). Errors are magnitudes i
 parents' value. "grain diameter" is matched to our ``equivalent_diameter`` (the thesis's
 "spherical radius"-based diameter) and "volume-surface ratio" to ``volume_surface_ratio``.
 """
+
 from __future__ import annotations
 
 #: shapeclone DNA column -> (thesis name, mean error %, std error %)  [Tables 4 and 5, GSC 2.0]

@@ -1,5 +1,6 @@
 """Run configurations the grain package ships, registered under the entry-point group
 ``shapeclone.runs``: ``default`` clones the grains of the bundled snow scan."""
+
 from __future__ import annotations
 
 from pathlib import Path

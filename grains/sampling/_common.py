@@ -1,7 +1,8 @@
 """Helpers shared by the samplers: column checks and derived ratio columns."""
+
 from __future__ import annotations
 
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -12,9 +13,11 @@ def require_columns(dna, columns: Sequence[str], who: str) -> np.ndarray:
     """The (n, k) matrix of ``columns`` from ``dna``, or InputError naming the missing ones."""
     missing = [c for c in columns if c not in dna.columns]
     if missing:
-        raise InputError(f"{who}: the parents' DNA has no column(s) {', '.join(map(repr, missing))}; it has "
-                         f"{', '.join(dna.columns) or 'none'}. Add the descriptor that measures them or pass "
-                         f"{who}.columns without them")
+        raise InputError(
+            f"{who}: the parents' DNA has no column(s) {', '.join(map(repr, missing))}; it has "
+            f"{', '.join(dna.columns) or 'none'}. Add the descriptor that measures them or pass "
+            f"{who}.columns without them"
+        )
     if len(dna) == 0:
         raise InputError(f"{who}: the parents' DNA table is empty")
     X = dna.matrix(list(columns))
@@ -56,5 +59,7 @@ def validated_given(given: Mapping[str, np.ndarray], columns: list[str], sampler
     given = {k: np.atleast_1d(np.asarray(v, float)) for k, v in given.items()}
     unknown = [k for k in given if k not in columns]
     if unknown:
-        raise InputError(f"{sampler}.sample_given: {', '.join(map(repr, unknown))} not among the fitted columns {', '.join(columns)}")
+        raise InputError(
+            f"{sampler}.sample_given: {', '.join(map(repr, unknown))} not among the fitted columns {', '.join(columns)}"
+        )
     return given

@@ -1,12 +1,14 @@
 """A Gaussian-copula sampler: every chosen DNA column jointly, every pairwise dependence kept."""
+
 from __future__ import annotations
 
-from typing import Literal, Mapping
+from collections.abc import Mapping
+from typing import Literal
 
 import numpy as np
-from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from pydantic import Field
 
+from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from shapeclone.errors import InputError
 from shapeclone.interfaces import Params, Sampler
 
@@ -74,23 +76,34 @@ class GaussianCopulaSampler(Sampler):
     """
 
     class Params(Params):
-        columns: list[str] = Field(default_factory=lambda: list(COPULA_COLUMNS), min_length=1,
-                                   description="DNA columns drawn jointly")
-        bandwidth: float = Field(1.0, gt=0.0, le=1.0, description="1: the Gaussian copula; below 1: a smoothed bootstrap that "
-            "keeps more non-linear ties (docs/cloning.md#samplers)")
-        size_free: bool = Field(True, description="draw V/A and volume as fractions of the principal-length ellipsoid's (needs "
-            "the lengths drawn)")
-        size_from: Literal["equivalent_diameter", "c"] = Field("equivalent_diameter", description="in size-free mode, what sets "
-            "the size: the equivalent diameter D or c")
+        columns: list[str] = Field(
+            default_factory=lambda: list(COPULA_COLUMNS), min_length=1, description="DNA columns drawn jointly"
+        )
+        bandwidth: float = Field(
+            1.0,
+            gt=0.0,
+            le=1.0,
+            description="1: the Gaussian copula; below 1: a smoothed bootstrap that "
+            "keeps more non-linear ties (docs/cloning.md#samplers)",
+        )
+        size_free: bool = Field(
+            True, description="draw V/A and volume as fractions of the principal-length ellipsoid's (needs the lengths drawn)"
+        )
+        size_from: Literal["equivalent_diameter", "c"] = Field(
+            "equivalent_diameter", description="in size-free mode, what sets the size: the equivalent diameter D or c"
+        )
 
-    def fit(self, dna) -> "GaussianCopulaSampler":
+    def fit(self, dna) -> GaussianCopulaSampler:
         cols = list(dict.fromkeys(self.params.columns))
         who = self.name or "gaussian_copula"
         X = require_columns(dna, cols, who)
         draws_lengths = {"c", "elongation", "flatness"} <= set(cols) or {"a", "b", "c"} <= set(cols)
         self.size_free_columns_ = [c for c in cols if c in SIZED_COLUMNS] if self.params.size_free and draws_lengths else []
-        self.size_from_diameter_ = (bool(self.size_free_columns_) and self.params.size_from == "equivalent_diameter"
-                                    and {"c", "elongation", "flatness", "equivalent_diameter"} <= set(cols))
+        self.size_from_diameter_ = (
+            bool(self.size_free_columns_)
+            and self.params.size_from == "equivalent_diameter"
+            and {"c", "elongation", "flatness", "equivalent_diameter"} <= set(cols)
+        )
         if self.size_free_columns_:
             L = require_columns(dna, ["a", "b", "c"], who)
             frac = shape_fractions(L, {c: X[:, cols.index(c)] for c in self.size_free_columns_})
@@ -125,7 +138,9 @@ class GaussianCopulaSampler(Sampler):
         else:  # a smoothed bootstrap of the parents' scores (see Params.bandwidth)
             pick = rng.integers(0, len(self.scores_), size=int(n))
             Z = np.sqrt(1.0 - h * h) * self.scores_[pick] + h * correlated_normals(self.correlation_, int(n), rng)
-        return self._with_sizes(add_derived_ratios(self._lengths_from_diameter(self._to_values(Z, list(range(len(self.columns_)))))))
+        return self._with_sizes(
+            add_derived_ratios(self._lengths_from_diameter(self._to_values(Z, list(range(len(self.columns_))))))
+        )
 
     def _lengths_from_diameter(self, out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """``size_from='equivalent_diameter'``: c from the drawn D, ratios and volume fraction (in c's slot)."""
@@ -156,13 +171,14 @@ class GaussianCopulaSampler(Sampler):
             return self.sample(1, rng)
         sized = [c for c in given if c in self.size_free_columns_ or (self.size_from_diameter_ and c == "c")]
         if sized:
-            raise InputError(f"{who}.sample_given: {', '.join(map(repr, sized))} are drawn size-free (as fractions of "
-                             f"the principal-length ellipsoid's, or c from D), so they cannot be given; set "
-                             f"{who}.size_free: false to condition on them (or size_from: c to condition on c)")
+            raise InputError(
+                f"{who}.sample_given: {', '.join(map(repr, sized))} are drawn size-free (as fractions of "
+                f"the principal-length ellipsoid's, or c from D), so they cannot be given; set "
+                f"{who}.size_free: false to condition on them (or size_from: c to condition on c)"
+            )
         gidx = [self.columns_.index(k) for k in given]
         n = len(next(iter(given.values())))
-        zg = np.column_stack([stats.norm.ppf(np.clip(self.cdfs_[j](given[self.columns_[j]]), 1e-9, 1 - 1e-9))
-                              for j in gidx])
+        zg = np.column_stack([stats.norm.ppf(np.clip(self.cdfs_[j](given[self.columns_[j]]), 1e-9, 1 - 1e-9)) for j in gidx])
         out = dict(given)
         h = float(self.params.bandwidth)
         if h >= 1.0:

@@ -1,8 +1,10 @@
 """The GSC 2.0 sampler: correlated pairs of DNA columns through 2-D histogram PDFs."""
+
 from __future__ import annotations
 
+from collections.abc import Mapping
 from itertools import combinations
-from typing import Literal, Mapping
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
@@ -15,8 +17,9 @@ from .pdf import PDFTable, conditional_sample, histogram_pdf, rejection_sample
 THESIS_COLUMNS = ["aspect_ratio", "c", "roundness", "volume_surface_ratio"]
 
 
-def correlated_pairs(corr: np.ndarray, columns: list[str], threshold: float,
-                     fixed: list[tuple[str, str]] | None = None) -> list[tuple[str, str]]:
+def correlated_pairs(
+    corr: np.ndarray, columns: list[str], threshold: float, fixed: list[tuple[str, str]] | None = None
+) -> list[tuple[str, str]]:
     """Disjoint pairs for the joint draw: ``fixed`` pairs first, then greedily the remaining pairs
     in order of decreasing |corr| while |corr| >= threshold. Undefined correlations count as 0."""
     used: set[str] = set()
@@ -57,18 +60,24 @@ class HistogramPDFSampler(Sampler):
     """
 
     class Params(Params):
-        columns: list[str] = Field(default_factory=lambda: list(THESIS_COLUMNS), min_length=1,
-                                   description="DNA columns to learn and draw")
+        columns: list[str] = Field(
+            default_factory=lambda: list(THESIS_COLUMNS), min_length=1, description="DNA columns to learn and draw"
+        )
         threshold: float = Field(0.3, ge=0.0, le=1.0, description="|Pearson corr| from which a pair gets a 2-D PDF")
         bins: int = Field(50, ge=2, le=1000, description="histogram bins per axis (thesis: 50)")
         method: Literal["linear", "cubic", "biharmonic", "thin_plate_spline"] = Field(
-            "cubic", description="interpolation turning the histogram into a PDF (thesis: cubic)")
+            "cubic", description="interpolation turning the histogram into a PDF (thesis: cubic)"
+        )
         refine: int = Field(4, ge=1, le=16, description="the PDF is tabulated this many times finer than the bins")
-        smoothing: float = Field(1e-3, ge=0.0, description="penalty weight of the smoothing thin-plate spline (method thin_plate_spline)")
-        pairs: list[tuple[str, str]] = Field(default_factory=lambda: [("aspect_ratio", "c")],
-                                             description="pairs always drawn jointly (ignored where a column is not in columns)")
+        smoothing: float = Field(
+            1e-3, ge=0.0, description="penalty weight of the smoothing thin-plate spline (method thin_plate_spline)"
+        )
+        pairs: list[tuple[str, str]] = Field(
+            default_factory=lambda: [("aspect_ratio", "c")],
+            description="pairs always drawn jointly (ignored where a column is not in columns)",
+        )
 
-    def fit(self, dna) -> "HistogramPDFSampler":
+    def fit(self, dna) -> HistogramPDFSampler:
         cols = list(dict.fromkeys(self.params.columns))
         X = require_columns(dna, cols, self.name or "gsc_histogram")
         self.columns_ = cols
@@ -88,9 +97,13 @@ class HistogramPDFSampler(Sampler):
                 wanted.add((cols[i], cols[j]))
         self.pdfs_: dict[tuple[str, ...], PDFTable] = {}
         for p, q in sorted(wanted):
-            self.pdfs_[(p, q)] = histogram_pdf(X[:, [idx[p], idx[q]]], self.params.bins, self.params.method, self.params.refine, self.params.smoothing)
+            self.pdfs_[(p, q)] = histogram_pdf(
+                X[:, [idx[p], idx[q]]], self.params.bins, self.params.method, self.params.refine, self.params.smoothing
+            )
         for c in cols:  # 1-D PDFs of every column: singles in sample(), unconditioned ones in sample_given()
-            self.pdfs_[(c,)] = histogram_pdf(X[:, [idx[c]]], self.params.bins, self.params.method, self.params.refine, self.params.smoothing)
+            self.pdfs_[(c,)] = histogram_pdf(
+                X[:, [idx[c]]], self.params.bins, self.params.method, self.params.refine, self.params.smoothing
+            )
         self._fitted = True
         return self
 

@@ -7,14 +7,15 @@ Two families, used by the registered samplers in this package:
   fine grid, and drawn from by vectorised Monte Carlo acceptance-rejection (thesis section 2.2);
 * empirical marginals for a Gaussian copula: interpolated quantile functions and normal scores.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import partial
 
 import numpy as np
-from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 
+from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from shapeclone.errors import SamplingError
 
 interpolate, stats = module("scipy.interpolate"), module("scipy.stats")
@@ -24,9 +25,9 @@ INTERPOLATORS = {
     "linear": "scipy.interpolate.RegularGridInterpolator(method='linear') on the bin centres",
     "cubic": "scipy.interpolate.RegularGridInterpolator(method='cubic') on the bin centres (tensor-product cubic spline)",
     "biharmonic": "scipy.interpolate.RBFInterpolator(kernel='thin_plate_spline', smoothing=0): the exact interpolating "
-                  "biharmonic spline (r^2 log r is the biharmonic Green's function in 2-D; MATLAB griddata 'v4')",
+    "biharmonic spline (r^2 log r is the biharmonic Green's function in 2-D; MATLAB griddata 'v4')",
     "thin_plate_spline": "scipy.interpolate.RBFInterpolator(kernel='thin_plate_spline', smoothing=s > 0): the smoothing "
-                         "thin-plate spline (MATLAB tpaps)",
+    "thin-plate spline (MATLAB tpaps)",
 }
 
 
@@ -62,7 +63,8 @@ class PDFTable:
             return np.ones(len(points))
         if self._lookup is None:
             self._lookup = interpolate.RegularGridInterpolator(
-                tuple(self.axes[d] for d in live), np.squeeze(self.values), method="linear", bounds_error=False, fill_value=0.0)
+                tuple(self.axes[d] for d in live), np.squeeze(self.values), method="linear", bounds_error=False, fill_value=0.0
+            )
         return self._lookup(np.asarray(points, float)[:, live])
 
 
@@ -71,7 +73,9 @@ def _degenerate(x: np.ndarray) -> bool:
     return not np.isfinite(span) or span <= 1e-12 * max(1.0, float(np.max(np.abs(x))) if len(x) else 1.0)
 
 
-def histogram_pdf(samples: np.ndarray, bins: int = 50, method: str = "cubic", refine: int = 4, smoothing: float = 1e-3) -> PDFTable:
+def histogram_pdf(
+    samples: np.ndarray, bins: int = 50, method: str = "cubic", refine: int = 4, smoothing: float = 1e-3
+) -> PDFTable:
     """Histogram of ``samples`` (n, d) with d in {1, 2}, turned into a PDF by ``method``.
 
     The histogram spans the data range and is padded with one empty bin on each side so the
@@ -124,8 +128,13 @@ def histogram_pdf(samples: np.ndarray, bins: int = 50, method: str = "cubic", re
         # scale axes to unit boxes so the radial kernel is isotropic in bin units
         scale = np.array([c[-1] - c[0] for c in c_live])
         smoothing = 0.0 if method == "biharmonic" else smoothing
-        rbf = interpolate.RBFInterpolator(nodes / scale, dens.ravel(), kernel="thin_plate_spline", smoothing=smoothing,
-                                          neighbors=None if len(nodes) <= 1500 else 64)
+        rbf = interpolate.RBFInterpolator(
+            nodes / scale,
+            dens.ravel(),
+            kernel="thin_plate_spline",
+            smoothing=smoothing,
+            neighbors=None if len(nodes) <= 1500 else 64,
+        )
         vals = rbf(query / scale)
     vals = np.clip(vals, 0.0, None).reshape(mesh[0].shape)
     total = _integral(vals, f_live)
@@ -172,8 +181,9 @@ def rejection_sample(table: PDFTable, n: int, rng: np.random.Generator, max_roun
     return out[:n]
 
 
-def conditional_sample(table: PDFTable, given_dim: int, given: np.ndarray, rng: np.random.Generator,
-                       max_rounds: int = 200) -> np.ndarray:
+def conditional_sample(
+    table: PDFTable, given_dim: int, given: np.ndarray, rng: np.random.Generator, max_rounds: int = 200
+) -> np.ndarray:
     """Draw the other coordinate of a 2-D PDF given ``given`` values of dimension ``given_dim``:
     acceptance-rejection on each slice p(y | x) ∝ pdf(x, y), every slice at once. Given values
     outside the table are clipped to it; a slice without mass falls back to the nearest slice
@@ -237,8 +247,9 @@ def _inverse_cdf_rows(rows: np.ndarray, grid: np.ndarray, rng: np.random.Generat
     slope = (b - a) / w
     # a x + slope x² / 2 = m, the root in [0, w]
     lin = np.abs(slope) < 1e-12 * np.maximum(a, 1e-300) / w
-    x = np.where(lin, m / np.where(a > 0, a, 1.0),
-                 (-a + np.sqrt(np.maximum(a * a + 2.0 * slope * m, 0.0))) / np.where(lin, 1.0, slope))
+    x = np.where(
+        lin, m / np.where(a > 0, a, 1.0), (-a + np.sqrt(np.maximum(a * a + 2.0 * slope * m, 0.0))) / np.where(lin, 1.0, slope)
+    )
     return grid[k] + np.clip(x, 0.0, w)
 
 

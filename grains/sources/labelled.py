@@ -1,4 +1,5 @@
 """`LabelledVolumeSource`: parents from an integer label volume made by another tool."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -41,7 +42,9 @@ def read_labels(path: str | Path, key: str = "") -> np.ndarray:
                 elif len(names) == 1:
                     labels = archive[names[0]]
                 else:
-                    raise InputError(f"{path}: the archive holds {len(names)} arrays ({', '.join(names)}); pass key= the label array's name")
+                    raise InputError(
+                        f"{path}: the archive holds {len(names)} arrays ({', '.join(names)}); pass key= the label array's name"
+                    )
     except InputError:
         raise
     except Exception as exc:
@@ -53,9 +56,13 @@ def read_labels(path: str | Path, key: str = "") -> np.ndarray:
         if np.issubdtype(labels.dtype, np.floating) and np.all(np.isfinite(labels)) and np.all(labels == np.round(labels)):
             labels = labels.astype(np.int64)  # whole-number floats (some tools save labels so)
         else:
-            raise InputError(f"{path}: label volume has non-integer values (dtype {labels.dtype}); labels must be whole numbers, 0 = background")
+            raise InputError(
+                f"{path}: label volume has non-integer values (dtype {labels.dtype}); labels must be whole numbers, 0 = background"
+            )
     if labels.min() < 0:
-        raise InputError(f"{path}: label volume has negative labels (min {labels.min()}); use 0 for background and 1..n for grains")
+        raise InputError(
+            f"{path}: label volume has negative labels (min {labels.min()}); use 0 for background and 1..n for grains"
+        )
     if labels.max() == 0:
         raise InputError(f"{path}: label volume holds only background (0); no grains to load")
     return labels
@@ -81,7 +88,9 @@ class LabelledVolumeSource(Source):
     """
 
     class Params(GrainMeshingParams):
-        path: str = Field(..., min_length=1, description="label volume: .tif/.tiff, .npy or .npz (integer labels, 0 = background)")
+        path: str = Field(
+            ..., min_length=1, description="label volume: .tif/.tiff, .npy or .npz (integer labels, 0 = background)"
+        )
         key: str = Field("", description="array name inside a .npz holding several arrays")
 
     @classmethod
@@ -95,16 +104,27 @@ class LabelledVolumeSource(Source):
         p = self.params
         path = Path(p.path)
         labels = read_labels(path, p.key)
-        shapes, report = labels_to_shapes(labels, p.voxel_size, (0.0, 0.0, 0.0), p.drop_border, p.min_voxels,
-                                          p.surface_sigma, id_prefix=p.id_prefix or path.stem, source=str(path))
+        shapes, report = labels_to_shapes(
+            labels,
+            p.voxel_size,
+            (0.0, 0.0, 0.0),
+            p.drop_border,
+            p.min_voxels,
+            p.surface_sigma,
+            id_prefix=p.id_prefix or path.stem,
+            source=str(path),
+        )
         if not shapes:
             raise InputError(
                 f"{path}: no usable grains ({report['labels_found']} labels: {report['dropped_border']} touch the border, "
                 f"{report['dropped_small']} under min_voxels={p.min_voxels}, {report['dropped_invalid']} invalid); "
-                "lower min_voxels or pass drop_border=false")
-        report.update({
-            "file": str(path),
-            "volume_shape": list(labels.shape),
-            "mean_equivalent_diameter_voxels": float(equivalent_diameter([s.meta["voxels"] for s in shapes]).mean()),
-        })
+                "lower min_voxels or pass drop_border=false"
+            )
+        report.update(
+            {
+                "file": str(path),
+                "volume_shape": list(labels.shape),
+                "mean_equivalent_diameter_voxels": float(equivalent_diameter([s.meta["voxels"] for s in shapes]).mean()),
+            }
+        )
         return Population(shapes=shapes, name=path.stem, length_unit=p.length_unit, report=report)

@@ -1,4 +1,5 @@
 """`MeshFolderSource`: parents from a folder of STL/PLY/OBJ surface meshes."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -24,7 +25,11 @@ class MeshFolderSource(Source):
 
     class Params(Params):
         path: str = Field(..., min_length=1, description="folder holding the mesh files")
-        pattern: str = Field("*", min_length=1, description="glob of the files in the folder (e.g. '*.stl', '**/*.ply'); only .stl/.ply/.obj are read")
+        pattern: str = Field(
+            "*",
+            min_length=1,
+            description="glob of the files in the folder (e.g. '*.stl', '**/*.ply'); only .stl/.ply/.obj are read",
+        )
         repair: bool = Field(False, description="repair invalid meshes with manifold3d instead of rejecting them")
         skip_invalid: bool = Field(False, description="skip (and report) invalid files instead of raising an error")
         scale: float = Field(1.0, gt=0, description="factor applied to the coordinates of every mesh")

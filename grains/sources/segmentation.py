@@ -6,17 +6,19 @@ Axis convention: a volume array ``v[i, j, k]`` has its voxel centre at
 ``origin + voxel_size * (i, j, k)`` (the first array axis is x). For a TIFF stack read by
 tifffile the first axis is the slice index, so "x" here is the stacking direction.
 """
+
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
-from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from pydantic import Field
 
+from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from shapeclone.errors import InputError, ShapeError
-from shapeclone.interfaces import Params
 from shapeclone.geometry.levelset import mesh_to_levelset
+from shapeclone.interfaces import Params
 from shapeclone.shape import Shape, check_mesh
 
 trimesh = module("trimesh")
@@ -24,6 +26,7 @@ ndimage = module("scipy.ndimage")
 
 
 # -- binarisation and watershed ---------------------------------------------------------------
+
 
 def smooth_volume(volume: np.ndarray, sigma: float) -> np.ndarray:
     """Gaussian smoothing (in voxels) as float32; sigma 0 returns a float copy."""
@@ -42,8 +45,13 @@ def threshold_value(volume: np.ndarray, threshold: str | float = "otsu") -> floa
     return float(threshold)
 
 
-def binarize(volume: np.ndarray, smoothing_sigma: float = 1.0, threshold: str | float = "otsu",
-             fill_holes: bool = True, bright_grains: bool = True) -> tuple[np.ndarray, float]:
+def binarize(
+    volume: np.ndarray,
+    smoothing_sigma: float = 1.0,
+    threshold: str | float = "otsu",
+    fill_holes: bool = True,
+    bright_grains: bool = True,
+) -> tuple[np.ndarray, float]:
     """Solid mask of a grey-level volume and the threshold used.
 
     Smoothing first removes voxel noise that would otherwise speckle the mask; ``fill_holes``
@@ -57,8 +65,14 @@ def binarize(volume: np.ndarray, smoothing_sigma: float = 1.0, threshold: str | 
     return mask, t
 
 
-def watershed_markers(distance: np.ndarray, mask: np.ndarray, method: str = "h_maxima", h: float = 0.9,
-                      min_distance: int = 6, distance_sigma: float = 0.5) -> np.ndarray:
+def watershed_markers(
+    distance: np.ndarray,
+    mask: np.ndarray,
+    method: str = "h_maxima",
+    h: float = 0.9,
+    min_distance: int = 6,
+    distance_sigma: float = 0.5,
+) -> np.ndarray:
     """Seeds of the watershed, one labelled blob per grain, from the distance map of the solid.
 
     ``method="h_maxima"`` keeps the extended maxima of the (``distance_sigma``-smoothed) distance
@@ -90,8 +104,14 @@ def watershed_markers(distance: np.ndarray, mask: np.ndarray, method: str = "h_m
     raise InputError(f"marker method must be 'h_maxima' or 'peak_local_max', got {method!r}")
 
 
-def watershed_split(mask: np.ndarray, markers: str = "h_maxima", h: float = 0.9, min_distance: int = 6,
-                    distance_sigma: float = 0.5, compactness: float = 0.0) -> np.ndarray:
+def watershed_split(
+    mask: np.ndarray,
+    markers: str = "h_maxima",
+    h: float = 0.9,
+    min_distance: int = 6,
+    distance_sigma: float = 0.5,
+    compactness: float = 0.0,
+) -> np.ndarray:
     """Split touching grains: marker-controlled watershed (scikit-image) of the negated Euclidean
     distance transform of the solid mask, seeded by :func:`watershed_markers`.
 
@@ -138,9 +158,18 @@ def neck_ratios(labels: np.ndarray, distance: np.ndarray) -> dict[tuple[int, int
     return {(int(i), int(j)): float(r) for i, j, r in zip(a, b, ratio)}
 
 
-def segment(volume: np.ndarray, smoothing_sigma: float = 1.0, threshold: str | float = "otsu",
-            fill_holes: bool = True, markers: str = "h_maxima", h: float = 0.9, min_distance: int = 6,
-            distance_sigma: float = 0.5, compactness: float = 0.0, bright_grains: bool = True) -> np.ndarray:
+def segment(
+    volume: np.ndarray,
+    smoothing_sigma: float = 1.0,
+    threshold: str | float = "otsu",
+    fill_holes: bool = True,
+    markers: str = "h_maxima",
+    h: float = 0.9,
+    min_distance: int = 6,
+    distance_sigma: float = 0.5,
+    compactness: float = 0.0,
+    bright_grains: bool = True,
+) -> np.ndarray:
     """Label the grains of a grey-level CT volume: smooth, threshold (Otsu by default), fill
     holes, then distance-transform watershed (see :func:`binarize`, :func:`watershed_split`)."""
     mask, _ = binarize(volume, smoothing_sigma, threshold, fill_holes, bright_grains)
@@ -149,13 +178,15 @@ def segment(volume: np.ndarray, smoothing_sigma: float = 1.0, threshold: str | f
 
 # -- labels -> shapes ---------------------------------------------------------------------------
 
+
 def touches_border(bbox: tuple[slice, ...], shape: Sequence[int]) -> bool:
     """True when a bounding box (from ndimage.find_objects) reaches any face of the volume."""
     return any(s.start == 0 or s.stop == n for s, n in zip(bbox, shape))
 
 
-def mask_to_mesh(mask: np.ndarray, voxel_size: float = 1.0, origin=(0.0, 0.0, 0.0),
-                 surface_sigma: float = 0.7, pad: int = 3) -> trimesh.Trimesh:
+def mask_to_mesh(
+    mask: np.ndarray, voxel_size: float = 1.0, origin=(0.0, 0.0, 0.0), surface_sigma: float = 0.7, pad: int = 3
+) -> trimesh.Trimesh:
     """Watertight surface of one grain's binary mask (voxel centres at ``origin + voxel_size*idx``).
 
     The mask is padded (so the surface closes), its 0/1 indicator Gaussian-smoothed by
@@ -190,10 +221,17 @@ def largest_component(mask: np.ndarray) -> tuple[np.ndarray, int]:
     return comp == (int(np.argmax(sizes)) + 1), n
 
 
-def labels_to_shapes(labels: np.ndarray, voxel_size: float = 1.0, origin=(0.0, 0.0, 0.0),
-                     drop_border: bool = True, min_voxels: int = 100, surface_sigma: float = 0.7,
-                     levelset_padding: int = 2, id_prefix: str = "grain", source: str = "",
-                     ) -> tuple[list[Shape], dict[str, Any]]:
+def labels_to_shapes(
+    labels: np.ndarray,
+    voxel_size: float = 1.0,
+    origin=(0.0, 0.0, 0.0),
+    drop_border: bool = True,
+    min_voxels: int = 100,
+    surface_sigma: float = 0.7,
+    levelset_padding: int = 2,
+    id_prefix: str = "grain",
+    source: str = "",
+) -> tuple[list[Shape], dict[str, Any]]:
     """One :class:`Shape` per label of an integer label volume (0 = background).
 
     Grains whose bounding box reaches a face of the volume are cut by the field of view: with
@@ -280,8 +318,12 @@ class GrainMeshingParams(Params):
     """Parameters shared by the sources that turn a label volume into grains (labels_to_shapes)."""
 
     voxel_size: float = Field(1.0, gt=0, description="edge of one voxel in length_unit")
-    length_unit: str = Field("voxel", min_length=1, description="physical unit of lengths (e.g. mm); 'voxel' when voxel_size is 1")
+    length_unit: str = Field(
+        "voxel", min_length=1, description="physical unit of lengths (e.g. mm); 'voxel' when voxel_size is 1"
+    )
     min_voxels: int = Field(100, ge=1, description="labels with fewer voxels are dropped as debris")
     drop_border: bool = Field(True, description="exclude grains touching a face of the volume (cut by the field of view)")
-    surface_sigma: float = Field(0.7, ge=0, le=3, description="Gaussian smoothing of each grain's indicator before marching cubes [voxels]")
+    surface_sigma: float = Field(
+        0.7, ge=0, le=3, description="Gaussian smoothing of each grain's indicator before marching cubes [voxels]"
+    )
     id_prefix: str = Field("", description="prefix of shape ids ('<prefix>-0042'); empty: the file's stem")

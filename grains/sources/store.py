@@ -1,15 +1,16 @@
 """`StoreSource`: parents (or earlier clones) read back from a shapeclone HDF5 store."""
+
 from __future__ import annotations
 
 from pathlib import Path
 
 from pydantic import Field
 
+from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from shapeclone.errors import InputError
 from shapeclone.interfaces import Params, Source
 from shapeclone.io.store import read_shapes
 from shapeclone.population import Population
-from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 
 h5py = module("h5py")
 

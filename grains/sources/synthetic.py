@@ -1,4 +1,5 @@
 """`SyntheticHarmonicsSource`: random spherical-harmonic parents (not grown by the embryo, so a benchmark on them is not circular)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -30,8 +31,13 @@ class SyntheticHarmonicsSource(Source):
         from grains.synthetic import SphericalHarmonicParticles
 
         p = self.params
-        gen = SphericalHarmonicParticles(l_max=p.l_max, amplitude=p.amplitude, beta=p.beta, diameter_median=p.diameter_median,
-                                         diameter_log_sd=p.diameter_log_sd)
+        gen = SphericalHarmonicParticles(
+            l_max=p.l_max,
+            amplitude=p.amplitude,
+            beta=p.beta,
+            diameter_median=p.diameter_median,
+            diameter_log_sd=p.diameter_log_sd,
+        )
         pop = gen.population(p.count, np.random.default_rng(p.seed))
         pop.report.update({"generator": "spherical harmonics", "count": p.count, "seed": p.seed})
         return pop

@@ -1,4 +1,5 @@
 """`XRCTSource`: parent grains segmented from a grey-level X-ray CT volume."""
+
 from __future__ import annotations
 
 import logging
@@ -7,9 +8,9 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
-from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from pydantic import Field
 
+from shapeclone._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from shapeclone.errors import InputError
 from shapeclone.interfaces import Source
 from shapeclone.population import Population
@@ -33,7 +34,9 @@ def read_volume(path: str | Path) -> np.ndarray:
 
     path = Path(path)
     if not path.exists():
-        raise InputError(f"{path}: no such file or folder; pass path= a 3-D TIFF, a folder of 2-D TIFF slices, or leave it empty for the bundled scan")
+        raise InputError(
+            f"{path}: no such file or folder; pass path= a 3-D TIFF, a folder of 2-D TIFF slices, or leave it empty for the bundled scan"
+        )
     if path.is_dir():
         slices = sorted(p for p in path.iterdir() if p.suffix.lower() in TIFF_SUFFIXES)
         if not slices:
@@ -41,7 +44,9 @@ def read_volume(path: str | Path) -> np.ndarray:
         try:
             volume = tifffile.imread([str(p) for p in slices])
         except Exception as exc:  # tifffile raises ValueError/TiffFileError for mismatched pages
-            raise InputError(f"{path}: cannot stack its {len(slices)} TIFF slices ({exc}); they must all be 2-D of one size") from exc
+            raise InputError(
+                f"{path}: cannot stack its {len(slices)} TIFF slices ({exc}); they must all be 2-D of one size"
+            ) from exc
     else:
         if path.suffix.lower() not in TIFF_SUFFIXES:
             raise InputError(f"{path}: not a TIFF file (suffix {path.suffix!r}); pass a .tif/.tiff volume or a folder of slices")
@@ -55,6 +60,7 @@ def read_volume(path: str | Path) -> np.ndarray:
     if min(volume.shape) < 3:
         raise InputError(f"{path}: volume of shape {volume.shape} is too thin to hold whole grains")
     return volume
+
 
 log = logging.getLogger(__name__)
 
@@ -78,14 +84,29 @@ class XRCTSource(Source):
 
     class Params(GrainMeshingParams):
         path: str | None = Field(None, description="3-D TIFF, TIFF stack or folder of 2-D slices; empty: the bundled snow.tif")
-        smoothing_sigma: float = Field(1.0, ge=0, le=10, description="Gaussian smoothing of the grey levels before thresholding [voxels]")
-        threshold: float | Literal["otsu"] = Field("otsu", description="'otsu' or a grey value separating pores (below) from grains (above)")
+        smoothing_sigma: float = Field(
+            1.0, ge=0, le=10, description="Gaussian smoothing of the grey levels before thresholding [voxels]"
+        )
+        threshold: float | Literal["otsu"] = Field(
+            "otsu", description="'otsu' or a grey value separating pores (below) from grains (above)"
+        )
         bright_grains: bool = Field(True, description="grains are brighter than pores (False for inverted scans)")
         fill_holes: bool = Field(True, description="fill voids enclosed in the solid before the watershed")
-        markers: Literal["h_maxima", "peak_local_max"] = Field("h_maxima", description="watershed seeds: h-maxima of the distance map, or local maxima min_distance apart")
-        h: float = Field(0.9, gt=0, le=50, description="h_maxima markers: split a grain only where its inscribed radius dips by more than h [voxels]")
-        min_distance: int = Field(6, ge=1, le=100, description="peak_local_max markers: smallest distance between two grain centres [voxels]")
-        distance_sigma: float = Field(0.5, ge=0, le=10, description="Gaussian smoothing of the distance map before picking markers [voxels]")
+        markers: Literal["h_maxima", "peak_local_max"] = Field(
+            "h_maxima", description="watershed seeds: h-maxima of the distance map, or local maxima min_distance apart"
+        )
+        h: float = Field(
+            0.9,
+            gt=0,
+            le=50,
+            description="h_maxima markers: split a grain only where its inscribed radius dips by more than h [voxels]",
+        )
+        min_distance: int = Field(
+            6, ge=1, le=100, description="peak_local_max markers: smallest distance between two grain centres [voxels]"
+        )
+        distance_sigma: float = Field(
+            0.5, ge=0, le=10, description="Gaussian smoothing of the distance map before picking markers [voxels]"
+        )
         compactness: float = Field(0.0, ge=0, description="compact watershed parameter (scikit-image); 0 = classic watershed")
 
     @classmethod
@@ -111,31 +132,48 @@ class XRCTSource(Source):
         solid = float(mask.mean())
         if solid == 0.0 or solid == 1.0:
             side = "below" if solid == 0.0 else "above"
-            raise InputError(f"{path}: every voxel is {side} the threshold {t:g} (grey range {lo:g}..{hi:g}); pass threshold= a value inside that range")
+            raise InputError(
+                f"{path}: every voxel is {side} the threshold {t:g} (grey range {lo:g}..{hi:g}); pass threshold= a value inside that range"
+            )
         log.info("segmenting %s (%s voxels): threshold %g, watershed", path.name, "x".join(map(str, volume.shape)), t)
         labels = watershed_split(mask, p.markers, p.h, p.min_distance, p.distance_sigma, p.compactness)
         t_seg = time.perf_counter()
         log.info("segmented in %.1f s; meshing the grains", t_seg - t0)
-        shapes, report = labels_to_shapes(labels, p.voxel_size, (0.0, 0.0, 0.0), p.drop_border, p.min_voxels,
-                                          p.surface_sigma, id_prefix=p.id_prefix or path.stem, source=str(path))
+        shapes, report = labels_to_shapes(
+            labels,
+            p.voxel_size,
+            (0.0, 0.0, 0.0),
+            p.drop_border,
+            p.min_voxels,
+            p.surface_sigma,
+            id_prefix=p.id_prefix or path.stem,
+            source=str(path),
+        )
         t_end = time.perf_counter()
         log.info("%d whole grains meshed in %.1f s", len(shapes), t_end - t_seg)
         if not shapes:
             raise InputError(
                 f"{path}: no whole grains found ({report['labels_found']} labels: {report['dropped_border']} touch the border, "
                 f"{report['dropped_small']} under min_voxels={p.min_voxels}, {report['dropped_invalid']} invalid); "
-                "check threshold, bright_grains, h (or min_distance) and min_voxels")
+                "check threshold, bright_grains, h (or min_distance) and min_voxels"
+            )
         voxels = np.array([s.meta["voxels"] for s in shapes], float)
         ratios = np.array(list(neck_ratios(labels, ndimage.distance_transform_edt(mask)).values()))
-        report.update({
-            "file": str(path),
-            "volume_shape": list(volume.shape),
-            "threshold": t,
-            "solid_fraction": solid,
-            "mean_equivalent_diameter_voxels": float(equivalent_diameter(voxels).mean()),
-            # over-segmentation check: cuts nearly as thick as the grain they split
-            "necks": {"pairs": int(ratios.size), "ratio_over_0.8": int(np.sum(ratios > 0.8)), "ratio_over_0.9": int(np.sum(ratios > 0.9))},
-            "seconds_segmentation": t_seg - t0,
-            "seconds_meshing": t_end - t_seg,
-        })
+        report.update(
+            {
+                "file": str(path),
+                "volume_shape": list(volume.shape),
+                "threshold": t,
+                "solid_fraction": solid,
+                "mean_equivalent_diameter_voxels": float(equivalent_diameter(voxels).mean()),
+                # over-segmentation check: cuts nearly as thick as the grain they split
+                "necks": {
+                    "pairs": int(ratios.size),
+                    "ratio_over_0.8": int(np.sum(ratios > 0.8)),
+                    "ratio_over_0.9": int(np.sum(ratios > 0.9)),
+                },
+                "seconds_segmentation": t_seg - t0,
+                "seconds_meshing": t_end - t_seg,
+            }
+        )
         return Population(shapes=shapes, name=path.stem, length_unit=p.length_unit, report=report)

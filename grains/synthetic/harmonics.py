@@ -8,6 +8,7 @@ size, l = 1 only shifts the centre and is left out. The surface is an icosphere 
 spherical mesh) displaced radially, then stretched by per-grain axis ratios (elongation,
 flatness) drawn from Beta distributions and scaled to a log-normal equivalent diameter.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -36,7 +37,9 @@ def real_harmonics(l_max: int, theta: np.ndarray, phi: np.ndarray, l_min: int = 
     return np.column_stack(cols)
 
 
-def harmonic_radius(basis: np.ndarray, l_of_term: np.ndarray, rng: np.random.Generator, amplitude: float, beta: float) -> np.ndarray:
+def harmonic_radius(
+    basis: np.ndarray, l_of_term: np.ndarray, rng: np.random.Generator, amplitude: float, beta: float
+) -> np.ndarray:
     """Relative radius 1 + sum a_lm Y_lm at the basis points, floored at 0.3 (keeps a star shape)."""
     sigma = amplitude * (l_of_term / 2.0) ** (-beta)
     a = rng.standard_normal(len(sigma)) * sigma

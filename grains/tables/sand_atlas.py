@@ -24,6 +24,7 @@ the wrong number of fields, a non-numeric/NaN/infinite value, a non-positive vol
 a ratio (sphericity, convexity, flatness, elongation) outside (0, 1], axes out of order, or a
 repeated Particle ID.
 """
+
 from __future__ import annotations
 
 import csv
@@ -124,9 +125,15 @@ def load_sand_atlas(path: str | Path) -> tuple[DNA, dict[str, Any]]:
         for k, v in values.items():
             cols[k].append(v)
     units = {ours: u for ours, u in COLUMNS.values()}
-    report = {"file": str(path), "rows_read": len(rows) - 1, "rows_kept": len(ids), "dropped": dropped,
-              "length_unit": LENGTH_UNIT, "column_map": {k: v[0] for k, v in COLUMNS.items()},
-              "metadata": {"source": SOURCE, "sample": path.stem}}
+    report = {
+        "file": str(path),
+        "rows_read": len(rows) - 1,
+        "rows_kept": len(ids),
+        "dropped": dropped,
+        "length_unit": LENGTH_UNIT,
+        "column_map": {k: v[0] for k, v in COLUMNS.items()},
+        "metadata": {"source": SOURCE, "sample": path.stem},
+    }
     return DNA(cols, units, ids=ids), report
 
 

@@ -3,6 +3,7 @@
 Kept apart so that importing the core does not import numba: ``inertia`` imports this module on
 first use. Each is tested equal to trimesh in tests/test_shape.py and tests/test_polish_qc.py.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -124,8 +125,11 @@ def _point_triangle_sq_distance(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
         return _sq_minus(bpx, bpy, bpz, (d4 - d3) / ((d4 - d3) + (d5 - d6)), cx - bx, cy - by, cz - bz)
     denom = va + vb + vc  # face: p minus its projection onto the plane
     if denom <= 0.0:  # a degenerate (zero-area) triangle with p in no edge region: its nearest edge
-        return min(_segment_sq(apx, apy, apz, abx, aby, abz), _segment_sq(apx, apy, apz, acx, acy, acz),
-                   _segment_sq(bpx, bpy, bpz, cx - bx, cy - by, cz - bz))
+        return min(
+            _segment_sq(apx, apy, apz, abx, aby, abz),
+            _segment_sq(apx, apy, apz, acx, acy, acz),
+            _segment_sq(bpx, bpy, bpz, cx - bx, cy - by, cz - bz),
+        )
     v = vb / denom
     w = vc / denom
     qx, qy, qz = apx - v * abx - w * acx, apy - v * aby - w * acy, apz - v * abz - w * acz

@@ -5,6 +5,7 @@ Kept apart so that importing the core does not import numba: ``levelset`` import
 first use. Tested against trimesh's exact ``proximity.signed_distance`` and ray queries in
 tests/test_distance.py.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -61,8 +62,8 @@ def build_bvh(V, F):
         for d in range(1, 3):
             if hi[n, d] - lo[n, d] > hi[n, axis] - lo[n, axis]:
                 axis = d
-        seg = order[s:s + c]
-        order[s:s + c] = seg[np.argsort(cen[seg, axis], kind="mergesort")]
+        seg = order[s : s + c]
+        order[s : s + c] = seg[np.argsort(cen[seg, axis], kind="mergesort")]
         half = c // 2
         child[n] = n_nodes
         start[n_nodes], count[n_nodes] = s, half
@@ -95,9 +96,20 @@ def _nearest_sq(px, py, pz, best, V, F, lo, hi, child, start, count, order, stac
         if child[n] < 0:
             for t in range(start[n], start[n] + count[n]):
                 f = order[t]
-                d2 = _point_triangle_sq_distance(px, py, pz, V[F[f, 0], 0], V[F[f, 0], 1], V[F[f, 0], 2],
-                                                 V[F[f, 1], 0], V[F[f, 1], 1], V[F[f, 1], 2],
-                                                 V[F[f, 2], 0], V[F[f, 2], 1], V[F[f, 2], 2])
+                d2 = _point_triangle_sq_distance(
+                    px,
+                    py,
+                    pz,
+                    V[F[f, 0], 0],
+                    V[F[f, 0], 1],
+                    V[F[f, 0], 2],
+                    V[F[f, 1], 0],
+                    V[F[f, 1], 1],
+                    V[F[f, 1], 2],
+                    V[F[f, 2], 0],
+                    V[F[f, 2], 1],
+                    V[F[f, 2], 2],
+                )
                 if d2 < best:
                     best = d2
             continue
@@ -129,7 +141,9 @@ def exact_beyond_band(V, F, phi, in_band, origin, spacing):
                 pz = origin[2] + spacing * k
                 u = abs(phi[i, j, k])
                 # a hair above the bound so that rounding never drops the nearest triangle
-                d = np.sqrt(_nearest_sq(px, py, pz, u * u * (1.0 + 1e-9) + 1e-300, V, F, lo, hi, child, start, count, order, stack))
+                d = np.sqrt(
+                    _nearest_sq(px, py, pz, u * u * (1.0 + 1e-9) + 1e-300, V, F, lo, hi, child, start, count, order, stack)
+                )
                 out[i, j, k] = -d if phi[i, j, k] < 0 else d
     return out
 
@@ -150,7 +164,12 @@ def winding_numbers(V, F, P):
             lb = np.sqrt(bx * bx + by * by + bz * bz)
             lc = np.sqrt(cx * cx + cy * cy + cz * cz)
             det = ax * (by * cz - bz * cy) - ay * (bx * cz - bz * cx) + az * (bx * cy - by * cx)
-            den = la * lb * lc + (ax * bx + ay * by + az * bz) * lc + (bx * cx + by * cy + bz * cz) * la + (cx * ax + cy * ay + cz * az) * lb
+            den = (
+                la * lb * lc
+                + (ax * bx + ay * by + az * bz) * lc
+                + (bx * cx + by * cy + bz * cz) * la
+                + (cx * ax + cy * ay + cz * az) * lb
+            )
             acc += 2.0 * np.arctan2(det, den)
         out[q] = abs(acc) / (4.0 * np.pi)
     return out
@@ -186,12 +205,19 @@ def grid_occupancy(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, 
 
 def points_inside(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Inside test of arbitrary points (winding number > 1/2)."""
-    return winding_numbers(np.ascontiguousarray(vertices, dtype=float), np.ascontiguousarray(faces, dtype=np.int64),
-                           np.ascontiguousarray(np.reshape(points, (-1, 3)), dtype=float)) > 0.5
+    return (
+        winding_numbers(
+            np.ascontiguousarray(vertices, dtype=float),
+            np.ascontiguousarray(faces, dtype=np.int64),
+            np.ascontiguousarray(np.reshape(points, (-1, 3)), dtype=float),
+        )
+        > 0.5
+    )
 
 
-def signed_distance(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, spacing: float, shape,
-                    band: float = 2.0, exact: bool = False) -> np.ndarray:
+def signed_distance(
+    vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, spacing: float, shape, band: float = 2.0, exact: bool = False
+) -> np.ndarray:
     """(nx, ny, nz) signed distance (negative inside, float64) of a closed mesh on the grid: exact
     within ``band`` spacings of the surface; beyond, with ``exact`` the exact distance, else
     |phi(q)| + |p - q| for q the nearest band point (an upper bound, exact along straight normals).

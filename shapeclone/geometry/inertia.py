@@ -1,4 +1,5 @@
 """Mass properties and the principal frame, as plain functions on arrays."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass

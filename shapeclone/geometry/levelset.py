@@ -3,6 +3,7 @@
 Convention (shared with Yade's LevelSet module): phi < 0 inside, phi > 0 outside, |grad phi| ~ 1,
 grid point (i, j, k) sits at ``origin + spacing * (i, j, k)``; the spacing is isotropic.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -55,7 +56,9 @@ class LevelSet:
     def inside_fraction_at_border(self) -> float:
         """Fraction of border grid points that are inside (should be 0 for a closed shape)."""
         v = self.values
-        border = np.concatenate([v[0].ravel(), v[-1].ravel(), v[:, 0].ravel(), v[:, -1].ravel(), v[:, :, 0].ravel(), v[:, :, -1].ravel()])
+        border = np.concatenate(
+            [v[0].ravel(), v[-1].ravel(), v[:, 0].ravel(), v[:, -1].ravel(), v[:, :, 0].ravel(), v[:, :, -1].ravel()]
+        )
         return float(np.mean(border < 0))
 
     def gradient_norm_near_surface(self, band: float = 1.5) -> np.ndarray:
@@ -98,8 +101,9 @@ def fit_grid(bounds: np.ndarray, resolution: int = 45, padding: int = 2) -> tupl
     return origin, spacing, (resolution, resolution, resolution)
 
 
-def scanline_occupancy(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, spacing: float,
-                       shape: tuple[int, int, int]) -> np.ndarray:
+def scanline_occupancy(
+    vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, spacing: float, shape: tuple[int, int, int]
+) -> np.ndarray:
     """Inside mask of a closed mesh on the grid, by ray parity along each z line of the grid: every
     triangle's xy projection lists the lines through it, each crossing flips the parity of the
     nodes above it (compiled: ``_compiled.scanline_parity``).
@@ -117,8 +121,15 @@ def scanline_occupancy(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarr
     return grid_occupancy(vertices, faces, origin, spacing, shape)
 
 
-def banded_signed_distance(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, spacing: float,
-                           shape: tuple[int, int, int], band: float = 2.0, exact: bool = False) -> np.ndarray:
+def banded_signed_distance(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    origin: np.ndarray,
+    spacing: float,
+    shape: tuple[int, int, int],
+    band: float = 2.0,
+    exact: bool = False,
+) -> np.ndarray:
     """Signed distance (negative inside, float64) of a closed mesh on the grid ``origin + spacing*(i,j,k)``:
     exact within ``band`` spacings of the surface; beyond, exact with ``exact``, else cheap with |grad phi| = 1.
 
@@ -144,8 +155,9 @@ def banded_signed_distance(vertices: np.ndarray, faces: np.ndarray, origin: np.n
     return signed_distance(vertices, faces, origin, spacing, shape, band=band, exact=exact)
 
 
-def mesh_to_levelset(mesh: "trimesh.Trimesh", resolution: int = 45, padding: int = 2, spacing: float | None = None,
-                     method: str = "exact") -> LevelSet:
+def mesh_to_levelset(
+    mesh: trimesh.Trimesh, resolution: int = 45, padding: int = 2, spacing: float | None = None, method: str = "exact"
+) -> LevelSet:
     """Signed distance of a closed mesh on a grid (cubic ``resolution``³ fitted to the mesh, or
     the given ``spacing``), by :func:`banded_signed_distance`.
 
@@ -165,7 +177,7 @@ def mesh_to_levelset(mesh: "trimesh.Trimesh", resolution: int = 45, padding: int
     return LevelSet(sd.astype(np.float32), origin, spacing)
 
 
-def levelset_to_mesh(ls: LevelSet, level: float = 0.0) -> "trimesh.Trimesh":
+def levelset_to_mesh(ls: LevelSet, level: float = 0.0) -> trimesh.Trimesh:
     """Marching cubes (scikit-image, Lewiner) of the zero level; outward-facing triangles."""
     import trimesh
     from skimage.measure import marching_cubes
@@ -194,7 +206,9 @@ def levelset_to_mesh(ls: LevelSet, level: float = 0.0) -> "trimesh.Trimesh":
     return mesh
 
 
-def occupancy_to_levelset(mask: np.ndarray, spacing: float = 1.0, origin=(0.0, 0.0, 0.0), padding: int = 2, smooth_sigma: float = 0.0) -> LevelSet:
+def occupancy_to_levelset(
+    mask: np.ndarray, spacing: float = 1.0, origin=(0.0, 0.0, 0.0), padding: int = 2, smooth_sigma: float = 0.0
+) -> LevelSet:
     """Signed distance of a binary voxel mask (True inside) by Euclidean distance transforms.
 
     The zero level lies half way between inside and outside voxel centres. ``smooth_sigma`` (in

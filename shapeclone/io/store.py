@@ -17,17 +17,19 @@ Inside every HDF5 file (compacted file or shard)::
         targets                      attrs name -> float (sampled targets, clones only)
         vectors/<name>               optional per-shape vectors (e.g. node radii)
 """
+
 from __future__ import annotations
 
 import json
 import os
 import time
+from collections.abc import Iterator, Mapping
 from pathlib import Path
-from typing import Any, Iterator, Mapping
+from typing import Any
 
 import numpy as np
-from .._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 
+from .._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from ..errors import InputError
 from ..geometry.levelset import LevelSet
 from ..shape import Shape
@@ -115,12 +117,21 @@ class StoreWriter:
     ...     w.append(shape)             # durable when append returns
     """
 
-    def __init__(self, path: str | Path, config_text: str = "", length_unit: str = "", with_mesh: bool = True,
-                 overwrite: bool = False, attrs: Mapping[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        config_text: str = "",
+        length_unit: str = "",
+        with_mesh: bool = True,
+        overwrite: bool = False,
+        attrs: Mapping[str, Any] | None = None,
+    ) -> None:
         self.path = Path(path)
         self.parts = _parts_dir(self.path)
         if (self.path.exists() or self.parts.exists()) and not overwrite:
-            raise InputError(f"{self.path}: store already exists; pass overwrite=True (or --set overwrite=true) or choose another output")
+            raise InputError(
+                f"{self.path}: store already exists; pass overwrite=True (or --set overwrite=true) or choose another output"
+            )
         self.path.parent.mkdir(parents=True, exist_ok=True)
         if overwrite:
             self._remove_existing()
@@ -182,7 +193,7 @@ class StoreWriter:
         self.parts.rmdir()
         return self.path
 
-    def __enter__(self) -> "StoreWriter":
+    def __enter__(self) -> StoreWriter:
         return self
 
     def __exit__(self, *exc: Any) -> None:

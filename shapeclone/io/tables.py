@@ -1,4 +1,5 @@
 """Tables of per-shape measurements made by other tools, read by the registered table readers."""
+
 from __future__ import annotations
 
 import logging

@@ -4,6 +4,7 @@
 -> the report folder's ``index.html`` (figures, tables, config, versions). Core package: knows no
 grain; families of shapes add their sections through ``report_sections`` plugins.
 """
+
 from .stats import Comparison, compare
 
 __all__ = ["Comparison", "compare", "write_report"]

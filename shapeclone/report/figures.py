@@ -3,11 +3,12 @@
 Each function returns a ``matplotlib.figure.Figure`` of a fixed size (inches) so that the saved
 PNG is exactly ``size * DPI`` pixels; ``save_figure`` writes it in every requested format.
 """
+
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -59,9 +60,11 @@ def histogram_figure(comp: Comparison, column: str) -> Figure:
         ax.axvline(np.mean(data), color=color, ls="--", lw=1)
     ax.set_xlabel(axis_label(column, comp.units.get(column, "-")))
     ax.set_ylabel("probability density")
-    ax.set_title(f"{column.replace('_', ' ')}: mean error {row['mean_error_pct']:+.2f} %, "
-                 f"std error {row['std_error_pct']:+.2f} %, KS {row['ks_statistic']:.3f} (p={row['ks_pvalue']:.2g})",
-                 fontsize=9)
+    ax.set_title(
+        f"{column.replace('_', ' ')}: mean error {row['mean_error_pct']:+.2f} %, "
+        f"std error {row['std_error_pct']:+.2f} %, KS {row['ks_statistic']:.3f} (p={row['ks_pvalue']:.2g})",
+        fontsize=9,
+    )
     ax.legend(fontsize=8)
     return fig
 
@@ -76,8 +79,11 @@ def correlation_figure(comp: Comparison, method: str = "pearson") -> Figure:
     axes = fig.subplots(1, 3)
     names = [c.replace("_", " ") for c in cols]
     diff_max = max(0.1, float(np.nanmax(np.abs(mats["difference"]))))
-    panels = ((mats["a"], comp.labels[0], 1.0), (mats["b"], comp.labels[1], 1.0),
-              (mats["difference"], f"{comp.labels[1]} - {comp.labels[0]}", diff_max))
+    panels = (
+        (mats["a"], comp.labels[0], 1.0),
+        (mats["b"], comp.labels[1], 1.0),
+        (mats["difference"], f"{comp.labels[1]} - {comp.labels[0]}", diff_max),
+    )
     for ax, (m, title, vmax) in zip(axes, panels):
         im = ax.imshow(m, cmap="RdBu_r", vmin=-vmax, vmax=vmax)
         ax.set_xticks(range(k), names, rotation=90, fontsize=7)
@@ -113,6 +119,6 @@ def scatter_figure(comp: Comparison, threshold: float = 0.3, method: str = "pear
         ax.set_title(f"r: {r:+.2f} vs {rb[i, j]:+.2f}", fontsize=8)
         ax.tick_params(labelsize=7)
     axes[0].legend(fontsize=7, markerscale=3)
-    for ax in axes[len(pairs):]:
+    for ax in axes[len(pairs) :]:
         ax.set_visible(False)
     return fig

@@ -8,6 +8,7 @@ Folder layout: ``index.html`` (every figure embedded as a base64 data URI, every
 ``config.yaml``. The page carries a tiny script that writes the number of images that failed to
 decode into ``#image-check`` (``data-broken``), so a headless browser can verify the rendering.
 """
+
 from __future__ import annotations
 
 import base64
@@ -19,9 +20,10 @@ import logging
 import platform
 import shutil
 import time
+from collections.abc import Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import yaml
@@ -68,8 +70,10 @@ def html_table(table_id: str, rows: list[dict[str, Any]], caption: str = "") -> 
     head = "".join(f"<th>{html.escape(c)}</th>" for c in cols)
     body = "".join("<tr>" + "".join(f"<td>{_cell(r.get(c, ''))}</td>" for c in cols) + "</tr>" for r in rows)
     cap = f"<caption>{html.escape(caption)}</caption>" if caption else ""
-    return (f'<div class="table-scroll"><table id="table-{html.escape(table_id)}" class="report-table" data-rows="{len(rows)}">{cap}'
-            f"<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table></div>")
+    return (
+        f'<div class="table-scroll"><table id="table-{html.escape(table_id)}" class="report-table" data-rows="{len(rows)}">{cap}'
+        f"<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table></div>"
+    )
 
 
 def data_uri(path: Path) -> str:
@@ -115,11 +119,14 @@ class _Page:
     def add_image(self, name: str, paths: dict[str, Path], caption: str) -> None:
         self.figures[name] = paths
         embed = paths.get("png") or paths.get("svg")
-        links = " ".join(f'<a href="figures/{p.name}">{fmt}</a>' for fmt, p in paths.items()
-                         if p.parent == self.out_dir / "figures")
-        self.parts.append(f'<figure id="figure-{html.escape(name)}"><img data-figure="{html.escape(name)}" '
-                          f'alt="{html.escape(caption)}" src="{data_uri(embed)}">'
-                          f"<figcaption>{html.escape(caption)} {links}</figcaption></figure>")
+        links = " ".join(
+            f'<a href="figures/{p.name}">{fmt}</a>' for fmt, p in paths.items() if p.parent == self.out_dir / "figures"
+        )
+        self.parts.append(
+            f'<figure id="figure-{html.escape(name)}"><img data-figure="{html.escape(name)}" '
+            f'alt="{html.escape(caption)}" src="{data_uri(embed)}">'
+            f"<figcaption>{html.escape(caption)} {links}</figcaption></figure>"
+        )
 
 
 _STYLE = """
@@ -143,7 +150,6 @@ window.addEventListener('load',shapecloneImageCheck);
 </script>"""
 
 
-
 @contextmanager
 def _heartbeat(what: str):
     """INFO lines at the start and end of one group of figures (rendering takes seconds)."""
@@ -165,8 +171,10 @@ def _normalise_sections(extra_sections: Any) -> list[dict[str, Any]]:
         if isinstance(sec, Mapping) and is_mechanics_result(sec):  # a Simulator.run_many result
             sec = mechanics_section(sec)
         if not isinstance(sec, Mapping) or "title" not in sec:
-            raise InputError(f"write_report: extra_sections[{i}] must be a dict with a 'title' and any of "
-                             f"'text', 'html', 'tables' (name -> rows), 'figures' (name -> image path); got {sec!r}")
+            raise InputError(
+                f"write_report: extra_sections[{i}] must be a dict with a 'title' and any of "
+                f"'text', 'html', 'tables' (name -> rows), 'figures' (name -> image path); got {sec!r}"
+            )
         out.append(dict(sec))
     return out
 
@@ -181,8 +189,10 @@ def prepare_folder(out_dir: Path, overwrite: bool) -> None:
     report, so nothing stale (figures, config.yaml) survives."""
     found = existing_report(out_dir)
     if found is not None and not overwrite:
-        raise InputError(f"{out_dir} already holds a report ({found.name}); pass --force (shapeclone compare) or "
-                         f"overwrite=True to replace it, or choose another folder")
+        raise InputError(
+            f"{out_dir} already holds a report ({found.name}); pass --force (shapeclone compare) or "
+            f"overwrite=True to replace it, or choose another folder"
+        )
     for name in REPORT_FILES:
         (out_dir / name).unlink(missing_ok=True)
     for name in REPORT_DIRS:
@@ -217,7 +227,11 @@ def _format_item(e: Mapping[str, Any]) -> str:
 
 def _item_list(entries: list[Mapping[str, Any]]) -> str:
     shown = "".join(f"<li>{html.escape(_format_item(e))}</li>" for e in entries[:VERDICT_LIST_MAX])
-    more = f"<li>… and {len(entries) - VERDICT_LIST_MAX} more (all in comparison.json)</li>" if len(entries) > VERDICT_LIST_MAX else ""
+    more = (
+        f"<li>… and {len(entries) - VERDICT_LIST_MAX} more (all in comparison.json)</li>"
+        if len(entries) > VERDICT_LIST_MAX
+        else ""
+    )
     return f"<ul>{shown}{more}</ul>"
 
 
@@ -233,14 +247,18 @@ def verdict_box(verdict: Mapping[str, Any], labels: tuple[str, str]) -> str:
     if verdict["matched"]:
         head = f"Matched: {labels[1]} like {labels[0]} within sampling noise"
     else:
-        head = (f"Not matched: {_count(len(out), 'figure')} beyond the {100 * conf:.0f} % noise band, "
-                f"{_count(len(rej), 'distribution')} rejected by KS")
-    parts = [f'<div id="verdict" class="{"matched" if verdict["matched"] else "unmatched"}" '
-             f'data-matched="{str(bool(verdict["matched"])).lower()}"><h2>{html.escape(head)}</h2>',
-             f"<p>{nb} figures (descriptor means and standard deviations, Pearson correlations, section figures) were "
-             f"tested against their {100 * conf:.0f} % two-sample noise bands and {_count(nk, 'distribution')} by KS at "
-             f"{alpha:.0f} %. Chance alone, with {labels[1]} exactly like {labels[0]}, would put about {alpha / 100 * nb:.1f} "
-             f"figures outside and reject about {alpha / 100 * nk:.1f} distributions.</p>"]
+        head = (
+            f"Not matched: {_count(len(out), 'figure')} beyond the {100 * conf:.0f} % noise band, "
+            f"{_count(len(rej), 'distribution')} rejected by KS"
+        )
+    parts = [
+        f'<div id="verdict" class="{"matched" if verdict["matched"] else "unmatched"}" '
+        f'data-matched="{str(bool(verdict["matched"])).lower()}"><h2>{html.escape(head)}</h2>',
+        f"<p>{nb} figures (descriptor means and standard deviations, Pearson correlations, section figures) were "
+        f"tested against their {100 * conf:.0f} % two-sample noise bands and {_count(nk, 'distribution')} by KS at "
+        f"{alpha:.0f} %. Chance alone, with {labels[1]} exactly like {labels[0]}, would put about {alpha / 100 * nb:.1f} "
+        f"figures outside and reject about {alpha / 100 * nk:.1f} distributions.</p>",
+    ]
     if out:
         parts.append(f"<p><b>Outside their noise band ({len(out)}):</b></p>" + _item_list(out))
     if rej:
@@ -265,8 +283,9 @@ def _add_section_content(page: _Page, sec_id: str, section: Any) -> None:
 
 def _add_image_file(page: _Page, name: str, path: Path, title: str) -> None:
     if not path.exists() or path.suffix.lstrip(".").lower() not in IMAGE_MIME:
-        raise InputError(f"write_report: section {title!r} figure {name!r}: {path} is not a PNG or SVG file; "
-                         f"pass an existing .png or .svg")
+        raise InputError(
+            f"write_report: section {title!r} figure {name!r}: {path} is not a PNG or SVG file; pass an existing .png or .svg"
+        )
     page.add_image(name, {path.suffix.lstrip(".").lower(): path}, name)
 
 
@@ -281,10 +300,12 @@ def _plugin_sections(page: _Page, comp: Comparison, placement: str) -> None:
 def _summary_step(page: _Page, comp: Comparison) -> None:
     la, lb = comp.labels
     page.section("summary", "Summary")
-    page.text(f"{lb} (n={comp.sizes[lb]}) compared with {la} (n={comp.sizes[la]}) on {len(comp.columns)} descriptors. "
-              f"Errors are signed: 100·({lb} − {la})/|{la}|. The noise band is the |error| that sampling noise alone "
-              f"exceeds in {100 * (1 - comp.settings['confidence']):.0f} % of draws of two samples of these sizes from "
-              f"{la} ({comp.settings['n_boot']} resamples); an error inside it is indistinguishable from chance.")
+    page.text(
+        f"{lb} (n={comp.sizes[lb]}) compared with {la} (n={comp.sizes[la]}) on {len(comp.columns)} descriptors. "
+        f"Errors are signed: 100·({lb} − {la})/|{la}|. The noise band is the |error| that sampling noise alone "
+        f"exceeds in {100 * (1 - comp.settings['confidence']):.0f} % of draws of two samples of these sizes from "
+        f"{la} ({comp.settings['n_boot']} resamples); an error inside it is indistinguishable from chance."
+    )
     page.table("summary", comp.summary_table(), "Means, standard deviations and section figures against their noise bands")
     _plugin_sections(page, comp, "summary")
 
@@ -294,8 +315,10 @@ def _descriptor_step(page: _Page, comp: Comparison) -> None:
 
     la = comp.labels[0]
     page.section("descriptors", "Descriptor statistics")
-    page.text(f"Means, sample standard deviations and medians; two-sample Kolmogorov–Smirnov test; Wasserstein-1 "
-              f"distance; {la}'s {100 * comp.settings['confidence']:.0f} % BCa bootstrap intervals of mean and std.")
+    page.text(
+        f"Means, sample standard deviations and medians; two-sample Kolmogorov–Smirnov test; Wasserstein-1 "
+        f"distance; {la}'s {100 * comp.settings['confidence']:.0f} % BCa bootstrap intervals of mean and std."
+    )
     page.table("descriptors", comp.descriptor_table(), "Per-descriptor statistics")
     page.section("distributions", "Distributions")
     with _heartbeat(f"{len(comp.columns)} histograms"):
@@ -309,12 +332,16 @@ def _correlation_step(page: _Page, comp: Comparison, threshold: float) -> None:
     if not comp.correlation:
         return
     page.section("correlation", "Correlations")
-    page.text(f"Pearson and Spearman matrices and their change {comp.labels[1]} − {comp.labels[0]}; each pair's noise "
-              f"band is the {100 * comp.settings['confidence']:.0f} % quantile of |change| between two samples of these "
-              f"sizes drawn from {comp.labels[0]}.")
+    page.text(
+        f"Pearson and Spearman matrices and their change {comp.labels[1]} − {comp.labels[0]}; each pair's noise "
+        f"band is the {100 * comp.settings['confidence']:.0f} % quantile of |change| between two samples of these "
+        f"sizes drawn from {comp.labels[0]}."
+    )
     with _heartbeat("correlation figures"):
         for m in comp.correlation:
-            page.figure(f"correlation_{m}", F.correlation_figure(comp, m), f"{m.capitalize()} correlation matrices and difference")
+            page.figure(
+                f"correlation_{m}", F.correlation_figure(comp, m), f"{m.capitalize()} correlation matrices and difference"
+            )
         fig = F.scatter_figure(comp, threshold)
         if fig is not None:
             page.figure("scatter_pairs", fig, f"Pairs with |Pearson r| > {threshold} in {comp.labels[0]}")
@@ -346,19 +373,22 @@ def _extra_step(page: _Page, extra: list[dict[str, Any]]) -> None:
             _add_image_file(page, f"extra{i}_{name}", Path(path), str(sec["title"]))
 
 
-def _provenance_step(page: _Page, comp: Comparison, seed: int | None, timings: Mapping[str, float] | None,
-                     config_text: str | None) -> None:
+def _provenance_step(
+    page: _Page, comp: Comparison, seed: int | None, timings: Mapping[str, float] | None, config_text: str | None
+) -> None:
     page.section("provenance", "Run, configuration and versions")
-    prov = [{"key": "generated", "value": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")},
-            {"key": "seed", "value": "" if seed is None else str(seed)},
-            {"key": "length unit", "value": comp.length_unit or "(none given)"},
-            *({"key": f"setting {k}", "value": str(v)} for k, v in comp.settings.items())]
+    prov = [
+        {"key": "generated", "value": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")},
+        {"key": "seed", "value": "" if seed is None else str(seed)},
+        {"key": "length unit", "value": comp.length_unit or "(none given)"},
+        *({"key": f"setting {k}", "value": str(v)} for k, v in comp.settings.items()),
+    ]
     page.table("run", prov, "Run")
     page.table("versions", [{"package": k, "version": v} for k, v in package_versions().items()], "Package versions")
     if timings:
         page.table("timings", [{"step": k, "seconds": float(v)} for k, v in timings.items()], "Timings")
     if comp.notes:
-        page.raw("<ul id=\"notes\">" + "".join(f"<li>{html.escape(n)}</li>" for n in comp.notes) + "</ul>")
+        page.raw('<ul id="notes">' + "".join(f"<li>{html.escape(n)}</li>" for n in comp.notes) + "</ul>")
     if config_text is not None:
         (page.out_dir / "config.yaml").write_text(config_text, encoding="utf-8")
         page.raw(f'<pre id="config">{html.escape(config_text)}</pre>')
@@ -368,26 +398,44 @@ def _write_outputs(page: _Page, comp: Comparison, verdict: Mapping[str, Any], ti
     out_dir = page.out_dir
     comp.to_json(out_dir / "comparison.json")
     comp.to_csv(out_dir / "tables")
-    manifest = {"figures": {k: {f: str(p.relative_to(out_dir)) if p.is_relative_to(out_dir) else str(p)
-                                for f, p in v.items()} for k, v in page.figures.items()},
-                "tables": sorted(page.tables), "sections": [s for s, _ in page.contents]}
+    manifest = {
+        "figures": {
+            k: {f: str(p.relative_to(out_dir)) if p.is_relative_to(out_dir) else str(p) for f, p in v.items()}
+            for k, v in page.figures.items()
+        },
+        "tables": sorted(page.tables),
+        "sections": [s for s, _ in page.contents],
+    }
     (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=1))
     contents = "".join(f'<li><a href="#{s}">{html.escape(t)}</a></li>' for s, t in page.contents)
     listing = f'<script type="application/json" id="report-manifest">{json.dumps(manifest)}</script>'
-    doc = (f"<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>{html.escape(title)}</title>"
-           f"<style>{_STYLE}</style></head><body><h1>{html.escape(title)}</h1>" + verdict_box(verdict, comp.labels)
-           + '<p id="image-check" data-images="" data-broken="">image check pending</p>'
-           f'<ul id="contents">{contents}</ul>' + "".join(page.parts) + listing + _CHECK_SCRIPT + "</body></html>")
+    doc = (
+        f'<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>'
+        f"<style>{_STYLE}</style></head><body><h1>{html.escape(title)}</h1>"
+        + verdict_box(verdict, comp.labels)
+        + '<p id="image-check" data-images="" data-broken="">image check pending</p>'
+        f'<ul id="contents">{contents}</ul>' + "".join(page.parts) + listing + _CHECK_SCRIPT + "</body></html>"
+    )
     index = out_dir / "index.html"
     index.write_text(doc, encoding="utf-8")
     return index
 
 
-def write_report(comparison: Comparison, out_dir: str | Path, shapes_a: Sequence | None = None,
-                 shapes_b: Sequence | None = None, config: Mapping[str, Any] | str | None = None, seed: int | None = None,
-                 timings: Mapping[str, float] | None = None, extra_sections: Any = None,
-                 formats: Sequence[str] = ("png", "svg"), title: str = "shapeclone: proof of likeness",
-                 correlation_threshold: float = 0.3, gallery_size: int = 5, overwrite: bool = False) -> Path:
+def write_report(
+    comparison: Comparison,
+    out_dir: str | Path,
+    shapes_a: Sequence | None = None,
+    shapes_b: Sequence | None = None,
+    config: Mapping[str, Any] | str | None = None,
+    seed: int | None = None,
+    timings: Mapping[str, float] | None = None,
+    extra_sections: Any = None,
+    formats: Sequence[str] = ("png", "svg"),
+    title: str = "shapeclone: proof of likeness",
+    correlation_threshold: float = 0.3,
+    gallery_size: int = 5,
+    overwrite: bool = False,
+) -> Path:
     """Write the report folder for ``comparison`` into ``out_dir``; returns the path of index.html.
 
     ``shapes_a``/``shapes_b``: optional `Shape` lists for the gallery (first ``gallery_size`` of

@@ -7,11 +7,13 @@ ci_low, ci_high, relative_percent}), so any simulator's result works. A result m
 "title", "metrics" (scalar -> [label, unit, factor to that unit], shown in that order; without
 it every scalar is shown under its own name), "text" and "figures" (title -> image path).
 """
+
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 DEFAULT_TITLE = "Simulation"
 
@@ -57,8 +59,11 @@ def differences(result: Mapping[str, Any]) -> dict[str, dict[str, dict[str, floa
     diffs = result.get("differences")
     if not isinstance(diffs, Mapping):
         return {}
-    return {str(of).replace(" - ", " − "): {m: d for m, d in table.items() if isinstance(d, Mapping)}
-            for of, table in diffs.items() if isinstance(table, Mapping)}
+    return {
+        str(of).replace(" - ", " − "): {m: d for m, d in table.items() if isinstance(d, Mapping)}
+        for of, table in diffs.items()
+        if isinstance(table, Mapping)
+    }
 
 
 def mechanics_rows(result: Mapping[str, Any]) -> list[dict[str, Any]]:
@@ -90,19 +95,40 @@ def interval_sentence(result: Mapping[str, Any]) -> str:
     labels = metric_labels(result)
     parts = []
     for of, diff in differences(result).items():
-        out = [labels[m][0] for m, d in diff.items() if m in labels and is_finite(d.get("ci_low")) and is_finite(d.get("ci_high"))
-               and not d["ci_low"] <= 0.0 <= d["ci_high"]]
-        parts.append(f"{of}: " + (f"zero is outside the 95 % interval of {', '.join(out)}." if out
-                                  else "zero is inside every 95 % interval, no detectable difference."))
+        out = [
+            labels[m][0]
+            for m, d in diff.items()
+            if m in labels
+            and is_finite(d.get("ci_low"))
+            and is_finite(d.get("ci_high"))
+            and not d["ci_low"] <= 0.0 <= d["ci_high"]
+        ]
+        parts.append(
+            f"{of}: "
+            + (
+                f"zero is outside the 95 % interval of {', '.join(out)}."
+                if out
+                else "zero is inside every 95 % interval, no detectable difference."
+            )
+        )
     return " ".join(parts)
 
 
 def mechanics_section(result: Mapping[str, Any], title: str | None = None) -> dict[str, Any]:
     """The report section (the dict ``write_report``'s ``extra_sections`` takes) for a
     ``run_many`` result; ``title`` defaults to the result's "title"."""
-    text = " ".join(t for t in (str(result.get("text") or "Means over runs with Student-t 95 % intervals; "
-                                                         "differences with Welch's 95 % interval."),
-                                interval_sentence(result)) if t)
+    text = " ".join(
+        t
+        for t in (
+            str(result.get("text") or "Means over runs with Student-t 95 % intervals; differences with Welch's 95 % interval."),
+            interval_sentence(result),
+        )
+        if t
+    )
     figures = {str(name): str(path) for name, path in (result.get("figures") or {}).items() if Path(path).exists()}
-    return {"title": title or str(result.get("title") or DEFAULT_TITLE), "text": text,
-            "tables": {"mechanics_means_ci": mechanics_rows(result)}, "figures": figures}
+    return {
+        "title": title or str(result.get("title") or DEFAULT_TITLE),
+        "text": text,
+        "tables": {"mechanics_means_ci": mechanics_rows(result)},
+        "figures": figures,
+    }

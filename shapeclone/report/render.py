@@ -3,9 +3,10 @@
 Every shape is drawn in its principal frame (a along x, c along z), from the same view and at the
 same scale, so sizes and forms compare directly between the two rows.
 """
+
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from matplotlib.colors import LightSource
@@ -25,8 +26,9 @@ def principal_frame_triangles(shapes: Sequence[Shape]) -> list[np.ndarray]:
     return [np.asarray(s.in_principal_frame().mesh.triangles) for s in shapes]
 
 
-def gallery_figure(shapes_a: Sequence[Shape], shapes_b: Sequence[Shape], labels: tuple[str, str] = ("parents", "clones"),
-                   max_per_row: int = 5) -> Figure:
+def gallery_figure(
+    shapes_a: Sequence[Shape], shapes_b: Sequence[Shape], labels: tuple[str, str] = ("parents", "clones"), max_per_row: int = 5
+) -> Figure:
     """Two rows (a above b) of shaded renderings with one shared view and one shared scale."""
     rows = [list(shapes_a)[:max_per_row], list(shapes_b)[:max_per_row]]
     rows = [r for r in rows if r]
@@ -43,8 +45,9 @@ def gallery_figure(shapes_a: Sequence[Shape], shapes_b: Sequence[Shape], labels:
             ax.set_axis_off()
             if ci >= len(row):
                 continue
-            ax.add_collection3d(Poly3DCollection(row[ci], shade=True, lightsource=light, facecolors=color, edgecolors=color,
-                                                 linewidths=0.2))
+            ax.add_collection3d(
+                Poly3DCollection(row[ci], shade=True, lightsource=light, facecolors=color, edgecolors=color, linewidths=0.2)
+            )
             ax.set_xlim(-half, half)
             ax.set_ylim(-half, half)
             ax.set_zlim(-half, half)

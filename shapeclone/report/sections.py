@@ -1,10 +1,12 @@
 """The ``report_sections`` plugins of a comparison: found through their entry points, each asked
 whether it ``applies`` and what it contributes. A broken plugin found by discovery is left out
 with a note (the report is still written); one passed explicitly raises."""
+
 from __future__ import annotations
 
 import logging
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 

@@ -4,6 +4,7 @@ Everything here is numbers; figures and HTML are in ``figures``, ``render`` and 
 Errors are signed percentages of a's value: ``100 * (b - a) / |a|``. Sections that know a family
 of shapes (e.g. the grains' gradation) come from ``report_sections`` plugins (``sections``).
 """
+
 from __future__ import annotations
 
 import csv
@@ -11,9 +12,10 @@ import json
 import logging
 import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -42,14 +44,16 @@ def sample_std(x: np.ndarray, axis: int = -1) -> np.ndarray:
     return np.std(x, ddof=1, axis=axis)
 
 
-def bootstrap_interval(x: np.ndarray, statistic, n_resamples: int, rng: np.random.Generator,
-                       confidence: float = 0.95) -> tuple[float, float]:
+def bootstrap_interval(
+    x: np.ndarray, statistic, n_resamples: int, rng: np.random.Generator, confidence: float = 0.95
+) -> tuple[float, float]:
     """scipy.stats.bootstrap BCa interval of ``statistic(x, axis)``."""
     if x.size < 3 or np.ptp(x) == 0:
         v = float(statistic(x, axis=-1)) if x.size >= 2 else float("nan")
         return v, v
-    res = stats.bootstrap((x,), statistic, n_resamples=n_resamples, confidence_level=confidence,
-                          method="BCa", vectorized=True, rng=rng)
+    res = stats.bootstrap(
+        (x,), statistic, n_resamples=n_resamples, confidence_level=confidence, method="BCa", vectorized=True, rng=rng
+    )
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
@@ -90,8 +94,9 @@ def noise_band(errors: np.ndarray, confidence: float = 0.95) -> tuple[float, flo
     return float(lo), float(hi), float(np.percentile(np.abs(e), 100 * confidence))
 
 
-def descriptor_statistics(x: np.ndarray, y: np.ndarray, n_boot: int, rng: np.random.Generator,
-                          confidence: float = 0.95) -> dict[str, float]:
+def descriptor_statistics(
+    x: np.ndarray, y: np.ndarray, n_boot: int, rng: np.random.Generator, confidence: float = 0.95
+) -> dict[str, float]:
     """Every univariate statistic of one descriptor: x is population a's values, y is b's."""
     row: dict[str, float] = {"n_a": int(x.size), "n_b": int(y.size)}
     row["mean_a"], row["mean_b"] = float(np.mean(x)), float(np.mean(y))
@@ -133,8 +138,9 @@ def _batch_correlation(X: np.ndarray, method: str) -> np.ndarray:
     return np.matmul(Z.transpose(0, 2, 1), Z)
 
 
-def correlation_noise(X: np.ndarray, n_new: int, method: str, n_resamples: int, rng: np.random.Generator,
-                      confidence: float = 0.95) -> np.ndarray:
+def correlation_noise(
+    X: np.ndarray, n_new: int, method: str, n_resamples: int, rng: np.random.Generator, confidence: float = 0.95
+) -> np.ndarray:
     """(k, k) ``confidence`` quantile of |r_b − r_a| between two samples of sizes len(X) and ``n_new``
     both drawn (rows, with replacement) from X: each pair's two-sample sampling-noise band."""
     n, k = X.shape
@@ -210,9 +216,17 @@ class Comparison:
         for c in self.columns:
             r = self.descriptors[c]
             for key in ("mean", "std"):
-                rows.append({"figure": f"{c} {key}", "unit": self.units.get(c, "-"), la: r[f"{key}_a"], lb: r[f"{key}_b"],
-                             "error_pct": r[f"{key}_error_pct"], "noise_band_pct": r[f"{key}_error_noise_abs_pct"],
-                             "within_noise": r[f"{key}_within_noise"]})
+                rows.append(
+                    {
+                        "figure": f"{c} {key}",
+                        "unit": self.units.get(c, "-"),
+                        la: r[f"{key}_a"],
+                        lb: r[f"{key}_b"],
+                        "error_pct": r[f"{key}_error_pct"],
+                        "noise_band_pct": r[f"{key}_error_noise_abs_pct"],
+                        "within_noise": r[f"{key}_within_noise"],
+                    }
+                )
         for contribution in self.contributions.values():
             rows += contribution.summary_rows
         return rows
@@ -234,8 +248,12 @@ class Comparison:
         """Pairs whose correlation in a exceeds ``threshold`` in magnitude, strongest first."""
         mat = self.correlation[method]["a"]
         cols = self.correlation_columns
-        pairs = [(cols[i], cols[j], float(mat[i, j])) for i in range(len(cols)) for j in range(i + 1, len(cols))
-                 if np.isfinite(mat[i, j]) and abs(mat[i, j]) > threshold]
+        pairs = [
+            (cols[i], cols[j], float(mat[i, j]))
+            for i in range(len(cols))
+            for j in range(i + 1, len(cols))
+            if np.isfinite(mat[i, j]) and abs(mat[i, j]) > threshold
+        ]
         return sorted(pairs, key=lambda p: -abs(p[2]))
 
     def verdict(self) -> dict[str, Any]:
@@ -246,13 +264,21 @@ class Comparison:
 
     # -- output -----------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        return _jsonable({
-            "labels": list(self.labels), "sizes": self.sizes, "units": self.units, "length_unit": self.length_unit,
-            "verdict": self.verdict(), "settings": self.settings, "notes": self.notes, "tables": self.tables,
-            "correlation_columns": self.correlation_columns,
-            "correlation_matrices": {m: {k: v.tolist() for k, v in mats.items()} for m, mats in self.correlation.items()},
-            "sections": {name: c.data for name, c in self.contributions.items() if c.data},
-        })
+        return _jsonable(
+            {
+                "labels": list(self.labels),
+                "sizes": self.sizes,
+                "units": self.units,
+                "length_unit": self.length_unit,
+                "verdict": self.verdict(),
+                "settings": self.settings,
+                "notes": self.notes,
+                "tables": self.tables,
+                "correlation_columns": self.correlation_columns,
+                "correlation_matrices": {m: {k: v.tolist() for k, v in mats.items()} for m, mats in self.correlation.items()},
+                "sections": {name: c.data for name, c in self.contributions.items() if c.data},
+            }
+        )
 
     def to_json(self, path: str | Path) -> Path:
         """All tables, matrices and the verdict as JSON (nan written as null)."""
@@ -311,8 +337,16 @@ def shared_numeric_columns(a: DNA, b: DNA, columns: Sequence[str] | None) -> lis
     return list(columns)
 
 
-def _descriptor_step(a: DNA, b: DNA, columns: Sequence[str] | None, labels: tuple[str, str], n_boot: int,
-                     rng: np.random.Generator, confidence: float, notes: list[str]):
+def _descriptor_step(
+    a: DNA,
+    b: DNA,
+    columns: Sequence[str] | None,
+    labels: tuple[str, str],
+    n_boot: int,
+    rng: np.random.Generator,
+    confidence: float,
+    notes: list[str],
+):
     """Univariate statistics of every shared column with >= 2 finite values in each table."""
     descriptors, values, kept = {}, {}, []
     for c in shared_numeric_columns(a, b, columns):
@@ -328,13 +362,16 @@ def _descriptor_step(a: DNA, b: DNA, columns: Sequence[str] | None, labels: tupl
         values[c] = (x, y)
         kept.append(c)
     if not kept:
-        raise InputError(f"compare: tables share no numeric column with >= 2 finite values "
-                         f"(a has {', '.join(a.names) or 'none'}; b has {', '.join(b.names) or 'none'})")
+        raise InputError(
+            f"compare: tables share no numeric column with >= 2 finite values "
+            f"(a has {', '.join(a.names) or 'none'}; b has {', '.join(b.names) or 'none'})"
+        )
     return descriptors, values, kept
 
 
-def _correlation_step(a: DNA, b: DNA, kept: list[str], n_boot: int, rng: np.random.Generator, confidence: float,
-                      notes: list[str]):
+def _correlation_step(
+    a: DNA, b: DNA, kept: list[str], n_boot: int, rng: np.random.Generator, confidence: float, notes: list[str]
+):
     """Correlation matrices over the varying columns, rows finite in every one of them, with
     each pair's two-sample noise band from resampling a."""
     Xa, Xb = (d.matrix(kept)[np.all(np.isfinite(d.matrix(kept)), axis=1)] for d in (a, b))
@@ -349,8 +386,12 @@ def _correlation_step(a: DNA, b: DNA, kept: list[str], n_boot: int, rng: np.rand
         return [], correlation, (Xa, Xb)
     for m in CORRELATION_METHODS:
         ca, cb = correlation_matrix(Xa, m), correlation_matrix(Xb, m)
-        correlation[m] = {"a": ca, "b": cb, "difference": cb - ca,
-                          "noise_abs": correlation_noise(Xa, len(Xb), m, n_boot, rng, confidence)}
+        correlation[m] = {
+            "a": ca,
+            "b": cb,
+            "difference": cb - ca,
+            "noise_abs": correlation_noise(Xa, len(Xb), m, n_boot, rng, confidence),
+        }
     return corr_cols, correlation, (Xa, Xb)
 
 
@@ -365,9 +406,17 @@ def _units(a: DNA, b: DNA, kept: list[str], length_unit: str | None, notes: list
     return units
 
 
-def compare(a: DNA, b: DNA, labels: tuple[str, str] = ("parents", "clones"), columns: Sequence[str] | None = None,
-            n_boot: int = 2000, rng: np.random.Generator | int | None = None, confidence: float = 0.95,
-            length_unit: str | None = None, sections: Sequence[Any] | None = None) -> Comparison:
+def compare(
+    a: DNA,
+    b: DNA,
+    labels: tuple[str, str] = ("parents", "clones"),
+    columns: Sequence[str] | None = None,
+    n_boot: int = 2000,
+    rng: np.random.Generator | int | None = None,
+    confidence: float = 0.95,
+    length_unit: str | None = None,
+    sections: Sequence[Any] | None = None,
+) -> Comparison:
     """Compare DNA table ``b`` against reference ``a`` (see ``Comparison``).
 
     Non-finite entries (dirty rows) are dropped per column for the univariate statistics and per
@@ -387,12 +436,27 @@ def compare(a: DNA, b: DNA, labels: tuple[str, str] = ("parents", "clones"), col
     descriptors, values, kept = _descriptor_step(a, b, columns, labels, n_boot, rng, confidence, notes)
     corr_cols, correlation, correlated = _correlation_step(a, b, kept, n_boot, rng, confidence, notes)
     comp = Comparison(
-        labels=labels, sizes={labels[0]: len(a), labels[1]: len(b)}, columns=kept,
-        units=_units(a, b, kept, length_unit, notes), descriptors=descriptors,
-        correlation_columns=corr_cols, correlation=correlation, length_unit=length_unit or "",
-        settings={"n_boot": n_boot, "confidence": confidence, "bootstrap_method": "BCa",
-                  "error_definition": "100 * (b - a) / |a|", "std": "sample (ddof=1)"},
-        notes=notes, values=values, correlated_values=correlated, dna_a=a, dna_b=b)
+        labels=labels,
+        sizes={labels[0]: len(a), labels[1]: len(b)},
+        columns=kept,
+        units=_units(a, b, kept, length_unit, notes),
+        descriptors=descriptors,
+        correlation_columns=corr_cols,
+        correlation=correlation,
+        length_unit=length_unit or "",
+        settings={
+            "n_boot": n_boot,
+            "confidence": confidence,
+            "bootstrap_method": "BCa",
+            "error_definition": "100 * (b - a) / |a|",
+            "std": "sample (ddof=1)",
+        },
+        notes=notes,
+        values=values,
+        correlated_values=correlated,
+        dna_a=a,
+        dna_b=b,
+    )
     from .sections import contribute_all
 
     comp.contributions = contribute_all(comp, sections, rng)

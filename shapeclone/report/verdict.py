@@ -5,6 +5,7 @@ Each band is the ``confidence`` (95 %) two-sample band of that figure under resa
 even an exact copy puts about 5 % of many figures outside by chance: the verdict says how many
 were tested beside how many fell outside.
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -24,8 +25,16 @@ def descriptor_items(comp: Any) -> list[VerdictItem]:
             mag = r[f"{key}_error_noise_abs_pct"]
             items.append(VerdictItem(f"{c} {key}", r[f"{key}_error_pct"], (-mag, mag), bool(r[f"{key}_within_noise"])))
         p = r["ks_pvalue"]
-        items.append(VerdictItem(f"{c} distribution (KS D = {r['ks_statistic']:.3f})", p, (alpha, 1.0),
-                                 bool(np.isfinite(p) and p >= alpha), test="ks", unit="p"))
+        items.append(
+            VerdictItem(
+                f"{c} distribution (KS D = {r['ks_statistic']:.3f})",
+                p,
+                (alpha, 1.0),
+                bool(np.isfinite(p) and p >= alpha),
+                test="ks",
+                unit="p",
+            )
+        )
     return items
 
 
@@ -57,8 +66,14 @@ def verdict(comp: Any) -> dict[str, Any]:
     outside = [_entry(i) for i in items if i.test != "ks" and not i.inside]
     rejected = [_entry(i) for i in items if i.test == "ks" and not i.inside]
     n_ks = sum(i.test == "ks" for i in items)
-    return {"matched": not outside and not rejected, "outside": outside, "rejected": rejected,
-            "tested_bands": len(items) - n_ks, "tested_ks": n_ks, "confidence": comp.settings["confidence"]}
+    return {
+        "matched": not outside and not rejected,
+        "outside": outside,
+        "rejected": rejected,
+        "tested_bands": len(items) - n_ks,
+        "tested_ks": n_ks,
+        "confidence": comp.settings["confidence"],
+    }
 
 
 def verdict_line(v: dict[str, Any]) -> str:
@@ -67,5 +82,7 @@ def verdict_line(v: dict[str, Any]) -> str:
         return f"verdict: matched ({v['tested_bands']} figures within their noise bands, no KS rejection)"
     names = [e["figure"] for e in v["outside"] + v["rejected"]]
     shown = ", ".join(names[:5]) + (f", … ({len(names) - 5} more)" if len(names) > 5 else "")
-    return (f"verdict: not matched: {len(v['outside'])} of {v['tested_bands']} figures outside their noise bands, "
-            f"{len(v['rejected'])} of {v['tested_ks']} distributions rejected by KS ({shown})")
+    return (
+        f"verdict: not matched: {len(v['outside'])} of {v['tested_bands']} figures outside their noise bands, "
+        f"{len(v['rejected'])} of {v['tested_ks']} distributions rejected by KS ({shown})"
+    )

@@ -1,11 +1,13 @@
 """The plugin contract as named checks, ``check_plugin`` and the pytest helper ``parametrize_with_checks``."""
+
 from __future__ import annotations
 
 import pickle
 import sys
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any, Callable, Iterable, Iterator
+from typing import Any
 
 import numpy as np
 
@@ -77,6 +79,7 @@ def _check(rule: str, needs_driver: bool = False, applies: Callable[[type, Drive
     def register(func):
         CHECKS.append(Check(func.__name__.removeprefix("check_"), rule, func, needs_driver, applies or Check.applies))
         return func
+
     return register
 
 
@@ -97,8 +100,9 @@ def default_kit() -> Kit:
 # -- generic checks (every kind) -----------------------------------------------------------------
 @_check("Params is a shapeclone.interfaces.Params model, every parameter described, the class docstring has a summary line")
 def check_params_model(cls, kit, driver):
-    assert isinstance(cls.Params, type) and issubclass(cls.Params, BaseParams), \
+    assert isinstance(cls.Params, type) and issubclass(cls.Params, BaseParams), (
         "its Params does not subclass shapeclone.interfaces.Params (which refuses unknown keys)"
+    )
     assert cls.Params.model_config.get("extra") == "forbid", "its Params accepts unknown keys (model_config extra != 'forbid')"
     bare = [n for n, f in cls.Params.model_fields.items() if not (f.description or "").strip()]
     assert not bare, f"parameters {bare} have no description (Field(..., description=...)); `shapeclone plugins` shows them"
@@ -121,8 +125,10 @@ def check_params_round_trip(cls, kit, driver):
     assert isinstance(repr(obj), str)
 
 
-@_check("set_params(**params) validates, returns self, supports a__b for nested parameters, and leaves the "
-        "parameters unchanged when it refuses")
+@_check(
+    "set_params(**params) validates, returns self, supports a__b for nested parameters, and leaves the "
+    "parameters unchanged when it refuses"
+)
 def check_set_params(cls, kit, driver):
     obj = kit.make(cls)
     params = obj.get_params()
@@ -181,7 +187,9 @@ def _has_fit(cls, driver) -> bool:
 def _has_own_fit(cls, driver) -> bool:
     """fit is the interface's abstract one, or the plugin's own (a default fit needs no NotFittedError)."""
     base = KINDS[kind_of(cls)]
-    return _has_fit(cls, driver) and (cls.fit is not getattr(base, "fit", None) or getattr(base.fit, "__isabstractmethod__", False))
+    return _has_fit(cls, driver) and (
+        cls.fit is not getattr(base, "fit", None) or getattr(base.fit, "__isabstractmethod__", False)
+    )
 
 
 @_check("fit(...) returns self", needs_driver=True, applies=_has_fit)
@@ -202,8 +210,10 @@ def check_not_fitted_error(cls, kit, driver):
         raise AssertionError(f"{method} before fit did not raise NotFittedError")
 
 
-@_check("the output has the kind's declared form (a descriptor: exactly its columns and vectors, declared units, "
-        "finite values)", needs_driver=True)
+@_check(
+    "the output has the kind's declared form (a descriptor: exactly its columns and vectors, declared units, finite values)",
+    needs_driver=True,
+)
 def check_output_contract(cls, kit, driver):
     obj, inp = _fitted(cls, kit, driver)
     driver.validate(obj, driver.produce(obj, inp, np.random.default_rng(SEED)), inp)
@@ -228,8 +238,7 @@ def check_pickle_fitted(cls, kit, driver):
     assert not found, f"the unpickled instance differs: {found}"
 
 
-@_check("fit and produce-methods never change their inputs (arrays, shapes, DNA, targets: by value and bytes)",
-        needs_driver=True)
+@_check("fit and produce-methods never change their inputs (arrays, shapes, DNA, targets: by value and bytes)", needs_driver=True)
 def check_inputs_not_mutated(cls, kit, driver):
     obj = kit.make(cls)
     inp = driver.inputs(kit, cls)
@@ -257,8 +266,9 @@ def is_slow(cls: type, check: Check) -> bool:
     return check.needs_driver and driver is not None and driver.slow
 
 
-def check_plugin(cls: type, *, params: dict[str, Any] | None = None, parents: Any = None, workdir: Any = None,
-                 slow: bool = True) -> dict[str, str]:
+def check_plugin(
+    cls: type, *, params: dict[str, Any] | None = None, parents: Any = None, workdir: Any = None, slow: bool = True
+) -> dict[str, str]:
     """Run every applicable check on the plugin class ``cls``; return check name -> "passed" or "skipped: ...".
 
     ``cls`` may be an instance: its class is checked with its parameters.

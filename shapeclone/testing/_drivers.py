@@ -1,9 +1,11 @@
 """Kind-specific drivers: how the checks feed, fit and run a plugin of each kind."""
+
 from __future__ import annotations
 
 import math
 import numbers
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -82,14 +84,16 @@ class DescriptorDriver(Driver):
             sid = shape.meta.get("id")
             assert isinstance(row, Mapping), f"compute({sid}) returned {type(row).__name__}, not a dict"
             missing, extra = (set(columns) | set(vectors)) - set(row), set(row) - set(columns) - set(vectors)
-            assert not missing and not extra, f"compute({sid}) returned keys {sorted(row)}: missing {sorted(missing)}, " \
-                                              f"undeclared {sorted(extra)}"
+            assert not missing and not extra, (
+                f"compute({sid}) returned keys {sorted(row)}: missing {sorted(missing)}, undeclared {sorted(extra)}"
+            )
             bad_values = {c: row[c] for c in columns if not _finite_real(row[c])}
             assert not bad_values, f"compute({sid}): {bad_values} are not finite real numbers"
             for v in vectors:
                 arr = np.asarray(row[v])
-                assert arr.ndim == 1 and arr.size and np.all(np.isfinite(arr)), \
+                assert arr.ndim == 1 and arr.size and np.all(np.isfinite(arr)), (
                     f"compute({sid}): vector {v!r} is not a non-empty finite 1-D array (shape {arr.shape})"
+                )
                 lengths[v].add(arr.size)
         uneven = {v: sorted(n) for v, n in lengths.items() if len(n) > 1}
         assert not uneven, f"vectors change length from shape to shape: {uneven}"
@@ -121,16 +125,19 @@ class SamplerDriver(Driver):
 
     def unfitted_calls(self, obj, inp, rng):
         col = next(iter(inp["dna"].columns))
-        return {"sample": lambda: obj.sample(2, rng),
-                "sample_given": lambda: obj.sample_given({col: inp["dna"].columns[col][:1]}, rng)}
+        return {
+            "sample": lambda: obj.sample(2, rng),
+            "sample_given": lambda: obj.sample_given({col: inp["dna"].columns[col][:1]}, rng),
+        }
 
     def validate(self, obj, out, inp):
         _finite_arrays(out["sample"], 4, "sample(4, rng)")
         assert out["given"] is not None, f"sample_given refused every column sample draws ({', '.join(out['sample'])})"
-        (col, values), = out["given"].items()
+        ((col, values),) = out["given"].items()
         _finite_arrays(out["sample_given"], 2, f"sample_given({{{col!r}: 2 values}})")
-        assert np.array_equal(np.asarray(out["sample_given"][col], float), values), \
+        assert np.array_equal(np.asarray(out["sample_given"][col], float), values), (
             f"sample_given changed the given {col!r} values {values} to {out['sample_given'][col]}"
+        )
         rates = obj.acceptance_rates
         bad = {k: r for k, r in dict(rates).items() if not (_finite_real(r) and 0.0 <= r <= 1.0)}
         assert not bad, f"acceptance_rates {bad} are not rates in [0, 1]"
@@ -178,8 +185,9 @@ class PolisherDriver(Driver):
         assert isinstance(out, PolishResult), f"polish returned {type(out).__name__}, not a PolishResult"
         assert isinstance(out.shape, Shape), f"PolishResult.shape is {type(out.shape).__name__}, not a Shape"
         assert isinstance(out.reached, (bool, np.bool_)), f"PolishResult.reached is {out.reached!r}, not a bool"
-        assert isinstance(out.iterations, (int, np.integer)) and out.iterations >= 0, \
+        assert isinstance(out.iterations, (int, np.integer)) and out.iterations >= 0, (
             f"PolishResult.iterations is {out.iterations!r}, not a count"
+        )
         assert math.isfinite(out.shape.volume) and out.shape.volume > 0, f"the polished shape has volume {out.shape.volume}"
 
 
@@ -188,8 +196,12 @@ class QualityControlDriver(Driver):
 
     def inputs(self, kit, cls):
         parents = kit.parents(cls)
-        return {"parents": parents, "sampler": kit.sampler(parents), "shape": kit.parents(cls).shapes[1],
-                "targets": kit.targets(1, cls)}
+        return {
+            "parents": parents,
+            "sampler": kit.sampler(parents),
+            "shape": kit.parents(cls).shapes[1],
+            "targets": kit.targets(1, cls),
+        }
 
     def fit(self, obj, inp):
         return obj.fit(inp["parents"], inp["sampler"])
@@ -244,8 +256,12 @@ class SimulatorDriver(Driver):
 
 
 DRIVERS: dict[str, Driver] = {
-    "descriptors": DescriptorDriver(), "samplers": SamplerDriver(), "embryos": EmbryoDriver(),
-    "polishers": PolisherDriver(), "quality_controls": QualityControlDriver(), "sources": SourceDriver(),
+    "descriptors": DescriptorDriver(),
+    "samplers": SamplerDriver(),
+    "embryos": EmbryoDriver(),
+    "polishers": PolisherDriver(),
+    "quality_controls": QualityControlDriver(),
+    "sources": SourceDriver(),
     "simulators": SimulatorDriver(),
 }
 

@@ -1,10 +1,12 @@
 """The kit's inputs: analytic parents measured with the registered descriptors, a resampling sampler."""
+
 from __future__ import annotations
 
 import logging
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -22,7 +24,7 @@ HOOK = "_conformance_inputs"
 class ResamplingSampler(Sampler):
     """The kit's sampler: draws whole parent rows; ``sample_given`` takes the parent nearest the given values."""
 
-    def fit(self, dna: DNA) -> "ResamplingSampler":
+    def fit(self, dna: DNA) -> ResamplingSampler:
         self.columns_ = list(dna.columns)
         self.data_ = dna.matrix(self.columns_)
         self._fitted = True
@@ -80,8 +82,9 @@ class Kit:
     """What the checks feed plugins: ``parents`` (the analytic shapes measured with every registered
     descriptor, or the ones passed), target rows of their DNA, a fitted resampling sampler, a workdir."""
 
-    def __init__(self, parents: Population | None = None, workdir: str | Path | None = None,
-                 params: Mapping[str, Any] | None = None) -> None:
+    def __init__(
+        self, parents: Population | None = None, workdir: str | Path | None = None, params: Mapping[str, Any] | None = None
+    ) -> None:
         self._parents = parents
         self._workdir = Path(workdir) if workdir is not None else None
         self.params = dict(params or {})
@@ -105,10 +108,20 @@ class Kit:
         """A fresh Population of the parents for ``cls`` (new Shape objects, the same data)."""
         p = self._measured(cls)
         dna = p.dna
-        copy = DNA({k: v.copy() for k, v in dna.columns.items()}, dict(dna.units),
-                   {k: v.copy() for k, v in dna.vectors.items()}, list(dna.ids)) if dna is not None else None
-        shapes = [type(s)(mesh=s.mesh.copy(), meta=dict(s.meta), levelset_resolution=s.levelset_resolution, validate=False)
-                  for s in p.shapes]
+        copy = (
+            DNA(
+                {k: v.copy() for k, v in dna.columns.items()},
+                dict(dna.units),
+                {k: v.copy() for k, v in dna.vectors.items()},
+                list(dna.ids),
+            )
+            if dna is not None
+            else None
+        )
+        shapes = [
+            type(s)(mesh=s.mesh.copy(), meta=dict(s.meta), levelset_resolution=s.levelset_resolution, validate=False)
+            for s in p.shapes
+        ]
         return Population(shapes=shapes, dna=copy, name=p.name, length_unit=p.length_unit, report=dict(p.report))
 
     def targets(self, i: int, cls: type | None = None) -> dict[str, float]:
@@ -153,6 +166,10 @@ class Kit:
             return cls(**self.constructor_params(cls))
         except Exception as exc:
             required = [n for n, f in cls.Params.model_fields.items() if f.is_required()]
-            need = f"; its required parameters {required} need values: define the classmethod {HOOK}(workdir) " \
-                   f"returning {{'params': {{...}}}}, or pass params= to check_plugin" if required else ""
+            need = (
+                f"; its required parameters {required} need values: define the classmethod {HOOK}(workdir) "
+                f"returning {{'params': {{...}}}}, or pass params= to check_plugin"
+                if required
+                else ""
+            )
             raise AssertionError(f"cannot be constructed ({type(exc).__name__}: {exc}){need}") from exc

@@ -1,4 +1,5 @@
 """The kit's analytic shapes: spheres, ellipsoids, boxes and capsules, scaled and rotated."""
+
 from __future__ import annotations
 
 from functools import lru_cache

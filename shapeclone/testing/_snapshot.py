@@ -1,8 +1,10 @@
 """Snapshots of inputs and outputs, compared by value and bytes (to find mutations and differences)."""
+
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 

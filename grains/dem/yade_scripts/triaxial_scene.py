@@ -53,16 +53,25 @@ def fail(reason, step=None):
     except Exception as exc:  # a broken scene may not serialise; say so
         state = ""
         reason += f" (state not saved: {exc})"
-    write_result({"status": "failed", "phase": PHASE[0], "step": int(O.iter if step is None else step),
-                  "reason": reason, "state_file": state, "wall_time_s": time.time() - T_START})
+    write_result(
+        {
+            "status": "failed",
+            "phase": PHASE[0],
+            "step": int(O.iter if step is None else step),
+            "reason": reason,
+            "state_file": state,
+            "wall_time_s": time.time() - T_START,
+        }
+    )
     print(f"SHAPECLONE_FAILED phase={PHASE[0]} step={O.iter} reason={reason}", flush=True)
     sys.stdout.flush()
     os._exit(3)
 
 
 # ---------------------------------------------------------------- materials, grains, walls
-grain_mat = O.materials.append(FrictMat(density=RHO, young=1.0, poisson=1.0,
-                                        frictionAngle=math.radians(P["compaction_friction_deg"]), label="grains"))
+grain_mat = O.materials.append(
+    FrictMat(density=RHO, young=1.0, poisson=1.0, frictionAngle=math.radians(P["compaction_friction_deg"]), label="grains")
+)
 wall_mat = O.materials.append(FrictMat(density=RHO, young=1.0, poisson=1.0, frictionAngle=0.0, label="walls"))
 
 positions = G["positions"]
@@ -82,11 +91,13 @@ try:
     elif FIDELITY == "clumps":
         offs = G["clump_offsets"]
         for g in range(N):
-            c_local = G["clump_centers"][offs[g]:offs[g + 1]]
-            r = G["clump_radii"][offs[g]:offs[g + 1]]
+            c_local = G["clump_centers"][offs[g] : offs[g + 1]]
+            r = G["clump_radii"][offs[g] : offs[g + 1]]
             q = Quaternion(*[float(v) for v in quats[g]])
-            spheres = [utils.sphere(tuple(Vector3(*positions[g]) + q * Vector3(*[float(x) for x in c])), float(rr), material=grain_mat)
-                       for c, rr in zip(c_local, r)]
+            spheres = [
+                utils.sphere(tuple(Vector3(*positions[g]) + q * Vector3(*[float(x) for x in c])), float(rr), material=grain_mat)
+                for c, rr in zip(c_local, r)
+            ]
             if len(spheres) == 1:
                 bid = O.bodies.append(spheres[0])
                 members = [bid]
@@ -107,16 +118,27 @@ try:
         offs = G["ls_offsets"]
         for g in range(N):
             shape = tuple(int(v) for v in G["ls_shapes"][g])
-            vals = G["ls_values"][offs[g]:offs[g + 1]].reshape(shape)
-            grid = RegularGrid(min=Vector3(*[float(v) for v in G["ls_origins"][g]]), nGP=Vector3i(*shape), spacing=float(G["ls_spacings"][g]))
-            b = levelSetBody(grid=grid, distField=vals.tolist(), nSurfNodes=int(P["surface_nodes"]), nodesPath=2,
-                             center=tuple(positions[g]), orientation=Quaternion(*[float(v) for v in quats[g]]), material=grain_mat)
+            vals = G["ls_values"][offs[g] : offs[g + 1]].reshape(shape)
+            grid = RegularGrid(
+                min=Vector3(*[float(v) for v in G["ls_origins"][g]]), nGP=Vector3i(*shape), spacing=float(G["ls_spacings"][g])
+            )
+            b = levelSetBody(
+                grid=grid,
+                distField=vals.tolist(),
+                nSurfNodes=int(P["surface_nodes"]),
+                nodesPath=2,
+                center=tuple(positions[g]),
+                orientation=Quaternion(*[float(v) for v in quats[g]]),
+                material=grain_mat,
+            )
             vol_yade = b.shape.volume()
             solid_volume[g] = vol_yade
             rel = abs(vol_yade - float(volumes[g])) / float(volumes[g])
             if not (rel <= P["levelset_volume_tolerance"]):
-                fail(f"grain {g}: Yade's level-set volume {vol_yade:.6g} differs from the project's {float(volumes[g]):.6g} "
-                     f"by {100 * rel:.2f}% (> {100 * P['levelset_volume_tolerance']:.1f}%): invalid or too coarse level set")
+                fail(
+                    f"grain {g}: Yade's level-set volume {vol_yade:.6g} differs from the project's {float(volumes[g]):.6g} "
+                    f"by {100 * rel:.2f}% (> {100 * P['levelset_volume_tolerance']:.1f}%): invalid or too coarse level set"
+                )
             n_nodes = len(b.shape.surfNodes)
             if n_nodes < 0.9 * int(P["surface_nodes"]):
                 fail(f"grain {g}: ray tracing gave {n_nodes} surface nodes of {P['surface_nodes']} asked for: invalid level set")
@@ -125,7 +147,9 @@ try:
             h = float(G["ls_spacings"][g])
             centre_off = np.linalg.norm(np.array(b.shape.center()) - 0.5 * h * np.ones(3))
             if centre_off > 0.05 * float(diameters[g]):
-                fail(f"grain {g}: level-set centroid is {centre_off:.3g} from its local origin: the grid must be in the principal frame")
+                fail(
+                    f"grain {g}: level-set centroid is {centre_off:.3g} from its local origin: the grid must be in the principal frame"
+                )
             bid = O.bodies.append(b)
             grain_body.append(bid)
             body_to_grain[bid] = g
@@ -152,8 +176,11 @@ if FIDELITY == "levelset":
 O.engines = [
     ForceResetter(),
     InsertionSortCollider(bounders, verletDist=0 if FIDELITY == "levelset" else -0.1, label="collider"),
-    InteractionLoop(geoms, [Ip2_FrictMat_FrictMat_FrictPhys(kn=MatchMaker(algo="val", val=KN), ks=MatchMaker(algo="val", val=KS))],
-                    [Law2_ScGeom_FrictPhys_CundallStrack(sphericalBodies=FIDELITY != "levelset")]),
+    InteractionLoop(
+        geoms,
+        [Ip2_FrictMat_FrictMat_FrictPhys(kn=MatchMaker(algo="val", val=KN), ks=MatchMaker(algo="val", val=KS))],
+        [Law2_ScGeom_FrictPhys_CundallStrack(sphericalBodies=FIDELITY != "levelset")],
+    ),
     NewtonIntegrator(damping=float(P["damping"]), gravity=(0, 0, 0), label="newton"),
     # Python-side servo every servo_every steps (O.run() in small chunks costs ~40 ms per call)
     PyRunner(command="servo_hook()", iterPeriod=int(P["servo_every"]), label="servoRunner"),
@@ -279,19 +306,25 @@ def _health_check():
     outside = np.where(((pos < lo_now - margin[:, None]) | (pos > hi_now + margin[:, None])).any(axis=1))[0]
     if len(outside):
         g = int(outside[0])
-        fail(f"{len(outside)} grains left the walls (grain {g} at {pos[g].round(6).tolist()}, box {lo_now.round(6).tolist()}..{hi_now.round(6).tolist()})")
+        fail(
+            f"{len(outside)} grains left the walls (grain {g} at {pos[g].round(6).tolist()}, box {lo_now.round(6).tolist()}..{hi_now.round(6).tolist()})"
+        )
     worst, worst_pair = 0.0, None
     for g1, g2, _f, depth in grain_contacts():
         rel = depth / min(diameters[g1], diameters[g2])
         if rel > worst:
             worst, worst_pair = rel, (g1, g2)
     if worst > P["max_overlap_fraction"]:
-        fail(f"overlap of grains {worst_pair} is {100 * worst:.1f}% of a diameter (> {100 * P['max_overlap_fraction']:.0f}%): "
-             f"time step or stiffness too large for the loading rate")
+        fail(
+            f"overlap of grains {worst_pair} is {100 * worst:.1f}% of a diameter (> {100 * P['max_overlap_fraction']:.0f}%): "
+            f"time step or stiffness too large for the loading rate"
+        )
     ke = kinetic_energy()
     scale = PRESSURE * float(np.prod(L))  # work of the confining pressure on the whole sample
     if not math.isfinite(ke) or ke > P["max_kinetic_energy_ratio"] * scale:
-        fail(f"kinetic energy {ke:.3g} J exceeds {P['max_kinetic_energy_ratio']:g} x p*V = {P['max_kinetic_energy_ratio'] * scale:.3g} J (blow-up)")
+        fail(
+            f"kinetic energy {ke:.3g} J exceeds {P['max_kinetic_energy_ratio']:g} x p*V = {P['max_kinetic_energy_ratio'] * scale:.3g} J (blow-up)"
+        )
     if KE_PREV[0] is not None and ke > 1e-3 * scale and ke > 1e3 * max(KE_PREV[0], 1e-300):
         fail(f"kinetic energy grew {ke / KE_PREV[0]:.3g}-fold in {P['check_every']} steps to {ke:.3g} J (blow-up)")
     KE_PREV[0] = ke
@@ -323,9 +356,15 @@ V_INTEGRAL = {}  # wall id -> integral velocity (m/s, positive = outward), reset
 # to WORKDIR/servo_trace.npz (also when the run fails): step, then per lateral wall (x-, x+, y-, y+)
 # its compressive force, target force, real interactions, position, inward velocity set, integral.
 TRACE = [] if P.get("servo_trace") else None
-TRACE_COLUMNS = ["step"] + [f"{w}_{q}" for w in ("x0", "x1", "y0", "y1")
-                            for q in ("force_N", "target_N", "contacts", "pos_m", "vel_in_m_s", "v_integral_out_m_s")] + [
-    "kinetic_energy_J", "max_grain_speed_m_s", "fastest_grain", "max_grain_overlap_over_d_mean"]
+TRACE_COLUMNS = (
+    ["step"]
+    + [
+        f"{w}_{q}"
+        for w in ("x0", "x1", "y0", "y1")
+        for q in ("force_N", "target_N", "contacts", "pos_m", "vel_in_m_s", "v_integral_out_m_s")
+    ]
+    + ["kinetic_energy_J", "max_grain_speed_m_s", "fastest_grain", "max_grain_overlap_over_d_mean"]
+)
 
 
 def write_trace():
@@ -368,8 +407,14 @@ def servo(targets, axes_servo, axial_velocity=None, integral=False):
     if row is not None:
         speeds = [O.bodies[b].state.vel.norm() for b in grain_body]
         fastest = int(np.argmax(speeds))
-        deepest = max([i.geom.penetrationDepth / D_MEAN for i in O.interactions if i.isReal
-                       and i.id1 not in WALL_IDS and i.id2 not in WALL_IDS] or [0.0])
+        deepest = max(
+            [
+                i.geom.penetrationDepth / D_MEAN
+                for i in O.interactions
+                if i.isReal and i.id1 not in WALL_IDS and i.id2 not in WALL_IDS
+            ]
+            or [0.0]
+        )
         TRACE.append([O.iter] + row + [kinetic_energy(), speeds[fastest], fastest, deepest])
 
 
@@ -399,7 +444,9 @@ O.step()
 initial = grain_contacts() if not RESUME else []
 if initial:
     worst = max(d / min(diameters[a], diameters[b]) for a, b, _f, d in initial)
-    fail(f"{len(initial)} grain pairs overlap in the initial packing (worst {100 * worst:.2f}% of a diameter): the lattice spacing is too small")
+    fail(
+        f"{len(initial)} grain pairs overlap in the initial packing (worst {100 * worst:.2f}% of a diameter): the lattice spacing is too small"
+    )
 
 # Gravity-free mixing: every grain gets a random velocity (drawn in Python from the run's
 # Generator) and the undamped gas of grains moves ~mixing_distance diameters inside the fixed box,
@@ -439,8 +486,10 @@ if LOOSE_RATE > 0 and not RESUME:
     for b in grain_body:
         st = O.bodies[b].state
         st.vel = Vector3(*(-LOOSE_RATE * (np.array(st.pos) - centre)))
-    for (a, side), w in walls.items():
-        O.bodies[w].state.vel = Vector3(*[-LOOSE_RATE * (O.bodies[w].state.pos[a] - centre[a]) if k == a else 0.0 for k in range(3)])
+    for (a, _side), w in walls.items():
+        O.bodies[w].state.vel = Vector3(
+            *[-LOOSE_RATE * (O.bodies[w].state.pos[a] - centre[a]) if k == a else 0.0 for k in range(3)]
+        )
     step0_loose = O.iter
     end_contacts = float(P["loose_end_coordination"]) * N / 2.0
     while True:
@@ -449,8 +498,11 @@ if LOOSE_RATE > 0 and not RESUME:
         lo_now, hi_now = box()
         # grains touch (countReal counts wall and multi-sphere contacts too: a cheap upper bound),
         # a wall feels a tenth of the pressure, or the box would soon invert
-        if (O.interactions.countReal() >= end_contacts or s_loose.max() > 0.1 * PRESSURE
-                or np.any(L_loose < 0.2 * (np.array(P["box_max"]) - np.array(P["box_min"])))):
+        if (
+            O.interactions.countReal() >= end_contacts
+            or s_loose.max() > 0.1 * PRESSURE
+            or np.any(L_loose < 0.2 * (np.array(P["box_max"]) - np.array(P["box_min"])))
+        ):
             break
         if O.iter - step0_loose > int(P["max_hydrostatic_steps"]):
             fail("loose compaction never brought the grains into contact")
@@ -508,9 +560,11 @@ def servo_to_pressure(plateau_tol, need_quiet, stage, pressure_tol):
         if pressure_ok and plateau and quiet:
             return
     s, L = wall_stresses()
-    fail(f"hydrostatic compression ({stage}) did not converge in {step_limit} steps: p = {s.mean():.4g} Pa (target {PRESSURE:.4g}), "
-         f"porosity change over the last window {abs(poro_hist[-1] - poro_hist[-1 - min(len(poro_hist) - 1, window)]):.2g}, "
-         f"unbalanced force {utils.unbalancedForce():.3g}; raise max_hydrostatic_steps or the pressure tolerance")
+    fail(
+        f"hydrostatic compression ({stage}) did not converge in {step_limit} steps: p = {s.mean():.4g} Pa (target {PRESSURE:.4g}), "
+        f"porosity change over the last window {abs(poro_hist[-1] - poro_hist[-1 - min(len(poro_hist) - 1, window)]):.2g}, "
+        f"unbalanced force {utils.unbalancedForce():.3g}; raise max_hydrostatic_steps or the pressure tolerance"
+    )
 
 
 quiet_needed = FIDELITY != "levelset"  # level-set packings never get quiet (docs/dem.md)
@@ -537,19 +591,30 @@ s_h, L_h = wall_stresses()
 love_h = love_stress(L_h)
 contacts_h = grain_contacts()
 hydro = {
-    "hydro_steps": O.iter, "hydro_pressure_walls_Pa": float(s_h.mean()), "hydro_porosity": porosity(L_h),
+    "hydro_steps": O.iter,
+    "hydro_pressure_walls_Pa": float(s_h.mean()),
+    "hydro_porosity": porosity(L_h),
     # with the grains' own volumes (a clump's union of inscribed spheres is smaller than its grain)
     "hydro_porosity_grain_volume": 1.0 - float(np.sum(volumes)) / float(np.prod(L_h)),
-    "hydro_height_m": float(L_h[2]), "hydro_width_m": float(0.5 * (L_h[0] + L_h[1])),
-    "hydro_coordination": coordination(contacts_h), "hydro_unbalanced_force": float(utils.unbalancedForce()),
-    "hydro_wall_stress_Pa": s_h.tolist(), "hydro_stress_tensor_Pa": love_h.tolist(),
-    "mixing_wall_time_s": T_LOOSE - T_START, "mixing_steps_done": MIX_STEPS_DONE, "hydro_wall_time_s": time.time() - T_HYDRO,
-    "loose_steps": loose_steps, "loose_wall_time_s": T_LOOSE_END - T_LOOSE,
-    "compaction_steps": HYDRO_STEPS_COMPACTION - MIX_STEPS_DONE - loose_steps, "settling_steps": O.iter - HYDRO_STEPS_COMPACTION,
+    "hydro_height_m": float(L_h[2]),
+    "hydro_width_m": float(0.5 * (L_h[0] + L_h[1])),
+    "hydro_coordination": coordination(contacts_h),
+    "hydro_unbalanced_force": float(utils.unbalancedForce()),
+    "hydro_wall_stress_Pa": s_h.tolist(),
+    "hydro_stress_tensor_Pa": love_h.tolist(),
+    "mixing_wall_time_s": T_LOOSE - T_START,
+    "mixing_steps_done": MIX_STEPS_DONE,
+    "hydro_wall_time_s": time.time() - T_HYDRO,
+    "loose_steps": loose_steps,
+    "loose_wall_time_s": T_LOOSE_END - T_LOOSE,
+    "compaction_steps": HYDRO_STEPS_COMPACTION - MIX_STEPS_DONE - loose_steps,
+    "settling_steps": O.iter - HYDRO_STEPS_COMPACTION,
 }
 if RESUME:
     with open(RESUME + ".json") as fh:
-        hydro.update({k: v for k, v in json.load(fh).items() if k.endswith("_steps") or k.endswith("wall_time_s") or k == "hydro_steps"})
+        hydro.update(
+            {k: v for k, v in json.load(fh).items() if k.endswith("_steps") or k.endswith("wall_time_s") or k == "hydro_steps"}
+        )
 if P.get("hydro_state_save"):
     O.save(P["hydro_state_save"])
     with open(P["hydro_state_save"] + ".json", "w") as fh:
@@ -571,8 +636,21 @@ if float(P.get("record_every_strain", 0.0)) > 0:
     # (and count contacts for) thousands of samples; keep a multiple of the servo period
     per_sample = float(P["record_every_strain"]) / (strain_rate * O.dt)
     record_every = max(int(P["servo_every"]), int(P["servo_every"]) * int(round(per_sample / int(P["servo_every"]))))
-series = {k: [] for k in ("time_s", "step", "axial_strain", "volumetric_strain", "sigma1_Pa", "sigma3_Pa",
-                          "friction_angle_deg", "coordination", "porosity", "unbalanced_force")}
+series = {
+    k: []
+    for k in (
+        "time_s",
+        "step",
+        "axial_strain",
+        "volumetric_strain",
+        "sigma1_Pa",
+        "sigma3_Pa",
+        "friction_angle_deg",
+        "coordination",
+        "porosity",
+        "unbalanced_force",
+    )
+}
 triax_steps_est = target_strain / strain_rate / O.dt
 SIGMA3_TOL = float(P.get("sigma3_tolerance", 1.0))
 SIGMA3_FROM_STRAIN = float(P.get("sigma3_check_from_strain", 0.0))
@@ -604,7 +682,9 @@ while True:
     series["volumetric_strain"].append((V0 - float(np.prod(L))) / V0)
     series["sigma1_Pa"].append(sig1)
     series["sigma3_Pa"].append(sig3)
-    series["friction_angle_deg"].append(math.degrees(math.asin(max(-1.0, min(1.0, (sig1 - sig3) / (sig1 + sig3))))) if sig1 + sig3 > 0 else float("nan"))
+    series["friction_angle_deg"].append(
+        math.degrees(math.asin(max(-1.0, min(1.0, (sig1 - sig3) / (sig1 + sig3))))) if sig1 + sig3 > 0 else float("nan")
+    )
     series["coordination"].append(coordination(grain_contacts()))
     series["porosity"].append(porosity(L))
     series["unbalanced_force"].append(float(utils.unbalancedForce()))
@@ -615,9 +695,11 @@ while True:
     sig3_err = abs(sig3_checked - PRESSURE) / PRESSURE
     if eps_a >= SIGMA3_FROM_STRAIN and sig3_err > SIGMA3_TOL:
         over = f" (mean of the last {SIGMA3_WINDOW} samples)" if SIGMA3_WINDOW > 1 else ""
-        fail(f"sigma3 = {sig3_checked:.4g} Pa{over} is {100 * sig3_err:.1f} % off the confining pressure {PRESSURE:.4g} Pa at axial strain "
-             f"{100 * eps_a:.2f} % (> sigma3_tolerance {100 * SIGMA3_TOL:.1f} %): the lateral servo does not hold sigma3; "
-             f"raise servo_integral_gain or lower inertial_number")
+        fail(
+            f"sigma3 = {sig3_checked:.4g} Pa{over} is {100 * sig3_err:.1f} % off the confining pressure {PRESSURE:.4g} Pa at axial strain "
+            f"{100 * eps_a:.2f} % (> sigma3_tolerance {100 * SIGMA3_TOL:.1f} %): the lateral servo does not hold sigma3; "
+            f"raise servo_integral_gain or lower inertial_number"
+        )
     if len(series["step"]) % 20 == 0:
         progress(f"axial strain {100 * eps_a:.2f} %, friction angle {series['friction_angle_deg'][-1]:.2f} deg")
     if eps_a >= target_strain:
@@ -626,21 +708,42 @@ while True:
         fail(f"triaxial compression reached only {100 * eps_a:.2f}% axial strain in {O.iter - step0} steps")
 
 np.savez(os.path.join(WORKDIR, "series.npz"), **{k: np.asarray(v, float) for k, v in series.items()})
-out = {"status": "ok", "n_grains": N, "fidelity": FIDELITY, "dt_s": O.dt, "dt_critical_s": DT_CRIT,
-       "triaxial_steps": O.iter - step0, "total_steps": O.iter, "wall_time_s": time.time() - T_START,
-       "solid_volume_m3": float(solid_volume.sum()), "n_bodies": len(O.bodies), "mass_scaled_grains": n_scaled,
-       "record_every_steps": record_every, "threads": O.numThreads,
-       "triaxial_wall_time_s": time.time() - T_TRIAX}
+out = {
+    "status": "ok",
+    "n_grains": N,
+    "fidelity": FIDELITY,
+    "dt_s": O.dt,
+    "dt_critical_s": DT_CRIT,
+    "triaxial_steps": O.iter - step0,
+    "total_steps": O.iter,
+    "wall_time_s": time.time() - T_START,
+    "solid_volume_m3": float(solid_volume.sum()),
+    "n_bodies": len(O.bodies),
+    "mass_scaled_grains": n_scaled,
+    "record_every_steps": record_every,
+    "threads": O.numThreads,
+    "triaxial_wall_time_s": time.time() - T_TRIAX,
+}
 sig3_rel = np.abs(np.asarray(series["sigma3_Pa"]) - PRESSURE) / PRESSURE
 after = np.asarray(series["axial_strain"]) >= SIGMA3_FROM_STRAIN
 # the trailing means the guard tested (equal to the samples when the window is one sample)
-sig3_trailing = np.array([np.mean(series["sigma3_Pa"][max(0, k + 1 - SIGMA3_WINDOW):k + 1]) for k in range(len(series["sigma3_Pa"]))])
+sig3_trailing = np.array(
+    [np.mean(series["sigma3_Pa"][max(0, k + 1 - SIGMA3_WINDOW) : k + 1]) for k in range(len(series["sigma3_Pa"]))]
+)
 sig3_rel_windowed = np.abs(sig3_trailing - PRESSURE) / PRESSURE
-out.update({"sigma3_check_window_samples": SIGMA3_WINDOW,
-            "sigma3_max_rel_error_windowed": float(sig3_rel_windowed[after].max()) if after.any() else float("nan")})
-out.update({"sigma3_max_rel_error": float(sig3_rel[after].max()) if after.any() else float("nan"),
-            "sigma3_mean_rel_error": float(sig3_rel[after].mean()) if after.any() else float("nan"),
-            "sigma3_mean_Pa": float(np.mean(series["sigma3_Pa"]))})
+out.update(
+    {
+        "sigma3_check_window_samples": SIGMA3_WINDOW,
+        "sigma3_max_rel_error_windowed": float(sig3_rel_windowed[after].max()) if after.any() else float("nan"),
+    }
+)
+out.update(
+    {
+        "sigma3_max_rel_error": float(sig3_rel[after].max()) if after.any() else float("nan"),
+        "sigma3_mean_rel_error": float(sig3_rel[after].mean()) if after.any() else float("nan"),
+        "sigma3_mean_Pa": float(np.mean(series["sigma3_Pa"])),
+    }
+)
 out.update(hydro)
 out.update(PY_TIME)
 if P.get("profile"):

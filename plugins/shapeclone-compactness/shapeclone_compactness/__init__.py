@@ -3,6 +3,7 @@
 This package is also the worked example of docs/plugins.md: it imports only the public core API and
 registers itself through the ``shapeclone.descriptors`` entry-point group.
 """
+
 from __future__ import annotations
 
 import math
