@@ -1,13 +1,9 @@
-# The chain that came nearest the issue's large-population targets on synthetic parents (docs/cloning.md,
-# "Accuracy against time: a tight polish that keeps every target"), set up for the bundled scan:
+# The accurate chain on the bundled scan (docs/cloning.md, "Accurate chain"): every sampled
+# target set is kept (a rejection regrows the shape for the same targets), each clone's convexity
+# is within 1 % of its target and its roundness within 0.005; targets no candidate reaches in 20
+# tries keep their nearest miss, and target sets none of whose 200 attempts passed keep their
+# nearest attempt. It trades time for accuracy (seconds per clone against the default's tens of ms).
 #   shapeclone run examples/snow-accurate.yaml
-# It trades time for accuracy (on synthetic parents 1.2 s per clone against the default's 31 ms).
-# Every sampled target set is kept (a rejection regrows the shape for the same targets), each
-# clone's convexity is within 1 % of its target (0.2 % on the synthetic parents; snow's convexity
-# spreads twenty times wider, so most attempts would fail it) and its roundness within 0.005,
-# except targets no candidate reaches in 20 tries, which keep their nearest miss, and target sets
-# none of whose 200 attempts passed, which keep their nearest attempt (on snow 11 % of the clones;
-# with them convexity's mean error fell from 2.08 % to 0.67 %, docs/cloning.md).
 name: snow-accurate
 seed: 20180501
 output: shapeclone-results/snow-accurate

@@ -17,6 +17,8 @@ from shapeclone.errors import SimulationError
 from shapeclone.population import Population
 from shapeclone.shape import Shape
 
+pytestmark = pytest.mark.slow  # DEM runs on Yade
+
 yade = pytest.mark.skipif(shutil.which("yade") is None, reason="yade is not installed")
 
 

@@ -15,6 +15,8 @@ from shapeclone.errors import InputError
 from shapeclone.io.store import read_shapes
 from shapeclone.pipeline import Pipeline
 
+pytestmark = pytest.mark.slow  # whole runs on the bundled scan
+
 # Small runs with a looser (3 %) QC keep this module to a few minutes; accuracy is benchmarked.
 FAST = ["clone.count=6", "clone.workers=1", "report.gallery=3", "report.bootstrap=200", "quality_control.0.tolerance=0.03"]
 

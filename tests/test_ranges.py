@@ -12,6 +12,8 @@ import yaml
 from shapeclone.cli import main
 from shapeclone.io.store import read_shapes
 
+pytestmark = pytest.mark.slow  # whole runs, cloned and merged
+
 TINY = {
     "seed": 3,
     "steps": ["extract", "clone"],

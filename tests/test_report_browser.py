@@ -16,7 +16,7 @@ from shapeclone.population import DNA
 from shapeclone.report import compare, write_report
 from shapeclone.shape import Shape
 
-pytestmark = pytest.mark.browser
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 CHROMIUM_FLAGS = [
     "--headless",

@@ -13,6 +13,8 @@ import yaml
 
 from shapeclone.cli import main
 
+pytestmark = pytest.mark.slow  # DEM runs on Yade
+
 yade = pytest.mark.skipif(shutil.which("yade") is None, reason="yade is not installed")
 
 
