@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_report import synthetic_dna  # the same correlated grain-like columns (tests/ is on sys.path)
 
 from grains.report.gradation import curvature_coefficient, gradation, gradation_noise, uniformity_coefficient
 from grains.report.sections import GradationSection, ThesisTables
@@ -13,21 +14,6 @@ from shapeclone import registry
 from shapeclone.errors import ConfigError, InputError
 from shapeclone.population import DNA
 from shapeclone.report import compare
-
-
-def synthetic_dna(rng: np.random.Generator, n: int, shift: float = 0.0) -> DNA:
-    d = np.exp(rng.uniform(np.log(1.0), np.log(4.0), n))
-    ar = rng.normal(1.5 + shift, 0.2, n)
-    return DNA(
-        {
-            "equivalent_diameter": d,
-            "aspect_ratio": ar,
-            "flatness": 0.8 - 0.3 * ar + rng.normal(0, 0.05, n),
-            "volume": np.pi / 6 * d**3,
-            "roundness": rng.uniform(0.2, 0.8, n),
-        },
-        {"equivalent_diameter": "L", "volume": "L^3"},
-    )
 
 
 def test_gradation_of_log_uniform_diameters_matches_the_analytic_curve(rng):

@@ -10,8 +10,10 @@ from shapeclone.population import Population
 
 
 class SyntheticHarmonicsSource(Source):
-    """``count`` star-shaped smooth grains of ``grains.synthetic.SphericalHarmonicParticles``
-    drawn from ``numpy.random.default_rng(seed)`` (see docs/cloning.md, "Synthetic parents")."""
+    """Synthetic parents: star-shaped smooth spherical-harmonic grains, drawn reproducibly from a seed.
+
+    ``count`` grains of ``grains.synthetic.SphericalHarmonicParticles`` drawn from
+    ``numpy.random.default_rng(seed)`` (see docs/cloning.md, "Synthetic parents")."""
 
     class Params(Params):
         count: int = Field(2000, ge=1, description="number of parents")
