@@ -37,6 +37,37 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
+# (name, one-line help, description, examples) of the subcommands that read a run config
+CONFIG_COMMANDS = [
+    (
+        "run",
+        "run the steps of a config (extract, clone, compare, simulate)",
+        "Run every step listed in the config's `steps:` (default: extract, clone, compare) and print where the results are.",
+        "shapeclone run my.yaml --set clone.count=500\n  shapeclone run            # the registered default run",
+    ),
+    (
+        "extract",
+        "parents -> store, DNA table (CSV), correlation matrices, summary",
+        "Load the parents named in the config, measure their DNA and write parents.h5, parents_dna.csv, "
+        "parents_correlation_{pearson,spearman}.csv and parents_summary.json; print the summary.",
+        "shapeclone extract my.yaml --set parents.path=scan.tif --set parents.voxel_size=0.012",
+    ),
+    (
+        "clone",
+        "extract, then clone: accepted clones to clones.h5 and clones_dna.csv",
+        "Extract the parents, fit the sampler/embryo/polisher/QC and write the requested number of accepted clones.",
+        "shapeclone clone my.yaml --set clone.count=2000 --set clone.workers=2",
+    ),
+    (
+        "simulate",
+        "mechanical twin test (the configured Simulator) of parents and/or clones",
+        "Extract (and clone when the clones are simulated), then run the configured Simulator on several packings per population "
+        "and write a table of means with confidence intervals.",
+        "shapeclone simulate my.yaml --set simulate.packings=8 --set simulate.workers=2",
+    ),
+]
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="shapeclone",
@@ -53,36 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-q", "--quiet", action="count", default=0, help="fewer log lines (-q: warnings only, -qq: errors only)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
-    # (name, one-line help, description, examples) of the subcommands that read a run config
-    config_commands = [
-        (
-            "run",
-            "run the steps of a config (extract, clone, compare, simulate)",
-            "Run every step listed in the config's `steps:` (default: extract, clone, compare) and print where the results are.",
-            "shapeclone run my.yaml --set clone.count=500\n  shapeclone run            # the registered default run",
-        ),
-        (
-            "extract",
-            "parents -> store, DNA table (CSV), correlation matrices, summary",
-            "Load the parents named in the config, measure their DNA and write parents.h5, parents_dna.csv, "
-            "parents_correlation_{pearson,spearman}.csv and parents_summary.json; print the summary.",
-            "shapeclone extract my.yaml --set parents.path=scan.tif --set parents.voxel_size=0.012",
-        ),
-        (
-            "clone",
-            "extract, then clone: accepted clones to clones.h5 and clones_dna.csv",
-            "Extract the parents, fit the sampler/embryo/polisher/QC and write the requested number of accepted clones.",
-            "shapeclone clone my.yaml --set clone.count=2000 --set clone.workers=2",
-        ),
-        (
-            "simulate",
-            "mechanical twin test (the configured Simulator) of parents and/or clones",
-            "Extract (and clone when the clones are simulated), then run the configured Simulator on several packings per population "
-            "and write a table of means with confidence intervals.",
-            "shapeclone simulate my.yaml --set simulate.packings=8 --set simulate.workers=2",
-        ),
-    ]
-    for name, help_, description, example in config_commands:
+    for name, help_, description, example in CONFIG_COMMANDS:
         p = sub.add_parser(
             name,
             help=help_,
@@ -101,6 +103,11 @@ def build_parser() -> argparse.ArgumentParser:
                 "join such ranges with `shapeclone merge`",
             )
     _add_merge_parser(sub)
+    _add_compare_and_plugins_parsers(sub)
+    return parser
+
+
+def _add_compare_and_plugins_parsers(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "compare",
         help="compare two stores or DNA tables and write the likeness report",
@@ -129,7 +136,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="only this kind (sources, descriptors, samplers, embryos, polishers, quality_controls, simulators, tables, runs)",
     )
     p.add_argument("--json", action="store_true", help="machine-readable output")
-    return parser
 
 
 def _add_merge_parser(sub: argparse._SubParsersAction) -> None:

@@ -501,11 +501,7 @@ class Cloner:
                 rejections.update(out.rejections)
                 rejected.extend(out.rejected)
                 if out.shape is None:
-                    rate = len(rows) / max(attempts, 1)
-                    raise SamplingError(
-                        f"clone {out.index} was rejected {out.attempts} times (clone.max_attempts_per_clone); overall acceptance rate so far "
-                        f"{rate:.2%}; rejections by check: {dict(rejections)}. Loosen the quality-control tolerance or raise the bound."
-                    )
+                    raise _attempt_bound_error(out, len(rows) / max(attempts, 1), rejections)
                 unreached += 0 if out.polish_reached else 1
                 nearest += 1 if out.shape.meta.get("kept_nearest") else 0
                 rows[out.index] = _DNARow(out.shape.meta)
@@ -519,24 +515,25 @@ class Cloner:
         finally:
             if bar is not None:
                 bar.close()
+        counts = (attempts, dict(rejections), time.perf_counter() - t0, n / max(attempts, 1), unreached, rejected, nearest)
+        return self._clone_run(results, rows, *counts)
+
+    def _clone_run(self, results, rows, attempts, rejections, seconds, rate, unreached, rejected, nearest) -> CloneRun:
+        """The finished run: the kept shapes and every clone's DNA row as a Population, and the counts."""
         shapes = [results[i] for i in sorted(results)]
         units = {c: u for d in self.descriptors for c, u in d.columns.items()}
         dna = dna_from_meta([rows[i] for i in sorted(rows)], units=units)
         pop = Population(shapes=shapes, dna=dna, name="clones", length_unit=getattr(self, "length_unit", ""))
-        seconds = time.perf_counter() - t0
         accepted = [{"clone": i, "attempt": rows[i].attempts, "outcome": "accepted", **rows[i].targets} for i in sorted(rows)]
-        return CloneRun(
-            pop,
-            attempts,
-            dict(rejections),
-            seconds,
-            n / max(attempts, 1),
-            dict(self.sampler.acceptance_rates),
-            unreached,
-            rejected,
-            accepted,
-            nearest,
-        )
+        acceptance = dict(self.sampler.acceptance_rates)
+        return CloneRun(pop, attempts, rejections, seconds, rate, acceptance, unreached, rejected, accepted, nearest)
+
+
+def _attempt_bound_error(out: CloneOutcome, rate: float, rejections: Counter) -> SamplingError:
+    return SamplingError(
+        f"clone {out.index} was rejected {out.attempts} times (clone.max_attempts_per_clone); overall acceptance rate so far "
+        f"{rate:.2%}; rejections by check: {dict(rejections)}. Loosen the quality-control tolerance or raise the bound."
+    )
 
 
 class _DNARow:
