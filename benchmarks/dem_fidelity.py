@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import tempfile
 import time
@@ -34,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from grains.dem.triaxial import LADDER, YadeTriaxial
+from shapeclone import provenance
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -64,13 +64,7 @@ def machine() -> dict:
         )
     except Exception:  # yade missing: the run below fails with a clear SimulationError anyway
         yade_version = "unknown"
-    return {
-        "cpu": platform.processor() or platform.machine(),
-        "cores": os.cpu_count(),
-        "python": platform.python_version(),
-        "yade": yade_version,
-        "load_avg_1min": os.getloadavg()[0],
-    }
+    return provenance.machine() | provenance.load() | provenance.versions() | {"yade": yade_version}
 
 
 def main(argv=None) -> dict:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -28,6 +27,7 @@ from grains.descriptors.star import StarShapedness
 from grains.descriptors.volume_surface import VolumeSurface
 from grains.geometry.sphere_mesh import sphere_mesh
 from grains.sources.xrct import XRCTSource
+from shapeclone import provenance
 from shapeclone.shape import Shape
 
 DESCRIPTORS = [
@@ -153,7 +153,8 @@ def main(n_grains: int = 30) -> dict:
             "faces_median_45": faces["45"],
             "config_n_grains": len(native),
             "config_scan": "grains/data/snow/snow.tif",
-            "machine": f"{platform.machine()} {platform.processor()} {os.cpu_count()} cpus, python {platform.python_version()}",
+            **{f"machine_{k}": v for k, v in (provenance.machine() | provenance.load()).items()},
+            **{f"version_{k}": v for k, v in provenance.versions().items()},
         }
     )
     out = Path(__file__).resolve().parent / "results" / "descriptor_speed.json"

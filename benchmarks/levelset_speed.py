@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import time
 from pathlib import Path
 
@@ -21,6 +20,7 @@ import numpy as np
 import trimesh
 
 from grains.sources.xrct import XRCTSource
+from shapeclone import provenance
 from shapeclone.geometry.levelset import banded_signed_distance, fit_grid, grid_points
 
 
@@ -103,7 +103,8 @@ def main() -> None:
             "config_grid": "45^3",
             "config_trimesh_points_per_grain": args.trimesh_points,
             "config_open3d": o3d.__version__ if o3d is not None else "not importable",
-            "machine": f"{platform.machine()} {platform.processor()} {os.cpu_count()} cpus, python {platform.python_version()}",
+            **{f"machine_{k}": v for k, v in (provenance.machine() | provenance.load()).items()},
+            **{f"version_{k}": v for k, v in provenance.versions().items()},
         }
     )
     print(f"{'measure':58s} value")
