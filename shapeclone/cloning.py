@@ -431,21 +431,11 @@ class Cloner:
             for b in batches:
                 yield from self._batch(b, [seeds[i] for i in b])
             return
-        from dask.distributed import Client, LocalCluster, as_completed
+        from dask.distributed import Client, as_completed
 
         cluster = None
         if scheduler is None:
-            import dask
-
-            # Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in its workers, which also fixes
-            # glibc's mmap threshold at 128 KiB: every 45³ grid (0.7 MB) is then a fresh mmap and
-            # its page faults. Measured: a clone costs 22 % more CPU with it (40 snow clones,
-            # 1.83 -> 2.23 s in one process); memory stays flat without it (the clones' arrays
-            # are freed as they go). None unsets it for the workers this cluster spawns.
-            with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
-                cluster = LocalCluster(
-                    n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=40
-                )
+            cluster = local_cluster(workers)
             client = Client(cluster)
         else:
             client = Client(scheduler)
@@ -534,6 +524,26 @@ def _attempt_bound_error(out: CloneOutcome, rate: float, rejections: Counter) ->
         f"clone {out.index} was rejected {out.attempts} times (clone.max_attempts_per_clone); overall acceptance rate so far "
         f"{rate:.2%}; rejections by check: {dict(rejections)}. Loosen the quality-control tolerance or raise the bound."
     )
+
+
+def local_cluster(workers: int):
+    """A Dask local cluster of ``workers`` single-threaded processes, with no dashboard, its
+    scheduler's HTTP routes on a free port (no "port 8787 in use" warning beside another cluster)
+    and glibc's mmap threshold left alone in the workers (docs/architecture.md, "Scale-out")."""
+    import dask
+    from dask.distributed import LocalCluster
+
+    # Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in its workers, which pins glibc's mmap
+    # threshold: every 45³ grid is then a fresh mmap; None unsets it for the workers spawned here.
+    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+        return LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            scheduler_kwargs={"dashboard_address": ":0"},
+            silence_logs=40,
+        )
 
 
 class _DNARow:
