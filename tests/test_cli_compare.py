@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 import trimesh
 
 from shapeclone import DNA, Shape
@@ -12,6 +13,7 @@ from shapeclone.cli import main
 from shapeclone.io.store import StoreWriter
 
 
+@pytest.mark.slow
 def test_compare_two_dna_tables(tmp_path):
     rng = np.random.default_rng(3)
     a = DNA(
@@ -32,6 +34,7 @@ def test_compare_two_dna_tables(tmp_path):
     assert abs(rows["aspect_ratio"]["mean_error_pct"]) < 1e-9
 
 
+@pytest.mark.slow
 def test_compare_store_with_sand_atlas_table(tmp_path, shared_data):
     path = tmp_path / "s.h5"
     with StoreWriter(path) as w:
@@ -62,6 +65,7 @@ def _tables(tmp_path, columns=("roundness", "aspect_ratio")):
     return paths
 
 
+@pytest.mark.slow
 def test_compare_refuses_an_existing_report_without_force_and_replaces_it_whole(tmp_path, capsys):
     out = tmp_path / "out"
     two, one = _tables(tmp_path), _tables(tmp_path, ("sphericity",))
@@ -88,6 +92,7 @@ def test_compare_with_a_missing_input_leaves_no_output_folder(tmp_path, capsys):
         assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_compare_of_stores_prints_their_length_unit(tmp_path):
     paths = []
     for k, name in enumerate(("a", "b")):

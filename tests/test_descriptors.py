@@ -239,6 +239,7 @@ def snow_dna():
     return pop, dna
 
 
+@pytest.mark.slow
 def test_real_snow_grains(snow_dna):
     """Figures measured once on the bundled snow.tif (89 whole grains after XRCTSource's Otsu +
     h-maxima watershed, default parameters; native resolution): means a 25.5, b 17.6, c 13.6 voxels,
@@ -313,6 +314,7 @@ def test_levelset_inscribed_radius_is_the_largest_inner_sphere(axes):
     assert r_fast >= r_box * (1 - 2e-3)
 
 
+@pytest.mark.slow
 def test_compiled_inscribed_climb_equals_the_cKDTree_climb(shared_data):
     """The brute force over the samples that can be nearest (triangle inequality) scores every
     trial point exactly as scipy's cKDTree does, so the two climbs end at the same sphere: on
@@ -341,6 +343,7 @@ def test_compiled_inscribed_climb_equals_the_cKDTree_climb(shared_data):
     np.testing.assert_allclose(nearest_distances(np.ascontiguousarray(V), q), cKDTree(V).query(q)[0], rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_star_shapedness_from_inward_faces_equals_casting_every_triangle(shared_data):
     """A ray from inside crosses 1 + 2 × (inward-facing triangles hit) times, so casting the rays
     against the inward-facing triangles alone gives exactly the fraction of rays that cross the
@@ -384,6 +387,7 @@ def test_centroid_outside_gives_star_shapedness_zero_and_one_ray_counts_match_th
         assert crossings_along(s.mesh.vertices, s.mesh.faces, origin, direction) == expected
 
 
+@pytest.mark.slow
 def test_hull_volume_equals_scipy_qhull(shared_data):
     """manifold3d's hull volume (Shape.hull_volume) is scipy's qhull's on the real grains, whose
     marching-cubes vertices have many coplanar subsets, and on a non-convex slab."""

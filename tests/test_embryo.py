@@ -110,6 +110,7 @@ def test_fast_levelset_matches_the_exact_field():
     assert other.shape == (30, 30, 30) and other.inside_fraction_at_border() == 0.0
 
 
+@pytest.mark.slow
 def test_banded_distance_seeds_sub_voxel_spikes():
     # a thin spike no grid point falls inside must still get exact distances around it
     sm = sphere_mesh(28, 18)

@@ -9,6 +9,8 @@ import pytest
 from shapeclone import create
 from shapeclone.population import Population
 
+pytestmark = pytest.mark.slow  # clones and parents on three grids of the bundled scan
+
 ALIKE = 1e-9  # roundness of a clone by its own level-set kernel and by the parents' (banded signed distance)
 
 

@@ -184,6 +184,7 @@ def report(tmp_path_factory):
     return comp, index
 
 
+@pytest.mark.slow
 def test_report_lists_and_contains_every_figure_and_table(report):
     comp, index = report
     out = index.parent
@@ -225,6 +226,7 @@ def test_report_lists_and_contains_every_figure_and_table(report):
     assert (out / "config.yaml").read_text().startswith("sampler:")
 
 
+@pytest.mark.slow
 def test_report_figures_are_images_of_the_expected_size(report):
     import matplotlib.image
 
@@ -248,6 +250,7 @@ def test_report_figures_are_images_of_the_expected_size(report):
     assert (bottom[..., 0] > bottom[..., 2] + 0.2).sum() > 500
 
 
+@pytest.mark.slow
 def test_report_tables_as_csv_and_json_round_trip(report):
     comp, index = report
     out = index.parent
@@ -293,6 +296,7 @@ def load_sand_atlas(path: Path) -> DNA:
     )
 
 
+@pytest.mark.slow
 def test_real_sand_halves_are_within_noise_and_two_sands_are_not(shared_data):
     ottawa = load_sand_atlas(shared_data / "sand-atlas" / "ottawa-0000009.csv")
     hostun = load_sand_atlas(shared_data / "sand-atlas" / "hostun-0000005.csv")
@@ -363,6 +367,7 @@ def test_correlation_noise_band_has_the_analytic_width(rng):
         assert band[0, 0] == pytest.approx(0.0, abs=1e-9)  # r(x, x) is 1 in every sample
 
 
+@pytest.mark.slow
 def test_verdict_names_what_falls_outside_in_the_box_and_the_json(report):
     comp, index = report
     data = json.loads((index.parent / "comparison.json").read_text())
@@ -387,6 +392,7 @@ def test_verdict_names_what_falls_outside_in_the_box_and_the_json(report):
     assert 'data-matched="false"' in text and "aspect_ratio mean: +" in text
 
 
+@pytest.mark.slow
 def test_units_print_as_the_length_unit(report):
     from shapeclone.report.figures import histogram_figure
 

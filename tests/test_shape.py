@@ -202,6 +202,7 @@ def test_mesh_integrals_equal_trimesh_mass_properties(make):
         np.testing.assert_allclose(got.centroid, (50.0, -20.0, 7.0), atol=1e-9)
 
 
+@pytest.mark.slow
 def test_scanline_occupancy_equals_trimesh_contains():
     """Ray parity along the grid's z lines gives trimesh's per-point ``contains`` on nodes off the
     surface of meshes in general position (a rotated, offset ellipsoid and capsule); on an

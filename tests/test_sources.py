@@ -278,6 +278,7 @@ def snow():
     return XRCTSource().load()
 
 
+@pytest.mark.slow
 def test_real_scan_counts(snow):
     r = snow.report
     # Measured once on the bundled 100³ snow.tif with the default parameters (grey sigma 1, Otsu,
@@ -296,6 +297,7 @@ def test_real_scan_counts(snow):
     assert r["necks"]["ratio_over_0.8"] == 0
 
 
+@pytest.mark.slow
 def test_real_scan_grain_sizes(snow):
     d = equivalent_diameter([s.meta["voxels"] for s in snow])
     # whole grains are 8-24 voxels across (slices checked by eye); measured mean 16.1, min 8.2, max 24.4
