@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from typing import Any
 
@@ -36,7 +37,7 @@ def _finite_arrays(out: Any, n: int, what: str) -> None:
         assert np.all(np.isfinite(arr)), f"{what}: column {col!r} holds non-finite values {arr}"
 
 
-class Driver:
+class Driver(ABC):
     """Feeds one kind: ``inputs`` (fresh each call), ``fit``, ``produce`` (the kind's output) and ``validate``."""
 
     fits = False  # the checks call fit before producing
@@ -51,11 +52,11 @@ class Driver:
     def fit(self, obj: Any, inp: dict[str, Any]) -> Any:
         return obj
 
-    def produce(self, obj: Any, inp: dict[str, Any], rng: np.random.Generator) -> Any:
-        raise NotImplementedError
+    @abstractmethod
+    def produce(self, obj: Any, inp: dict[str, Any], rng: np.random.Generator) -> Any: ...
 
-    def validate(self, obj: Any, out: Any, inp: dict[str, Any]) -> None:
-        pass
+    def validate(self, obj: Any, out: Any, inp: dict[str, Any]) -> None:  # noqa: B027 - a driver may add no check
+        return None
 
     def unfitted_calls(self, obj: Any, inp: dict[str, Any], rng: np.random.Generator) -> dict[str, Any]:
         """Each produce-method, as a call to try before fit."""
