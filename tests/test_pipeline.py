@@ -30,16 +30,15 @@ def parents():
     return run, pop
 
 
+def _chain(s: dict, settings: CloneSettings, quality_controls=None) -> Cloner:
+    """A Cloner of the validated stages ``s`` (its own quality controls unless others are given)."""
+    qcs = s["quality_controls"] if quality_controls is None else quality_controls
+    return Cloner(s["sampler"], s["embryo"], s["polisher"], qcs, s["descriptors"], settings)
+
+
 def _cloner(run) -> Cloner:
     s = config.validate(run.raw).stages  # fresh, unfitted stage instances
-    return Cloner(
-        s["sampler"],
-        s["embryo"],
-        s["polisher"],
-        s["quality_controls"],
-        s["descriptors"],
-        CloneSettings(count=3, levelset_resolution=45),
-    )
+    return _chain(s, CloneSettings(count=3, levelset_resolution=45))
 
 
 def test_same_seed_same_clones_whatever_the_workers(parents):
@@ -174,14 +173,7 @@ def test_attempt_bound_is_a_clear_error_with_the_acceptance_rate(parents):
 
     run, pop = parents
     s = config.validate(config.apply_overrides(run.raw, ["quality_control.0.tolerance=1e-9"])).stages
-    cloner = Cloner(
-        s["sampler"],
-        s["embryo"],
-        s["polisher"],
-        s["quality_controls"],
-        s["descriptors"],
-        CloneSettings(count=1, max_attempts_per_clone=2),
-    ).fit(pop)
+    cloner = _chain(s, CloneSettings(count=1, max_attempts_per_clone=2)).fit(pop)
     with pytest.raises(SamplingError, match=r"rejected 2 times .*acceptance rate so far 0\.00%.*volume_surface"):
         cloner.clone(1, seed=1, progress=False)
 
@@ -193,18 +185,7 @@ def test_every_sampled_target_is_recorded_and_kept_targets_are_not_reselected(pa
     run, pop = parents
     s = config.validate(run.raw).stages
     K = 40
-    keep = (
-        Cloner(
-            s["sampler"],
-            s["embryo"],
-            s["polisher"],
-            s["quality_controls"],
-            s["descriptors"],
-            CloneSettings(count=4, attempts_per_target=K),
-        )
-        .fit(pop)
-        .clone(4, seed=5, progress=False)
-    )
+    keep = _chain(s, CloneSettings(count=4, attempts_per_target=K)).fit(pop).clone(4, seed=5, progress=False)
     table = keep.targets_table()
     assert len(table) == keep.attempts
     assert sum(r["outcome"] == "accepted" for r in table) == 4
@@ -219,18 +200,7 @@ def test_every_sampled_target_is_recorded_and_kept_targets_are_not_reselected(pa
         assert len({next(iter(v)) for v in blocks.values()}) == len(blocks)  # a new set per block
     if keep.attempts > 4:  # the thesis behaviour draws new targets after each rejection
         s = config.validate(run.raw).stages
-        redraw = (
-            Cloner(
-                s["sampler"],
-                s["embryo"],
-                s["polisher"],
-                s["quality_controls"],
-                s["descriptors"],
-                CloneSettings(count=4, attempts_per_target=1),
-            )
-            .fit(pop)
-            .clone(4, seed=5, progress=False)
-        )
+        redraw = _chain(s, CloneSettings(count=4, attempts_per_target=1)).fit(pop).clone(4, seed=5, progress=False)
         rows = [r for r in redraw.targets_table() if r["clone"] == 0]
         assert len({r["a"] for r in rows}) == len(rows)
 
@@ -254,18 +224,7 @@ def test_selection_bias_of_a_check_that_rejects_large_targets():
 def test_require_polish_target_keeps_only_clones_that_reached_it(parents):
     run, pop = parents
     s = config.validate(run.raw).stages
-    res = (
-        Cloner(
-            s["sampler"],
-            s["embryo"],
-            s["polisher"],
-            s["quality_controls"],
-            s["descriptors"],
-            CloneSettings(count=3, require_polish_target=True),
-        )
-        .fit(pop)
-        .clone(3, seed=8, progress=False)
-    )
+    res = _chain(s, CloneSettings(count=3, require_polish_target=True)).fit(pop).clone(3, seed=8, progress=False)
     assert all(c.meta["polish_reached"] for c in res.population.shapes)
     assert res.polish_unreached == 0
     outcomes = {r["outcome"] for r in res.targets_table()}
@@ -286,11 +245,7 @@ def test_unreached_patience_keeps_the_nearest_miss_that_passed_every_check(paren
     settings = CloneSettings(
         count=8, require_polish_target=True, unreached_patience=3, attempts_per_target=40, max_attempts_per_clone=40
     )
-    res = (
-        Cloner(s["sampler"], s["embryo"], s["polisher"], s["quality_controls"], s["descriptors"], settings)
-        .fit(pop)
-        .clone(8, seed=8, progress=False)
-    )
+    res = _chain(s, settings).fit(pop).clone(8, seed=8, progress=False)
     tol = s["polisher"].params.tolerance
     table = res.targets_table()
     kept = [c for c in res.population.shapes if not c.meta["polish_reached"]]
@@ -353,7 +308,7 @@ def test_keep_nearest_accepts_the_attempt_that_missed_its_checks_by_the_least(pa
     s = config.validate(raw).stages
     checks = [LoggedVolumeSurface(tolerance=0.03), LoggedDescriptor(descriptor="convexity", tolerance=0.0002)]
     settings = CloneSettings(count=6, attempts_per_target=5, max_attempts_per_clone=5, exhausted_targets="keep_nearest")
-    cl = Cloner(s["sampler"], s["embryo"], s["polisher"], checks, s["descriptors"], settings).fit(pop)
+    cl = _chain(s, settings, checks).fit(pop)
     seeds = np.random.SeedSequence(5).spawn(6)
     kept = 0
     for i, seed in enumerate(seeds):
@@ -403,14 +358,7 @@ def test_a_descriptor_check_from_the_config_keeps_every_target_it_draws(parents)
     s = config.validate(raw).stages
     assert [type(q).__name__ for q in s["quality_controls"]] == ["VolumeSurfaceCheck", "DescriptorCheck"]
     res = (
-        Cloner(
-            s["sampler"],
-            s["embryo"],
-            s["polisher"],
-            s["quality_controls"],
-            s["descriptors"],
-            CloneSettings(count=3, attempts_per_target=300, max_attempts_per_clone=300),
-        )
+        _chain(s, CloneSettings(count=3, attempts_per_target=300, max_attempts_per_clone=300))
         .fit(pop)
         .clone(3, seed=8, progress=False)
     )

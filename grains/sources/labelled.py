@@ -11,7 +11,7 @@ from shapeclone.errors import InputError
 from shapeclone.interfaces import Source
 from shapeclone.population import Population
 
-from .segmentation import GrainMeshingParams, equivalent_diameter, labels_to_shapes
+from .segmentation import GrainMeshingParams, equivalent_diameter, mesh_labels
 
 LABEL_SUFFIXES = (".tif", ".tiff", ".npy", ".npz")
 
@@ -104,16 +104,7 @@ class LabelledVolumeSource(Source):
         p = self.params
         path = Path(p.path)
         labels = read_labels(path, p.key)
-        shapes, report = labels_to_shapes(
-            labels,
-            p.voxel_size,
-            (0.0, 0.0, 0.0),
-            p.drop_border,
-            p.min_voxels,
-            p.surface_sigma,
-            id_prefix=p.id_prefix or path.stem,
-            source=str(path),
-        )
+        shapes, report = mesh_labels(labels, p, path)
         if not shapes:
             raise InputError(
                 f"{path}: no usable grains ({report['labels_found']} labels: {report['dropped_border']} touch the border, "

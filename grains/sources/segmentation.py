@@ -10,6 +10,7 @@ tifffile the first axis is the slice index, so "x" here is the stacking directio
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -327,3 +328,17 @@ class GrainMeshingParams(Params):
         0.7, ge=0, le=3, description="Gaussian smoothing of each grain's indicator before marching cubes [voxels]"
     )
     id_prefix: str = Field("", description="prefix of shape ids ('<prefix>-0042'); empty: the file's stem")
+
+
+def mesh_labels(labels: np.ndarray, p: GrainMeshingParams, path: Path) -> tuple[list, dict]:
+    """:func:`labels_to_shapes` with a source's meshing parameters; ids prefixed by ``id_prefix`` or the file's stem."""
+    return labels_to_shapes(
+        labels,
+        p.voxel_size,
+        (0.0, 0.0, 0.0),
+        p.drop_border,
+        p.min_voxels,
+        p.surface_sigma,
+        id_prefix=p.id_prefix or path.stem,
+        source=str(path),
+    )

@@ -15,7 +15,7 @@ from shapeclone.errors import InputError
 from shapeclone.interfaces import Source
 from shapeclone.population import Population
 
-from .segmentation import GrainMeshingParams, binarize, equivalent_diameter, labels_to_shapes, neck_ratios, watershed_split
+from .segmentation import GrainMeshingParams, binarize, equivalent_diameter, mesh_labels, neck_ratios, watershed_split
 
 ndimage = module("scipy.ndimage")
 
@@ -139,16 +139,7 @@ class XRCTSource(Source):
         labels = watershed_split(mask, p.markers, p.h, p.min_distance, p.distance_sigma, p.compactness)
         t_seg = time.perf_counter()
         log.info("segmented in %.1f s; meshing the grains", t_seg - t0)
-        shapes, report = labels_to_shapes(
-            labels,
-            p.voxel_size,
-            (0.0, 0.0, 0.0),
-            p.drop_border,
-            p.min_voxels,
-            p.surface_sigma,
-            id_prefix=p.id_prefix or path.stem,
-            source=str(path),
-        )
+        shapes, report = mesh_labels(labels, p, path)
         t_end = time.perf_counter()
         log.info("%d whole grains meshed in %.1f s", len(shapes), t_end - t_seg)
         if not shapes:
