@@ -343,7 +343,7 @@ class SectionContent:
 @dataclass
 class VerdictItem:
     """One figure the verdict judges: ``value`` against ``band`` (low, high); ``test`` "noise"
-    (outside the sampling-noise band) or "ks" (a rejected test)."""
+    (outside the sampling-noise band), or "ks" / "ad" (a rejected distribution test)."""
 
     figure: str
     value: float

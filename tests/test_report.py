@@ -382,9 +382,10 @@ def test_verdict_names_what_falls_outside_in_the_box_and_the_json(report):
     )
     assert abs(outside["aspect_ratio mean"]["value"]) > outside["aspect_ratio mean"]["band"][1]
     for e in v["outside"] + v["rejected"]:
-        assert set(e) == {"figure", "value", "band", "unit"}
-    rejected = [e for e in v["rejected"] if e["figure"].startswith("aspect_ratio distribution")]
-    assert rejected and rejected[0]["value"] == pytest.approx(row["ks_pvalue"]) and row["ks_pvalue"] < 0.05
+        assert set(e) == {"figure", "value", "band", "unit", "test"}
+    rejected = {e["test"]: e for e in v["rejected"] if e["figure"].startswith("aspect_ratio distribution")}
+    assert rejected["ks"]["value"] == pytest.approx(row["ks_pvalue"]) and row["ks_pvalue"] < 0.05
+    assert rejected["ad"]["value"] == pytest.approx(row["ad_pvalue"]) and row["ad_pvalue"] < 0.05
     # every figure that is inside its band is not listed
     assert "roundness mean" not in outside and comp.descriptors["roundness"]["mean_within_noise"]
     text = index.read_text()
@@ -507,7 +508,7 @@ def test_a_section_plugin_adds_sections_summary_rows_and_verdict_items(tmp_path,
     comp = compare(a, b, n_boot=20, rng=0, sections=[_Sizes()])
     assert comp.contributions["_Sizes"].data == {"ratio": 2.0}
     v = comp.verdict()
-    assert {"figure": "total x ratio", "value": 2.0, "band": [0.9, 1.1], "unit": ""} in v["outside"]
+    assert {"figure": "total x ratio", "value": 2.0, "band": [0.9, 1.1], "unit": "", "test": "noise"} in v["outside"]
     assert comp.summary_table()[-1] == {"figure": "total x", "a": 820.0, "b": 1640.0}
     index = write_report(comp, tmp_path / "r", formats=("svg",))
     assert 'id="table-totals"' in index.read_text() and "total x ratio: +2" in index.read_text()
@@ -540,10 +541,34 @@ def test_the_core_mechanics_section_is_generic():
 def test_verdict_line_for_the_terminal():
     from shapeclone.report.verdict import verdict_line
 
-    ok = {"matched": True, "outside": [], "rejected": [], "tested_bands": 12, "tested_ks": 4}
-    assert verdict_line(ok) == "verdict: matched (12 figures within their noise bands, no KS rejection)"
+    ok = {"matched": True, "outside": [], "rejected": [], "tested_bands": 12, "tested_ks": 4, "tested_ad": 4}
+    assert verdict_line(ok) == "verdict: matched (12 figures within their noise bands, no KS or AD rejection)"
     bad = {**ok, "matched": False, "outside": [{"figure": f"f{i}"} for i in range(6)], "rejected": [{"figure": "g"}]}
     assert verdict_line(bad) == (
-        "verdict: not matched: 6 of 12 figures outside their noise bands, 1 of 4 distributions "
-        "rejected by KS (f0, f1, f2, f3, f4, … (2 more))"
+        "verdict: not matched: 6 of 12 figures outside their noise bands, 1 of 8 distribution tests "
+        "(KS, AD) rejected (f0, f1, f2, f3, f4, … (2 more))"
     )
+
+
+def test_a_pile_up_at_a_bound_gets_a_share_figure_and_a_finite_band():
+    """Star-shapedness-like values: 40 % at exactly 1, the rest spread below. A copy drawn from the
+    same law is matched; one with every value at the bound fails the share (and KS/AD), not only a
+    relative std error whose reference collapses in resamples."""
+    rng = np.random.default_rng(3)
+
+    def draw(n, share):
+        x = 1 - rng.exponential(0.01, n)
+        x[rng.random(n) < share] = 1.0
+        return x
+
+    a = DNA({"s": draw(90, 0.4)})
+    like = compare(a, DNA({"s": draw(300, 0.4)}), n_boot=400, rng=1)
+    row = like.descriptors["s"]
+    assert row["bound"] == 1.0 and 30 < row["bound_share_a_pct"] < 50
+    # two-sample binomial noise of a share near 40 % with n = 90 and 300: 1.96·sqrt(.24/90 + .24/300) ≈ 11.5 pp
+    assert 7 < row["bound_share_noise_abs_pp"] < 17 and row["bound_share_within_noise"]
+    assert row["std_error_noise_abs_pct"] < 60
+    piled = compare(a, DNA({"s": np.ones(300)}), n_boot=400, rng=1)
+    v = piled.verdict()
+    assert "s share at 1" in {e["figure"] for e in v["outside"]}
+    assert {e["test"] for e in v["rejected"]} == {"ks", "ad"}

@@ -243,26 +243,26 @@ def verdict_box(verdict: Mapping[str, Any], labels: tuple[str, str]) -> str:
     """The box at the top of the report: matched, or which figures are outside / rejected."""
     conf, out, rej = verdict["confidence"], verdict["outside"], verdict["rejected"]
     alpha = 100 * (1 - conf)
-    nb, nk = verdict["tested_bands"], verdict["tested_ks"]
+    nb, nk = verdict["tested_bands"], verdict["tested_ks"] + verdict.get("tested_ad", 0)
     if verdict["matched"]:
         head = f"Matched: {labels[1]} like {labels[0]} within sampling noise"
     else:
         head = (
             f"Not matched: {_count(len(out), 'figure')} beyond the {100 * conf:.0f} % noise band, "
-            f"{_count(len(rej), 'distribution')} rejected by KS"
+            f"{_count(len(rej), 'distribution test')} rejected (KS, Anderson-Darling)"
         )
     parts = [
         f'<div id="verdict" class="{"matched" if verdict["matched"] else "unmatched"}" '
         f'data-matched="{str(bool(verdict["matched"])).lower()}"><h2>{html.escape(head)}</h2>',
         f"<p>{nb} figures (descriptor means and standard deviations, Pearson correlations, section figures) were "
-        f"tested against their {100 * conf:.0f} % two-sample noise bands and {_count(nk, 'distribution')} by KS at "
-        f"{alpha:.0f} %. Chance alone, with {labels[1]} exactly like {labels[0]}, would put about {alpha / 100 * nb:.1f} "
-        f"figures outside and reject about {alpha / 100 * nk:.1f} distributions.</p>",
+        f"tested against their {100 * conf:.0f} % two-sample noise bands and {_count(nk, 'distribution test')} "
+        f"(KS and Anderson-Darling per descriptor) at {alpha:.0f} %. Chance alone, with {labels[1]} exactly like {labels[0]}, would put about {alpha / 100 * nb:.1f} "
+        f"figures outside and reject about {alpha / 100 * nk:.1f} distribution tests.</p>",
     ]
     if out:
         parts.append(f"<p><b>Outside their noise band ({len(out)}):</b></p>" + _item_list(out))
     if rej:
-        parts.append(f"<p><b>Rejected by KS at {alpha:.0f} % ({len(rej)}):</b></p>" + _item_list(rej))
+        parts.append(f"<p><b>Rejected by KS or Anderson-Darling at {alpha:.0f} % ({len(rej)}):</b></p>" + _item_list(rej))
     return "".join(parts) + "</div>"
 
 

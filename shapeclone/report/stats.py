@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import json
 import logging
+import warnings
 import math
 import re
 from collections.abc import Sequence
@@ -66,21 +67,44 @@ def _resample_index_batches(n_from: int, size: int, n_resamples: int, rng: np.ra
         done += k
 
 
-def noise_errors(x: np.ndarray, n_ref: int, n_new: int, n_resamples: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+def bound_pile(x: np.ndarray, min_share: float = 0.1) -> float | None:
+    """The bound (the sample's min or max) that at least ``min_share`` of ``x`` sits on, else None:
+    e.g. star-shapedness 1 for every star-shaped shape."""
+    if x.size < 10:
+        return None
+    for v in (float(np.max(x)), float(np.min(x))):
+        if np.mean(at_value(x, v)) >= min_share and np.ptp(x) > 0:
+            return v
+    return None
+
+
+def at_value(x: np.ndarray, v: float) -> np.ndarray:
+    """Which values of ``x`` equal ``v`` up to rounding (relative 1e-9)."""
+    return np.abs(x - v) <= 1e-9 * max(1.0, abs(v))
+
+
+def noise_errors(
+    x: np.ndarray, n_ref: int, n_new: int, n_resamples: int, rng: np.random.Generator, bound: float | None = None
+) -> dict[str, np.ndarray]:
     """Mean and std errors (%) between two samples of sizes ``n_ref`` and ``n_new`` both drawn with
-    replacement from ``x``: the spread that sampling noise alone gives when b is exactly like a."""
-    mean_err, std_err = [], []
+    replacement from ``x``: the spread that sampling noise alone gives when b is exactly like a.
+    Each difference is relative to x's own mean / std, as the measured error is relative to a's:
+    relative to the resampled reference, a std that collapses in some resamples (values piled up at
+    a bound) would give the band a heavy tail. With ``bound``: also "bound_share", the difference
+    in percentage points of the share of values at it."""
+    ref_mean, ref_std = abs(float(np.mean(x))), float(sample_std(x)) if x.size > 1 else float("nan")
+    errs: dict[str, list[np.ndarray]] = {"mean": [], "std": [], "bound_share": []}
     ref_batches = _resample_index_batches(x.size, n_ref, n_resamples, rng)
     new_batches = _resample_index_batches(x.size, n_new, n_resamples, rng)
     for ia, ib in zip(ref_batches, new_batches):
         k = min(len(ia), len(ib))
         xa, xb = x[ia[:k]], x[ib[:k]]
-        ma, mb = xa.mean(axis=1), xb.mean(axis=1)
-        sa, sb = sample_std(xa, axis=1), sample_std(xb, axis=1)
         with np.errstate(divide="ignore", invalid="ignore"):
-            mean_err.append(100.0 * (mb - ma) / np.abs(ma))
-            std_err.append(100.0 * (sb - sa) / np.abs(sa))
-    return {"mean": np.concatenate(mean_err), "std": np.concatenate(std_err)}
+            errs["mean"].append(100.0 * (xb.mean(axis=1) - xa.mean(axis=1)) / ref_mean)
+            errs["std"].append(100.0 * (sample_std(xb, axis=1) - sample_std(xa, axis=1)) / abs(ref_std))
+        if bound is not None:
+            errs["bound_share"].append(100.0 * (at_value(xb, bound).mean(axis=1) - at_value(xa, bound).mean(axis=1)))
+    return {key: np.concatenate(v) for key, v in errs.items() if v}
 
 
 def noise_band(errors: np.ndarray, confidence: float = 0.95) -> tuple[float, float, float]:
@@ -106,17 +130,47 @@ def descriptor_statistics(
     row["std_error_pct"] = error_pct(row["std_b"], row["std_a"])
     ks = stats.ks_2samp(y, x)
     row["ks_statistic"], row["ks_pvalue"] = float(ks.statistic), float(ks.pvalue)
+    row["ad_statistic"], row["ad_pvalue"] = anderson_darling(x, y)
     row["wasserstein"] = float(stats.wasserstein_distance(x, y))
     row["mean_a_ci_low"], row["mean_a_ci_high"] = bootstrap_interval(x, np.mean, n_boot, rng, confidence)
     row["std_a_ci_low"], row["std_a_ci_high"] = bootstrap_interval(x, sample_std, n_boot, rng, confidence)
-    noise = noise_errors(x, x.size, y.size, n_boot, rng)
+    bound = bound_pile(x)
+    noise = noise_errors(x, x.size, y.size, n_boot, rng, bound=bound)
     for key in ("mean", "std"):
         lo, hi, mag = noise_band(noise[key], confidence)
         row[f"{key}_error_noise_low_pct"], row[f"{key}_error_noise_high_pct"] = lo, hi
         row[f"{key}_error_noise_abs_pct"] = mag
         err = row[f"{key}_error_pct"]
         row[f"{key}_within_noise"] = bool(np.isfinite(err) and np.isfinite(mag) and abs(err) <= mag)
+    if bound is not None:
+        row.update(_bound_share_row(x, y, bound, noise["bound_share"], confidence))
     return row
+
+
+def _bound_share_row(x: np.ndarray, y: np.ndarray, bound: float, noise: np.ndarray, confidence: float) -> dict[str, Any]:
+    """The share of values at a's bound in a and b, their difference (percentage points) and its band."""
+    share_a, share_b = 100.0 * float(at_value(x, bound).mean()), 100.0 * float(at_value(y, bound).mean())
+    mag = noise_band(noise, confidence)[2]
+    diff = share_b - share_a
+    return {
+        "bound": bound,
+        "bound_share_a_pct": share_a,
+        "bound_share_b_pct": share_b,
+        "bound_share_difference_pp": diff,
+        "bound_share_noise_abs_pp": mag,
+        "bound_share_within_noise": bool(np.isfinite(mag) and abs(diff) <= mag),
+    }
+
+
+def anderson_darling(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """k-sample Anderson-Darling statistic and p-value of x against y (scipy, midrank: ties at a
+    bound are handled); scipy caps p to [0.001, 0.25]."""
+    if x.size < 2 or y.size < 2 or np.ptp(np.concatenate([x, y])) == 0:
+        return float("nan"), float("nan")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "p-value capped": the cap is documented in the verdict
+        res = stats.anderson_ksamp([y, x])
+    return float(res.statistic), float(res.pvalue)
 
 
 def correlation_matrix(X: np.ndarray, method: str) -> np.ndarray:
@@ -225,6 +279,18 @@ class Comparison:
                         "error_pct": r[f"{key}_error_pct"],
                         "noise_band_pct": r[f"{key}_error_noise_abs_pct"],
                         "within_noise": r[f"{key}_within_noise"],
+                    }
+                )
+            if "bound" in r:  # piled up at a bound: the share there is the figure that means something
+                rows.append(
+                    {
+                        "figure": f"{c} share at {r['bound']:.6g} (pp)",
+                        "unit": "%",
+                        la: r["bound_share_a_pct"],
+                        lb: r["bound_share_b_pct"],
+                        "error_pct": r["bound_share_difference_pp"],
+                        "noise_band_pct": r["bound_share_noise_abs_pp"],
+                        "within_noise": r["bound_share_within_noise"],
                     }
                 )
         for contribution in self.contributions.values():
