@@ -446,3 +446,12 @@ def test_kernel_scales_widen_one_feature_only():
     expected = np.exp(-0.5 * np.sum(z * z, axis=1))
     np.testing.assert_allclose(w, expected / expected.sum(), rtol=1e-10)
     np.testing.assert_allclose(kernel_weights(X, t, 0.5, scales=np.ones(2)), kernel_weights(X, t, 0.5), rtol=1e-12)
+
+
+def test_parents_with_their_centroid_outside_are_named_and_sent_to_sdf_modes():
+    pop = ellipsoid_parents(4)
+    rho = np.array(pop.dna.vectors["affine_node_radii"])
+    rho[2, :40] = 0.0  # rays from a centroid outside the solid find no surface
+    dna = DNA(pop.dna.columns, vectors={"affine_node_radii": rho}, ids=["g1", "g2", "ring-7", "g4"])
+    with pytest.raises(InputError, match=r"1 of 4 parents have no radius field .*: ring-7\. .*embryo: sdf_modes"):
+        SphericalMeshEmbryo().fit(Population(dna=dna))

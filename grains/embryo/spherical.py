@@ -98,6 +98,17 @@ def target_lengths(targets: Mapping[str, float], intermediate_fraction: float) -
     return L
 
 
+def non_star_parents_problem(who: str, vector: str, ids: list[str], n: int) -> str:
+    """The refusal of parents with no radius field: their rays from the centroid miss the solid."""
+    shown = ", ".join(ids[:10]) + (f", … ({len(ids) - 10} more)" if len(ids) > 10 else "")
+    return (
+        f"{who}: {len(ids)} of {n} parents have no radius field ({vector} non-positive or non-finite: their "
+        f"centroid lies outside the solid): {shown}. The spherical "
+        f"embryo holds star-shaped shapes only; use embryo: sdf_modes, which holds any closed shape, or drop "
+        f"these parents"
+    )
+
+
 def is_star_shaped(vertices: np.ndarray, faces: np.ndarray, centre: np.ndarray) -> bool:
     """True when every triangle faces away from ``centre`` (positive orientation seen from it):
     then the radial projection of the closed spherical-topology mesh is one-to-one."""
@@ -266,8 +277,9 @@ class SphericalMeshEmbryo(Embryo):
             )
         L = dna.matrix(["a", "b", "c"])
         self.rho_ = R.copy() if vector == "affine_node_radii" else normalised_radii(R, L, self.mesh_.directions)
-        if not np.all(np.isfinite(self.rho_)) or self.rho_.min() <= 0:
-            raise InputError(f"{who}: {vector} contain non-positive or non-finite values")
+        bad = ~np.all(np.isfinite(self.rho_) & (self.rho_ > 0), axis=1)
+        if bad.any():
+            raise InputError(non_star_parents_problem(who, vector, [dna.ids[i] for i in np.flatnonzero(bad)], len(bad)))
         self.neighbours_ = self.mesh_.grid_neighbours()
         if self.params.subdivisions:
             self.subdivision_, self.faces_ = _subdivision(
