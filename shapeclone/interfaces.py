@@ -238,6 +238,8 @@ class Simulator(Plugin):
     """
 
     kind = "simulator"
+    #: scalar -> equivalence margin in its unit: differences of these scalars get a TOST verdict
+    equivalence_margins: Mapping[str, float] = {}
 
     @abstractmethod
     def run(self, population: Population, rng: np.random.Generator, workdir: str | None = None) -> SimulationResult: ...
@@ -271,7 +273,7 @@ class Simulator(Plugin):
             results: dict[str, list[SimulationResult]] = {}
             for (name, *_), fut in zip(jobs, futures):
                 results.setdefault(name, []).append(fut.result())
-        return summarize_runs(results, out_dir)
+        return summarize_runs(results, out_dir, margins=self.equivalence_margins)
 
 
 class TableReader(Plugin):

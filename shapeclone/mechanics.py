@@ -43,10 +43,34 @@ def difference_ci(a: Sequence[float], b: Sequence[float], level: float = 0.95) -
     }
 
 
-def summarize_runs(results: Mapping[str, Sequence[Any]], out_dir: str | None = None) -> dict[str, Any]:
+def equivalence_test(a: Sequence[float], b: Sequence[float], margin: float, alpha: float = 0.05) -> dict[str, Any]:
+    """Two one-sided Welch t-tests (TOST) of |b - a| < ``margin``: the (1 - 2 alpha) interval of
+    b - a (90 % for alpha 0.05), the TOST p-value (the larger one-sided p) and ``equivalent`` when
+    that interval lies inside ±margin (p < alpha). Fewer than two finite values each: undecided."""
+    a = np.asarray([x for x in a if np.isfinite(x)], float)
+    b = np.asarray([x for x in b if np.isfinite(x)], float)
+    out: dict[str, Any] = {"margin": float(margin), "alpha": alpha, "equivalent": False}
+    if len(a) < 2 or len(b) < 2:
+        return {**out, "ci_low": float("nan"), "ci_high": float("nan"), "p": float("nan")}
+    va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
+    se = float(np.sqrt(va + vb))
+    d = float(b.mean() - a.mean())
+    if se == 0:
+        inside = abs(d) < margin
+        return {**out, "ci_low": d, "ci_high": d, "p": 0.0 if inside else 1.0, "equivalent": inside}
+    dof = (va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1))
+    half = float(stats.t.ppf(1 - alpha, dof) * se)
+    p = max(float(stats.t.sf((d + margin) / se, dof)), float(stats.t.cdf((d - margin) / se, dof)))
+    return {**out, "ci_low": d - half, "ci_high": d + half, "p": p, "equivalent": bool(p < alpha)}
+
+
+def summarize_runs(
+    results: Mapping[str, Sequence[Any]], out_dir: str | None = None, margins: Mapping[str, float] | None = None
+) -> dict[str, Any]:
     """``results``: population name -> list of SimulationResult. Scalars are aggregated:
     "populations": name -> scalar -> :func:`mean_ci`; "differences": "B - A" -> scalar ->
-    :func:`difference_ci`, for every population B after the first, A."""
+    :func:`difference_ci`, for every population B after the first, A, with "equivalence"
+    (:func:`equivalence_test`) for every scalar ``margins`` names."""
     table: dict[str, dict[str, Any]] = {}
     for name, runs in results.items():
         keys = sorted({k for r in runs for k in r.scalars})
@@ -56,10 +80,13 @@ def summarize_runs(results: Mapping[str, Sequence[Any]], out_dir: str | None = N
     for b in names[1:]:
         a = names[0]
         keys = sorted(set(table[a]) & set(table[b]))
-        out["differences"][f"{b} - {a}"] = {
-            k: difference_ci([r.scalars.get(k, np.nan) for r in results[a]], [r.scalars.get(k, np.nan) for r in results[b]])
-            for k in keys
-        }
+        diffs = {}
+        for k in keys:
+            va, vb = [r.scalars.get(k, np.nan) for r in results[a]], [r.scalars.get(k, np.nan) for r in results[b]]
+            diffs[k] = difference_ci(va, vb)
+            if margins and k in margins:
+                diffs[k]["equivalence"] = equivalence_test(va, vb, margins[k])
+        out["differences"][f"{b} - {a}"] = diffs
     out["runs"] = {name: [r.scalars for r in runs] for name, runs in results.items()}
     if out_dir:
         Path(out_dir).mkdir(parents=True, exist_ok=True)

@@ -101,5 +101,27 @@ def test_mechanics_section_rows_from_summarize_runs():
     assert rows[1]["σ1 at peak [kPa]"] == "430 [303, 557]"
     # difference 1 deg; Welch: se = sqrt(2/2 + 2/2) = 1.414, dof 2, t = 4.303 -> +-6.09
     assert rows[2]["peak friction angle [deg]"].startswith("1 [-5.08, 7.08] (+3.2 %)")
-    assert "+1.00° (95 % CI [-5.08, +7.08]°: zero is inside the interval" in sec["text"]
+    assert "+1.00° (95 % CI [-5.08, +7.08]°)" in sec["text"] and "equivalent" not in sec["text"]  # no margin given
+    with_margin = summarize_runs(runs, margins={"peak_friction_angle_deg": 1.0})
+    text = mechanics_section({**with_margin, **triaxial_report_fields(with_margin, "")})["text"]
+    # TOST at ±1°: t(0.95, 2) = 2.920 -> 90 % CI 1 ± 4.13; p = max(P(T > 2/1.414), P(T < 0)) = 0.5
+    assert "not shown equivalent within ±1° (90 % CI [-3.13, +5.13]°, TOST p = 0.5 reaches beyond" in text
     assert "σ1 at peak +7.5 %" in sec["text"]
+
+
+def test_equivalence_test_is_two_one_sided_welch_tests():
+    from scipy import stats
+
+    from shapeclone.mechanics import equivalence_test
+
+    a = np.array([30.0, 30.2, 29.8, 30.1, 29.9])
+    b = a + 0.1
+    eq = equivalence_test(a, b, margin=1.0)
+    # se = sqrt(2 * 0.025 / 5) = 0.1, dof 8, t(0.95, 8) = 1.8595
+    assert eq["ci_low"] == pytest.approx(0.1 - 0.18595, abs=1e-4) and eq["ci_high"] == pytest.approx(0.1 + 0.18595, abs=1e-4)
+    p_low = stats.ttest_ind(b + 1.0, a, equal_var=False, alternative="greater").pvalue
+    p_high = stats.ttest_ind(b - 1.0, a, equal_var=False, alternative="less").pvalue
+    assert eq["p"] == pytest.approx(max(p_low, p_high), rel=1e-9) and eq["equivalent"]
+    wide = equivalence_test(a, a + np.array([2.0, -2.0, 1.5, -1.5, 0.4]), margin=1.0)  # mean +0.08 but noisy
+    assert not wide["equivalent"] and wide["ci_low"] < -1.0
+    assert not equivalence_test([1.0], [1.0, 2.0], 1.0)["equivalent"]  # undecided with one run

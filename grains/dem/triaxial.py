@@ -79,6 +79,9 @@ class YadeTriaxial(Simulator):
     :class:`SimulationError` with the phase, step and a saved state.
     """
 
+    # TOST margins of the twin test: the peak friction angle within ±1° (docs/dem.md)
+    equivalence_margins = {"peak_friction_angle_deg": 1.0}
+
     class Params(Params):
         n_grains: int = Field(1000, ge=2, description="grains in the sample (thesis: 1000)")
         fidelity: Literal["spheres", "clumps", "levelset", "auto"] = Field(
@@ -653,7 +656,11 @@ def compare_mechanics(
     per_pop: dict[str, list] = {name: [] for name in populations}
     for name, r in zip(keys, results):
         per_pop[name].append(r)
-    summary = summarize_runs({name: [SimulationResult(scalars=r[0]) for r in runs] for name, runs in per_pop.items()}, str(out))
+    summary = summarize_runs(
+        {name: [SimulationResult(scalars=r[0]) for r in runs] for name, runs in per_pop.items()},
+        str(out),
+        margins=simulator.equivalence_margins,
+    )
     # the compared metrics with their per-packing values beside the core's intervals
     table = {}
     for name, runs in per_pop.items():

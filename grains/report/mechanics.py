@@ -24,8 +24,8 @@ TRIAXIAL_METRICS: dict[str, tuple[str, str, float]] = {
 
 
 def peak_difference_sentence(result: Mapping[str, Any]) -> str:
-    """The headline: the difference of the peak friction angle with its interval, and whether
-    the interval contains zero."""
+    """The headline: the peak friction angle's difference, its 95 % interval, and what the data
+    support: "equivalent within ±m°" only when the TOST (its 90 % interval inside ±m) says so."""
     parts = []
     for of, diff in differences(result).items():
         d = diff.get("peak_friction_angle_deg")
@@ -33,17 +33,25 @@ def peak_difference_sentence(result: Mapping[str, Any]) -> str:
             continue
         s = f"Peak friction angle {of}: {d['difference']:+.2f}°"
         if is_finite(d["ci_low"]) and is_finite(d["ci_high"]):
-            inside = d["ci_low"] <= 0.0 <= d["ci_high"]
-            s += (
-                f" (95 % CI [{d['ci_low']:+.2f}, {d['ci_high']:+.2f}]°: "
-                + ("zero is inside the interval, no detectable difference" if inside else "zero is outside the interval")
-                + ")"
-            )
+            detected = not d["ci_low"] <= 0.0 <= d["ci_high"]
+            s += f" (95 % CI [{d['ci_low']:+.2f}, {d['ci_high']:+.2f}]°" + (", a detectable difference)" if detected else ")")
+        s += equivalence_clause(d.get("equivalence"))
         s1 = diff.get("sigma1_at_peak_Pa")
         if s1 and is_finite(s1.get("relative_percent")):
             s += f"; σ1 at peak {s1['relative_percent']:+.1f} %"
         parts.append(s + ".")
     return " ".join(parts)
+
+
+def equivalence_clause(eq: Mapping[str, Any] | None) -> str:
+    """'; equivalent within ±1° (TOST ...)' or what the interval shows instead ('' without a test)."""
+    if not eq or not is_finite(eq.get("ci_low")):
+        return ""
+    m, level = eq["margin"], 100 * (1 - 2 * eq["alpha"])
+    ci = f"{level:.0f} % CI [{eq['ci_low']:+.2f}, {eq['ci_high']:+.2f}]°, TOST p = {eq['p']:.3g}"
+    if eq["equivalent"]:
+        return f"; equivalent within ±{m:g}° ({ci})"
+    return f"; not shown equivalent within ±{m:g}° ({ci} reaches beyond the margin: more packings or a real difference)"
 
 
 def triaxial_report_fields(summary: Mapping[str, Any], text: str) -> dict[str, Any]:

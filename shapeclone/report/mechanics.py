@@ -108,7 +108,7 @@ def interval_sentence(result: Mapping[str, Any]) -> str:
             + (
                 f"zero is outside the 95 % interval of {', '.join(out)}."
                 if out
-                else "zero is inside every 95 % interval, no detectable difference."
+                else "zero is inside every 95 % interval (no difference detected; that alone does not show equivalence)."
             )
         )
     return " ".join(parts)
