@@ -121,6 +121,12 @@ class Source(Plugin):
     @abstractmethod
     def load(self) -> Population: ...
 
+    def write_outputs(self, folder: Path) -> dict[str, str]:
+        """Files about the last ``load()`` (e.g. a segmentation's record and overlays) written into a
+        run's ``folder``, as {name: path}; the pipeline calls it after ``load``, also when ``load``
+        refused its input. Default: none."""
+        return {}
+
 
 class Descriptor(Plugin):
     """One morphological measurement of a shape (a few columns of the DNA table).

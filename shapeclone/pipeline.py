@@ -56,13 +56,25 @@ class Stage:
 
 # -- the stages ------------------------------------------------------------------------------
 def load_parents(ctx: RunContext) -> None:
-    pop = ctx.pipeline.source.load()
+    try:
+        pop = ctx.pipeline.source.load()
+    finally:  # what the source says about its input reaches the run folder, also when it refused it
+        ctx.files.update(_source_outputs(ctx))
     ctx.parents = pop
     rep = pop.report
     ctx.log(
         f"parents: {len(pop)} shapes from {ctx.pipeline.source.name or type(ctx.pipeline.source).__name__}"
         + (f" ({_fmt_report(rep)})" if rep else "")
     )
+
+
+def _source_outputs(ctx: RunContext) -> dict[str, str]:
+    """The source's files about its last load in the run folder; failing to write them only warns."""
+    try:
+        return dict(ctx.pipeline.source.write_outputs(ctx.output))
+    except Exception as exc:  # a report file must not hide the run's result or its real error
+        ctx.log(f"warning: the source's files about its input were not written: {type(exc).__name__}: {exc}")
+        return {}
 
 
 def measure_parents(ctx: RunContext) -> None:

@@ -186,8 +186,10 @@ def test_xrct_bad_inputs(tmp_path):
     grey = np.zeros((20, 20, 20), np.uint16)
     grey[:, :10] = 1000
     tifffile.imwrite(tmp_path / "cut.tif", grey)
-    with pytest.raises(InputError, match="cut.tif: no whole grains found"):
+    with pytest.raises(InputError, match="cut.tif: segmentation check largest_fraction = 1 .*parents.threshold"):
         XRCTSource(path=str(tmp_path / "cut.tif")).load()
+    with pytest.raises(InputError, match="cut.tif: no whole grains found"):
+        XRCTSource(path=str(tmp_path / "cut.tif"), checks={"refuse": False}).load()
     with pytest.raises(ConfigError, match="min_distance"):
         XRCTSource(min_distance=0)
 
@@ -295,6 +297,13 @@ def test_real_scan_counts(snow):
     # no watershed cut is nearly as thick as the grain it splits (the over-segmentation symptom;
     # with peak_local_max markers min_distance 6 there were 49 such cuts over 0.8)
     assert r["necks"]["ratio_over_0.8"] == 0
+    # the segmentation's self-checks, measured on it: far inside every limit (docs/segmentation.md)
+    seg = r["segmentation"]
+    assert seg["grains"] == 277 and seg["failed_checks"] == [] and seg["centroid_outside"] == []
+    assert seg["largest_fraction"] == pytest.approx(0.0134, abs=5e-4)  # 7683 of 575 k solid voxels
+    assert seg["largest_to_median"] == pytest.approx(4.13, abs=0.01)  # 7683 / 1860 voxels
+    assert seg["unresolved_fraction"] == 0.0 and seg["border_fraction"] == pytest.approx(188 / 277)
+    assert abs(seg["radial_trend"]) < 0.02  # solid grey flat from axis to rim (+1.0 % of the contrast)
 
 
 @pytest.mark.slow

@@ -36,14 +36,42 @@ def smooth_volume(volume: np.ndarray, sigma: float) -> np.ndarray:
 
 
 def threshold_value(volume: np.ndarray, threshold: str | float = "otsu") -> float:
-    """The grey value separating pores from grains: Otsu's (scikit-image) or a given number."""
+    """The grey value separating pores from grains: Otsu's, the upper of three-class Otsu's
+    ('multiotsu': grains brighter than a binder brighter than pores; scikit-image) or a given number."""
     if isinstance(threshold, str):
-        if threshold != "otsu":
-            raise InputError(f"threshold must be 'otsu' or a number, got {threshold!r}")
-        from skimage.filters import threshold_otsu
+        if threshold == "otsu":
+            from skimage.filters import threshold_otsu
 
-        return float(threshold_otsu(volume))
+            return float(threshold_otsu(volume))
+        if threshold == "multiotsu":
+            from skimage.filters import threshold_multiotsu
+
+            return float(threshold_multiotsu(volume, classes=3)[-1])
+        raise InputError(f"threshold must be 'otsu', 'multiotsu', 'local' or a number, got {threshold!r}")
     return float(threshold)
+
+
+def local_threshold(volume: np.ndarray, block_size: int, floor: float) -> np.ndarray:
+    """Per-voxel threshold: the Gaussian-weighted local mean over ``block_size`` voxels
+    (skimage.filters.threshold_local), never below ``floor`` (so a uniform region of air or pore
+    is not split by its noise)."""
+    from skimage.filters import threshold_local
+
+    return np.maximum(threshold_local(volume, block_size | 1, method="gaussian"), floor).astype(np.float32)
+
+
+def correct_background(volume: np.ndarray, method: str = "none", sigma: float = 20.0) -> np.ndarray:
+    """The volume with a smooth multiplicative background divided out: ``method="gaussian"``
+    divides by a Gaussian blur of ``sigma`` voxels (much wider than a grain) and rescales to the
+    volume's mean, so a grey level drifting across the scan (beam hardening, flux) is flattened;
+    ``"none"`` returns the volume unchanged."""
+    if method == "none":
+        return volume
+    if method != "gaussian":
+        raise InputError(f"background must be 'none' or 'gaussian', got {method!r}")
+    v = np.asarray(volume, dtype=np.float32)
+    blur = ndimage.gaussian_filter(v, sigma, mode="nearest")
+    return (v / np.maximum(blur, 1e-6 * float(blur.max())) * float(v.mean())).astype(np.float32)
 
 
 def binarize(
@@ -52,15 +80,26 @@ def binarize(
     threshold: str | float = "otsu",
     fill_holes: bool = True,
     bright_grains: bool = True,
+    block_size: int = 31,
 ) -> tuple[np.ndarray, float]:
-    """Solid mask of a grey-level volume and the threshold used.
+    """Solid mask of a grey-level volume and the threshold used (for ``threshold="local"`` the
+    median of the per-voxel thresholds of :func:`local_threshold`, ``block_size`` voxels, floored
+    at Otsu's threshold halfway to the pores' mean).
 
     Smoothing first removes voxel noise that would otherwise speckle the mask; ``fill_holes``
     closes internal voids (pores sealed inside a grain) that would break the distance transform.
     """
     smoothed = smooth_volume(volume, smoothing_sigma)
-    t = threshold_value(smoothed, threshold)
-    mask = smoothed > t if bright_grains else smoothed < t
+    if threshold == "local":
+        t_global = threshold_value(smoothed, "otsu")
+        dark = smoothed < t_global if bright_grains else smoothed > t_global
+        floor = 0.5 * (t_global + float(smoothed[dark].mean())) if dark.any() else t_global
+        t_map = local_threshold(smoothed if bright_grains else -smoothed, block_size, floor if bright_grains else -floor)
+        mask = smoothed > t_map if bright_grains else -smoothed > t_map
+        t = float(np.median(t_map)) * (1 if bright_grains else -1)
+    else:
+        t = threshold_value(smoothed, threshold)
+        mask = smoothed > t if bright_grains else smoothed < t
     if fill_holes:
         mask = ndimage.binary_fill_holes(mask)
     return mask, t

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import time
 from pathlib import Path
@@ -15,7 +16,24 @@ from shapeclone.errors import InputError
 from shapeclone.interfaces import Source
 from shapeclone.population import Population
 
-from .segmentation import GrainMeshingParams, binarize, equivalent_diameter, mesh_labels, neck_ratios, watershed_split
+from .segmentation import (
+    GrainMeshingParams,
+    binarize,
+    correct_background,
+    equivalent_diameter,
+    mesh_labels,
+    neck_ratios,
+    watershed_split,
+)
+from .segmentation_checks import (
+    SegmentationLimits,
+    centroids_outside,
+    failed_checks,
+    label_sizes,
+    measure_segmentation,
+    refuse_past_limits,
+    summary_line,
+)
 
 ndimage = module("scipy.ndimage")
 
@@ -68,8 +86,9 @@ log = logging.getLogger(__name__)
 class XRCTSource(Source):
     """Parents segmented from an X-ray CT volume (bright grains in dark pores).
 
-    Algorithm: Gaussian smoothing (``smoothing_sigma`` voxels) -> threshold (Otsu's by default)
-    -> fill enclosed voids -> Euclidean distance transform -> one marker per h-maximum of the
+    Algorithm: optional background correction (``background``) -> Gaussian smoothing
+    (``smoothing_sigma`` voxels) -> threshold (Otsu's by default; three-class Otsu's upper one, a
+    local threshold or a number) -> fill enclosed voids -> Euclidean distance transform -> one marker per h-maximum of the
     (lightly smoothed) distance map, i.e. per inscribed-sphere centre that rises ``h`` voxels
     above its saddle (or per local maximum ``min_distance`` apart with
     ``markers="peak_local_max"``) -> marker-controlled watershed of the negated distance
@@ -80,6 +99,9 @@ class XRCTSource(Source):
     resolution (spacing = ``voxel_size``). Lengths are in ``length_unit``.
     Defaults are tuned on the bundled snow scan: 90 whole grains, 8-24 voxels across, and no
     watershed cut thicker than 0.9 of the smaller grain's inscribed radius (see report['necks']).
+    The segmentation then checks itself (segmentation_checks, limits in ``checks``): past a limit
+    it refuses with an InputError naming the check, the value, the limit and the fix; the record is
+    report['segmentation'], and `write_outputs` puts it and overlay slices in a run's folder.
     """
 
     class Params(GrainMeshingParams):
@@ -87,8 +109,19 @@ class XRCTSource(Source):
         smoothing_sigma: float = Field(
             1.0, ge=0, le=10, description="Gaussian smoothing of the grey levels before thresholding [voxels]"
         )
-        threshold: float | Literal["otsu"] = Field(
-            "otsu", description="'otsu' or a grey value separating pores (below) from grains (above)"
+        threshold: float | Literal["otsu", "multiotsu", "local"] = Field(
+            "otsu",
+            description="'otsu'; 'multiotsu' (the upper of three classes: grains in a binder); 'local' (a Gaussian-weighted "
+            "local mean over local_block_size voxels, for a grey level that drifts); or a grey value between pores and grains",
+        )
+        local_block_size: int = Field(
+            15, ge=3, le=501, description="threshold 'local': width of the neighbourhood, about 1-2 grains across [voxels]"
+        )
+        background: Literal["none", "gaussian"] = Field(
+            "none", description="'gaussian': divide the grey levels by a blur of background_sigma (flattens a drift) first"
+        )
+        background_sigma: float = Field(
+            20.0, gt=0, le=500, description="background 'gaussian': width of the blur, several grains across [voxels]"
         )
         bright_grains: bool = Field(True, description="grains are brighter than pores (False for inverted scans)")
         fill_holes: bool = Field(True, description="fill voids enclosed in the solid before the watershed")
@@ -108,27 +141,33 @@ class XRCTSource(Source):
             0.5, ge=0, le=10, description="Gaussian smoothing of the distance map before picking markers [voxels]"
         )
         compactness: float = Field(0.0, ge=0, description="compact watershed parameter (scikit-image); 0 = classic watershed")
+        checks: SegmentationLimits = Field(
+            default_factory=SegmentationLimits, description="limits of the segmentation's self-checks (refused past them)"
+        )
 
     @classmethod
     def _conformance_inputs(cls, workdir: Path) -> dict:
-        """The conformance kit's input: a 32³ grey TIFF of two bright balls in a dark pore space."""
+        """The conformance kit's input: a 32³ grey TIFF of two bright balls in a dark pore space (two
+        grains: the larger holds 62 % of the solid, so that check's limit is raised)."""
         import tifffile
 
         from .labelled import two_balls
 
         path = Path(workdir) / "two_balls.tif"
         tifffile.imwrite(path, np.where(two_balls(32) > 0, 200, 40).astype(np.uint8))
-        return {"params": {"path": str(path)}}
+        return {"params": {"path": str(path), "checks": {"max_largest_fraction": 0.7}}}
 
-    def load(self) -> Population:
+    _last: dict | None = None  # the last load()'s record and overlay slices, for write_outputs
+
+    def _segment(self, path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
+        """(grey volume as thresholded, solid mask, labels, threshold, solid fraction) of the scan at ``path``."""
         p = self.params
-        path = Path(p.path) if p.path else bundled_scan()
-        t0 = time.perf_counter()
         volume = read_volume(path)
         lo, hi = float(volume.min()), float(volume.max())
         if not hi > lo:
             raise InputError(f"{path}: volume is constant (all voxels {lo:g}); nothing to segment")
-        mask, t = binarize(volume, p.smoothing_sigma, p.threshold, p.fill_holes, p.bright_grains)
+        grey = correct_background(volume, p.background, p.background_sigma)
+        mask, t = binarize(grey, p.smoothing_sigma, p.threshold, p.fill_holes, p.bright_grains, p.local_block_size)
         solid = float(mask.mean())
         if solid == 0.0 or solid == 1.0:
             side = "below" if solid == 0.0 else "above"
@@ -137,6 +176,32 @@ class XRCTSource(Source):
             )
         log.info("segmenting %s (%s voxels): threshold %g, watershed", path.name, "x".join(map(str, volume.shape)), t)
         labels = watershed_split(mask, p.markers, p.h, p.min_distance, p.distance_sigma, p.compactness)
+        return grey, mask, labels, t, solid
+
+    def _check(self, path: Path, grey: np.ndarray, labels: np.ndarray) -> dict:
+        """The segmentation's record (logged, kept for write_outputs); refuses past the limits, before any meshing."""
+        from .overlays import overlay_slices
+
+        p = self.params
+        rec = measure_segmentation(labels, grey, p.checks, p.min_voxels, p.drop_border)
+        rec["radial_trend_checked"] = p.threshold != "local"
+        rec["failed_checks"] = failed_checks(rec, p.checks, skip=() if rec["radial_trend_checked"] else ("radial_trend",))
+        ids, vox, border = label_sizes(labels)
+        whole = [int(i) for i in ids[(vox >= p.min_voxels) & ~(border & p.drop_border)]]
+        self._last = {"record": rec, "slices": overlay_slices(grey, labels), "kept": whole}
+        log.info("segmentation: %s", summary_line(rec))
+        if rec["failed_checks"] and not p.checks.refuse:
+            log.warning("segmentation past its limits (parents.checks.refuse is false): %s", ", ".join(rec["failed_checks"]))
+        refuse_past_limits(rec, p.checks, path)
+        return rec
+
+    def load(self) -> Population:
+        p = self.params
+        path = Path(p.path) if p.path else bundled_scan()
+        self._last = None
+        t0 = time.perf_counter()
+        grey, mask, labels, t, solid = self._segment(path)
+        record = self._check(path, grey, labels)
         t_seg = time.perf_counter()
         log.info("segmented in %.1f s; meshing the grains", t_seg - t0)
         shapes, report = mesh_labels(labels, p, path)
@@ -148,12 +213,18 @@ class XRCTSource(Source):
                 f"{report['dropped_small']} under min_voxels={p.min_voxels}, {report['dropped_invalid']} invalid); "
                 "check threshold, bright_grains, h (or min_distance) and min_voxels"
             )
+        self._last["kept"] = [int(s.meta["label"]) for s in shapes]
+        record["centroid_outside"] = outside = centroids_outside(shapes)
+        if outside:
+            log.info(
+                "%d parent(s) have their centroid outside their solid (C- or ring-shaped): %s", len(outside), ", ".join(outside)
+            )
         voxels = np.array([s.meta["voxels"] for s in shapes], float)
         ratios = np.array(list(neck_ratios(labels, ndimage.distance_transform_edt(mask)).values()))
         report.update(
             {
                 "file": str(path),
-                "volume_shape": list(volume.shape),
+                "volume_shape": list(labels.shape),
                 "threshold": t,
                 "solid_fraction": solid,
                 "mean_equivalent_diameter_voxels": float(equivalent_diameter(voxels).mean()),
@@ -163,8 +234,23 @@ class XRCTSource(Source):
                     "ratio_over_0.8": int(np.sum(ratios > 0.8)),
                     "ratio_over_0.9": int(np.sum(ratios > 0.9)),
                 },
+                "segmentation": record,
                 "seconds_segmentation": t_seg - t0,
                 "seconds_meshing": t_end - t_seg,
             }
         )
         return Population(shapes=shapes, name=path.stem, length_unit=p.length_unit, report=report)
+
+    def write_outputs(self, folder: str | Path) -> dict[str, str]:
+        """The last load()'s segmentation record and overlay slices in ``folder``/segmentation/
+        (segmentation.json, overlay_*.png); nothing before a load."""
+        if self._last is None:
+            return {}
+        from .overlays import write_overlays
+
+        out = Path(folder) / "segmentation"
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "segmentation.json").write_text(json.dumps(self._last["record"], indent=2))
+        pngs = write_overlays(self._last["slices"], self._last["kept"], out)
+        log.info("segmentation record and %d overlay slices in %s", len(pngs), out)
+        return {"segmentation": str(out / "segmentation.json"), "segmentation_overlays": str(out)}
