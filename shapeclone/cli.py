@@ -168,8 +168,8 @@ def cmd_merge(args: argparse.Namespace) -> int:
 
 
 def _load_population_table(path: str):
-    """A DNA table from a store, a table a registered table reader understands, or a shapeclone DNA
-    CSV (and shapes if a store)."""
+    """(DNA, shapes or None, the table reader's report or None) of a store, a table a registered
+    table reader understands, or a shapeclone DNA CSV."""
     from .population import DNA
 
     p = Path(path)
@@ -178,23 +178,54 @@ def _load_population_table(path: str):
     if p.suffix == ".h5":
         from .io.store import read_population
 
-        return read_population(p)
+        return (*read_population(p), None)
     from .io.tables import find_table_reader
 
     reader = find_table_reader(p)
     if reader is not None:
-        dna, _report = reader.read(p)
-        return dna, None
-    return DNA.from_csv(p), None
+        dna, report = reader.read(p)
+        return dna, None, report
+    return DNA.from_csv(p), None, None
 
 
-def _store_length_unit(path: str) -> str:
-    """The length unit a store records ("" for a table: its header already names the unit)."""
-    if Path(path).suffix != ".h5":
-        return ""
-    from .io.store import read_attrs
+def _length_unit(path: str, dna, report) -> str:
+    """The length unit of a compared input ("" when unknown): a store's attribute, a table reader's
+    report, else a DNA table's sidecar NAME.json ``length_unit`` or the unit its header writes."""
+    if Path(path).suffix == ".h5":
+        from .io.store import read_attrs
 
-    return str(read_attrs(path).get("length_unit", "") or "")
+        return str(read_attrs(path).get("length_unit", "") or "")
+    if report is not None:
+        return str(report.get("length_unit", "") or "")
+    from .io.tables import sidecar_metadata, units_length_unit
+
+    return str(sidecar_metadata(path).get("length_unit", "") or units_length_unit(dna.units))
+
+
+def _check_length_units(args: argparse.Namespace, a, b, unit_a: str, unit_b: str) -> None:
+    """Refuse to compare lengths measured in two different units."""
+    lengths = [c for c in a.names if c in b.columns and "-" not in (a.units.get(c, "-"), b.units.get(c, "-"))]
+    if unit_a and unit_b and unit_a != unit_b and lengths:
+        cols = ", ".join(lengths[:3]) + (", ..." if len(lengths) > 3 else "")
+        raise InputError(
+            f"{args.a} has lengths in {unit_a} and {args.b} in {unit_b} ({cols}), which cannot be compared: convert one "
+            "to the other's unit (e.g. extract the parents with parents.voxel_size and parents.length_unit), or correct "
+            "a DNA table's unit with length_unit in a NAME.json beside it"
+        )
+
+
+def _print_table_report(path: str, report: dict | None, most: int = 20) -> None:
+    """A table reader's rows read/kept, its dropped rows (line, id, reason) and its notes."""
+    if not report:
+        return
+    dropped = report.get("dropped", [])
+    print(f"{path}: {report.get('rows_read')} rows read, {report.get('rows_kept')} kept, {len(dropped)} dropped")
+    for d in dropped[:most]:
+        print(f"  line {d.get('line')}" + (f" (id {d['id']})" if d.get("id") else "") + f": {d.get('reason')}")
+    if len(dropped) > most:
+        print(f"  ... and {len(dropped) - most} more dropped rows")
+    for note in report.get("notes", []):
+        print(f"  note: {note}")
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -210,10 +241,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
     found = existing_report(out)
     if found is not None and not args.force:
         raise InputError(f"{out} already holds a report ({found.name}); pass --force to replace it or choose another -o folder")
-    a, shapes_a = _load_population_table(args.a)
-    b, shapes_b = _load_population_table(args.b)
+    a, shapes_a, report_a = _load_population_table(args.a)
+    b, shapes_b, report_b = _load_population_table(args.b)
+    unit_a, unit_b = _length_unit(args.a, a, report_a), _length_unit(args.b, b, report_b)
+    _check_length_units(args, a, b, unit_a, unit_b)
+    _print_table_report(args.a, report_a)
+    _print_table_report(args.b, report_b)
     labels = tuple(args.labels) if args.labels else (Path(args.a).stem, Path(args.b).stem)
-    unit = _store_length_unit(args.a) or _store_length_unit(args.b) or None
+    unit = unit_a or unit_b or None
     comp = compare(a, b, labels=labels, rng=np.random.default_rng(args.seed), length_unit=unit)
     index = write_report(
         comp,

@@ -35,7 +35,7 @@ def test_compare_two_dna_tables(tmp_path):
 
 
 @pytest.mark.slow
-def test_compare_store_with_sand_atlas_table(tmp_path, shared_data):
+def test_compare_store_with_sand_atlas_table(tmp_path, shared_data, capsys):
     path = tmp_path / "s.h5"
     with StoreWriter(path) as w:
         for i in range(5):
@@ -49,6 +49,9 @@ def test_compare_store_with_sand_atlas_table(tmp_path, shared_data):
     assert main(["compare", str(shared_data / "sand-atlas" / "hostun-0000005.csv"), str(path), "-o", str(out)]) == 0
     text = (out / "index.html").read_text()
     assert "sphericity" in text and "convexity" in text
+    printed = capsys.readouterr().out
+    assert "hostun-0000005.csv: 54 rows read, 54 kept, 0 dropped" in printed
+    assert "note: hostun-0000005.json gives number_of_particles 53, the table has 54 rows" in printed
 
 
 def test_compare_missing_file_is_exit_2(tmp_path, capsys):
@@ -106,3 +109,63 @@ def test_compare_of_stores_prints_their_length_unit(tmp_path):
     assert main(["compare", *paths, "-o", str(tmp_path / "cmp")]) == 0
     data = json.loads((tmp_path / "cmp" / "comparison.json").read_text())
     assert data["units"] == {"equivalent_diameter": "mm", "volume": "mm^3"} and data["length_unit"] == "mm"
+
+
+SAND_ATLAS = (
+    "Particle ID,Volume (µm³),Equivalent Diameter (µm),Major Axis Length (µm),Middle Axis Length (µm),Minor Axis Length (µm),"
+    "True Sphericity (-),Convexity (-),Flatness (-),Elongation (-),Compactness (-)\n"
+    "1,1000,12.4,17.2,12.9,8.6,0.8,0.9,0.667,0.75,0.1\n2,2000,15.6,21.7,16.3,10.8,0.7,0.8,0.663,0.751,0.1\n"
+)
+
+
+def _voxel_table(path, unit="voxel"):
+    dna = DNA(
+        {"volume": [900.0, 1500.0, 2100.0], "sphericity": [0.8, 0.85, 0.9]}, {"volume": "L^3", "sphericity": "-"}, ids="abc"
+    )
+    return dna.to_csv(path, unit)
+
+
+def test_compare_refuses_lengths_in_two_units(tmp_path, capsys):
+    atlas = tmp_path / "atlas.csv"
+    atlas.write_text(SAND_ATLAS, encoding="utf-8")
+    voxels = _voxel_table(tmp_path / "parents_dna.csv")
+    assert main(["compare", str(voxels), str(atlas), "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert f"{voxels} has lengths in voxel and {atlas} in µm (volume), which cannot be compared" in err
+    assert "parents.length_unit" in err and "NAME.json" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_length_unit_of_each_input(tmp_path):
+    from argparse import Namespace
+
+    from grains.tables.sand_atlas import load_sand_atlas
+    from shapeclone.cli import _check_length_units, _length_unit
+
+    voxels = _voxel_table(tmp_path / "v.csv")
+    bare = _voxel_table(tmp_path / "bare.csv", unit="")  # header units L^3: no unit stated
+    assert _length_unit(str(voxels), DNA.from_csv(voxels), None) == "voxel"
+    assert _length_unit(str(bare), DNA.from_csv(bare), None) == ""
+    (tmp_path / "bare.json").write_text('{"length_unit": "µm"}', encoding="utf-8")
+    assert _length_unit(str(bare), DNA.from_csv(bare), None) == "µm"
+    atlas = tmp_path / "atlas.csv"
+    atlas.write_text(SAND_ATLAS, encoding="utf-8")
+    dna_atlas, report = load_sand_atlas(atlas)
+    assert _length_unit(str(atlas), dna_atlas, report) == "µm"
+    args = Namespace(a=str(voxels), b=str(atlas))
+    only_shape = DNA({"sphericity": [0.8, 0.9]}, {"sphericity": "-"})
+    _check_length_units(args, only_shape, dna_atlas, "voxel", "µm")  # no length compared: allowed
+    _check_length_units(args, DNA.from_csv(bare), dna_atlas, "", "µm")  # one unit unknown: allowed (the report notes L)
+
+
+def test_compare_prints_the_dropped_rows_of_a_real_table(shared_data, capsys):
+    from grains.tables.sand_atlas import load_sand_atlas
+    from shapeclone.cli import _print_table_report
+
+    path = shared_data / "sand-atlas" / "ottawa-0000009.csv"
+    _print_table_report(str(path), load_sand_atlas(path)[1])
+    assert capsys.readouterr().out.splitlines() == [
+        f"{path}: 3367 rows read, 3366 kept, 1 dropped",
+        "  line 1589 (id 1588): True Sphericity (-) = 1.019698143005371 is outside (0, 1]",
+    ]

@@ -27,7 +27,7 @@ SAND_ATLAS_HEADER = (
 
 def _sand_atlas_csv(path, bom: bool = False):
     path.write_text(
-        ("\ufeff" if bom else "") + SAND_ATLAS_HEADER + "\n1,1000,12.4,20,15,10,0.8,0.9,0.667,0.75,0.1\n", encoding="utf-8"
+        ("\ufeff" if bom else "") + SAND_ATLAS_HEADER + "\n1,1000,12.4,17.2,12.9,8.6,0.8,0.9,0.667,0.75,0.1\n", encoding="utf-8"
     )
     return path
 
