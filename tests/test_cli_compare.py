@@ -10,6 +10,7 @@ import trimesh
 
 from shapeclone import DNA, Shape
 from shapeclone.cli import main
+from shapeclone.errors import InputError
 from shapeclone.io.store import StoreWriter
 
 
@@ -153,6 +154,17 @@ def test_the_length_unit_of_each_input(tmp_path):
     atlas.write_text(SAND_ATLAS, encoding="utf-8")
     dna_atlas, report = load_sand_atlas(atlas)
     assert _length_unit(str(atlas), dna_atlas, report) == "µm"
+    store = tmp_path / "parents.h5"
+    with StoreWriter(store, length_unit="voxel", attrs={"units": {"volume": "L^3"}}) as w:
+        w.append(
+            Shape(
+                mesh=trimesh.creation.icosphere(1, 2.0), levelset_resolution=8, meta={"id": "s0", "descriptors": {"volume": 30.0}}
+            )
+        )
+    assert _length_unit(str(store), None, None) == "voxel"
+    args = Namespace(a=str(store), b=str(atlas))
+    with pytest.raises(InputError, match=r"parents.h5 has lengths in voxel and .*atlas.csv in µm \(volume\)"):
+        _check_length_units(args, DNA({"volume": [30.0]}, {"volume": "L^3"}), dna_atlas, "voxel", "µm")  # the "+4960 %" case
     args = Namespace(a=str(voxels), b=str(atlas))
     only_shape = DNA({"sphericity": [0.8, 0.9]}, {"sphericity": "-"})
     _check_length_units(args, only_shape, dna_atlas, "voxel", "µm")  # no length compared: allowed

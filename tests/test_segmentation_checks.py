@@ -166,3 +166,25 @@ def test_cli_extract_of_a_merged_scan_exits_2_with_one_sentence_and_writes_the_o
     assert line.startswith(f"shapeclone: input error: {path}: segmentation check largest_fraction")
     assert (out / "segmentation" / "segmentation.json").exists() and len(list((out / "segmentation").glob("*.png"))) == 5
     assert not (out / "run.json").exists()
+
+
+def test_the_pipeline_writes_the_sources_files_and_survives_their_failure(tmp_path):
+    from types import SimpleNamespace
+
+    from grains.sources.labelled import two_balls
+    from shapeclone.pipeline import RunContext, load_parents
+
+    path = tmp_path / "balls.tif"
+    tifffile.imwrite(path, np.where(two_balls(32) > 0, 200, 40).astype(np.uint8))
+    source = XRCTSource(path=str(path), checks={"max_largest_fraction": 0.7})
+    logged: list[str] = []
+    ctx = RunContext(SimpleNamespace(source=source), tmp_path / "run", log=logged.append)
+    load_parents(ctx)
+    assert ctx.files["segmentation"] == str(tmp_path / "run" / "segmentation" / "segmentation.json") and len(ctx.parents) == 2
+
+    def broken(folder):
+        raise OSError("disk full")
+
+    source.write_outputs = broken
+    load_parents(ctx)  # the parents still load; the failure is one warning
+    assert len(ctx.parents) == 2 and any("warning: the source's files" in m and "disk full" in m for m in logged)

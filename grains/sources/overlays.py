@@ -18,7 +18,8 @@ KEPT_EDGE, DROPPED_EDGE = np.array([1.0, 0.95, 0.1]), np.array([1.0, 0.1, 0.1])
 def overlay_slices(grey: np.ndarray, labels: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """name -> (grey slice scaled to [0, 1] by the volume's 1st-99th percentiles, label slice): three
     slices across axis 0 (at 1/4, 1/2, 3/4) and the middle slice across each other axis."""
-    lo, hi = np.percentile(grey[::2, ::2, ::2], [1, 99])
+    step = max(2, int(np.ceil((grey.size / 4e6) ** (1 / 3))))  # percentiles of at most ~4 M voxels
+    lo, hi = np.percentile(grey[::step, ::step, ::step], [1, 99])
     scale = float(hi - lo) or 1.0
     picks = [(0, grey.shape[0] // 4), (0, grey.shape[0] // 2), (0, 3 * grey.shape[0] // 4)]
     picks += [(1, grey.shape[1] // 2), (2, grey.shape[2] // 2)]
