@@ -128,7 +128,7 @@ def test_the_local_threshold_recovers_the_grains_of_a_trend_scan(trend_scan, tmp
 
 
 def test_a_scan_that_segments_into_one_grain_is_refused_with_what_to_change(tmp_path):
-    path, scan = write_scan(tmp_path, binder=True, seed=0)
+    path, scan = write_scan(tmp_path, binder=True, seed=1, n=40)
     with pytest.raises(InputError) as err:
         XRCTSource(path=str(path)).load()
     msg = str(err.value)
