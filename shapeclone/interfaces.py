@@ -287,7 +287,8 @@ class TableReader(Plugin):
     the file; it never raises for a foreign file. ``read(path)`` returns ``(dna, report)``: the
     DNA (the table's columns renamed to descriptor columns, units as in ``Descriptor.columns``)
     and a report dict with at least ``file``, ``rows_read``, ``rows_kept``, ``dropped`` (a list of
-    ``{"line", "id", "reason"}``), ``length_unit`` (the unit of the table's lengths), and
+    ``{"line", "id", "reason"}``, with ``"column"`` and ``"value"`` where one cell is at fault),
+    ``length_unit`` (the unit of the table's lengths), optionally ``notes`` (sentences), and
     ``metadata`` (what the table says about itself: source, sample, instrument, ...; may be empty).
     Raises :class:`shapeclone.errors.InputError` naming the file, line or column when the table is
     unusable.
