@@ -13,7 +13,7 @@ import numpy as np
 
 from ._lazy import module  # imported on first use: `shapeclone plugins` starts at once
 from .errors import InputError, ShapeError
-from .geometry.inertia import MeshIntegrals, PrincipalFrame, extents_along, mesh_integrals, principal_frame
+from .geometry.inertia import MeshIntegrals, PrincipalFrame, frame_extents, mesh_integrals, principal_frame
 from .geometry.levelset import LevelSet, levelset_to_mesh, mesh_to_levelset
 
 trimesh = module("trimesh")
@@ -183,21 +183,17 @@ class Shape:
     @cached_property
     def principal_extents(self) -> np.ndarray:
         """Extent (max - min) of the mesh vertices along each principal axis, in the frame's axis
-        order (longest inertia axis first)."""
-        f = self.principal_frame
-        return frozen_value(extents_along(self.mesh.vertices, f.axes, f.centroid))
+        order (longest inertia axis first); within a degenerate eigenspace those of a
+        rotation-invariant box (:func:`shapeclone.geometry.inertia.frame_extents`)."""
+        return frozen_value(frame_extents(self.mesh.vertices, self.principal_frame))
 
     @cached_property
     def hull_volume(self) -> float:
-        # manifold3d's quickhull: the volume of scipy's qhull hull (to < 1e-7 relative on the snow
-        # grains at 45³, tested) in 1.6 instead of 3.0 ms; trimesh's convex_hull takes 5.5 ms, as
-        # it also builds and checks a hull mesh (benchmarks/descriptor_speed.py)
-        import manifold3d as m3d
+        # manifold3d's quickhull, checked, else scipy's qhull (geometry/hull.py): the volume of scipy's hull (to < 1e-7
+        # relative on the snow grains at 45³, tested) in about half its time; trimesh's convex_hull also builds a mesh
+        from .geometry.hull import hull_volume
 
-        points = np.ascontiguousarray(self.mesh.vertices, dtype=np.float64)
-        if len(points) < 4:
-            return 0.0
-        return float(max(m3d.Manifold.hull_points(points).volume(), 0.0))
+        return hull_volume(self.mesh.vertices)
 
     @property
     def bounds(self) -> np.ndarray:

@@ -53,6 +53,55 @@ def extents_along(points: np.ndarray, axes: np.ndarray, origin: np.ndarray) -> n
     return local.max(axis=1) - local.min(axis=1)
 
 
+# relative gaps of consecutive moments: the bounding-box rule below the first, the principal axes above the second
+DEGENERATE_GAP = (0.005, 0.01)
+
+
+def separations(moments: np.ndarray, gap: tuple[float, float] = DEGENERATE_GAP) -> np.ndarray:
+    """Weights (w01, w12) in [0, 1] of the principal axes against the bounding-box rule for the
+    pairs of consecutive ascending moments: 0 where their relative gap (I_k+1 - I_k) / I_k+1 is
+    below ``gap[0]``, 1 above ``gap[1]``, linear between."""
+    m = np.asarray(moments, float)
+    rel = (m[1:] - m[:-1]) / np.maximum(m[1:], np.finfo(float).tiny)
+    return np.clip((rel - gap[0]) / (gap[1] - gap[0]), 0.0, 1.0)
+
+
+def _rectangle_extents(local: np.ndarray, pair: tuple[int, int], along: np.ndarray) -> np.ndarray:
+    """``along`` with the pair's two extents replaced by the sides (longer first) of the
+    minimum-area rectangle of the points projected on the pair's plane."""
+    from trimesh.bounds import oriented_bounds_2D
+
+    out = along.copy()
+    out[list(pair)] = np.sort(oriented_bounds_2D(local[:, list(pair)])[1])[::-1]
+    return out
+
+
+def frame_extents(points: np.ndarray, frame: PrincipalFrame, gap: tuple[float, float] = DEGENERATE_GAP) -> np.ndarray:
+    """Extents of ``points`` along the frame's axes (frame order), well defined when moments coincide.
+
+    Axes within a degenerate eigenspace are arbitrary, so there the extents are those of a
+    rotation-invariant box: for a pair of (nearly) equal moments, the minimum-area rectangle of
+    the points projected on their plane (the third axis principal); for three, trimesh's
+    minimum-volume oriented box (its candidate face normals told apart to 1e-3 rad). Weighted by :func:`separations`, bilinearly in (w01, w12), so the
+    extents move continuously from that box to the principal axes' as the gaps open.
+    """
+    ext = extents_along(points, frame.axes, frame.centroid)
+    w01, w12 = separations(frame.moments, gap)
+    if w01 == 1.0 and w12 == 1.0:
+        return ext
+    local = (np.asarray(points, float) - frame.centroid) @ frame.axes.T
+    out = w01 * w12 * ext
+    if w01 < 1.0 and w12 > 0.0:
+        out = out + (1.0 - w01) * w12 * _rectangle_extents(local, (0, 1), ext)
+    if w12 < 1.0 and w01 > 0.0:
+        out = out + w01 * (1.0 - w12) * _rectangle_extents(local, (1, 2), ext)
+    if w01 < 1.0 and w12 < 1.0:
+        from trimesh.bounds import oriented_bounds
+
+        out = out + (1.0 - w01) * (1.0 - w12) * np.sort(oriented_bounds(local, angle_digits=3)[1])[::-1]
+    return out
+
+
 def voxel_mass_properties(mask: np.ndarray, spacing: float = 1.0, origin=(0.0, 0.0, 0.0)) -> tuple[float, np.ndarray, np.ndarray]:
     """Volume, centroid and inertia tensor (unit density, about the centroid) of a voxel mask.
 
