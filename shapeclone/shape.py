@@ -189,8 +189,8 @@ class Shape:
 
     @cached_property
     def hull_volume(self) -> float:
-        # manifold3d's quickhull, checked, else scipy's qhull (geometry/hull.py): the volume of scipy's hull (to < 1e-7
-        # relative on the snow grains at 45³, tested) in about half its time; trimesh's convex_hull also builds a mesh
+        # manifold3d's quickhull, checked, else scipy's qhull (geometry/hull.py): the volume of scipy's hull to < 1e-7
+        # relative on the snow grains at 45³ (tested); trimesh's convex_hull would also build a hull mesh
         from .geometry.hull import hull_volume
 
         return hull_volume(self.mesh.vertices)

@@ -318,3 +318,21 @@ def test_principal_lengths_do_not_depend_on_orientation_when_moments_coincide(na
     got = np.array(got)
     assert np.ptp(got, axis=0).max() <= 0.01 * got.mean(axis=0).min(), (name, got)
     assert np.abs(got - lengths).max() <= 0.3 * h, (name, got)
+
+
+def test_hull_volume_is_qhulls_where_manifolds_quickhull_wraps_the_points_twice():
+    """Marching cubes of a rotated cylinder leaves large near-coplanar vertex patches on which
+    manifold3d's quickhull returns a hull winding twice about the points (volume 1.6-1.8 x);
+    Shape.hull_volume detects it and takes scipy's qhull."""
+    import manifold3d as m3d
+    from scipy.spatial import ConvexHull
+
+    wrapped = 0
+    for seed in range(4):
+        shape, _ = sampled(cylinder(1.0, 1.5), 32, *pose(seed))
+        points = np.ascontiguousarray(shape.mesh.vertices)
+        qhull = ConvexHull(points).volume
+        wrapped += m3d.Manifold.hull_points(points).volume() > 1.5 * qhull
+        assert shape.hull_volume == pytest.approx(qhull, rel=1e-6)
+        assert 0.99 < shape.volume / shape.hull_volume <= 1.0
+    assert wrapped >= 1  # the fallback was exercised

@@ -18,7 +18,7 @@ def winding_about(vertices: np.ndarray, faces: np.ndarray, point: np.ndarray) ->
 def hull_volume(points: np.ndarray) -> float:
     """Volume of the convex hull of ``points`` (n, 3); 0 for fewer than 4 points or a flat set.
 
-    manifold3d's quickhull (about half the time of scipy's qhull) can wrap a cloud with large
+    manifold3d's quickhull (the route the DNA's convexity has been measured by) can wrap a cloud with large
     near-coplanar patches twice or fold a face inwards (elalish/manifold#1785): its surface then
     winds more than once about the points' mean (which lies inside the true hull), or a face
     faces that mean. Such a hull is replaced by scipy's qhull.
