@@ -336,3 +336,23 @@ def test_hull_volume_is_qhulls_where_manifolds_quickhull_wraps_the_points_twice(
         assert shape.hull_volume == pytest.approx(qhull, rel=1e-6)
         assert 0.99 < shape.volume / shape.hull_volume <= 1.0
     assert wrapped >= 1  # the fallback was exercised
+
+
+def test_extents_are_the_principal_axes_own_where_moments_are_apart_and_the_box_rule_where_they_meet():
+    import trimesh
+
+    from shapeclone.geometry.inertia import extents_along, frame_extents, separations
+
+    assert separations(np.array([1.0, 1.003, 2.0])).tolist() == [0.0, 1.0]
+    assert separations(np.array([1.0, 1.0 / (1.0 - 0.0075), 5.0]))[0] == pytest.approx(0.5)
+    ellipsoid_mesh = trimesh.creation.icosphere(3)
+    ellipsoid_mesh.apply_scale([1.5, 1.0, 0.6])
+    s = Shape(mesh=ellipsoid_mesh).rotated(Rotation.random(random_state=3).as_matrix())
+    f = s.principal_frame
+    assert np.array_equal(s.principal_extents, extents_along(s.mesh.vertices, f.axes, f.centroid))  # bit for bit
+    plate = trimesh.creation.box((2.0, 2.0, 1.0))  # x, y moments equal: any in-plane axes are principal
+    for angle in (10.0, 30.0, 45.0):
+        turned = Shape(mesh=plate).rotated(Rotation.from_euler("xz", [angle, angle], degrees=True).as_matrix())
+        np.testing.assert_allclose(
+            np.sort(frame_extents(turned.mesh.vertices, turned.principal_frame)), [1.0, 2.0, 2.0], atol=1e-9
+        )

@@ -82,8 +82,9 @@ def frame_extents(points: np.ndarray, frame: PrincipalFrame, gap: tuple[float, f
     Axes within a degenerate eigenspace are arbitrary, so there the extents are those of a
     rotation-invariant box: for a pair of (nearly) equal moments, the minimum-area rectangle of
     the points projected on their plane (the third axis principal); for three, trimesh's
-    minimum-volume oriented box (its candidate face normals told apart to 1e-3 rad). Weighted by :func:`separations`, bilinearly in (w01, w12), so the
-    extents move continuously from that box to the principal axes' as the gaps open.
+    minimum-volume oriented box (its candidate face normals told apart to 1e-3 rad). Weighted by
+    :func:`separations`, bilinearly in (w01, w12), so the extents move continuously from that box
+    to the principal axes' as the gaps open; at (1, 1) they are ``extents_along`` the axes.
     """
     ext = extents_along(points, frame.axes, frame.centroid)
     w01, w12 = separations(frame.moments, gap)
