@@ -1,0 +1,166 @@
+"""Scale-out on a real Dask cluster: a `dask scheduler` and `dask worker` processes on loopback.
+
+The workers run without a nanny, so a killed worker stays dead and the run must finish on the
+survivor (with a nanny the worker would be restarted and the loss never tested).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from shapeclone.cli import main
+from shapeclone.io.store import read_shapes
+
+TINY = {
+    "seed": 3,
+    "steps": ["extract", "clone"],
+    "parents": {"name": "synthetic_harmonics", "count": 12, "seed": 1},
+    "descriptors": ["principal_lengths", "volume_surface", "diameters", "roundness", "node_radii"],
+    "sampler": {"name": "gaussian_copula", "bandwidth": 0.5},
+    "embryo": {"name": "spherical_mesh"},
+    "polisher": {"name": "laplacian"},
+    "quality_control": [{"name": "volume_surface", "tolerance": 0.03}],
+    "clone": {"count": 40, "workers": 1, "levelset_resolution": 24},
+    "report": {"gallery": 0},
+}
+
+
+class Cluster:
+    """A scheduler and ``n`` single-threaded, nanny-less workers on 127.0.0.1, started in ``folder``."""
+
+    def __init__(self, folder: Path, n: int) -> None:
+        self.file = folder / "scheduler.json"
+        self.procs: list[subprocess.Popen] = []
+        self.logs = folder
+        self.scheduler = self._start("scheduler", "dask_scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard")
+        deadline = time.monotonic() + 60
+        while not self.file.exists() or not self.file.read_text().strip():
+            assert self.scheduler.poll() is None and time.monotonic() < deadline, self.log("scheduler")
+            time.sleep(0.1)
+        self.address = json.loads(self.file.read_text())["address"]
+        self.workers = [
+            self._start(f"worker{i}", "dask_worker", "--nthreads", "1", "--nworkers", "1", "--no-nanny", "--no-dashboard")
+            for i in range(n)
+        ]
+        self.wait_for_workers(n)
+
+    def _start(self, name: str, cli: str, *args: str) -> subprocess.Popen:
+        cmd = [sys.executable, "-m", f"distributed.cli.{cli}", "--scheduler-file", str(self.file), *args]
+        if cli == "dask_worker":
+            cmd += ["--host", "127.0.0.1", "--death-timeout", "120"]
+        log = open(self.logs / f"{name}.log", "w")  # noqa: SIM115 - closed with the process
+        # started elsewhere than the worktree: the workers import shapeclone and grains as installed
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=self.logs)
+        self.procs.append(proc)
+        return proc
+
+    def wait_for_workers(self, n: int) -> None:
+        from distributed import Client
+
+        with Client(self.address, timeout=30) as client:
+            client.wait_for_workers(n, timeout=60)
+
+    def log(self, name: str) -> str:
+        return (self.logs / f"{name}.log").read_text()
+
+    def close(self) -> None:
+        for p in reversed(self.procs):
+            if p.poll() is None:
+                p.terminate()
+        for p in self.procs:
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """The tiny synthetic chain's config and its local, one-process run: the reference."""
+    d = tmp_path_factory.mktemp("scaleout")
+    cfg = d / "tiny.yaml"
+    cfg.write_text(yaml.safe_dump(TINY))
+    assert main(["run", str(cfg), "--no-progress", "--set", f"output={d / 'local'}"]) == 0
+    return cfg, d / "local"
+
+
+@pytest.fixture
+def cluster(tmp_path):
+    c = Cluster(tmp_path, 2)
+    yield c
+    c.close()
+
+
+def _run(cfg: Path, out: Path, address: str) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", "shapeclone", "run", str(cfg), "--no-progress", "--set", f"output={out}"]
+    return subprocess.Popen(cmd + ["--set", f"clone.scheduler={address}"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _same_clones(local: Path, remote: Path) -> None:
+    for name in ("clones_dna.csv", "targets.csv", "parents_dna.csv"):
+        assert (remote / name).read_bytes() == (local / name).read_bytes(), name
+    a, b = read_shapes(local / "clones.h5"), read_shapes(remote / "clones.h5")
+    assert [s.meta["id"] for s in b] == [f"clone-{i:06d}" for i in range(TINY["clone"]["count"])]
+    for x, y in zip(a, b):
+        assert np.array_equal(x.levelset.values, y.levelset.values) and np.array_equal(x.levelset.origin, y.levelset.origin)
+        assert np.array_equal(x.mesh.vertices, y.mesh.vertices) and np.array_equal(x.mesh.faces, y.mesh.faces)
+        assert x.meta == y.meta
+    assert not (remote / "clones.h5.parts").exists()
+
+
+@pytest.mark.slow
+def test_external_cluster_makes_the_local_runs_clones(tiny, cluster, tmp_path):
+    cfg, local = tiny
+    proc = _run(cfg, tmp_path / "remote", cluster.address)
+    out, _ = proc.communicate(timeout=600)
+    assert proc.returncode == 0, out
+    _same_clones(local, tmp_path / "remote")
+
+
+@pytest.mark.slow
+def test_a_worker_killed_mid_run_is_survived_with_the_same_clones(tiny, cluster, tmp_path):
+    cfg, local = tiny
+    remote = tmp_path / "remote"
+    proc = _run(cfg, remote, cluster.address)
+    parts = remote / "clones.h5.parts"
+    deadline = time.monotonic() + 300
+    while not list(parts.glob("*.h5")) if parts.exists() else True:
+        assert proc.poll() is None and time.monotonic() < deadline, proc.stdout.read() if proc.stdout else ""
+        time.sleep(0.05)
+    committed = len(list(parts.glob("*.h5")))
+    os.kill(cluster.workers[0].pid, signal.SIGKILL)
+    assert cluster.workers[0].wait(timeout=10) == -signal.SIGKILL
+    out, _ = proc.communicate(timeout=600)
+    assert proc.returncode == 0, out
+    assert committed < TINY["clone"]["count"]  # the kill came mid-run
+    _same_clones(local, remote)
+
+
+def _closed_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]  # nothing listens on it once closed
+
+
+def test_a_plugin_keeps_its_registered_name_in_a_worker_process(monkeypatch):
+    """A worker unpickles the chain without the registry's discovery, which names the classes."""
+    import pickle
+
+    from shapeclone import registry
+
+    check = registry.create("quality_controls", "volume_surface")
+    data = pickle.dumps(check)
+    monkeypatch.setattr(type(check), "name", "")  # the class as a fresh worker process imports it
+    assert pickle.loads(data).name == "volume_surface"
