@@ -9,6 +9,7 @@ or an existing scheduler given by address).
 
 from __future__ import annotations
 
+import socket
 import time
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -18,12 +19,13 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from .errors import InputError, SamplingError, ShapeError, format_pydantic_error
+from .errors import ClusterError, ConfigError, InputError, SamplingError, ShapeError, format_pydantic_error
 from .interfaces import Descriptor, Embryo, Polisher, QualityControl, Sampler
 from .population import DNA, Population
 from .shape import Shape
 
 EXHAUSTED_TARGETS = ("redraw", "keep_nearest")
+NO_WORKER_TIMEOUT_S = 120.0  # a run whose cluster has had no worker this long stops with a sentence
 
 
 class CloneSettings(BaseModel):
@@ -416,10 +418,13 @@ class Cloner:
         scheduler: str | None = None,
         batch_size: int = 8,
         start: int = 0,
+        no_worker_timeout: float = NO_WORKER_TIMEOUT_S,
     ) -> Iterator[CloneOutcome]:
         """Yield outcomes as they finish (order may differ between worker counts; each clone's
         content does not). Clones ``start`` .. ``start + n - 1``: clone i is made from child i of
-        the seed whatever ``start`` and ``n``, so runs of consecutive ranges add up to one run."""
+        the seed whatever ``start`` and ``n``, so runs of consecutive ranges add up to one run.
+        A lost worker's clones are made again by another (tasks are pure in their child seeds); a
+        cluster without a worker for ``no_worker_timeout`` s raises ClusterError."""
         if start < 0:
             raise InputError(f"start = {start}: the first clone's index must be >= 0")
         root = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(int(seed))
@@ -438,15 +443,15 @@ class Cloner:
             cluster = local_cluster(workers)
             client = Client(cluster)
         else:
+            check_scheduler(scheduler)  # a sentence, not Dask's wait without bound at a silent address
             client = Client(scheduler)
         try:
-            remote_self = client.scatter(self, broadcast=True)
+            # a task, not scattered data: Dask makes it again should every worker holding it die
+            remote_self = client.submit(_itself, self, pure=False)
             futures = [client.submit(_run_batch, remote_self, b, [seeds[i] for i in b], pure=False) for b in batches]
             pending = as_completed(futures)
             del futures  # hold each result only until it is yielded: memory stays flat in n
-            for fut in pending:
-                batch = fut.result()
-                fut.release()
+            for batch in _results(pending, client, scheduler or cluster.scheduler_address, no_worker_timeout):
                 yield from batch
         finally:
             client.close()
@@ -546,6 +551,92 @@ def local_cluster(workers: int):
         )
 
 
+def _results(pending, client, address: str, patience: float) -> Iterator[list[CloneOutcome]]:
+    """Each finished batch of ``pending`` (a Dask ``as_completed``), released once read; ClusterError
+    when the cluster has had no worker for ``patience`` s or a batch cannot be made."""
+    from dask.distributed import KilledWorker
+    from distributed.client import FutureCancelledError
+
+    alone_since, checked = None, 0.0
+    while not pending.is_empty():
+        if not pending.has_ready():
+            now = time.monotonic()
+            if now - checked >= 1.0:  # one scheduler round trip a second while waiting
+                checked = now
+                alone_since = None if client.nthreads() else alone_since or now
+                if alone_since is not None and now - alone_since >= patience:
+                    raise ClusterError(
+                        f"{address}: no Dask worker has been connected for {patience:.0f} s and {pending.count()} batch(es) "
+                        f"of clones are not made; start workers on it (`dask worker {address}`) and rerun"
+                    )
+            time.sleep(0.02)
+            continue
+        fut = next(pending)
+        try:
+            batch = fut.result()
+        except KilledWorker as exc:  # the scheduler's allowed-failures: this batch's workers died, each time
+            raise ClusterError(f"{address}: {exc}; a clone that kills its worker (memory?) stops the run") from None
+        except FutureCancelledError as exc:  # e.g. the scheduler restarted or the connection to it was lost
+            raise ClusterError(f"{address}: the scheduler dropped a batch of clones ({exc}); rerun the clones") from None
+        fut.release()
+        yield batch
+
+
+def scheduler_address(address: str) -> tuple[str, str, int | None]:
+    """``clone.scheduler`` as (protocol, host, port; None where the protocol has none), or ConfigError."""
+    from distributed.comm.addressing import parse_address, parse_host_port
+    from distributed.comm.registry import backends
+
+    fix = "give the scheduler's address, e.g. tcp://127.0.0.1:8786 (`dask scheduler` prints it), or remove it for a local cluster"
+    scheme, loc = parse_address(str(address), strict=False)
+    if scheme not in backends:
+        raise ConfigError(f"clone.scheduler: {address!r} has protocol {scheme!r}, not one of Dask's {sorted(backends)}; {fix}")
+    if scheme in ("inproc", "ucx"):
+        return scheme, loc, None
+    try:
+        host, port = parse_host_port(loc)
+    except ValueError as exc:
+        raise ConfigError(f"clone.scheduler: {address!r} is not HOST:PORT ({exc}); {fix}") from None
+    if not host or not 0 < int(port) < 65536:
+        raise ConfigError(f"clone.scheduler: {address!r} needs a host and a port in 1..65535; {fix}")
+    return scheme, host, int(port)
+
+
+def check_scheduler(address: str, timeout: float = 10.0) -> int:
+    """The number of workers of the Dask scheduler at ``address`` (``clone.scheduler``): ConfigError
+    for a malformed address, ClusterError when no scheduler answers there within ``timeout`` s."""
+    import asyncio
+    from concurrent.futures import ThreadPoolExecutor
+
+    _, host, port = scheduler_address(address)
+    hint = f"start one (`dask scheduler --port {port or 8786}`) or fix clone.scheduler (remove it for a local cluster)"
+    if port is not None:
+        try:  # refused at once, where Dask's connect retries until its timeout
+            socket.create_connection((host, port), timeout=timeout).close()
+        except OSError as exc:
+            raise ClusterError(f"clone.scheduler: nothing answers at {address} ({exc.strerror or exc}); {hint}") from None
+    with ThreadPoolExecutor(1) as pool:  # its own event loop, also where one runs already (Jupyter)
+        try:
+            ident = pool.submit(asyncio.run, _identity(address, timeout)).result()
+        except OSError as exc:  # a listener that does not speak Dask, or too slow to answer
+            raise ClusterError(f"clone.scheduler: no Dask scheduler answered at {address} within {timeout:g} s; {hint}") from exc
+    if ident.get("type") != "Scheduler":
+        raise ClusterError(f"clone.scheduler: {address} is a Dask {ident.get('type')}, not a scheduler; {hint}")
+    return len(ident.get("workers", {}))
+
+
+async def _identity(address: str, timeout: float) -> dict[str, Any]:
+    import asyncio
+
+    from distributed.core import rpc
+
+    remote = rpc(address, timeout=timeout)
+    try:
+        return await asyncio.wait_for(remote.identity(), timeout)  # Dask's own handshake waits without a bound
+    finally:
+        await remote.close_rpc()
+
+
 class _DNARow:
     """What the DNA table and the targets table need of an accepted clone (id, measured
     descriptors, attempt number, sampled targets)."""
@@ -554,6 +645,10 @@ class _DNARow:
         self.meta = {"id": meta.get("id"), "descriptors": meta.get("descriptors", {})}
         self.attempts = int(meta.get("attempts", 0))
         self.targets = dict(meta.get("targets", {}))
+
+
+def _itself(obj: Any) -> Any:
+    return obj
 
 
 def _run_batch(cloner: Cloner, indices: Sequence[int], seeds: Sequence[np.random.SeedSequence]) -> list[CloneOutcome]:

@@ -67,6 +67,10 @@ class SamplingError(ShapeCloneError, RuntimeError):
     """A Monte Carlo sampler or the clone loop hit its attempt bound."""
 
 
+class ClusterError(ShapeCloneError, RuntimeError):
+    """The Dask cluster of a run cannot be reached or has lost every worker; the message names its address."""
+
+
 class SimulationError(ShapeCloneError, RuntimeError):
     """A simulation failed; the message names the phase and the step."""
 

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .cloning import Cloner, CloneRun
+from .cloning import Cloner, CloneRun, check_scheduler
 from .errors import ConfigError
 from .interfaces import Descriptor, Embryo, Polisher, QualityControl, Sampler, Simulator, Source
 from .io.store import StoreWriter
@@ -362,6 +362,8 @@ class Pipeline:
             raise ConfigError(
                 "steps: 'compare' needs 'clone' in the same run (or use `shapeclone compare A B` on stored results)"
             )
+        if "clone" in steps and self.scheduler:
+            check_scheduler(self.scheduler)  # a sentence before the extraction, not a traceback after it
         created = not self.output.exists()
         self.output.mkdir(parents=True, exist_ok=True)
         ctx = RunContext(self, self.output, log=log)

@@ -50,6 +50,7 @@ def test_same_seed_same_clones_whatever_the_workers(parents):
         assert np.array_equal(a.mesh.vertices, b.mesh.vertices)
         assert np.array_equal(a.levelset.values, b.levelset.values)
         assert a.meta["descriptors"] == b.meta["descriptors"]
+        assert a.meta["checks"] == b.meta["checks"]  # named as registered in the worker processes too
     other = _cloner(run).fit(pop).clone(1, seed=100, workers=1, progress=False)
     assert not np.array_equal(other.population.shapes[0].mesh.vertices, one.population.shapes[0].mesh.vertices)
 

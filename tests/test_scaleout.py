@@ -105,7 +105,9 @@ def cluster(tmp_path):
 
 def _run(cfg: Path, out: Path, address: str) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "shapeclone", "run", str(cfg), "--no-progress", "--set", f"output={out}"]
-    return subprocess.Popen(cmd + ["--set", f"clone.scheduler={address}"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return subprocess.Popen(
+        cmd + ["--set", f"clone.scheduler={address}"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
 
 
 def _same_clones(local: Path, remote: Path) -> None:
@@ -131,17 +133,23 @@ def test_external_cluster_makes_the_local_runs_clones(tiny, cluster, tmp_path):
 
 @pytest.mark.slow
 def test_a_worker_killed_mid_run_is_survived_with_the_same_clones(tiny, cluster, tmp_path):
+    from distributed import Client
+
     cfg, local = tiny
     remote = tmp_path / "remote"
     proc = _run(cfg, remote, cluster.address)
     parts = remote / "clones.h5.parts"
     deadline = time.monotonic() + 300
-    while not list(parts.glob("*.h5")) if parts.exists() else True:
-        assert proc.poll() is None and time.monotonic() < deadline, proc.stdout.read() if proc.stdout else ""
+    while not (parts.exists() and list(parts.glob("*.h5"))):  # the first clones are committed
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()[0]
         time.sleep(0.05)
+    with Client(cluster.address, timeout=30) as client:
+        pids = client.run(os.getpid)  # worker address -> its pid
+        busy = {pids[w] for w, keys in client.processing().items() if keys}  # workers with a batch in flight
+    victim = next(p for p in cluster.workers if p.pid in busy)
     committed = len(list(parts.glob("*.h5")))
-    os.kill(cluster.workers[0].pid, signal.SIGKILL)
-    assert cluster.workers[0].wait(timeout=10) == -signal.SIGKILL
+    os.kill(victim.pid, signal.SIGKILL)
+    assert victim.wait(timeout=10) == -signal.SIGKILL
     out, _ = proc.communicate(timeout=600)
     assert proc.returncode == 0, out
     assert committed < TINY["clone"]["count"]  # the kill came mid-run
@@ -164,3 +172,84 @@ def test_a_plugin_keeps_its_registered_name_in_a_worker_process(monkeypatch):
     data = pickle.dumps(check)
     monkeypatch.setattr(type(check), "name", "")  # the class as a fresh worker process imports it
     assert pickle.loads(data).name == "volume_surface"
+
+
+def test_an_unreachable_scheduler_is_a_sentence_naming_it():
+    from shapeclone.cloning import check_scheduler
+    from shapeclone.errors import ClusterError
+
+    address = f"tcp://127.0.0.1:{_closed_port()}"
+    t0 = time.monotonic()
+    with pytest.raises(ClusterError, match="nothing answers at " + address):
+        check_scheduler(address, timeout=2)
+    assert time.monotonic() - t0 < 2  # refused at once: no wait for the timeout
+    with socket.socket() as mute:  # accepts connections and never speaks Dask
+        mute.bind(("127.0.0.1", 0))
+        mute.listen()
+        address = f"tcp://127.0.0.1:{mute.getsockname()[1]}"
+        with pytest.raises(ClusterError, match=f"no Dask scheduler answered at {address} within 1 s"):
+            check_scheduler(address, timeout=1)
+
+
+@pytest.mark.parametrize(
+    ("address", "why"),
+    [
+        ("http://127.0.0.1:8787", "protocol 'http'"),
+        ("tcp://127.0.0.1", "is not HOST:PORT"),
+        ("tcp://127.0.0.1:x", "is not HOST:PORT"),
+        ("tcp://127.0.0.1:99999", "port in 1..65535"),
+        ("tcp://:8786", "needs a host"),
+    ],
+)
+def test_a_malformed_scheduler_address_is_a_config_error(address, why):
+    from shapeclone.cloning import check_scheduler
+    from shapeclone.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=f"clone.scheduler: {address!r}.*{why}.*e.g. tcp://127.0.0.1:8786"):
+        check_scheduler(address, timeout=1)
+
+
+def test_the_cli_refuses_an_unusable_scheduler_before_extracting(tmp_path, capsys):
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text(yaml.safe_dump(TINY))
+    for address, status, said in [
+        (f"tcp://127.0.0.1:{_closed_port()}", 1, "nothing answers at"),
+        ("tcp://127.0.0.1", 2, "HOST:PORT"),
+    ]:
+        out = tmp_path / "out"
+        assert main(["run", str(cfg), "--no-progress", "--set", f"output={out}", "--set", f"clone.scheduler={address}"]) == status
+        err = capsys.readouterr().err
+        assert said in err and address in err and "Traceback" not in err, err
+        assert not out.exists()  # nothing extracted, nothing written
+
+
+@pytest.mark.slow
+def test_a_cluster_that_lost_every_worker_stops_with_a_sentence(tmp_path):
+    from distributed import Client
+
+    from shapeclone import config
+    from shapeclone.cloning import check_scheduler
+    from shapeclone.errors import ClusterError
+    from shapeclone.pipeline import Pipeline, RunContext, fit_cloner, load_parents, measure_parents
+
+    cluster = Cluster(tmp_path, 1)
+    try:
+        cfg = tmp_path / "tiny.yaml"
+        cfg.write_text(yaml.safe_dump(TINY))
+        ctx = RunContext(Pipeline.from_config(config.load(cfg, []), progress=False), tmp_path)
+        for stage in (load_parents, measure_parents, fit_cloner):
+            stage(ctx)
+        (worker,) = cluster.workers
+        with Client(cluster.address, timeout=30) as client:
+            (worker_address,) = client.nthreads()
+        with pytest.raises(ClusterError, match=f"{worker_address} is a Dask Worker, not a scheduler"):
+            check_scheduler(worker_address)
+        made = []
+        with pytest.raises(ClusterError, match=f"{cluster.address}: no Dask worker has been connected for 3 s"):
+            for out in ctx.pipeline.cloner.iter_clones(40, seed=3, scheduler=cluster.address, no_worker_timeout=3):
+                made.append(out.index)
+                if len(made) == 1:
+                    os.kill(worker.pid, signal.SIGKILL)
+        assert 0 < len(made) < 40
+    finally:
+        cluster.close()
