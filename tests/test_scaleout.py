@@ -49,11 +49,15 @@ class Cluster:
             assert self.scheduler.poll() is None and time.monotonic() < deadline, self.log("scheduler")
             time.sleep(0.1)
         self.address = json.loads(self.file.read_text())["address"]
-        self.workers = [
-            self._start(f"worker{i}", "dask_worker", "--nthreads", "1", "--nworkers", "1", "--no-nanny", "--no-dashboard")
-            for i in range(n)
-        ]
+        self.workers: list[subprocess.Popen] = []
+        for _ in range(n):
+            self.add_worker()
         self.wait_for_workers(n)
+
+    def add_worker(self) -> subprocess.Popen:
+        args = ("--nthreads", "1", "--nworkers", "1", "--no-nanny", "--no-dashboard")
+        self.workers.append(self._start(f"worker{len(self.workers)}", "dask_worker", *args))
+        return self.workers[-1]
 
     def _start(self, name: str, cli: str, *args: str) -> subprocess.Popen:
         cmd = [sys.executable, "-m", f"distributed.cli.{cli}", "--scheduler-file", str(self.file), *args]
@@ -224,7 +228,7 @@ def test_the_cli_refuses_an_unusable_scheduler_before_extracting(tmp_path, capsy
 
 
 @pytest.mark.slow
-def test_a_cluster_that_lost_every_worker_stops_with_a_sentence(tmp_path):
+def test_a_cluster_that_lost_every_worker_waits_for_a_new_one_then_stops_with_a_sentence(tiny, tmp_path):
     from distributed import Client
 
     from shapeclone import config
@@ -232,24 +236,32 @@ def test_a_cluster_that_lost_every_worker_stops_with_a_sentence(tmp_path):
     from shapeclone.errors import ClusterError
     from shapeclone.pipeline import Pipeline, RunContext, fit_cloner, load_parents, measure_parents
 
+    cfg, local = tiny
+    expected = {s.meta["id"]: s.meta["descriptors"] for s in read_shapes(local / "clones.h5")}
     cluster = Cluster(tmp_path, 1)
     try:
-        cfg = tmp_path / "tiny.yaml"
-        cfg.write_text(yaml.safe_dump(TINY))
         ctx = RunContext(Pipeline.from_config(config.load(cfg, []), progress=False), tmp_path)
         for stage in (load_parents, measure_parents, fit_cloner):
             stage(ctx)
-        (worker,) = cluster.workers
         with Client(cluster.address, timeout=30) as client:
             (worker_address,) = client.nthreads()
         with pytest.raises(ClusterError, match=f"{worker_address} is a Dask Worker, not a scheduler"):
             check_scheduler(worker_address)
-        made = []
+        made = {}
+        # the only worker dies after the first batch; a new one joins and makes the rest
+        for out in ctx.pipeline.cloner.iter_clones(40, seed=3, scheduler=cluster.address, no_worker_timeout=120):
+            made[out.shape.meta["id"]] = out.shape.meta["descriptors"]
+            if len(made) == 1:
+                os.kill(cluster.workers[-1].pid, signal.SIGKILL)
+                cluster.workers[-1].wait(timeout=10)
+                cluster.add_worker()
+        assert made == expected
+        made.clear()
         with pytest.raises(ClusterError, match=f"{cluster.address}: no Dask worker has been connected for 3 s"):
             for out in ctx.pipeline.cloner.iter_clones(40, seed=3, scheduler=cluster.address, no_worker_timeout=3):
-                made.append(out.index)
+                made[out.index] = out
                 if len(made) == 1:
-                    os.kill(worker.pid, signal.SIGKILL)
+                    os.kill(cluster.workers[-1].pid, signal.SIGKILL)
         assert 0 < len(made) < 40
     finally:
         cluster.close()
