@@ -5,8 +5,9 @@ The driving process of a clone run receives every clone from the workers and com
 compacts the shards into one file. Its time per clone bounds the run at workers x (worker ms per
 clone) / (driver ms per clone). Measured here on the clones of a finished run's store: median ms
 per append with and without meshes, per clone of compaction, of unpickling a clone as it arrives,
-the level set's gzip at levels 0 / 1 / 4 (the store's) and one fsync; and bytes per clone in the
-compacted store with and without meshes. Medians over the store's clones, each appended `--repeat` times.
+the level set's gzip at levels 0 / 1 / 4 (the store's), one fsync, a shard built where the clone
+is made; bytes per clone in the compacted store with and without meshes, and the bytes the driver
+holds per clone until the run ends. Medians over the store's clones, each appended `--repeat` times.
 Run: nice .venv/bin/shapeclone run --set clone.count=40 --set output=runs/c40 --no-progress
      nice .venv/bin/python benchmarks/clone_commit.py runs/c40/clones.h5
 """
@@ -119,6 +120,23 @@ def worker_built_shards(shapes: list, folder: Path) -> dict[str, float]:
     return {"image_build_ms_median": _ms(build), "image_commit_ms_median": _ms(commit), "image_reads_back_equal": bool(same)}
 
 
+def driver_memory(shapes: list, copies: int = 25) -> dict[str, float]:
+    """Bytes the driving process keeps per clone until the run ends: its DNA row and its accepted target row."""
+    import tracemalloc
+
+    from shapeclone.cloning import _DNARow
+
+    blobs = [pickle.dumps({k: v for k, v in s.meta.items() if k != "vectors"}) for s in shapes] * copies
+    tracemalloc.start()
+    rows, accepted = [], []
+    for i, b in enumerate(blobs):  # as a clone's record arrives: unpickled, then only the row kept
+        rows.append(_DNARow(pickle.loads(b)))
+        accepted.append({"clone": i, "attempt": rows[-1].attempts, "outcome": "accepted", **rows[-1].targets})
+    held = tracemalloc.get_traced_memory()[0]
+    tracemalloc.stop()
+    return {"driver_row_bytes_per_clone": held / len(blobs)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("store", help="a finished run's clones.h5")
@@ -133,6 +151,7 @@ def main() -> None:
             res.update(commit_costs(shapes, Path(tmp), with_mesh, args.repeat))
         res.update(levelset_costs(shapes, Path(tmp)))
         res.update(worker_built_shards(shapes, Path(tmp)))
+    res.update(driver_memory(shapes))
     res |= {f"machine_{k}": v for k, v in (provenance.machine() | provenance.load()).items()}
     res |= {f"version_{k}": v for k, v in provenance.versions().items()}
     print(f"{len(shapes)} clones of {args.store}, level sets {res['config_levelset_shape']}")
