@@ -10,7 +10,7 @@ import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 
-from .errors import ConfigError, InputError, ShapeCloneError
+from .errors import ConfigError, InputError
 
 EPILOG_MAIN = """\
 examples:
@@ -35,6 +35,12 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
         help="override a config value, e.g. --set clone.count=100 --set embryo.azimuthal_zones=32",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    _add_debug(p)
+
+
+def _add_debug(p: argparse.ArgumentParser) -> None:
+    """``--debug`` after the command too (``shapeclone run --debug``); unset, the main parser's value stands."""
+    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show the traceback of an error")
 
 
 # (name, one-line help, description, examples) of the subcommands that read a run config
@@ -82,6 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"shapeclone {__version__}")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log lines (-v: debug)")
     parser.add_argument("-q", "--quiet", action="count", default=0, help="fewer log lines (-q: warnings only, -qq: errors only)")
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an error instead of its one-line message")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     for name, help_, description, example in CONFIG_COMMANDS:
@@ -123,6 +130,7 @@ def _add_compare_and_plugins_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--labels", nargs=2, default=None, metavar=("A", "B"), help="names shown in the report")
     p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
     p.add_argument("--force", action="store_true", help="replace a report already in the output folder (all its files)")
+    _add_debug(p)
     p = sub.add_parser(
         "plugins",
         help="list every registered implementation by kind, with its package and parameters",
@@ -136,6 +144,7 @@ def _add_compare_and_plugins_parsers(sub: argparse._SubParsersAction) -> None:
         help="only this kind (sources, descriptors, samplers, embryos, polishers, quality_controls, simulators, tables, runs)",
     )
     p.add_argument("--json", action="store_true", help="machine-readable output")
+    _add_debug(p)
 
 
 def _add_merge_parser(sub: argparse._SubParsersAction) -> None:
@@ -154,6 +163,7 @@ def _add_merge_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders of the ranges (any order)")
     p.add_argument("-o", "--output", required=True, help="the merged run folder")
     p.add_argument("--force", action="store_true", help="replace the files of an existing output folder")
+    _add_debug(p)
 
 
 def cmd_merge(args: argparse.Namespace) -> int:
@@ -188,6 +198,15 @@ def _load_population_table(path: str):
     return DNA.from_csv(p), None
 
 
+def _refuse_folder(path: Path) -> None:
+    """A folder given where a store or table belongs: say which files inside it would do."""
+    if not path.is_dir():
+        return
+    inside = sorted(p.name for p in path.iterdir() if p.suffix in (".h5", ".csv"))[:4]
+    hint = f" (it holds {', '.join(inside)})" if inside else ""
+    raise InputError(f"{path}: is a folder; pass a store (.h5) or a table (.csv) inside it{hint}")
+
+
 def _store_length_unit(path: str) -> str:
     """The length unit a store records ("" for a table: its header already names the unit)."""
     if Path(path).suffix != ".h5":
@@ -206,7 +225,11 @@ def cmd_compare(args: argparse.Namespace) -> int:
     for path in (args.a, args.b):  # before anything is computed or written
         if not Path(path).exists() and not Path(str(path) + ".parts").exists():
             raise InputError(f"{path}: no such file")
+        _refuse_folder(Path(path))
     out = Path(args.output)
+    from .resources import check_output_folder
+
+    check_output_folder(out, "-o")
     found = existing_report(out)
     if found is not None and not args.force:
         raise InputError(f"{out} already holds a report ({found.name}); pass --force to replace it or choose another -o folder")
@@ -313,36 +336,39 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        if args.command == "plugins":
-            return cmd_plugins(args)
-        if args.command == "compare":
-            return cmd_compare(args)
-        if args.command == "merge":
-            return cmd_merge(args)
-        steps = {"run": None, "extract": ["extract"], "clone": ["extract", "clone"], "simulate": ["extract", "simulate"]}[
-            args.command
-        ]
-        if args.command == "simulate":
-            from . import config as _cfg
-
-            run = _cfg.load(args.config, args.overrides)
-            if run.config.simulate and "clones" in run.config.simulate.populations:
-                steps = ["extract", "clone", "simulate"]
-        return cmd_run(args, steps)
-    except ConfigError as exc:
-        print(f"shapeclone: configuration error:\n{exc}", file=sys.stderr)
-        return 2
-    except InputError as exc:
-        print(f"shapeclone: input error: {exc}", file=sys.stderr)
-        return 2
-    except ShapeCloneError as exc:
-        print(f"shapeclone: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 1
+        return _dispatch(args)
     except BrokenPipeError:  # output piped into e.g. `head`, which closed early: not an error
         import os
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except Exception as exc:  # every error is one sentence and an exit status (docs/failures.md); --debug: the traceback
+        if args.debug:
+            raise
+        from .errors import explain
+
+        message, status = explain(exc)
+        print(f"shapeclone: {message}", file=sys.stderr)
+        return status
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    if args.command == "plugins":
+        return cmd_plugins(args)
+    if args.command == "compare":
+        return cmd_compare(args)
+    if args.command == "merge":
+        return cmd_merge(args)
+    steps = {"run": None, "extract": ["extract"], "clone": ["extract", "clone"], "simulate": ["extract", "simulate"]}[
+        args.command
+    ]
+    if args.command == "simulate":
+        from . import config as _cfg
+
+        run = _cfg.load(args.config, args.overrides)
+        if run.config.simulate and "clones" in run.config.simulate.populations:
+            steps = ["extract", "clone", "simulate"]
+    return cmd_run(args, steps)
 
 
 if __name__ == "__main__":  # pragma: no cover

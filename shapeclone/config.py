@@ -104,14 +104,60 @@ def default_config_path() -> Path:
     return run_config_path("default")
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """yaml.SafeLoader that refuses a mapping naming one key twice (plain YAML keeps the last silently)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: dict[Any, int] = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue
+            key, line = self.construct_object(key_node, deep=False), key_node.start_mark.line + 1
+            try:
+                first = seen.get(key)
+            except TypeError:  # an unhashable key: SafeConstructor reports it
+                continue
+            if first is not None:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r} (first on line {first}); keep one of them", key_node.start_mark
+                )
+            seen[key] = line
+        return super().construct_mapping(node, deep=deep)
+
+
+def safe_load(text: str) -> Any:
+    """``yaml.safe_load`` that refuses duplicate mapping keys."""
+    return yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+
+
+def yaml_problem(exc: yaml.YAMLError) -> str:
+    """A YAML error on one line: where, then what."""
+    mark = getattr(exc, "problem_mark", None)
+    what = "; ".join(str(x) for x in (getattr(exc, "context", None), getattr(exc, "problem", None)) if x) or str(exc)
+    return f"line {mark.line + 1}, column {mark.column + 1}: {what}" if mark is not None else what
+
+
 def read_yaml(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     if not path.exists():
         raise ConfigError(f"{path}: no such config file")
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a folder, not a config file; pass the YAML file, e.g. {path / 'config.yaml'}")
     try:
-        data = yaml.safe_load(path.read_text())
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the config file ({exc.strerror or exc}); check its permissions") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise ConfigError(
+            f"{path}: not UTF-8 text (byte {raw[exc.start]:#04x} on line {line}); save the config as UTF-8"
+        ) from None
+    try:
+        data = safe_load(text)
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+        raise ConfigError(f"{path}: not valid YAML: {yaml_problem(exc)}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: the top level must be a mapping of sections, got {type(data).__name__}")
     return data
@@ -124,11 +170,12 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
         if "=" not in item:
             raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. clone.count=100")
         key, raw = item.split("=", 1)
-        value = yaml.safe_load(raw) if raw != "" else ""
+        value = _override_value(key, raw)
         parts = key.strip().split(".")
         node: Any = data
         for i, p in enumerate(parts[:-1]):
             nxt = parts[i + 1]
+            _check_section(node, parts[:i], key)
             if isinstance(node, list):
                 node = node[_index(node, p, key)]
             else:
@@ -136,11 +183,33 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
                     node[p] = [] if nxt.isdigit() else {}
                 node = node[p]
         last = parts[-1]
+        _check_section(node, parts[:-1], key)
         if isinstance(node, list):
             node[_index(node, last, key)] = value
         else:
             node[last] = value
     return data
+
+
+def _override_value(key: str, raw: str) -> Any:
+    if raw == "":
+        return ""
+    try:
+        return safe_load(raw)
+    except yaml.YAMLError as exc:
+        raise ConfigError(
+            f"--set {key}={raw}: the value is not valid YAML ({yaml_problem(exc)}); fix it, or quote it to pass it as text, "
+            f"e.g. --set '{key}=\"{raw}\"'"
+        ) from None
+
+
+def _check_section(node: Any, parts: list[str], key: str) -> None:
+    """``node`` (reached by ``parts``) must be a section or a list to take a sub-key."""
+    if not isinstance(node, (dict, list)):
+        where = ".".join(parts)
+        raise ConfigError(
+            f"--set {key}: {where} is {node!r} ({type(node).__name__}), not a section with keys; set {where}=VALUE instead"
+        )
 
 
 def _index(node: list, p: str, key: str) -> int:

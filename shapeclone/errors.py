@@ -75,3 +75,62 @@ class SimulationError(ShapeCloneError, RuntimeError):
         self.phase = phase
         self.step = step
         self.state_file = state_file
+
+
+class ResourceError(ShapeCloneError, RuntimeError):
+    """The machine cannot hold the run (memory, disk); the message states the estimate, the limit and the fix."""
+
+
+#: exit status of an error the user fixes in the command, config or input files
+EXIT_INPUT = 2
+#: exit status of an error of the machine (disk full, permissions, read-only filesystem, not enough memory)
+EXIT_ENVIRONMENT = 1
+
+_ENVIRONMENT_ERRNOS = {"ENOSPC", "EDQUOT", "EROFS", "EACCES", "EPERM", "EMFILE", "ENFILE", "ENOMEM", "EIO"}
+
+
+def explain(exc: BaseException) -> tuple[str, int]:
+    """(one sentence, exit status) for an error that reached the command line."""
+    if isinstance(exc, ConfigError):
+        return f"configuration error:\n{exc}", EXIT_INPUT
+    if isinstance(exc, InputError):
+        return f"input error: {exc}", EXIT_INPUT
+    if isinstance(exc, ResourceError):
+        return f"not enough resources: {exc}", EXIT_ENVIRONMENT
+    if isinstance(exc, ShapeCloneError):
+        return f"{type(exc).__name__}: {exc}", EXIT_ENVIRONMENT
+    if isinstance(exc, OSError):
+        return explain_os_error(exc)
+    if isinstance(exc, MemoryError):
+        return "out of memory; lower clone.count, clone.levelset_resolution or clone.workers", EXIT_ENVIRONMENT
+    return (
+        f"internal error: {type(exc).__name__}: {exc}; rerun with --debug for the traceback and report it",
+        EXIT_ENVIRONMENT,
+    )
+
+
+def explain_os_error(exc: OSError) -> tuple[str, int]:
+    """A file-system or HDF5 error as a sentence naming the path and the fix."""
+    import errno as _errno
+
+    path = exc.filename if exc.filename is not None else ""
+    where = f"{path}: " if path else ""
+    name = _errno.errorcode.get(exc.errno or -1, "")
+    fixes = {
+        "ENOSPC": "the disk is full; free space or choose another output (--set output=DIR)",
+        "EDQUOT": "the disk quota is exceeded; free space or choose another output (--set output=DIR)",
+        "EROFS": "the file system is read-only; choose another output (--set output=DIR)",
+        "EACCES": "permission denied; choose a path you may write (--set output=DIR) or fix its permissions",
+        "EPERM": "operation not permitted; choose another path or fix its permissions",
+        "ENOENT": "no such file or folder; check the path",
+        "EISDIR": "is a folder, not a file; pass the file inside it",
+        "ENOTDIR": "a part of this path is a file, not a folder; choose another path",
+        "EEXIST": "already exists; remove it or choose another path",
+    }
+    if name in fixes:
+        return f"{where}{fixes[name]}", EXIT_ENVIRONMENT if name in _ENVIRONMENT_ERRNOS else EXIT_INPUT
+    text = exc.strerror or str(exc) or type(exc).__name__
+    if exc.errno is None:  # h5py's errors carry no errno: an unreadable or corrupt HDF5 file
+        return f"{where}cannot read or write this file ({text}); check that it is a complete shapeclone store", EXIT_INPUT
+    code = EXIT_ENVIRONMENT if name in _ENVIRONMENT_ERRNOS else EXIT_INPUT
+    return f"{where}{text} ({name or exc.errno})", code

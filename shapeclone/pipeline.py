@@ -362,6 +362,9 @@ class Pipeline:
             raise ConfigError(
                 "steps: 'compare' needs 'clone' in the same run (or use `shapeclone compare A B` on stored results)"
             )
+        from .resources import check_run
+
+        check_run(self.config, steps)  # an unusable output or a run this machine cannot hold: refused before anything is written
         created = not self.output.exists()
         self.output.mkdir(parents=True, exist_ok=True)
         ctx = RunContext(self, self.output, log=log)

@@ -169,6 +169,9 @@ class Population:
         mesh), e.g. to measure parents exactly as clones are measured: curvature-based
         descriptors depend on the grid (see docs/descriptors.md). The default
         banded kernel is the one the clones' level sets use."""
+        from .resources import check_parents_grid
+
+        check_parents_grid(len(self.shapes), resolution)
         shapes = [s.with_levelset(resolution, padding, method=method) for s in self.shapes]
         return Population(shapes=shapes, name=self.name, length_unit=self.length_unit, report=dict(self.report))
 
