@@ -157,10 +157,12 @@ class Sampler(Plugin):
     ``fit(dna)`` -> self. ``sample(n, rng)`` returns a dict of column -> array of length n with
     target values for n clones. ``sample_given(given, rng)`` draws the remaining columns
     conditioned on known values (dict of column -> array). ``acceptance_rates`` reports the
-    acceptance rate of every Monte Carlo draw it made.
+    acceptance rate of every Monte Carlo draw it made. ``min_parents``: the fewest parents ``fit``
+    accepts (fewer are refused with InputError).
     """
 
     kind = "sampler"
+    min_parents: ClassVar[int] = 2
 
     @abstractmethod
     def fit(self, dna: DNA) -> Sampler: ...

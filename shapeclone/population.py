@@ -6,6 +6,7 @@ import csv
 import logging
 import re
 import time
+import warnings
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +23,26 @@ if TYPE_CHECKING:  # pragma: no cover
 log = logging.getLogger(__name__)
 
 _HEADER = re.compile(r"^\s*(?P<name>[^\[]+?)\s*(\[(?P<unit>[^\]]*)\])?\s*$")
+
+
+#: a column whose spread (max - min) is at most this fraction of its largest magnitude is constant:
+#: identical parents measured at different positions differ by rounding noise only (~1e-15)
+CONSTANT_RTOL = 1e-9
+
+
+def constant_columns(X: np.ndarray, rtol: float = CONSTANT_RTOL) -> np.ndarray:
+    """(k,) bool: which columns of the (n, k) matrix ``X`` are constant up to ``rtol`` (finite values
+    only; a column without two finite values counts as constant)."""
+    X = np.asarray(X, float)
+    X = X[:, None] if X.ndim == 1 else X
+    if X.shape[0] == 0:
+        return np.ones(X.shape[1], bool)
+    F = np.where(np.isfinite(X), X, np.nan)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns: nan spread, counted constant below
+        spread = np.nanmax(F, axis=0) - np.nanmin(F, axis=0)
+        scale = np.nanmax(np.abs(F), axis=0)
+    return ~(spread > rtol * scale)
 
 
 class DNA:
@@ -87,11 +108,16 @@ class DNA:
         from scipy import stats
 
         X = self.matrix(names)
-        if method == "pearson":
-            return np.corrcoef(X, rowvar=False)
-        if method == "spearman":
-            return np.corrcoef(stats.rankdata(X, axis=0), rowvar=False)
-        raise ValueError(f"correlation method must be 'pearson' or 'spearman', got {method!r}")
+        if method not in ("pearson", "spearman"):
+            raise ValueError(f"correlation method must be 'pearson' or 'spearman', got {method!r}")
+        with np.errstate(invalid="ignore", divide="ignore"):
+            R = np.corrcoef(X if method == "pearson" else stats.rankdata(X, axis=0), rowvar=False)
+        const = constant_columns(X)
+        if const.any():  # a constant column has no correlation (not the ±1 of its rounding noise)
+            R = np.array(R, float, ndmin=2)
+            R[const, :] = np.nan
+            R[:, const] = np.nan
+        return R
 
     # -- I/O --------------------------------------------------------------------------------
     def to_csv(self, path: str | Path, length_unit: str = "") -> Path:

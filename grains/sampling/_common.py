@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 
 from shapeclone.errors import InputError
+from shapeclone.population import constant_columns
+
+log = logging.getLogger(__name__)
 
 
-def require_columns(dna, columns: Sequence[str], who: str) -> np.ndarray:
-    """The (n, k) matrix of ``columns`` from ``dna``, or InputError naming the missing ones."""
+def require_columns(dna, columns: Sequence[str], who: str, min_rows: int = 1) -> np.ndarray:
+    """The (n, k) matrix of ``columns`` from ``dna``, or InputError naming the missing columns, the
+    rows holding NaN or infinity, or too few rows (fewer than ``min_rows`` parents)."""
     missing = [c for c in columns if c not in dna.columns]
     if missing:
         raise InputError(
@@ -20,11 +25,42 @@ def require_columns(dna, columns: Sequence[str], who: str) -> np.ndarray:
         )
     if len(dna) == 0:
         raise InputError(f"{who}: the parents' DNA table is empty")
+    if len(dna) < min_rows:
+        raise InputError(
+            f"{who}: needs at least {min_rows} parents to learn their joint distribution, got {len(dna)}; "
+            "clones of so few would be copies of them. Pass more parents"
+        )
     X = dna.matrix(list(columns))
     bad = ~np.all(np.isfinite(X), axis=0)
     if bad.any():
-        raise InputError(f"{who}: column(s) {', '.join(c for c, b in zip(columns, bad) if b)} contain NaN or infinity")
+        rows = np.flatnonzero(~np.all(np.isfinite(X), axis=1))
+        ids = [dna.ids[i] for i in rows[:5]]
+        raise InputError(
+            f"{who}: column(s) {', '.join(c for c, b in zip(columns, bad) if b)} contain NaN or infinity in "
+            f"{len(rows)} of {len(dna)} parents ({', '.join(ids)}{', ...' if len(rows) > 5 else ''}); "
+            "remove those parents or the descriptor that fails on them"
+        )
     return X
+
+
+def constant_drawn_columns(X: np.ndarray, columns: Sequence[str], who: str) -> list[str]:
+    """The drawn columns constant over the parents (spread below shapeclone.population.CONSTANT_RTOL):
+    each is drawn as its constant, independent of the rest, and logged; all constant is refused."""
+    const = constant_columns(X)
+    names = [c for c, k in zip(columns, const) if k]
+    if names and len(names) == len(columns):
+        raise InputError(
+            f"{who}: the parents do not vary in any drawn column ({', '.join(columns)}): they are identical "
+            "up to rounding, so every clone would be the same; pass parents that differ"
+        )
+    if names:
+        log.warning(
+            "%s: column(s) %s are constant over the %d parents: drawn as that value, uncorrelated with the rest",
+            who,
+            ", ".join(names),
+            len(X),
+        )
+    return names
 
 
 def add_derived_ratios(out: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

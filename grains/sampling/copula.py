@@ -13,7 +13,7 @@ from shapeclone.errors import InputError
 from shapeclone.interfaces import Params, Sampler
 
 from ..geometry.ellipsoid import SIZED_COLUMNS, from_shape_fractions, shape_fractions
-from ._common import add_derived_ratios, require_columns, validated_given
+from ._common import add_derived_ratios, constant_drawn_columns, require_columns, validated_given
 from .pdf import cdf_function, normal_scores, quantile_function
 
 stats = module("scipy.stats")
@@ -75,6 +75,8 @@ class GaussianCopulaSampler(Sampler):
     synthetic parents (D +3 %; snow a +4.5 %), from D within 3.5 % and 2 %.
     """
 
+    min_parents = 3  # a correlation of two points is always ±1
+
     class Params(Params):
         columns: list[str] = Field(
             default_factory=lambda: list(COPULA_COLUMNS), min_length=1, description="DNA columns drawn jointly"
@@ -96,7 +98,7 @@ class GaussianCopulaSampler(Sampler):
     def fit(self, dna) -> GaussianCopulaSampler:
         cols = list(dict.fromkeys(self.params.columns))
         who = self.name or "gaussian_copula"
-        X = require_columns(dna, cols, who)
+        X = require_columns(dna, cols, who, self.min_parents)
         draws_lengths = {"c", "elongation", "flatness"} <= set(cols) or {"a", "b", "c"} <= set(cols)
         self.size_free_columns_ = [c for c in cols if c in SIZED_COLUMNS] if self.params.size_free and draws_lengths else []
         self.size_from_diameter_ = (
@@ -113,12 +115,15 @@ class GaussianCopulaSampler(Sampler):
                 slot = "c" if self.size_from_diameter_ and c == "equivalent_diameter" else c
                 X[:, cols.index(slot)] = frac[c]
         self.columns_ = cols
+        self.constant_columns_ = constant_drawn_columns(X, cols, who)
         self.quantiles_ = [quantile_function(X[:, j]) for j in range(len(cols))]
         self.cdfs_ = [cdf_function(X[:, j]) for j in range(len(cols))]
         Z = normal_scores(X) if len(X) > 1 else np.zeros_like(X)
         with np.errstate(invalid="ignore", divide="ignore"):
             R = np.atleast_2d(np.corrcoef(Z, rowvar=False)) if len(X) > 1 else np.eye(len(cols))
         R = np.nan_to_num(R)  # constant columns: no dependence
+        for j in (cols.index(c) for c in self.constant_columns_):  # nor from the ranks of their rounding noise
+            R[j, :] = R[:, j] = 0.0
         np.fill_diagonal(R, 1.0)
         self.correlation_ = R
         sd = Z.std(axis=0)

@@ -11,7 +11,7 @@ from pydantic import Field
 
 from shapeclone.interfaces import Params, Sampler
 
-from ._common import add_derived_ratios, require_columns, validated_given
+from ._common import add_derived_ratios, constant_drawn_columns, require_columns, validated_given
 from .pdf import PDFTable, conditional_sample, histogram_pdf, rejection_sample
 
 THESIS_COLUMNS = ["aspect_ratio", "c", "roundness", "volume_surface_ratio"]
@@ -59,6 +59,8 @@ class HistogramPDFSampler(Sampler):
     When a, b, c are all drawn the ratios are recomputed from them.
     """
 
+    min_parents = 3  # a correlation of two points is always ±1
+
     class Params(Params):
         columns: list[str] = Field(
             default_factory=lambda: list(THESIS_COLUMNS), min_length=1, description="DNA columns to learn and draw"
@@ -79,12 +81,14 @@ class HistogramPDFSampler(Sampler):
 
     def fit(self, dna) -> HistogramPDFSampler:
         cols = list(dict.fromkeys(self.params.columns))
-        X = require_columns(dna, cols, self.name or "gsc_histogram")
+        X = require_columns(dna, cols, self.name or "gsc_histogram", self.min_parents)
         self.columns_ = cols
         self.data_ = X
+        const = [cols.index(c) for c in constant_drawn_columns(X, cols, self.name or "gsc_histogram")]
         with np.errstate(invalid="ignore", divide="ignore"):
             corr = np.corrcoef(X, rowvar=False) if len(X) > 1 else np.full((len(cols), len(cols)), np.nan)
-        corr = np.atleast_2d(corr)
+        corr = np.array(corr, float, ndmin=2)
+        corr[const, :] = corr[:, const] = np.nan  # a constant column has no correlation, not that of its rounding noise
         np.fill_diagonal(corr, 1.0)
         self.correlation_ = corr
         idx = {c: i for i, c in enumerate(cols)}

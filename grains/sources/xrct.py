@@ -59,7 +59,24 @@ def read_volume(path: str | Path) -> np.ndarray:
         raise InputError(f"{path}: expected a 3-D volume, got an array of shape {volume.shape}")
     if min(volume.shape) < 3:
         raise InputError(f"{path}: volume of shape {volume.shape} is too thin to hold whole grains")
+    _require_finite(volume, path)
     return volume
+
+
+def _require_finite(volume: np.ndarray, path: Path) -> None:
+    """A float scan with NaN or infinite voxels is refused, naming how many and the first."""
+    if volume.dtype.kind not in "fc":
+        return
+    bad = ~np.isfinite(volume)
+    if not bad.any():
+        return
+    first = tuple(int(i) for i in np.unravel_index(int(np.argmax(bad)), volume.shape))
+    kinds = {"NaN": int(np.isnan(volume).sum()), "+inf": int(np.isposinf(volume).sum()), "-inf": int(np.isneginf(volume).sum())}
+    counts = ", ".join(f"{n} {k}" for k, n in kinds.items() if n)
+    raise InputError(
+        f"{path}: {int(bad.sum())} of {volume.size} voxels are not finite ({counts}), the first at index {first}; "
+        "replace them with a grey value before segmenting, e.g. numpy.nan_to_num(volume, nan=PORE, posinf=GRAIN, neginf=PORE)"
+    )
 
 
 log = logging.getLogger(__name__)

@@ -21,7 +21,7 @@ import numpy as np
 
 from .._lazy import module
 from ..errors import InputError
-from ..population import DNA
+from ..population import DNA, constant_columns
 
 log = logging.getLogger(__name__)
 stats = module("scipy.stats")  # imported on first use: `shapeclone plugins` starts at once
@@ -370,15 +370,31 @@ def _descriptor_step(
 
 
 def _correlation_step(
-    a: DNA, b: DNA, kept: list[str], n_boot: int, rng: np.random.Generator, confidence: float, notes: list[str]
+    a: DNA,
+    b: DNA,
+    kept: list[str],
+    n_boot: int,
+    rng: np.random.Generator,
+    confidence: float,
+    notes: list[str],
+    labels: tuple[str, str] = ("a", "b"),
 ):
     """Correlation matrices over the varying columns, rows finite in every one of them, with
     each pair's two-sample noise band from resampling a."""
     Xa, Xb = (d.matrix(kept)[np.all(np.isfinite(d.matrix(kept)), axis=1)] for d in (a, b))
-    corr_cols = [c for i, c in enumerate(kept) if len(Xa) > 2 and len(Xb) > 2 and np.ptp(Xa[:, i]) > 0 and np.ptp(Xb[:, i]) > 0]
-    for c in kept:
-        if c not in corr_cols:
-            notes.append(f"{c}: left out of the correlation matrices (constant, or too few complete rows)")
+    const_a, const_b = constant_columns(Xa), constant_columns(Xb)
+    enough = len(Xa) > 2 and len(Xb) > 2
+    corr_cols = [c for i, c in enumerate(kept) if enough and not const_a[i] and not const_b[i]]
+    for i, c in enumerate(kept):
+        if c in corr_cols:
+            continue
+        where = " and ".join(lab for lab, k in zip(labels, (const_a[i], const_b[i])) if k)
+        why = (
+            f"constant in {where}"
+            if enough and where
+            else f"too few complete rows ({len(Xa)} in {labels[0]}, {len(Xb)} in {labels[1]})"
+        )
+        notes.append(f"{c}: left out of the correlation matrices ({why}): no correlation")
     idx = [kept.index(c) for c in corr_cols]
     Xa, Xb = Xa[:, idx], Xb[:, idx]
     correlation = {}
@@ -434,7 +450,7 @@ def compare(
         raise InputError(f"compare: the two labels must differ, got {labels!r}")
     notes: list[str] = []
     descriptors, values, kept = _descriptor_step(a, b, columns, labels, n_boot, rng, confidence, notes)
-    corr_cols, correlation, correlated = _correlation_step(a, b, kept, n_boot, rng, confidence, notes)
+    corr_cols, correlation, correlated = _correlation_step(a, b, kept, n_boot, rng, confidence, notes, labels)
     comp = Comparison(
         labels=labels,
         sizes={labels[0]: len(a), labels[1]: len(b)},
