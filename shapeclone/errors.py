@@ -86,7 +86,7 @@ EXIT_INPUT = 2
 #: exit status of an error of the machine (disk full, permissions, read-only filesystem, not enough memory)
 EXIT_ENVIRONMENT = 1
 
-_ENVIRONMENT_ERRNOS = {"ENOSPC", "EDQUOT", "EROFS", "EACCES", "EPERM", "EMFILE", "ENFILE", "ENOMEM", "EIO"}
+_ENVIRONMENT_ERRNOS = {"ENOSPC", "EDQUOT", "EROFS", "EACCES", "EPERM", "EMFILE", "ENFILE", "ENOMEM", "EIO", "EFBIG"}
 
 
 def explain(exc: BaseException) -> tuple[str, int]:
@@ -126,11 +126,12 @@ def explain_os_error(exc: OSError) -> tuple[str, int]:
         "EISDIR": "is a folder, not a file; pass the file inside it",
         "ENOTDIR": "a part of this path is a file, not a folder; choose another path",
         "EEXIST": "already exists; remove it or choose another path",
+        "EFBIG": "the file grew past the largest this process may write (ulimit -f); raise the limit or make fewer clones per run",
     }
     if name in fixes:
         return f"{where}{fixes[name]}", EXIT_ENVIRONMENT if name in _ENVIRONMENT_ERRNOS else EXIT_INPUT
     text = exc.strerror or str(exc) or type(exc).__name__
     if exc.errno is None:  # h5py's errors carry no errno: an unreadable or corrupt HDF5 file
-        return f"{where}cannot read or write this file ({text}); check that it is a complete shapeclone store", EXIT_INPUT
+        return f"{where}cannot read or write this file ({text}); an HDF5 store so reported is damaged or incomplete", EXIT_INPUT
     code = EXIT_ENVIRONMENT if name in _ENVIRONMENT_ERRNOS else EXIT_INPUT
     return f"{where}{text} ({name or exc.errno})", code

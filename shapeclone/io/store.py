@@ -224,8 +224,12 @@ def iter_shapes(path: str | Path) -> Iterator[Shape]:
             for sid in f.get("shapes", {}):
                 groups.append((int(f["shapes"][sid].attrs.get("index", 0)), fp, sid))
     for _, fp, sid in sorted(groups):
-        with h5py.File(fp, "r") as f:
-            yield _read_shape(f["shapes"][sid])
+        try:
+            with h5py.File(fp, "r") as f:
+                shape = _read_shape(f["shapes"][sid])
+        except (OSError, KeyError, ValueError) as exc:  # damaged data inside a readable file
+            raise InputError(f"{fp}: shape {sid} is unreadable ({exc}); the file is damaged, restore it or remove it") from None
+        yield shape
 
 
 def read_shapes(path: str | Path) -> list[Shape]:

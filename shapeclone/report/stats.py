@@ -337,6 +337,14 @@ def shared_numeric_columns(a: DNA, b: DNA, columns: Sequence[str] | None) -> lis
     return list(columns)
 
 
+def _rows(dna: DNA, column: str, most: int = 5) -> str:
+    """`` (rows ID, ...)`` naming the first rows where ``column`` is not finite, '' when none."""
+    bad = np.flatnonzero(~np.isfinite(dna.columns[column]))
+    if bad.size == 0:
+        return ""
+    return f" (rows {', '.join(dna.ids[i] for i in bad[:most])}{', ...' if bad.size > most else ''})"
+
+
 def _descriptor_step(
     a: DNA,
     b: DNA,
@@ -357,7 +365,8 @@ def _descriptor_step(
             notes.append(f"{c}: skipped, fewer than 2 finite values ({x.size} in {labels[0]}, {y.size} in {labels[1]})")
             continue
         if any(dropped):
-            notes.append(f"{c}: dropped {dropped[0]} non-finite values in {labels[0]}, {dropped[1]} in {labels[1]}")
+            where = [f"{n} in {lab}{_rows(d, c)}" for n, lab, d in zip(dropped, labels, (a, b))]
+            notes.append(f"{c}: dropped non-finite values, {', '.join(where)}")
         descriptors[c] = descriptor_statistics(x, y, n_boot, rng, confidence)
         values[c] = (x, y)
         kept.append(c)
