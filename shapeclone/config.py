@@ -230,6 +230,9 @@ def validate(data: dict[str, Any]) -> ValidatedRun:
 
 def parse(data: dict[str, Any]) -> RunConfig:
     """The config's structure (sections, the clone settings and their cross-field rules), no plugin built yet."""
+    odd = [k for k in data if not isinstance(k, str)]
+    if odd:
+        raise ConfigError(f"{odd[0]!r}: a top-level key must be a section name (text), got {type(odd[0]).__name__}")
     try:
         return RunConfig(**data)
     except ValidationError as exc:

@@ -142,8 +142,15 @@ class DNA:
         path = Path(path)
         if not path.exists():
             raise InputError(f"{path}: no such DNA table")
-        with open(path, newline="") as fh:
-            rows = list(csv.reader(fh))
+        try:
+            with open(path, newline="", encoding="utf-8") as fh:
+                rows = list(csv.reader(fh))
+        except UnicodeDecodeError as exc:
+            raise InputError(
+                f"{path}: not a UTF-8 text table (byte {exc.object[exc.start]:#04x} at offset {exc.start})"
+            ) from None
+        except csv.Error as exc:
+            raise InputError(f"{path}: not a CSV table ({exc})") from None
         if not rows:
             raise InputError(f"{path}: empty DNA table")
         header, body = rows[0], rows[1:]
@@ -153,6 +160,9 @@ class DNA:
             name = m.group("name") if m else h
             names.append(name)
             units[name] = m.group("unit") if m and m.group("unit") is not None else "-"
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise InputError(f"{path}: column(s) {', '.join(map(repr, twice))} appear twice in the header; keep one of each")
         cols = {n: [] for n in names}
         for r, row in enumerate(body, start=2):
             if len(row) != len(header):

@@ -321,7 +321,7 @@ def test_compare_names_the_rows_it_drops(tmp_path):
     a = DNA({"x": [1.0, np.nan, 3.0, 4.0, 2.0]}, ids=["g0", "g1", "g2", "g3", "g4"])
     b = DNA({"x": [1.0, 2.0, 3.0, np.inf]})
     notes = compare(a, b, n_boot=20, rng=0).notes
-    assert "x: dropped non-finite values, 1 in parents (rows g1), 1 in clones (rows 3)" in notes
+    assert "x: dropped 1 non-finite values in parents (rows g1), 1 in clones (rows 3)" in notes
 
 
 @pytest.mark.parametrize("bad, words", [(np.nan, "(1 NaN)"), (np.inf, "(1 +inf)"), (-np.inf, "(1 -inf)")])

@@ -86,9 +86,8 @@ def test_edges_one_parent_constant_column_and_more_bins_than_samples():
     rng = np.random.default_rng(5)
     one = DNA({"x": [2.0], "y": [3.0]})
     for s in (HistogramPDFSampler(columns=["x", "y"]), GaussianCopulaSampler(columns=["x", "y"])):
-        d = s.fit(one).sample(10, rng)
-        np.testing.assert_allclose(d["x"], 2.0)
-        np.testing.assert_allclose(d["y"], 3.0)
+        with pytest.raises(InputError, match="needs at least 3 parents"):  # every clone would be that parent
+            s.fit(one)
     const = DNA({"x": rng.normal(size=100), "k": np.full(100, 7.0)})
     for s in (HistogramPDFSampler(columns=["x", "k"]), GaussianCopulaSampler(columns=["x", "k"])):
         d = s.fit(const).sample(100, rng)

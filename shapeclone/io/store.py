@@ -24,6 +24,7 @@ import json
 import os
 import time
 from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -210,6 +211,15 @@ def _files(path: Path) -> list[Path]:
     return files
 
 
+@contextmanager
+def _damaged(fp: Path, what: str = "") -> Iterator[None]:
+    """h5py's errors on a damaged file (OSError, KeyError, RuntimeError, ValueError) as an InputError naming it."""
+    try:
+        yield
+    except (OSError, KeyError, RuntimeError, ValueError) as exc:
+        raise InputError(f"{fp}: {what}unreadable ({exc}); the file is damaged, restore it or remove it") from None
+
+
 def iter_shapes(path: str | Path) -> Iterator[Shape]:
     """Every complete shape of a store, ordered by index (compacted file and leftover shards)."""
     path = Path(path)
@@ -219,16 +229,13 @@ def iter_shapes(path: str | Path) -> Iterator[Shape]:
             f = h5py.File(fp, "r")
         except OSError as exc:
             raise InputError(f"{fp}: unreadable HDF5 file ({exc})") from None
-        with f:
+        with f, _damaged(fp):
             _check_format(f, fp)
             for sid in f.get("shapes", {}):
                 groups.append((int(f["shapes"][sid].attrs.get("index", 0)), fp, sid))
     for _, fp, sid in sorted(groups):
-        try:
-            with h5py.File(fp, "r") as f:
-                shape = _read_shape(f["shapes"][sid])
-        except (OSError, KeyError, ValueError) as exc:  # damaged data inside a readable file
-            raise InputError(f"{fp}: shape {sid} is unreadable ({exc}); the file is damaged, restore it or remove it") from None
+        with _damaged(fp, f"shape {sid} is "), h5py.File(fp, "r") as f:
+            shape = _read_shape(f["shapes"][sid])
         yield shape
 
 
@@ -240,7 +247,7 @@ def read_config(path: str | Path) -> str:
     path = Path(path)
     for fp in _files(path):
         if fp.suffix == ".h5":
-            with h5py.File(fp, "r") as f:
+            with _damaged(fp), h5py.File(fp, "r") as f:
                 _check_format(f, fp)
                 return str(f.attrs.get("config", ""))
     return ""
@@ -251,7 +258,7 @@ def read_attrs(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     for fp in _files(path):
         if fp.suffix == ".h5":
-            with h5py.File(fp, "r") as f:
+            with _damaged(fp), h5py.File(fp, "r") as f:
                 _check_format(f, fp)
                 out: dict[str, Any] = {}
                 for k, v in f.attrs.items():

@@ -365,8 +365,9 @@ def _descriptor_step(
             notes.append(f"{c}: skipped, fewer than 2 finite values ({x.size} in {labels[0]}, {y.size} in {labels[1]})")
             continue
         if any(dropped):
-            where = [f"{n} in {lab}{_rows(d, c)}" for n, lab, d in zip(dropped, labels, (a, b))]
-            notes.append(f"{c}: dropped non-finite values, {', '.join(where)}")
+            notes.append(
+                f"{c}: dropped {dropped[0]} non-finite values in {labels[0]}{_rows(a, c)}, {dropped[1]} in {labels[1]}{_rows(b, c)}"
+            )
         descriptors[c] = descriptor_statistics(x, y, n_boot, rng, confidence)
         values[c] = (x, y)
         kept.append(c)
