@@ -13,6 +13,7 @@ import argparse
 import copy
 import json
 import logging
+import signal
 import tempfile
 import time
 import traceback
@@ -186,7 +187,55 @@ class Loaders:
             data[at : at + n] = bytes(min(n, len(data) - at)) if how == "zero" else bytes(b ^ 0xFF for b in data[at : at + n])
         path = self.work / "fuzz.h5"
         path.write_bytes(bytes(data))
-        read_population(path)
+        in_child(lambda: read_population(path), INPUT_LIMIT_S / 2)  # libhdf5 can loop for ever in C, past any signal
+
+
+def in_child(fn: Callable[[], Any], limit: float) -> None:
+    """Run ``fn`` in a forked process; re-raise its exception here (as text), NoAnswer after ``limit`` seconds."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork")
+    parent, child = ctx.Pipe(duplex=False)
+
+    def run() -> None:
+        try:
+            fn()
+            child.send(None)
+        except ShapeCloneError as exc:
+            child.send(("refused", str(exc)))
+        except Exception as exc:
+            where = traceback.extract_tb(exc.__traceback__)[-1]
+            child.send((type(exc).__name__, f"{Path(where.filename).name}:{where.lineno}: {exc}"))
+
+    proc = ctx.Process(target=run)
+    proc.start()
+    if not parent.poll(limit):
+        proc.kill()
+        proc.join()
+        raise NoAnswer
+    answer = parent.recv()
+    proc.join()
+    if answer is None:
+        return
+    if answer[0] == "refused":
+        raise ShapeCloneError(answer[1])
+    raise ChildError(f"{answer[0]} at {answer[1]}")
+
+
+class ChildError(Exception):
+    """An exception that escaped a loader in the forked process."""
+
+
+class NoAnswer(BaseException):
+    """An input the loader did not answer within INPUT_LIMIT_S (unbounded work is a finding too)."""
+
+
+def _no_answer(signum: int, frame: Any) -> None:
+    raise NoAnswer
+
+
+#: the longest a loader may take on one input
+INPUT_LIMIT_S = 10.0
 
 
 def fuzz(name: str, loader: Callable, seconds: float) -> dict[str, Any]:
@@ -199,6 +248,7 @@ def fuzz(name: str, loader: Callable, seconds: float) -> dict[str, Any]:
     @given(st.data())
     def batch(data) -> None:
         tally["inputs"] += 1
+        signal.setitimer(signal.ITIMER_REAL, INPUT_LIMIT_S)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -206,15 +256,24 @@ def fuzz(name: str, loader: Callable, seconds: float) -> dict[str, Any]:
             tally["accepted"] += 1
         except ShapeCloneError:
             tally["refused"] += 1
+        except NoAnswer:
+            tally["findings"] += 1
+            findings.append(f"no answer within {INPUT_LIMIT_S:g} s (a loader looping or a libhdf5 read of a damaged file)")
         except Exception as exc:
             tally["findings"] += 1
             where = traceback.extract_tb(exc.__traceback__)[-1]
             key = f"{type(exc).__name__} at {Path(where.filename).name}:{where.lineno}"
+            text = str(exc)
+            if isinstance(exc, ChildError):  # "Type at file:line: message" from the forked process
+                key, text = ":".join(text.split(":")[:2]), ":".join(text.split(":")[2:]).strip()
             if not any(f.startswith(key + ":") for f in findings):  # one example of each kind
-                findings.append(f"{key}: {str(exc)[:160]}")
+                findings.append(f"{key}: {text[:160]}")
+        finally:
+            signal.setitimer(signal.ITIMER_REAL, 0)
 
     while time.monotonic() < end:  # batches of inputs until the time is spent
         batch()
+    tally["discarded"] = tally["inputs"] - tally["accepted"] - tally["refused"] - tally["findings"]  # hypothesis's overruns
     return {**tally, "finding_kinds": findings}
 
 
@@ -222,9 +281,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="total time, shared equally by the loaders")
     ap.add_argument("--output", default=str(RESULTS))
+    ap.add_argument("--only", nargs="*", default=None, help="fuzz only these loaders")
     args = ap.parse_args()
+    signal.signal(signal.SIGALRM, _no_answer)
     logging.disable(logging.WARNING)  # the sources' own warnings about skipped files
-    names = ["yaml_config", "set_override", "csv_table", "tiff_scan", "mesh_files", "hdf5_store"]
+    names = args.only or ["yaml_config", "set_override", "csv_table", "tiff_scan", "mesh_files", "hdf5_store"]
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         loaders = Loaders(Path(tmp))
@@ -242,7 +303,7 @@ def main() -> None:
         "config_seconds_requested": args.seconds,
     }
     for n, r in results.items():
-        for k in ("inputs", "accepted", "refused", "findings"):
+        for k in ("inputs", "accepted", "refused", "findings", "discarded"):
             record[f"{n}_{k}"] = r[k]
         record[f"{n}_finding_kinds"] = r["finding_kinds"]
     record.update({f"machine_{k}": v for k, v in {**provenance.machine(), **provenance.load()}.items()})

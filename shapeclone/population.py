@@ -154,6 +154,8 @@ class DNA:
         if not rows:
             raise InputError(f"{path}: empty DNA table")
         header, body = rows[0], rows[1:]
+        if not header:
+            raise InputError(f"{path}: line 1, the header, is empty; it names the id column and every descriptor")
         names, units = [], {}
         for h in header[1:]:
             m = _HEADER.match(h)

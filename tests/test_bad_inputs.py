@@ -365,3 +365,83 @@ def test_a_clashing_installed_plugin_leaves_a_run_working_with_one_warning(tmp_p
     assert "Traceback" not in proc.stderr and (tmp_path / "out" / "parents_dna.csv").exists()
     header = (tmp_path / "out" / "parents_dna.csv").read_text().splitlines()[0]
     assert "roundness" in header  # the bundled roundness measured it
+
+
+# -- what benchmarks/fuzz_loaders.py found ------------------------------------------------------
+def test_a_top_level_key_that_is_not_text_is_a_config_error(tmp_path):
+    from shapeclone.config import validate
+
+    path = tmp_path / "c.yaml"
+    path.write_text("1: x\nparents: {name: xrct}\ndescriptors: [volume_surface]\n")
+    with pytest.raises(ConfigError, match=r"^1: a top-level key must be a section name \(text\), got int$"):
+        validate(read_yaml(path))
+
+
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        (b"\x8aid,x\n1,2\n", "not a UTF-8 text table (byte 0x8a at offset 0)"),
+        (b"\n1,2\n", "line 1, the header, is empty"),
+        (b"id,x [L],x [L]\na,1,2\n", "column(s) 'x' appear twice in the header"),
+    ],
+)
+def test_a_table_compare_cannot_read_is_one_sentence(tmp_path, capsys, content, message):
+    table = tmp_path / "t.csv"
+    table.write_bytes(content)
+    status, err = run_cli(capsys, "compare", str(table), str(table), "-o", str(tmp_path / "cmp"))
+    assert status == EXIT_INPUT and f"{table}: {message}" in err
+
+
+def _read_in_child(path: Path, limit: float = 20.0) -> str:
+    """What reading a store gives ('ok', 'refused' or the escaping exception), in a forked process: libhdf5 may loop."""
+    import multiprocessing as mp
+
+    from shapeclone.errors import ShapeCloneError
+    from shapeclone.io.store import read_population
+
+    ctx = mp.get_context("fork")
+    recv, send = ctx.Pipe(duplex=False)
+
+    def run() -> None:
+        try:
+            read_population(path)
+            send.send("ok")
+        except ShapeCloneError:
+            send.send("refused")
+        except Exception as exc:
+            send.send(f"{type(exc).__name__}: {exc}")
+
+    proc = ctx.Process(target=run)
+    proc.start()
+    answer = recv.recv() if recv.poll(limit) else "no answer"
+    proc.kill()
+    proc.join()
+    return answer
+
+
+def test_a_store_damaged_anywhere_in_its_metadata_is_refused_not_a_traceback(tmp_path):
+    """Every 1 KiB step of the first 8 KiB (superblock, headers, attributes) zeroed or flipped in turn."""
+    from shapeclone.geometry.levelset import LevelSet
+    from shapeclone.io.store import StoreWriter
+    from shapeclone.shape import Shape
+
+    store = tmp_path / "s.h5"
+    grid = np.linspace(-1, 1, 10)
+    phi = np.sqrt(sum(g**2 for g in np.meshgrid(grid, grid, grid, indexing="ij"))) - 0.7
+    with StoreWriter(store, with_mesh=False, attrs={"units": {"x": "L"}}) as w:
+        for i in range(2):
+            w.append(
+                Shape(levelset=LevelSet(phi, np.zeros(3), grid[1] - grid[0]), meta={"descriptors": {"x": i}}, validate=False)
+            )
+    clean = store.read_bytes()
+    answers = {}
+    for at in range(0, min(len(clean), 8192), 1024):
+        for how in ("zero", "flip"):
+            data = bytearray(clean)
+            data[at : at + 64] = bytes(64) if how == "zero" else bytes(b ^ 0xFF for b in data[at : at + 64])
+            damaged = tmp_path / f"d{at}{how}.h5"
+            damaged.write_bytes(bytes(data))
+            answers[(at, how)] = _read_in_child(damaged)
+    escaped = {k: v for k, v in answers.items() if v not in ("ok", "refused", "no answer")}
+    assert not escaped
+    assert sum(v == "refused" for v in answers.values()) >= 2  # the superblock and headers are in this range
