@@ -9,6 +9,7 @@ import sys
 import textwrap
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from .errors import ConfigError, InputError
 
@@ -335,6 +336,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    if not args.debug:  # h5py's object finalisers re-report a failed write as tracebacks (through both hooks)
+        sys.unraisablehook = _quiet_unraisable
+        sys.excepthook = _quiet_h5py_excepthook(sys.excepthook)
     try:
         return _dispatch(args)
     except BrokenPipeError:  # output piped into e.g. `head`, which closed early: not an error
@@ -350,6 +354,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         message, status = explain(exc)
         print(f"shapeclone: {message}", file=sys.stderr)
         return status
+
+
+def _quiet_unraisable(unraisable: Any) -> None:
+    """An exception in a finaliser (e.g. h5py closing a file after a failed write), logged at debug level only."""
+    logging.getLogger("shapeclone").debug("ignored in %r: %s", unraisable.object, unraisable.exc_value)
+
+
+def _quiet_h5py_excepthook(previous: Any) -> Any:
+    """``sys.excepthook`` that logs an exception raised inside h5py's finalisers at debug level, others as before."""
+    import traceback
+
+    def hook(kind: type, value: BaseException, tb: Any) -> None:
+        frames = traceback.extract_tb(tb)
+        if frames and "h5py" in frames[-1].filename:
+            logging.getLogger("shapeclone").debug("h5py finaliser: %s", value)
+            return
+        previous(kind, value, tb)
+
+    hook._shapeclone_quiet = True  # type: ignore[attr-defined]
+    return previous if getattr(previous, "_shapeclone_quiet", False) else hook
 
 
 def _dispatch(args: argparse.Namespace) -> int:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 
@@ -99,6 +100,9 @@ def explain(exc: BaseException) -> tuple[str, int]:
         return f"not enough resources: {exc}", EXIT_ENVIRONMENT
     if isinstance(exc, ShapeCloneError):
         return f"{type(exc).__name__}: {exc}", EXIT_ENVIRONMENT
+    inner = _hdf5_os_error(exc)
+    if inner is not None:
+        return explain_os_error(inner)
     if isinstance(exc, OSError):
         return explain_os_error(exc)
     if isinstance(exc, MemoryError):
@@ -107,6 +111,20 @@ def explain(exc: BaseException) -> tuple[str, int]:
         f"internal error: {type(exc).__name__}: {exc}; rerun with --debug for the traceback and report it",
         EXIT_ENVIRONMENT,
     )
+
+
+def _hdf5_os_error(exc: BaseException) -> OSError | None:
+    """The system error inside an HDF5 error (h5py raises OSError or RuntimeError with ``errno = N`` in the text)."""
+    import re
+
+    if not isinstance(exc, (OSError, RuntimeError)) or (isinstance(exc, OSError) and exc.errno and exc.filename):
+        return None
+    text = str(exc)
+    code = re.search(r"errno = (\d+)", text)
+    if code is None:
+        return None
+    name = re.search(r"filename = '([^']*)'", text)
+    return OSError(int(code.group(1)), os.strerror(int(code.group(1))), name.group(1) if name else None)
 
 
 def explain_os_error(exc: OSError) -> tuple[str, int]:

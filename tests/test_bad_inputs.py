@@ -173,6 +173,11 @@ def test_compare_on_a_folder_names_the_files_inside(tmp_path, capsys):
         (NotADirectoryError(errno.ENOTDIR, "Not a directory", "/data/f/x"), EXIT_INPUT, "is a file, not a folder"),
         (FileNotFoundError(errno.ENOENT, "No such file", "/nope"), EXIT_INPUT, "no such file"),
         (OSError("Unable to open file (file signature not found)"), EXIT_INPUT, "HDF5"),
+        (
+            RuntimeError("Can't decrement id ref count (unable to extend file, errno = 28, error message = 'x')"),
+            EXIT_ENVIRONMENT,
+            "full",
+        ),
     ],
 )
 def test_every_os_error_is_a_sentence_with_its_exit_status(exc, status, words, monkeypatch, capsys):
@@ -445,3 +450,18 @@ def test_a_store_damaged_anywhere_in_its_metadata_is_refused_not_a_traceback(tmp
     escaped = {k: v for k, v in answers.items() if v not in ("ok", "refused", "no answer")}
     assert not escaped
     assert sum(v == "refused" for v in answers.values()) >= 2  # the superblock and headers are in this range
+
+
+@pytest.mark.slow  # a whole extract in a subprocess
+def test_a_file_size_limit_is_one_sentence_from_a_real_process(tmp_path):
+    """``ulimit -f``: the store's write fails with EFBIG (Python ignores SIGXFSZ); exit 1, no traceback."""
+    config = tiny_config(tmp_path)
+    script = f"ulimit -f 64; exec {sys.executable} -m shapeclone extract {config} --no-progress"
+    proc = subprocess.run(["bash", "-c", script], capture_output=True, text=True)
+    assert "Traceback" not in proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last == (
+        "shapeclone: the file grew past the largest this process may write (ulimit -f); raise the limit or make fewer clones per run"
+    )
+    # open (docs/failures.md): libhdf5 flushes the failed file at interpreter exit and the process dies of SIGSEGV
+    assert proc.returncode in (EXIT_ENVIRONMENT, -11), proc.stderr
