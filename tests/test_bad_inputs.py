@@ -185,7 +185,7 @@ def test_every_os_error_is_a_sentence_with_its_exit_status(exc, status, words, m
     monkeypatch.setattr("shapeclone.cli.cmd_plugins", lambda args: (_ for _ in ()).throw(exc))
     got, err = run_cli(capsys, "plugins")
     assert got == status and words in err and err.count("\n") == 1
-    if exc.filename:
+    if getattr(exc, "filename", None):
         assert err.startswith(f"shapeclone: {exc.filename}: ")
 
 
