@@ -134,6 +134,24 @@ def test_a_zeroed_store_is_an_input_error_as_a_source_and_in_compare(tmp_path, c
     assert status == EXIT_INPUT and f"{zero}: unreadable HDF5 file" in err
 
 
+def test_a_real_store_with_its_first_64_kib_zeroed_is_an_input_error(tmp_path, capsys):
+    from shapeclone.geometry.levelset import LevelSet
+    from shapeclone.io.store import StoreWriter
+    from shapeclone.shape import Shape
+
+    store = tmp_path / "s.h5"
+    rng = np.random.default_rng(0)
+    with StoreWriter(store, with_mesh=False) as w:  # noise does not compress: the file is past 64 KiB
+        for _ in range(2):
+            w.append(Shape(levelset=LevelSet(rng.random((24, 24, 24)) - 0.5, np.zeros(3), 0.1), validate=False))
+    data = bytearray(store.read_bytes())
+    assert len(data) > 65536
+    data[:65536] = bytes(65536)
+    store.write_bytes(bytes(data))
+    status, err = run_cli(capsys, "compare", str(store), str(store), "-o", str(tmp_path / "cmp"))
+    assert status == EXIT_INPUT and f"{store}: unreadable HDF5 file" in err
+
+
 def test_a_store_damaged_inside_names_the_file_and_shape(tmp_path, capsys):
     from shapeclone.geometry.levelset import LevelSet
     from shapeclone.io.store import StoreWriter
