@@ -149,6 +149,14 @@ class Loaders:
             dtype = draw(st.sampled_from([np.uint8, np.uint16, np.int16, np.float32, np.float64]))
             rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
             vol = (rng.random(shape) * 250).astype(dtype)
+            if draw(st.booleans()):  # grains: bright balls inside a noisy 3-D volume
+                shape = tuple(draw(st.lists(st.integers(12, 20), min_size=3, max_size=3)))
+                vol = (rng.random(shape) * 60).astype(dtype)
+                grid = np.indices(shape).transpose(1, 2, 3, 0)
+                for _ in range(draw(st.integers(1, 3))):
+                    radius = rng.uniform(2.0, 4.0)
+                    centre = rng.uniform(radius + 1, np.array(shape) - radius - 2)
+                    vol[np.linalg.norm(grid - centre, axis=-1) < radius] = dtype(200)
             if vol.dtype.kind == "f" and draw(st.booleans()):
                 vol.flat[draw(st.integers(0, vol.size - 1))] = draw(st.sampled_from([np.nan, np.inf, -np.inf]))
             tifffile.imwrite(path, vol)

@@ -366,6 +366,7 @@ def test_a_scan_with_non_finite_voxels_is_refused_naming_count_and_first(tmp_pat
 
 
 # -- plugins, as a real installed distribution ---------------------------------------------------
+@pytest.mark.slow  # a whole extract in a subprocess
 def test_a_clashing_installed_plugin_leaves_a_run_working_with_one_warning(tmp_path):
     site = tmp_path / "site"
     site.mkdir()
