@@ -374,6 +374,9 @@ class Pipeline:
             raise ConfigError(
                 "steps: 'compare' needs 'clone' in the same run (or use `shapeclone compare A B` on stored results)"
             )
+        from .resources import check_run
+
+        check_run(self.config, steps)  # an unusable output or a run this machine cannot hold: refused before anything is written
         if "clone" in steps and self.scheduler:
             check_scheduler(self.scheduler)  # a sentence before the extraction, not a traceback after it
         created = not self.output.exists()

@@ -6,6 +6,7 @@ import csv
 import logging
 import re
 import time
+import warnings
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +23,26 @@ if TYPE_CHECKING:  # pragma: no cover
 log = logging.getLogger(__name__)
 
 _HEADER = re.compile(r"^\s*(?P<name>[^\[]+?)\s*(\[(?P<unit>[^\]]*)\])?\s*$")
+
+
+#: a column whose spread (max - min) is at most this fraction of its largest magnitude is constant:
+#: identical parents measured at different positions differ by rounding noise only (~1e-15)
+CONSTANT_RTOL = 1e-9
+
+
+def constant_columns(X: np.ndarray, rtol: float = CONSTANT_RTOL) -> np.ndarray:
+    """(k,) bool: which columns of the (n, k) matrix ``X`` are constant up to ``rtol`` (finite values
+    only; a column without two finite values counts as constant)."""
+    X = np.asarray(X, float)
+    X = X[:, None] if X.ndim == 1 else X
+    if X.shape[0] == 0:
+        return np.ones(X.shape[1], bool)
+    F = np.where(np.isfinite(X), X, np.nan)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns: nan spread, counted constant below
+        spread = np.nanmax(F, axis=0) - np.nanmin(F, axis=0)
+        scale = np.nanmax(np.abs(F), axis=0)
+    return ~(spread > rtol * scale)
 
 
 class DNA:
@@ -87,11 +108,16 @@ class DNA:
         from scipy import stats
 
         X = self.matrix(names)
-        if method == "pearson":
-            return np.corrcoef(X, rowvar=False)
-        if method == "spearman":
-            return np.corrcoef(stats.rankdata(X, axis=0), rowvar=False)
-        raise ValueError(f"correlation method must be 'pearson' or 'spearman', got {method!r}")
+        if method not in ("pearson", "spearman"):
+            raise ValueError(f"correlation method must be 'pearson' or 'spearman', got {method!r}")
+        with np.errstate(invalid="ignore", divide="ignore"):
+            R = np.corrcoef(X if method == "pearson" else stats.rankdata(X, axis=0), rowvar=False)
+        const = constant_columns(X)
+        if const.any():  # a constant column has no correlation (not the ±1 of its rounding noise)
+            R = np.array(R, float, ndmin=2)
+            R[const, :] = np.nan
+            R[:, const] = np.nan
+        return R
 
     # -- I/O --------------------------------------------------------------------------------
     def to_csv(self, path: str | Path, length_unit: str = "") -> Path:
@@ -116,17 +142,29 @@ class DNA:
         path = Path(path)
         if not path.exists():
             raise InputError(f"{path}: no such DNA table")
-        with open(path, newline="") as fh:
-            rows = list(csv.reader(fh))
+        try:
+            with open(path, newline="", encoding="utf-8") as fh:
+                rows = list(csv.reader(fh))
+        except UnicodeDecodeError as exc:
+            raise InputError(
+                f"{path}: not a UTF-8 text table (byte {exc.object[exc.start]:#04x} at offset {exc.start})"
+            ) from None
+        except csv.Error as exc:
+            raise InputError(f"{path}: not a CSV table ({exc})") from None
         if not rows:
             raise InputError(f"{path}: empty DNA table")
         header, body = rows[0], rows[1:]
+        if not header:
+            raise InputError(f"{path}: line 1, the header, is empty; it names the id column and every descriptor")
         names, units = [], {}
         for h in header[1:]:
             m = _HEADER.match(h)
             name = m.group("name") if m else h
             names.append(name)
             units[name] = m.group("unit") if m and m.group("unit") is not None else "-"
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise InputError(f"{path}: column(s) {', '.join(map(repr, twice))} appear twice in the header; keep one of each")
         cols = {n: [] for n in names}
         for r, row in enumerate(body, start=2):
             if len(row) != len(header):
@@ -169,6 +207,9 @@ class Population:
         mesh), e.g. to measure parents exactly as clones are measured: curvature-based
         descriptors depend on the grid (see docs/descriptors.md). The default
         banded kernel is the one the clones' level sets use."""
+        from .resources import check_parents_grid
+
+        check_parents_grid(len(self.shapes), resolution)
         shapes = [s.with_levelset(resolution, padding, method=method) for s in self.shapes]
         return Population(shapes=shapes, name=self.name, length_unit=self.length_unit, report=dict(self.report))
 
