@@ -49,7 +49,7 @@ def bootstrap_interval(
     x: np.ndarray, statistic, n_resamples: int, rng: np.random.Generator, confidence: float = 0.95
 ) -> tuple[float, float]:
     """scipy.stats.bootstrap BCa interval of ``statistic(x, axis)``."""
-    if x.size < 3 or np.ptp(x) == 0:
+    if x.size < 3 or constant_columns(x)[0]:  # rounding noise too: BCa is undefined on it
         v = float(statistic(x, axis=-1)) if x.size >= 2 else float("nan")
         return v, v
     res = stats.bootstrap(
