@@ -178,3 +178,64 @@ def levelset_principal_curvatures(
     if sigma > 0:
         phi = ndimage.gaussian_filter(phi, sigma, mode="nearest")
     return levelset_curvatures_at(np.ascontiguousarray(phi), origin, float(spacing), points)
+
+
+def linear_extension(values: np.ndarray, cells: int) -> np.ndarray:
+    """``values`` padded by ``cells`` nodes per side, continued linearly along each axis it leaves
+    (each axis's term added, as ``kernels._extrapolated`` does node by node)."""
+    phi = np.asarray(values, float)
+    idx = [np.arange(-cells, n + cells) for n in phi.shape]
+    clamped = [np.clip(i, 0, n - 1) for i, n in zip(idx, phi.shape)]
+    nodes = np.meshgrid(*clamped, indexing="ij")
+    out = phi[tuple(nodes)].copy()
+    for axis, (i, c) in enumerate(zip(idx, clamped)):
+        beyond = i - c
+        inner = np.where(beyond > 0, c - 1, np.where(beyond < 0, c + 1, c))
+        shape = [1, 1, 1]
+        shape[axis] = -1
+        other = list(nodes)
+        other[axis] = np.broadcast_to(inner.reshape(shape), out.shape)
+        out += np.abs(beyond).reshape(shape) * (phi[tuple(nodes)] - phi[tuple(other)])
+    return out
+
+
+def offset_curvatures_reference(
+    values: np.ndarray, origin: np.ndarray, spacing: float, points: np.ndarray, offset: float, cells: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The library version of ``kernels.offset_curvatures_at`` on a field extended by ``cells``
+    nodes (:func:`linear_extension`): derivative fields on the whole grid (numpy), scipy
+    map_coordinates to the points, numpy eigh; the reference the kernel is tested against."""
+    from scipy import ndimage
+
+    phi = linear_extension(values, cells)
+    o = np.asarray(origin, float) - cells * spacing
+    h = float(spacing)
+    inner = (slice(1, -1),) * 3
+    P = np.asarray(points, float)
+    fields = [phi] + [np.zeros_like(phi) for _ in range(9)]
+    for a in range(3):
+        up, down = np.roll(phi, -1, axis=a), np.roll(phi, 1, axis=a)
+        fields[1 + a] = (up - down) / (2 * h)
+        fields[4 + a] = (up - 2 * phi + down) / h**2
+    for m, (a, b) in enumerate(((0, 1), (0, 2), (1, 2))):
+        r = [[np.roll(np.roll(phi, -sa, axis=a), -sb, axis=b) for sb in (1, -1)] for sa in (1, -1)]
+        fields[7 + m] = (r[0][0] - r[0][1] - r[1][0] + r[1][1]) / (4 * h * h)
+    fields = [np.pad(f[inner], 1, mode="edge") for f in fields]  # rolled-around borders are never read
+
+    def at(X: np.ndarray) -> np.ndarray:
+        return np.column_stack([ndimage.map_coordinates(f, ((X - o) / h).T, order=1, mode="nearest") for f in fields])
+
+    for step in range(2):
+        d = at(P)
+        move = np.full(len(P), offset) if step == 0 else offset - d[:, 0]
+        P = P + move[:, None] * d[:, 1:4] / np.linalg.norm(d[:, 1:4], axis=1, keepdims=True)
+    d = at(P)
+    g = d[:, 1:4]
+    H = d[:, [4, 7, 8, 7, 5, 9, 8, 9, 6]].reshape(-1, 3, 3)
+    norm = np.linalg.norm(g, axis=1)
+    n = g / norm[:, None]
+    Pm = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
+    w, vecs = np.linalg.eigh(Pm @ H @ Pm / norm[:, None, None])
+    keep = np.argsort(np.abs(np.einsum("nij,ni->nj", vecs, n)), axis=1)[:, :2]
+    kk = np.take_along_axis(w, keep, axis=1)
+    return P, kk.max(axis=1), kk.min(axis=1)

@@ -236,3 +236,112 @@ def crossings_along(vertices, faces, origin, e1, e2, d):
             if (wa * z[a] + wb * z[b] + wc * z[c]) / (wa + wb + wc) > 0:
                 count += 1
     return count
+
+
+@njit(cache=True, inline="always")
+def _extrapolated(phi, i, j, k):
+    """phi at node (i, j, k), continued linearly beyond the grid along each axis it leaves (the
+    corner offsets of roundness reach a few spacings past a clone's 2-cell padding)."""
+    nx, ny, nz = phi.shape
+    ci, cj, ck = _clamp(i, nx), _clamp(j, ny), _clamp(k, nz)
+    v = phi[ci, cj, ck]
+    if i != ci:
+        v += abs(i - ci) * (phi[ci, cj, ck] - phi[ci - 1 if i > ci else ci + 1, cj, ck])
+    if j != cj:
+        v += abs(j - cj) * (phi[ci, cj, ck] - phi[ci, cj - 1 if j > cj else cj + 1, ck])
+    if k != ck:
+        v += abs(k - ck) * (phi[ci, cj, ck] - phi[ci, cj, ck - 1 if k > ck else ck + 1])
+    return v
+
+
+@njit(cache=True)
+def _interpolated(phi, origin, spacing, x, y, z, acc, full, blk, at):
+    """acc = (phi, gx, gy, gz, hxx, hyy, hzz, hxy, hxz, hyz) at (x, y, z) (with ``full``, else only
+    the first four): central first differences and three-point second differences (the narrowest
+    stencils) at the 8 nodes of the point's cell, from its 4³ block of nodes ``blk``
+    (:func:`_extrapolated` past the grid; kept while ``at``, its first node, is unchanged),
+    trilinearly interpolated."""
+    ux, uy, uz = (x - origin[0]) / spacing, (y - origin[1]) / spacing, (z - origin[2]) / spacing
+    bx, by, bz = np.floor(ux), np.floor(uy), np.floor(uz)
+    fx, fy, fz = ux - bx, uy - by, uz - bz
+    ix, iy, iz = int(bx) - 1, int(by) - 1, int(bz) - 1
+    if not (ix == at[0] and iy == at[1] and iz == at[2]):  # a new cell: gather its block
+        at[0], at[1], at[2] = ix, iy, iz
+        nx, ny, nz = phi.shape
+        inside = ix >= 0 and iy >= 0 and iz >= 0 and ix + 3 < nx and iy + 3 < ny and iz + 3 < nz
+        for a in range(4):
+            for b in range(4):
+                for c in range(4):
+                    blk[a, b, c] = phi[ix + a, iy + b, iz + c] if inside else _extrapolated(phi, ix + a, iy + b, iz + c)
+    h = spacing
+    d1, d2, c2 = 2.0 * h, h * h, 4.0 * h * h
+    acc[:] = 0.0
+    for ci in range(2):
+        wx = fx if ci else 1.0 - fx
+        i = 1 + ci
+        for cj in range(2):
+            wy = fy if cj else 1.0 - fy
+            j = 1 + cj
+            for ck in range(2):
+                wz = fz if ck else 1.0 - fz
+                k = 1 + ck
+                w = wx * wy * wz
+                f0 = blk[i, j, k]
+                acc[0] += w * f0
+                acc[1] += w * (blk[i + 1, j, k] - blk[i - 1, j, k]) / d1
+                acc[2] += w * (blk[i, j + 1, k] - blk[i, j - 1, k]) / d1
+                acc[3] += w * (blk[i, j, k + 1] - blk[i, j, k - 1]) / d1
+                if full:
+                    acc[4] += w * (blk[i + 1, j, k] - 2.0 * f0 + blk[i - 1, j, k]) / d2
+                    acc[5] += w * (blk[i, j + 1, k] - 2.0 * f0 + blk[i, j - 1, k]) / d2
+                    acc[6] += w * (blk[i, j, k + 1] - 2.0 * f0 + blk[i, j, k - 1]) / d2
+                    acc[7] += w * (blk[i + 1, j + 1, k] - blk[i + 1, j - 1, k] - blk[i - 1, j + 1, k] + blk[i - 1, j - 1, k]) / c2
+                    acc[8] += w * (blk[i + 1, j, k + 1] - blk[i + 1, j, k - 1] - blk[i - 1, j, k + 1] + blk[i - 1, j, k - 1]) / c2
+                    acc[9] += w * (blk[i, j + 1, k + 1] - blk[i, j + 1, k - 1] - blk[i, j - 1, k + 1] + blk[i, j - 1, k - 1]) / c2
+
+
+@njit(cache=True)
+def offset_curvatures_at(phi, origin, spacing, points, offset):
+    """(offset points (n, 3), k1, k2): each point moved by ``offset`` along the unit gradient of
+    ``phi`` and once more by Newton's step onto the level phi = offset, and the principal
+    curvatures of that level there (shape operator P H P / |grad phi| from the trilinear
+    interpolation of :func:`_interpolated`, its tangent eigenvalues in closed form). The
+    reference is ``curvature.offset_curvatures_reference`` (numpy + scipy map_coordinates + eigh)."""
+    n = points.shape[0]
+    out = np.empty((n, 3))
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    acc = np.empty(10)
+    blk = np.empty((4, 4, 4))
+    at = np.full(3, np.iinfo(np.int64).min)
+    for p in range(n):
+        x, y, z = points[p, 0], points[p, 1], points[p, 2]
+        for step in range(2):
+            _interpolated(phi, origin, spacing, x, y, z, acc, False, blk, at)
+            g = np.sqrt(acc[1] * acc[1] + acc[2] * acc[2] + acc[3] * acc[3])
+            if g <= 1e-12:
+                g = 1.0
+            move = offset if step == 0 else offset - acc[0]
+            x += move * acc[1] / g
+            y += move * acc[2] / g
+            z += move * acc[3] / g
+        out[p, 0], out[p, 1], out[p, 2] = x, y, z
+        _interpolated(phi, origin, spacing, x, y, z, acc, True, blk, at)
+        gx, gy, gz = acc[1], acc[2], acc[3]
+        hxx, hyy, hzz, hxy, hxz, hyz = acc[4], acc[5], acc[6], acc[7], acc[8], acc[9]
+        g = np.sqrt(gx * gx + gy * gy + gz * gz)
+        if g <= 1e-12:
+            g = 1.0
+        nx, ny, nz = gx / g, gy / g, gz / g
+        mx = hxx * nx + hxy * ny + hxz * nz
+        my = hxy * nx + hyy * ny + hyz * nz
+        mz = hxz * nx + hyz * ny + hzz * nz
+        nm = nx * mx + ny * my + nz * mz
+        trace = (hxx + hyy + hzz - nm) / g
+        trace_h2 = hxx * hxx + hyy * hyy + hzz * hzz + 2.0 * (hxy * hxy + hxz * hxz + hyz * hyz)
+        trace_sq = (trace_h2 - 2.0 * (mx * mx + my * my + mz * mz) + nm * nm) / (g * g)
+        spread = 2.0 * trace_sq - trace * trace
+        spread = np.sqrt(spread) if spread > 0.0 else 0.0
+        k1[p] = 0.5 * (trace + spread)
+        k2[p] = 0.5 * (trace - spread)
+    return out, k1, k2

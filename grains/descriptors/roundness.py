@@ -1,44 +1,31 @@
-"""3-D Wadell roundness: mean radius of curvature of the corners over the maximum inscribed radius.
+"""3-D Wadell roundness: the mean radius of the corners over the radius of the maximum inscribed sphere.
 
-Algorithm (``wadell_roundness``), on the shape's surface mesh (a level-set-only shape is meshed
-by marching cubes):
+Definition (``wadell_roundness``), on a shape's level set (a mesh-only shape is given its level
+set at ``shape.levelset_resolution``), sampled at its mesh vertices (midpoint-subdivided where the
+mesh is coarser than the grid, ``sampled_surface``):
 
-1. Maximum inscribed radius R: the largest distance from an interior point to the surface. For a
-   shape with a level set, the deepest grid nodes are scored by their exact distance to the
-   nearest mesh vertex and a pattern search climbs from the best to sub-voxel precision
-   (``levelset_mesh_inscribed_radius``, compiled; the same climb on scipy's cKDTree is its tested
-   reference); for a bare mesh, a coarse grid of candidate centres
-   inside the bounding box is scored by the distance to the nearest surface sample (vertices +
-   face centroids; inside = on the inner side of the nearest vertex normal), then two finer grids
-   around the best centre refine it (``mesh_inscribed_radius``).
-2. Principal curvatures k1 >= k2 per vertex: from the Hessian of the Gaussian-smoothed level set
-   (``curvature.levelset_principal_curvatures``) when the shape has one, sampled on the mesh,
-   midpoint-subdivided where it is coarser than the grid (below), else on the mesh
-   (``curvature.principal_curvatures``: Euler-formula fit to the edge normal curvatures, then
-   ``smoothing_rings`` of area-weighted averaging).
-3. Corners: vertices whose largest curvature k1 exceeds the inscribed sphere's, 1/R. Their radius
-   of curvature is 1/k1 (the sharpest direction: 1/k1 = r on a cylindrical edge of radius r, where
-   the mean curvature would give 2r).
-4. roundness = area-weighted mean over corner vertices of (1/k1) / R, in (0, 1]; 1 when there is no
-   corner (a sphere: k1 = 1/R everywhere, noise puts about half its vertices just above 1/R, all
-   with radius ~R, so it still gives ~1).
+1. R, the maximum inscribed radius: the deepest grid nodes scored by their exact distance to the
+   nearest surface sample, then a pattern search to sub-voxel precision
+   (``levelset_mesh_inscribed_radius``).
+2. The corner radius at each surface point p: the level set phi = s outside the surface
+   (s = ``offset`` spacings) is the surface grown by s, so a corner of radius r is a corner of
+   radius r + s there, and a sharp edge or tip (r = 0) one of radius s, which the grid resolves.
+   p is moved by s along the normal onto that level and its largest principal curvature k1 there
+   measured (Hessian of the ``sigma``-smoothed field, narrowest stencils, compiled:
+   ``kernels.offset_curvatures_at``); r(p) = 1/k1 - s.
+3. Corners: the points with r < ``corner_limit`` R (curved more than the inscribed sphere, with a
+   margin against noise; a cylinder's side, r = R, is no corner).
+4. roundness = the mean of min(max(r / R, 0), 1) over the corner points, weighted by the angle
+   the normal turns there (k1 times the area on the offset level, so a corner counts alike
+   whatever its radius and a sharp edge keeps its weight as r -> 0), leaving out the ``trim``
+   fraction of that weight at each end (the transition bands where faces meet corners); 1 when
+   there is no corner. A sphere gives 1, a box whose edges are rounded to r gives r / R, a sharp
+   polyhedron or cylinder ~0.
 
-For a cube of half-side L with edges rounded to radius r this gives r/L; for a sphere 1.
-
-Why the subdivision (level-set shapes whose mesh is coarser than 1.5 grid spacings, at most
-once by default): the mesh's vertices are where a faceted mesh is
-sharpest, so a coarse mesh read at its own vertices samples the smoothed level set's curvature at
-its peaks, and both steps above depended on how the surface was meshed, not only on the surface.
-Measured (60 snow clones of 506 vertices, 45³): roundness 0.6386 at the vertices, 0.6532 after one
-subdivision, 0.6541 after two, 0.6487 on the marching-cubes mesh of the same level set; their
-snow parents (marching-cubes meshes): 0.6392, 0.6420, 0.6422, 0.6370. At the vertices clones
-and parents read alike while the clones are 1.7 % rounder by every sampling finer than the
-facets. One subdivision puts the samples within about a voxel of each other on a 28 x 18 node
-mesh (two change roundness by under 0.2 %) and costs ~1 ms per measurement.
-
-Resolution: the curvature of a corner of radius r is resolved when r spans >= ~3 mesh edges (or
-voxels); sharper corners are measured at about the mesh/voxel scale, so roundness of sharp grains
-is biased upwards at coarse resolution (see docs/descriptors.md).
+Limits: a corner radius is resolved to about half a grid spacing (sharp shapes read 0.03-0.08 of
+R at 48 points across, docs/descriptors.md); corners rounder than ``corner_limit`` R are not
+corners (a rounded cube of r > 0.9 R reads 1); the offset level reaches ``offset`` + 2 spacings
+past the surface, continued linearly beyond the grid; concave regions are never corners.
 """
 
 from __future__ import annotations
@@ -55,7 +42,7 @@ from shapeclone.geometry.levelset import LevelSet
 from shapeclone.interfaces import Descriptor, Params
 from shapeclone.shape import Shape
 
-from .curvature import levelset_principal_curvatures, principal_curvatures, vertex_areas
+from .curvature import vertex_areas
 
 cKDTree = attribute("scipy.spatial", "cKDTree")
 
@@ -186,38 +173,16 @@ _NEIGHBOURS_26 = np.array(
 
 
 def inscribed_radius(
-    shape: Shape,
-    grid: int = 9,
-    refinements: int = 2,
-    subdivisions: int = 1,
-    sample_spacing: float = 1.5,
-    surface: tuple[np.ndarray, np.ndarray] | None = None,
+    shape: Shape, subdivisions: int = 1, sample_spacing: float = 1.5, surface: tuple[np.ndarray, np.ndarray] | None = None
 ) -> float:
-    """Radius of the maximum inscribed sphere: from the level set's deepest nodes refined on the
-    mesh (as :func:`sampled_surface` samples it) when the shape has a level set
-    (:func:`levelset_mesh_inscribed_radius`), else by a grid search on the mesh
-    (:func:`mesh_inscribed_radius`). -min(phi) alone is not used: the grid misses the true centre
+    """Radius of the maximum inscribed sphere: the level set's deepest nodes refined on the mesh
+    as :func:`sampled_surface` samples it (:func:`levelset_mesh_inscribed_radius`; a mesh-only
+    shape is given its level set). -min(phi) alone is not used: the grid misses the true centre
     by up to half a cell and the SDF is a cone there, so a parabola cannot refine it (a 30-point
     sphere of radius 1 gave 0.949 from the grid, 0.997 from the mesh). ``surface``: that sampled
-    (vertices, faces) of a level-set shape, when the caller already has it."""
-    if shape.has_levelset:
-        V, F = sampled_surface(shape, subdivisions, sample_spacing) if surface is None else surface
-        return levelset_mesh_inscribed_radius(shape.levelset, V, F)[0]
-    m = shape.mesh
-    return mesh_inscribed_radius(m.vertices, m.faces, m.vertex_normals, grid, refinements)[0]
-
-
-def surface_curvatures(
-    shape: Shape, smoothing_rings: int = 1, sigma: float = 1.0, points: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """(k1, k2): from the level set's Hessian at ``points`` (default the mesh vertices) when the
-    shape has a level set (robust on marching-cubes meshes), else at the mesh vertices from the
-    mesh (Euler-formula fit)."""
-    if shape.has_levelset:
-        ls = shape.levelset
-        at = shape.mesh.vertices if points is None else points
-        return levelset_principal_curvatures(ls.values, ls.origin, ls.spacing, at, sigma)
-    return principal_curvatures(shape.mesh, smoothing_rings=smoothing_rings)
+    (vertices, faces), when the caller already has it."""
+    V, F = sampled_surface(shape, subdivisions, sample_spacing) if surface is None else surface
+    return levelset_mesh_inscribed_radius(shape.levelset, V, F)[0]
 
 
 def midpoint_subdivision(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -270,65 +235,100 @@ def sampled_surface(shape: Shape, subdivisions: int, sample_spacing: float = 1.5
     return np.asarray(V, float), np.asarray(F)
 
 
+def corner_radii(ls: LevelSet, vertices: np.ndarray, faces: np.ndarray, sigma: float, offset: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(r, k1, area) per surface point: the corner radius r = 1/k1 - s (inf where not convex), from
+    the largest principal curvature k1 of the level phi = s outside (s = ``offset`` spacings), and
+    the point's area on that level."""
+    from scipy import ndimage
+
+    from .kernels import offset_curvatures_at
+
+    phi, origin = np.asarray(ls.values, float), ls.origin
+    if sigma > 0:  # smoothed past the border as continued linearly (odd reflection): "nearest" would flatten it there
+        pad = int(3.0 * sigma + 0.5)  # the filter's radius (truncate = 3)
+        phi = ndimage.gaussian_filter(np.pad(phi, pad, mode="reflect", reflect_type="odd"), sigma, mode="nearest", truncate=3.0)
+        origin = origin - pad * ls.spacing
+    s = float(offset) * ls.spacing
+    points = np.ascontiguousarray(vertices, dtype=float)
+    grown, k1, _k2 = offset_curvatures_at(np.ascontiguousarray(phi), origin, ls.spacing, points, s)
+    convex = np.isfinite(k1) & (k1 > 0)
+    r = np.where(convex, 1.0 / np.where(convex, k1, 1.0) - s, np.inf)
+    return r, np.where(convex, k1, 0.0), vertex_areas(grown, faces)
+
+
+def trimmed_mean(x: np.ndarray, w: np.ndarray, trim: float) -> float:
+    """Weighted mean of ``x`` without the lowest and highest ``trim`` fraction of the weight
+    (a point straddling a cut keeps the part of its weight inside)."""
+    order = np.argsort(x)
+    x, w = x[order], w[order] / w.sum()
+    upper = np.cumsum(w)
+    kept = np.clip(np.minimum(upper, 1.0 - trim) - np.maximum(upper - w, trim), 0.0, None)
+    return float(np.sum(kept * x) / kept.sum()) if kept.sum() > 0 else float(np.median(x))
+
+
 def wadell_roundness_details(
     shape: Shape,
-    smoothing_rings: int = 1,
-    grid: int = 9,
-    refinements: int = 2,
-    sigma: float = 1.0,
+    sigma: float = 0.7,
+    offset: float = 3.0,
+    corner_limit: float = 0.9,
+    trim: float = 0.1,
+    min_corner: float = 0.25,
     subdivisions: int = 1,
     sample_spacing: float = 1.5,
 ) -> dict[str, float]:
-    """roundness, inscribed_radius, corner_fraction (area fraction of the surface that is corner)."""
-    # the inscribed sphere and the curvatures on one sampled surface (the mesh itself without a level set)
-    V, F = sampled_surface(shape, subdivisions, sample_spacing) if shape.has_levelset else (shape.mesh.vertices, shape.mesh.faces)
-    R = inscribed_radius(shape, grid, refinements, surface=(V, F))
-    k1, _k2 = surface_curvatures(shape, smoothing_rings, sigma, points=V)
-    area = vertex_areas(V, F)
-    corner = np.isfinite(k1) & (k1 > 1.0 / R)
-    if not corner.any() or area[corner].sum() <= 0:
+    """roundness, inscribed_radius, corner_fraction (the fraction of the surface points that are corners)."""
+    V, F = sampled_surface(shape, subdivisions, sample_spacing)
+    R = inscribed_radius(shape, surface=(V, F))
+    s = float(offset) * shape.levelset.spacing
+    r, k1, area = corner_radii(shape.levelset, V, F, sigma, offset)
+    corner = (r < corner_limit * R) & (area > 0)
+    if not corner.any():
         return {"roundness": 1.0, "inscribed_radius": R, "corner_fraction": 0.0}
-    ratio = np.minimum(1.0 / (k1[corner] * R), 1.0)
-    w = area[corner]
-    roundness = float(np.sum(ratio * w) / np.sum(w))
-    return {"roundness": roundness, "inscribed_radius": R, "corner_fraction": float(w.sum() / area.sum())}
+    turning = k1[corner] * area[corner]
+    mean = trimmed_mean(np.clip(r[corner] / R, 0.0, 1.0), turning, trim)
+    # how much corner there is: the turning in excess of the limit's, which fades as a corner's radius nears the limit
+    excess = float(np.sum((k1[corner] - 1.0 / (corner_limit * R + s)) * area[corner]))
+    share = min(excess / (min_corner * R), 1.0) if min_corner > 0 else 1.0
+    roundness = share * mean + (1.0 - share)
+    return {"roundness": roundness, "inscribed_radius": R, "corner_fraction": float(corner.mean())}
 
 
 def wadell_roundness(
     shape: Shape,
-    smoothing_rings: int = 1,
-    grid: int = 9,
-    refinements: int = 2,
-    sigma: float = 1.0,
+    sigma: float = 0.7,
+    offset: float = 3.0,
+    corner_limit: float = 0.9,
+    trim: float = 0.1,
+    min_corner: float = 0.25,
     subdivisions: int = 1,
     sample_spacing: float = 1.5,
 ) -> float:
-    """3-D Wadell roundness of any Shape (mesh or level set) in (0, 1]; see the module docstring."""
-    return wadell_roundness_details(shape, smoothing_rings, grid, refinements, sigma, subdivisions, sample_spacing)["roundness"]
+    """3-D Wadell roundness of any Shape (mesh or level set) in [0, 1]; see the module docstring."""
+    return wadell_roundness_details(shape, sigma, offset, corner_limit, trim, min_corner, subdivisions, sample_spacing)["roundness"]
 
 
 class WadellRoundness(Descriptor):
-    """3-D Wadell roundness: mean corner radius of curvature over the inscribed radius.
+    """3-D Wadell roundness: mean corner radius over the inscribed radius.
 
-    3-D Wadell roundness = area-weighted mean radius of curvature 1/k1 of the corners (surface
-    vertices whose largest principal curvature k1 exceeds 1/R) divided by R, the radius of the
-    maximum inscribed sphere; 1 for a sphere, r/L for a cube of half-side L with edges rounded to
-    radius r. Curvatures from the Hessian of the level set (Gaussian-smoothed by ``sigma``
-    voxels) at the marching-cubes vertices, or on a bare mesh by a per-vertex Euler-formula fit
-    smoothed over ``smoothing_rings`` rings; R from the level set's deepest nodes refined on the
-    mesh, or a zoomed grid search on a bare mesh. Columns: roundness [-], inscribed_radius [L]."""
+    Corner radius at each surface point from the curvature of the level set grown by ``offset``
+    spacings (r = 1/k1 - s, so sharp edges read ~0 and rounded ones their radius), corners where
+    r < ``corner_limit`` R, their mean weighted by the normal's turning and trimmed by ``trim``
+    at each end, over R, the radius of the maximum inscribed sphere (grains.descriptors.roundness).
+    1 for a sphere, r/R for a box with edges rounded to r, ~0 for sharp ones.
+    Columns: roundness [-], inscribed_radius [L]."""
 
     columns = {"roundness": "-", "inscribed_radius": "L"}
     summary_columns = ("roundness",)
 
     class Params(Params):
-        smoothing_rings: int = Field(
-            1, ge=0, le=5, description="rings of area-weighted curvature averaging (damps marching-cubes staircase noise)"
+        sigma: float = Field(0.7, ge=0.0, le=4.0, description="Gaussian smoothing of the level set before its Hessian [voxels]")
+        offset: float = Field(
+            3.0, ge=1.0, le=8.0, description="distance outside the surface at which corner curvature is read [grid spacings]"
         )
-        grid: int = Field(9, ge=3, le=41, description="candidate centres per axis for the mesh inscribed-sphere search")
-        refinements: int = Field(2, ge=0, le=6, description="zoomed grid refinements of the inscribed-sphere centre")
-        sigma: float = Field(
-            1.0, ge=0.0, le=4.0, description="Gaussian smoothing of the level set before its Hessian [voxels] (level-set shapes)"
+        corner_limit: float = Field(0.9, gt=0.0, le=1.0, description="corners: points whose radius is below this fraction of R")
+        trim: float = Field(0.1, ge=0.0, lt=0.5, description="fraction of the corners' weight left out at each end of the radii")
+        min_corner: float = Field(
+            0.25, ge=0.0, le=100.0, description="corner turning [R] below which the corners' mean blends towards 1 (noise is no corner)"
         )
         subdivisions: int = Field(
             1, ge=0, le=3, description="midpoint subdivisions of a coarse mesh before sampling (docs/descriptors.md)"
@@ -339,5 +339,5 @@ class WadellRoundness(Descriptor):
 
     def compute(self, shape: Shape) -> dict[str, Any]:
         p = self.params
-        d = wadell_roundness_details(shape, p.smoothing_rings, p.grid, p.refinements, p.sigma, p.subdivisions, p.sample_spacing)
+        d = wadell_roundness_details(shape, p.sigma, p.offset, p.corner_limit, p.trim, p.min_corner, p.subdivisions, p.sample_spacing)
         return {"roundness": d["roundness"], "inscribed_radius": d["inscribed_radius"]}
