@@ -235,7 +235,9 @@ def sampled_surface(shape: Shape, subdivisions: int, sample_spacing: float = 1.5
     return np.asarray(V, float), np.asarray(F)
 
 
-def corner_radii(ls: LevelSet, vertices: np.ndarray, faces: np.ndarray, sigma: float, offset: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def corner_radii(
+    ls: LevelSet, vertices: np.ndarray, faces: np.ndarray, sigma: float, offset: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(r, k1, area) per surface point: the corner radius r = 1/k1 - s (inf where not convex), from
     the largest principal curvature k1 of the level phi = s outside (s = ``offset`` spacings), and
     the point's area on that level."""
@@ -273,14 +275,18 @@ def wadell_roundness_details(
     corner_limit: float = 0.9,
     trim: float = 0.1,
     min_corner: float = 0.25,
+    facet_smoothing: float = 0.5,
     subdivisions: int = 1,
     sample_spacing: float = 1.5,
 ) -> dict[str, float]:
     """roundness, inscribed_radius, corner_fraction (the fraction of the surface points that are corners)."""
     V, F = sampled_surface(shape, subdivisions, sample_spacing)
     R = inscribed_radius(shape, surface=(V, F))
-    s = float(offset) * shape.levelset.spacing
-    r, k1, area = corner_radii(shape.levelset, V, F, sigma, offset)
+    ls = shape.levelset
+    s = float(offset) * ls.spacing
+    # a surface is known to its facets' scale: a coarse mesh's level set is smoothed over half an edge
+    edge = median_edge_length(shape.mesh.vertices, shape.mesh.faces) / ls.spacing
+    r, k1, area = corner_radii(ls, V, F, max(sigma, facet_smoothing * edge), offset)
     corner = (r < corner_limit * R) & (area > 0)
     if not corner.any():
         return {"roundness": 1.0, "inscribed_radius": R, "corner_fraction": 0.0}
@@ -300,11 +306,14 @@ def wadell_roundness(
     corner_limit: float = 0.9,
     trim: float = 0.1,
     min_corner: float = 0.25,
+    facet_smoothing: float = 0.5,
     subdivisions: int = 1,
     sample_spacing: float = 1.5,
 ) -> float:
     """3-D Wadell roundness of any Shape (mesh or level set) in [0, 1]; see the module docstring."""
-    return wadell_roundness_details(shape, sigma, offset, corner_limit, trim, min_corner, subdivisions, sample_spacing)["roundness"]
+    return wadell_roundness_details(
+        shape, sigma, offset, corner_limit, trim, min_corner, facet_smoothing, subdivisions, sample_spacing
+    )["roundness"]
 
 
 class WadellRoundness(Descriptor):
@@ -328,7 +337,16 @@ class WadellRoundness(Descriptor):
         corner_limit: float = Field(0.9, gt=0.0, le=1.0, description="corners: points whose radius is below this fraction of R")
         trim: float = Field(0.1, ge=0.0, lt=0.5, description="fraction of the corners' weight left out at each end of the radii")
         min_corner: float = Field(
-            0.25, ge=0.0, le=100.0, description="corner turning [R] below which the corners' mean blends towards 1 (noise is no corner)"
+            0.25,
+            ge=0.0,
+            le=100.0,
+            description="corner turning [R] below which the corners' mean blends towards 1 (noise is no corner)",
+        )
+        facet_smoothing: float = Field(
+            0.5,
+            ge=0.0,
+            le=4.0,
+            description="smoothing of at least this many median mesh edges (a coarse mesh's facets are no corners)",
         )
         subdivisions: int = Field(
             1, ge=0, le=3, description="midpoint subdivisions of a coarse mesh before sampling (docs/descriptors.md)"
@@ -339,5 +357,7 @@ class WadellRoundness(Descriptor):
 
     def compute(self, shape: Shape) -> dict[str, Any]:
         p = self.params
-        d = wadell_roundness_details(shape, p.sigma, p.offset, p.corner_limit, p.trim, p.min_corner, p.subdivisions, p.sample_spacing)
+        d = wadell_roundness_details(
+            shape, p.sigma, p.offset, p.corner_limit, p.trim, p.min_corner, p.facet_smoothing, p.subdivisions, p.sample_spacing
+        )
         return {"roundness": d["roundness"], "inscribed_radius": d["inscribed_radius"]}

@@ -1,0 +1,116 @@
+"""3-D Wadell roundness where the answer is known (exact signed-distance level sets, n points
+across 2.6 half-widths of the largest half-width) and the same answer whatever the route
+(exact level set, a fine marching-cubes mesh alone, that mesh re-gridded at the clones' 45³)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from analytic_sdf import capped_cylinder, on_grid, rounded_box, sphere
+from scipy.spatial.transform import Rotation
+
+from grains.descriptors.roundness import trimmed_mean, wadell_roundness, wadell_roundness_details
+from shapeclone.shape import Shape
+
+# name: (sdf, largest half-width, exact roundness = corner radius / inscribed radius)
+SHAPES = {
+    "sphere": (sphere(1.0), 1.0, 1.0),
+    "cube, sharp": (rounded_box((1, 1, 1)), 1.0, 0.0),
+    "cube, r = 0.1": (rounded_box((1, 1, 1), 0.1), 1.0, 0.1),
+    "cube, r = 0.5": (rounded_box((1, 1, 1), 0.5), 1.0, 0.5),
+    "cube, r = 0.8": (rounded_box((1, 1, 1), 0.8), 1.0, 0.8),
+    "box 1.5 x 1 x 0.6, r = 0.15": (rounded_box((1.5, 1, 0.6), 0.15), 1.5, 0.25),
+    "box 1.5 x 1 x 0.6, r = 0.3": (rounded_box((1.5, 1, 0.6), 0.3), 1.5, 0.5),
+    "box 1.5 x 1 x 0.6, r = 0.45": (rounded_box((1.5, 1, 0.6), 0.45), 1.5, 0.75),
+    "cylinder r = 1, h = 3, sharp": (capped_cylinder(1.0, 1.5), 1.5, 0.0),
+    "cylinder r = 1, h = 3, rims r = 0.3": (capped_cylinder(1.0, 1.5, 0.3), 1.5, 0.3),
+    "disc r = 1, h = 1, sharp": (capped_cylinder(1.0, 0.5), 1.0, 0.0),
+}
+
+
+def measured(name: str, n: int) -> float:
+    sdf, half_width, _exact = SHAPES[name]
+    return wadell_roundness(on_grid(sdf, n, half_width)[0])
+
+
+def check(name: str, value: float) -> None:
+    exact = SHAPES[name][2]
+    if exact == 1.0:
+        assert value >= 0.97
+    elif exact == 0.0:
+        assert value <= 0.1
+    else:
+        assert abs(value - exact) <= 0.05
+
+
+@pytest.mark.parametrize("name", list(SHAPES))
+def test_exact_levelset_at_48(name):
+    check(name, measured(name, 48))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(SHAPES))
+def test_exact_levelset_at_96(name):
+    check(name, measured(name, 96))
+
+
+# the parents' route: a fine mesh alone (given its level set at the default 45³) and re-gridded as
+# measure_parents does (shape.on_grid(45, 2)); both read the same 45³ exact signed distance of the mesh
+ROUTES = ["sphere", "cube, sharp", "cube, r = 0.1", "box 1.5 x 1 x 0.6, r = 0.3", "cylinder r = 1, h = 3, rims r = 0.3"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ROUTES)
+def test_same_value_whatever_the_route(name):
+    sdf, half_width, _exact = SHAPES[name]
+    exact = wadell_roundness(on_grid(sdf, 96, half_width)[0])
+    mesh = Shape(mesh=on_grid(sdf, 64, half_width)[0].mesh, validate=False)
+    regridded = wadell_roundness(mesh.on_grid(45, 2))
+    assert abs(regridded - exact) <= 0.02
+    assert abs(wadell_roundness(mesh) - regridded) <= 1e-12  # a mesh alone gets the same 45³ level set
+    check(name, regridded)
+
+
+def test_roundness_does_not_depend_on_orientation_or_grid_offset():
+    """The rounded box r = 0.3 (exact 0.5) turned and shifted against the grid."""
+    values = []
+    for k, angles in enumerate(([0, 0, 0], [0.3, -0.7, 1.1], [1.2, 0.4, -0.5])):
+        R = Rotation.from_euler("xyz", angles).as_matrix()
+        shift = 0.013 * k
+        f = rounded_box((1.5, 1, 0.6), 0.3)
+        values.append(wadell_roundness(on_grid(lambda P: f((P - shift) @ R), 48, 1.5, span=3.4)[0]))  # noqa: B023
+    assert np.ptp(values) < 0.03 and abs(np.mean(values) - 0.5) < 0.05
+
+
+def test_inscribed_radius_is_exact():
+    d = wadell_roundness_details(on_grid(rounded_box((1.5, 1, 0.6), 0.3), 48, 1.5)[0])
+    assert d["inscribed_radius"] == pytest.approx(0.6, rel=0.01)
+
+
+def test_offset_kernel_equals_the_numpy_scipy_route():
+    """The compiled offset curvature (gradient walk, narrowest stencils, linear continuation
+    past the grid) equals whole-grid numpy differences + scipy map_coordinates + numpy eigh, on a
+    turned rounded box whose grid leaves one cell of padding, so the offsets leave the grid."""
+    from grains.descriptors.curvature import offset_curvatures_reference
+    from grains.descriptors.kernels import offset_curvatures_at
+
+    R = Rotation.from_euler("xyz", [0.3, -0.7, 1.1]).as_matrix()
+    f = rounded_box((1.0, 0.7, 0.5), 0.2)
+    s, h = on_grid(lambda P: f(P @ R), 30, 1.0, span=2.1)
+    ls = s.levelset
+    V = np.asarray(s.mesh.vertices)
+    phi = np.ascontiguousarray(ls.values, dtype=float)
+    fast = offset_curvatures_at(phi, ls.origin, h, V, 3 * h)
+    ref = offset_curvatures_reference(phi, ls.origin, h, V, 3 * h, 8)
+    u = (fast[0] - ls.origin) / h
+    assert u.min() < -1 or u.max() > phi.shape[0]  # some offsets read the field continued past the grid
+    assert np.abs(fast[0] - ref[0]).max() < 1e-9 * h
+    scale = np.abs(ref[1]).max()
+    assert np.abs(fast[1] - ref[1]).max() < 1e-9 * scale and np.abs(fast[2] - ref[2]).max() < 1e-9 * scale
+
+
+def test_trimmed_mean():
+    x = np.array([0.0, 1.0, 2.0, 3.0, 10.0])
+    assert trimmed_mean(x, np.ones(5), 0.0) == pytest.approx(3.2)
+    assert trimmed_mean(x, np.ones(5), 0.2) == pytest.approx(2.0)  # the lowest and highest fifth left out
+    assert trimmed_mean(x, np.ones(5), 0.1) == pytest.approx((0.5 * 0 + 1 + 2 + 3 + 0.5 * 10) / 4)
