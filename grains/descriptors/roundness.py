@@ -245,14 +245,14 @@ def corner_radii(
 
     from .kernels import offset_curvatures_at
 
-    phi, origin = np.asarray(ls.values, float), ls.origin
+    phi, origin = ls.values, ls.origin  # float32: the filter's pass over the grid is the largest cost
     if sigma > 0:  # smoothed past the border as continued linearly (odd reflection): "nearest" would flatten it there
         pad = int(3.0 * sigma + 0.5)  # the filter's radius (truncate = 3)
         phi = ndimage.gaussian_filter(np.pad(phi, pad, mode="reflect", reflect_type="odd"), sigma, mode="nearest", truncate=3.0)
         origin = origin - pad * ls.spacing
     s = float(offset) * ls.spacing
     points = np.ascontiguousarray(vertices, dtype=float)
-    grown, k1, _k2 = offset_curvatures_at(np.ascontiguousarray(phi), origin, ls.spacing, points, s)
+    grown, k1, _k2 = offset_curvatures_at(np.ascontiguousarray(phi), np.asarray(origin, float), ls.spacing, points, s)
     convex = np.isfinite(k1) & (k1 > 0)
     r = np.where(convex, 1.0 / np.where(convex, k1, 1.0) - s, np.inf)
     return r, np.where(convex, k1, 0.0), vertex_areas(grown, faces)
