@@ -114,3 +114,36 @@ def test_trimmed_mean():
     assert trimmed_mean(x, np.ones(5), 0.0) == pytest.approx(3.2)
     assert trimmed_mean(x, np.ones(5), 0.2) == pytest.approx(2.0)  # the lowest and highest fifth left out
     assert trimmed_mean(x, np.ones(5), 0.1) == pytest.approx((0.5 * 0 + 1 + 2 + 3 + 0.5 * 10) / 4)
+
+
+def test_bare_icosphere_gets_its_level_set():
+    """A mesh alone is measured on its exact signed distance at shape.levelset_resolution (45³);
+    its facets (3 spacings) are smoothed over, not read as corners."""
+    import trimesh
+
+    s = Shape(mesh=trimesh.creation.icosphere(3, radius=2.0), validate=False)
+    d = wadell_roundness_details(s)
+    assert d["roundness"] >= 0.97 and d["inscribed_radius"] == pytest.approx(2.0, rel=0.01)
+
+
+def test_inscribed_radius_of_a_sparse_mesh_is_its_distance_to_the_faces():
+    """A 162-vertex icosphere of radius 1: its largest inner sphere touches the faces, not the
+    vertices (0.975 here, where the nearest vertex says 1)."""
+    import trimesh
+
+    m = trimesh.creation.icosphere(2, radius=1.0)
+    R = wadell_roundness_details(Shape(mesh=m, validate=False))["inscribed_radius"]
+    face_distance = float(trimesh.proximity.closest_point(m, [[0.0, 0.0, 0.0]])[1][0])
+    assert R == pytest.approx(face_distance, abs=2e-3) and R < 0.99
+
+
+def test_nearest_triangle_distance_is_trimesh_closest_point():
+    import trimesh
+
+    from grains.descriptors.kernels import nearest_triangle_distance
+
+    m = trimesh.creation.icosphere(2, radius=1.0)
+    m.vertices *= np.array([1.0, 0.7, 0.4])
+    P = np.random.default_rng(1).uniform(-1.2, 1.2, size=(50, 3))
+    fast = [nearest_triangle_distance(np.asarray(m.vertices), np.asarray(m.faces, np.int64), p) for p in P]
+    np.testing.assert_allclose(fast, trimesh.proximity.closest_point(m, P)[1], atol=1e-10)

@@ -24,6 +24,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from shapeclone.geometry._compiled import _point_triangle_sq_distance
+
 # the 26 neighbour offsets of the pattern search
 NEIGHBOURS_26 = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)], float)
 
@@ -345,3 +347,16 @@ def offset_curvatures_at(phi, origin, spacing, points, offset):
         k1[p] = 0.5 * (trace + spread)
         k2[p] = 0.5 * (trace - spread)
     return out, k1, k2
+
+
+@njit(cache=True)
+def nearest_triangle_distance(vertices, faces, point):
+    """Exact distance from ``point`` to the nearest of the triangles (brute force; the core's
+    point-triangle distance). The reference is trimesh.proximity.closest_point."""
+    best = np.inf
+    px, py, pz = point[0], point[1], point[2]
+    for f in range(faces.shape[0]):
+        a, b, c = vertices[faces[f, 0]], vertices[faces[f, 1]], vertices[faces[f, 2]]
+        d = _point_triangle_sq_distance(px, py, pz, a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2])
+        best = min(best, d)
+    return np.sqrt(best)

@@ -180,9 +180,15 @@ def inscribed_radius(
     shape is given its level set). -min(phi) alone is not used: the grid misses the true centre
     by up to half a cell and the SDF is a cone there, so a parabola cannot refine it (a 30-point
     sphere of radius 1 gave 0.949 from the grid, 0.997 from the mesh). ``surface``: that sampled
-    (vertices, faces), when the caller already has it."""
+    (vertices, faces), when the caller already has it. The radius is the exact distance from the
+    found centre to the mesh's triangles."""
+    from .kernels import nearest_triangle_distance
+
     V, F = sampled_surface(shape, subdivisions, sample_spacing) if surface is None else surface
-    return levelset_mesh_inscribed_radius(shape.levelset, V, F)[0]
+    centre = levelset_mesh_inscribed_radius(shape.levelset, V, F)[1]
+    # the radius at that centre to the nearest triangle, not vertex: vertices alone overestimate it between them
+    m = shape.mesh
+    return float(nearest_triangle_distance(np.asarray(m.vertices, float), np.asarray(m.faces, np.int64), centre))
 
 
 def midpoint_subdivision(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
