@@ -19,17 +19,18 @@ def snow():
     return create("sources", "xrct").load()
 
 
-def test_roundness_stops_tracking_size_on_the_clone_grid(snow):
+def test_roundness_reads_alike_natively_and_on_the_clone_grid(snow):
     descriptors = [create("descriptors", n) for n in ("volume_surface", "diameters", "principal_lengths", "roundness")]
     native = snow.measure(descriptors)
     grid = snow.on_grid(45, 2).measure(descriptors)
     r_native = np.corrcoef(native["roundness"], native["equivalent_diameter"])[0, 1]
     r_grid = np.corrcoef(grid["roundness"], grid["equivalent_diameter"])[0, 1]
-    # measured once: r = -0.80 natively (small grains span few voxels, so their curvature is
-    # coarse), r = -0.07 when every grain is measured on 45³; roundness 0.726 -> 0.636
-    assert r_native < -0.6
-    assert abs(r_grid) < 0.3
-    assert np.mean(grid["roundness"]) == pytest.approx(0.636, abs=0.03)
+    # measured once: r = -0.55 natively, -0.85 on 45³ (a small grain spans few voxels of the scan,
+    # so its mesh carries less of the sintered detail whatever grid reads it); mean roundness
+    # 0.420 natively, 0.409 on 45³ (the corner radius is read at a fixed number of spacings)
+    assert r_native < -0.4 and r_grid < -0.7
+    assert np.mean(grid["roundness"]) == pytest.approx(0.409, abs=0.03)
+    assert np.mean(native["roundness"]) == pytest.approx(np.mean(grid["roundness"]), abs=0.03)
     # lengths and volumes come from the (unchanged) mesh: identical either way
     assert np.allclose(native["a"], grid["a"]) and np.allclose(native["volume"], grid["volume"])
 

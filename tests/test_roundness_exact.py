@@ -128,7 +128,7 @@ def test_bare_icosphere_gets_its_level_set():
 
 def test_inscribed_radius_of_a_sparse_mesh_is_its_distance_to_the_faces():
     """A 162-vertex icosphere of radius 1: its largest inner sphere touches the faces, not the
-    vertices (0.975 here, where the nearest vertex says 1)."""
+    vertices (0.982 here, where the nearest vertex says 1)."""
     import trimesh
 
     m = trimesh.creation.icosphere(2, radius=1.0)
