@@ -220,10 +220,9 @@ def pose(seed: int) -> tuple[np.ndarray, np.ndarray]:
     return Rotation.random(random_state=seed).as_matrix(), np.random.default_rng(seed).uniform(-20.0, 20.0, 3)
 
 
-# roundness that today's implementation does not meet on a shape: checked apart, as an xfail
-ROUNDNESS_KNOWN = {
-    "rounded_cube": "roundness of the cube with corner radius 0.1 (below a spacing) reads 0.43-0.51 by pose, #24 item 1"
-}
+# roundness not resolved at the fast grid: checked apart, as an xfail (measured 0.15-0.22 by pose for
+# an exact 0.1; at 48 points across, axis-aligned, it reads 0.119: tests/test_roundness_exact.py)
+ROUNDNESS_KNOWN = {"rounded_cube": "corner radius 0.1 of the half-side is about one spacing at the fast grid"}
 
 
 def check_rigid(name: str, n: int, seed: int, columns=None) -> None:
