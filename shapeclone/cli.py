@@ -102,6 +102,12 @@ def build_parser() -> argparse.ArgumentParser:
                 help="make clones K .. K+count-1, exactly those a run of K+count makes (same as --set clone.first_clone=K); "
                 "join such ranges with `shapeclone merge`",
             )
+            p.add_argument(
+                "--resume",
+                action="store_true",
+                help="continue the stopped (interrupted or killed) run in the output folder from its committed clones; "
+                "the result is that of one uninterrupted run",
+            )
     _add_merge_parser(sub)
     _add_compare_and_plugins_parsers(sub)
     return parser
@@ -270,18 +276,36 @@ def cmd_run(args: argparse.Namespace, steps: Sequence[str] | None) -> int:
     if getattr(args, "first_clone", None) is not None:
         overrides.append(f"clone.first_clone={args.first_clone}")
     run = config.load(args.config, overrides)  # validates everything before anything is written
-    out = Path(run.config.output)
     if steps is None:
         steps = run.config.steps
-    guard = out / "run.json"
-    if guard.exists() and not run.config.overwrite:
-        raise ConfigError(f"output: {out} already holds a run (run.json); pass --set overwrite=true or choose another output")
     pipe = Pipeline.from_config(run, progress=not args.no_progress)
-    ctx = pipe.run(steps)
+    from . import interrupts
+    from .errors import Interrupted
+
+    try:
+        with interrupts.graceful():
+            ctx = pipe.run(steps, resume=getattr(args, "resume", False))
+    except Interrupted as exc:
+        return _interrupted(exc, args, Path(run.config.output))
     print("\nresults:")
     for k, v in ctx.files.items():
         print(f"  {k:<28} {v}")
     return 0
+
+
+def _interrupted(exc: Exception, args: argparse.Namespace, out: Path) -> int:
+    """The one line after a stop (SIGINT/SIGTERM): what is kept and the exact command that resumes; exit status 130."""
+    import shlex
+
+    cmd = ["shapeclone", args.command, *([args.config] if args.config else [])]
+    cmd += [a for o in args.overrides for a in ("--set", o)]
+    cmd += ["--first-clone", str(args.first_clone)] if getattr(args, "first_clone", None) is not None else []
+    cmd += ["--no-progress"] if args.no_progress else []
+    print(
+        f"\nshapeclone: interrupted ({exc}); committed results kept in {out}; resume with: {shlex.join([*cmd, '--resume'])}",
+        file=sys.stderr,
+    )
+    return 130
 
 
 def configure_logging(verbosity: int = 0) -> None:

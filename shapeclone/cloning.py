@@ -1,6 +1,6 @@
 """The clone loop: fitted stages -> accepted clones, reproducibly, on one or many workers.
 
-One child seed per clone (``numpy.random.SeedSequence(seed).spawn(n)``): clone ``i`` is made from
+One child seed per clone (child ``i`` of ``numpy.random.SeedSequence(seed)``, made when needed): clone ``i`` is made from
 its own generator by repeating *sample targets -> grow embryo -> polish -> quality control* until
 every check accepts it, so the result is the same bit for bit whatever the number of workers or
 the order in which workers finish. Scale-out uses Dask distributed (a local cluster of processes,
@@ -11,13 +11,15 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from itertools import islice
 from typing import Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from . import interrupts
 from .errors import InputError, SamplingError, ShapeError, format_pydantic_error
 from .interfaces import Descriptor, Embryo, Polisher, QualityControl, Sampler
 from .population import DNA, Population
@@ -132,6 +134,7 @@ class CloneRun:
     rejected_targets: list[dict[str, Any]] = field(default_factory=list)
     accepted_targets: list[dict[str, Any]] = field(default_factory=list)
     kept_nearest: int = 0  # clones kept at their target set's nearest rejected attempt (exhausted_targets)
+    complete: bool = True  # False: stopped by an interrupt (interrupts.graceful) before every clone was made
 
     def targets_table(self) -> list[dict[str, Any]]:
         """Every sampled target set, one row per attempt: ``clone`` (index), ``attempt``,
@@ -395,6 +398,13 @@ class Cloner:
             checks={v.check: v.measured | {"ref_" + k: r for k, r in v.reference.items()} for v in cand.verdicts},
             # kept at its target set's nearest rejected attempt (clone.exhausted_targets = 'keep_nearest')
             kept_nearest=bool(cand.kept_nearest),
+            # what a resumed run needs to rebuild this clone's rows of the DNA and targets tables, in their column order
+            attempt_log={
+                "descriptors": list(measured),
+                "targets": list(log.targets),
+                "rejections": dict(log.rejections),
+                "rejected": log.rejected,
+            },
         )
         return CloneOutcome(index, shape, attempt, dict(log.rejections), time.perf_counter() - log.t0, reached, log.rejected)
 
@@ -416,20 +426,19 @@ class Cloner:
         scheduler: str | None = None,
         batch_size: int = 8,
         start: int = 0,
+        skip: Collection[int] = (),
     ) -> Iterator[CloneOutcome]:
         """Yield outcomes as they finish (order may differ between worker counts; each clone's
-        content does not). Clones ``start`` .. ``start + n - 1``: clone i is made from child i of
-        the seed whatever ``start`` and ``n``, so runs of consecutive ranges add up to one run."""
+        content does not). Clones ``start`` .. ``start + n - 1`` but those in ``skip``: clone i is
+        made from child i of the seed whatever ``start`` and ``n``, so runs of consecutive ranges
+        add up to one run. Seeds and batches are made as needed (any ``n`` streams); a stop asked
+        for (:mod:`shapeclone.interrupts`) ends the iteration between clones."""
         if start < 0:
             raise InputError(f"start = {start}: the first clone's index must be >= 0")
         root = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(int(seed))
-        # a fresh root each time (spawn counts its children): child i is SeedSequence(entropy, spawn_key=(i,))
-        root = np.random.SeedSequence(root.entropy, spawn_key=root.spawn_key, pool_size=root.pool_size)
-        seeds = dict(zip(range(start, start + n), root.spawn(start + n)[start:]))
-        batches = [list(range(i, min(i + batch_size, start + n))) for i in range(start, start + n, batch_size)]
+        todo = (i for i in range(start, start + n) if i not in skip)
         if workers <= 1 and scheduler is None:
-            for b in batches:
-                yield from self._batch(b, [seeds[i] for i in b])
+            yield from self._iter_here(todo, root)
             return
         from dask.distributed import Client, as_completed
 
@@ -441,17 +450,37 @@ class Cloner:
             client = Client(scheduler)
         try:
             remote_self = client.scatter(self, broadcast=True)
-            futures = [client.submit(_run_batch, remote_self, b, [seeds[i] for i in b], pure=False) for b in batches]
-            pending = as_completed(futures)
-            del futures  # hold each result only until it is yielded: memory stays flat in n
+            batches = _batches(todo, batch_size)
+
+            def submit(b: list[int]) -> Any:
+                return client.submit(_run_batch, remote_self, b, [child_seed(root, i) for i in b], pure=False)
+
+            # a bounded number of batches in flight: memory flat in n, and a stop has little to cancel
+            in_flight = 4 * max(workers, sum(client.nthreads().values()), 2)
+            pending = as_completed([submit(b) for b in islice(batches, in_flight)])
             for fut in pending:
                 batch = fut.result()
-                fut.release()
+                fut.release()  # hold each result only until it is yielded
                 yield from batch
+                if interrupts.requested():
+                    return
+                nxt = next(batches, None)
+                if nxt is not None:
+                    pending.add(submit(nxt))
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
+
+    def _iter_here(self, todo: Iterator[int], root: np.random.SeedSequence) -> Iterator[CloneOutcome]:
+        """Clones of ``todo`` made in this process, one BLAS thread as in a Dask worker (see :meth:`_batch`)."""
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=1):
+            for i in todo:
+                if interrupts.requested():
+                    return
+                yield self.clone_one(i, child_seed(root, i))
 
     def clone(
         self,
@@ -463,60 +492,108 @@ class Cloner:
         progress: bool = True,
         keep_shapes: int | None = None,
         start: int = 0,
+        done: Iterable[Mapping[str, Any]] = (),
+        done_shapes: Mapping[int, Shape] | None = None,
     ) -> CloneRun:
         """Make ``n`` accepted clones. ``on_clone`` receives each clone as it is accepted (e.g. a
         store writer). ``keep_shapes``: None keeps every clone's Shape in the returned population;
         an integer k keeps only the first k clones (the DNA table always has every clone), so memory
         stays flat when the clones go to a store. ``start``: the first clone's index; clones
         ``start`` .. ``start + n - 1`` are those a run of ``start + n`` clones makes last, so a
-        population can be grown (or split over machines) in ranges. Raises SamplingError when a
-        clone hits the attempt bound."""
+        population can be grown (or split over machines) in ranges. ``done``: the stored records
+        (``io.store.iter_records``) of clones made already by a stopped run, counted and not made
+        again (``done_shapes``: their shapes by index, for the kept ones); the run is then that of
+        one uninterrupted call. Under ``interrupts.graceful`` a first SIGINT/SIGTERM ends the loop
+        after the clone in hand: the run returned has ``complete=False``. Raises SamplingError when
+        a clone hits the attempt bound."""
         n = self.settings.count if n is None else int(n)
         t0 = time.perf_counter()
-        results: dict[int, Shape] = {}
-        rows: dict[int, Shape] = {}  # every clone's DNA row, as a light Shape-free record
-        attempts = 0
-        unreached = 0
-        nearest = 0
-        rejections: Counter[str] = Counter()
-        rejected: list[dict[str, Any]] = []
+        tally = _Tally(start, keep_shapes)
+        for rec in done:
+            tally.restore(rec, (done_shapes or {}).get(int(rec["index"])))
         bar = None
         if progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=n, desc="cloning", unit="clone")
+            bar = tqdm(total=n, initial=len(tally.rows), desc="cloning", unit="clone")
         try:
-            for out in self.iter_clones(n, seed, workers, scheduler, start=start):
-                attempts += out.attempts
-                rejections.update(out.rejections)
-                rejected.extend(out.rejected)
-                if out.shape is None:
-                    raise _attempt_bound_error(out, len(rows) / max(attempts, 1), rejections)
-                unreached += 0 if out.polish_reached else 1
-                nearest += 1 if out.shape.meta.get("kept_nearest") else 0
-                rows[out.index] = _DNARow(out.shape.meta)
-                if keep_shapes is None or out.index - start < keep_shapes:
-                    results[out.index] = out.shape
-                if on_clone is not None:
-                    on_clone(out.shape)
-                if bar is not None:
-                    bar.update(1)
-                    bar.set_postfix(accept=f"{len(rows) / max(attempts, 1):.1%}")
+            with interrupts.deferred():
+                for out in self.iter_clones(n, seed, workers, scheduler, start=start, skip=frozenset(tally.rows)):
+                    tally.add(out)
+                    if on_clone is not None:
+                        on_clone(out.shape)
+                    if bar is not None:
+                        bar.update(1)
+                        bar.set_postfix(accept=f"{len(tally.rows) / max(tally.attempts, 1):.1%}")
+                    if interrupts.requested():
+                        break
         finally:
             if bar is not None:
                 bar.close()
-        counts = (attempts, dict(rejections), time.perf_counter() - t0, n / max(attempts, 1), unreached, rejected, nearest)
-        return self._clone_run(results, rows, *counts)
+        return self._clone_run(tally, time.perf_counter() - t0, complete=len(tally.rows) >= n)
 
-    def _clone_run(self, results, rows, attempts, rejections, seconds, rate, unreached, rejected, nearest) -> CloneRun:
+    def _clone_run(self, tally: _Tally, seconds: float, complete: bool = True) -> CloneRun:
         """The finished run: the kept shapes and every clone's DNA row as a Population, and the counts."""
+        results, rows = tally.results, tally.rows
         shapes = [results[i] for i in sorted(results)]
         units = {c: u for d in self.descriptors for c, u in d.columns.items()}
         dna = dna_from_meta([rows[i] for i in sorted(rows)], units=units)
         pop = Population(shapes=shapes, dna=dna, name="clones", length_unit=getattr(self, "length_unit", ""))
         accepted = [{"clone": i, "attempt": rows[i].attempts, "outcome": "accepted", **rows[i].targets} for i in sorted(rows)]
         acceptance = dict(self.sampler.acceptance_rates)
-        return CloneRun(pop, attempts, rejections, seconds, rate, acceptance, unreached, rejected, accepted, nearest)
+        rate = len(rows) / max(tally.attempts, 1)
+        counts = (tally.attempts, dict(tally.rejections), seconds, rate, acceptance, tally.unreached, tally.rejected, accepted)
+        return CloneRun(pop, *counts, kept_nearest=tally.nearest, complete=complete)
+
+
+def child_seed(root: np.random.SeedSequence, i: int) -> np.random.SeedSequence:
+    """Child ``i`` of ``root``, equal to ``root.spawn(i + 1)[i]`` of a fresh root, made alone (no list of seeds)."""
+    return np.random.SeedSequence(root.entropy, spawn_key=(*root.spawn_key, int(i)), pool_size=root.pool_size)
+
+
+def _batches(indices: Iterable[int], size: int) -> Iterator[list[int]]:
+    it = iter(indices)
+    while batch := list(islice(it, size)):
+        yield batch
+
+
+class _Tally:
+    """What the clone loop counts: every clone's DNA row, the kept shapes, attempts and rejections."""
+
+    def __init__(self, start: int, keep_shapes: int | None) -> None:
+        self.start, self.keep_shapes = start, keep_shapes
+        self.results: dict[int, Shape] = {}
+        self.rows: dict[int, _DNARow] = {}  # every clone's DNA row, as a light Shape-free record
+        self.attempts = self.unreached = self.nearest = 0
+        self.rejections: Counter[str] = Counter()
+        self.rejected: list[dict[str, Any]] = []
+
+    def _count(self, index: int, meta: Mapping[str, Any], rejections: Mapping[str, int], rejected: list, shape: Any) -> None:
+        self.rows[index] = _DNARow(meta)
+        self.unreached += 0 if meta.get("polish_reached", True) else 1
+        self.nearest += 1 if meta.get("kept_nearest") else 0
+        self.rejections.update(rejections)
+        self.rejected.extend(rejected)
+        if shape is not None and (self.keep_shapes is None or index - self.start < self.keep_shapes):
+            self.results[index] = shape
+
+    def add(self, out: CloneOutcome) -> None:
+        self.attempts += out.attempts
+        if out.shape is None:
+            self.rejections.update(out.rejections)
+            raise _attempt_bound_error(out, len(self.rows) / max(self.attempts, 1), self.rejections)
+        self._count(out.index, out.shape.meta, out.rejections, out.rejected, out.shape)
+
+    def restore(self, record: Mapping[str, Any], shape: Shape | None = None) -> None:
+        """A clone a stopped run committed (its store record): its rows as they were made."""
+        log = record.get("attempt_log")
+        if log is None:
+            raise InputError(f"clone {record.get('id')}: its store record has no attempt log (an older shapeclone made it)")
+        meta = dict(record)
+        meta["descriptors"] = {k: record["descriptors"][k] for k in log["descriptors"]}
+        meta["targets"] = {k: record["targets"][k] for k in log["targets"]}
+        self.attempts += int(record.get("attempts", 0))
+        self._count(int(record["index"]), meta, log["rejections"], list(log["rejected"]), shape)
 
 
 def _attempt_bound_error(out: CloneOutcome, rate: float, rejections: Counter) -> SamplingError:
@@ -535,7 +612,8 @@ def local_cluster(workers: int):
 
     # Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in its workers, which pins glibc's mmap
     # threshold: every 45³ grid is then a fresh mmap; None unsets it for the workers spawned here.
-    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+    # the workers ignore SIGINT: a Ctrl-C reaches the whole process group, and this process stops them
+    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}), interrupts.ignored_by_children():
         return LocalCluster(
             n_workers=workers,
             threads_per_worker=1,

@@ -75,3 +75,16 @@ class SimulationError(ShapeCloneError, RuntimeError):
         self.phase = phase
         self.step = step
         self.state_file = state_file
+
+
+class LockedError(InputError):
+    """An output folder is held by another run (the message names its pid, host and start time); exit status 2."""
+
+
+class Interrupted(ShapeCloneError, RuntimeError):
+    """The run was stopped by SIGINT/SIGTERM after committing what it had made; ``done`` of ``count`` clones."""
+
+    def __init__(self, message: str, done: int = 0, count: int = 0) -> None:
+        super().__init__(message)
+        self.done = done
+        self.count = count

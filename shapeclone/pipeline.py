@@ -10,6 +10,7 @@ in order and returns the context.
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -18,9 +19,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from . import interrupts
 from .cloning import Cloner, CloneRun
-from .errors import ConfigError
+from .errors import ConfigError, InputError, Interrupted
 from .interfaces import Descriptor, Embryo, Polisher, QualityControl, Sampler, Simulator, Source
+from .io.lock import folder_lock
 from .io.store import StoreWriter
 from .population import DNA, Population
 from .provenance import machine, versions  # noqa: F401 - run.json's provenance (and importable from here)
@@ -41,6 +44,7 @@ class RunContext:
     files: dict[str, str] = field(default_factory=dict)
     timings: dict[str, float] = field(default_factory=dict)
     log: Callable[[str], None] = print
+    resume: dict[str, Any] | None = None  # the stopped run's run.json when resuming it
 
     @property
     def clones(self) -> Population | None:
@@ -99,7 +103,19 @@ def store_parents(ctx: RunContext) -> None:
             w.append(s)
     ctx.files["parents_store"] = str(out / "parents.h5")
     dna = ctx.parents.dna
-    ctx.files["parents_dna"] = str(dna.to_csv(out / "parents_dna.csv", ctx.parents.length_unit))
+    new = dna.to_csv(out / "parents_dna.csv.tmp", ctx.parents.length_unit)
+    if (
+        ctx.resume is not None
+        and (out / "parents_dna.csv").exists()
+        and new.read_bytes() != (out / "parents_dna.csv").read_bytes()
+    ):
+        new.unlink()
+        raise InputError(
+            f"{out}: cannot resume: the parents' DNA measured now differs from {out / 'parents_dna.csv'} of the stopped run "
+            f"(other parents, code or package versions); pass --set overwrite=true to start it again"
+        )
+    os.replace(new, out / "parents_dna.csv")
+    ctx.files["parents_dna"] = str(out / "parents_dna.csv")
     summary = dna_summary(dna, ctx.parents, pipe.descriptors)
     (out / "parents_summary.json").write_text(json.dumps(summary, indent=2, default=float))
     ctx.files["parents_summary"] = str(out / "parents_summary.json")
@@ -122,6 +138,8 @@ def fit_cloner(ctx: RunContext) -> None:
 
 
 def clone(ctx: RunContext) -> None:
+    """Clones to the store as they come (a resumed run: those missing), then the DNA and targets
+    tables; a stop (interrupts) leaves the store's shards for ``--resume`` and the tables of what is done."""
     pipe = ctx.pipeline
     assert pipe.cloner is not None
     writer = StoreWriter(
@@ -135,11 +153,14 @@ def clone(ctx: RunContext) -> None:
             "seed": pipe.seed,
             "units": {c: u for d in pipe.descriptors for c, u in d.columns.items()},
         },
+        resume=ctx.resume is not None,
     )
+    done, done_shapes = _committed_clones(ctx, writer)
 
     def commit(shape: Any) -> None:
         writer.append(shape, index=int(shape.meta["id"].rsplit("-", 1)[-1]))
 
+    run = None
     try:
         # Only the gallery's clones stay in memory; the rest are in the store (memory flat in n).
         run = pipe.cloner.clone(
@@ -151,21 +172,60 @@ def clone(ctx: RunContext) -> None:
             progress=pipe.progress,
             keep_shapes=pipe.report_gallery,
             start=pipe.first_clone,
+            done=done,
+            done_shapes=done_shapes,
         )
     finally:
-        writer.close()  # every committed clone stays readable even when the run fails
+        if run is None or run.complete:  # a stopped run's shards stay as they are, for --resume
+            writer.close(complete=run is not None)  # every committed clone stays readable even when the run fails
     ctx.clone_run = run
     ctx.files["clones_store"] = str(ctx.output / "clones.h5")
+    summ = _write_clone_tables(ctx, run)
+    if not run.complete:
+        n = len(run.population.dna)
+        raise Interrupted(f"{n} of {pipe.clone_settings.count} clones made", done=n, count=pipe.clone_settings.count)
+    ctx.log(_clone_message(summ, pipe.workers))
+
+
+def _write_clone_tables(ctx: RunContext, run: CloneRun) -> dict[str, Any]:
+    pipe = ctx.pipeline
     ctx.files["clones_dna"] = str(
         run.population.dna.to_csv(ctx.output / "clones_dna.csv", ctx.parents.length_unit if ctx.parents else "")
     )
     summ = run.summary()
+    summ["complete"] = run.complete
     summ["selection"] = run.selection()
     summ["first_clone"] = pipe.first_clone
-    summ["sentinel_clone_0"] = sentinel_clone_0(pipe, run)
+    if run.complete:
+        summ["sentinel_clone_0"] = sentinel_clone_0(pipe, run)
     (ctx.output / "clone_run.json").write_text(json.dumps(summ, indent=2, default=float))
     ctx.files["targets"] = str(write_targets(ctx.output / "targets.csv", run.targets_table()))
-    ctx.log(_clone_message(summ, pipe.workers))
+    return summ
+
+
+def _committed_clones(ctx: RunContext, writer: StoreWriter) -> tuple[list[dict[str, Any]], dict[int, Any]]:
+    """A resumed run's committed clones: their store records, and the shapes of those the gallery shows;
+    refused when a clone's seed is not the child seed this run gives it (another seed or chain)."""
+    if ctx.resume is None or not writer.indices:
+        return [], {}
+    from .io.store import iter_records, iter_shapes
+
+    pipe = ctx.pipeline
+    first, count = pipe.first_clone, pipe.clone_settings.count
+    records = list(iter_records(writer.path))
+    for rec in records:
+        i = int(rec["index"])
+        if not first <= i < first + count or rec.get("seed") != {"entropy": pipe.seed, "spawn_key": [i]}:
+            raise InputError(
+                f"{writer.path}: clone {rec.get('id')} (seed {rec.get('seed')}) is not clone {i} of seed {pipe.seed} in "
+                f"{first}..{first + count - 1}: this store is of another run; pass --set overwrite=true to start again"
+            )
+    shown = {int(r["index"]) for r in records if int(r["index"]) - first < pipe.report_gallery}
+    shapes = {int(s.meta["index"]): s for s in iter_shapes(writer.path, shown)} if shown else {}
+    ctx.log(
+        f"resume: {len(records)} of {count} clones committed already in {writer.path}; making the other {count - len(records)}"
+    )
+    return records, shapes
 
 
 def sentinel_clone_0(pipe: Pipeline, run: CloneRun) -> dict[str, float]:
@@ -201,6 +261,9 @@ def compare_stage(ctx: RunContext) -> None:
 
     assert ctx.parents is not None and ctx.clones is not None
     pipe = ctx.pipeline
+    if not pipe.config.report.enabled:
+        ctx.log("report: not written (report.enabled: false)")
+        return
     comp = compare(
         ctx.parents.dna,
         ctx.clones.dna,
@@ -350,40 +413,88 @@ class Pipeline:
         for stage in STAGES:
             if stage.step not in steps:
                 continue
+            if interrupts.requested():
+                raise Interrupted(f"stopped before {stage.name}")
             t0 = time.perf_counter()
-            stage.run(ctx)
+            try:
+                stage.run(ctx)
+            except KeyboardInterrupt:
+                if not interrupts.requested():  # not under interrupts.graceful: the caller's Ctrl-C
+                    raise
+                raise Interrupted(f"stopped during {stage.name}") from None
             ctx.timings[stage.name] = time.perf_counter() - t0
 
-    def run(self, steps: Sequence[str] = ("extract", "clone", "compare"), log: Callable[[str], None] = print) -> RunContext:
+    def _steps(self, steps: Sequence[str]) -> list[str]:
         steps = list(steps)
+        if not steps:
+            raise ConfigError("steps: empty; list at least one of extract, clone, compare, simulate")
         if ("clone" in steps or "compare" in steps or "simulate" in steps) and "extract" not in steps:
             steps.insert(0, "extract")  # the later steps need the parents and their DNA
         if "compare" in steps and "clone" not in steps:
             raise ConfigError(
                 "steps: 'compare' needs 'clone' in the same run (or use `shapeclone compare A B` on stored results)"
             )
+        if not str(self.config.output).strip():
+            raise ConfigError("output: empty; name the folder for the run's results (e.g. --set output=results)")
+        return steps
+
+    def run(
+        self,
+        steps: Sequence[str] = ("extract", "clone", "compare"),
+        log: Callable[[str], None] = print,
+        resume: bool = False,
+    ) -> RunContext:
+        """Run the stages of ``steps`` into the output folder, which this run locks (io/lock.py).
+        A folder holding an earlier run's results is refused unless ``overwrite`` (all of them
+        replaced) or ``resume`` (a stopped run of the same chain continued: its committed clones
+        kept, the rest made; the result is that of one uninterrupted run). Raises
+        :class:`~shapeclone.errors.Interrupted` after a stop (interrupts.graceful), run.json
+        recording ``complete: false``."""
+        steps = self._steps(steps)
         created = not self.output.exists()
-        self.output.mkdir(parents=True, exist_ok=True)
-        ctx = RunContext(self, self.output, log=log)
         try:
-            self._run_stages(ctx, steps)
+            with folder_lock(self.output, f"shapeclone run ({self.name})"):
+                return self._run_locked(steps, log, resume)
         except BaseException:
-            if created and not any(self.output.iterdir()):  # a run that failed before writing leaves no empty folder
+            if created and self.output.is_dir() and not any(self.output.iterdir()):  # failed before writing: no empty folder
                 self.output.rmdir()
             raise
+
+    def _run_locked(self, steps: list[str], log: Callable[[str], None], resume: bool) -> RunContext:
+        from .outputs import prepare_output
+
+        ctx = RunContext(self, self.output, log=log, resume=prepare_output(self, resume, log))
+        self._write_run_json(ctx, steps, complete=False)  # first: the folder holds this run from now on
+        try:
+            self._run_stages(ctx, steps)
+        except Interrupted as exc:
+            self._write_run_json(ctx, steps, complete=False, clones_done=exc.done)
+            raise
+        except BaseException:
+            if set(os.listdir(self.output)) <= {"run.json", ".shapeclone.lock"}:  # nothing made: no run to resume
+                (self.output / "run.json").unlink()
+            raise
+        self._write_run_json(ctx, steps, complete=True)
+        ctx.files["run"] = str(self.output / "run.json")
+        return ctx
+
+    def _write_run_json(self, ctx: RunContext, steps: list[str], complete: bool, clones_done: int | None = None) -> None:
         meta = {
             "name": self.name,
             "seed": self.seed,
             "steps": steps,
+            "complete": complete,
             "files": ctx.files,
             "timings_s": ctx.timings,
             "versions": versions(),
             "machine": machine(),
             "config": self.config.model_dump(mode="json"),
         }
-        (self.output / "run.json").write_text(json.dumps(meta, indent=2, default=str))
-        ctx.files["run"] = str(self.output / "run.json")
-        return ctx
+        if clones_done is not None:
+            meta["clones_done"] = clones_done
+        tmp = self.output / "run.json.tmp"
+        tmp.write_text(json.dumps(meta, indent=2, default=str))
+        os.replace(tmp, self.output / "run.json")
 
 
 # -- helpers ----------------------------------------------------------------------------------

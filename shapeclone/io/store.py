@@ -4,8 +4,9 @@ Layout (documented in docs/store.md). A store is a file ``NAME.h5``; while a wri
 shapes go, one shard per committed shape, into the folder ``NAME.h5.parts/`` (each shard is written
 to ``*.tmp`` and renamed, which is atomic on POSIX). ``close()`` compacts everything into
 ``NAME.h5`` (again through a temporary file and a rename) and removes the shards. A reader reads
-``NAME.h5`` (if present) and every complete shard, so a killed run leaves every committed shape
-readable and nothing half-written.
+``NAME.h5`` (if present) and every complete shard whose index it does not hold, so a killed run
+leaves every committed shape readable once and nothing half-written. The compacted file records
+``complete`` (False: the run stopped early); a store of shards only is incomplete too.
 
 Inside every HDF5 file (compacted file or shard)::
 
@@ -21,9 +22,10 @@ Inside every HDF5 file (compacted file or shard)::
 from __future__ import annotations
 
 import json
+import logging
 import os
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Collection, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -39,21 +41,27 @@ trimesh = module("trimesh")
 
 FORMAT = "shapeclone-store"
 VERSION = 1
+log = logging.getLogger("shapeclone")
 
 
 def _parts_dir(path: Path) -> Path:
     return path.with_name(path.name + ".parts")
 
 
-def _json(obj: Any) -> str:
-    def default(o: Any) -> Any:
-        if isinstance(o, np.generic):
-            return o.item()
-        if isinstance(o, np.ndarray):
-            return o.tolist()
-        return str(o)
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
 
-    return json.dumps(obj, default=default, sort_keys=True)
+
+def _json(obj: Any) -> str:
+    return json.dumps(obj, default=_json_default, sort_keys=True)
+
+
+def _shard_index(shard: Path) -> int:
+    return int(shard.name.split(".", 1)[0])
 
 
 def _write_shape(group: h5py.Group, shape: Shape, index: int, with_mesh: bool) -> None:
@@ -63,6 +71,9 @@ def _write_shape(group: h5py.Group, shape: Shape, index: int, with_mesh: bool) -
     descriptors = meta.pop("descriptors", {}) or {}
     targets = meta.pop("targets", {}) or {}
     vectors = meta.pop("vectors", {}) or {}
+    attempt_log = meta.pop("attempt_log", None)
+    if attempt_log is not None:  # key order kept: the targets table's columns follow it
+        group.attrs["attempt_log"] = json.dumps(attempt_log, default=_json_default)
     group.attrs["provenance"] = _json(meta)
     ls = shape.levelset  # always stored; computed now if the shape has none yet
     d = group.create_dataset("levelset", data=ls.values, compression="gzip", compression_opts=4, shuffle=True)
@@ -92,7 +103,14 @@ def _read_shape(group: h5py.Group) -> Shape:
         ls = LevelSet(d[...], np.asarray(d.attrs["origin"]), float(d.attrs["spacing"]))
     if "mesh" in group:
         mesh = trimesh.Trimesh(group["mesh/vertices"][...], group["mesh/faces"][...], process=False)
+    return Shape(mesh=mesh, levelset=ls, meta=_read_meta(group), validate=False)
+
+
+def _read_meta(group: h5py.Group) -> dict[str, Any]:
+    """A stored shape's record (provenance, seed, descriptors, targets, vectors, id, index)."""
     meta = json.loads(group.attrs.get("provenance", "{}"))
+    if "attempt_log" in group.attrs:
+        meta["attempt_log"] = json.loads(group.attrs["attempt_log"])
     meta["seed"] = json.loads(group.attrs.get("seed", "null"))
     meta["descriptors"] = {k: float(v) for k, v in group["descriptors"].attrs.items()} if "descriptors" in group else {}
     meta["targets"] = {k: float(v) for k, v in group["targets"].attrs.items()} if "targets" in group else {}
@@ -100,7 +118,7 @@ def _read_shape(group: h5py.Group) -> Shape:
         meta["vectors"] = {k: group["vectors"][k][...] for k in group["vectors"]}
     meta.setdefault("id", group.name.rsplit("/", 1)[-1])
     meta["index"] = int(group.attrs.get("index", 0))
-    return Shape(mesh=mesh, levelset=ls, meta=meta, validate=False)
+    return meta
 
 
 def _check_format(f: h5py.File, path: Path) -> None:
@@ -115,6 +133,9 @@ class StoreWriter:
 
     >>> with StoreWriter("clones.h5", config_text=yaml_text) as w:
     ...     w.append(shape)             # durable when append returns
+
+    ``resume=True`` continues a store a stopped writer left (its compacted file and shards kept;
+    :attr:`indices` are the shapes it holds).
     """
 
     def __init__(
@@ -125,22 +146,24 @@ class StoreWriter:
         with_mesh: bool = True,
         overwrite: bool = False,
         attrs: Mapping[str, Any] | None = None,
+        resume: bool = False,
     ) -> None:
         self.path = Path(path)
         self.parts = _parts_dir(self.path)
-        if (self.path.exists() or self.parts.exists()) and not overwrite:
+        if (self.path.exists() or self.parts.exists()) and not (overwrite or resume):
             raise InputError(
                 f"{self.path}: store already exists; pass overwrite=True (or --set overwrite=true) or choose another output"
             )
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        if overwrite:
+        if overwrite and not resume:
             self._remove_existing()
         self.parts.mkdir(parents=True, exist_ok=True)
         self.config_text = config_text
         self.length_unit = length_unit
         self.with_mesh = with_mesh
         self.attrs = dict(attrs or {})
-        self.count = 0
+        self.indices: set[int] = self._tidy() if resume else set()
+        self.count = len(self.indices)
         (self.parts / "header.json").write_text(_json({"config": config_text, "length_unit": length_unit, "attrs": self.attrs}))
 
     def _remove_existing(self) -> None:
@@ -150,6 +173,17 @@ class StoreWriter:
             for p in self.parts.iterdir():
                 p.unlink()
             self.parts.rmdir()
+
+    def _tidy(self) -> set[int]:
+        """Drop what a killed writer left half-done (temporary files, shards already compacted);
+        the indices of the shapes kept."""
+        for tmp in [*self.parts.glob("*.tmp"), self.path.with_name(self.path.name + ".tmp")]:
+            tmp.unlink(missing_ok=True)
+        held = _compacted_indices(self.path)
+        for shard in self.parts.glob("*.h5"):
+            if _shard_index(shard) in held:
+                shard.unlink()
+        return held | {_shard_index(p) for p in self.parts.glob("*.h5")}
 
     def _header(self, f: h5py.File) -> None:
         f.attrs["format"] = FORMAT
@@ -171,20 +205,27 @@ class StoreWriter:
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, final)
+        self.indices.add(index)
         self.count += 1
         return sid
 
-    def close(self) -> Path:
-        """Compact the shards into one file (atomically) and remove them."""
-        shards = sorted(p for p in self.parts.glob("*.h5"))
+    def close(self, complete: bool = True) -> Path:
+        """Compact the compacted file (when resumed) and the shards into one file, atomically, then
+        remove the shards; ``complete=False`` marks a store of a run that stopped early. A kill at
+        any point leaves each shape readable once: readers skip shards the compacted file holds."""
+        shards = sorted(self.parts.glob("*.h5"))
         tmp = self.path.with_name(self.path.name + ".tmp")
         with h5py.File(tmp, "w") as out:
             self._header(out)
+            out.attrs["complete"] = bool(complete)
             g = out.create_group("shapes")
-            for shard in shards:
-                with h5py.File(shard, "r") as f:
+            for src in ([self.path] if self.path.exists() else []) + shards:
+                with h5py.File(src, "r") as f:
                     for sid in f["shapes"]:
-                        f.copy(f["shapes"][sid], g, name=sid)
+                        if sid not in g:
+                            f.copy(f["shapes"][sid], g, name=sid)
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
         os.replace(tmp, self.path)
         for shard in shards:
             shard.unlink()
@@ -200,32 +241,76 @@ class StoreWriter:
         self.close()
 
 
+def _open(fp: Path) -> h5py.File:
+    try:
+        f = h5py.File(fp, "r")
+    except OSError as exc:
+        raise InputError(f"{fp}: unreadable HDF5 file ({exc})") from None
+    _check_format(f, fp)
+    return f
+
+
+def _compacted_indices(path: Path) -> set[int]:
+    if not path.exists():
+        return set()
+    with _open(path) as f:
+        return {int(g.attrs.get("index", 0)) for g in f.get("shapes", {}).values()}
+
+
 def _files(path: Path) -> list[Path]:
+    """The compacted file (if any), then the shards whose index it does not hold."""
     files = [path] if path.exists() else []
     parts = _parts_dir(path)
     if parts.is_dir():
-        files += sorted(parts.glob("*.h5"))
+        held = _compacted_indices(path)
+        files += [p for p in sorted(parts.glob("*.h5")) if _shard_index(p) not in held]
     if not files:
         raise InputError(f"{path}: no such store (nor its shard folder {parts.name})")
     return files
 
 
-def iter_shapes(path: str | Path) -> Iterator[Shape]:
-    """Every complete shape of a store, ordered by index (compacted file and leftover shards)."""
+def store_complete(path: str | Path) -> bool:
+    """False for a store whose writer stopped early (interrupted, killed, or still writing)."""
     path = Path(path)
+    _files(path)
+    if not path.exists():
+        return False
+    with _open(path) as f:
+        return bool(f.attrs.get("complete", True))
+
+
+def _index_groups(path: Path) -> list[tuple[int, Path, str]]:
     groups = []
     for fp in _files(path):
-        try:
-            f = h5py.File(fp, "r")
-        except OSError as exc:
-            raise InputError(f"{fp}: unreadable HDF5 file ({exc})") from None
-        with f:
-            _check_format(f, fp)
+        with _open(fp) as f:
             for sid in f.get("shapes", {}):
                 groups.append((int(f["shapes"][sid].attrs.get("index", 0)), fp, sid))
-    for _, fp, sid in sorted(groups):
+    return sorted(groups)
+
+
+def _warn_incomplete(path: Path, n: int) -> None:
+    if not store_complete(path):
+        log.warning(f"{path}: incomplete store ({n} shapes): its run stopped early; `shapeclone run --resume` continues it")
+
+
+def iter_records(path: str | Path) -> Iterator[dict[str, Any]]:
+    """Every shape's record (:func:`iter_shapes`' ``meta``) without its level set or mesh, ordered by index."""
+    path = Path(path)
+    for _, fp, sid in _index_groups(path):
         with h5py.File(fp, "r") as f:
-            yield _read_shape(f["shapes"][sid])
+            yield _read_meta(f["shapes"][sid])
+
+
+def iter_shapes(path: str | Path, indices: Collection[int] | None = None) -> Iterator[Shape]:
+    """Every complete shape of a store (or those of ``indices``), ordered by index, each once; an
+    incomplete store is reported in the log."""
+    path = Path(path)
+    groups = _index_groups(path)
+    _warn_incomplete(path, len(groups))
+    for i, fp, sid in groups:
+        if indices is None or i in indices:
+            with h5py.File(fp, "r") as f:
+                yield _read_shape(f["shapes"][sid])
 
 
 def read_shapes(path: str | Path) -> list[Shape]:
