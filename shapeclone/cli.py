@@ -181,6 +181,7 @@ def _load_population_table(path: str):
     p = Path(path)
     if not p.exists() and not Path(str(p) + ".parts").exists():
         raise InputError(f"{p}: no such file")
+    _note_stopped_run(p)
     if p.suffix == ".h5":
         from .io.store import read_population
 
@@ -194,6 +195,18 @@ def _load_population_table(path: str):
     return DNA.from_csv(p), None
 
 
+def _note_stopped_run(path: Path) -> None:
+    """Say so when ``path`` is a table of a run that stopped early (its store says so itself when read)."""
+    try:
+        run = json.loads((path.parent / "run.json").read_text())
+    except (OSError, ValueError):
+        return
+    if isinstance(run, dict) and run.get("complete") is False and path.suffix != ".h5":
+        logging.getLogger("shapeclone").warning(
+            f"{path}: from a run that stopped early ({run.get('clones_done', '?')} clones made; run.json complete: false)"
+        )
+
+
 def _store_length_unit(path: str) -> str:
     """The length unit a store records ("" for a table: its header already names the unit)."""
     if Path(path).suffix != ".h5":
@@ -204,9 +217,6 @@ def _store_length_unit(path: str) -> str:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from .report import compare, write_report
     from .report.html import existing_report
 
     for path in (args.a, args.b):  # before anything is computed or written
@@ -216,6 +226,18 @@ def cmd_compare(args: argparse.Namespace) -> int:
     found = existing_report(out)
     if found is not None and not args.force:
         raise InputError(f"{out} already holds a report ({found.name}); pass --force to replace it or choose another -o folder")
+    from .io.lock import check_free, folder_lock
+
+    check_free(out.parent)  # e.g. -o RUN/report while that run writes its own report
+    with folder_lock(out, f"shapeclone compare {args.a} {args.b}"):
+        return _compare_into(args, out)
+
+
+def _compare_into(args: argparse.Namespace, out: Path) -> int:
+    import numpy as np
+
+    from .report import compare, write_report
+
     a, shapes_a = _load_population_table(args.a)
     b, shapes_b = _load_population_table(args.b)
     labels = tuple(args.labels) if args.labels else (Path(args.a).stem, Path(args.b).stem)

@@ -19,7 +19,8 @@ from typing import Any
 
 STOP = threading.Event()
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
-_state = {"installed": False, "deferring": 0}
+_state = {"deferring": 0}
+_TRACKER_QUIET = "ignore:resource_tracker:UserWarning"
 
 
 def requested() -> bool:
@@ -54,13 +55,11 @@ def graceful() -> Iterator[None]:
     STOP.clear()
     for s in SIGNALS:
         signal.signal(s, _handler)
-    _state["installed"] = True
     try:
         yield
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-        _state["installed"] = False
 
 
 @contextmanager
@@ -77,6 +76,10 @@ def deferred() -> Iterator[None]:
 def ignored_by_children() -> Iterator[None]:
     """Processes started in this block ignore SIGINT (a terminal's Ctrl-C reaches the whole process
     group; the workers are stopped by this process instead, without a traceback each)."""
+    # after a second signal's immediate exit multiprocessing's resource tracker (started in this block) frees the
+    # semaphores the workers left, which it does silently with this filter (passed to it as a -W option)
+    if _TRACKER_QUIET not in sys.warnoptions:
+        sys.warnoptions.append(_TRACKER_QUIET)
     if threading.current_thread() is not threading.main_thread():
         yield
         return

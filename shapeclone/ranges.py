@@ -70,6 +70,11 @@ def read_range(path: str | Path) -> RangeRun:
         if not (path / name).exists():
             raise InputError(f"{path}: not a finished clone run (no {name}); pass folders written by `shapeclone run`")
     run = json.loads((path / "run.json").read_text())
+    if run.get("complete") is False:
+        raise InputError(
+            f"{path}: a run that stopped early ({run.get('clones_done', '?')} clones made); finish it with "
+            f"`shapeclone run CONFIG --set output={path} --resume` before merging"
+        )
     if "config" not in run:
         raise InputError(f"{path}/run.json: records no config (written by an older shapeclone); re-make this range")
     return RangeRun(path, run["config"], json.loads((path / "clone_run.json").read_text()))
@@ -127,7 +132,13 @@ def merge_runs(paths: Sequence[str | Path], out: str | Path, force: bool = False
     out = Path(out)
     if out.exists() and any(out.iterdir()) and not force:
         raise InputError(f"{out}: already exists and is not empty; pass --force to replace its files or choose another -o")
-    out.mkdir(parents=True, exist_ok=True)
+    from .io.lock import folder_lock
+
+    with folder_lock(out, "shapeclone merge " + " ".join(str(p) for p in paths)):
+        return _merge_into(ranges, out)
+
+
+def _merge_into(ranges: Sequence[RangeRun], out: Path) -> Path:
     for name in PARENT_FILES:
         if (ranges[0].path / name).exists():
             shutil.copyfile(ranges[0].path / name, out / name)
@@ -143,7 +154,8 @@ def merge_runs(paths: Sequence[str | Path], out: str | Path, force: bool = False
         "merged_from": [str(r.path) for r in ranges],
         "ranges": [f"{r.first}..{r.first + r.count - 1}" for r in ranges],
         "config": config,
-        "files": {p.stem: str(p) for p in sorted(out.iterdir()) if p.is_file()},
+        "complete": True,
+        "files": {p.stem: str(p) for p in sorted(out.iterdir()) if p.is_file() and not p.name.startswith(".")},
     }
     (out / "run.json").write_text(json.dumps(run, indent=2, default=str))
     return out

@@ -114,11 +114,22 @@ def release(folder: str | Path) -> None:
         lock_path(folder).unlink(missing_ok=True)
 
 
+def check_free(folder: str | Path) -> None:
+    """Refuse ``folder`` while a live process holds its lock (e.g. writing into a running run's folder)."""
+    holder = read_lock(folder)
+    if holder is not None and (not holder or holder_alive(holder)):
+        raise LockedError(_describe(Path(folder), holder) + "; wait for it to finish or choose another output")
+
+
 @contextmanager
 def folder_lock(folder: str | Path, command: str = "") -> Iterator[dict[str, Any]]:
-    """Hold ``folder``'s lock for the ``with`` block; released on exit, exceptions included."""
+    """Hold ``folder``'s lock for the ``with`` block; released on exit, exceptions included (a
+    folder the lock created and nothing else filled is removed again)."""
+    created = not Path(folder).exists()
     holder = acquire(folder, command)
     try:
         yield holder
     finally:
         release(folder)
+        if created and Path(folder).is_dir() and not any(Path(folder).iterdir()):
+            Path(folder).rmdir()

@@ -17,6 +17,7 @@ import html
 import importlib.metadata
 import json
 import logging
+import os
 import platform
 import shutil
 import time
@@ -390,7 +391,7 @@ def _provenance_step(
     if comp.notes:
         page.raw('<ul id="notes">' + "".join(f"<li>{html.escape(n)}</li>" for n in comp.notes) + "</ul>")
     if config_text is not None:
-        (page.out_dir / "config.yaml").write_text(config_text, encoding="utf-8")
+        write_atomic(page.out_dir / "config.yaml", config_text)
         page.raw(f'<pre id="config">{html.escape(config_text)}</pre>')
 
 
@@ -406,7 +407,7 @@ def _write_outputs(page: _Page, comp: Comparison, verdict: Mapping[str, Any], ti
         "tables": sorted(page.tables),
         "sections": [s for s, _ in page.contents],
     }
-    (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=1))
+    write_atomic(out_dir / "manifest.json", json.dumps(manifest, indent=1))
     contents = "".join(f'<li><a href="#{s}">{html.escape(t)}</a></li>' for s, t in page.contents)
     listing = f'<script type="application/json" id="report-manifest">{json.dumps(manifest)}</script>'
     doc = (
@@ -417,8 +418,19 @@ def _write_outputs(page: _Page, comp: Comparison, verdict: Mapping[str, Any], ti
         f'<ul id="contents">{contents}</ul>' + "".join(page.parts) + listing + _CHECK_SCRIPT + "</body></html>"
     )
     index = out_dir / "index.html"
-    index.write_text(doc, encoding="utf-8")
+    write_atomic(index, doc)  # last, whole or not at all: a report with an index.html is complete
     return index
+
+
+def write_atomic(path: Path, text: str) -> Path:
+    """``text`` to ``path`` through a temporary file and a rename: a failure (a full disk) leaves no partial file."""
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
 
 
 def write_report(
