@@ -88,6 +88,10 @@ class Plugin(ABC):
         args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
         return f"{type(self).__name__}({args})"
 
+    def __getstate__(self) -> dict[str, Any]:
+        # the registered name travels with the instance: a Dask worker imports the class without the registry
+        return {**self.__dict__, "name": self.name} if self.name else dict(self.__dict__)
+
     # -- helpers for fitted state -------------------------------------------------------
     _fitted: bool = False
 
