@@ -18,7 +18,7 @@ TINY = {
     "seed": 3,
     "steps": ["extract", "clone"],
     "parents": {"name": "synthetic_harmonics", "count": 12, "seed": 1},
-    "descriptors": ["principal_lengths", "volume_surface", "roundness"],
+    "descriptors": ["principal_lengths", "volume_surface", "diameters", "roundness", "node_radii"],
     "sampler": {"name": "gaussian_copula", "bandwidth": 0.5},
     "embryo": {"name": "spherical_mesh"},
     "polisher": {"name": "laplacian"},
@@ -82,7 +82,11 @@ def store_contents(path: Path) -> dict[str, Any]:
     """Every shape group's datasets and attributes (not the file's bytes: HDF5 records times)."""
     out: dict[str, Any] = {}
     with h5py.File(path, "r") as f:
-        out["attrs"] = {k: str(v) for k, v in f.attrs.items() if k != "created"}
+        out["attrs"] = {k: str(v) for k, v in f.attrs.items() if k not in ("created", "config")}
+        config = yaml.safe_load(f.attrs["config"])  # the runs compared differ by folder and worker count
+        config.pop("output", None)
+        config.get("clone", {}).pop("workers", None)
+        out["config"] = config
 
         def visit(name: str, obj: Any) -> None:
             attrs = {k: np.asarray(v).tolist() for k, v in obj.attrs.items()}
