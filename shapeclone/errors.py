@@ -88,3 +88,7 @@ class Interrupted(ShapeCloneError, RuntimeError):
         super().__init__(message)
         self.done = done
         self.count = count
+
+
+class StoreWriteError(ShapeCloneError, OSError):
+    """A store could not be written (full disk, file-size limit, permissions); the message says what is kept."""

@@ -13,7 +13,7 @@ import h5py
 import numpy as np
 import yaml
 
-# tight QC (0.5 %): some clones need several attempts, so targets.csv has rejected rows to restore
+# tight QC (0.002 %): some clones need several attempts, so targets.csv has rejected rows to restore
 TINY = {
     "seed": 3,
     "steps": ["extract", "clone"],
@@ -22,7 +22,7 @@ TINY = {
     "sampler": {"name": "gaussian_copula", "bandwidth": 0.5},
     "embryo": {"name": "spherical_mesh"},
     "polisher": {"name": "laplacian"},
-    "quality_control": [{"name": "volume_surface", "tolerance": 0.005}],
+    "quality_control": [{"name": "volume_surface", "tolerance": 0.00002}],
     "clone": {"count": 16, "workers": 1, "levelset_resolution": 20},
     "report": {"gallery": 2, "bootstrap": 100},
 }

@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 import logging
 import signal
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -21,7 +23,9 @@ from shapeclone.outputs import prepare_output, resume_differences
 
 
 # -- child seeds ---------------------------------------------------------------------------------
-@pytest.mark.parametrize("root", [np.random.SeedSequence(0), np.random.SeedSequence(99), np.random.SeedSequence(7, spawn_key=(3,))])
+@pytest.mark.parametrize(
+    "root", [np.random.SeedSequence(0), np.random.SeedSequence(99), np.random.SeedSequence(7, spawn_key=(3,))]
+)
 def test_child_seed_is_the_spawned_child(root):
     """child_seed(root, i) is root.spawn(n)[i] of a fresh root: same entropy, key, pool and state."""
     fresh = np.random.SeedSequence(root.entropy, spawn_key=root.spawn_key, pool_size=root.pool_size)
@@ -139,7 +143,9 @@ def test_a_folder_with_results_is_refused_then_replaced_whole(tmp_path):
     (out / "clones_dna.csv").write_text("old")
     (out / "clones.h5.parts").mkdir()
     (out / "notes.txt").write_text("mine")
-    with pytest.raises(ConfigError, match=r"already holds a run's results \(clones.h5.parts, clones_dna.csv, report, run.json\); pass --resume"):
+    with pytest.raises(
+        ConfigError, match=r"already holds a run's results \(clones.h5.parts, clones_dna.csv, report, run.json\); pass --resume"
+    ):
         prepare_output(_Pipe(out), resume=False)
     assert (out / "report" / "index.html").exists()  # refused: nothing removed
     assert prepare_output(_Pipe(out, overwrite=True), resume=False) is None
@@ -195,3 +201,53 @@ def test_sigkill_then_resume_equals_the_uninterrupted_run(tmp_path_factory, tmp_
     assert f"resume: {k}" in resumed.stdout or "resume: " in resumed.stdout
     assert_same_run(base, out)
     assert store_contents(base / "clones.h5").keys() == store_contents(out / "clones.h5").keys()
+
+
+# -- a full disk (ulimit -f in a real process) ------------------------------------------------------
+FULL_DISK = """
+import resource, sys, trimesh
+from shapeclone import Shape
+from shapeclone.io.store import StoreWriter
+from shapeclone.report.html import write_atomic
+resource.setrlimit(resource.RLIMIT_FSIZE, (int(sys.argv[3]), int(sys.argv[3])))
+if sys.argv[1] == "store":
+    w = StoreWriter(sys.argv[2])
+    for i in range(4):
+        w.append(Shape(mesh=trimesh.creation.icosphere(2, radius=1 + 0.1 * i), levelset_resolution=16, meta={"id": f"s{i}"}))
+    try:
+        w.close()
+    except OSError as exc:  # StoreWriteError
+        sys.exit(f"compaction failed: {exc}")
+else:
+    try:
+        write_atomic(__import__("pathlib").Path(sys.argv[2]), "<html>" + "x" * 100_000 + "</html>")
+    except OSError as exc:
+        sys.exit(f"report failed: {exc}")
+"""
+
+
+def _limited(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", FULL_DISK, *args], capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.slow
+def test_a_full_disk_at_compaction_loses_no_shard(tmp_path):
+    """Files capped below the compacted store's size: the compaction fails, every shard stays
+    readable once, and a resumed writer compacts them when there is room."""
+    path = tmp_path / "s.h5"
+    proc = _limited("store", str(path), "60000")
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr
+    assert "cannot write the compacted file (File too large); the 4 shapes committed before are kept" in proc.stderr
+    assert len(list((tmp_path / "s.h5.parts").glob("*.h5"))) == 4 and not path.exists()
+    assert _ids(path) == ["s0", "s1", "s2", "s3"] and not store_complete(path)
+    StoreWriter(path, resume=True).close()
+    assert _ids(path) == ["s0", "s1", "s2", "s3"] and store_complete(path)
+
+
+@pytest.mark.slow
+def test_a_full_disk_leaves_the_old_report_page_whole(tmp_path):
+    index = tmp_path / "index.html"
+    index.write_text("<html>old</html>")
+    proc = _limited("report", str(index), "50000")
+    assert proc.returncode == 1 and "report failed" in proc.stderr
+    assert index.read_text() == "<html>old</html>" and sorted(p.name for p in tmp_path.iterdir()) == ["index.html"]

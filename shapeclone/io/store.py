@@ -26,13 +26,14 @@ import logging
 import os
 import time
 from collections.abc import Collection, Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .._lazy import module  # imported on first use: `shapeclone plugins` starts at once
-from ..errors import InputError
+from ..errors import InputError, StoreWriteError
 from ..geometry.levelset import LevelSet
 from ..shape import Shape
 
@@ -199,11 +200,12 @@ class StoreWriter:
         sid = str(shape.meta.get("id", f"{index:08d}"))
         final = self.parts / f"{index:09d}.h5"
         tmp = final.with_suffix(".h5.tmp")
-        with h5py.File(tmp, "w") as f:
-            self._header(f)
-            _write_shape(f.create_group("shapes").create_group(sid), shape, index, self.with_mesh)
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
+        with self._failing(tmp, f"shape {sid}"):
+            with h5py.File(tmp, "w") as f:
+                self._header(f)
+                _write_shape(f.create_group("shapes").create_group(sid), shape, index, self.with_mesh)
+            with open(tmp, "rb+") as fh:
+                os.fsync(fh.fileno())
         os.replace(tmp, final)
         self.indices.add(index)
         self.count += 1
@@ -215,17 +217,18 @@ class StoreWriter:
         any point leaves each shape readable once: readers skip shards the compacted file holds."""
         shards = sorted(self.parts.glob("*.h5"))
         tmp = self.path.with_name(self.path.name + ".tmp")
-        with h5py.File(tmp, "w") as out:
-            self._header(out)
-            out.attrs["complete"] = bool(complete)
-            g = out.create_group("shapes")
-            for src in ([self.path] if self.path.exists() else []) + shards:
-                with h5py.File(src, "r") as f:
-                    for sid in f["shapes"]:
-                        if sid not in g:
-                            f.copy(f["shapes"][sid], g, name=sid)
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
+        with self._failing(tmp, "the compacted file"):
+            with h5py.File(tmp, "w") as out:
+                self._header(out)
+                out.attrs["complete"] = bool(complete)
+                g = out.create_group("shapes")
+                for src in ([self.path] if self.path.exists() else []) + shards:
+                    with h5py.File(src, "r") as f:
+                        for sid in f["shapes"]:
+                            if sid not in g:
+                                f.copy(f["shapes"][sid], g, name=sid)
+            with open(tmp, "rb+") as fh:
+                os.fsync(fh.fileno())
         os.replace(tmp, self.path)
         for shard in shards:
             shard.unlink()
@@ -233,6 +236,22 @@ class StoreWriter:
             p.unlink()
         self.parts.rmdir()
         return self.path
+
+    @contextmanager
+    def _failing(self, tmp: Path, what: str) -> Iterator[None]:
+        """A failed write (full disk, file-size limit: HDF5 raises OSError or RuntimeError) as one
+        sentence; its partial file removed, every shape committed before kept."""
+        try:
+            yield
+        except (OSError, RuntimeError) as exc:
+            tmp.unlink(missing_ok=True)
+            reason = next(
+                (m for m in ("File too large", "No space left on device", "Permission denied") if m in str(exc)), str(exc)
+            )
+            raise StoreWriteError(
+                f"{self.path}: cannot write {what} ({reason}); the {len(self.indices)} shapes committed before are kept "
+                f"in {self.parts.name}/ (free space, then `shapeclone run --resume` continues the run)"
+            ) from None
 
     def __enter__(self) -> StoreWriter:
         return self
