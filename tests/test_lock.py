@@ -76,30 +76,19 @@ def test_another_hosts_lock_and_an_unreadable_lock_are_refused(tmp_path):
 
 @pytest.mark.slow
 def test_a_second_run_into_a_running_runs_folder_is_refused(tmp_path):
-    cfg, out = write_config(tmp_path, count=8), tmp_path / "run"
+    cfg, out = write_config(tmp_path, count=30), tmp_path / "run"
     first = start(cfg, out)
     wait_for_shards(first, out, 1)
+    dna = str(out / "parents_dna.csv")
+    compare = [sys.executable, "-m", "shapeclone.cli", "compare", dna, dna, "--labels", "a", "b", "-o", str(out / "report")]
+    compare = subprocess.run(compare, capture_output=True, text=True, timeout=300)
     second = run(cfg, out, "--set", "overwrite=true")
+    assert first.poll() is None, "the first run is still running while the others are refused"
+    assert compare.returncode == 2 and f"{out} is in use by pid {first.pid}" in compare.stderr
     assert second.returncode == 2 and "Traceback" not in second.stderr
     assert f"{out} is in use by pid {first.pid} on {socket.gethostname()} since " in second.stderr
-    compare = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "shapeclone.cli",
-            "compare",
-            str(out / "parents_dna.csv"),
-            str(out / "parents_dna.csv"),
-            "-o",
-            str(out / "report"),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert compare.returncode == 2 and f"in use by pid {first.pid}" in compare.stderr
     assert first.wait(300) == 0, first.stderr.read()[-3000:]
-    assert len((out / "clones_dna.csv").read_text().splitlines()) == 9  # the first run's clones, all of them
+    assert len((out / "clones_dna.csv").read_text().splitlines()) == 31  # the first run's clones, all of them
     assert not (out / LOCK_NAME).exists() and not (out / "report").exists()
     first.stdout.close()
     first.stderr.close()

@@ -251,3 +251,15 @@ def test_a_full_disk_leaves_the_old_report_page_whole(tmp_path):
     proc = _limited("report", str(index), "50000")
     assert proc.returncode == 1 and "report failed" in proc.stderr
     assert index.read_text() == "<html>old</html>" and sorted(p.name for p in tmp_path.iterdir()) == ["index.html"]
+
+
+def test_report_enabled_false_skips_the_report(tmp_path):
+    from types import SimpleNamespace
+
+    from shapeclone.pipeline import compare_stage
+
+    said = []
+    pipe = SimpleNamespace(config=SimpleNamespace(report=SimpleNamespace(enabled=False)))
+    ctx = SimpleNamespace(pipeline=pipe, parents=object(), clones=object(), output=tmp_path, log=said.append, files={})
+    compare_stage(ctx)
+    assert said == ["report: not written (report.enabled: false)"] and not list(tmp_path.iterdir()) and ctx.files == {}
