@@ -93,6 +93,12 @@ def build_parser() -> argparse.ArgumentParser:
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
         _add_config_args(p)
+        p.add_argument(
+            "--resume",
+            action="store_true",
+            help="continue the stopped (interrupted or killed) run in the output folder from its committed clones; "
+            "the result is that of one uninterrupted run",
+        )
         if name in ("run", "clone"):
             p.add_argument(
                 "--first-clone",
@@ -101,12 +107,6 @@ def build_parser() -> argparse.ArgumentParser:
                 metavar="K",
                 help="make clones K .. K+count-1, exactly those a run of K+count makes (same as --set clone.first_clone=K); "
                 "join such ranges with `shapeclone merge`",
-            )
-            p.add_argument(
-                "--resume",
-                action="store_true",
-                help="continue the stopped (interrupted or killed) run in the output folder from its committed clones; "
-                "the result is that of one uninterrupted run",
             )
     _add_merge_parser(sub)
     _add_compare_and_plugins_parsers(sub)
@@ -291,40 +291,42 @@ def cmd_plugins(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace, steps: Sequence[str] | None) -> int:
-    from . import config
+    from . import config, interrupts
+    from .errors import Interrupted
     from .pipeline import Pipeline
 
     overrides = list(args.overrides)
     if getattr(args, "first_clone", None) is not None:
         overrides.append(f"clone.first_clone={args.first_clone}")
-    run = config.load(args.config, overrides)  # validates everything before anything is written
-    if steps is None:
-        steps = run.config.steps
-    pipe = Pipeline.from_config(run, progress=not args.no_progress)
-    from . import interrupts
-    from .errors import Interrupted
-
+    out = None
     try:
         with interrupts.graceful():
-            ctx = pipe.run(steps, resume=getattr(args, "resume", False))
-    except Interrupted as exc:
-        return _interrupted(exc, args, Path(run.config.output))
+            run = config.load(args.config, overrides)  # validates everything before anything is written
+            out = Path(run.config.output)
+            pipe = Pipeline.from_config(run, progress=not args.no_progress)
+            ctx = pipe.run(run.config.steps if steps is None else steps, resume=args.resume)
+    except (Interrupted, KeyboardInterrupt) as exc:
+        return _interrupted(exc, args, out)
     print("\nresults:")
     for k, v in ctx.files.items():
         print(f"  {k:<28} {v}")
     return 0
 
 
-def _interrupted(exc: Exception, args: argparse.Namespace, out: Path) -> int:
+def _interrupted(exc: BaseException, args: argparse.Namespace, out: Path | None) -> int:
     """The one line after a stop (SIGINT/SIGTERM): what is kept and the exact command that resumes; exit status 130."""
     import shlex
 
+    if out is None:  # stopped while reading the config: nothing written
+        print("\nshapeclone: interrupted before the run started; nothing was written", file=sys.stderr)
+        return 130
     cmd = ["shapeclone", args.command, *([args.config] if args.config else [])]
     cmd += [a for o in args.overrides for a in ("--set", o)]
     cmd += ["--first-clone", str(args.first_clone)] if getattr(args, "first_clone", None) is not None else []
     cmd += ["--no-progress"] if args.no_progress else []
     print(
-        f"\nshapeclone: interrupted ({exc}); committed results kept in {out}; resume with: {shlex.join([*cmd, '--resume'])}",
+        f"\nshapeclone: interrupted ({exc or 'stopped'}); committed results kept in {out}; "
+        f"resume with: {shlex.join([*cmd, '--resume'])}",
         file=sys.stderr,
     )
     return 130
