@@ -322,10 +322,11 @@ def iter_records(path: str | Path) -> Iterator[dict[str, Any]]:
 
 def iter_shapes(path: str | Path, indices: Collection[int] | None = None) -> Iterator[Shape]:
     """Every complete shape of a store (or those of ``indices``), ordered by index, each once; an
-    incomplete store is reported in the log."""
+    incomplete store read whole is reported in the log."""
     path = Path(path)
     groups = _index_groups(path)
-    _warn_incomplete(path, len(groups))
+    if indices is None:
+        _warn_incomplete(path, len(groups))
     for i, fp, sid in groups:
         if indices is None or i in indices:
             with h5py.File(fp, "r") as f:
