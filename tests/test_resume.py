@@ -263,3 +263,32 @@ def test_report_enabled_false_skips_the_report(tmp_path):
     ctx = SimpleNamespace(pipeline=pipe, parents=object(), clones=object(), output=tmp_path, log=said.append, files={})
     compare_stage(ctx)
     assert said == ["report: not written (report.enabled: false)"] and not list(tmp_path.iterdir()) and ctx.files == {}
+
+
+def test_resume_refuses_a_store_of_another_seed(tmp_path):
+    from types import SimpleNamespace
+
+    from shapeclone.errors import InputError
+    from shapeclone.pipeline import _committed_clones
+
+    path = tmp_path / "clones.h5"
+    w = StoreWriter(path)
+    w.append(_shape(0).with_meta(id="clone-000000", seed={"entropy": 3, "spawn_key": [0]}), index=0)
+    w.append(_shape(1).with_meta(id="clone-000001", seed={"entropy": 4, "spawn_key": [1]}), index=1)
+    pipe = SimpleNamespace(first_clone=0, clone_settings=SimpleNamespace(count=4), seed=3, report_gallery=1)
+    ctx = SimpleNamespace(pipeline=pipe, resume={"complete": False}, log=lambda m: None)
+    with pytest.raises(
+        InputError, match=r"clone clone-000001 \(seed \{'entropy': 4, 'spawn_key': \[1\]\}\) is not clone 1 of seed 3"
+    ):
+        _committed_clones(ctx, StoreWriter(path, resume=True))
+
+
+def test_merge_refuses_a_range_that_stopped_early(tmp_path):
+    from shapeclone.errors import InputError
+    from shapeclone.ranges import read_range
+
+    for name in ("clone_run.json", "clones.h5", "clones_dna.csv", "targets.csv", "parents_dna.csv"):
+        (tmp_path / name).write_text("")
+    (tmp_path / "run.json").write_text(json.dumps({"complete": False, "clones_done": 3, "config": {}}))
+    with pytest.raises(InputError, match=r"a run that stopped early \(3 clones made\); finish it with .*--resume"):
+        read_range(tmp_path)
