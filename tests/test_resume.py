@@ -292,3 +292,14 @@ def test_merge_refuses_a_range_that_stopped_early(tmp_path):
     (tmp_path / "run.json").write_text(json.dumps({"complete": False, "clones_done": 3, "config": {}}))
     with pytest.raises(InputError, match=r"a run that stopped early \(3 clones made\); finish it with .*--resume"):
         read_range(tmp_path)
+
+
+def test_compare_names_a_table_of_a_stopped_run(tmp_path, caplog):
+    from shapeclone.cli import _note_stopped_run
+
+    (tmp_path / "run.json").write_text(json.dumps({"complete": False, "clones_done": 7}))
+    with caplog.at_level(logging.WARNING, logger="shapeclone"):
+        _note_stopped_run(tmp_path / "clones_dna.csv")
+    assert caplog.messages == [
+        f"{tmp_path / 'clones_dna.csv'}: from a run that stopped early (7 clones made; run.json complete: false)"
+    ]
