@@ -60,6 +60,7 @@ def graceful() -> Iterator[None]:
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+        STOP.clear()  # a later clone loop in this process (outside graceful) runs to its end
 
 
 @contextmanager

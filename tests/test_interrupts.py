@@ -4,6 +4,7 @@ command (no traceback, from one process or a two-worker Dask cluster), a second 
 from __future__ import annotations
 
 import json
+import os
 import shlex
 import signal
 import time
@@ -11,9 +12,23 @@ import time
 import pytest
 from processes import assert_same_run, baseline, run, start, wait_for_shards, write_config
 
+from shapeclone import interrupts
 from shapeclone.io.store import read_shapes
 
-pytestmark = pytest.mark.slow  # real runs, a few seconds to a minute each
+
+def test_first_signal_sets_the_flag_in_the_clone_loop_and_raises_elsewhere():
+    before = signal.getsignal(signal.SIGINT)
+    with interrupts.graceful():
+        with interrupts.deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.01)  # the handler runs here
+            assert interrupts.requested()  # no exception inside the clone loop: it commits, then stops
+        interrupts.STOP.clear()
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1)
+        assert interrupts.requested()
+    assert not interrupts.requested() and signal.getsignal(signal.SIGINT) is before
 
 
 def _interrupted(proc, out, sig, k=3, twice=False):
@@ -27,6 +42,7 @@ def _interrupted(proc, out, sig, k=3, twice=False):
     return proc.returncode, err, time.monotonic() - t0
 
 
+@pytest.mark.slow  # real runs, half a minute to two each
 @pytest.mark.parametrize(("workers", "sig"), [(1, signal.SIGINT), (2, signal.SIGINT), (1, signal.SIGTERM)])
 def test_first_signal_commits_and_says_how_to_resume(tmp_path_factory, tmp_path, workers, sig):
     base = baseline(tmp_path_factory.getbasetemp())
@@ -47,6 +63,7 @@ def test_first_signal_commits_and_says_how_to_resume(tmp_path_factory, tmp_path,
     assert_same_run(base, out)
 
 
+@pytest.mark.slow
 def test_second_signal_exits_at_once(tmp_path):
     cfg, out = write_config(tmp_path, workers=2, count=40), tmp_path / "run"
     rc, err, seconds = _interrupted(start(cfg, out), out, signal.SIGINT, k=2, twice=True)
