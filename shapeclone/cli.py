@@ -101,6 +101,12 @@ def build_parser() -> argparse.ArgumentParser:
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
         _add_config_args(p)
+        p.add_argument(
+            "--resume",
+            action="store_true",
+            help="continue the stopped (interrupted or killed) run in the output folder from its committed clones; "
+            "the result is that of one uninterrupted run",
+        )
         if name in ("run", "clone"):
             p.add_argument(
                 "--first-clone",
@@ -186,6 +192,7 @@ def _load_population_table(path: str):
     p = Path(path)
     if not p.exists() and not Path(str(p) + ".parts").exists():
         raise InputError(f"{p}: no such file")
+    _note_stopped_run(p)
     if p.suffix == ".h5":
         from .io.store import read_population
 
@@ -206,6 +213,18 @@ def _refuse_folder(path: Path) -> None:
     inside = sorted(p.name for p in path.iterdir() if p.suffix in (".h5", ".csv"))[:4]
     hint = f" (it holds {', '.join(inside)})" if inside else ""
     raise InputError(f"{path}: is a folder; pass a store (.h5) or a table (.csv) inside it{hint}")
+
+
+def _note_stopped_run(path: Path) -> None:
+    """Say so when ``path`` is a table of a run that stopped early (its store says so itself when read)."""
+    try:
+        run = json.loads((path.parent / "run.json").read_text())
+    except (OSError, ValueError):
+        return
+    if isinstance(run, dict) and run.get("complete") is False and path.suffix != ".h5":
+        logging.getLogger("shapeclone").warning(
+            f"{path}: from a run that stopped early ({run.get('clones_done', '?')} clones made; run.json complete: false)"
+        )
 
 
 def _length_unit(path: str, dna, report) -> str:
@@ -249,9 +268,6 @@ def _print_table_report(path: str, report: dict | None, most: int = 20) -> None:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from .report import compare, write_report
     from .report.html import existing_report
 
     for path in (args.a, args.b):  # before anything is computed or written
@@ -265,6 +281,18 @@ def cmd_compare(args: argparse.Namespace) -> int:
     found = existing_report(out)
     if found is not None and not args.force:
         raise InputError(f"{out} already holds a report ({found.name}); pass --force to replace it or choose another -o folder")
+    from .io.lock import check_free, folder_lock
+
+    check_free(out.parent)  # e.g. -o RUN/report while that run writes its own report
+    with folder_lock(out, f"shapeclone compare {args.a} {args.b}"):
+        return _compare_into(args, out)
+
+
+def _compare_into(args: argparse.Namespace, out: Path) -> int:
+    import numpy as np
+
+    from .report import compare, write_report
+
     a, shapes_a, report_a = _load_population_table(args.a)
     b, shapes_b, report_b = _load_population_table(args.b)
     unit_a, unit_b = _length_unit(args.a, a, report_a), _length_unit(args.b, b, report_b)
@@ -322,25 +350,45 @@ def cmd_plugins(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace, steps: Sequence[str] | None) -> int:
-    from . import config
+    from . import config, interrupts
+    from .errors import Interrupted
     from .pipeline import Pipeline
 
     overrides = list(args.overrides)
     if getattr(args, "first_clone", None) is not None:
         overrides.append(f"clone.first_clone={args.first_clone}")
-    run = config.load(args.config, overrides)  # validates everything before anything is written
-    out = Path(run.config.output)
-    if steps is None:
-        steps = run.config.steps
-    guard = out / "run.json"
-    if guard.exists() and not run.config.overwrite:
-        raise ConfigError(f"output: {out} already holds a run (run.json); pass --set overwrite=true or choose another output")
-    pipe = Pipeline.from_config(run, progress=not args.no_progress)
-    ctx = pipe.run(steps)
+    out = None
+    try:
+        with interrupts.graceful():
+            run = config.load(args.config, overrides)  # validates everything before anything is written
+            out = Path(run.config.output)
+            pipe = Pipeline.from_config(run, progress=not args.no_progress)
+            ctx = pipe.run(run.config.steps if steps is None else steps, resume=args.resume)
+    except (Interrupted, KeyboardInterrupt) as exc:
+        return _interrupted(exc, args, out)
     print("\nresults:")
     for k, v in ctx.files.items():
         print(f"  {k:<28} {v}")
     return 0
+
+
+def _interrupted(exc: BaseException, args: argparse.Namespace, out: Path | None) -> int:
+    """The one line after a stop (SIGINT/SIGTERM): what is kept and the exact command that resumes; exit status 130."""
+    import shlex
+
+    if out is None:  # stopped while reading the config: nothing written
+        print("\nshapeclone: interrupted before the run started; nothing was written", file=sys.stderr)
+        return 130
+    cmd = ["shapeclone", args.command, *([args.config] if args.config else [])]
+    cmd += [a for o in args.overrides for a in ("--set", o)]
+    cmd += ["--first-clone", str(args.first_clone)] if getattr(args, "first_clone", None) is not None else []
+    cmd += ["--no-progress"] if args.no_progress else []
+    print(
+        f"\nshapeclone: interrupted ({exc or 'stopped'}); committed results kept in {out}; "
+        f"resume with: {shlex.join([*cmd, '--resume'])}",
+        file=sys.stderr,
+    )
+    return 130
 
 
 def configure_logging(verbosity: int = 0) -> None:

@@ -157,3 +157,18 @@ def explain_os_error(exc: OSError) -> tuple[str, int]:
         return f"{where}cannot read or write this file ({text}); an HDF5 store so reported is damaged or incomplete", EXIT_INPUT
     code = EXIT_ENVIRONMENT if name in _ENVIRONMENT_ERRNOS else EXIT_INPUT
     return f"{where}{text} ({name or exc.errno})", code
+class LockedError(InputError):
+    """An output folder is held by another run (the message names its pid, host and start time); exit status 2."""
+
+
+class Interrupted(ShapeCloneError, RuntimeError):
+    """The run was stopped by SIGINT/SIGTERM after committing what it had made; ``done`` of ``count`` clones."""
+
+    def __init__(self, message: str, done: int = 0, count: int = 0) -> None:
+        super().__init__(message)
+        self.done = done
+        self.count = count
+
+
+class StoreWriteError(ShapeCloneError, OSError):
+    """A store could not be written (full disk, file-size limit, permissions); the message says what is kept."""
