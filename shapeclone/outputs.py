@@ -79,11 +79,22 @@ def _resume_state(folder: Path, pipe: Pipeline, found: list[str]) -> dict[str, A
     return prior
 
 
+def _stopped_before_results(folder: Path) -> bool:
+    try:
+        prior = json.loads((folder / "run.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(prior, dict) and prior.get("complete") is False and not prior.get("clones_done")
+
+
 def prepare_output(pipe: Pipeline, resume: bool, log: Callable[[str], None] = print) -> dict[str, Any] | None:
     """Check the output folder before anything is written: the stopped run's run.json when
     resuming it, None for a fresh run (an earlier run's results removed with ``overwrite``, else refused)."""
     folder = pipe.output
     found = run_outputs(folder)
+    if found == ["run.json"] and _stopped_before_results(folder):
+        (folder / "run.json").unlink()  # a run that failed before writing any result: nothing to keep or resume
+        found = []
     if not found:
         if resume:
             log(f"resume: {folder} holds no stopped run; starting it")

@@ -165,7 +165,12 @@ def test_cli_extract_of_a_merged_scan_exits_2_with_one_sentence_and_writes_the_o
     line = err.strip().splitlines()[-1]
     assert line.startswith(f"shapeclone: input error: {path}: segmentation check largest_fraction")
     assert (out / "segmentation" / "segmentation.json").exists() and len(list((out / "segmentation").glob("*.png"))) == 5
-    assert not (out / "run.json").exists()
+    assert json.loads((out / "run.json").read_text())["complete"] is False
+    # fixed and run again into the same folder: a run that failed before any result blocks nothing
+    config["parents"]["threshold"] = "multiotsu"  # the fix the refusal names for grains in a binder
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(config))
+    assert main(["extract", str(tmp_path / "c.yaml"), "--no-progress"]) == 0
+    assert (out / "parents.h5").exists()
 
 
 def test_the_pipeline_writes_the_sources_files_and_survives_their_failure(tmp_path):
