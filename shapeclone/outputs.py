@@ -92,7 +92,7 @@ def prepare_output(pipe: Pipeline, resume: bool, log: Callable[[str], None] = pr
     resuming it, None for a fresh run (an earlier run's results removed with ``overwrite``, else refused)."""
     folder = pipe.output
     found = run_outputs(folder)
-    if found == ["run.json"] and _stopped_before_results(folder):
+    if not resume and found == ["run.json"] and _stopped_before_results(folder):
         (folder / "run.json").unlink()  # a run that failed before writing any result: nothing to keep or resume
         found = []
     if not found:
