@@ -102,6 +102,8 @@ def explain(exc: BaseException) -> tuple[str, int]:
         return f"input error: {exc}", EXIT_INPUT
     if isinstance(exc, ResourceError):
         return f"not enough resources: {exc}", EXIT_ENVIRONMENT
+    if isinstance(exc, StoreWriteError):
+        return str(exc), EXIT_ENVIRONMENT  # names the store, the cause, the fix and what is kept
     if isinstance(exc, ShapeCloneError):
         return f"{type(exc).__name__}: {exc}", EXIT_ENVIRONMENT
     inner = _hdf5_os_error(exc)

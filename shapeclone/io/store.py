@@ -245,12 +245,15 @@ class StoreWriter:
             yield
         except (OSError, RuntimeError) as exc:
             tmp.unlink(missing_ok=True)
-            reason = next(
-                (m for m in ("File too large", "No space left on device", "Permission denied") if m in str(exc)), str(exc)
-            )
+            fixes = {
+                "File too large": "the file grew past the largest this process may write (ulimit -f): raise the limit",
+                "No space left on device": "the disk is full: free space",
+                "Permission denied": "permission denied: fix the folder's permissions",
+            }
+            reason, fix = next(((m, f) for m, f in fixes.items() if m in str(exc)), (str(exc), "fix the cause"))
             raise StoreWriteError(
                 f"{self.path}: cannot write {what} ({reason}); the {len(self.indices)} shapes committed before are kept "
-                f"in {self.parts.name}/ (free space, then `shapeclone run --resume` continues the run)"
+                f"in {self.parts.name}/ ({fix}, then `shapeclone run --resume` continues the run)"
             ) from None
 
     def __enter__(self) -> StoreWriter:
