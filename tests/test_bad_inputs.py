@@ -149,6 +149,9 @@ def test_a_real_store_with_its_first_64_kib_zeroed_is_an_input_error(tmp_path, c
     data[:65536] = bytes(65536)
     store.write_bytes(bytes(data))
     status, err = run_cli(capsys, "compare", str(store), str(store), "-o", str(tmp_path / "cmp"))
+    assert status == EXIT_INPUT and f"{store}: damaged: its bytes do not match its checksum s.h5.sha256" in err
+    (tmp_path / "s.h5.sha256").unlink()  # without its checksum, libhdf5's own refusal
+    status, err = run_cli(capsys, "compare", str(store), str(store), "-o", str(tmp_path / "cmp"))
     assert status == EXIT_INPUT and f"{store}: unreadable HDF5 file" in err
 
 

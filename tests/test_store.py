@@ -112,3 +112,25 @@ def test_sigkill_mid_run_keeps_every_committed_shape(tmp_path):
         assert s.mesh.is_watertight
         assert abs(s.volume - 4 / 3 * np.pi * (1 + 0.01 * i) ** 3) < 0.05 * s.volume
         assert s.levelset.shape == (12, 12, 12)
+
+
+def test_a_damaged_compacted_store_is_refused_by_its_checksum_before_hdf5_reads_it(tmp_path):
+    """libhdf5 can loop for ever on some damaged metadata (benchmarks/fuzz_loaders.py found one):
+    a compacted store carries its SHA-256, checked before h5py opens it."""
+    import subprocess
+    import sys
+
+    from shapeclone.io.store import StoreWriter, checksum_path, file_digest, read_shapes
+
+    path = tmp_path / "s.h5"
+    with StoreWriter(path) as w:
+        w.append(Shape.from_levelset(np.linspace(-1, 1, 8**3).reshape(8, 8, 8) - 0.5), index=0)
+    side = checksum_path(path)
+    assert side.read_text().split() == [file_digest(path), "s.h5"]
+    assert len(read_shapes(path)) == 1
+    data = bytearray(path.read_bytes())
+    data[1024:1088] = bytes(b ^ 0xFF for b in data[1024:1088])  # inside HDF5's metadata
+    path.write_bytes(bytes(data))
+    code = f"from shapeclone.io.store import read_shapes; read_shapes({str(path)!r})"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode != 0 and "do not match its checksum s.h5.sha256" in proc.stderr

@@ -21,6 +21,7 @@ Inside every HDF5 file (compacted file or shard)::
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import os
@@ -43,6 +44,50 @@ trimesh = module("trimesh")
 FORMAT = "shapeclone-store"
 VERSION = 1
 log = logging.getLogger("shapeclone")
+
+
+def checksum_path(path: Path) -> Path:
+    """``NAME.h5.sha256``: the compacted file's SHA-256, written when it is complete on disk."""
+    return path.with_name(path.name + ".sha256")
+
+
+def file_digest(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+_VERIFIED: set[tuple[str, int, int]] = set()  # (path, mtime, size) of files whose checksum matched
+
+
+def verify_checksum(fp: Path) -> None:
+    """Refuse a compacted file whose bytes no longer match its checksum, before libhdf5 parses it
+    (some damaged HDF5 metadata make libhdf5 loop for ever); files without one are not checked."""
+    side = checksum_path(fp)
+    if not side.exists() or not fp.exists():
+        return
+    st = fp.stat()
+    key = (str(fp), st.st_mtime_ns, st.st_size)
+    if key in _VERIFIED:
+        return
+    try:
+        expected = side.read_text().split()[0]
+    except (OSError, UnicodeDecodeError, IndexError):
+        raise InputError(f"{side}: unreadable checksum of {fp.name}; remove it to read {fp.name} unchecked") from None
+    if file_digest(fp) != expected:
+        raise InputError(
+            f"{fp}: damaged: its bytes do not match its checksum {side.name}; restore it from a copy, or remove both files"
+        )
+    _VERIFIED.add(key)
+
+
+def _write_checksum(path: Path) -> None:
+    side = checksum_path(path)
+    tmp = side.with_name(side.name + ".tmp")
+    tmp.write_text(f"{file_digest(path)}  {path.name}\n")
+    os.replace(tmp, side)
 
 
 def _parts_dir(path: Path) -> Path:
@@ -229,7 +274,11 @@ class StoreWriter:
                                 f.copy(f["shapes"][sid], g, name=sid)
             with open(tmp, "rb+") as fh:
                 os.fsync(fh.fileno())
+        checksum_path(self.path).unlink(missing_ok=True)  # never a stale checksum beside the new file
         os.replace(tmp, self.path)
+        side = checksum_path(self.path)
+        with self._failing(side.with_name(side.name + ".tmp"), "the checksum"):
+            _write_checksum(self.path)
         for shard in shards:
             shard.unlink()
         for p in self.parts.iterdir():
@@ -264,6 +313,7 @@ class StoreWriter:
 
 
 def _open(fp: Path) -> h5py.File:
+    verify_checksum(fp)
     try:
         f = h5py.File(fp, "r")
     except OSError as exc:
@@ -357,6 +407,7 @@ def read_config(path: str | Path) -> str:
     path = Path(path)
     for fp in _files(path):
         if fp.suffix == ".h5":
+            verify_checksum(fp)
             with _damaged(fp), h5py.File(fp, "r") as f:
                 _check_format(f, fp)
                 return str(f.attrs.get("config", ""))
@@ -368,6 +419,7 @@ def read_attrs(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     for fp in _files(path):
         if fp.suffix == ".h5":
+            verify_checksum(fp)
             with _damaged(fp), h5py.File(fp, "r") as f:
                 _check_format(f, fp)
                 out: dict[str, Any] = {}
