@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from .errors import ConfigError, InputError
+from .errors import InputError
 
 EPILOG_MAIN = """\
 examples:

@@ -159,6 +159,8 @@ def explain_os_error(exc: OSError) -> tuple[str, int]:
         return f"{where}cannot read or write this file ({text}); an HDF5 store so reported is damaged or incomplete", EXIT_INPUT
     code = EXIT_ENVIRONMENT if name in _ENVIRONMENT_ERRNOS else EXIT_INPUT
     return f"{where}{text} ({name or exc.errno})", code
+
+
 class LockedError(InputError):
     """An output folder is held by another run (the message names its pid, host and start time); exit status 2."""
 

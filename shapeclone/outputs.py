@@ -37,7 +37,11 @@ def run_outputs(folder: Path) -> list[str]:
     if not folder.is_dir():
         return []
     names = set(OUTPUT_NAMES)
-    return sorted(p.name for p in folder.iterdir() if p.name in names or p.name.endswith((".h5.parts", ".h5.tmp", ".json.tmp", ".h5.sha256")))
+    return sorted(
+        p.name
+        for p in folder.iterdir()
+        if p.name in names or p.name.endswith((".h5.parts", ".h5.tmp", ".json.tmp", ".h5.sha256"))
+    )
 
 
 def _flat(config: dict[str, Any]) -> dict[str, Any]:

@@ -483,6 +483,9 @@ def test_a_file_size_limit_is_one_sentence_from_a_real_process(tmp_path):
     assert "Traceback" not in proc.stderr
     last = proc.stderr.strip().splitlines()[-1]
     assert last.startswith(f"shapeclone: {tmp_path / 'out' / 'parents.h5'}: cannot write shape") and "(File too large)" in last
-    assert "(the file grew past the largest this process may write (ulimit -f): raise the limit, then `shapeclone run --resume`" in last
+    assert (
+        "(the file grew past the largest this process may write (ulimit -f): raise the limit, then `shapeclone run --resume`"
+        in last
+    )
     # open (docs/failures.md): libhdf5 flushes the failed file at interpreter exit and the process dies of SIGSEGV
     assert proc.returncode in (EXIT_ENVIRONMENT, -11), proc.stderr

@@ -32,7 +32,9 @@ def test_a_target_between_raw_and_widest_smoothing_is_reached():
     pol = LevelSetSmoothingPolisher(max_sigma=2.5, tolerance=0.005)
     r0 = measured_roundness(s)
     ls = s.levelset
-    r_max = measured_roundness(Shape(mesh=smoothed_surface(ls.values, ls.origin, ls.spacing, 2.5, s.volume), levelset_resolution=36))
+    r_max = measured_roundness(
+        Shape(mesh=smoothed_surface(ls.values, ls.origin, ls.spacing, 2.5, s.volume), levelset_resolution=36)
+    )
     assert r_max > r0 + 0.05  # smoothing rounds the sharp edges
     target = 0.5 * (r0 + r_max)
     res = pol.polish(s, {"roundness": target}, np.random.default_rng(0))

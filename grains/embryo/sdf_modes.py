@@ -96,8 +96,12 @@ class SDFModesEmbryo(Embryo):
         conditioning: tuple[str, ...] = Field(
             ("roundness", "convexity", "star_shapedness"), description="target columns the parent draw is weighted on"
         )
-        bandwidth: float = Field(0.5, gt=0.0, description="kernel width on the conditioning targets, in parent standard deviations")
-        jitter: float = Field(0.5, ge=0.0, description="perturbation of the drawn parent's coefficients, in weighted standard deviations")
+        bandwidth: float = Field(
+            0.5, gt=0.0, description="kernel width on the conditioning targets, in parent standard deviations"
+        )
+        jitter: float = Field(
+            0.5, ge=0.0, description="perturbation of the drawn parent's coefficients, in weighted standard deviations"
+        )
 
     def fit(self, parents) -> SDFModesEmbryo:
         p = self.params

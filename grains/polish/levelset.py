@@ -68,8 +68,13 @@ class LevelSetSmoothingPolisher(Polisher):
 
         def make(sigma: float) -> tuple[Shape, float]:
             mesh = smoothed_surface(ls.values, ls.origin, ls.spacing, sigma, volume)
-            s = Shape(mesh=mesh, meta=dict(shape.meta), levelset_resolution=shape.levelset_resolution,
-                      levelset_padding=shape.levelset_padding, validate=False)
+            s = Shape(
+                mesh=mesh,
+                meta=dict(shape.meta),
+                levelset_resolution=shape.levelset_resolution,
+                levelset_padding=shape.levelset_padding,
+                validate=False,
+            )
             return s, measured_roundness(s)
 
         return self._search(shape, r0, target, make)
@@ -89,5 +94,9 @@ class LevelSetSmoothingPolisher(Polisher):
             best = min(best, (abs(r - target), s, r), key=lambda b: b[0])
         gap, s, r = best
         reached = gap <= p.tolerance
-        why = "reached" if reached else ("max_sigma too small for the target" if not search.straddles else "evaluation budget spent")
+        why = (
+            "reached"
+            if reached
+            else ("max_sigma too small for the target" if not search.straddles else "evaluation budget spent")
+        )
         return PolishResult(s, reached, evals, {col: r}, why, gap=gap)

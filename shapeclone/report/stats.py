@@ -10,9 +10,9 @@ from __future__ import annotations
 import csv
 import json
 import logging
-import warnings
 import math
 import re
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path

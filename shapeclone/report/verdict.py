@@ -29,13 +29,17 @@ def descriptor_items(comp: Any) -> list[VerdictItem]:
         if "bound" in r:
             mag = r["bound_share_noise_abs_pp"]
             figure = f"{c} share at {r['bound']:.6g}"
-            items.append(VerdictItem(figure, r["bound_share_difference_pp"], (-mag, mag), r["bound_share_within_noise"], unit="pp"))
+            items.append(
+                VerdictItem(figure, r["bound_share_difference_pp"], (-mag, mag), r["bound_share_within_noise"], unit="pp")
+            )
         for test, name in (("ks", "KS D"), ("ad", "AD")):
             p, statistic = r.get(f"{test}_pvalue", float("nan")), r.get(f"{test}_statistic", float("nan"))
             if not np.isfinite(p):
                 continue
             inside = bool(p >= alpha)
-            items.append(VerdictItem(f"{c} distribution ({name} = {statistic:.3f})", p, (alpha, 1.0), inside, test=test, unit="p"))
+            items.append(
+                VerdictItem(f"{c} distribution ({name} = {statistic:.3f})", p, (alpha, 1.0), inside, test=test, unit="p")
+            )
     return items
 
 
@@ -55,7 +59,13 @@ def correlation_items(comp: Any, method: str = "pearson") -> list[VerdictItem]:
 
 
 def _entry(item: VerdictItem) -> dict[str, Any]:
-    return {"figure": item.figure, "value": item.value, "band": [item.band[0], item.band[1]], "unit": item.unit, "test": item.test}
+    return {
+        "figure": item.figure,
+        "value": item.value,
+        "band": [item.band[0], item.band[1]],
+        "unit": item.unit,
+        "test": item.test,
+    }
 
 
 TESTS = ("ks", "ad")  # the distribution tests: a failed one is "rejected", any other item "outside"
