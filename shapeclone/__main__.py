@@ -1,5 +1,3 @@
-import sys
+from shapeclone.cli import console
 
-from shapeclone.cli import main
-
-sys.exit(main())
+console()

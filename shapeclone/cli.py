@@ -412,6 +412,21 @@ def configure_logging(verbosity: int = 0) -> None:
         logging.getLogger(name).setLevel(logging.ERROR)
 
 
+def console() -> None:
+    """The ``shapeclone`` command: :func:`main`, then exit with its status; after a failed HDF5
+    write without the interpreter's teardown, where libhdf5 would flush the failed file again and
+    crash (SIGSEGV instead of the status)."""
+    status = main()
+    store = sys.modules.get("shapeclone.io.store")
+    if status and getattr(store, "WRITE_FAILED", False):
+        import os
+
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
+    sys.exit(status)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)

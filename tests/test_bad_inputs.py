@@ -487,5 +487,5 @@ def test_a_file_size_limit_is_one_sentence_from_a_real_process(tmp_path):
         "(the file grew past the largest this process may write (ulimit -f): raise the limit, then `shapeclone run --resume`"
         in last
     )
-    # open (docs/failures.md): libhdf5 flushes the failed file at interpreter exit and the process dies of SIGSEGV
-    assert proc.returncode in (EXIT_ENVIRONMENT, -11), proc.stderr
+    # the command leaves without the interpreter's teardown, where libhdf5 would flush the failed file and crash
+    assert proc.returncode == EXIT_ENVIRONMENT, proc.stderr

@@ -42,6 +42,7 @@ h5py = module("h5py")
 trimesh = module("trimesh")
 
 FORMAT = "shapeclone-store"
+WRITE_FAILED = False  # a write failed in this process (libhdf5 keeps the failed file open)
 VERSION = 1
 log = logging.getLogger("shapeclone")
 
@@ -293,6 +294,8 @@ class StoreWriter:
         try:
             yield
         except (OSError, RuntimeError) as exc:
+            global WRITE_FAILED
+            WRITE_FAILED = True  # the command exits without the teardown libhdf5 would crash in (cli.console)
             tmp.unlink(missing_ok=True)
             fixes = {
                 "File too large": "the file grew past the largest this process may write (ulimit -f): raise the limit",
