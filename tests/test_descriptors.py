@@ -427,6 +427,7 @@ def _star_mesh_of(sdf, azimuthal: int, polar: int):
     return s
 
 
+@pytest.mark.slow
 def test_roundness_of_star_meshes_of_a_rounded_box():
     """The rounded box (L = 1, r = 0.5: roundness 0.5) meshed with 506, 2018 and 8066 nodes on the
     embryo's directions. On the exact 45³ signed distance of each mesh they read 0.485, 0.495 and

@@ -32,7 +32,11 @@ def _reference(mesh, points):
     return -trimesh.proximity.signed_distance(mesh, points)  # trimesh: positive inside
 
 
-@pytest.mark.parametrize("name", MESHES)
+# the torus: trimesh's reference distances alone take seconds
+CASES = [pytest.param(n, marks=pytest.mark.slow) if n == "torus" else n for n in MESHES]
+
+
+@pytest.mark.parametrize("name", CASES)
 def test_exact_signed_distance_equals_trimesh(name):
     """Every node of a 24³ grid: the distance to rounding, the sign wherever the point is off the surface."""
     mesh = MESHES[name]()
@@ -45,7 +49,7 @@ def test_exact_signed_distance_equals_trimesh(name):
     assert 0.05 < np.mean(phi < 0) < 0.7
 
 
-@pytest.mark.parametrize("name", MESHES)
+@pytest.mark.parametrize("name", CASES)
 def test_banded_signed_distance_is_exact_near_the_surface_and_an_upper_bound_beyond(name):
     mesh = MESHES[name]()
     origin, spacing, shape = fit_grid(mesh.bounds, 24, 2)

@@ -134,6 +134,7 @@ def test_batch_volume_surface_after_diffusion_matches_trimesh(rough_clone):
             assert va[i, k] == pytest.approx(m.volume / m.area, rel=2e-5)  # float32 products
 
 
+@pytest.mark.slow
 def test_volume_surface_pruning_rarely_changes_an_outcome():
     # the same clones polished with and without pruning. Pruning brackets from other times (the
     # end of the last V/A-feasible interval), so it can stop at another time inside the roundness
@@ -231,6 +232,7 @@ def test_stretch_batch_sets_the_extents_along_fixed_axes(rough_clone):
         assert va[i, 0] == pytest.approx(m.volume / m.area, rel=5e-3)
 
 
+@pytest.mark.slow
 def test_pruning_with_kept_lengths_rarely_changes_a_verdict():
     # same clones as test_volume_surface_pruning_rarely_changes_an_outcome, lengths kept (the default):
     # pruning brackets from other times, and the stretch back to the raw lengths makes V/A more

@@ -449,6 +449,7 @@ def test_config_block_is_yaml_that_loads_back_and_validates(tmp_path, rng):
         assert yaml.safe_load(html.unescape(block)) == cfg
 
 
+@pytest.mark.slow
 def test_a_report_is_not_overwritten_without_overwrite_and_then_replaced_whole(tmp_path, rng):
     big = compare(
         DNA({"x": rng.normal(size=40), "y": rng.normal(size=40)}),

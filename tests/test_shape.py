@@ -295,6 +295,7 @@ def test_band_extension_distances_equal_scipys_feature_transform():
     assert np.array_equal(full[in_band], band_vals[in_band])
 
 
+@pytest.mark.slow
 def test_banded_distance_on_a_grid_that_cuts_the_mesh():
     """A grid holding only part of the shape (a user-given origin and size): crossings below the
     grid still set the parity and triangles outside it still give the band, so the sign and the
