@@ -13,19 +13,25 @@ import h5py
 import numpy as np
 import yaml
 
+
+def tiny_chain(tolerance: float, count: int, resolution: int) -> dict[str, Any]:
+    """A run config of 12 synthetic parents and ``count`` clones at ``resolution``³ with a V/A check of ``tolerance``."""
+    return {
+        "seed": 3,
+        "steps": ["extract", "clone"],
+        "parents": {"name": "synthetic_harmonics", "count": 12, "seed": 1},
+        "descriptors": ["principal_lengths", "volume_surface", "diameters", "roundness", "node_radii"],
+        "sampler": {"name": "gaussian_copula", "bandwidth": 0.5},
+        "embryo": {"name": "spherical_mesh"},
+        "polisher": {"name": "laplacian"},
+        "quality_control": [{"name": "volume_surface", "tolerance": tolerance}],
+        "clone": {"count": count, "workers": 1, "levelset_resolution": resolution},
+        "report": {"gallery": 0},
+    }
+
+
 # tight QC (0.002 %): some clones need several attempts, so targets.csv has rejected rows to restore
-TINY = {
-    "seed": 3,
-    "steps": ["extract", "clone"],
-    "parents": {"name": "synthetic_harmonics", "count": 12, "seed": 1},
-    "descriptors": ["principal_lengths", "volume_surface", "diameters", "roundness", "node_radii"],
-    "sampler": {"name": "gaussian_copula", "bandwidth": 0.5},
-    "embryo": {"name": "spherical_mesh"},
-    "polisher": {"name": "laplacian"},
-    "quality_control": [{"name": "volume_surface", "tolerance": 0.00002}],
-    "clone": {"count": 16, "workers": 1, "levelset_resolution": 20},
-    "report": {"gallery": 2, "bootstrap": 100},
-}
+TINY = {**tiny_chain(0.00002, 16, 20), "report": {"gallery": 2, "bootstrap": 100}}
 _cache: dict[str, Path] = {}
 
 

@@ -18,22 +18,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from processes import tiny_chain
 
 from shapeclone.cli import main
 from shapeclone.io.store import read_shapes
 
-TINY = {
-    "seed": 3,
-    "steps": ["extract", "clone"],
-    "parents": {"name": "synthetic_harmonics", "count": 12, "seed": 1},
-    "descriptors": ["principal_lengths", "volume_surface", "diameters", "roundness", "node_radii"],
-    "sampler": {"name": "gaussian_copula", "bandwidth": 0.5},
-    "embryo": {"name": "spherical_mesh"},
-    "polisher": {"name": "laplacian"},
-    "quality_control": [{"name": "volume_surface", "tolerance": 0.03}],
-    "clone": {"count": 40, "workers": 1, "levelset_resolution": 24},
-    "report": {"gallery": 0},
-}
+TINY = tiny_chain(0.03, 40, 24)
 
 
 class Cluster:
