@@ -54,6 +54,22 @@ def test_exact_levelset_at_96(name):
     check(name, measured(name, 96))
 
 
+@pytest.mark.parametrize("name", list(SHAPES))
+def test_exact_levelset_at_45(name):
+    """The clones' grid."""
+    check(name, measured(name, 45))
+
+
+SHARP = ["cube, sharp", "cylinder r = 1, h = 3, sharp", "disc r = 1, h = 1, sharp"]
+
+
+@pytest.mark.parametrize("name", SHARP)
+def test_sharp_edges_read_sharp_at_every_grid(name):
+    """Sharp edges fall at every fraction of a cell across these grids; each reads under 0.1."""
+    values = {n: measured(name, n) for n in (40, 42, 44, 45, 46, 47, 48, 52, 56, 64)}
+    assert max(values.values()) <= 0.1, values
+
+
 # the parents' route: a fine mesh alone (given its level set at the default 45³) and re-gridded as
 # measure_parents does (shape.on_grid(45, 2)); both read the same 45³ exact signed distance of the mesh
 ROUTES = ["sphere", "cube, sharp", "cube, r = 0.1", "box 1.5 x 1 x 0.6, r = 0.3", "cylinder r = 1, h = 3, rims r = 0.3"]

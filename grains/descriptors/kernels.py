@@ -329,24 +329,82 @@ def offset_curvatures_at(phi, origin, spacing, points, offset):
             z += move * acc[3] / g
         out[p, 0], out[p, 1], out[p, 2] = x, y, z
         _interpolated(phi, origin, spacing, x, y, z, acc, True, blk, at)
-        gx, gy, gz = acc[1], acc[2], acc[3]
-        hxx, hyy, hzz, hxy, hxz, hyz = acc[4], acc[5], acc[6], acc[7], acc[8], acc[9]
-        g = np.sqrt(gx * gx + gy * gy + gz * gz)
-        if g <= 1e-12:
-            g = 1.0
-        nx, ny, nz = gx / g, gy / g, gz / g
-        mx = hxx * nx + hxy * ny + hxz * nz
-        my = hxy * nx + hyy * ny + hyz * nz
-        mz = hxz * nx + hyz * ny + hzz * nz
-        nm = nx * mx + ny * my + nz * mz
-        trace = (hxx + hyy + hzz - nm) / g
-        trace_h2 = hxx * hxx + hyy * hyy + hzz * hzz + 2.0 * (hxy * hxy + hxz * hxz + hyz * hyz)
-        trace_sq = (trace_h2 - 2.0 * (mx * mx + my * my + mz * mz) + nm * nm) / (g * g)
-        spread = 2.0 * trace_sq - trace * trace
-        spread = np.sqrt(spread) if spread > 0.0 else 0.0
-        k1[p] = 0.5 * (trace + spread)
-        k2[p] = 0.5 * (trace - spread)
+        k1[p], k2[p] = _principal(acc)
     return out, k1, k2
+
+
+@njit(cache=True, inline="always")
+def _principal(acc):
+    """(k1, k2) from acc = (phi, gradient, Hessian) of :func:`_interpolated`: the shape operator
+    P H P / |grad phi|, its tangent eigenvalues in closed form."""
+    gx, gy, gz = acc[1], acc[2], acc[3]
+    hxx, hyy, hzz, hxy, hxz, hyz = acc[4], acc[5], acc[6], acc[7], acc[8], acc[9]
+    g = np.sqrt(gx * gx + gy * gy + gz * gz)
+    if g <= 1e-12:
+        g = 1.0
+    nx, ny, nz = gx / g, gy / g, gz / g
+    mx = hxx * nx + hxy * ny + hxz * nz
+    my = hxy * nx + hyy * ny + hyz * nz
+    mz = hxz * nx + hyz * ny + hzz * nz
+    nm = nx * mx + ny * my + nz * mz
+    trace = (hxx + hyy + hzz - nm) / g
+    trace_h2 = hxx * hxx + hyy * hyy + hzz * hzz + 2.0 * (hxy * hxy + hxz * hxz + hyz * hyz)
+    trace_sq = (trace_h2 - 2.0 * (mx * mx + my * my + mz * mz) + nm * nm) / (g * g)
+    spread = 2.0 * trace_sq - trace * trace
+    spread = np.sqrt(spread) if spread > 0.0 else 0.0
+    return 0.5 * (trace + spread), 0.5 * (trace - spread)
+
+
+@njit(cache=True, inline="always")
+def _node(phi, i, j, k):
+    nx, ny, nz = phi.shape
+    if 0 <= i < nx and 0 <= j < ny and 0 <= k < nz:
+        return phi[i, j, k]
+    return _extrapolated(phi, i, j, k)
+
+
+@njit(cache=True)
+def level_curvatures(phi, origin, spacing, level, extend, width):
+    """(nodes (n, 3), k1, phi - ``level``, area) at the nodes (also ``extend`` past the grid,
+    :func:`_extrapolated`) where |phi - ``level``| < ``width`` spacings: the largest principal
+    curvature of the level through each node (central first and three-point second differences
+    there, shape operator P H P / |grad phi|), and the area of that level the node stands for
+    by the coarea formula with a tent of half-width ``width`` spacings,
+    spacing² |grad phi| (1 - |phi - level| / (width spacing)) / width."""
+    nx, ny, nz = phi.shape
+    h = spacing
+    half = width * h
+    cap = (nx + 2 * extend) * (ny + 2 * extend) * (nz + 2 * extend)
+    nodes = np.empty((cap, 3))
+    k1 = np.empty(cap)
+    gap = np.empty(cap)
+    area = np.empty(cap)
+    acc = np.empty(10)
+    d1, d2, c2 = 2.0 * h, h * h, 4.0 * h * h
+    n = 0
+    for i in range(-extend, nx + extend):
+        for j in range(-extend, ny + extend):
+            row = 0 <= i < nx and 0 <= j < ny
+            for k in range(-extend, nz + extend):
+                f0 = phi[i, j, k] if row and 0 <= k < nz else _extrapolated(phi, i, j, k)
+                v = f0 - level
+                if not (-half < v < half):
+                    continue
+                xp, xm = _node(phi, i + 1, j, k), _node(phi, i - 1, j, k)
+                yp, ym = _node(phi, i, j + 1, k), _node(phi, i, j - 1, k)
+                zp, zm = _node(phi, i, j, k + 1), _node(phi, i, j, k - 1)
+                acc[1], acc[2], acc[3] = (xp - xm) / d1, (yp - ym) / d1, (zp - zm) / d1
+                acc[4], acc[5], acc[6] = (xp - 2.0 * f0 + xm) / d2, (yp - 2.0 * f0 + ym) / d2, (zp - 2.0 * f0 + zm) / d2
+                acc[7] = (_node(phi, i + 1, j + 1, k) - _node(phi, i + 1, j - 1, k) - _node(phi, i - 1, j + 1, k) + _node(phi, i - 1, j - 1, k)) / c2
+                acc[8] = (_node(phi, i + 1, j, k + 1) - _node(phi, i + 1, j, k - 1) - _node(phi, i - 1, j, k + 1) + _node(phi, i - 1, j, k - 1)) / c2
+                acc[9] = (_node(phi, i, j + 1, k + 1) - _node(phi, i, j + 1, k - 1) - _node(phi, i, j - 1, k + 1) + _node(phi, i, j - 1, k - 1)) / c2
+                nodes[n, 0], nodes[n, 1], nodes[n, 2] = origin[0] + i * h, origin[1] + j * h, origin[2] + k * h
+                k1[n] = _principal(acc)[0]
+                gap[n] = v
+                g = np.sqrt(acc[1] * acc[1] + acc[2] * acc[2] + acc[3] * acc[3])
+                area[n] = h * h * g * (1.0 - abs(v) / half) / width
+                n += 1
+    return nodes[:n], k1[:n], gap[:n], area[:n]
 
 
 @njit(cache=True)

@@ -42,7 +42,6 @@ from shapeclone.geometry.levelset import LevelSet
 from shapeclone.interfaces import Descriptor, Params
 from shapeclone.shape import Shape
 
-from .curvature import vertex_areas
 
 cKDTree = attribute("scipy.spatial", "cKDTree")
 
@@ -241,27 +240,34 @@ def sampled_surface(shape: Shape, subdivisions: int, sample_spacing: float = 1.5
     return np.asarray(V, float), np.asarray(F)
 
 
-def corner_radii(
-    ls: LevelSet, vertices: np.ndarray, faces: np.ndarray, sigma: float, offset: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(r, k1, area) per surface point: the corner radius r = 1/k1 - s (inf where not convex), from
-    the largest principal curvature k1 of the level phi = s outside (s = ``offset`` spacings), and
-    the point's area on that level."""
+def corner_radii(ls: LevelSet, sigma: float, offset: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(r, k1, area) per sample of the level phi = s outside the surface (s = ``offset`` spacings):
+    the corner radius r = 1/k1 - s (inf where not convex) from its largest principal curvature
+    k1, and the area of that level the sample stands for. The level is sampled at the grid nodes
+    next to it (``kernels.level_curvatures``), evenly whatever the shape's pose on the grid: the
+    surface's mesh vertices, moved out along the normal, leave a sharp edge's arc on that level
+    unsampled or sampled only at its ends, as the edge falls between them."""
     from scipy import ndimage
 
-    from .kernels import offset_curvatures_at
+    from .kernels import level_curvatures
 
+    pad = 0
     phi, origin = ls.values, ls.origin  # float32: the filter's pass over the grid is the largest cost
     if sigma > 0:  # smoothed past the border as continued linearly (odd reflection): "nearest" would flatten it there
         pad = int(3.0 * sigma + 0.5)  # the filter's radius (truncate = 3)
         phi = ndimage.gaussian_filter(np.pad(phi, pad, mode="reflect", reflect_type="odd"), sigma, mode="nearest", truncate=3.0)
         origin = origin - pad * ls.spacing
     s = float(offset) * ls.spacing
-    points = np.ascontiguousarray(vertices, dtype=float)
-    grown, k1, _k2 = offset_curvatures_at(np.ascontiguousarray(phi), np.asarray(origin, float), ls.spacing, points, s)
-    convex = np.isfinite(k1) & (k1 > 0)
-    r = np.where(convex, 1.0 / np.where(convex, k1, 1.0) - s, np.inf)
-    return r, np.where(convex, k1, 0.0), vertex_areas(grown, faces)
+    width = 1.0  # the tent's half-width [spacings]: a node's share varies smoothly with its distance to the level
+    # the band reaches offset + width spacings past the surface, which may touch the grid's border
+    extend = max(int(np.ceil(offset + width)) - pad, 0)
+    _nodes, k, gap, area = level_curvatures(np.ascontiguousarray(phi), np.asarray(origin, float), ls.spacing, s, extend, width)
+    # a node's level is the level s grown by gap: its radius there is 1/k - gap
+    rho = np.where(k > 0, 1.0 / np.where(k > 0, k, 1.0), np.inf) - gap
+    convex = np.isfinite(rho) & (rho > 0)
+    rho = np.where(convex, rho, 1.0)
+    # the normal's turning, k times area, is the same on every level: the area at level s is k area / k1
+    return np.where(convex, rho - s, np.inf), np.where(convex, 1.0 / rho, 0.0), np.where(convex, k * area * rho, 0.0)
 
 
 def trimmed_mean(x: np.ndarray, w: np.ndarray, trim: float) -> float:
@@ -292,7 +298,7 @@ def wadell_roundness_details(
     s = float(offset) * ls.spacing
     # a surface is known to its facets' scale: a coarse mesh's level set is smoothed over half an edge
     edge = median_edge_length(shape.mesh.vertices, shape.mesh.faces) / ls.spacing
-    r, k1, area = corner_radii(ls, V, F, max(sigma, facet_smoothing * edge), offset)
+    r, k1, area = corner_radii(ls, max(sigma, facet_smoothing * edge), offset)
     corner = (r < corner_limit * R) & (area > 0)
     if not corner.any():
         return {"roundness": 1.0, "inscribed_radius": R, "corner_fraction": 0.0}
