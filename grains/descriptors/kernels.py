@@ -13,6 +13,9 @@ One pass over the points in compiled code does the same arithmetic in a few hund
   edge-padded array), trilinear interpolation, and the shape operator's two tangent
   eigenvalues in closed form. The reference is ``curvature.levelset_principal_curvatures_reference``
   (numpy.gradient + scipy map_coordinates + numpy eigh).
+- :func:`level_curvatures` — the nodes next to a level of a (smoothed) level set, each with the
+  largest principal curvature of its own level (the same stencils at the node) and the area of
+  the level it stands for; roundness samples its grown level there.
 - :func:`pattern_search_inscribed` — the pattern search of ``roundness.levelset_mesh_inscribed_radius``
   on the exact nearest-vertex distance, by brute force over only the vertices that can be nearest
   to a trial point (those within d(centre) + 2·|trial offset| of the centre); the reference is the
@@ -357,6 +360,7 @@ def _principal(acc):
 
 @njit(cache=True, inline="always")
 def _node(phi, i, j, k):
+    """phi at node (i, j, k), :func:`_extrapolated` past the grid."""
     nx, ny, nz = phi.shape
     if 0 <= i < nx and 0 <= j < ny and 0 <= k < nz:
         return phi[i, j, k]
@@ -395,9 +399,24 @@ def level_curvatures(phi, origin, spacing, level, extend, width):
                 zp, zm = _node(phi, i, j, k + 1), _node(phi, i, j, k - 1)
                 acc[1], acc[2], acc[3] = (xp - xm) / d1, (yp - ym) / d1, (zp - zm) / d1
                 acc[4], acc[5], acc[6] = (xp - 2.0 * f0 + xm) / d2, (yp - 2.0 * f0 + ym) / d2, (zp - 2.0 * f0 + zm) / d2
-                acc[7] = (_node(phi, i + 1, j + 1, k) - _node(phi, i + 1, j - 1, k) - _node(phi, i - 1, j + 1, k) + _node(phi, i - 1, j - 1, k)) / c2
-                acc[8] = (_node(phi, i + 1, j, k + 1) - _node(phi, i + 1, j, k - 1) - _node(phi, i - 1, j, k + 1) + _node(phi, i - 1, j, k - 1)) / c2
-                acc[9] = (_node(phi, i, j + 1, k + 1) - _node(phi, i, j + 1, k - 1) - _node(phi, i, j - 1, k + 1) + _node(phi, i, j - 1, k - 1)) / c2
+                acc[7] = (
+                    _node(phi, i + 1, j + 1, k)
+                    - _node(phi, i + 1, j - 1, k)
+                    - _node(phi, i - 1, j + 1, k)
+                    + _node(phi, i - 1, j - 1, k)
+                ) / c2
+                acc[8] = (
+                    _node(phi, i + 1, j, k + 1)
+                    - _node(phi, i + 1, j, k - 1)
+                    - _node(phi, i - 1, j, k + 1)
+                    + _node(phi, i - 1, j, k - 1)
+                ) / c2
+                acc[9] = (
+                    _node(phi, i, j + 1, k + 1)
+                    - _node(phi, i, j + 1, k - 1)
+                    - _node(phi, i, j - 1, k + 1)
+                    + _node(phi, i, j - 1, k - 1)
+                ) / c2
                 nodes[n, 0], nodes[n, 1], nodes[n, 2] = origin[0] + i * h, origin[1] + j * h, origin[2] + k * h
                 k1[n] = _principal(acc)[0]
                 gap[n] = v

@@ -1,31 +1,33 @@
 """3-D Wadell roundness: the mean radius of the corners over the radius of the maximum inscribed sphere.
 
 Definition (``wadell_roundness``), on a shape's level set (a mesh-only shape is given its level
-set at ``shape.levelset_resolution``), sampled at its mesh vertices (midpoint-subdivided where the
-mesh is coarser than the grid, ``sampled_surface``):
+set at ``shape.levelset_resolution``):
 
 1. R, the maximum inscribed radius: the deepest grid nodes scored by their exact distance to the
-   nearest surface sample, then a pattern search to sub-voxel precision
+   nearest sample of the surface (its mesh vertices, midpoint-subdivided where the mesh is coarser
+   than the grid, ``sampled_surface``), then a pattern search to sub-voxel precision
    (``levelset_mesh_inscribed_radius``).
-2. The corner radius at each surface point p: the level set phi = s outside the surface
-   (s = ``offset`` spacings) is the surface grown by s, so a corner of radius r is a corner of
-   radius r + s there, and a sharp edge or tip (r = 0) one of radius s, which the grid resolves.
-   p is moved by s along the normal onto that level and its largest principal curvature k1 there
-   measured (Hessian of the ``sigma``-smoothed field, narrowest stencils, compiled:
-   ``kernels.offset_curvatures_at``); r(p) = 1/k1 - s.
+2. The corner radius: the level set phi = s outside the surface (s = ``offset`` spacings) is the
+   surface grown by s, so a corner of radius r is a corner of radius r + s there, and a sharp edge
+   or tip (r = 0) one of radius s, which the grid resolves. That level is sampled at the grid
+   nodes within a spacing of it, each weighted by the area it stands for (coarea formula, a tent
+   in phi - s), so a sharp edge's arc on it is sampled alike wherever the edge falls in its cell.
+   At each node the largest principal curvature k of its own level (Hessian of the
+   ``sigma``-smoothed field, narrowest stencils, compiled: ``kernels.level_curvatures``) gives the
+   radius 1/k - (phi - s) of the level s there, r = 1/k - phi.
 3. Corners: the points with r < ``corner_limit`` R (curved more than the inscribed sphere, with a
    margin against noise; a cylinder's side, r = R, is no corner).
 4. roundness = the mean of min(max(r / R, 0), 1) over the corner points, weighted by the angle
-   the normal turns there (k1 times the area on the offset level, so a corner counts alike
+   the normal turns there (k1 times the area on the level s, so a corner counts alike
    whatever its radius and a sharp edge keeps its weight as r -> 0), leaving out the ``trim``
    fraction of that weight at each end (the transition bands where faces meet corners); 1 when
    there is no corner. A sphere gives 1, a box whose edges are rounded to r gives r / R, a sharp
    polyhedron or cylinder ~0.
 
-Limits: a corner radius is resolved to about half a grid spacing (sharp shapes read 0.03-0.08 of
-R at 48 points across, docs/descriptors.md); corners rounder than ``corner_limit`` R are not
-corners (a rounded cube of r > 0.9 R reads 1); the offset level reaches ``offset`` + 2 spacings
-past the surface, continued linearly beyond the grid; concave regions are never corners.
+Limits: a corner radius is resolved to about half a grid spacing (sharp shapes read 0.02-0.07 of
+R at 40-96 points across, docs/descriptors.md); corners rounder than ``corner_limit`` R are not
+corners (a rounded cube of r > 0.9 R reads 1); the sampled band reaches ``offset`` + 1 spacings
+past the surface, the field continued linearly beyond the grid; concave regions are never corners.
 """
 
 from __future__ import annotations
@@ -41,7 +43,6 @@ from shapeclone.errors import ShapeError
 from shapeclone.geometry.levelset import LevelSet
 from shapeclone.interfaces import Descriptor, Params
 from shapeclone.shape import Shape
-
 
 cKDTree = attribute("scipy.spatial", "cKDTree")
 
@@ -243,10 +244,9 @@ def sampled_surface(shape: Shape, subdivisions: int, sample_spacing: float = 1.5
 def corner_radii(ls: LevelSet, sigma: float, offset: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(r, k1, area) per sample of the level phi = s outside the surface (s = ``offset`` spacings):
     the corner radius r = 1/k1 - s (inf where not convex) from its largest principal curvature
-    k1, and the area of that level the sample stands for. The level is sampled at the grid nodes
-    next to it (``kernels.level_curvatures``), evenly whatever the shape's pose on the grid: the
-    surface's mesh vertices, moved out along the normal, leave a sharp edge's arc on that level
-    unsampled or sampled only at its ends, as the edge falls between them."""
+    k1, and the area of that level the sample stands for, at the grid nodes within a spacing
+    of it (``kernels.level_curvatures``): evenly spread on that level, where the surface's
+    vertices moved out along their normals can miss a sharp edge's arc."""
     from scipy import ndimage
 
     from .kernels import level_curvatures
@@ -291,7 +291,7 @@ def wadell_roundness_details(
     subdivisions: int = 1,
     sample_spacing: float = 1.5,
 ) -> dict[str, float]:
-    """roundness, inscribed_radius, corner_fraction (the fraction of the surface points that are corners)."""
+    """roundness, inscribed_radius, corner_fraction (the fraction of the samples of the grown level that are corners)."""
     V, F = sampled_surface(shape, subdivisions, sample_spacing)
     R = inscribed_radius(shape, surface=(V, F))
     ls = shape.levelset
