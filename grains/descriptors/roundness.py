@@ -1,31 +1,33 @@
 """3-D Wadell roundness: the mean radius of the corners over the radius of the maximum inscribed sphere.
 
 Definition (``wadell_roundness``), on a shape's level set (a mesh-only shape is given its level
-set at ``shape.levelset_resolution``), sampled at its mesh vertices (midpoint-subdivided where the
-mesh is coarser than the grid, ``sampled_surface``):
+set at ``shape.levelset_resolution``):
 
 1. R, the maximum inscribed radius: the deepest grid nodes scored by their exact distance to the
-   nearest surface sample, then a pattern search to sub-voxel precision
+   nearest sample of the surface (its mesh vertices, midpoint-subdivided where the mesh is coarser
+   than the grid, ``sampled_surface``), then a pattern search to sub-voxel precision
    (``levelset_mesh_inscribed_radius``).
-2. The corner radius at each surface point p: the level set phi = s outside the surface
-   (s = ``offset`` spacings) is the surface grown by s, so a corner of radius r is a corner of
-   radius r + s there, and a sharp edge or tip (r = 0) one of radius s, which the grid resolves.
-   p is moved by s along the normal onto that level and its largest principal curvature k1 there
-   measured (Hessian of the ``sigma``-smoothed field, narrowest stencils, compiled:
-   ``kernels.offset_curvatures_at``); r(p) = 1/k1 - s.
+2. The corner radius: the level set phi = s outside the surface (s = ``offset`` spacings) is the
+   surface grown by s, so a corner of radius r is a corner of radius r + s there, and a sharp edge
+   or tip (r = 0) one of radius s, which the grid resolves. That level is sampled at the grid
+   nodes within a spacing of it, each weighted by the area it stands for (coarea formula, a tent
+   in phi - s), so a sharp edge's arc on it is sampled alike wherever the edge falls in its cell.
+   At each node the largest principal curvature k of its own level (Hessian of the
+   ``sigma``-smoothed field, narrowest stencils, compiled: ``kernels.level_curvatures``) gives the
+   radius 1/k - (phi - s) of the level s there, r = 1/k - phi.
 3. Corners: the points with r < ``corner_limit`` R (curved more than the inscribed sphere, with a
    margin against noise; a cylinder's side, r = R, is no corner).
 4. roundness = the mean of min(max(r / R, 0), 1) over the corner points, weighted by the angle
-   the normal turns there (k1 times the area on the offset level, so a corner counts alike
+   the normal turns there (k1 times the area on the level s, so a corner counts alike
    whatever its radius and a sharp edge keeps its weight as r -> 0), leaving out the ``trim``
    fraction of that weight at each end (the transition bands where faces meet corners); 1 when
    there is no corner. A sphere gives 1, a box whose edges are rounded to r gives r / R, a sharp
    polyhedron or cylinder ~0.
 
-Limits: a corner radius is resolved to about half a grid spacing (sharp shapes read 0.03-0.08 of
-R at 48 points across, docs/descriptors.md); corners rounder than ``corner_limit`` R are not
-corners (a rounded cube of r > 0.9 R reads 1); the offset level reaches ``offset`` + 2 spacings
-past the surface, continued linearly beyond the grid; concave regions are never corners.
+Limits: a corner radius is resolved to about half a grid spacing (sharp shapes read 0.02-0.07 of
+R at 40-96 points across, docs/descriptors.md); corners rounder than ``corner_limit`` R are not
+corners (a rounded cube of r > 0.9 R reads 1); the sampled band reaches ``offset`` + 1 spacings
+past the surface, the field continued linearly beyond the grid; concave regions are never corners.
 """
 
 from __future__ import annotations
@@ -41,8 +43,6 @@ from shapeclone.errors import ShapeError
 from shapeclone.geometry.levelset import LevelSet
 from shapeclone.interfaces import Descriptor, Params
 from shapeclone.shape import Shape
-
-from .curvature import vertex_areas
 
 cKDTree = attribute("scipy.spatial", "cKDTree")
 
@@ -241,27 +241,33 @@ def sampled_surface(shape: Shape, subdivisions: int, sample_spacing: float = 1.5
     return np.asarray(V, float), np.asarray(F)
 
 
-def corner_radii(
-    ls: LevelSet, vertices: np.ndarray, faces: np.ndarray, sigma: float, offset: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(r, k1, area) per surface point: the corner radius r = 1/k1 - s (inf where not convex), from
-    the largest principal curvature k1 of the level phi = s outside (s = ``offset`` spacings), and
-    the point's area on that level."""
+def corner_radii(ls: LevelSet, sigma: float, offset: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(r, k1, area) per sample of the level phi = s outside the surface (s = ``offset`` spacings):
+    the corner radius r = 1/k1 - s (inf where not convex) from its largest principal curvature
+    k1, and the area of that level the sample stands for, at the grid nodes within a spacing
+    of it (``kernels.level_curvatures``): evenly spread on that level, where the surface's
+    vertices moved out along their normals can miss a sharp edge's arc."""
     from scipy import ndimage
 
-    from .kernels import offset_curvatures_at
+    from .kernels import level_curvatures
 
+    pad = 0
     phi, origin = ls.values, ls.origin  # float32: the filter's pass over the grid is the largest cost
     if sigma > 0:  # smoothed past the border as continued linearly (odd reflection): "nearest" would flatten it there
         pad = int(3.0 * sigma + 0.5)  # the filter's radius (truncate = 3)
         phi = ndimage.gaussian_filter(np.pad(phi, pad, mode="reflect", reflect_type="odd"), sigma, mode="nearest", truncate=3.0)
         origin = origin - pad * ls.spacing
     s = float(offset) * ls.spacing
-    points = np.ascontiguousarray(vertices, dtype=float)
-    grown, k1, _k2 = offset_curvatures_at(np.ascontiguousarray(phi), np.asarray(origin, float), ls.spacing, points, s)
-    convex = np.isfinite(k1) & (k1 > 0)
-    r = np.where(convex, 1.0 / np.where(convex, k1, 1.0) - s, np.inf)
-    return r, np.where(convex, k1, 0.0), vertex_areas(grown, faces)
+    width = 1.0  # the tent's half-width [spacings]: a node's share varies smoothly with its distance to the level
+    # the band reaches offset + width spacings past the surface, which may touch the grid's border
+    extend = max(int(np.ceil(offset + width)) - pad, 0)
+    _nodes, k, gap, area = level_curvatures(np.ascontiguousarray(phi), np.asarray(origin, float), ls.spacing, s, extend, width)
+    # a node's level is the level s grown by gap: its radius there is 1/k - gap
+    rho = np.where(k > 0, 1.0 / np.where(k > 0, k, 1.0), np.inf) - gap
+    convex = np.isfinite(rho) & (rho > 0)
+    rho = np.where(convex, rho, 1.0)
+    # the normal's turning, k times area, is the same on every level: the area at level s is k area / k1
+    return np.where(convex, rho - s, np.inf), np.where(convex, 1.0 / rho, 0.0), np.where(convex, k * area * rho, 0.0)
 
 
 def trimmed_mean(x: np.ndarray, w: np.ndarray, trim: float) -> float:
@@ -285,14 +291,14 @@ def wadell_roundness_details(
     subdivisions: int = 1,
     sample_spacing: float = 1.5,
 ) -> dict[str, float]:
-    """roundness, inscribed_radius, corner_fraction (the fraction of the surface points that are corners)."""
+    """roundness, inscribed_radius, corner_fraction (the fraction of the samples of the grown level that are corners)."""
     V, F = sampled_surface(shape, subdivisions, sample_spacing)
     R = inscribed_radius(shape, surface=(V, F))
     ls = shape.levelset
     s = float(offset) * ls.spacing
     # a surface is known to its facets' scale: a coarse mesh's level set is smoothed over half an edge
     edge = median_edge_length(shape.mesh.vertices, shape.mesh.faces) / ls.spacing
-    r, k1, area = corner_radii(ls, V, F, max(sigma, facet_smoothing * edge), offset)
+    r, k1, area = corner_radii(ls, max(sigma, facet_smoothing * edge), offset)
     corner = (r < corner_limit * R) & (area > 0)
     if not corner.any():
         return {"roundness": 1.0, "inscribed_radius": R, "corner_fraction": 0.0}
