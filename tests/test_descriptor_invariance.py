@@ -27,7 +27,7 @@ POWER = {"-": 0, "L": 1, "L^2": 2, "L^3": 3}
 N_FAST, N_SLOW = 32, 56  # grid points across the shape's bounding cube
 # no shrinking: a pose seed has no structure to shrink, and the failure names it
 FAST = settings(max_examples=1, deadline=None, derandomize=True, database=None, phases=[Phase.generate])
-SLOW = settings(max_examples=6, deadline=None, database=None, phases=[Phase.generate])
+SLOW = settings(max_examples=6, deadline=None, derandomize=True, database=None, phases=[Phase.generate])
 
 
 # -- shapes: (signed distance of points (..., 3) in the shape's frame, radius of a ball holding it)
@@ -220,20 +220,12 @@ def pose(seed: int) -> tuple[np.ndarray, np.ndarray]:
     return Rotation.random(random_state=seed).as_matrix(), np.random.default_rng(seed).uniform(-20.0, 20.0, 3)
 
 
-# roundness not resolved at the fast grid: checked apart, as an xfail (measured 0.15-0.22 by pose for
-# an exact 0.1; at 48 points across, axis-aligned, it reads 0.119: tests/test_roundness_exact.py)
-ROUNDNESS_KNOWN = {"rounded_cube": "corner radius 0.1 of the half-side is about one spacing at the fast grid"}
-# roundness of the dented ellipsoid at 56 points across varies with pose (13 poses: sd 0.017, the
-# largest change 0.053 against the 0.05 allowed): its dent's rim is where corners are thresholded
-ROUNDNESS_POSE_LIMIT = {"dented_ellipsoid": "pose spread of roundness on the dent's rim: sd 0.017, up to 0.053 at 56 points"}
-
-
 def check_rigid(name: str, n: int, seed: int, columns=None) -> None:
     shape, h = sampled(name, n, *pose(seed))
     got, vectors = measure(shape)
     ref, ref_vectors = reference(name, n)
     every = columns is None
-    columns = [c for c in ref if c != "roundness" or name not in ROUNDNESS_KNOWN] if every else columns
+    columns = list(ref) if every else columns
     bad = {c: (got[c], ref[c]) for c in columns if not abs(got[c] - ref[c]) <= allowed(c, ref[c], h)}
     assert not bad, f"{name} at pose seed {seed}: (moved, reference) {bad}"
     if every:
@@ -261,34 +253,11 @@ def test_rotated_and_moved_shape_measures_the_same(name, seed):
 @SLOW
 @given(seed=SEEDS)
 def test_rotated_and_moved_shape_measures_the_same_finely(name, seed):
-    if name in ROUNDNESS_POSE_LIMIT:
-        columns = [c for c in reference(name, N_SLOW)[0] if c != "roundness"]
-        check_rigid(name, N_SLOW, seed, columns=columns)
-        return
     check_rigid(name, N_SLOW, seed)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize(
-    "name", [pytest.param(k, marks=pytest.mark.xfail(strict=False, reason=v)) for k, v in ROUNDNESS_POSE_LIMIT.items()]
-)
-@SLOW
-@given(seed=SEEDS)
-def test_roundness_of_a_dented_shape_at_any_pose_finely(name, seed):
-    check_rigid(name, N_SLOW, seed, columns=["roundness"])
-
-
-@pytest.mark.parametrize(
-    "name", [pytest.param(k, marks=pytest.mark.xfail(strict=False, reason=v)) for k, v in ROUNDNESS_KNOWN.items()]
-)
-@FAST
-@given(seed=SEEDS)
-def test_roundness_of_rotated_and_moved_shape(name, seed):
-    check_rigid(name, N_FAST, seed, columns=["roundness"])
-
-
-# roundness's corner weights are trimmed and thresholded (r < 0.9 R): float rounding at another scale
-# can move a point across, measured 2.5e-4 relative at x893 on the ellipsoid with distinct axes
+# roundness's corner weights are thresholded (r < 0.9 R) and trimmed: float rounding at another scale
+# can move a node across, measured up to 1.2e-4 relative (ellipsoids at x0.01 and x96)
 SCALE_RTOL = {"roundness": 1e-3}
 
 

@@ -241,7 +241,7 @@ def snow_dna():
 def test_real_snow_grains(snow_dna):
     """Figures measured once on the bundled snow.tif (89 whole grains after XRCTSource's Otsu +
     h-maxima watershed, default parameters; native resolution): means a 25.5, b 17.6, c 13.6 voxels,
-    sphericity 0.804, convexity 0.802, roundness 0.420, star_shapedness 0.992 with 52 of 89 grains
+    sphericity 0.804, convexity 0.802, roundness 0.428, star_shapedness 0.992 with 52 of 89 grains
     (58 %) not fully star-shaped about their centroid (a few % of their directions cross the
     surface 3 times: snow grains are sintered, branchy). Tolerances are a few % so a segmentation
     tweak that moves the grain count a little passes, but a broken definition does not."""
@@ -253,7 +253,7 @@ def test_real_snow_grains(snow_dna):
     assert np.mean(dna["sphericity"]) == pytest.approx(0.804, abs=0.02)
     assert np.all((dna["sphericity"] > 0) & (dna["sphericity"] < 1))
     assert np.mean(dna["convexity"]) == pytest.approx(0.802, abs=0.02)
-    assert np.mean(dna["roundness"]) == pytest.approx(0.420, abs=0.03)
+    assert np.mean(dna["roundness"]) == pytest.approx(0.428, abs=0.03)
     assert np.all((dna["roundness"] > 0) & (dna["roundness"] <= 1))
     non_star = np.mean(dna["star_shapedness"] < 1)
     assert 0.35 < non_star < 0.75

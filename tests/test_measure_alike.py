@@ -25,12 +25,13 @@ def test_roundness_reads_alike_natively_and_on_the_clone_grid(snow):
     grid = snow.on_grid(45, 2).measure(descriptors)
     r_native = np.corrcoef(native["roundness"], native["equivalent_diameter"])[0, 1]
     r_grid = np.corrcoef(grid["roundness"], grid["equivalent_diameter"])[0, 1]
-    # measured once: r = -0.55 natively, -0.85 on 45³ (a small grain spans few voxels of the scan,
+    # measured once: r = -0.61 natively, -0.88 on 45³ (a small grain spans few voxels of the scan,
     # so its mesh carries less of the sintered detail whatever grid reads it); mean roundness
-    # 0.420 natively, 0.409 on 45³ (the corner radius is read at a fixed number of spacings)
+    # 0.428 natively, 0.389 on 45³: the corner radius is read at a fixed number of spacings, and the
+    # native grids (18-40 voxels across) are coarser than 45³, so the two routes differ by 0.04
     assert r_native < -0.4 and r_grid < -0.7
-    assert np.mean(grid["roundness"]) == pytest.approx(0.409, abs=0.03)
-    assert np.mean(native["roundness"]) == pytest.approx(np.mean(grid["roundness"]), abs=0.03)
+    assert np.mean(grid["roundness"]) == pytest.approx(0.389, abs=0.02)
+    assert np.mean(native["roundness"]) - np.mean(grid["roundness"]) == pytest.approx(0.039, abs=0.02)
     # lengths and volumes come from the (unchanged) mesh: identical either way
     assert np.allclose(native["a"], grid["a"]) and np.allclose(native["volume"], grid["volume"])
 
