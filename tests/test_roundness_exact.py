@@ -103,26 +103,29 @@ def test_inscribed_radius_is_exact():
     assert d["inscribed_radius"] == pytest.approx(0.6, rel=0.01)
 
 
-def test_offset_kernel_equals_the_numpy_scipy_route():
-    """The compiled offset curvature (gradient walk, narrowest stencils, linear continuation
-    past the grid) equals whole-grid numpy differences + scipy map_coordinates + numpy eigh, on a
-    turned rounded box whose grid leaves one cell of padding, so the offsets leave the grid."""
-    from grains.descriptors.curvature import offset_curvatures_reference
-    from grains.descriptors.kernels import offset_curvatures_at
+def test_level_kernel_equals_the_numpy_route():
+    """The compiled level curvatures (narrowest stencils, linear continuation past the grid) equal
+    whole-grid numpy differences and numpy eigh, on a turned rounded box whose grid leaves one cell
+    of padding, so the band at 3 spacings leaves the grid."""
+    from grains.descriptors.curvature import level_curvatures_reference
+    from grains.descriptors.kernels import level_curvatures
 
     R = Rotation.from_euler("xyz", [0.3, -0.7, 1.1]).as_matrix()
     f = rounded_box((1.0, 0.7, 0.5), 0.2)
     s, h = on_grid(lambda P: f(P @ R), 30, 1.0, span=2.1)
     ls = s.levelset
-    V = np.asarray(s.mesh.vertices)
     phi = np.ascontiguousarray(ls.values, dtype=float)
-    fast = offset_curvatures_at(phi, ls.origin, h, V, 3 * h)
-    ref = offset_curvatures_reference(phi, ls.origin, h, V, 3 * h, 8)
+    fast = level_curvatures(phi, np.asarray(ls.origin, float), h, 3 * h, 4, 1.0)
+    ref = level_curvatures_reference(phi, ls.origin, h, 3 * h, 4, 1.0)
     u = (fast[0] - ls.origin) / h
-    assert u.min() < -1 or u.max() > phi.shape[0]  # some offsets read the field continued past the grid
-    assert np.abs(fast[0] - ref[0]).max() < 1e-9 * h
+    assert u.min() < -0.5 or u.max() > phi.shape[0] - 0.5  # some nodes lie past the grid
+    order_f, order_r = np.lexsort(fast[0].T), np.lexsort(ref[0].T)
+    assert len(order_f) == len(order_r) > 100
+    np.testing.assert_allclose(fast[0][order_f], ref[0][order_r], atol=1e-9 * h)
     scale = np.abs(ref[1]).max()
-    assert np.abs(fast[1] - ref[1]).max() < 1e-9 * scale and np.abs(fast[2] - ref[2]).max() < 1e-9 * scale
+    assert np.abs(fast[1][order_f] - ref[1][order_r]).max() < 1e-9 * scale
+    np.testing.assert_allclose(fast[2][order_f], ref[2][order_r], atol=1e-12)
+    np.testing.assert_allclose(fast[3][order_f], ref[3][order_r], rtol=1e-9, atol=1e-15)
 
 
 def test_trimmed_mean():

@@ -199,43 +199,34 @@ def linear_extension(values: np.ndarray, cells: int) -> np.ndarray:
     return out
 
 
-def offset_curvatures_reference(
-    values: np.ndarray, origin: np.ndarray, spacing: float, points: np.ndarray, offset: float, cells: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The library version of ``kernels.offset_curvatures_at`` on a field extended by ``cells``
-    nodes (:func:`linear_extension`): derivative fields on the whole grid (numpy), scipy
-    map_coordinates to the points, numpy eigh; the reference the kernel is tested against."""
-    from scipy import ndimage
-
-    phi = linear_extension(values, cells)
-    o = np.asarray(origin, float) - cells * spacing
+def level_curvatures_reference(
+    values: np.ndarray, origin: np.ndarray, spacing: float, level: float, extend: int, width: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The library version of ``kernels.level_curvatures`` (the reference it is tested against): the
+    field extended by ``extend`` + 1 nodes (:func:`linear_extension`), whole-grid numpy differences,
+    the band's nodes, numpy eigh of the shape operator, the coarea tent area."""
     h = float(spacing)
+    phi = linear_extension(values, extend + 1)
     inner = (slice(1, -1),) * 3
-    P = np.asarray(points, float)
-    fields = [phi] + [np.zeros_like(phi) for _ in range(9)]
+    d = {}
     for a in range(3):
         up, down = np.roll(phi, -1, axis=a), np.roll(phi, 1, axis=a)
-        fields[1 + a] = (up - down) / (2 * h)
-        fields[4 + a] = (up - 2 * phi + down) / h**2
-    for m, (a, b) in enumerate(((0, 1), (0, 2), (1, 2))):
+        d[(a,)] = ((up - down) / (2 * h))[inner]
+        d[(a, a)] = ((up - 2 * phi + down) / h**2)[inner]
+    for a, b in ((0, 1), (0, 2), (1, 2)):
         r = [[np.roll(np.roll(phi, -sa, axis=a), -sb, axis=b) for sb in (1, -1)] for sa in (1, -1)]
-        fields[7 + m] = (r[0][0] - r[0][1] - r[1][0] + r[1][1]) / (4 * h * h)
-    fields = [np.pad(f[inner], 1, mode="edge") for f in fields]  # rolled-around borders are never read
-
-    def at(X: np.ndarray) -> np.ndarray:
-        return np.column_stack([ndimage.map_coordinates(f, ((X - o) / h).T, order=1, mode="nearest") for f in fields])
-
-    for step in range(2):
-        d = at(P)
-        move = np.full(len(P), offset) if step == 0 else offset - d[:, 0]
-        P = P + move[:, None] * d[:, 1:4] / np.linalg.norm(d[:, 1:4], axis=1, keepdims=True)
-    d = at(P)
-    g = d[:, 1:4]
-    H = d[:, [4, 7, 8, 7, 5, 9, 8, 9, 6]].reshape(-1, 3, 3)
+        d[(a, b)] = ((r[0][0] - r[0][1] - r[1][0] + r[1][1]) / (4 * h * h))[inner]
+    gap = phi[inner] - level
+    band = np.abs(gap) < width * h
+    ijk = np.argwhere(band)
+    g = np.stack([d[(a,)][band] for a in range(3)], axis=1)
+    H = np.stack([d[tuple(sorted((a, b)))][band] for a in range(3) for b in range(3)], axis=1).reshape(-1, 3, 3)
     norm = np.linalg.norm(g, axis=1)
-    n = g / norm[:, None]
+    n = g / np.where(norm > 1e-12, norm, 1.0)[:, None]
     Pm = np.eye(3)[None] - n[:, :, None] * n[:, None, :]
-    w, vecs = np.linalg.eigh(Pm @ H @ Pm / norm[:, None, None])
+    w, vecs = np.linalg.eigh(Pm @ H @ Pm / np.where(norm > 1e-12, norm, 1.0)[:, None, None])
     keep = np.argsort(np.abs(np.einsum("nij,ni->nj", vecs, n)), axis=1)[:, :2]
-    kk = np.take_along_axis(w, keep, axis=1)
-    return P, kk.max(axis=1), kk.min(axis=1)
+    k1 = np.take_along_axis(w, keep, axis=1).max(axis=1)
+    nodes = np.asarray(origin, float) + (ijk - extend) * h
+    area = h * h * norm * (1.0 - np.abs(gap[band]) / (width * h)) / width
+    return nodes, k1, gap[band], area
