@@ -33,7 +33,27 @@ def test_every_registered_plugin_loads():
             assert info.load() in PLUGINS
 
 
-@parametrize_with_checks(PLUGINS)
+# the checks that measure a 45³ shape several times: in the whole suite, not the quick loop
+HEAVY = {
+    "descriptors.roundness-same_seed_same_output",
+    "descriptors.roundness-pickle_fitted",
+    "descriptors.convexity-output_contract",
+    "embryos.sdf_modes-same_seed_same_output",
+    "embryos.sdf_modes-pickle_fitted",
+    "embryos.sdf_modes-output_contract",
+    "embryos.sdf_modes-fit_returns_self",
+    "embryos.sdf_modes-inputs_not_mutated",
+    "descriptors.convexity-same_seed_same_output",
+}
+
+
+def _quick_loop_marks(mark):
+    names, params = mark.args[0], mark.args[1]
+    params = [pytest.param(*p.values, marks=[*p.marks, pytest.mark.slow], id=p.id) if p.id in HEAVY else p for p in params]
+    return pytest.mark.parametrize(names, params)
+
+
+@_quick_loop_marks(parametrize_with_checks(PLUGINS))
 def test_registered_plugin(plugin, check):
     check(plugin)
 

@@ -66,7 +66,7 @@ def test_ellipsoid_area_formula_reduces_to_sphere():
 
 
 # -- sphere --------------------------------------------------------------------------------
-@pytest.mark.parametrize("n,tol", [(24, 0.04), (48, 0.015)])
+@pytest.mark.parametrize("n,tol", [(24, 0.04), pytest.param(48, 0.015, marks=pytest.mark.slow)])
 def test_sphere_levelset(n, tol):
     R = 1.0
     s, h = levelset_shape(sphere_sdf(R), n, 1.25)

@@ -32,8 +32,8 @@ def _reference(mesh, points):
     return -trimesh.proximity.signed_distance(mesh, points)  # trimesh: positive inside
 
 
-# the torus: trimesh's reference distances alone take seconds
-CASES = [pytest.param(n, marks=pytest.mark.slow) if n == "torus" else n for n in MESHES]
+# the torus and the turned ellipsoid: trimesh's reference distances alone take seconds
+CASES = [pytest.param(n, marks=pytest.mark.slow) if n in ("torus", "rotated_ellipsoid") else n for n in MESHES]
 
 
 @pytest.mark.parametrize("name", CASES)

@@ -34,6 +34,7 @@ def _population(shapes):
     return Population(shapes=shapes, dna=DNA({"roundness": np.linspace(0.5, 0.7, len(shapes))}))
 
 
+@pytest.mark.slow
 def test_third_moment_signs_fix_mirrored_parents_alike():
     rng = np.random.default_rng(0)
     p = rng.exponential(1.0, (2000, 3)) - 1.0  # skewed towards + on every axis
@@ -43,6 +44,7 @@ def test_third_moment_signs_fix_mirrored_parents_alike():
     assert np.abs(a - b).mean() < 0.01  # the same egg turned by 180°: one aligned field
 
 
+@pytest.mark.slow
 def test_tori_clone_into_tori():
     """A family the star-shaped embryo cannot hold (a handle; centroid outside the solid): every
     clone is one closed surface of genus 1 and keeps its target principal lengths."""

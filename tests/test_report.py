@@ -317,6 +317,7 @@ def test_real_sand_halves_are_within_noise_and_two_sands_are_not(shared_data):
     assert not two.descriptors["equivalent_diameter"]["mean_within_noise"]
 
 
+@pytest.mark.slow
 def test_svg_only_report_embeds_svg_and_bad_formats_are_refused(tmp_path, rng):
     comp = compare(
         DNA({"x": rng.normal(size=60), "y": rng.normal(size=60)}),
@@ -417,6 +418,7 @@ def test_length_unit_replaces_only_the_placeholder():
     assert physical_unit("Lux/L", "mm") == "Lux/mm"
 
 
+@pytest.mark.slow
 def test_a_report_on_objects_that_are_not_grains_has_no_grain_section(tmp_path, rng):
     def table(n):
         return DNA(

@@ -168,6 +168,7 @@ def test_a_plugin_keeps_its_registered_name_in_a_worker_process(monkeypatch):
     assert pickle.loads(data).name == "volume_surface"
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_is_a_sentence_naming_it():
     from shapeclone.cloning import check_scheduler
     from shapeclone.errors import ClusterError

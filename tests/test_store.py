@@ -87,6 +87,7 @@ WRITER = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_sigkill_mid_run_keeps_every_committed_shape(tmp_path):
     path = tmp_path / "killed.h5"
     script = tmp_path / "writer.py"
