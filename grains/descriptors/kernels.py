@@ -98,23 +98,7 @@ def levelset_curvatures_at(phi, origin, spacing, points, snap=1e-9):
                     if wz <= 1e-12:
                         continue
                     _add_node_derivatives(phi, base[0] + ci, base[1] + cj, base[2] + ck, spacing, wx * wy * wz, acc)
-        gx, gy, gz = acc[0], acc[1], acc[2]
-        hxx, hyy, hzz, hxy, hxz, hyz = acc[3], acc[4], acc[5], acc[6], acc[7], acc[8]
-        g = np.sqrt(gx * gx + gy * gy + gz * gz)
-        if g <= 1e-12:
-            g = 1.0
-        nx, ny, nz = gx / g, gy / g, gz / g
-        mx = hxx * nx + hxy * ny + hxz * nz
-        my = hxy * nx + hyy * ny + hyz * nz
-        mz = hxz * nx + hyz * ny + hzz * nz
-        nm = nx * mx + ny * my + nz * mz
-        trace = (hxx + hyy + hzz - nm) / g
-        trace_h2 = hxx * hxx + hyy * hyy + hzz * hzz + 2.0 * (hxy * hxy + hxz * hxz + hyz * hyz)
-        trace_sq = (trace_h2 - 2.0 * (mx * mx + my * my + mz * mz) + nm * nm) / (g * g)
-        spread = 2.0 * trace_sq - trace * trace
-        spread = np.sqrt(spread) if spread > 0.0 else 0.0
-        k1[p] = 0.5 * (trace + spread)
-        k2[p] = 0.5 * (trace - spread)
+        k1[p], k2[p] = _principal(acc, 0)
     return k1, k2
 
 
@@ -260,11 +244,11 @@ def _extrapolated(phi, i, j, k):
 
 
 @njit(cache=True, inline="always")
-def _principal(acc):
-    """(k1, k2) from acc = (phi, gradient, Hessian) of :func:`_interpolated`: the shape operator
-    P H P / |grad phi|, its tangent eigenvalues in closed form."""
-    gx, gy, gz = acc[1], acc[2], acc[3]
-    hxx, hyy, hzz, hxy, hxz, hyz = acc[4], acc[5], acc[6], acc[7], acc[8], acc[9]
+def _principal(acc, o):
+    """(k1, k2) from the gradient acc[o:o+3] and the Hessian acc[o+3:o+9] (xx, yy, zz, xy, xz, yz):
+    the shape operator P H P / |grad phi|, its tangent eigenvalues in closed form."""
+    gx, gy, gz = acc[o], acc[o + 1], acc[o + 2]
+    hxx, hyy, hzz, hxy, hxz, hyz = acc[o + 3], acc[o + 4], acc[o + 5], acc[o + 6], acc[o + 7], acc[o + 8]
     g = np.sqrt(gx * gx + gy * gy + gz * gz)
     if g <= 1e-12:
         g = 1.0
@@ -341,7 +325,7 @@ def level_curvatures(phi, origin, spacing, level, extend, width):
                     + _node(phi, i, j - 1, k - 1)
                 ) / c2
                 nodes[n, 0], nodes[n, 1], nodes[n, 2] = origin[0] + i * h, origin[1] + j * h, origin[2] + k * h
-                k1[n] = _principal(acc)[0]
+                k1[n] = _principal(acc, 1)[0]
                 gap[n] = v
                 g = np.sqrt(acc[1] * acc[1] + acc[2] * acc[2] + acc[3] * acc[3])
                 area[n] = h * h * g * (1.0 - abs(v) / half) / width
