@@ -38,7 +38,7 @@ quality_control:
     tolerance: 0.01
 
 clone:
-  count: 300           # ~20 ms per accepted clone with 2 workers (benchmarks/clone_throughput.py); the whole run under a minute
+  count: 300           # ~72 ms per accepted clone with 2 workers once started (benchmarks/clone_throughput.py)
   workers: 2
   levelset_resolution: 45
   levelset_padding: 2
