@@ -311,21 +311,10 @@ def wadell_roundness_details(
     return {"roundness": roundness, "inscribed_radius": R, "corner_fraction": float(corner.mean())}
 
 
-def wadell_roundness(
-    shape: Shape,
-    sigma: float = 0.7,
-    offset: float = 3.0,
-    corner_limit: float = 0.9,
-    trim: float = 0.1,
-    min_corner: float = 0.25,
-    facet_smoothing: float = 0.5,
-    subdivisions: int = 1,
-    sample_spacing: float = 1.5,
-) -> float:
-    """3-D Wadell roundness of any Shape (mesh or level set) in [0, 1]; see the module docstring."""
-    return wadell_roundness_details(
-        shape, sigma, offset, corner_limit, trim, min_corner, facet_smoothing, subdivisions, sample_spacing
-    )["roundness"]
+def wadell_roundness(shape: Shape, **settings: Any) -> float:
+    """3-D Wadell roundness of any Shape (mesh or level set) in [0, 1]; ``settings`` those of
+    :func:`wadell_roundness_details`; see the module docstring."""
+    return wadell_roundness_details(shape, **settings)["roundness"]
 
 
 class WadellRoundness(Descriptor):
