@@ -430,9 +430,9 @@ def _star_mesh_of(sdf, azimuthal: int, polar: int):
 @pytest.mark.slow
 def test_roundness_of_star_meshes_of_a_rounded_box():
     """The rounded box (L = 1, r = 0.5: roundness 0.5) meshed with 506, 2018 and 8066 nodes on the
-    embryo's directions. On the exact 45³ signed distance of each mesh they read 0.490, 0.496 and
-    0.502. On the clones' banded field (exact within two spacings, an upper bound beyond, where the
-    corner curvature is read) the clones' 506-node mesh reads 0.506; the 8066-node one 0.243 (a
+    embryo's directions. On the exact 45³ signed distance of each mesh they read 0.514, 0.499 and
+    0.504. On the clones' banded field (exact within two spacings, an upper bound beyond, where the
+    corner curvature is read) the clones' 506-node mesh reads 0.516; the 8066-node one 0.292 (a
     limit of the banded field, docs/descriptors.md)."""
     from shapeclone.geometry.levelset import mesh_to_levelset
 

@@ -6,10 +6,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import trimesh
 from analytic_sdf import capped_cylinder, on_grid, rounded_box, sphere
 from scipy.spatial.transform import Rotation
 
-from grains.descriptors.roundness import trimmed_mean, wadell_roundness, wadell_roundness_details
+from grains.descriptors.roundness import facet_width, trimmed_mean, wadell_roundness, wadell_roundness_details
 from shapeclone.shape import Shape
 
 # name: (sdf, largest half-width, exact roundness = corner radius / inscribed radius)
@@ -87,6 +88,46 @@ def test_same_value_whatever_the_route(name):
     check(name, regridded)
 
 
+# sharp shapes as the exact meshes a CAD file gives (flat faces of any size, a cylinder of 256
+# sections): their level set is the mesh's exact signed distance at 45³, turned two ways
+EXACT_MESHES = {
+    "cube, sharp": lambda: trimesh.creation.box((2.0, 2.0, 2.0)),
+    "cylinder r = 1, h = 3, sharp": lambda: trimesh.creation.cylinder(1.0, 3.0, sections=256),
+    "disc r = 1, h = 1, sharp": lambda: trimesh.creation.cylinder(1.0, 1.0, sections=256),
+}
+
+
+def turned(mesh: trimesh.Trimesh, angles) -> trimesh.Trimesh:
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("xyz", angles).as_matrix()
+    return mesh.copy().apply_transform(T)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(EXACT_MESHES))
+def test_exact_meshes_of_sharp_shapes_read_sharp(name):
+    """Long flat faces are no facets: an exact mesh reads as sharp as the exact level set, within
+    the phase noise of a sharp edge on a 45³ grid (0.02-0.05 across grids)."""
+    at_45 = measured(name, 45)
+    for angles in ([0.0, 0.0, 0.0], [0.3, -0.7, 1.1]):
+        value = wadell_roundness(Shape(mesh=turned(EXACT_MESHES[name](), angles), validate=False))
+        check(name, value)
+        assert abs(value - at_45) <= 0.05
+
+
+def test_facet_width_is_the_width_of_the_bending_facets():
+    """A box bends only at its edges (no facet width however large its faces); a 256-section
+    cylinder bends across its side strips, each one chord wide; an icosphere's facets are its
+    triangles' heights, ~0.87 of an edge."""
+    box = trimesh.creation.box((4.0, 2.0, 1.0))
+    assert facet_width(box.vertices, box.faces) == 0.0
+    cyl = trimesh.creation.cylinder(1.0, 3.0, sections=256)
+    assert facet_width(cyl.vertices, cyl.faces) == pytest.approx(2 * np.sin(np.pi / 256), rel=1e-6)
+    ico = trimesh.creation.icosphere(3)
+    edge = float(np.median(ico.edges_unique_length))
+    assert 0.8 * edge < facet_width(ico.vertices, ico.faces) < 0.9 * edge
+
+
 def test_roundness_does_not_depend_on_orientation_or_grid_offset():
     """The rounded box r = 0.3 (exact 0.5) turned and shifted against the grid."""
     values = []
@@ -138,8 +179,6 @@ def test_trimmed_mean():
 def test_bare_icosphere_gets_its_level_set():
     """A mesh alone is measured on its exact signed distance at shape.levelset_resolution (45³);
     its facets (3 spacings) are smoothed over, not read as corners."""
-    import trimesh
-
     s = Shape(mesh=trimesh.creation.icosphere(3, radius=2.0), validate=False)
     d = wadell_roundness_details(s)
     assert d["roundness"] >= 0.97 and d["inscribed_radius"] == pytest.approx(2.0, rel=0.01)
@@ -148,8 +187,6 @@ def test_bare_icosphere_gets_its_level_set():
 def test_inscribed_radius_of_a_sparse_mesh_is_its_distance_to_the_faces():
     """A 162-vertex icosphere of radius 1: its largest inner sphere touches the faces, not the
     vertices (0.982 here, where the nearest vertex says 1)."""
-    import trimesh
-
     m = trimesh.creation.icosphere(2, radius=1.0)
     R = wadell_roundness_details(Shape(mesh=m, validate=False))["inscribed_radius"]
     face_distance = float(trimesh.proximity.closest_point(m, [[0.0, 0.0, 0.0]])[1][0])
@@ -157,8 +194,6 @@ def test_inscribed_radius_of_a_sparse_mesh_is_its_distance_to_the_faces():
 
 
 def test_nearest_triangle_distance_is_trimesh_closest_point():
-    import trimesh
-
     from grains.descriptors.kernels import nearest_triangle_distance
 
     m = trimesh.creation.icosphere(2, radius=1.0)

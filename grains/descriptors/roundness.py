@@ -38,13 +38,14 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
-from shapeclone._lazy import attribute  # imported on first use: `shapeclone plugins` starts at once
+from shapeclone._lazy import attribute, module  # imported on first use: `shapeclone plugins` starts at once
 from shapeclone.errors import ShapeError
 from shapeclone.geometry.levelset import LevelSet
 from shapeclone.interfaces import Descriptor, Params
 from shapeclone.shape import Shape
 
 cKDTree = attribute("scipy.spatial", "cKDTree")
+trimesh = module("trimesh")
 
 
 def mesh_inscribed_radius(
@@ -225,6 +226,45 @@ def median_edge_length(vertices: np.ndarray, faces: np.ndarray, max_faces: int =
     return float(np.median(np.linalg.norm(V[F] - V[np.roll(F, 1, axis=1)], axis=2)))
 
 
+@lru_cache(maxsize=16)
+def _bend_topology(face_bytes: bytes, shape: tuple[int, int], dtype: str, max_edges: int) -> tuple[np.ndarray, np.ndarray]:
+    """(pairs, edges): the face pairs sharing an edge and that edge's two vertices (trimesh.graph),
+    at most ``max_edges`` of them drawn once per topology (a stride would follow the mesh's pattern)."""
+    F = np.frombuffer(face_bytes, dtype=dtype).reshape(shape)
+    pairs, edges = trimesh.graph.face_adjacency(faces=F, return_edges=True)
+    if len(pairs) > max_edges:
+        keep = np.sort(np.random.default_rng(0).choice(len(pairs), max_edges, replace=False))
+        pairs, edges = pairs[keep], edges[keep]
+    return pairs, edges
+
+
+def facet_width(
+    vertices: np.ndarray, faces: np.ndarray, flat: float = 1e-4, feature: float = np.pi / 3, max_edges: int = 512
+) -> float:
+    """Median width of a mesh's facets across the edges where the surface bends by a small angle
+    (``flat`` < turning < ``feature`` rad): the scale on which a tessellation of a curved surface
+    is faceted. A facet's width across an edge is its height over it (2 area / length); coplanar
+    edges bend nothing, and edges turning by ``feature`` or more are the shape's own edges, so a
+    box or a finely sectioned cylinder has no facet width however long its faces. 0 if none bends.
+    Over at most ``max_edges`` shared edges, drawn once per topology (the polisher reads it per step)."""
+    V, F = np.asarray(vertices, float), np.ascontiguousarray(faces)
+    if len(F) < 2:
+        return 0.0
+    pairs, edges = _bend_topology(F.tobytes(), F.shape, F.dtype.str, int(max_edges))
+    if len(pairs) == 0:
+        return 0.0
+    T = V[F[pairs]]  # (edges, 2 faces, 3 corners, 3)
+    cross = np.cross(T[:, :, 1] - T[:, :, 0], T[:, :, 2] - T[:, :, 0])
+    double_area = np.sqrt(np.einsum("ijk,ijk->ij", cross, cross))
+    cosine = np.einsum("ik,ik->i", cross[:, 0], cross[:, 1]) / np.maximum(double_area[:, 0] * double_area[:, 1], 1e-300)
+    turning = np.arccos(np.clip(cosine, -1.0, 1.0))
+    length = np.linalg.norm(V[edges[:, 0]] - V[edges[:, 1]], axis=1)
+    bends = (turning > flat) & (turning < feature) & (length > 0) & (double_area.min(axis=1) > 0)
+    if not bends.any():
+        return 0.0
+    return float(np.median(double_area[bends].mean(axis=1) / length[bends]))
+
+
 def sampled_surface(shape: Shape, subdivisions: int, sample_spacing: float = 1.5) -> tuple[np.ndarray, np.ndarray]:
     """(vertices, faces) where roundness samples a level-set shape's surface: its mesh, midpoint
     subdivided (at most ``subdivisions`` times) while the median edge is longer than
@@ -287,7 +327,7 @@ def wadell_roundness_details(
     corner_limit: float = 0.9,
     trim: float = 0.1,
     min_corner: float = 0.25,
-    facet_smoothing: float = 0.5,
+    facet_smoothing: float = 0.75,
     subdivisions: int = 1,
     sample_spacing: float = 1.5,
 ) -> dict[str, float]:
@@ -296,9 +336,9 @@ def wadell_roundness_details(
     R = inscribed_radius(shape, surface=(V, F))
     ls = shape.levelset
     s = float(offset) * ls.spacing
-    # a surface is known to its facets' scale: a coarse mesh's level set is smoothed over half an edge
-    edge = median_edge_length(shape.mesh.vertices, shape.mesh.faces) / ls.spacing
-    r, k1, area = corner_radii(ls, max(sigma, facet_smoothing * edge), offset)
+    # a surface is known to its facets' scale: a coarse tessellation's level set is smoothed over its facets
+    width = facet_width(shape.mesh.vertices, shape.mesh.faces) / ls.spacing
+    r, k1, area = corner_radii(ls, max(sigma, facet_smoothing * width), offset)
     corner = (r < corner_limit * R) & (area > 0)
     if not corner.any():
         return {"roundness": 1.0, "inscribed_radius": R, "corner_fraction": 0.0}
@@ -344,10 +384,10 @@ class WadellRoundness(Descriptor):
             description="corner turning [R] below which the corners' mean blends towards 1 (noise is no corner)",
         )
         facet_smoothing: float = Field(
-            0.5,
+            0.75,
             ge=0.0,
             le=4.0,
-            description="smoothing of at least this many median mesh edges (a coarse mesh's facets are no corners)",
+            description="smoothing of at least this many facet widths (facet_width: a coarse tessellation's facets are no corners)",
         )
         subdivisions: int = Field(
             1, ge=0, le=3, description="midpoint subdivisions of a coarse mesh before sampling (docs/descriptors.md)"
