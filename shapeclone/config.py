@@ -15,6 +15,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from . import registry
+from .calibrate import CalibrateSection
 from .cloning import CloneSettings
 from .errors import ConfigError
 
@@ -73,6 +74,7 @@ class RunConfig(_Strict):
     clone: CloneSection = Field(default_factory=CloneSection)
     report: ReportSection = ReportSection()
     simulate: SimulateSection | None = None
+    calibrate: CalibrateSection | None = None
 
     @field_validator("parents", "sampler", "embryo", "polisher")
     @classmethod

@@ -320,6 +320,11 @@ class NamedRun(Plugin):
     @abstractmethod
     def path(self) -> Path: ...
 
+    def calibration(self) -> list[dict[str, Any]]:
+        """The chains ``calibrate:`` may choose from, cheapest first: ``{"name", "patch"}`` (a config patch,
+        ``shapeclone.calibrate.patch_config``), optionally ``ms_per_clone`` and ``worst_band_ratio`` as charted."""
+        return []
+
 
 class ReportSection(Plugin):
     """Adds sections, summary rows and verdict items to the likeness report (``shapeclone.report``).

@@ -45,6 +45,7 @@ class RunContext:
     timings: dict[str, float] = field(default_factory=dict)
     log: Callable[[str], None] = print
     resume: dict[str, Any] | None = None  # the stopped run's run.json when resuming it
+    calibration: dict[str, Any] | None = None  # calibrate's pilots and choice (shapeclone.calibrate)
 
     @property
     def clones(self) -> Population | None:
@@ -86,8 +87,12 @@ def measure_parents(ctx: RunContext) -> None:
     that parents and clones are measured the same way; the stored parents keep their native grid."""
     assert ctx.parents is not None
     pipe = ctx.pipeline
-    measured = ctx.parents.on_grid(pipe.measure_grid, pipe.clone_settings.levelset_padding) if pipe.measure_grid else ctx.parents
-    dna = measured.measure(pipe.descriptors, progress=pipe.progress)
+    if ctx.measured_parents is not None and ctx.measured_parents.dna is not None:  # measured already by calibrate's pilot
+        measured, dna = ctx.measured_parents, ctx.measured_parents.dna
+    else:
+        grid = pipe.measure_grid
+        measured = ctx.parents.on_grid(grid, pipe.clone_settings.levelset_padding) if grid else ctx.parents
+        dna = measured.measure(pipe.descriptors, progress=pipe.progress)
     ctx.parents.dna = dna
     ctx.measured_parents = measured
     ctx.parents.report["measured_on_grid"] = pipe.measure_grid or "native"
@@ -136,6 +141,14 @@ def store_parents(ctx: RunContext) -> None:
         write_matrix(path, dna.names, dna.correlation(method=method))
         ctx.files[f"parents_correlation_{method}"] = str(path)
     ctx.log(format_summary(summary, dna))
+
+
+def calibrate(ctx: RunContext) -> None:
+    """With a ``calibrate:`` section: the cheapest candidate chain that meets its budget on a pilot becomes the run's."""
+    if ctx.pipeline.config.calibrate is not None:
+        from .calibrate import calibrate_run
+
+        calibrate_run(ctx)
 
 
 def fit_cloner(ctx: RunContext) -> None:
@@ -334,6 +347,7 @@ def simulate_stage(ctx: RunContext) -> None:
 
 STAGES: list[Stage] = [
     Stage("load parents", "extract", load_parents),
+    Stage("calibrate", "clone", calibrate),
     Stage("measure parents", "extract", measure_parents),
     Stage("store parents", "extract", store_parents),
     Stage("fit sampler, embryo, polisher, QC", "clone", fit_cloner),
@@ -507,6 +521,8 @@ class Pipeline:
             "machine": machine(),
             "config": self.config.model_dump(mode="json"),
         }
+        if ctx.calibration is not None:
+            meta["calibration"] = ctx.calibration
         if clones_done is not None:
             meta["clones_done"] = clones_done
         tmp = self.output / "run.json.tmp"

@@ -4,8 +4,13 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
+
+import yaml
 
 from shapeclone.interfaces import NamedRun
+
+HERE = Path(__file__).resolve().parent
 
 
 class DefaultRun(NamedRun):
@@ -14,4 +19,9 @@ class DefaultRun(NamedRun):
     The run ``shapeclone run`` makes with no config; the scan is grains/data/snow/snow.tif."""
 
     def path(self) -> Path:
-        return Path(__file__).resolve().parent / "default.yaml"
+        return HERE / "default.yaml"
+
+    def calibration(self) -> list[dict[str, Any]]:
+        """The chains of the bundled scan's measured speed-accuracy front, cheapest first (calibration.yaml,
+        written by benchmarks/speed_accuracy.py --write-front)."""
+        return yaml.safe_load((HERE / "calibration.yaml").read_text())["candidates"]
