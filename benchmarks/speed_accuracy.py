@@ -210,7 +210,7 @@ def plot(result: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     pops = list(result["noise_limit"])
-    fig, axes = plt.subplots(1, len(pops), figsize=(6.5 * len(pops), 5.2), squeeze=False)
+    fig, axes = plt.subplots(1, len(pops), figsize=(6.5 * len(pops), 6.6), squeeze=False)
     colours = {"spherical_mesh": "tab:blue", "sdf_modes": "tab:orange"}
     for ax, pop in zip(axes[0], pops):
         pts = [p for p in result["points"] if p["population"] == pop]
@@ -266,7 +266,7 @@ def plot(result: dict, path: Path) -> None:
             title=pop,
         )
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7, loc="upper right")
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
