@@ -201,3 +201,13 @@ def test_default_run_calibrated_from_the_registered_front(tmp_path):
         [sys.executable, "-m", "shapeclone.cli", "run", str(bad), "--no-progress"], capture_output=True, text=True, timeout=120
     )
     assert res.returncode == 2 and "calibrate.budget" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_unknown_front_and_a_candidate_that_does_not_fit_are_refused():
+    from shapeclone.calibrate import CalibrateSection, _validated, candidates
+
+    with pytest.raises(ConfigError, match=r"calibrate\.front: no run named 'nope' is registered"):
+        candidates(CalibrateSection(budget=1.0, front="nope"))
+    bad = CalibrateSection(budget=1.0, candidates=[{"name": "odd", "patch": {"embryo": {"azimuthal_zones": 2}}}]).candidates[0]
+    with pytest.raises(ConfigError, match=r"candidate 'odd' does not fit this run: embryo\.azimuthal_zones: must be >= 4"):
+        _validated(tiny_chain(0.01, 5, 20), bad)
