@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from grains.dem.triaxial import LADDER, YadeTriaxial
+from grains.dem.triaxial import FIDELITIES, LADDER, YadeTriaxial
 from shapeclone import provenance
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -76,7 +76,7 @@ def main(argv=None) -> dict:
     )
     ap.add_argument("--clump-spheres", type=int, default=None, help="max spheres per clump (default: the simulator's)")
     ap.add_argument("--surface-nodes", type=int, default=200)
-    ap.add_argument("--levels", nargs="+", default=list(LADDER), choices=list(LADDER))
+    ap.add_argument("--levels", nargs="+", default=list(LADDER), choices=list(FIDELITIES))
     ap.add_argument("--population", choices=["snow", "ellipsoids"], default="snow")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workdir", default=None)
@@ -88,7 +88,9 @@ def main(argv=None) -> dict:
         default=None,
         help="selective mass scaling: mass floor as a fraction of the mean grain mass (default: the simulator's)",
     )
-    ap.add_argument("--clump-coverage", type=float, default=1.0, help="stop adding clump spheres at this coverage")
+    ap.add_argument(
+        "--clump-coverage", type=float, default=None, help="stop adding clump spheres at this coverage (default: the simulator's)"
+    )
     ap.add_argument(
         "--record-strain",
         type=float,
@@ -139,6 +141,7 @@ def main(argv=None) -> dict:
         optional = {
             "inertial_number": args.inertial,
             "clump_spheres": args.clump_spheres,
+            "clump_target_coverage": args.clump_coverage,
             "mass_floor_fraction": args.mass_floor,
             "record_every_strain": args.record_strain,
             "sigma3_tolerance": args.sigma3_tol,
@@ -151,7 +154,6 @@ def main(argv=None) -> dict:
             max_axial_strain=args.strain,
             surface_nodes=args.surface_nodes,
             threads=args.threads,
-            clump_target_coverage=args.clump_coverage,
             pressure_tol=args.pressure_tol,
             **extra,
         )

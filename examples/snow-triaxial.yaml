@@ -25,7 +25,7 @@ simulate:
     name: yade_triaxial
     n_grains: 1000           # thesis: 1000
     fidelity: clumps         # spheres | clumps | levelset | auto
-    clump_spheres: 5
+    clump_spheres: 50        # max spheres per clump (stops earlier at its coverage and RMS targets)
     mean_diameter_m: 0.001
     max_axial_strain: 0.20   # thesis: 20 %
     niceness: 10

@@ -9,11 +9,11 @@ import pytest
 import trimesh
 
 from grains.dem import mechanics
-from grains.dem.clumps import clump_from_levelset
+from grains.dem.clumps import clump_from_levelset, fit_clump, union_mass_properties
 from grains.dem.packing import check_no_overlap, jittered_lattice, random_sequential_packing
 from grains.dem.triaxial import YadeTriaxial, check_levelset
 from grains.dem.yade_run import check_log, run_yade_scene, yade_levelset_properties
-from shapeclone.errors import SimulationError
+from shapeclone.errors import ShapeError, SimulationError
 from shapeclone.population import Population
 from shapeclone.shape import Shape
 
@@ -53,6 +53,50 @@ def test_clump_of_ellipsoid_improves_with_spheres():
     assert cov[0] < cov[1] < cov[2] and cov[2] > 0.88
     assert err[0] > err[1] > err[2] and err[2] < 0.03
     assert all(f.excess < 0.01 for f in fits)  # inscribed spheres do not poke out
+
+
+def test_fitted_clump_of_sphere_is_the_sphere():
+    s = Shape(mesh=trimesh.creation.icosphere(subdivisions=4, radius=1.0), levelset_resolution=25)
+    fit = fit_clump(s.levelset)
+    assert fit.n_spheres == 1
+    assert np.linalg.norm(fit.centers[0]) < 1e-9 and fit.radii[0] == pytest.approx(1.0, abs=0.01)
+    assert fit.coverage > 0.99 and fit.excess < 0.01
+    assert fit.surface_rms < 0.005 and fit.union_surface_rms < 0.005
+
+
+@pytest.mark.parametrize("axes,res", [((2.0, 1.0, 1.0), 30), ((1.6, 1.0, 0.8), 25)])
+def test_fitted_clump_of_ellipsoid_meets_its_targets_with_grain_mass_and_inertia(axes, res):
+    m = trimesh.creation.icosphere(subdivisions=4, radius=1.0)
+    m.apply_scale(axes)
+    e = Shape(mesh=m, levelset_resolution=res)
+    fit = fit_clump(e.levelset)  # targets: coverage >= 0.95, RMS surface distance <= 0.05 equivalent radii
+    assert fit.n_spheres <= 50
+    assert fit.coverage >= 0.95 and fit.surface_rms <= 0.05 and fit.union_surface_rms <= 0.05
+    assert fit.excess < 0.06  # spheres poke out by at most half a cell
+    # no inflation: the union has the grain's volume to the grid's resolution (measured 0.955 and
+    # 0.972 of the analytic volume on a grid 3x finer); per unit mass, as the DEM uses it after
+    # setting the clump's mass to the grain's, its principal inertia is the ellipsoid's within 4 %
+    a, b, c = axes
+    volume = 4.0 / 3.0 * np.pi * a * b * c
+    mp = union_mass_properties(fit.centers, fit.radii, e.levelset.spacing / 3.0)
+    assert mp["volume"] == pytest.approx(volume, rel=0.06)
+    assert np.linalg.norm(mp["centroid"]) < 0.02 * a
+    per_mass = np.sort(np.linalg.eigvalsh(mp["inertia"])) / mp["volume"]
+    assert per_mass == pytest.approx(np.sort([b * b + c * c, a * a + c * c, a * a + b * b]) / 5.0, rel=0.04)
+    tighter = fit_clump(e.levelset, target_rms=0.03)
+    assert tighter.n_spheres > fit.n_spheres and tighter.surface_rms <= 0.03
+
+
+def test_fitted_clump_of_box_is_capped_and_corners_stay_uncovered():
+    # sharp corners are out of reach of spheres: 50 spheres cover 92 % of a 2:1:1 box (RMS 0.062 r_eq)
+    box = Shape(mesh=trimesh.creation.box((2.0, 1.0, 1.0)), levelset_resolution=30)
+    fit = fit_clump(box.levelset)
+    assert fit.n_spheres == 50
+    assert 0.9 < fit.coverage < 0.95 and fit.surface_rms < 0.07 and fit.excess < 0.03
+    few = fit_clump(box.levelset, max_spheres=10)
+    assert few.coverage < fit.coverage and few.surface_rms > fit.surface_rms
+    with pytest.raises(ShapeError, match="max_spheres"):
+        fit_clump(box.levelset, max_spheres=0)
 
 
 # ---------------------------------------------------------------- packing and mechanics
@@ -180,15 +224,19 @@ def test_sphere_packing_reaches_target_pressure_and_friction_matters(spheres_pop
 @pytest.mark.yade
 def test_clump_scene_runs_with_mass_kept(tmp_path):
     pop = Population(shapes=[ellipsoid((1.6, 1.0, 0.8), res=25)])
-    sim = YadeTriaxial(n_grains=27, fidelity="clumps", clump_spheres=6, **FAST)
+    sim = YadeTriaxial(n_grains=27, fidelity="clumps", **FAST)
     res = sim.run(pop, np.random.default_rng(1), str(tmp_path))
-    assert res.scalars["clump_mean_spheres"] == 6
-    assert res.scalars["hydro_pressure_walls_Pa"] == pytest.approx(100e3, rel=0.02)
-    # volume-matched clumps: the spheres' union has the grain's volume, so the two porosities
-    # agree (to the grid's volume error) and are physical; with inscribed spheres the 1000-grain
-    # snow packing gave a grain-volume porosity of -0.21
     s = res.scalars
-    assert s["hydro_porosity_grain_volume"] == pytest.approx(s["hydro_porosity"], abs=0.02)
+    # the scene's grains are scaled to metres first, so the grid (and the fit) differ in rounding only
+    fit = fit_clump(pop.shapes[0].in_principal_frame().with_levelset(sim.params.clump_resolution).levelset)
+    assert abs(s["clump_mean_spheres"] - fit.n_spheres) <= 1 and s["clump_mean_coverage"] == pytest.approx(
+        fit.coverage, abs=0.005
+    )
+    assert s["hydro_pressure_walls_Pa"] == pytest.approx(100e3, rel=0.02)
+    # the fitted clump is not inflated: its union has the grain's volume to ~5 %, so the porosity
+    # with the union's volume and the one with the grain's differ by exactly that ratio
+    assert 0.95 < s["clump_mean_union_volume_ratio"] < 1.05
+    assert 1 - s["hydro_porosity"] == pytest.approx(s["clump_mean_union_volume_ratio"] * (1 - s["hydro_porosity_grain_volume"]))
     assert 0.3 < s["hydro_porosity"] < 0.55
     assert 0.0 < res.scalars["peak_friction_angle_deg"] < 60.0
 

@@ -45,6 +45,8 @@ class ClumpFit:
     union_volume: float
     grain_volume: float
     measures: dict = field(default_factory=dict)
+    surface_rms: float = float("nan")
+    union_surface_rms: float = float("nan")
 
     @property
     def n_spheres(self) -> int:
@@ -184,6 +186,31 @@ def clump_from_levelset(
     return measure_clump(ls, centers, radii)
 
 
+def sphere_directions(n: int) -> np.ndarray:
+    """``n`` near-uniform unit vectors (Fibonacci lattice)."""
+    k = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * k / n
+    t = np.pi * (1.0 + 5**0.5) * k
+    s = np.sqrt(1.0 - z**2)
+    return np.column_stack([s * np.cos(t), s * np.sin(t), z])
+
+
+def union_surface_rms(ls: LevelSet, centers: np.ndarray, radii: np.ndarray, per_sphere: int = 200) -> float:
+    """Area-weighted RMS of the grain's signed distance (trilinear) over the union's surface: points
+    on each sphere that lie inside no other sphere."""
+    centers, radii = np.asarray(centers, float).reshape(-1, 3), np.asarray(radii, float).ravel()
+    dirs = sphere_directions(per_sphere)
+    pts = (centers[:, None, :] + radii[:, None, None] * dirs[None]).reshape(-1, 3)
+    weight = np.repeat(radii**2, per_sphere)
+    own = np.repeat(np.arange(len(radii)), per_sphere)
+    gap = np.linalg.norm(pts[:, None, :] - centers[None], axis=2) - radii[None]
+    gap[np.arange(len(pts)), own] = np.inf
+    keep = gap.min(axis=1) >= -1e-12 * radii.max()
+    idx = ((pts[keep] - np.asarray(ls.origin, float)) / ls.spacing).T
+    phi = ndimage.map_coordinates(np.asarray(ls.values, float), idx, order=1, mode="nearest")
+    return float(np.sqrt(np.sum(weight[keep] * phi**2) / np.sum(weight[keep])))
+
+
 def measure_clump(ls: LevelSet, centers: np.ndarray, radii: np.ndarray) -> ClumpFit:
     """Coverage, excess and surface error of a union of spheres against a level set."""
     values = np.asarray(ls.values, float)
@@ -202,6 +229,8 @@ def measure_clump(ls: LevelSet, centers: np.ndarray, radii: np.ndarray) -> Clump
     sd = np.abs(union_signed_distance(surface, centers, radii))
     d_eq = (6.0 * grain_volume / np.pi) ** (1.0 / 3.0)
     return ClumpFit(
+        surface_rms=float(np.sqrt(np.mean(sd**2)) / (0.5 * d_eq)),
+        union_surface_rms=union_surface_rms(ls, centers, radii) / (0.5 * d_eq),
         centers=np.asarray(centers, float).reshape(-1, 3),
         radii=np.asarray(radii, float).ravel(),
         coverage=coverage,
@@ -212,3 +241,73 @@ def measure_clump(ls: LevelSet, centers: np.ndarray, radii: np.ndarray) -> Clump
         grain_volume=grain_volume,
         measures={"equivalent_diameter": float(d_eq), "n_candidates_surface_points": int(len(surface))},
     )
+
+
+def fit_clump(
+    ls: LevelSet,
+    max_spheres: int = 50,
+    target_coverage: float = 0.95,
+    target_rms: float = 0.05,
+    overshoot_cells: tuple[float, ...] = (0.0, 0.25, 0.5),
+    outside_weight: float = 2.0,
+    min_radius_fraction: float = 0.1,
+) -> ClumpFit:
+    """Fit a clump to a level set without inflation: greedy minimum symmetric difference.
+
+    Candidates are the medial / deep-interior centres of :func:`medial_candidates`, each with its
+    inscribed radius plus ``overshoot_cells`` grid cells (a sphere may poke out by up to that much,
+    so the union can reach the surface between its touching points). Each step adds the sphere
+    whose new inside grid points minus new outside grid points is largest; it stops once the union
+    covers ``target_coverage`` of the grain and the RMS distance of the grain's surface to the
+    union's (in equivalent radii) is at most ``target_rms``, when no sphere adds net volume, or at
+    ``max_spheres``."""
+    if max_spheres < 1:
+        raise ShapeError(f"max_spheres must be >= 1, got {max_spheres}")
+    values = np.asarray(ls.values, float)
+    h = float(ls.spacing)
+    centres_c, depth_c = medial_candidates(values, ls.origin, h, min_radius_fraction)
+    centres_c = np.tile(centres_c, (len(overshoot_cells), 1))
+    radii_c = np.concatenate([depth_c + d * h for d in overshoot_cells])
+    flat = values.ravel()
+    pts = grid_points(ls.origin, h, values.shape)
+    band = (flat >= 0) & (flat <= (max(overshoot_cells) + 1.0) * h)
+    A_in = coverage_matrix(centres_c, radii_c, pts[flat < 0])
+    A_out = coverage_matrix(centres_c, radii_c, pts[band])
+    n_in = A_in.shape[1]
+    r_eq = (3.0 * n_in * h**3 / (4.0 * np.pi)) ** (1.0 / 3.0)
+    surface = np.asarray(levelset_to_mesh(ls).vertices)
+    covered_in, covered_out = np.zeros(n_in, bool), np.zeros(A_out.shape[1], bool)
+    dist = np.full(len(surface), np.inf)
+    chosen: list[int] = []
+    while len(chosen) < max_spheres:
+        gain = A_in @ (~covered_in).astype(float) - outside_weight * (A_out @ (~covered_out).astype(float))
+        gain[chosen] = -np.inf
+        best = int(np.argmax(gain))
+        if gain[best] <= 0:
+            break
+        chosen.append(best)
+        covered_in |= A_in[best].toarray().ravel() > 0
+        covered_out |= A_out[best].toarray().ravel() > 0
+        dist = np.minimum(dist, np.linalg.norm(surface - centres_c[best], axis=1) - radii_c[best])
+        rms = float(np.sqrt(np.mean(dist**2))) / r_eq
+        if covered_in.mean() >= target_coverage and rms <= target_rms:
+            break
+    return measure_clump(ls, centres_c[chosen], radii_c[chosen])
+
+
+def union_mass_properties(centers: np.ndarray, radii: np.ndarray, spacing: float) -> dict[str, np.ndarray | float]:
+    """Volume, centroid and inertia tensor (unit density) of a union of spheres, integrated on a
+    grid of ``spacing`` (overlaps count once)."""
+    centers, radii = np.asarray(centers, float).reshape(-1, 3), np.asarray(radii, float).ravel()
+    lo, hi = (centers - radii[:, None]).min(axis=0), (centers + radii[:, None]).max(axis=0)
+    shape = tuple(int(n) for n in np.ceil((hi - lo) / spacing) + 1)
+    pts = grid_points(lo + 0.5 * spacing, spacing, shape)
+    inside = np.zeros(len(pts), bool)
+    for hits in cKDTree(pts).query_ball_point(centers, radii):
+        inside[np.asarray(hits, np.int64)] = True
+    p = pts[inside]
+    dv = spacing**3
+    centroid = p.mean(axis=0)
+    r = p - centroid
+    inertia = dv * (np.eye(3) * np.sum(r * r) - r.T @ r)
+    return {"volume": float(len(p) * dv), "centroid": centroid, "inertia": inertia}

@@ -16,13 +16,15 @@ from shapeclone.errors import SimulationError
 from shapeclone.interfaces import Params, SimulationResult, Simulator
 
 from . import mechanics
-from .clumps import clump_from_levelset
+from .clumps import clump_from_levelset, fit_clump
 from .packing import check_no_overlap, draw_grains, jittered_lattice, random_rotations, random_sequential_packing
 from .yade_run import check_log, run_yade_scene
 
 log = logging.getLogger(__name__)
 
 LADDER = ("spheres", "clumps", "levelset")
+#: every grain model: the ladder, plus the five inscribed spheres inflated to the grain's volume (for comparison)
+FIDELITIES = LADDER + ("clumps_inflated",)
 
 
 # Level-set grains need their own compaction, lateral control and sigma3 check (measured on 125
@@ -84,8 +86,8 @@ class YadeTriaxial(Simulator):
 
     class Params(Params):
         n_grains: int = Field(1000, ge=2, description="grains in the sample (thesis: 1000)")
-        fidelity: Literal["spheres", "clumps", "levelset", "auto"] = Field(
-            "clumps", description="grain model, or 'auto' to choose on a pilot scene"
+        fidelity: Literal["spheres", "clumps", "levelset", "clumps_inflated", "auto"] = Field(
+            "clumps", description="grain model (docs/dem.md#fidelity-ladder-fidelity), or 'auto' to choose on a pilot scene"
         )
         length_scale: float | None = Field(
             None, gt=0, description="metres per population length unit; None: scale to mean_diameter_m"
@@ -205,21 +207,24 @@ class YadeTriaxial(Simulator):
             0.0005, ge=0, le=0.05, description="axial strain between recorded samples (0: use record_every)"
         )
         threads: int = Field(1, ge=1, le=64, description="OpenMP threads of the Yade run (yade -jN)")
-        clump_spheres: int = Field(5, ge=1, le=200, description="max spheres per clump")
-        clump_min_gain: float = Field(
-            0.002, ge=0, le=0.5, description="stop adding spheres when one covers less than this volume fraction"
-        )
+        clump_spheres: int = Field(50, ge=1, le=200, description="'clumps': max spheres per clump")
         clump_target_coverage: float = Field(
-            1.0, gt=0, le=1, description="stop adding spheres once the union covers this volume fraction (1: never)"
+            0.95, gt=0, le=1, description="'clumps': stop adding spheres once the union covers this volume fraction ..."
+        )
+        clump_target_rms: float = Field(
+            0.05, gt=0, description="... and the RMS grain-surface-to-union distance is at most this many equivalent radii"
+        )
+        inflated_clump_spheres: int = Field(
+            5,
+            ge=1,
+            le=200,
+            description="'clumps_inflated': inscribed spheres per clump before the inflation to the grain's volume",
         )
         clump_resolution: int = Field(
             25,
             ge=8,
             le=120,
             description="level-set grid points per axis to fit clumps (odd: a grid point at a symmetric grain's centre)",
-        )
-        clump_volume_match: bool = Field(
-            True, description="scale each clump so the union of its spheres has the grain's volume (False: inscribed spheres)"
         )
         clump_discretization: int = Field(10, ge=0, description="Yade's grid for the clump mass of overlapping spheres")
         levelset_resolution: int = Field(25, ge=8, le=120, description="grid points per axis of each Yade LevelSet body")
@@ -336,28 +341,9 @@ class YadeTriaxial(Simulator):
                 "d_eq": (6.0 * s.volume / np.pi) ** (1.0 / 3.0),
                 "r_circ": float(np.linalg.norm(np.asarray(s.mesh.vertices), axis=1).max()),
             }
-            if fidelity == "clumps":
-                fit = clump_from_levelset(
-                    s.with_levelset(P.clump_resolution).levelset,
-                    P.clump_spheres,
-                    P.clump_min_gain,
-                    target_coverage=P.clump_target_coverage,
-                )
-                centers, radii, union = fit.centers, fit.radii, fit.union_volume
-                if P.clump_volume_match:
-                    # inscribed spheres cover only 60-70 % of a snow grain: a packing of such clumps
-                    # is a packing of shrunken grains (its grain-volume porosity came out -0.21).
-                    # Scaled about the centroid to the grain's volume, the clump is to the grain what
-                    # the volume-equivalent sphere is at the 'spheres' level.
-                    grow = (fit.grain_volume / fit.union_volume) ** (1.0 / 3.0)
-                    centers, radii, union = centers * grow, radii * grow, union * grow**3
-                info.update(
-                    clump_centers=centers,
-                    clump_radii=radii,
-                    clump_union=union,
-                    clump_coverage=fit.coverage,
-                    clump_surface_error=fit.surface_error_mean,
-                )
+            if fidelity in ("clumps", "clumps_inflated"):
+                info.update(clump_geometry(s, P, fidelity))
+                centers, radii = info["clump_centers"], info["clump_radii"]
                 info["r_circ"] = max(info["r_circ"], float((np.linalg.norm(centers, axis=1) + radii).max()))
             elif fidelity == "levelset":
                 ls = s.with_levelset(P.levelset_resolution).levelset
@@ -381,7 +367,7 @@ class YadeTriaxial(Simulator):
             "diameters": np.array([local[int(i)]["d_eq"] for i in index]),
             "parent_index": index.astype(np.int64),
         }
-        if fidelity == "clumps":
+        if fidelity in ("clumps", "clumps_inflated"):
             cs = [local[int(i)] for i in index]
             arrays["clump_centers"] = np.concatenate([c["clump_centers"] for c in cs])
             arrays["clump_radii"] = np.concatenate([c["clump_radii"] for c in cs])
@@ -460,10 +446,10 @@ class YadeTriaxial(Simulator):
             "profile": P.profile,
             "servo_trace": P.servo_trace,
         }
-        if fidelity == "clumps":
+        if fidelity in ("clumps", "clumps_inflated"):
             scene["clump_mean_spheres"] = float(np.mean([len(local[int(i)]["clump_radii"]) for i in index]))
-            scene["clump_mean_coverage"] = float(np.mean([local[int(i)]["clump_coverage"] for i in index]))
-            scene["clump_mean_surface_error"] = float(np.mean([local[int(i)]["clump_surface_error"] for i in index]))
+            for k in CLUMP_MEASURES:
+                scene[f"clump_mean_{k}"] = float(np.mean([local[int(i)][f"clump_{k}"] for i in index]))
         return scene, arrays
 
     def _run_level(self, population, fidelity: str, n_grains: int, rng: np.random.Generator, workdir: Path) -> SimulationResult:
@@ -496,10 +482,10 @@ class YadeTriaxial(Simulator):
                 "length_scale_m": scene["length_scale_m"],
                 "build_time_s": t_build,
                 "wall_time_s": time.perf_counter() - t0,
-                "fidelity_index": float(LADDER.index(fidelity)),
+                "fidelity_index": float(FIDELITIES.index(fidelity)),
             }
         )
-        for k in ("clump_mean_spheres", "clump_mean_coverage", "clump_mean_surface_error"):
+        for k in ("clump_mean_spheres", *(f"clump_mean_{m}" for m in CLUMP_MEASURES)):
             if k in scene:
                 scalars[k] = scene[k]
         for i, name in enumerate("xyz"):
@@ -528,6 +514,35 @@ class YadeTriaxial(Simulator):
         if warnings:
             text += f"{len(warnings)} Yade warning(s) recorded (level-set ray tracing on non-convex grains), e.g. {warnings[0]}\n"
         return SimulationResult(scalars=scalars, series=series, files=files, log=text)
+
+
+CLUMP_MEASURES = ("coverage", "surface_error", "surface_rms", "union_surface_rms", "union_volume_ratio")
+
+
+def clump_geometry(shape, P, fidelity: str) -> dict:
+    """The clump of one grain (in its principal frame, metres) for the Yade scene, and its fit measures.
+
+    'clumps': :func:`~grains.dem.clumps.fit_clump` to the coverage and RMS targets, not inflated;
+    'clumps_inflated': ``inflated_clump_spheres`` inscribed spheres of greatest union coverage,
+    scaled about the centroid until the union has the grain's volume."""
+    ls = shape.with_levelset(P.clump_resolution).levelset
+    if fidelity == "clumps":
+        fit = fit_clump(ls, P.clump_spheres, P.clump_target_coverage, P.clump_target_rms)
+        centers, radii, union = fit.centers, fit.radii, fit.union_volume
+    else:
+        fit = clump_from_levelset(ls, P.inflated_clump_spheres)
+        grow = (fit.grain_volume / fit.union_volume) ** (1.0 / 3.0)
+        centers, radii, union = fit.centers * grow, fit.radii * grow, fit.union_volume * grow**3
+    return {
+        "clump_centers": centers,
+        "clump_radii": radii,
+        "clump_union": union,
+        "clump_coverage": fit.coverage,
+        "clump_surface_error": fit.surface_error_mean,
+        "clump_surface_rms": fit.surface_rms,
+        "clump_union_surface_rms": fit.union_surface_rms,
+        "clump_union_volume_ratio": union / float(shape.volume),
+    }
 
 
 def check_levelset(ls, label: int | str) -> None:

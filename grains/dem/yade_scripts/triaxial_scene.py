@@ -88,7 +88,7 @@ try:
             bid = O.bodies.append(utils.sphere(tuple(positions[g]), float(diameters[g]) / 2.0, material=grain_mat))
             grain_body.append(bid)
             body_to_grain[bid] = g
-    elif FIDELITY == "clumps":
+    elif FIDELITY in ("clumps", "clumps_inflated"):
         offs = G["clump_offsets"]
         for g in range(N):
             c_local = G["clump_centers"][offs[g] : offs[g + 1]]
@@ -104,8 +104,8 @@ try:
             else:
                 bid, members = O.bodies.appendClumped(spheres, discretization=int(P["clump_discretization"]))
             b = O.bodies[bid]
-            # The union of inscribed spheres is lighter than the grain; give the clump the grain's
-            # mass (inertia scaled alike) so the fidelity ladder compares geometry, not mass.
+            # The union's volume is not exactly the grain's; give the clump the grain's mass
+            # (inertia scaled alike) so the fidelity ladder compares geometry, not mass.
             scale = RHO * float(volumes[g]) / b.state.mass
             b.state.mass *= scale
             b.state.inertia = b.state.inertia * scale
