@@ -12,7 +12,7 @@ machine) and benchmarks/results/dem_fidelity.png.
     nice -n 10 .venv/bin/python benchmarks/dem_fidelity.py --levelset-125 --threads 2 --seeds 0 1   # 125 level-set grains, alone
 
     # parents vs clones (the twin test) from the stores of `shapeclone run examples/snow-triaxial.yaml`
-    nice -n 10 .venv/bin/python benchmarks/dem_fidelity.py --twin shapeclone-results/snow-triaxial --packings 8
+    nice -n 10 .venv/bin/python benchmarks/dem_fidelity.py --twin shapeclone-results/snow-triaxial --packings 16
 
 Targets (issue): 1000 grains hydrostatic+triaxial <= 2 min at clump fidelity on 2 cores;
 125 level-set grains <= 10 min. ``--target`` times that 1000-grain clump case alone (with the
@@ -113,11 +113,12 @@ def main(argv=None) -> dict:
         "--twin",
         default=None,
         help="folder with parents.h5 and clones.h5: run the parents-vs-clones comparison "
-        "(1000 clumps, --packings per population, --strain) and write results/dem_twin_snow.{json,png}",
+        "(1000 grains at --twin-fidelity, --packings per population, --strain) and write results/dem_twin.{json,png}",
     )
     ap.add_argument("--packings", type=int, default=8, help="--twin: packings per population")
     ap.add_argument("--workers", type=int, default=2, help="--twin: Yade runs at a time")
     ap.add_argument("--twin-grains", type=int, default=1000, help="--twin: grains per packing")
+    ap.add_argument("--twin-fidelity", default="clumps", choices=list(FIDELITIES), help="--twin: grain model")
     ap.add_argument(
         "--levelset-125",
         action="store_true",
@@ -369,7 +370,8 @@ def levelset_target(args) -> dict:
 
 
 def twin(args) -> dict:
-    """Parents vs clones: compare_mechanics on the two stores, flattened into dem_twin_snow.json."""
+    """Parents vs clones: compare_mechanics on the two stores -> dem_twin.json: flat keys, the
+    per-packing rows (``packings``) and the TOST verdicts (``equivalence``)."""
     import shutil
 
     from grains.dem.triaxial import compare_mechanics
@@ -380,7 +382,9 @@ def twin(args) -> dict:
     for name in ("parents", "clones"):
         dna, shapes = read_population(str(Path(args.twin) / f"{name}.h5"))
         pops[name] = Population(shapes=shapes, dna=dna, name=name)
-    sim = YadeTriaxial(n_grains=args.twin_grains, fidelity="clumps", max_axial_strain=args.strain, niceness=10, threads=1)
+    sim = YadeTriaxial(
+        n_grains=args.twin_grains, fidelity=args.twin_fidelity, max_axial_strain=args.strain, niceness=10, threads=1
+    )
     work = Path(args.workdir or tempfile.mkdtemp(prefix="dem_twin_"))
     load_before = os.getloadavg()[0]
     t0 = time.perf_counter()
@@ -412,6 +416,8 @@ def twin(args) -> dict:
     out["sigma3_mean_rel_error_median"] = float(np.median([r["sigma3_mean_rel_error"] for r in runs.values()]))
     out["wall_s_per_run_median"] = float(np.median([r["wall_time_s"] for r in runs.values()]))
     out["runs"] = runs
+    out["packings"] = rep["packings"]
+    out["equivalence"] = rep["equivalence"]["clones - parents"]
     out["config"] = {
         "simulator": sim.get_params(),
         "stores": str(args.twin),
@@ -422,10 +428,18 @@ def twin(args) -> dict:
     }
     out["machine"] = machine()
     RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "dem_twin_snow.json").write_text(json.dumps(out, indent=1, default=float))
-    shutil.copy(rep["files"]["figure"], RESULTS / "dem_twin_snow.png")
+    (RESULTS / "dem_twin.json").write_text(json.dumps(out, indent=1, default=float))
+    shutil.copy(rep["files"]["figure"], RESULTS / "dem_twin.png")
     print(f"{'metric':26s} {'parents':>28s} {'clones':>28s} {'clones - parents':>32s}")
-    for m in ("peak_friction_angle_deg", "sigma1_at_peak_Pa", "axial_strain_at_peak", "hydro_porosity", "hydro_coordination"):
+    for m in (
+        "peak_friction_angle_deg",
+        "critical_friction_angle_deg",
+        "dilatancy_angle_deg",
+        "sigma1_at_peak_Pa",
+        "axial_strain_at_peak",
+        "hydro_porosity",
+        "hydro_coordination",
+    ):
         row = [
             f"{rep['table'][n][m]['mean']:.4g} [{rep['table'][n][m]['ci_low']:.4g}, {rep['table'][n][m]['ci_high']:.4g}]"
             for n in ("parents", "clones")
@@ -433,6 +447,11 @@ def twin(args) -> dict:
         d = rep["differences"]["clones - parents"][m]
         print(
             f"{m:26s} {row[0]:>28s} {row[1]:>28s} {d['difference']:+.4g} [{d['ci_low']:+.4g}, {d['ci_high']:+.4g}] ({d['relative_percent']:+.1f} %)"
+        )
+    for m, eq in out["equivalence"].items():
+        verdict = "equivalent" if eq["equivalent"] else "not shown equivalent"
+        print(
+            f"TOST {m}: 90 % CI [{eq['ci_low']:+.4g}, {eq['ci_high']:+.4g}] vs ±{eq['margin']:.3g}, p = {eq['p']:.3g}: {verdict}"
         )
     print(
         f"wall {wall:.0f} s for {2 * args.packings} runs; sigma3 max error over all runs {100 * out['sigma3_max_rel_error_all_runs']:.1f} %"

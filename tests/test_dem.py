@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from grains.dem import mechanics
+from grains.dem import health, mechanics
 from grains.dem.clumps import clump_from_levelset, fit_clump, union_mass_properties
 from grains.dem.packing import check_no_overlap, jittered_lattice, random_sequential_packing
 from grains.dem.triaxial import YadeTriaxial, check_levelset
@@ -99,6 +99,51 @@ def test_fitted_clump_of_box_is_capped_and_corners_stay_uncovered():
         fit_clump(box.levelset, max_spheres=0)
 
 
+# ---------------------------------------------------------------- time step and health (no Yade)
+def test_stable_time_step_of_a_sphere_between_two_walls_includes_rotation():
+    m, r, kn, ks = 2.0, 0.5, 100.0, 70.0
+    inertia = np.full((1, 3), 0.4 * m * r * r)
+    n = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]])
+    dt_t, dt_r = health.body_critical_time_steps(np.array([m]), inertia, np.eye(3)[None], np.array([0, 0]), n, -r * n, kn, ks)
+    # two springs kn along z: omega^2 = 2 kn / m; rotation about x: 2 ks r^2 / (0.4 m r^2)
+    assert dt_t[0] == pytest.approx(np.sqrt(2.0) / np.sqrt(2 * kn / m))
+    assert dt_r[0] == pytest.approx(np.sqrt(2.0) / np.sqrt(2 * ks / (0.4 * m)))
+    assert dt_r[0] < dt_t[0]  # for spheres the rotation sets the step (ks/I vs kn/m)
+
+
+def test_stable_time_step_of_a_rod_sees_the_lever_arm_of_an_end_contact():
+    # a rod along its body x axis, turned 90 deg about z (world y), touched at one end along world z
+    m, L, kn = 1.0, 2.0, 50.0
+    inertia = np.array([[0.01, m * L * L / 12, m * L * L / 12]])
+    rot = np.array([[[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]])
+    _, dt_r = health.body_critical_time_steps(
+        np.array([m]), inertia, rot, np.array([0]), np.array([[0.0, 0.0, 1.0]]), np.array([[0.0, L / 2, 0.0]]), kn, 0.0
+    )
+    assert dt_r[0] == pytest.approx(np.sqrt(2.0) / np.sqrt(kn * (L / 2) ** 2 / (m * L * L / 12)))
+    none_t, none_r = health.body_critical_time_steps(
+        np.ones(2), np.ones((2, 3)), np.tile(np.eye(3), (2, 1, 1)), [], np.zeros((0, 3)), np.zeros((0, 3)), kn, 0.0
+    )
+    assert np.isinf(none_t).all() and np.isinf(none_r).all()
+
+
+def test_kinetic_energy_counts_rotation_and_check_interval_follows_the_walls():
+    e_t, e_r = health.kinetic_energies([2.0], [[1.0, 0.0, 0.0]], [[1.0, 2.0, 3.0]], [[0.0, 1.0, 1.0]])
+    assert (e_t, e_r) == (1.0, 2.5)
+    # a wall at 1 m/s with dt 1e-6 s moves 1/4 of a 1 mm diameter in 250 steps: a multiple of the servo period
+    assert health.check_interval(200, 10, 1.0, 1e-6, 1e-3) == 200
+    assert health.check_interval(200, 10, 2.0, 1e-6, 1e-3) == 120
+    assert health.check_interval(200, 10, 1e3, 1e-6, 1e-3) == 10
+    assert health.check_interval(200, 10, 0.0, 1e-6, 1e-3) == 200
+
+
+def test_escape_is_blamed_on_the_time_step_or_the_wall_speed_with_values():
+    msg = health.escape_cause(4e-6, 1e-6, 0.1, 200, 1e-3, [-1e-4, 5e-3, 5e-3])
+    assert "box inverted" in msg and "4 x the stable step" in msg and "timestep_safety" in msg
+    msg = health.escape_cause(1e-6, 2e-6, 10.0, 200, 1e-3, [5e-3, 5e-3, 1e-2])
+    assert msg.startswith("grains left the box") and "wall speed too large" in msg and "10 m/s" in msg
+    assert "a gap between walls" in health.escape_cause(1e-6, 2e-6, 0.01, 200, 1e-3, [5e-3, 5e-3, 1e-2])
+
+
 # ---------------------------------------------------------------- packing and mechanics
 def test_lattice_packing_has_no_overlaps_and_check_catches_one(rng):
     r = rng.uniform(0.5, 1.0, size=100)
@@ -148,6 +193,35 @@ def test_peak_smoothing_ignores_one_flickering_sample():
     assert p["peak_friction_angle_deg"] == pytest.approx(30.0, abs=0.5)  # the 5-sample mean shaves 0.2 deg
     assert p["peak_friction_angle_raw_deg"] == 80.0
     assert mechanics.peak(eps, phi, phi)["axial_strain_at_peak"] == pytest.approx(0.075)
+
+
+def test_critical_state_and_dilatancy_angle_of_analytic_curves():
+    eps = np.linspace(0.0, 0.4, 801)
+    phi = 30.0 + 10.0 * np.exp(-(((eps - 0.03) / 0.02) ** 2))  # peak 40 deg at 3 %, 30 deg at the end
+    ev = np.where(eps < 0.3, -0.5 * eps, -0.15)  # dilating at dε_v/dε_a = -0.5, isochoric from 30 %
+    cs = mechanics.critical_state(eps, phi, ev, 0.1)
+    assert cs["critical_friction_angle_deg"] == pytest.approx(30.0, abs=1e-6)
+    assert cs["critical_window_from_strain"] == pytest.approx(0.3, abs=1e-3) and cs["critical_dilatancy_rate"] == pytest.approx(
+        0.0, abs=1e-3
+    )
+    d = mechanics.dilatancy_angle(eps, ev, 0.03, 0.01)
+    # sin ψ = -s / (2 - s) with s = -0.5: ψ = asin(0.2) = 11.54 deg; an isochoric window gives 0
+    assert d["dilatancy_rate_at_peak"] == pytest.approx(-0.5) and d["dilatancy_angle_deg"] == pytest.approx(11.537, abs=1e-3)
+    assert mechanics.dilatancy_angle(eps, ev, 0.35, 0.01)["dilatancy_angle_deg"] == pytest.approx(0.0, abs=1e-9)
+    # contraction at dε_v/dε_a = 1 (one-dimensional compression) is ψ = -asin(1) = -90 deg
+    assert mechanics.dilatancy_angle(eps, eps, 0.2, 0.01)["dilatancy_angle_deg"] == pytest.approx(-90.0)
+
+
+def test_packing_rows_and_margins_of_the_twin_verdict():
+    from grains.dem.triaxial import absolute_margins, packing_rows
+
+    scalars = {"peak_friction_angle_deg": 40.0, "sigma1_at_peak_Pa": 4.6e5, "hydro_porosity": 0.37}
+    rows = packing_rows([("parents", 7), ("clones", 9)], [(scalars, {}), (dict(scalars, peak_friction_angle_deg=41.0), {})])
+    assert rows[0]["population"] == "parents" and rows[0]["seed"] == 7 and rows[0]["sigma1_peak_kpa"] == pytest.approx(460.0)
+    assert rows[1]["peak_phi_deg"] == 41.0 and np.isnan(rows[1]["critical_phi_deg"])
+    margins = absolute_margins(YadeTriaxial, [scalars, dict(scalars, sigma1_at_peak_Pa=5.4e5)])
+    assert margins["sigma1_at_peak_Pa"] == pytest.approx(0.05 * 5.0e5) and margins["peak_friction_angle_deg"] == 1.0
+    assert margins["critical_friction_angle_deg"] == margins["dilatancy_angle_deg"] == 1.0
 
 
 def test_log_check_rejects_errors_and_unknown_warnings():
@@ -208,8 +282,8 @@ def test_sphere_packing_reaches_target_pressure_and_friction_matters(spheres_pop
     assert set(res.series) >= {"sigma1_Pa", "sigma3_Pa", "volumetric_strain", "friction_angle_deg", "coordination", "porosity"}
     frictionless = YadeTriaxial(n_grains=125, fidelity="spheres", friction_deg=0.0, **fast)
     res0 = frictionless.run(spheres_pop, np.random.default_rng(3), str(tmp_path / "mu0"))
-    # measured: frictionless 11.8 deg (noisy, small box), frictional 20.3 deg
-    assert res0.scalars["peak_friction_angle_deg"] < 15.0
+    # measured: frictionless 16.2 deg (noisy, small box), frictional 22.5 deg
+    assert res0.scalars["peak_friction_angle_deg"] < 18.0
     assert s["peak_friction_angle_deg"] > res0.scalars["peak_friction_angle_deg"] + 5.0
     assert (tmp_path / "mu30" / "friction_mobilisation.png").stat().st_size > 1000
     # the frictional packing's sigma3 is held (PI lateral servo; measured max 5.6 % at the start
@@ -255,13 +329,14 @@ def test_yade_levelset_body_matches_project_volume_and_inertia(tmp_path):
 @yade
 @pytest.mark.yade
 def test_too_large_time_step_blows_up_with_clear_error(spheres_pop, tmp_path):
-    sim = YadeTriaxial(n_grains=27, fidelity="spheres", dt_factor=4.0, **FAST)
+    sim = YadeTriaxial(n_grains=27, fidelity="spheres", timestep_safety=4.0, **FAST)
     with pytest.raises(SimulationError) as exc:
         sim.run(spheres_pop, np.random.default_rng(2), str(tmp_path))
     err = exc.value
     assert err.phase in ("loose compaction", "hydrostatic", "packing", "triaxial")
     assert err.step is not None and err.step > 0
-    assert any(w in str(err) for w in ("NaN", "overlap", "kinetic energy", "left the walls"))
+    # the message names the time step against the stable step, whichever check caught it
+    assert "x the stable step" in str(err) and "timestep_safety" in str(err) or "NaN" in str(err) or "kinetic" in str(err)
     assert err.state_file and (tmp_path / "failed_state.yade.gz").exists()
 
 

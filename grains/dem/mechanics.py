@@ -50,3 +50,34 @@ def peak(axial_strain: np.ndarray, friction_deg: np.ndarray, sigma1: np.ndarray,
 def inertial_number(strain_rate: float, diameter: float, density: float, pressure: float) -> float:
     """I = ε̇ d sqrt(ρ / p): quasi-static below ~1e-3."""
     return float(strain_rate * diameter * np.sqrt(density / pressure))
+
+
+def critical_state(
+    axial_strain: np.ndarray, friction_deg: np.ndarray, volumetric_strain: np.ndarray, window_strain: float
+) -> dict:
+    """Critical-state friction angle: the mean mobilised angle over the last ``window_strain`` of
+    axial strain, with the mean dilatancy rate dε_v/dε_a there (≈ 0 at a critical state; a
+    least-squares slope) and the window's start."""
+    eps = np.asarray(axial_strain, float)
+    last = eps >= eps[-1] - window_strain
+    if last.sum() < 2:
+        last[-2:] = True
+    slope = float(np.polyfit(eps[last], np.asarray(volumetric_strain, float)[last], 1)[0])
+    return {
+        "critical_friction_angle_deg": float(np.nanmean(np.asarray(friction_deg, float)[last])),
+        "critical_dilatancy_rate": slope,
+        "critical_window_from_strain": float(eps[last][0]),
+    }
+
+
+def dilatancy_angle(axial_strain: np.ndarray, volumetric_strain: np.ndarray, at_strain: float, window_strain: float) -> dict:
+    """Dilatancy angle at ``at_strain`` from the least-squares slope s = dε_v/dε_a over ±window/2
+    (compression positive, so dilation has s < 0): sin ψ = -s / (2 - s) (triaxial compression)."""
+    eps, ev = np.asarray(axial_strain, float), np.asarray(volumetric_strain, float)
+    near = np.abs(eps - at_strain) <= 0.5 * window_strain
+    if near.sum() < 2:
+        k = int(np.argmin(np.abs(eps - at_strain)))
+        near = np.zeros(len(eps), bool)
+        near[max(0, k - 1) : k + 2] = True
+    s = float(np.polyfit(eps[near], ev[near], 1)[0])
+    return {"dilatancy_angle_deg": float(np.degrees(np.arcsin(np.clip(-s / (2.0 - s), -1.0, 1.0)))), "dilatancy_rate_at_peak": s}

@@ -69,7 +69,8 @@ class YadeTriaxial(Simulator):
     4. Triaxial compression: the z walls close at a constant rate ε̇ = I/(d·sqrt(ρ/p)) from the
        target ``inertial_number`` I, the lateral walls hold σ3, up to ``max_axial_strain``.
     5. Linear contact law (Cundall-Strack): kn = ``young_modulus_Pa``·d_mean, ks = ``shear_ratio``·kn,
-       Coulomb friction ``friction_deg``; dt = ``dt_factor``·sqrt(m_min/kn).
+       Coulomb friction ``friction_deg``; dt = ``timestep_safety`` x the stable step of the contact
+       stiffness, rotations included (grains.dem.health), recomputed at every health check.
 
     Grains are modelled at ``fidelity``: equivalent-volume spheres; multi-sphere clumps fitted to
     each grain's level set (grains.dem.clumps) and scaled to the grain's volume, mass set to the grain's; Yade LevelSet bodies with
@@ -81,8 +82,17 @@ class YadeTriaxial(Simulator):
     :class:`SimulationError` with the phase, step and a saved state.
     """
 
-    # TOST margins of the twin test: the peak friction angle within ±1° (docs/dem.md)
-    equivalence_margins = {"peak_friction_angle_deg": 1.0}
+    # TOST margins of the twin test, each worth about 1° of peak friction angle (docs/dem.md#the-equivalence-verdict):
+    # ±1° on the angles; porosity ±0.008 (Bolton 1986: 1° of peak per ~0.008 of porosity for a sand at 100 kPa)
+    equivalence_margins = {
+        "peak_friction_angle_deg": 1.0,
+        "critical_friction_angle_deg": 1.0,
+        "dilatancy_angle_deg": 1.0,
+        "hydro_porosity": 0.008,
+    }
+    # relative margins (a fraction of the first population's mean): σ1 at peak ±5 %, what 1° of peak
+    # changes σ1 = σ3 (1 + sin φ)/(1 - sin φ) by at φ = 40-50°
+    relative_equivalence_margins = {"sigma1_at_peak_Pa": 0.05}
 
     class Params(Params):
         n_grains: int = Field(1000, ge=2, description="grains in the sample (thesis: 1000)")
@@ -129,7 +139,12 @@ class YadeTriaxial(Simulator):
             lt=1,
             description="local damping during hydrostatic compaction (None: damping); only its end state matters",
         )
-        dt_factor: float = Field(0.2, gt=0, le=50, description="time step as a multiple of sqrt(m_min/kn)")
+        timestep_safety: float = Field(
+            0.5,
+            gt=0,
+            le=50,
+            description="time step / the stable step sqrt(2)·min sqrt(m/K) of the contacts, rotations included (docs/dem.md)",
+        )
         mass_floor_fraction: float = Field(
             1.0,
             ge=0,
@@ -155,7 +170,16 @@ class YadeTriaxial(Simulator):
             1e-2, gt=0, le=1, description="cap of the wall speed during hydrostatic compaction, as an inertial number"
         )
         max_axial_strain: float = Field(
-            0.20, gt=0, le=0.5, description="axial strain at which the triaxial phase stops (thesis: 20 %)"
+            0.40,
+            gt=0,
+            le=0.6,
+            description="axial strain at which the triaxial phase stops (thesis: 20 %; critical state: >= 40 %)",
+        )
+        critical_window_strain: float = Field(
+            0.10, gt=0, le=0.5, description="the critical-state angle is the mean over this last stretch of axial strain"
+        )
+        dilatancy_window_strain: float = Field(
+            0.01, gt=0, le=0.1, description="axial strain around the peak over which dε_v/dε_a is fitted for the dilatancy angle"
         )
         peak_window_strain: float = Field(
             0.005, ge=0, le=0.05, description="moving-average window (axial strain) before taking the peak; 0: raw maximum"
@@ -201,7 +225,9 @@ class YadeTriaxial(Simulator):
             description="the sigma3 check tests the trailing mean over this much axial strain (0: each sample)",
         )
         servo_every: int = Field(10, ge=1, description="steps between servo updates")
-        check_every: int = Field(200, ge=10, description="steps between health checks")
+        check_every: int = Field(
+            200, ge=10, description="most steps between health checks (fewer when a wall could move 1/4 of a diameter)"
+        )
         record_every: int = Field(100, ge=10, description="steps between recorded samples when record_every_strain is 0")
         record_every_strain: float = Field(
             0.0005, ge=0, le=0.05, description="axial strain between recorded samples (0: use record_every)"
@@ -389,7 +415,7 @@ class YadeTriaxial(Simulator):
         arrays["mixing_velocities"] = v_mix * directions / np.linalg.norm(directions, axis=1, keepdims=True)
         masses = P.density * arrays["volumes"]
         mass_floor = P.mass_floor_fraction * float(masses.mean())
-        dt = P.dt_factor * np.sqrt(max(float(masses.min()), mass_floor) / kn)
+        dt = P.timestep_safety * np.sqrt(max(float(masses.min()), mass_floor) / kn)  # the script's cap
         # per-grain inertial number with each grain's (scaled) density: the mass-scaled small
         # grains are the least quasi-static ones
         rho_eff = np.maximum(masses, mass_floor) / arrays["volumes"]
@@ -406,7 +432,7 @@ class YadeTriaxial(Simulator):
             "confining_pressure": P.confining_pressure_Pa,
             "damping": P.damping,
             "compaction_damping": P.damping if P.compaction_damping is None else P.compaction_damping,
-            "dt_factor": P.dt_factor,
+            "timestep_safety": P.timestep_safety,
             "strain_rate": float(strain_rate),
             "loose_strain_rate": 2.0
             * P.loose_wall_speed
@@ -494,6 +520,9 @@ class YadeTriaxial(Simulator):
         scalars.update(
             mechanics.peak(series["axial_strain"], series["friction_angle_deg"], series["sigma1_Pa"], P.peak_window_strain)
         )
+        eps, ev = series["axial_strain"], series["volumetric_strain"]
+        scalars.update(mechanics.critical_state(eps, series["friction_angle_deg"], ev, P.critical_window_strain))
+        scalars.update(mechanics.dilatancy_angle(eps, ev, scalars["axial_strain_at_peak"], P.dilatancy_window_strain))
         files = {
             "scene": str(workdir / "scene.json"),
             "log": str(workdir / "yade.log"),
@@ -614,6 +643,9 @@ def plot_mobilisation(curves: dict[str, list[dict[str, np.ndarray]]], path: str 
 # ---------------------------------------------------------------------- comparison
 COMPARED = (
     "peak_friction_angle_deg",
+    "critical_friction_angle_deg",
+    "dilatancy_angle_deg",
+    "critical_dilatancy_rate",
     "axial_strain_at_peak",
     "sigma1_at_peak_Pa",
     "hydro_porosity",
@@ -622,6 +654,44 @@ COMPARED = (
     "hydro_coordination",
     "hydro_height_m",
 )
+
+
+#: per-packing row field -> (scalar, factor): the figures the twin verdict rests on (issue schema)
+PACKING_FIGURES = {
+    "peak_phi_deg": ("peak_friction_angle_deg", 1.0),
+    "critical_phi_deg": ("critical_friction_angle_deg", 1.0),
+    "dilatancy_deg": ("dilatancy_angle_deg", 1.0),
+    "porosity": ("hydro_porosity", 1.0),
+    "sigma1_peak_kpa": ("sigma1_at_peak_Pa", 1e-3),
+    "axial_strain_at_peak": ("axial_strain_at_peak", 1.0),
+    "critical_dilatancy_rate": ("critical_dilatancy_rate", 1.0),
+    "coordination": ("hydro_coordination", 1.0),
+    "wall_time_s": ("wall_time_s", 1.0),
+}
+
+
+def packing_rows(keys: list[tuple[str, int]], results: list) -> list[dict]:
+    """One row per packing: population, seed and the PACKING_FIGURES, so every verdict can be recomputed."""
+    return [
+        {"population": name, "seed": seed, **{f: float(r[0].get(k, np.nan)) * u for f, (k, u) in PACKING_FIGURES.items()}}
+        for (name, seed), r in zip(keys, results)
+    ]
+
+
+def absolute_margins(simulator, first_runs: list[dict]) -> dict[str, float]:
+    """The simulator's TOST margins, relative ones turned absolute on the first population's mean."""
+    margins = dict(getattr(simulator, "equivalence_margins", {}))
+    for k, fraction in getattr(simulator, "relative_equivalence_margins", {}).items():
+        margins[k] = fraction * abs(float(np.nanmean([r.get(k, np.nan) for r in first_runs])))
+    return margins
+
+
+def equivalence_table(summary: dict, margins: dict[str, float]) -> dict:
+    """ "B - A" -> metric -> the TOST result (margin, 90 % CI, p, equivalent) for every metric with a margin."""
+    return {
+        key: {m: diffs[m]["equivalence"] for m in margins if m in diffs and "equivalence" in diffs[m]}
+        for key, diffs in summary["differences"].items()
+    }
 
 
 def _one_packing(args):
@@ -662,19 +732,20 @@ def compare_mechanics(
         for p_i, (name, pop) in enumerate(populations.items()):
             s = int(seeds[p_i * packings + k].generate_state(1)[0])
             jobs.append((simulator, pop, s, str(out / f"{name}_packing{k}")))
-            keys.append(name)
+            keys.append((name, s))
     if workers > 1 and len(jobs) > 1:
         with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
             results = list(pool.map(_one_packing, jobs))
     else:
         results = [_one_packing(j) for j in jobs]
     per_pop: dict[str, list] = {name: [] for name in populations}
-    for name, r in zip(keys, results):
+    for (name, _s), r in zip(keys, results):
         per_pop[name].append(r)
+    margins = absolute_margins(simulator, [r[0] for r in per_pop[next(iter(populations))]])
     summary = summarize_runs(
         {name: [SimulationResult(scalars=r[0]) for r in runs] for name, runs in per_pop.items()},
         str(out),
-        margins=simulator.equivalence_margins,
+        margins=margins,
     )
     # the compared metrics with their per-packing values beside the core's intervals
     table = {}
@@ -730,9 +801,11 @@ def compare_mechanics(
 
     report = {
         **summary,
+        "packings": packing_rows(keys, results),
+        "equivalence": equivalence_table(summary, margins),
         "table": table,
         "files": files,
-        "packings": packings,
+        "packings_per_population": packings,
         "seed": seed,
         "simulator": simulator.get_params(),
         **triaxial_report_fields(summary, text),

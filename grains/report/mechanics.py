@@ -14,6 +14,8 @@ TRIAXIAL_TITLE = "Mechanics: triaxial test (thesis §5, Tables 8–10, Fig. 15)"
 #: scalar -> (label, unit, factor to that unit); shown in this order when present
 TRIAXIAL_METRICS: dict[str, tuple[str, str, float]] = {
     "peak_friction_angle_deg": ("peak friction angle", "deg", 1.0),
+    "critical_friction_angle_deg": ("critical-state friction angle", "deg", 1.0),
+    "dilatancy_angle_deg": ("dilatancy angle at peak", "deg", 1.0),
     "axial_strain_at_peak": ("axial strain at peak", "%", 100.0),
     "sigma1_at_peak_Pa": ("σ1 at peak", "kPa", 1e-3),
     "hydro_porosity": ("porosity after hydrostatic", "", 1.0),
@@ -43,15 +45,37 @@ def peak_difference_sentence(result: Mapping[str, Any]) -> str:
     return " ".join(parts)
 
 
-def equivalence_clause(eq: Mapping[str, Any] | None) -> str:
+def equivalence_clause(eq: Mapping[str, Any] | None, unit: str = "°", factor: float = 1.0) -> str:
     """'; equivalent within ±1° (TOST ...)' or what the interval shows instead ('' without a test)."""
     if not eq or not is_finite(eq.get("ci_low")):
         return ""
-    m, level = eq["margin"], 100 * (1 - 2 * eq["alpha"])
-    ci = f"{level:.0f} % CI [{eq['ci_low']:+.2f}, {eq['ci_high']:+.2f}]°, TOST p = {eq['p']:.3g}"
+    m, level = eq["margin"] * factor, 100 * (1 - 2 * eq["alpha"])
+    lo, hi = eq["ci_low"] * factor, eq["ci_high"] * factor
+    f = "+.2f" if unit == "°" else "+.3g"
+    ci = f"{level:.0f} % CI [{lo:{f}}, {hi:{f}}]{unit}, TOST p = {eq['p']:.3g}"
     if eq["equivalent"]:
-        return f"; equivalent within ±{m:g}° ({ci})"
-    return f"; not shown equivalent within ±{m:g}° ({ci} reaches beyond the margin: more packings or a real difference)"
+        return f"; equivalent within ±{m:.3g}{unit} ({ci})"
+    if lo > m or hi < -m:
+        return f"; different by more than ±{m:.3g}{unit} ({ci})"
+    return f"; not shown equivalent within ±{m:.3g}{unit} ({ci} reaches beyond the margin: more packings or a real difference)"
+
+
+def equivalence_sentence(result: Mapping[str, Any]) -> str:
+    """The TOST verdict on every other metric with a margin (critical-state and dilatancy angles,
+    porosity, σ1 at peak), in the metrics' units."""
+    parts = []
+    for of, diff in differences(result).items():
+        for key, (label, unit, factor) in TRIAXIAL_METRICS.items():
+            d = diff.get(key)
+            if key == "peak_friction_angle_deg" or not d or "equivalence" not in d:
+                continue
+            u = "°" if unit == "deg" else (f" {unit}" if unit else "")
+            parts.append(
+                f"{label[0].upper() + label[1:]} {of}: {d['difference'] * factor:+.3g}{u}"
+                + equivalence_clause(d["equivalence"], u, factor)
+                + "."
+            )
+    return " ".join(parts)
 
 
 def triaxial_report_fields(summary: Mapping[str, Any], text: str) -> dict[str, Any]:
@@ -59,5 +83,5 @@ def triaxial_report_fields(summary: Mapping[str, Any], text: str) -> dict[str, A
     return {
         "title": TRIAXIAL_TITLE,
         "metrics": TRIAXIAL_METRICS,
-        "text": " ".join(t for t in (text, peak_difference_sentence(summary)) if t),
+        "text": " ".join(t for t in (text, peak_difference_sentence(summary), equivalence_sentence(summary)) if t),
     }

@@ -6,8 +6,11 @@
 #      porosity plateau; plus a quiet unbalanced force for sphere/clump scenes),
 #   2. triaxial compression at constant lateral stress to the target axial strain,
 # and writes WORKDIR/result.json (scalars, status) and WORKDIR/series.npz (time series).
-# Health checks every `check_every` steps: NaN, grains outside the walls, overlap > a fraction of
-# a diameter, kinetic-energy blow-up. On failure it writes result.json with status "failed",
+# Health checks (a PyRunner, every `check_every` steps or fewer, so that no wall moves more than a
+# quarter of the smallest diameter between two): NaN, the box inverting or grains outside the
+# walls (with the cause: time step or wall speed), overlap > a fraction of a diameter,
+# kinetic-energy blow-up (translational + rotational); the time step is recomputed there from the
+# contact stiffness (grains/dem/health.py). On failure it writes result.json with status "failed",
 # the phase, the step and the reason, saves the scene to WORKDIR/failed_state.yade.gz and exits 3.
 import json
 import math
@@ -18,6 +21,9 @@ import time
 import numpy as np
 from yade import *  # noqa: F401,F403  (O, Wall, FrictMat, engines, ...)
 from yade import utils
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(sys.argv[0]))))  # grains/dem: health.py (numpy only)
+import health  # noqa: E402
 
 WORKDIR = sys.argv[1]
 with open(os.path.join(WORKDIR, "scene.json")) as fh:
@@ -184,7 +190,9 @@ O.engines = [
     NewtonIntegrator(damping=float(P["damping"]), gravity=(0, 0, 0), label="newton"),
     # Python-side servo every servo_every steps (O.run() in small chunks costs ~40 ms per call)
     PyRunner(command="servo_hook()", iterPeriod=int(P["servo_every"]), label="servoRunner"),
+    PyRunner(command="health_check()", iterPeriod=int(P["check_every"]), label="healthRunner"),
 ]
+healthRunner = O.engines[-1]
 
 # Selective mass scaling (density scaling of the lightest grains only): a grain lighter than
 # mass_floor gets mass and inertia scaled up to it, so the smallest grain no longer sets the time
@@ -202,8 +210,11 @@ if MASS_FLOOR > 0:
 masses = np.array([O.bodies[b].state.mass for b in grain_body])
 if P.get("profile"):
     O.timingEnabled = True
-DT_CRIT = math.sqrt(masses.min() / KN)
-O.dt = float(P["dt_factor"]) * DT_CRIT
+SAFETY = float(P["timestep_safety"])
+# stable step of the lightest grain held between two contacts: the cap while grains have few contacts
+DT_CAP = math.sqrt(masses.min() / KN)
+DT_STABLE = [DT_CAP]
+O.dt = SAFETY * DT_CAP
 
 
 # ---------------------------------------------------------------- measurements
@@ -268,13 +279,49 @@ def love_stress(L):
     return 0.5 * (sigma + sigma.T) / float(np.prod(L))
 
 
+def kinetic_energy_parts():
+    """Translational and rotational kinetic energy of the grains (clump members carry no mass of their own)."""
+    states = [O.bodies[b].state for b in grain_body]
+    m = np.array([st.mass for st in states])
+    v = np.array([tuple(st.vel) for st in states])
+    inertia = np.array([tuple(st.inertia) for st in states])
+    w = np.array([tuple(st.ori.conjugate() * st.angVel) for st in states])
+    return health.kinetic_energies(m, v, inertia, w)
+
+
 def kinetic_energy():
-    """Translational kinetic energy of the grains (clump members carry no mass of their own)."""
-    e = 0.0
-    for b in grain_body:
-        st = O.bodies[b].state
-        e += 0.5 * st.mass * st.vel.squaredNorm()
-    return e
+    return sum(kinetic_energy_parts())
+
+
+def update_time_step():
+    """O.dt = timestep_safety x the stable step of the current contacts (health.body_critical_time_steps,
+    rotations included, about each grain's centre of mass), at most DT_CAP x safety, growing by at most 20 %."""
+    index = {b: k for k, b in enumerate(grain_body)}
+    ends, normals, branches = [], [], []
+    for i in O.interactions:
+        if not i.isReal:
+            continue
+        n, c = tuple(i.geom.normal), tuple(i.geom.contactPoint)
+        for bid in (i.id1, i.id2):
+            g = body_to_grain.get(bid)
+            if g is not None:
+                ends.append(index[grain_body[g]])
+                normals.append(n)
+                branches.append(c)
+    dt_cap = DT_CAP
+    if ends:
+        states = [O.bodies[b].state for b in grain_body]
+        pos = np.array([tuple(st.pos) for st in states])
+        rot = np.array([[tuple(st.ori.toRotationMatrix().row(r)) for r in range(3)] for st in states])
+        ends = np.array(ends)
+        m = np.array([st.mass for st in states])
+        inertia = np.array([tuple(st.inertia) for st in states])
+        dt_t, dt_r = health.body_critical_time_steps(
+            m, inertia, rot, ends, np.array(normals), np.array(branches) - pos[ends], KN, KS
+        )
+        dt_cap = min(DT_CAP, float(dt_t.min()), float(dt_r.min()))
+    DT_STABLE[0] = dt_cap
+    O.dt = min(SAFETY * dt_cap, 1.2 * O.dt)
 
 
 KE_PREV = [None]
@@ -289,25 +336,41 @@ def progress(note=""):
 def health_check():
     t_enter = time.time()
     try:
+        update_time_step()
         return _health_check()
     finally:
         PY_TIME["health_check_s"] += time.time() - t_enter
 
 
+def set_check_interval(wall_speed):
+    """Health checks often enough that the fastest wall moves at most 1/4 of the smallest diameter between two."""
+    healthRunner.iterPeriod = health.check_interval(int(P["check_every"]), SERVO_EVERY, wall_speed, O.dt, float(diameters.min()))
+
+
+def escaped(lo_now, hi_now, note):
+    wall_speed = max(abs(O.bodies[w].state.vel[a]) for (a, _s), w in walls.items())
+    cause = health.escape_cause(O.dt, DT_STABLE[0], wall_speed, healthRunner.iterPeriod, float(diameters.min()), hi_now - lo_now)
+    fail(f"{cause} ({note})")
+
+
 def _health_check():
     lo_now, hi_now = box()
     L = hi_now - lo_now
+    if (L <= 0).any():
+        escaped(lo_now, hi_now, "box check")
     pos = np.array([O.bodies[b].state.pos for b in grain_body])
     vel = np.array([O.bodies[b].state.vel for b in grain_body])
     if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
         bad = int(np.where(~np.isfinite(pos).all(axis=1) | ~np.isfinite(vel).all(axis=1))[0][0])
-        fail(f"NaN position or velocity of grain {bad} (time step {O.dt:.3g} s = {O.dt / DT_CRIT:.3g} x sqrt(m_min/kn))")
+        fail(f"NaN position or velocity of grain {bad} (time step {O.dt:.3g} s = {O.dt / DT_STABLE[0]:.3g} x the stable step)")
     margin = 0.5 * diameters
     outside = np.where(((pos < lo_now - margin[:, None]) | (pos > hi_now + margin[:, None])).any(axis=1))[0]
     if len(outside):
         g = int(outside[0])
-        fail(
-            f"{len(outside)} grains left the walls (grain {g} at {pos[g].round(6).tolist()}, box {lo_now.round(6).tolist()}..{hi_now.round(6).tolist()})"
+        escaped(
+            lo_now,
+            hi_now,
+            f"{len(outside)} grains outside, grain {g} at {pos[g].round(6).tolist()}, box {lo_now.round(6).tolist()}..{hi_now.round(6).tolist()}",
         )
     worst, worst_pair = 0.0, None
     for g1, g2, _f, depth in grain_contacts():
@@ -317,16 +380,20 @@ def _health_check():
     if worst > P["max_overlap_fraction"]:
         fail(
             f"overlap of grains {worst_pair} is {100 * worst:.1f}% of a diameter (> {100 * P['max_overlap_fraction']:.0f}%): "
-            f"time step or stiffness too large for the loading rate"
+            f"time step {O.dt:.3g} s ({O.dt / DT_STABLE[0]:.3g} x the stable step) or loading too fast for the stiffness"
         )
-    ke = kinetic_energy()
+    ke_t, ke_r = kinetic_energy_parts()
+    ke = ke_t + ke_r
     scale = PRESSURE * float(np.prod(L))  # work of the confining pressure on the whole sample
+    parts = f"translational {ke_t:.3g} J + rotational {ke_r:.3g} J; time step {O.dt:.3g} s = {O.dt / DT_STABLE[0]:.3g} x the stable step"
     if not math.isfinite(ke) or ke > P["max_kinetic_energy_ratio"] * scale:
         fail(
-            f"kinetic energy {ke:.3g} J exceeds {P['max_kinetic_energy_ratio']:g} x p*V = {P['max_kinetic_energy_ratio'] * scale:.3g} J (blow-up)"
+            f"kinetic energy {ke:.3g} J exceeds {P['max_kinetic_energy_ratio']:g} x p*V = {P['max_kinetic_energy_ratio'] * scale:.3g} J (blow-up; {parts})"
         )
     if KE_PREV[0] is not None and ke > 1e-3 * scale and ke > 1e3 * max(KE_PREV[0], 1e-300):
-        fail(f"kinetic energy grew {ke / KE_PREV[0]:.3g}-fold in {P['check_every']} steps to {ke:.3g} J (blow-up)")
+        fail(
+            f"kinetic energy grew {ke / KE_PREV[0]:.3g}-fold in {healthRunner.iterPeriod} steps to {ke:.3g} J (blow-up; {parts})"
+        )
     KE_PREV[0] = ke
     return worst
 
@@ -422,6 +489,9 @@ SERVO_STATE = {"targets": np.full(3, PRESSURE), "axes": (), "axial_velocity": No
 
 
 def servo_hook():
+    lo_now, hi_now = box()
+    if (hi_now - lo_now <= 0).any():  # walls crossing between two health checks
+        escaped(lo_now, hi_now, "servo box check")
     if SERVO_STATE["axes"] or SERVO_STATE["axial_velocity"] is not None:
         servo(SERVO_STATE["targets"], SERVO_STATE["axes"], SERVO_STATE["axial_velocity"], SERVO_STATE.get("integral", False))
     if SERVO_STATE.get("accumulate"):
@@ -439,8 +509,9 @@ RESUME = P.get("hydro_state_load")
 if RESUME:
     O.load(RESUME)
     newton = next(e for e in O.engines if isinstance(e, NewtonIntegrator))
-    O.dt = float(P["dt_factor"]) * DT_CRIT  # the loaded scene keeps its step; the scene's dt_factor wins
+    healthRunner = next(e for e in O.engines if getattr(e, "label", "") == "healthRunner")
 O.step()
+update_time_step()
 initial = grain_contacts() if not RESUME else []
 if initial:
     worst = max(d / min(diameters[a], diameters[b]) for a, b, _f, d in initial)
@@ -462,7 +533,6 @@ if mix_steps > 0 and not RESUME:
         chunk = min(int(P["check_every"]), mix_steps - done)
         O.run(chunk, True)
         done += chunk
-        health_check()
     for b in grain_body:
         O.bodies[b].state.vel = Vector3.Zero
         O.bodies[b].state.angVel = Vector3.Zero
@@ -491,9 +561,11 @@ if LOOSE_RATE > 0 and not RESUME:
             *[-LOOSE_RATE * (O.bodies[w].state.pos[a] - centre[a]) if k == a else 0.0 for k in range(3)]
         )
     step0_loose = O.iter
+    set_check_interval(LOOSE_RATE * float(np.max(hi_now - lo_now)))
     end_contacts = float(P["loose_end_coordination"]) * N / 2.0
     while True:
         O.run(max(10, int(P["check_every"]) // 4), True)
+        update_time_step()
         s_loose, L_loose = wall_stresses()
         lo_now, hi_now = box()
         # grains touch (countReal counts wall and multi-sphere contacts too: a cheap upper bound),
@@ -519,6 +591,7 @@ T_LOOSE_END = time.time()
 
 # ---------------------------------------------------------------- phase 1: hydrostatic
 PHASE[0] = "hydrostatic"
+set_check_interval(float(V_MAX_AXIS.max()))
 T_HYDRO = time.time()
 O.materials[grain_mat].frictionAngle = math.radians(P["compaction_friction_deg"])
 newton.damping = float(P.get("compaction_damping", P["damping"]))
@@ -546,7 +619,6 @@ def servo_to_pressure(plateau_tol, need_quiet, stage, pressure_tol):
     while O.iter < step_limit:
         SERVO_STATE.update(targets=target, axes=(0, 1, 2), axial_velocity=None)
         O.run(check_every, True)
-        health_check()
         t_check = time.time()
         s, L = wall_stresses()
         poro_hist.append(porosity(L))
@@ -624,6 +696,7 @@ T_TRIAX = time.time()
 # ---------------------------------------------------------------- phase 2: triaxial
 PHASE[0] = "triaxial"
 newton.damping = float(P["damping"])
+set_check_interval(max(0.5 * float(P["strain_rate"]) * float(L_h[2]), float(V_MAX_AXIS.max())))
 set_grain_friction(float(P["friction_deg"]))
 H0 = float(L_h[2])
 V0 = float(np.prod(L_h))
@@ -651,7 +724,7 @@ series = {
         "unbalanced_force",
     )
 }
-triax_steps_est = target_strain / strain_rate / O.dt
+triax_time_est = target_strain / strain_rate
 SIGMA3_TOL = float(P.get("sigma3_tolerance", 1.0))
 SIGMA3_FROM_STRAIN = float(P.get("sigma3_check_from_strain", 0.0))
 # The guard tests the trailing mean of the last SIGMA3_WINDOW recorded samples (1: each sample).
@@ -668,8 +741,6 @@ t0 = O.time
 while True:
     SERVO_STATE.update(targets=target, axes=(0, 1), axial_velocity=v_axial, accumulate=True, acc=[], integral=True)
     O.run(record_every, True)
-    if (O.iter - step0) % check_every < record_every:
-        health_check()
     t_record = time.time()
     s, L = wall_stresses()
     if SERVO_STATE["acc"]:
@@ -704,7 +775,7 @@ while True:
         progress(f"axial strain {100 * eps_a:.2f} %, friction angle {series['friction_angle_deg'][-1]:.2f} deg")
     if eps_a >= target_strain:
         break
-    if O.iter - step0 > 3 * triax_steps_est + 1000:
+    if O.time - t0 > 3 * triax_time_est + 1000 * O.dt:
         fail(f"triaxial compression reached only {100 * eps_a:.2f}% axial strain in {O.iter - step0} steps")
 
 np.savez(os.path.join(WORKDIR, "series.npz"), **{k: np.asarray(v, float) for k, v in series.items()})
@@ -713,7 +784,8 @@ out = {
     "n_grains": N,
     "fidelity": FIDELITY,
     "dt_s": O.dt,
-    "dt_critical_s": DT_CRIT,
+    "dt_critical_s": DT_STABLE[0],
+    "timestep_safety": SAFETY,
     "triaxial_steps": O.iter - step0,
     "total_steps": O.iter,
     "wall_time_s": time.time() - T_START,

@@ -1,0 +1,147 @@
+"""Convergence pilot of the yade_triaxial grain models on the snow grains.
+
+Each rung (a fidelity and its resolution: spheres per clump, or level-set grid) runs the same
+packing seeds of the same grains at the simulator's defaults: peak and critical-state friction
+angle, porosity after consolidation, dilatancy angle and the wall time per run. ``--quasi-static``
+adds the default rung again at half the inertial number, at ``--low-damping`` and on two threads
+(the peak's shift for each). Prints a table, writes benchmarks/results/dem_convergence.json:
+
+    nice -n 10 .venv/bin/python benchmarks/dem_convergence.py --grains 216 --seeds 0
+    nice -n 10 .venv/bin/python benchmarks/dem_convergence.py --rungs spheres:1 clumps:10 clumps:50 levelset:25
+
+A pilot: one or a few packings of a few hundred grains scatter by 1-3 deg in the peak, so rung
+differences below that are not resolved.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from grains.dem.triaxial import YadeTriaxial
+
+RESULTS = Path(__file__).resolve().parent / "results"
+DEFAULT_RUNGS = ["spheres:1", "clumps_inflated:5", "clumps:10", "clumps:20", "clumps:50"]
+
+
+def rung_params(rung: str) -> tuple[str, int, dict]:
+    """'clumps:20' -> ('clumps', 20, {'clump_spheres': 20}); the resolution of each fidelity."""
+    fidelity, _, res = rung.partition(":")
+    n = int(res or 0)
+    key = {"clumps": "clump_spheres", "clumps_inflated": "inflated_clump_spheres", "levelset": "levelset_resolution"}.get(
+        fidelity
+    )
+    return fidelity, n, ({key: n} if key else {})
+
+
+def run_rung(pop, fidelity: str, extra: dict, args, work: Path, tag: str) -> dict:
+    """The rung's runs over --seeds; medians of the figures and of the wall time."""
+    rows = []
+    for seed in args.seeds:
+        sim = YadeTriaxial(
+            n_grains=args.grains, fidelity=fidelity, max_axial_strain=args.strain, niceness=10, **{**extra, **args.overrides}
+        )
+        t0 = time.perf_counter()
+        s = sim.run(pop, np.random.default_rng(seed), str(work / f"{tag}_seed{seed}")).scalars
+        rows.append(
+            {
+                "peak_phi_deg": s["peak_friction_angle_deg"],
+                "critical_phi_deg": s["critical_friction_angle_deg"],
+                "dilatancy_deg": s["dilatancy_angle_deg"],
+                "porosity": s["hydro_porosity"],
+                "critical_dilatancy_rate": s["critical_dilatancy_rate"],
+                "mean_spheres": s.get("clump_mean_spheres", float("nan")),
+                "dt_s": s["dt_s"],
+                "s_per_run": time.perf_counter() - t0,
+            }
+        )
+        print(f"  {tag} seed {seed}: " + ", ".join(f"{k} {v:.4g}" for k, v in rows[-1].items()), flush=True)
+    return {k: float(np.median([r[k] for r in rows])) for k in rows[0]} | {"per_seed": rows}
+
+
+def main(argv=None) -> dict:
+    from dem_fidelity import load_population, machine
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--grains", type=int, default=216)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0])
+    ap.add_argument("--strain", type=float, default=0.40)
+    ap.add_argument("--rungs", nargs="+", default=DEFAULT_RUNGS, help="FIDELITY:RESOLUTION, coarse to fine")
+    ap.add_argument("--default", default="clumps:50", help="the default rung (the simulator's clumps)")
+    ap.add_argument("--quasi-static", action="store_true", help="also the default rung at I/2, --low-damping, 2 threads")
+    ap.add_argument("--low-damping", type=float, default=0.0)
+    ap.add_argument("--workdir", default=None)
+    args = ap.parse_args(argv)
+    args.overrides = {}
+    pop = load_population("snow")
+    work = Path(args.workdir or tempfile.mkdtemp(prefix="dem_convergence_"))
+    rungs = []
+    for rung in args.rungs:
+        fidelity, res, extra = rung_params(rung)
+        r = run_rung(pop, fidelity, extra, args, work, rung.replace(":", "_"))
+        rungs.append({"fidelity": fidelity, "resolution": res, **r})
+    by_name = {f"{r['fidelity']}:{r['resolution']}": r for r in rungs}
+    out = {
+        "rungs": rungs,
+        "default_peak_phi_deg": by_name[args.default]["peak_phi_deg"] if args.default in by_name else float("nan"),
+        "finest_peak_phi_deg": rungs[-1]["peak_phi_deg"],
+        "finest_rung": args.rungs[-1],
+        "default_rung": args.default,
+        "quasi_static": quasi_static(pop, args, work, by_name.get(args.default)),
+    }
+    out["config"] = {
+        "grains": args.grains,
+        "seeds": args.seeds,
+        "max_axial_strain": args.strain,
+        "population": "snow (bundled scan, 89 grains)",
+        "simulator": YadeTriaxial().get_params(),
+        "note": "a pilot: one packing per rung unless --seeds lists more; medians over seeds",
+        "command": "nice -n 10 .venv/bin/python benchmarks/dem_convergence.py "
+        + " ".join(
+            f"--{k.replace('_', '-')} {' '.join(map(str, v)) if isinstance(v, list) else v}"
+            for k, v in vars(args).items()
+            if k in ("grains", "seeds", "strain", "rungs")
+        ),
+    }
+    out["machine"] = machine()
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    (RESULTS / "dem_convergence.json").write_text(json.dumps(out, indent=1, default=float))
+    print(f"\n{'rung':22s} {'peak':>7s} {'crit':>7s} {'psi':>6s} {'poro':>7s} {'spheres':>8s} {'s/run':>7s}")
+    for name, r in by_name.items():
+        print(
+            f"{name:22s} {r['peak_phi_deg']:7.2f} {r['critical_phi_deg']:7.2f} {r['dilatancy_deg']:6.2f} {r['porosity']:7.4f} "
+            f"{r['mean_spheres']:8.1f} {r['s_per_run']:7.0f}"
+        )
+    return out
+
+
+def quasi_static(pop, args, work: Path, base: dict | None) -> dict:
+    """Peak shifts of the default rung at half the inertial number, at low damping, on two threads (None: not run)."""
+    if not args.quasi_static or base is None:
+        return {"inertial_number": None, "damping": None, "threads": None, "note": "not measured (run with --quasi-static)"}
+    fidelity, _, extra = rung_params(args.default)
+    default = YadeTriaxial().params
+    out = {}
+    for key, change in (
+        ("inertial_number", {"inertial_number": 0.5 * default.inertial_number}),
+        ("damping", {"damping": args.low_damping}),
+        ("threads", {"threads": 2}),
+    ):
+        args.overrides = change
+        r = run_rung(pop, fidelity, extra, args, work, f"qs_{key}")
+        out[key] = {
+            "change": change,
+            "peak_phi_deg": r["peak_phi_deg"],
+            "peak_shift_deg": r["peak_phi_deg"] - base["peak_phi_deg"],
+        }
+    args.overrides = {}
+    return out
+
+
+if __name__ == "__main__":
+    main()
