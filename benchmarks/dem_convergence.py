@@ -8,6 +8,7 @@ adds the default rung again at half the inertial number, at ``--low-damping`` an
 
     nice -n 10 .venv/bin/python benchmarks/dem_convergence.py --grains 216 --seeds 0
     nice -n 10 .venv/bin/python benchmarks/dem_convergence.py --rungs spheres:1 clumps:10 clumps:50 levelset:25
+    nice -n 10 .venv/bin/python benchmarks/dem_convergence.py --fit   # clump fit of all 89 grains only, merged in
 
 A pilot: one or a few packings of a few hundred grains scatter by 1-3 deg in the peak, so rung
 differences below that are not resolved.
@@ -76,7 +77,12 @@ def main(argv=None) -> dict:
     ap.add_argument("--quasi-static", action="store_true", help="also the default rung at I/2, --low-damping, 2 threads")
     ap.add_argument("--low-damping", type=float, default=0.0)
     ap.add_argument("--workdir", default=None)
+    ap.add_argument(
+        "--fit", action="store_true", help="only the clump fit of every grain per clump rung (key clump_fit, merged in)"
+    )
     args = ap.parse_args(argv)
+    if args.fit:
+        return clump_fit(args, load_population("snow"))
     args.overrides = {}
     pop = load_population("snow")
     work = Path(args.workdir or tempfile.mkdtemp(prefix="dem_convergence_"))
@@ -109,14 +115,54 @@ def main(argv=None) -> dict:
         ),
     }
     out["machine"] = machine()
+    path = RESULTS / "dem_convergence.json"
+    if path.exists() and "clump_fit" in (old := json.loads(path.read_text())):
+        out["clump_fit"] = old["clump_fit"]  # written by --fit
     RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "dem_convergence.json").write_text(json.dumps(out, indent=1, default=float))
+    path.write_text(json.dumps(out, indent=1, default=float))
     print(f"\n{'rung':22s} {'peak':>7s} {'crit':>7s} {'psi':>6s} {'poro':>7s} {'spheres':>8s} {'s/run':>7s}")
     for name, r in by_name.items():
         print(
             f"{name:22s} {r['peak_phi_deg']:7.2f} {r['critical_phi_deg']:7.2f} {r['dilatancy_deg']:6.2f} {r['porosity']:7.4f} "
             f"{r['mean_spheres']:8.1f} {r['s_per_run']:7.0f}"
         )
+    return out
+
+
+def clump_fit(args, pop) -> dict:
+    """Fit measures of every grain's clump (the simulator's clump_resolution) per clump rung: medians
+    and extremes of coverage, union/grain volume, RMS surface distances (equivalent radii), spheres."""
+    from grains.dem.triaxial import clump_geometry
+
+    P = YadeTriaxial().params
+    fits = {}
+    for rung in args.rungs:
+        fidelity, res, extra = rung_params(rung)
+        if not fidelity.startswith("clumps"):
+            continue
+        t0 = time.perf_counter()
+        g = [clump_geometry(s.in_principal_frame(), P.model_copy(update=extra), fidelity) for s in pop.shapes]
+        rows = {
+            "spheres": [len(x["clump_radii"]) for x in g],
+            "coverage": [x["clump_coverage"] for x in g],
+            "union_volume_ratio": [x["clump_union_volume_ratio"] for x in g],
+            "surface_rms_req": [x["clump_surface_rms"] for x in g],
+            "union_surface_rms_req": [x["clump_union_surface_rms"] for x in g],
+        }
+        fits[rung] = {
+            f"{k}_{q}": float(f(v)) for k, v in rows.items() for q, f in (("median", np.median), ("min", np.min), ("max", np.max))
+        }
+        fits[rung]["fit_s_per_grain"] = (time.perf_counter() - t0) / len(g)
+        print(f"{rung:20s} " + ", ".join(f"{k} {v:.3g}" for k, v in fits[rung].items() if k.endswith("median")), flush=True)
+    path = RESULTS / "dem_convergence.json"
+    out = json.loads(path.read_text()) if path.exists() else {}
+    out["clump_fit"] = fits | {
+        "grains": len(pop.shapes),
+        "clump_resolution": P.clump_resolution,
+        "command": "benchmarks/dem_convergence.py --fit",
+    }
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=1, default=float))
     return out
 
 

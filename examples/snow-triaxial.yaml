@@ -1,8 +1,7 @@
 # The mechanical twin test: clone the bundled scan, then compare packings of parents with packings
 # of clones in a drained triaxial test on Yade (apt-get install yade):
 #   nice -n 10 shapeclone run examples/snow-triaxial.yaml      # extract, clone, simulate, report
-# 8 packings of 1000 grains per population: ~16 Yade runs of ~2-3 min each on this 2-core box
-# (docs/dem.md). A quick look: --set simulate.simulator.n_grains=125 --set simulate.packings=2
+# 16 packings of 1000 grains per population: 32 Yade runs (docs/dem.md#current-figures for their cost). A quick look: --set simulate.simulator.n_grains=125 --set simulate.packings=2
 name: snow-triaxial
 seed: 11
 output: shapeclone-results/snow-triaxial
@@ -18,7 +17,7 @@ quality_control: [{name: volume_surface, tolerance: 0.01}, {name: diameter, tole
 clone: {count: 200, workers: 2, levelset_resolution: 45, levelset_padding: 2}
 
 simulate:
-  packings: 8                # thesis: 1 packing each; the packing-to-packing sd of the peak is ~0.8-0.9 deg, so 8 give a ~+-1 deg interval
+  packings: 16               # thesis: 1 packing each; with a packing sd of ~0.8 deg, 16 give a ~+-0.5 deg 90 % interval (TOST at +-1 deg)
   workers: 2                 # two Yade runs at a time, one thread each
   populations: [parents, clones]
   simulator:
@@ -27,5 +26,5 @@ simulate:
     fidelity: clumps         # spheres | clumps | levelset | auto
     clump_spheres: 50        # max spheres per clump (stops earlier at its coverage and RMS targets)
     mean_diameter_m: 0.001
-    max_axial_strain: 0.20   # thesis: 20 %
+    max_axial_strain: 0.40   # thesis: 20 %; 40 % for a critical state
     niceness: 10
