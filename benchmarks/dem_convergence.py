@@ -75,6 +75,11 @@ def main(argv=None) -> dict:
     ap.add_argument("--rungs", nargs="+", default=DEFAULT_RUNGS, help="FIDELITY:RESOLUTION, coarse to fine")
     ap.add_argument("--default", default="clumps:50", help="the default rung (the simulator's clumps)")
     ap.add_argument("--quasi-static", action="store_true", help="also the default rung at I/2, --low-damping, 2 threads")
+    ap.add_argument(
+        "--quasi-static-only",
+        action="store_true",
+        help="only those three runs, against the default rung in the existing JSON (merged in)",
+    )
     ap.add_argument("--low-damping", type=float, default=0.0)
     ap.add_argument("--workdir", default=None)
     ap.add_argument(
@@ -83,6 +88,8 @@ def main(argv=None) -> dict:
     args = ap.parse_args(argv)
     if args.fit:
         return clump_fit(args, load_population("snow"))
+    if args.quasi_static_only:
+        return quasi_static_only(args, load_population("snow"))
     args.overrides = {}
     pop = load_population("snow")
     work = Path(args.workdir or tempfile.mkdtemp(prefix="dem_convergence_"))
@@ -166,6 +173,21 @@ def clump_fit(args, pop) -> dict:
     return out
 
 
+def quasi_static_only(args, pop) -> dict:
+    """The quasi-static runs against the default rung already in dem_convergence.json (same grains, seeds, strain)."""
+    path = RESULTS / "dem_convergence.json"
+    out = json.loads(path.read_text())
+    base = next(r for r in out["rungs"] if f"{r['fidelity']}:{r['resolution']}" == args.default)
+    args.quasi_static, args.grains, args.seeds = True, out["config"]["grains"], out["config"]["seeds"]
+    args.strain = out["config"]["max_axial_strain"]
+    work = Path(args.workdir or tempfile.mkdtemp(prefix="dem_quasi_static_"))
+    out["quasi_static"] = quasi_static(pop, args, work, base)
+    path.write_text(json.dumps(out, indent=1, default=float))
+    for key, r in out["quasi_static"].items():
+        print(f"{key:16s} {r['change']}  peak {r['peak_phi_deg']:.2f} deg, shift {r['peak_shift_deg']:+.2f} deg")
+    return out
+
+
 def quasi_static(pop, args, work: Path, base: dict | None) -> dict:
     """Peak shifts of the default rung at half the inertial number, at low damping, on two threads (None: not run)."""
     if not args.quasi_static or base is None:
@@ -175,7 +197,7 @@ def quasi_static(pop, args, work: Path, base: dict | None) -> dict:
     out = {}
     for key, change in (
         ("inertial_number", {"inertial_number": 0.5 * default.inertial_number}),
-        ("damping", {"damping": args.low_damping}),
+        ("damping", {"damping": args.low_damping, "compaction_damping": default.damping}),  # the same packing, sheared undamped
         ("threads", {"threads": 2}),
     ):
         args.overrides = change

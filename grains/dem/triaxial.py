@@ -73,11 +73,13 @@ class YadeTriaxial(Simulator):
        stiffness, rotations included (grains.dem.health), recomputed at every health check.
 
     Grains are modelled at ``fidelity``: equivalent-volume spheres; multi-sphere clumps fitted to
-    each grain's level set (grains.dem.clumps) and scaled to the grain's volume, mass set to the grain's; Yade LevelSet bodies with
-    ``surface_nodes`` boundary nodes; or ``auto``: climb that ladder on a pilot scene until the
-    peak friction angle changes by less than ``auto_tolerance_deg``.
+    each grain's level set to coverage and surface-distance targets (grains.dem.clumps.fit_clump),
+    mass set to the grain's; Yade LevelSet bodies with ``surface_nodes`` boundary nodes; or
+    ``auto``: climb that ladder on a pilot scene until the peak friction angle changes by less
+    than ``auto_tolerance_deg`` (``clumps_inflated``: five inscribed spheres inflated to the
+    grain's volume, for comparison).
 
-    Health checks every ``check_every`` steps (NaN, grains outside the walls, overlap >
+    Health checks every ``check_every`` steps or fewer (NaN, box inverted or grains outside the walls, overlap >
     ``max_overlap_fraction`` of a diameter, kinetic-energy blow-up) and of Yade's log raise
     :class:`SimulationError` with the phase, step and a saved state.
     """
