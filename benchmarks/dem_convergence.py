@@ -82,6 +82,7 @@ def main(argv=None) -> dict:
     )
     ap.add_argument("--low-damping", type=float, default=0.0)
     ap.add_argument("--workdir", default=None)
+    ap.add_argument("--out", default=str(RESULTS / "dem_convergence.json"), help="the rungs' JSON")
     ap.add_argument(
         "--fit", action="store_true", help="only the clump fit of every grain per clump rung (key clump_fit, merged in)"
     )
@@ -122,10 +123,10 @@ def main(argv=None) -> dict:
         ),
     }
     out["machine"] = machine()
-    path = RESULTS / "dem_convergence.json"
+    path = Path(args.out)
     if path.exists() and "clump_fit" in (old := json.loads(path.read_text())):
         out["clump_fit"] = old["clump_fit"]  # written by --fit
-    RESULTS.mkdir(parents=True, exist_ok=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=1, default=float))
     print(f"\n{'rung':22s} {'peak':>7s} {'crit':>7s} {'psi':>6s} {'poro':>7s} {'spheres':>8s} {'s/run':>7s}")
     for name, r in by_name.items():

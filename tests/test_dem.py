@@ -391,6 +391,21 @@ def test_compare_mechanics_table_and_figure(spheres_pop, tmp_path):
     assert d["difference"] == pytest.approx(np.mean(out["table"]["clones"]["peak_friction_angle_deg"]["values"]) - t["mean"])
     for f in ("mechanics.json", "mechanics.csv", "friction_mobilisation.png"):
         assert (tmp_path / f).stat().st_size > 100
+    # one row per packing with the figures the verdict rests on, and TOST on each of the five
+    rows = out["packings"]
+    assert sorted(r["population"] for r in rows) == ["clones", "clones", "parents", "parents"]
+    assert [r["peak_phi_deg"] for r in rows if r["population"] == "parents"] == t["values"]
+    assert all(np.isfinite([r["critical_phi_deg"], r["dilatancy_deg"], r["porosity"], r["sigma1_peak_kpa"]]).all() for r in rows)
+    eq = out["equivalence"]["clones - parents"]
+    assert set(eq) == {
+        "peak_friction_angle_deg",
+        "critical_friction_angle_deg",
+        "dilatancy_angle_deg",
+        "hydro_porosity",
+        "sigma1_at_peak_Pa",
+    }
+    s1 = np.mean(out["table"]["parents"]["sigma1_at_peak_Pa"]["values"])
+    assert eq["sigma1_at_peak_Pa"]["margin"] == pytest.approx(0.05 * s1) and eq["hydro_porosity"]["margin"] == 0.008
 
     # the likeness report shows this result as its mechanics section (thesis Tables 8-10, Fig 15)
     from shapeclone.population import DNA
