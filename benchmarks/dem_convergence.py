@@ -6,12 +6,14 @@ angle, porosity after consolidation, dilatancy angle and the wall time per run. 
 adds the default rung again at half the inertial number, at ``--low-damping`` and on two threads
 (the peak's shift for each). Prints a table, writes benchmarks/results/dem_convergence.json:
 
-    nice -n 10 .venv/bin/python benchmarks/dem_convergence.py --grains 216 --seeds 0
-    nice -n 10 .venv/bin/python benchmarks/dem_convergence.py --rungs spheres:1 clumps:10 clumps:50 levelset:25
+    nice -n 10 .venv/bin/python benchmarks/dem_convergence.py --grains 125 --seeds 0 --rungs spheres:1 clumps_inflated:5 clumps:10 clumps:50
+    nice -n 10 .venv/bin/python benchmarks/dem_convergence.py --quasi-static-only --qs-strain 0.15   # merged in
     nice -n 10 .venv/bin/python benchmarks/dem_convergence.py --fit   # clump fit of all 89 grains only, merged in
+    nice -n 10 .venv/bin/python benchmarks/dem_convergence.py --rungs spheres:1 clumps:10 clumps:50 levelset:25
 
 A pilot: one or a few packings of a few hundred grains scatter by 1-3 deg in the peak, so rung
-differences below that are not resolved.
+differences below that are not resolved. The quasi-static runs shear the same packing as the
+default rung; --qs-strain past the base run's peak gives the same peak at a fraction of the cost.
 """
 
 from __future__ import annotations
@@ -81,6 +83,7 @@ def main(argv=None) -> dict:
         help="only those three runs, against the default rung in the existing JSON (merged in)",
     )
     ap.add_argument("--low-damping", type=float, default=0.0)
+    ap.add_argument("--qs-strain", type=float, default=None, help="axial strain of the quasi-static runs (default: --strain)")
     ap.add_argument("--workdir", default=None)
     ap.add_argument("--out", default=str(RESULTS / "dem_convergence.json"), help="the rungs' JSON")
     ap.add_argument(
@@ -185,31 +188,44 @@ def quasi_static_only(args, pop) -> dict:
     out["quasi_static"] = quasi_static(pop, args, work, base)
     path.write_text(json.dumps(out, indent=1, default=float))
     for key, r in out["quasi_static"].items():
-        print(f"{key:16s} {r['change']}  peak {r['peak_phi_deg']:.2f} deg, shift {r['peak_shift_deg']:+.2f} deg")
+        if isinstance(r, dict):
+            print(f"{key:16s} {r['change']}  peak {r['peak_phi_deg']:.2f} deg, shift {r['peak_shift_deg']:+.2f} deg")
     return out
 
 
 def quasi_static(pop, args, work: Path, base: dict | None) -> dict:
-    """Peak shifts of the default rung at half the inertial number, at low damping, on two threads (None: not run)."""
+    """Peak shifts of the default rung at half the inertial number, at low shearing damping and on two
+    threads, each the same packing sheared to --qs-strain (past the base peak), three Yade runs at a time."""
+    from concurrent.futures import ProcessPoolExecutor
+
     if not args.quasi_static or base is None:
         return {"inertial_number": None, "damping": None, "threads": None, "note": "not measured (run with --quasi-static)"}
     fidelity, _, extra = rung_params(args.default)
     default = YadeTriaxial().params
-    out = {}
-    for key, change in (
-        ("inertial_number", {"inertial_number": 0.5 * default.inertial_number}),
-        ("damping", {"damping": args.low_damping, "compaction_damping": default.damping}),  # the same packing, sheared undamped
-        ("threads", {"threads": 2}),
-    ):
-        args.overrides = change
-        r = run_rung(pop, fidelity, extra, args, work, f"qs_{key}")
-        out[key] = {
-            "change": change,
-            "peak_phi_deg": r["peak_phi_deg"],
-            "peak_shift_deg": r["peak_phi_deg"] - base["peak_phi_deg"],
-        }
-    args.overrides = {}
+    strain = args.qs_strain or args.strain
+    changes = {
+        "inertial_number": {"inertial_number": 0.5 * default.inertial_number},
+        "damping": {"damping": args.low_damping, "compaction_damping": default.damping},  # the same packing, sheared undamped
+        "threads": {"threads": 2},
+    }
+    jobs = [
+        (pop, fidelity, {**extra, **change, "max_axial_strain": strain}, args.grains, seed, str(work / f"qs_{key}_seed{seed}"))
+        for key, change in changes.items()
+        for seed in args.seeds
+    ]
+    with ProcessPoolExecutor(max_workers=len(jobs)) as ex:
+        peaks = list(ex.map(_qs_run, jobs))
+    out = {"max_axial_strain": strain, "base_peak_phi_deg": base["peak_phi_deg"]}
+    for k, key in enumerate(changes):
+        p = float(np.median(peaks[k * len(args.seeds) : (k + 1) * len(args.seeds)]))
+        out[key] = {"change": changes[key], "peak_phi_deg": p, "peak_shift_deg": p - base["peak_phi_deg"]}
     return out
+
+
+def _qs_run(job) -> float:
+    pop, fidelity, params, grains, seed, workdir = job
+    sim = YadeTriaxial(n_grains=grains, fidelity=fidelity, niceness=10, **params)
+    return sim.run(pop, np.random.default_rng(seed), workdir).scalars["peak_friction_angle_deg"]
 
 
 if __name__ == "__main__":

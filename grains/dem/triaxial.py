@@ -139,7 +139,7 @@ class YadeTriaxial(Simulator):
             None,
             ge=0,
             lt=1,
-            description="local damping during hydrostatic compaction (None: damping); only its end state matters",
+            description="local damping before shearing (mixing, loose and hydrostatic compaction; None: damping)",
         )
         timestep_safety: float = Field(
             0.5,

@@ -187,7 +187,8 @@ O.engines = [
         [Ip2_FrictMat_FrictMat_FrictPhys(kn=MatchMaker(algo="val", val=KN), ks=MatchMaker(algo="val", val=KS))],
         [Law2_ScGeom_FrictPhys_CundallStrack(sphericalBodies=FIDELITY != "levelset")],
     ),
-    NewtonIntegrator(damping=float(P["damping"]), gravity=(0, 0, 0), label="newton"),
+    # everything before shearing runs at the compaction damping, so a shearing damping shears the same packing
+    NewtonIntegrator(damping=float(P.get("compaction_damping", P["damping"])), gravity=(0, 0, 0), label="newton"),
     # Python-side servo every servo_every steps (O.run() in small chunks costs ~40 ms per call)
     PyRunner(command="servo_hook()", iterPeriod=int(P["servo_every"]), label="servoRunner"),
     PyRunner(command="health_check()", iterPeriod=int(P["check_every"]), label="healthRunner"),
@@ -536,7 +537,7 @@ if mix_steps > 0 and not RESUME:
     for b in grain_body:
         O.bodies[b].state.vel = Vector3.Zero
         O.bodies[b].state.angVel = Vector3.Zero
-    newton.damping = float(P["damping"])
+    newton.damping = float(P.get("compaction_damping", P["damping"]))
 KE_PREV[0] = None
 
 # ---------------------------------------------------------------- phase 1a: loose compaction
