@@ -16,13 +16,15 @@ from shapeclone.errors import SimulationError
 from shapeclone.interfaces import Params, SimulationResult, Simulator
 
 from . import mechanics
-from .clumps import clump_from_levelset
+from .clumps import clump_from_levelset, fit_clump
 from .packing import check_no_overlap, draw_grains, jittered_lattice, random_rotations, random_sequential_packing
 from .yade_run import check_log, run_yade_scene
 
 log = logging.getLogger(__name__)
 
 LADDER = ("spheres", "clumps", "levelset")
+#: every grain model: the ladder, plus the five inscribed spheres inflated to the grain's volume (for comparison)
+FIDELITIES = LADDER + ("clumps_inflated",)
 
 
 # Level-set grains need their own compaction, lateral control and sigma3 check (measured on 125
@@ -67,25 +69,37 @@ class YadeTriaxial(Simulator):
     4. Triaxial compression: the z walls close at a constant rate ε̇ = I/(d·sqrt(ρ/p)) from the
        target ``inertial_number`` I, the lateral walls hold σ3, up to ``max_axial_strain``.
     5. Linear contact law (Cundall-Strack): kn = ``young_modulus_Pa``·d_mean, ks = ``shear_ratio``·kn,
-       Coulomb friction ``friction_deg``; dt = ``dt_factor``·sqrt(m_min/kn).
+       Coulomb friction ``friction_deg``; dt = ``timestep_safety`` x the stable step of the contact
+       stiffness, rotations included (grains.dem.health), recomputed at every health check.
 
     Grains are modelled at ``fidelity``: equivalent-volume spheres; multi-sphere clumps fitted to
-    each grain's level set (grains.dem.clumps) and scaled to the grain's volume, mass set to the grain's; Yade LevelSet bodies with
-    ``surface_nodes`` boundary nodes; or ``auto``: climb that ladder on a pilot scene until the
-    peak friction angle changes by less than ``auto_tolerance_deg``.
+    each grain's level set to coverage and surface-distance targets (grains.dem.clumps.fit_clump),
+    mass set to the grain's; Yade LevelSet bodies with ``surface_nodes`` boundary nodes; or
+    ``auto``: climb that ladder on a pilot scene until the peak friction angle changes by less
+    than ``auto_tolerance_deg`` (``clumps_inflated``: five inscribed spheres inflated to the
+    grain's volume, for comparison).
 
-    Health checks every ``check_every`` steps (NaN, grains outside the walls, overlap >
+    Health checks every ``check_every`` steps or fewer (NaN, box inverted or grains outside the walls, overlap >
     ``max_overlap_fraction`` of a diameter, kinetic-energy blow-up) and of Yade's log raise
     :class:`SimulationError` with the phase, step and a saved state.
     """
 
-    # TOST margins of the twin test: the peak friction angle within ±1° (docs/dem.md)
-    equivalence_margins = {"peak_friction_angle_deg": 1.0}
+    # TOST margins of the twin test, each worth about 1° of peak friction angle (docs/dem.md#the-equivalence-verdict):
+    # ±1° on the angles; porosity ±0.008 (Bolton 1986: 1° of peak per ~0.008 of porosity for a sand at 100 kPa)
+    equivalence_margins = {
+        "peak_friction_angle_deg": 1.0,
+        "critical_friction_angle_deg": 1.0,
+        "dilatancy_angle_deg": 1.0,
+        "hydro_porosity": 0.008,
+    }
+    # relative margins (a fraction of the first population's mean): σ1 at peak ±5 %, what 1° of peak
+    # changes σ1 = σ3 (1 + sin φ)/(1 - sin φ) by at φ = 40-50°
+    relative_equivalence_margins = {"sigma1_at_peak_Pa": 0.05}
 
     class Params(Params):
         n_grains: int = Field(1000, ge=2, description="grains in the sample (thesis: 1000)")
-        fidelity: Literal["spheres", "clumps", "levelset", "auto"] = Field(
-            "clumps", description="grain model, or 'auto' to choose on a pilot scene"
+        fidelity: Literal["spheres", "clumps", "levelset", "clumps_inflated", "auto"] = Field(
+            "clumps", description="grain model (docs/dem.md#fidelity-ladder-fidelity), or 'auto' to choose on a pilot scene"
         )
         length_scale: float | None = Field(
             None, gt=0, description="metres per population length unit; None: scale to mean_diameter_m"
@@ -125,9 +139,14 @@ class YadeTriaxial(Simulator):
             None,
             ge=0,
             lt=1,
-            description="local damping during hydrostatic compaction (None: damping); only its end state matters",
+            description="local damping before shearing (mixing, loose and hydrostatic compaction; None: damping)",
         )
-        dt_factor: float = Field(0.2, gt=0, le=50, description="time step as a multiple of sqrt(m_min/kn)")
+        timestep_safety: float = Field(
+            0.5,
+            gt=0,
+            le=50,
+            description="time step / the stable step sqrt(2)·min sqrt(m/K) of the contacts, rotations included (docs/dem.md)",
+        )
         mass_floor_fraction: float = Field(
             1.0,
             ge=0,
@@ -153,7 +172,16 @@ class YadeTriaxial(Simulator):
             1e-2, gt=0, le=1, description="cap of the wall speed during hydrostatic compaction, as an inertial number"
         )
         max_axial_strain: float = Field(
-            0.20, gt=0, le=0.5, description="axial strain at which the triaxial phase stops (thesis: 20 %)"
+            0.40,
+            gt=0,
+            le=0.6,
+            description="axial strain at which the triaxial phase stops (thesis: 20 %; critical state: >= 40 %)",
+        )
+        critical_window_strain: float = Field(
+            0.10, gt=0, le=0.5, description="the critical-state angle is the mean over this last stretch of axial strain"
+        )
+        dilatancy_window_strain: float = Field(
+            0.01, gt=0, le=0.1, description="axial strain around the peak over which dε_v/dε_a is fitted for the dilatancy angle"
         )
         peak_window_strain: float = Field(
             0.005, ge=0, le=0.05, description="moving-average window (axial strain) before taking the peak; 0: raw maximum"
@@ -199,27 +227,32 @@ class YadeTriaxial(Simulator):
             description="the sigma3 check tests the trailing mean over this much axial strain (0: each sample)",
         )
         servo_every: int = Field(10, ge=1, description="steps between servo updates")
-        check_every: int = Field(200, ge=10, description="steps between health checks")
+        check_every: int = Field(
+            200, ge=10, description="most steps between health checks (fewer when a wall could move 1/4 of a diameter)"
+        )
         record_every: int = Field(100, ge=10, description="steps between recorded samples when record_every_strain is 0")
         record_every_strain: float = Field(
             0.0005, ge=0, le=0.05, description="axial strain between recorded samples (0: use record_every)"
         )
         threads: int = Field(1, ge=1, le=64, description="OpenMP threads of the Yade run (yade -jN)")
-        clump_spheres: int = Field(5, ge=1, le=200, description="max spheres per clump")
-        clump_min_gain: float = Field(
-            0.002, ge=0, le=0.5, description="stop adding spheres when one covers less than this volume fraction"
-        )
+        clump_spheres: int = Field(50, ge=1, le=200, description="'clumps': max spheres per clump")
         clump_target_coverage: float = Field(
-            1.0, gt=0, le=1, description="stop adding spheres once the union covers this volume fraction (1: never)"
+            0.95, gt=0, le=1, description="'clumps': stop adding spheres once the union covers this volume fraction ..."
+        )
+        clump_target_rms: float = Field(
+            0.05, gt=0, description="... and the RMS grain-surface-to-union distance is at most this many equivalent radii"
+        )
+        inflated_clump_spheres: int = Field(
+            5,
+            ge=1,
+            le=200,
+            description="'clumps_inflated': inscribed spheres per clump before the inflation to the grain's volume",
         )
         clump_resolution: int = Field(
             25,
             ge=8,
             le=120,
             description="level-set grid points per axis to fit clumps (odd: a grid point at a symmetric grain's centre)",
-        )
-        clump_volume_match: bool = Field(
-            True, description="scale each clump so the union of its spheres has the grain's volume (False: inscribed spheres)"
         )
         clump_discretization: int = Field(10, ge=0, description="Yade's grid for the clump mass of overlapping spheres")
         levelset_resolution: int = Field(25, ge=8, le=120, description="grid points per axis of each Yade LevelSet body")
@@ -336,28 +369,9 @@ class YadeTriaxial(Simulator):
                 "d_eq": (6.0 * s.volume / np.pi) ** (1.0 / 3.0),
                 "r_circ": float(np.linalg.norm(np.asarray(s.mesh.vertices), axis=1).max()),
             }
-            if fidelity == "clumps":
-                fit = clump_from_levelset(
-                    s.with_levelset(P.clump_resolution).levelset,
-                    P.clump_spheres,
-                    P.clump_min_gain,
-                    target_coverage=P.clump_target_coverage,
-                )
-                centers, radii, union = fit.centers, fit.radii, fit.union_volume
-                if P.clump_volume_match:
-                    # inscribed spheres cover only 60-70 % of a snow grain: a packing of such clumps
-                    # is a packing of shrunken grains (its grain-volume porosity came out -0.21).
-                    # Scaled about the centroid to the grain's volume, the clump is to the grain what
-                    # the volume-equivalent sphere is at the 'spheres' level.
-                    grow = (fit.grain_volume / fit.union_volume) ** (1.0 / 3.0)
-                    centers, radii, union = centers * grow, radii * grow, union * grow**3
-                info.update(
-                    clump_centers=centers,
-                    clump_radii=radii,
-                    clump_union=union,
-                    clump_coverage=fit.coverage,
-                    clump_surface_error=fit.surface_error_mean,
-                )
+            if fidelity in ("clumps", "clumps_inflated"):
+                info.update(clump_geometry(s, P, fidelity))
+                centers, radii = info["clump_centers"], info["clump_radii"]
                 info["r_circ"] = max(info["r_circ"], float((np.linalg.norm(centers, axis=1) + radii).max()))
             elif fidelity == "levelset":
                 ls = s.with_levelset(P.levelset_resolution).levelset
@@ -381,7 +395,7 @@ class YadeTriaxial(Simulator):
             "diameters": np.array([local[int(i)]["d_eq"] for i in index]),
             "parent_index": index.astype(np.int64),
         }
-        if fidelity == "clumps":
+        if fidelity in ("clumps", "clumps_inflated"):
             cs = [local[int(i)] for i in index]
             arrays["clump_centers"] = np.concatenate([c["clump_centers"] for c in cs])
             arrays["clump_radii"] = np.concatenate([c["clump_radii"] for c in cs])
@@ -403,7 +417,7 @@ class YadeTriaxial(Simulator):
         arrays["mixing_velocities"] = v_mix * directions / np.linalg.norm(directions, axis=1, keepdims=True)
         masses = P.density * arrays["volumes"]
         mass_floor = P.mass_floor_fraction * float(masses.mean())
-        dt = P.dt_factor * np.sqrt(max(float(masses.min()), mass_floor) / kn)
+        dt = P.timestep_safety * np.sqrt(max(float(masses.min()), mass_floor) / kn)  # the script's cap
         # per-grain inertial number with each grain's (scaled) density: the mass-scaled small
         # grains are the least quasi-static ones
         rho_eff = np.maximum(masses, mass_floor) / arrays["volumes"]
@@ -420,7 +434,7 @@ class YadeTriaxial(Simulator):
             "confining_pressure": P.confining_pressure_Pa,
             "damping": P.damping,
             "compaction_damping": P.damping if P.compaction_damping is None else P.compaction_damping,
-            "dt_factor": P.dt_factor,
+            "timestep_safety": P.timestep_safety,
             "strain_rate": float(strain_rate),
             "loose_strain_rate": 2.0
             * P.loose_wall_speed
@@ -460,10 +474,10 @@ class YadeTriaxial(Simulator):
             "profile": P.profile,
             "servo_trace": P.servo_trace,
         }
-        if fidelity == "clumps":
+        if fidelity in ("clumps", "clumps_inflated"):
             scene["clump_mean_spheres"] = float(np.mean([len(local[int(i)]["clump_radii"]) for i in index]))
-            scene["clump_mean_coverage"] = float(np.mean([local[int(i)]["clump_coverage"] for i in index]))
-            scene["clump_mean_surface_error"] = float(np.mean([local[int(i)]["clump_surface_error"] for i in index]))
+            for k in CLUMP_MEASURES:
+                scene[f"clump_mean_{k}"] = float(np.mean([local[int(i)][f"clump_{k}"] for i in index]))
         return scene, arrays
 
     def _run_level(self, population, fidelity: str, n_grains: int, rng: np.random.Generator, workdir: Path) -> SimulationResult:
@@ -496,10 +510,10 @@ class YadeTriaxial(Simulator):
                 "length_scale_m": scene["length_scale_m"],
                 "build_time_s": t_build,
                 "wall_time_s": time.perf_counter() - t0,
-                "fidelity_index": float(LADDER.index(fidelity)),
+                "fidelity_index": float(FIDELITIES.index(fidelity)),
             }
         )
-        for k in ("clump_mean_spheres", "clump_mean_coverage", "clump_mean_surface_error"):
+        for k in ("clump_mean_spheres", *(f"clump_mean_{m}" for m in CLUMP_MEASURES)):
             if k in scene:
                 scalars[k] = scene[k]
         for i, name in enumerate("xyz"):
@@ -508,6 +522,9 @@ class YadeTriaxial(Simulator):
         scalars.update(
             mechanics.peak(series["axial_strain"], series["friction_angle_deg"], series["sigma1_Pa"], P.peak_window_strain)
         )
+        eps, ev = series["axial_strain"], series["volumetric_strain"]
+        scalars.update(mechanics.critical_state(eps, series["friction_angle_deg"], ev, P.critical_window_strain))
+        scalars.update(mechanics.dilatancy_angle(eps, ev, scalars["axial_strain_at_peak"], P.dilatancy_window_strain))
         files = {
             "scene": str(workdir / "scene.json"),
             "log": str(workdir / "yade.log"),
@@ -528,6 +545,35 @@ class YadeTriaxial(Simulator):
         if warnings:
             text += f"{len(warnings)} Yade warning(s) recorded (level-set ray tracing on non-convex grains), e.g. {warnings[0]}\n"
         return SimulationResult(scalars=scalars, series=series, files=files, log=text)
+
+
+CLUMP_MEASURES = ("coverage", "surface_error", "surface_rms", "union_surface_rms", "union_volume_ratio")
+
+
+def clump_geometry(shape, P, fidelity: str) -> dict:
+    """The clump of one grain (in its principal frame, metres) for the Yade scene, and its fit measures.
+
+    'clumps': :func:`~grains.dem.clumps.fit_clump` to the coverage and RMS targets, not inflated;
+    'clumps_inflated': ``inflated_clump_spheres`` inscribed spheres of greatest union coverage,
+    scaled about the centroid until the union has the grain's volume."""
+    ls = shape.with_levelset(P.clump_resolution).levelset
+    if fidelity == "clumps":
+        fit = fit_clump(ls, P.clump_spheres, P.clump_target_coverage, P.clump_target_rms)
+        centers, radii, union = fit.centers, fit.radii, fit.union_volume
+    else:
+        fit = clump_from_levelset(ls, P.inflated_clump_spheres)
+        grow = (fit.grain_volume / fit.union_volume) ** (1.0 / 3.0)
+        centers, radii, union = fit.centers * grow, fit.radii * grow, fit.union_volume * grow**3
+    return {
+        "clump_centers": centers,
+        "clump_radii": radii,
+        "clump_union": union,
+        "clump_coverage": fit.coverage,
+        "clump_surface_error": fit.surface_error_mean,
+        "clump_surface_rms": fit.surface_rms,
+        "clump_union_surface_rms": fit.union_surface_rms,
+        "clump_union_volume_ratio": union / float(shape.volume),
+    }
 
 
 def check_levelset(ls, label: int | str) -> None:
@@ -599,6 +645,9 @@ def plot_mobilisation(curves: dict[str, list[dict[str, np.ndarray]]], path: str 
 # ---------------------------------------------------------------------- comparison
 COMPARED = (
     "peak_friction_angle_deg",
+    "critical_friction_angle_deg",
+    "dilatancy_angle_deg",
+    "critical_dilatancy_rate",
     "axial_strain_at_peak",
     "sigma1_at_peak_Pa",
     "hydro_porosity",
@@ -607,6 +656,44 @@ COMPARED = (
     "hydro_coordination",
     "hydro_height_m",
 )
+
+
+#: per-packing row field -> (scalar, factor): the figures the twin verdict rests on (issue schema)
+PACKING_FIGURES = {
+    "peak_phi_deg": ("peak_friction_angle_deg", 1.0),
+    "critical_phi_deg": ("critical_friction_angle_deg", 1.0),
+    "dilatancy_deg": ("dilatancy_angle_deg", 1.0),
+    "porosity": ("hydro_porosity", 1.0),
+    "sigma1_peak_kpa": ("sigma1_at_peak_Pa", 1e-3),
+    "axial_strain_at_peak": ("axial_strain_at_peak", 1.0),
+    "critical_dilatancy_rate": ("critical_dilatancy_rate", 1.0),
+    "coordination": ("hydro_coordination", 1.0),
+    "wall_time_s": ("wall_time_s", 1.0),
+}
+
+
+def packing_rows(keys: list[tuple[str, int]], results: list) -> list[dict]:
+    """One row per packing: population, seed and the PACKING_FIGURES, so every verdict can be recomputed."""
+    return [
+        {"population": name, "seed": seed, **{f: float(r[0].get(k, np.nan)) * u for f, (k, u) in PACKING_FIGURES.items()}}
+        for (name, seed), r in zip(keys, results)
+    ]
+
+
+def absolute_margins(simulator, first_runs: list[dict]) -> dict[str, float]:
+    """The simulator's TOST margins, relative ones turned absolute on the first population's mean."""
+    margins = dict(getattr(simulator, "equivalence_margins", {}))
+    for k, fraction in getattr(simulator, "relative_equivalence_margins", {}).items():
+        margins[k] = fraction * abs(float(np.nanmean([r.get(k, np.nan) for r in first_runs])))
+    return margins
+
+
+def equivalence_table(summary: dict, margins: dict[str, float]) -> dict:
+    """ "B - A" -> metric -> the TOST result (margin, 90 % CI, p, equivalent) for every metric with a margin."""
+    return {
+        key: {m: diffs[m]["equivalence"] for m in margins if m in diffs and "equivalence" in diffs[m]}
+        for key, diffs in summary["differences"].items()
+    }
 
 
 def _one_packing(args):
@@ -647,19 +734,20 @@ def compare_mechanics(
         for p_i, (name, pop) in enumerate(populations.items()):
             s = int(seeds[p_i * packings + k].generate_state(1)[0])
             jobs.append((simulator, pop, s, str(out / f"{name}_packing{k}")))
-            keys.append(name)
+            keys.append((name, s))
     if workers > 1 and len(jobs) > 1:
         with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
             results = list(pool.map(_one_packing, jobs))
     else:
         results = [_one_packing(j) for j in jobs]
     per_pop: dict[str, list] = {name: [] for name in populations}
-    for name, r in zip(keys, results):
+    for (name, _s), r in zip(keys, results):
         per_pop[name].append(r)
+    margins = absolute_margins(simulator, [r[0] for r in per_pop[next(iter(populations))]])
     summary = summarize_runs(
         {name: [SimulationResult(scalars=r[0]) for r in runs] for name, runs in per_pop.items()},
         str(out),
-        margins=simulator.equivalence_margins,
+        margins=margins,
     )
     # the compared metrics with their per-packing values beside the core's intervals
     table = {}
@@ -715,9 +803,11 @@ def compare_mechanics(
 
     report = {
         **summary,
+        "packings": packing_rows(keys, results),
+        "equivalence": equivalence_table(summary, margins),
         "table": table,
         "files": files,
-        "packings": packings,
+        "packings_per_population": packings,
         "seed": seed,
         "simulator": simulator.get_params(),
         **triaxial_report_fields(summary, text),
