@@ -49,6 +49,11 @@ class ReportSection(_Strict):
     formats: list[Literal["png", "svg"]] = ["png", "svg"]
     gallery: int = Field(5, ge=0, le=50, description="parents and clones shown side by side")
     bootstrap: int = Field(2000, ge=100, description="bootstrap resamples for the parents' 95 % intervals")
+    sections: list[str | dict[str, Any]] | None = Field(
+        None,
+        description="report_sections plugins, by name (parameters beside it: {name: gradation, weighting: mass}); "
+        "unset: every registered one that applies; []: none",
+    )
 
 
 class SimulateSection(_Strict):
@@ -266,6 +271,8 @@ def build_stages(cfg: RunConfig, problems: list[str]) -> dict[str, Any]:
     }
     stages.update(_chain_stages(cfg, build, problems))
     stages["quality_controls"] = build_list("quality_controls", cfg.quality_control, "quality_control")
+    if cfg.report.sections is not None:  # checked before the run; the report builds its own
+        build_list("report_sections", cfg.report.sections, "report.sections")
     stages["simulator"] = _simulator_stage(cfg, build, problems)
     return stages
 
@@ -293,6 +300,14 @@ def _simulator_stage(cfg: RunConfig, build: Any, problems: list[str]) -> Any:
         problems.append("simulate.simulator: needs a 'name:'")
         return None
     return build("simulators", cfg.simulate.simulator, "simulate.simulator")
+
+
+def report_section_plugins(sections: list[str | dict[str, Any]] | None) -> list[Any] | None:
+    """Instances of the ``report.sections`` a run names (None: unset, every registered one applies)."""
+    if sections is None:
+        return None
+    items = [{"name": s} if isinstance(s, str) else s for s in sections]
+    return [registry.create("report_sections", str(s["name"]), {k: v for k, v in s.items() if k != "name"}) for s in items]
 
 
 def stage_section(plugin: Any) -> dict[str, Any]:

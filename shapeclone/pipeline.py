@@ -269,6 +269,7 @@ def _clone_message(summ: dict[str, Any], workers: int) -> str:
 
 
 def compare_stage(ctx: RunContext) -> None:
+    from .config import report_section_plugins
     from .report import compare, write_report
 
     assert ctx.parents is not None and ctx.clones is not None
@@ -283,6 +284,7 @@ def compare_stage(ctx: RunContext) -> None:
         n_boot=pipe.report_bootstrap,
         rng=np.random.default_rng(pipe.seed),
         length_unit=ctx.parents.length_unit,
+        sections=report_section_plugins(pipe.config.report.sections),
     )
     ctx.comparison = comp
     n = pipe.report_gallery

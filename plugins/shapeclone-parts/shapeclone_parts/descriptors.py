@@ -1,0 +1,74 @@
+"""Descriptors grains do not use: the genus (handle count) and the shape diameter (wall thickness)."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import Field
+
+from shapeclone import Descriptor, Shape
+from shapeclone._lazy import module
+from shapeclone.errors import ShapeError
+from shapeclone.interfaces import Params
+
+trimesh = module("trimesh")
+
+
+def genus(mesh: trimesh.Trimesh) -> int:
+    """Total genus of a closed mesh: sum over its connected surfaces of (2 - chi) / 2, i.e.
+    (2 x surfaces - chi) / 2 with chi = V - E + F."""
+    if not mesh.is_watertight:
+        raise ShapeError("genus: the mesh is not closed (not watertight); the Euler characteristic gives no genus")
+    twice = 2 * int(mesh.body_count) - int(mesh.euler_number)
+    return twice // 2
+
+
+def inward_ray_lengths(mesh: trimesh.Trimesh, count: int, seed: int = 0) -> np.ndarray:
+    """Lengths of rays cast from ``count`` surface points (uniform by area, fixed ``seed``) along
+    the inward normal to the next crossing of the surface; inf where a ray finds none."""
+    from shapeclone.geometry.distance import ray_hits  # numba, imported on first use
+
+    points, faces = trimesh.sample.sample_surface(mesh, count, seed=seed)
+    inward = -np.asarray(mesh.face_normals[faces], float)
+    origins = points + 1e-7 * float(mesh.scale) * inward  # off the own face
+    V = np.ascontiguousarray(mesh.vertices, dtype=float)
+    F = np.ascontiguousarray(mesh.faces, dtype=np.int64)
+    return ray_hits(V, F, np.ascontiguousarray(origins), np.ascontiguousarray(inward), True)
+
+
+class Genus(Descriptor):
+    """Genus (number of handles) of the closed surface, from its Euler characteristic.
+
+    g = (2 S - chi) / 2 with chi = V - E + F of the mesh and S its connected surfaces: a sphere
+    0, a torus or a plate with one through hole 1, a plate with two holes 2. A hollow shell's inner
+    surface counts as a surface of genus 0."""
+
+    columns = {"genus": "-"}
+
+    class Params(Params):
+        pass
+
+    def compute(self, shape: Shape) -> dict[str, float]:
+        return {"genus": float(genus(shape.mesh))}
+
+
+class ShapeDiameter(Descriptor):
+    """Shape diameter: median length of rays cast inward along the surface normal (wall thickness).
+
+    From ``rays`` surface points drawn by area (a fixed seed: one shape, one value), each ray runs
+    from the surface along the inward normal to the next crossing of the surface, the local
+    thickness of the solid there (the shape diameter function of Shapira et al. 2008, one ray per
+    point). A slab of thickness t gives t, a hollow sphere shell R - r, a torus of tube radius r
+    gives 2r. ``shape_diameter_ratio`` divides it by the equivalent diameter (6V/pi)^(1/3)."""
+
+    columns = {"shape_diameter": "L", "shape_diameter_ratio": "-"}
+
+    class Params(Params):
+        rays: int = Field(400, ge=16, le=20000, description="surface points ray cast")
+
+    def compute(self, shape: Shape) -> dict[str, float]:
+        lengths = inward_ray_lengths(shape.mesh, self.params.rays)
+        ok = np.isfinite(lengths)
+        if not ok.any():
+            raise ShapeError("shape_diameter: no inward ray met the surface again; the mesh is not closed")
+        d = float(np.median(lengths[ok]))
+        return {"shape_diameter": d, "shape_diameter_ratio": d / float(np.cbrt(6.0 * shape.volume / np.pi))}
