@@ -44,6 +44,7 @@ HEAVY = {
     "embryos.sdf_modes-fit_returns_self",
     "embryos.sdf_modes-inputs_not_mutated",
     "descriptors.convexity-same_seed_same_output",
+    "sources.parts-output_contract",  # measures three generated parts with every descriptor
 }
 
 

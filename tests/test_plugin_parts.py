@@ -145,3 +145,19 @@ def test_example_run_has_no_grain_section(tmp_path):
     assert "Topology (genus)" in html and "Gradation" not in html and "thesis" not in html.lower()
     listed = subprocess.run([sys.executable, "-m", "shapeclone", "plugins"], check=True, capture_output=True, text=True).stdout
     assert listed.count("shapeclone-parts 0.1.0") == 5
+
+
+def test_refusals_name_the_value_and_the_fix():
+    from types import SimpleNamespace
+
+    from shapeclone.errors import ConfigError, InputError, ShapeError
+
+    open_mesh = trimesh.creation.box()
+    open_mesh.update_faces(np.arange(len(open_mesh.faces)) > 0)
+    with pytest.raises(ShapeError, match="not closed"):
+        parts.genus(open_mesh)
+    no_genus = SimpleNamespace(sample=lambda n, rng: {"c": np.ones(n)})
+    with pytest.raises(InputError, match="does not draw 'genus'.*add the genus descriptor"):
+        parts.GenusCheck().fit(None, no_genus)
+    with pytest.raises(ConfigError, match="hole_weights"):
+        parts.PartsSource(hole_weights=[1.0, 1.0])

@@ -10,7 +10,7 @@ parents:
   name: parts
   count: 80
   seed: 7
-  resolution: 56
+  resolution: 45       # a part spans as many grid points as a clone: both meshed by marching cubes alike
 
 descriptors:
   - principal_lengths
@@ -24,15 +24,16 @@ descriptors:
 
 sampler:
   name: gaussian_copula
-  bandwidth: 0.5
+  bandwidth: 0.2      # a smoothed bootstrap close to the parents' rows: targets whose V/A and thickness fit their lengths
   columns: [c, elongation, flatness, roundness, volume_surface_ratio, equivalent_diameter, convexity, star_shapedness,
             genus, shape_diameter_ratio]
 
 embryo:
   name: sdf_modes
   grid: 40
+  variance: 0.999
   conditioning: [genus, elongation, flatness, convexity, star_shapedness, shape_diameter_ratio, roundness]
-  bandwidth: 0.3
+  bandwidth: 0.15
   jitter: 0.3
 
 polisher:

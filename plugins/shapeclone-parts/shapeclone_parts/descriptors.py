@@ -22,17 +22,26 @@ def genus(mesh: trimesh.Trimesh) -> int:
     return twice // 2
 
 
-def inward_ray_lengths(mesh: trimesh.Trimesh, count: int, seed: int = 0) -> np.ndarray:
-    """Lengths of rays cast from ``count`` surface points (uniform by area, fixed ``seed``) along
-    the inward normal to the next crossing of the surface; inf where a ray finds none."""
+def inward_ray_lengths(mesh: trimesh.Trimesh, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Lengths of rays cast from face centres along the inward normal to the next crossing of the
+    surface (inf where none), and the faces' areas: every face, or ``count`` evenly spaced in face order."""
     from shapeclone.geometry.distance import ray_hits  # numba, imported on first use
 
-    points, faces = trimesh.sample.sample_surface(mesh, count, seed=seed)
+    faces = np.arange(len(mesh.faces))
+    if len(faces) > count:
+        faces = np.unique(np.linspace(0, len(faces) - 1, count).round().astype(int))
     inward = -np.asarray(mesh.face_normals[faces], float)
-    origins = points + 1e-7 * float(mesh.scale) * inward  # off the own face
+    origins = mesh.triangles_center[faces] + 1e-7 * float(mesh.scale) * inward  # off the own face
     V = np.ascontiguousarray(mesh.vertices, dtype=float)
     F = np.ascontiguousarray(mesh.faces, dtype=np.int64)
-    return ray_hits(V, F, np.ascontiguousarray(origins), np.ascontiguousarray(inward), True)
+    return ray_hits(V, F, np.ascontiguousarray(origins), np.ascontiguousarray(inward), True), mesh.area_faces[faces]
+
+
+def weighted_median(values: np.ndarray, weights: np.ndarray) -> float:
+    """The value below which half the total weight lies."""
+    order = np.argsort(values)
+    cumulative = np.cumsum(weights[order])
+    return float(values[order][np.searchsorted(cumulative, 0.5 * cumulative[-1])])
 
 
 class Genus(Descriptor):
@@ -54,21 +63,21 @@ class Genus(Descriptor):
 class ShapeDiameter(Descriptor):
     """Shape diameter: median length of rays cast inward along the surface normal (wall thickness).
 
-    From ``rays`` surface points drawn by area (a fixed seed: one shape, one value), each ray runs
-    from the surface along the inward normal to the next crossing of the surface, the local
-    thickness of the solid there (the shape diameter function of Shapira et al. 2008, one ray per
-    point). A slab of thickness t gives t, a hollow sphere shell R - r, a torus of tube radius r
+    From each face centre (at most ``rays`` of them, evenly spaced in face order) a ray runs along
+    the inward normal to the next crossing of the surface, the local thickness of the solid there
+    (the shape diameter function of Shapira et al. 2008, one ray per point); the median is weighted
+    by the faces' areas. A slab of thickness t gives t, a hollow sphere shell R - r, a torus of tube radius r
     gives 2r. ``shape_diameter_ratio`` divides it by the equivalent diameter (6V/pi)^(1/3)."""
 
     columns = {"shape_diameter": "L", "shape_diameter_ratio": "-"}
 
     class Params(Params):
-        rays: int = Field(400, ge=16, le=20000, description="surface points ray cast")
+        rays: int = Field(3000, ge=16, le=200000, description="most face centres ray cast")
 
     def compute(self, shape: Shape) -> dict[str, float]:
-        lengths = inward_ray_lengths(shape.mesh, self.params.rays)
+        lengths, areas = inward_ray_lengths(shape.mesh, self.params.rays)
         ok = np.isfinite(lengths)
         if not ok.any():
             raise ShapeError("shape_diameter: no inward ray met the surface again; the mesh is not closed")
-        d = float(np.median(lengths[ok]))
+        d = weighted_median(lengths[ok], areas[ok])
         return {"shape_diameter": d, "shape_diameter_ratio": d / float(np.cbrt(6.0 * shape.volume / np.pi))}
