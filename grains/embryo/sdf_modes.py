@@ -21,6 +21,7 @@ every parent (large ``jitter``) can pinch or merge parts; the largest connected 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from functools import cached_property
 
 import numpy as np
 from pydantic import Field
@@ -28,6 +29,7 @@ from pydantic import Field
 from shapeclone._lazy import module
 from shapeclone.errors import InputError, ShapeError
 from shapeclone.interfaces import Embryo, Params
+from shapeclone.geometry.levelset import LevelSet, mesh_to_levelset
 from shapeclone.shape import Shape
 
 ndimage = module("scipy.ndimage")
@@ -83,6 +85,15 @@ def field_mesh(field: np.ndarray, grid: int, half_lengths: np.ndarray) -> trimes
     if len(parts) == 0:
         raise ShapeError("the drawn field's zero level is not a closed surface")
     return max(parts, key=lambda m: abs(m.volume))
+
+
+class BandedShape(Shape):
+    """A clone whose level set uses the banded kernel, as the parents' do (``Population.on_grid``),
+    so that grid-dependent descriptors (roundness) measure both alike."""
+
+    @cached_property
+    def levelset(self) -> LevelSet:
+        return mesh_to_levelset(self.mesh, self.levelset_resolution, self.levelset_padding, method="banded")
 
 
 class SDFModesEmbryo(Embryo):
@@ -155,4 +166,4 @@ class SDFModesEmbryo(Embryo):
         extents = mesh.vertices.max(axis=0) - mesh.vertices.min(axis=0)
         lengths = np.array([targets["a"], targets["b"], targets["c"]], float)
         vertices = (mesh.vertices - mesh.vertices.mean(axis=0)) * (lengths / extents)
-        return Shape(mesh=trimesh.Trimesh(vertices, mesh.faces, process=False), meta={"embryo": "sdf_modes"})
+        return BandedShape(mesh=trimesh.Trimesh(vertices, mesh.faces, process=False), meta={"embryo": "sdf_modes"})

@@ -68,7 +68,7 @@ class LevelSetSmoothingPolisher(Polisher):
 
         def make(sigma: float) -> tuple[Shape, float]:
             mesh = smoothed_surface(ls.values, ls.origin, ls.spacing, sigma, volume)
-            s = Shape(
+            s = type(shape)(  # the clone's class: its level-set rule (banded for sdf_modes clones)
                 mesh=mesh,
                 meta=dict(shape.meta),
                 levelset_resolution=shape.levelset_resolution,
