@@ -28,8 +28,8 @@ from pydantic import Field
 
 from shapeclone._lazy import module
 from shapeclone.errors import InputError, ShapeError
-from shapeclone.interfaces import Embryo, Params
 from shapeclone.geometry.levelset import LevelSet, mesh_to_levelset
+from shapeclone.interfaces import Embryo, Params
 from shapeclone.shape import Shape
 
 ndimage = module("scipy.ndimage")
