@@ -58,7 +58,7 @@ def run_rung(pop, fidelity: str, extra: dict, args, work: Path, tag: str) -> dic
                 "dilatancy_deg": s["dilatancy_angle_deg"],
                 "porosity": s["hydro_porosity"],
                 "critical_dilatancy_rate": s["critical_dilatancy_rate"],
-                "mean_spheres": s.get("clump_mean_spheres", float("nan")),
+                "mean_spheres": s.get("clump_mean_spheres", 1.0),  # a sphere rung: one sphere per grain
                 "dt_s": s["dt_s"],
                 "s_per_run": time.perf_counter() - t0,
             }
@@ -105,7 +105,7 @@ def main(argv=None) -> dict:
     by_name = {f"{r['fidelity']}:{r['resolution']}": r for r in rungs}
     out = {
         "rungs": rungs,
-        "default_peak_phi_deg": by_name[args.default]["peak_phi_deg"] if args.default in by_name else float("nan"),
+        "default_peak_phi_deg": by_name[args.default]["peak_phi_deg"] if args.default in by_name else None,
         "finest_peak_phi_deg": rungs[-1]["peak_phi_deg"],
         "finest_rung": args.rungs[-1],
         "default_rung": args.default,
