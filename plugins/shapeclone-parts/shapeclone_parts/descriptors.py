@@ -37,11 +37,15 @@ def inward_ray_lengths(mesh: trimesh.Trimesh, count: int) -> tuple[np.ndarray, n
     return ray_hits(V, F, np.ascontiguousarray(origins), np.ascontiguousarray(inward), True), mesh.area_faces[faces]
 
 
-def weighted_median(values: np.ndarray, weights: np.ndarray) -> float:
-    """The value below which half the total weight lies."""
+def interquartile_mean(values: np.ndarray, weights: np.ndarray) -> float:
+    """Weighted mean of the middle half of ``values`` (the lowest and highest quarter of the
+    weight left out; a value straddling a cut keeps its share inside). Unlike the median it moves
+    continuously when two thicknesses share the area about equally (a box's faces)."""
     order = np.argsort(values)
-    cumulative = np.cumsum(weights[order])
-    return float(values[order][np.searchsorted(cumulative, 0.5 * cumulative[-1])])
+    v, w = values[order], weights[order] / weights.sum()
+    upper = np.cumsum(w)
+    kept = np.clip(np.minimum(upper, 0.75) - np.maximum(upper - w, 0.25), 0.0, None)
+    return float(np.sum(kept * v) / kept.sum())
 
 
 class Genus(Descriptor):
@@ -61,13 +65,13 @@ class Genus(Descriptor):
 
 
 class ShapeDiameter(Descriptor):
-    """Shape diameter: median length of rays cast inward along the surface normal (wall thickness).
+    """Shape diameter: typical length of rays cast inward along the surface normal (wall thickness).
 
     From each face centre (at most ``rays`` of them, evenly spaced in face order) a ray runs along
     the inward normal to the next crossing of the surface, the local thickness of the solid there
-    (the shape diameter function of Shapira et al. 2008, one ray per point); the median is weighted
-    by the faces' areas. A slab of thickness t gives t, a hollow sphere shell R - r, a torus of tube radius r
-    gives 2r. ``shape_diameter_ratio`` divides it by the equivalent diameter (6V/pi)^(1/3)."""
+    (the shape diameter function of Shapira et al. 2008, one ray per point); the result is the
+    area-weighted mean of the middle half of the lengths (interquartile mean). A slab of thickness
+    t gives t, a hollow sphere shell R - r, a torus of tube radius r gives 2r. ``shape_diameter_ratio`` divides it by the equivalent diameter (6V/pi)^(1/3)."""
 
     columns = {"shape_diameter": "L", "shape_diameter_ratio": "-"}
 
@@ -79,5 +83,5 @@ class ShapeDiameter(Descriptor):
         ok = np.isfinite(lengths)
         if not ok.any():
             raise ShapeError("shape_diameter: no inward ray met the surface again; the mesh is not closed")
-        d = weighted_median(lengths[ok], areas[ok])
+        d = interquartile_mean(lengths[ok], areas[ok])
         return {"shape_diameter": d, "shape_diameter_ratio": d / float(np.cbrt(6.0 * shape.volume / np.pi))}
