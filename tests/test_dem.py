@@ -212,6 +212,34 @@ def test_critical_state_and_dilatancy_angle_of_analytic_curves():
     assert mechanics.dilatancy_angle(eps, eps, 0.2, 0.01)["dilatancy_angle_deg"] == pytest.approx(-90.0)
 
 
+def test_secant_modulus_of_analytic_curves():
+    eps = np.linspace(0.0, 0.2, 2001)
+    # linear-elastic, perfectly plastic: E50 is the elastic modulus, reached at half the yield strain
+    q = 1e3 + np.minimum(50e6 * eps, 2e5)
+    e = mechanics.secant_modulus_50(eps, q)
+    assert e["e50_Pa"] == pytest.approx(50e6, rel=1e-9) and e["axial_strain_at_e50"] == pytest.approx(0.002)
+    # Duncan-Chang hyperbola q = ε / (1/Ei + ε/q_ult): at q50 = q(0.2)/2, E50 = Ei (1 - q50/q_ult)
+    Ei, q_ult = 80e6, 5e5
+    q = eps / (1.0 / Ei + eps / q_ult)
+    q50 = 0.5 * q[-1]
+    assert mechanics.secant_modulus_50(eps, q)["e50_Pa"] == pytest.approx(Ei * (1 - q50 / q_ult), rel=1e-3)
+    assert np.isnan(mechanics.secant_modulus_50(eps, np.zeros_like(eps))["e50_Pa"])
+
+
+def test_mohr_coulomb_envelope_recovers_friction_and_cohesion():
+    phi, c = np.radians(33.0), 12e3
+    s3 = np.array([50e3, 100e3, 200e3, 100e3])
+    s1 = s3 * (1 + np.sin(phi)) / (1 - np.sin(phi)) + 2 * c * np.cos(phi) / (1 - np.sin(phi))
+    env = mechanics.mohr_coulomb_envelope(s3, s1)
+    assert env["friction_angle_deg"] == pytest.approx(33.0, abs=1e-9) and env["cohesion_Pa"] == pytest.approx(c, rel=1e-9)
+    assert env["rms_residual_Pa"] == pytest.approx(0.0, abs=1e-6) and env["states"] == 4
+    # cohesionless states: both fits give φ; one confining stress gives no cohesion
+    s1 = s3 * (1 + np.sin(phi)) / (1 - np.sin(phi))
+    assert mechanics.mohr_coulomb_envelope(s3, s1)["cohesion_Pa"] == pytest.approx(0.0, abs=1e-6)
+    one = mechanics.mohr_coulomb_envelope(s3[:1], s1[:1])
+    assert one["friction_angle_c0_deg"] == pytest.approx(33.0) and np.isnan(one["cohesion_Pa"])
+
+
 def test_packing_rows_and_margins_of_the_twin_verdict():
     from grains.dem.triaxial import absolute_margins, packing_rows
 

@@ -81,3 +81,46 @@ def dilatancy_angle(axial_strain: np.ndarray, volumetric_strain: np.ndarray, at_
         near[max(0, k - 1) : k + 2] = True
     s = float(np.polyfit(eps[near], ev[near], 1)[0])
     return {"dilatancy_angle_deg": float(np.degrees(np.arcsin(np.clip(-s / (2.0 - s), -1.0, 1.0)))), "dilatancy_rate_at_peak": s}
+
+
+def secant_modulus_50(axial_strain: np.ndarray, deviator: np.ndarray) -> dict[str, float]:
+    """E50, the secant modulus from the start of shearing to half the peak deviator stress:
+    E50 = (q50 - q0) / (ε50 - ε0) with q50 = q0 + (q_peak - q0)/2 and ε50 where the deviator
+    first reaches it (linear interpolation between samples)."""
+    eps, q = np.asarray(axial_strain, float), np.asarray(deviator, float)
+    rise = q - q[0]
+    half = 0.5 * float(np.nanmax(rise))
+    if not half > 0 or len(eps) < 2:
+        return {"e50_Pa": float("nan"), "axial_strain_at_e50": float("nan")}
+    k = int(np.argmax(rise >= half))  # first sample at or past half the peak (k >= 1 since rise[0] = 0 < half)
+    frac = (half - rise[k - 1]) / (rise[k] - rise[k - 1])
+    eps50 = float(eps[k - 1] + frac * (eps[k] - eps[k - 1]))
+    return {"e50_Pa": half / (eps50 - eps[0]), "axial_strain_at_e50": eps50}
+
+
+def mohr_coulomb_envelope(sigma3: np.ndarray, sigma1: np.ndarray) -> dict[str, float]:
+    """The Mohr-Coulomb envelope τ = c + σ tan φ touching the Mohr circles of failure states
+    (σ3, σ1): a least-squares line t = c cos φ + s sin φ through their tops (s = (σ1 + σ3)/2,
+    t = (σ1 - σ3)/2), and the cohesionless fit (c = 0) through the origin beside it; with the
+    line's RMS residual in t. Needs two distinct confining stresses for c."""
+    s3, s1 = np.asarray(sigma3, float), np.asarray(sigma1, float)
+    ok = np.isfinite(s3) & np.isfinite(s1)
+    s, t = 0.5 * (s1[ok] + s3[ok]), 0.5 * (s1[ok] - s3[ok])
+    out = {
+        "friction_angle_c0_deg": float(np.degrees(np.arcsin(np.clip(np.dot(s, t) / np.dot(s, s), -1, 1))))
+        if len(s)
+        else float("nan"),
+        "friction_angle_deg": float("nan"),
+        "cohesion_Pa": float("nan"),
+        "rms_residual_Pa": float("nan"),
+        "states": float(len(s)),
+    }
+    if len(np.unique(s3[ok])) >= 2:
+        slope, intercept = np.polyfit(s, t, 1)
+        phi = float(np.arcsin(np.clip(slope, -1.0, 1.0)))
+        out.update(
+            friction_angle_deg=float(np.degrees(phi)),
+            cohesion_Pa=float(intercept / np.cos(phi)),
+            rms_residual_Pa=float(np.sqrt(np.mean((t - (intercept + slope * s)) ** 2))),
+        )
+    return out
