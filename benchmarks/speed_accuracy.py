@@ -236,6 +236,12 @@ def plot(result: dict, path: Path) -> None:
             ax.annotate(
                 p["chain"], (p["ms_per_clone_1w"], p["worst_band_ratio"]), fontsize=7, xytext=(4, 3), textcoords="offset points"
             )
+            if p["chain"] == result["default"]:  # where the default stands, ringed at both worker counts
+                for w in ("1w", "2w"):
+                    if p[f"ms_per_clone_{w}"] is not None:
+                        ax.scatter(
+                            p[f"ms_per_clone_{w}"], p["worst_band_ratio"], s=150, facecolors="none", edgecolors="k", zorder=4
+                        )
         nl = result["noise_limit"][pop]
         ax.axhline(
             nl["worst_band_ratio_median"],
@@ -254,6 +260,7 @@ def plot(result: dict, path: Path) -> None:
             label="thesis (300 s, its published errors)",
             zorder=4,
         )
+        ax.scatter([], [], s=150, facecolors="none", edgecolors="k", label=f"the default ({result['default']})")
         ax.scatter([], [], marker="o", color="grey", label="1 worker")
         ax.scatter([], [], marker="^", color="grey", label="2 workers")
         for fam, c in colours.items():

@@ -1,26 +1,41 @@
 # The bundled scan's speed-accuracy front (one worker), cheapest first: the chains `calibrate:` tries.
 # Written by: nice .venv/bin/python benchmarks/speed_accuracy.py --write-front grains/runs/calibration.yaml
 candidates:
-- name: mesh_20x12
-  ms_per_clone: 1048.1
-  worst_band_ratio: 2.783
-  patch:
-    embryo:
-      azimuthal_zones: 20
-      polar_zones: 12
-    descriptors:
-      node_radii:
-        azimuthal_zones: 20
-        polar_zones: 12
 - name: levelset_32
-  ms_per_clone: 1124.6
-  worst_band_ratio: 1.112
+  ms_per_clone: 69.9
+  worst_band_ratio: 1.83
   patch:
     clone:
       levelset_resolution: 32
+- name: mesh_40x26
+  ms_per_clone: 116.5
+  worst_band_ratio: 1.744
+  patch:
+    embryo:
+      azimuthal_zones: 40
+      polar_zones: 26
+    descriptors:
+      node_radii:
+        azimuthal_zones: 40
+        polar_zones: 26
+- name: siblings_16
+  ms_per_clone: 326.3
+  worst_band_ratio: 1.728
+  patch:
+    polisher:
+      sharper_siblings: 16
+      sharpen_above: 0
+- name: sdf_modes
+  ms_per_clone: 3302.2
+  worst_band_ratio: 1.485
+  patch:
+    embryo:
+      name: sdf_modes
+    polisher:
+      name: levelset_smoothing
 - name: accurate
-  ms_per_clone: 51484.1
-  worst_band_ratio: 0.993
+  ms_per_clone: 8038.5
+  worst_band_ratio: 1.067
   patch:
     embryo:
       azimuthal_zones: 40
