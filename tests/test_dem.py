@@ -252,6 +252,24 @@ def test_packing_rows_and_margins_of_the_twin_verdict():
     assert margins["critical_friction_angle_deg"] == margins["dilatancy_angle_deg"] == 1.0
 
 
+def test_progress_is_relayed_line_by_line(tmp_path, caplog):
+    from grains.dem.yade_run import relay_progress
+
+    (tmp_path / "progress.log").write_text("  1.0 s  hydrostatic step 100  p = 5e4 Pa\n  2.0 s  triaxial step 2")
+    with caplog.at_level("INFO", logger="grains"):
+        done = relay_progress(tmp_path, 0)
+        assert done == len("  1.0 s  hydrostatic step 100  p = 5e4 Pa\n")  # the unfinished line waits
+        with open(tmp_path / "progress.log", "a") as fh:
+            fh.write("00  axial strain 1.00 %\n")
+        assert relay_progress(tmp_path, done) == (tmp_path / "progress.log").stat().st_size
+    lines = [r.getMessage() for r in caplog.records]
+    assert lines == [
+        f"yade {tmp_path.name}: 1.0 s  hydrostatic step 100  p = 5e4 Pa",
+        f"yade {tmp_path.name}: 2.0 s  triaxial step 200  axial strain 1.00 %",
+    ]
+    assert relay_progress(tmp_path / "nowhere", 7) == 7
+
+
 def test_log_check_rejects_errors_and_unknown_warnings():
     with pytest.raises(SimulationError, match="ERROR"):
         check_log("ok\n<\x1b[31mERROR\x1b[0m> LevelSet:348 0 voxels inside\n")
@@ -453,6 +471,48 @@ def test_compare_mechanics_table_and_figure(spheres_pop, tmp_path):
     assert "clones − parents" in page
     manifest = (tmp_path / "report" / "manifest.json").read_text()
     assert "friction mobilisation" in manifest
+
+
+@yade
+@pytest.mark.yade
+def test_envelope_curves_and_stiffness_of_a_twin_run(spheres_pop, tmp_path, caplog):
+    """Three confining pressures give each population a Mohr-Coulomb envelope of its peaks that the
+    stored rows reproduce; the cohesionless fit's angle is a weighted mean of the peaks' (within the
+    σ3 servo's error); every packing has E50 and the mechanical coordination; the Yade runs'
+    progress reaches the log while they run."""
+    from grains.dem.triaxial import compare_mechanics
+
+    sim = YadeTriaxial(
+        n_grains=27,
+        fidelity="spheres",
+        envelope_pressures_Pa=(50e3, 200e3),
+        envelope_packings=1,
+        **dict(FAST, max_axial_strain=0.04),
+    )
+    with caplog.at_level("INFO", logger="grains"):
+        out = compare_mechanics(
+            {"parents": spheres_pop, "clones": spheres_pop}, sim, packings=1, seed=2, workers=1, out_dir=tmp_path
+        )
+    assert any("yade parents_50kPa_packing0:" in r.getMessage() and "axial strain" in r.getMessage() for r in caplog.records)
+    env = out["envelope"]
+    assert env["pressures_Pa"] == [50e3, 100e3, 200e3]
+    for name, fit in env["populations"].items():
+        rows = [r for r in out["packings"] + out["envelope_packings"] if r["population"] == name]
+        again = mechanics.mohr_coulomb_envelope(
+            [1e3 * r["confining_pressure_kpa"] for r in rows], [1e3 * r["sigma1_peak_kpa"] for r in rows]
+        )
+        assert fit["states"] == 3 and again["friction_angle_deg"] == pytest.approx(fit["friction_angle_deg"], rel=1e-9)
+        assert again["cohesion_Pa"] == pytest.approx(fit["cohesion_Pa"], rel=1e-6, abs=1e-6)
+        peaks = [r["peak_phi_deg"] for r in rows]
+        assert min(peaks) - 2.0 <= fit["friction_angle_c0_deg"] <= max(peaks) + 2.0
+    d = env["differences"]["clones - parents"]["friction_angle_deg"]
+    assert d["ci_low"] <= d["difference"] <= d["ci_high"] or d["ci_low"] == d["ci_high"]
+    assert sorted(r["confining_pressure_kpa"] for r in out["envelope_packings"]) == [50, 50, 200, 200]
+    for r in out["packings"] + out["envelope_packings"]:
+        assert r["e50_mpa"] > 0 and r["mechanical_coordination"] >= r["coordination"] >= 1.0
+    for f in ("triaxial_curves.png", "mohr_coulomb.png"):
+        assert (tmp_path / f).stat().st_size > 1000
+    assert "Mohr-Coulomb envelope of the peaks at 50 / 100 / 200 kPa" in out["text"] and "Thesis (GSC 2.0" in out["text"]
 
 
 @yade

@@ -270,6 +270,13 @@ class YadeTriaxial(Simulator):
             125, ge=8, description="auto: grains in the pilot scene (below ~100 packing noise dominates the peak)"
         )
         allowed_warnings: tuple[str, ...] = Field((), description="substrings of Yade WARNING lines to accept")
+        envelope_pressures_Pa: tuple[float, ...] = Field(
+            (),
+            description="run_many: further confining pressures [Pa] sheared for the Mohr-Coulomb envelope of the peaks",
+        )
+        envelope_packings: int = Field(
+            2, ge=1, le=64, description="run_many: packings per population at each of envelope_pressures_Pa"
+        )
         timeout_s: float = Field(7200.0, gt=0, description="wall-clock limit of one Yade run [s]")
         niceness: int = Field(0, ge=0, le=19, description="run Yade under nice -n")
         profile: bool = Field(False, description="add Yade's engine timings and the script's Python time to the result")
@@ -525,6 +532,11 @@ class YadeTriaxial(Simulator):
         eps, ev = series["axial_strain"], series["volumetric_strain"]
         scalars.update(mechanics.critical_state(eps, series["friction_angle_deg"], ev, P.critical_window_strain))
         scalars.update(mechanics.dilatancy_angle(eps, ev, scalars["axial_strain_at_peak"], P.dilatancy_window_strain))
+        scalars.update(mechanics.secant_modulus_50(eps, series["sigma1_Pa"] - series["sigma3_Pa"]))
+        if "mechanical_coordination" in series:  # rattlers excluded, over the critical-state window
+            last = eps >= scalars["critical_window_from_strain"]
+            scalars["critical_mechanical_coordination"] = float(np.mean(series["mechanical_coordination"][last]))
+        scalars["confining_pressure_Pa"] = P.confining_pressure_Pa
         files = {
             "scene": str(workdir / "scene.json"),
             "log": str(workdir / "yade.log"),
@@ -642,6 +654,77 @@ def plot_mobilisation(curves: dict[str, list[dict[str, np.ndarray]]], path: str 
     return path
 
 
+#: the series each packing hands back for the report's curves
+CURVES = ("axial_strain", "friction_angle_deg", "volumetric_strain", "sigma1_Pa", "sigma3_Pa")
+
+
+def plot_triaxial_curves(curves: dict[str, list[dict[str, np.ndarray]]], path: str | Path, title: str = "") -> Path:
+    """Deviator stress q, volumetric strain and mobilised friction angle against axial strain: one
+    colour per population, the mean over packings as a line and their min-max spread as a band."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = (
+        ("deviator stress q = σ1 - σ3 [kPa]", lambda r: 1e-3 * (r["sigma1_Pa"] - r["sigma3_Pa"])),
+        ("volumetric strain [%] (compression +)", lambda r: 100 * r["volumetric_strain"]),
+        ("mobilised friction angle [deg]", lambda r: r["friction_angle_deg"]),
+    )
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4), dpi=110)
+    for k, (name, runs) in enumerate(curves.items()):
+        runs = [r for r in runs if all(c in r for c in CURVES)]
+        if not runs:
+            continue
+        top = min(float(np.max(r["axial_strain"])) for r in runs)
+        grid = np.linspace(0.0, top, 200)
+        for ax, (label, of) in zip(axes, panels):
+            ys = np.array([np.interp(grid, r["axial_strain"], of(r)) for r in runs])
+            ax.plot(100 * grid, ys.mean(axis=0), color=f"C{k}", label=f"{name} (n={len(runs)})")
+            if len(runs) > 1:
+                ax.fill_between(100 * grid, ys.min(axis=0), ys.max(axis=0), color=f"C{k}", alpha=0.25, lw=0)
+            ax.set(xlabel="axial strain [%]", ylabel=label)
+            ax.grid(alpha=0.3)
+    axes[0].legend()
+    fig.suptitle(title)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def plot_envelopes(states: dict[str, tuple[np.ndarray, np.ndarray]], envelopes: dict[str, dict], path: str | Path) -> Path:
+    """The failure states' Mohr circle tops (s, t) and each population's fitted Mohr-Coulomb line."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 4.2), dpi=110)
+    for k, (name, (s3, s1)) in enumerate(states.items()):
+        s, t = 0.5e-3 * (s1 + s3), 0.5e-3 * (s1 - s3)
+        ax.scatter(s, t, color=f"C{k}", s=18, label=name)
+        env = envelopes[name]
+        if np.isfinite(env["friction_angle_deg"]):
+            phi = np.radians(env["friction_angle_deg"])
+            x = np.linspace(0.0, 1.05 * float(np.max(s)), 50)
+            ax.plot(
+                x,
+                1e-3 * env["cohesion_Pa"] * np.cos(phi) + x * np.sin(phi),
+                color=f"C{k}",
+                label=f"φ' = {env['friction_angle_deg']:.1f}°, c' = {1e-3 * env['cohesion_Pa']:.1f} kPa",
+            )
+    ax.set(xlabel="s = (σ1 + σ3)/2 at peak [kPa]", ylabel="t = (σ1 - σ3)/2 at peak [kPa]", title="Mohr-Coulomb envelope")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 # ---------------------------------------------------------------------- comparison
 COMPARED = (
     "peak_friction_angle_deg",
@@ -654,6 +737,9 @@ COMPARED = (
     "hydro_p_Pa",
     "hydro_J2_Pa2",
     "hydro_coordination",
+    "hydro_mechanical_coordination",
+    "critical_mechanical_coordination",
+    "e50_Pa",
     "hydro_height_m",
 )
 
@@ -668,6 +754,9 @@ PACKING_FIGURES = {
     "axial_strain_at_peak": ("axial_strain_at_peak", 1.0),
     "critical_dilatancy_rate": ("critical_dilatancy_rate", 1.0),
     "coordination": ("hydro_coordination", 1.0),
+    "mechanical_coordination": ("hydro_mechanical_coordination", 1.0),
+    "e50_mpa": ("e50_Pa", 1e-6),
+    "confining_pressure_kpa": ("confining_pressure_Pa", 1e-3),
     "wall_time_s": ("wall_time_s", 1.0),
 }
 
@@ -696,13 +785,76 @@ def equivalence_table(summary: dict, margins: dict[str, float]) -> dict:
     }
 
 
+def envelope_jobs(populations: dict, simulator, seed: int, out: Path) -> tuple[list, list]:
+    """The packings sheared at each further confining pressure (``envelope_pressures_Pa``), each
+    population alike, on seeds of their own: jobs for _one_packing and their (population, seed)."""
+    P = simulator.params
+    extra = [float(p) for p in getattr(P, "envelope_pressures_Pa", ()) if float(p) != P.confining_pressure_Pa]
+    n = getattr(P, "envelope_packings", 0)
+    seeds = np.random.SeedSequence([seed, 1]).spawn(max(len(extra) * len(populations) * n, 1))
+    jobs, keys = [], []
+    for j, pressure in enumerate(extra):
+        at = type(simulator)(**{**simulator.get_params(), "confining_pressure_Pa": pressure, "envelope_pressures_Pa": ()})
+        for k in range(n):
+            for p_i, (name, pop) in enumerate(populations.items()):
+                s = int(seeds[(j * len(populations) + p_i) * n + k].generate_state(1)[0])
+                jobs.append((at, pop, s, str(out / f"{name}_{pressure / 1e3:g}kPa_packing{k}")))
+                keys.append((name, s))
+    return jobs, keys
+
+
+def envelope_summary(keys, results, env_keys, env_results, names: list[str], seed: int, resamples: int = 2000) -> dict:
+    """Each population's Mohr-Coulomb envelope of its peak states at every confining pressure, and
+    the differences against the first population with 95 % bootstrap intervals (packings resampled
+    within each pressure)."""
+    states: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for name in names:
+        rows = [r[0] for (n, _s), r in zip(keys + env_keys, list(results) + list(env_results)) if n == name]
+        states[name] = (
+            np.array([r["confining_pressure_Pa"] for r in rows], float),
+            np.array([r.get("sigma1_at_peak_Pa", np.nan) for r in rows], float),
+        )
+    fits = {name: mechanics.mohr_coulomb_envelope(*states[name]) for name in names}
+    rng = np.random.default_rng([seed, 2])
+
+    def resampled(s3, s1):
+        idx = np.concatenate([rng.choice(np.flatnonzero(s3 == p), np.sum(s3 == p)) for p in np.unique(s3)])
+        return mechanics.mohr_coulomb_envelope(s3[idx], s1[idx])
+
+    differences = {}
+    for name in names[1:]:
+        boots = [(resampled(*states[name]), resampled(*states[names[0]])) for _ in range(resamples)]
+        diff = {}
+        for key in ("friction_angle_deg", "cohesion_Pa", "friction_angle_c0_deg"):
+            d = np.array([b[key] - a[key] for b, a in boots])
+            d = d[np.isfinite(d)]
+            lo, hi = np.percentile(d, [2.5, 97.5]) if len(d) else (np.nan, np.nan)
+            diff[key] = {"difference": fits[name][key] - fits[names[0]][key], "ci_low": float(lo), "ci_high": float(hi)}
+        differences[f"{name} - {names[0]}"] = diff
+    pressures = sorted({float(p) for name in names for p in states[name][0]})
+    return {"pressures_Pa": pressures, "populations": fits, "differences": differences, "resamples": resamples, "_states": states}
+
+
+def envelope_sentence(envelope: dict) -> str:
+    kpa = " / ".join(f"{1e-3 * p:g}" for p in envelope["pressures_Pa"])
+    fits = "; ".join(
+        f"{name} φ' = {f['friction_angle_deg']:.1f}°, c' = {1e-3 * f['cohesion_Pa']:.1f} kPa (c' = 0: φ' = {f['friction_angle_c0_deg']:.1f}°)"
+        for name, f in envelope["populations"].items()
+    )
+    diffs = "; ".join(
+        f"{key}: Δφ' = {d['friction_angle_deg']['difference']:+.2f}° (95 % bootstrap CI [{d['friction_angle_deg']['ci_low']:+.2f}, {d['friction_angle_deg']['ci_high']:+.2f}]°)"
+        for key, d in envelope["differences"].items()
+    )
+    return f"Mohr-Coulomb envelope of the peaks at {kpa} kPa: {fits}." + (f" {diffs}." if diffs else "")
+
+
 def _one_packing(args):
     simulator, population, seed, workdir = args
     log.info("DEM packing %s started", Path(workdir).name)
     t0 = time.perf_counter()
     res = simulator.run(population, np.random.default_rng(seed), workdir)
     log.info("DEM packing %s finished in %.0f s", Path(workdir).name, time.perf_counter() - t0)
-    return res.scalars, {k: res.series[k] for k in ("axial_strain", "friction_angle_deg")}
+    return res.scalars, {k: res.series[k] for k in CURVES if k in res.series}
 
 
 def compare_mechanics(
@@ -735,11 +887,13 @@ def compare_mechanics(
             s = int(seeds[p_i * packings + k].generate_state(1)[0])
             jobs.append((simulator, pop, s, str(out / f"{name}_packing{k}")))
             keys.append((name, s))
-    if workers > 1 and len(jobs) > 1:
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
-            results = list(pool.map(_one_packing, jobs))
+    env_jobs, env_keys = envelope_jobs(populations, simulator, seed, out)
+    if workers > 1 and len(jobs) + len(env_jobs) > 1:
+        with ProcessPoolExecutor(max_workers=min(workers, len(jobs) + len(env_jobs))) as pool:
+            results = list(pool.map(_one_packing, jobs + env_jobs))
     else:
-        results = [_one_packing(j) for j in jobs]
+        results = [_one_packing(j) for j in jobs + env_jobs]
+    results, env_results = results[: len(jobs)], results[len(jobs) :]
     per_pop: dict[str, list] = {name: [] for name in populations}
     for (name, _s), r in zip(keys, results):
         per_pop[name].append(r)
@@ -760,14 +914,27 @@ def compare_mechanics(
     fig = plot_mobilisation(
         {name: [r[1] for r in runs] for name, runs in per_pop.items()},
         out / "friction_mobilisation.png",
-        title=f"{simulator.params.n_grains} grains, {packings} packings each",
+        title=f"{simulator.params.n_grains} grains, {packings} packing{'s' if packings != 1 else ''} each",
+    )
+    curves = plot_triaxial_curves(
+        {name: [r[1] for r in runs] for name, runs in per_pop.items()},
+        out / "triaxial_curves.png",
+        title=f"{simulator.params.n_grains} grains, {packings} packing{'s' if packings != 1 else ''} each, σ3 = {1e-3 * simulator.params.confining_pressure_Pa:g} kPa",
     )
     files = {
         "json": str(out / "mechanics.json"),
         "csv": str(out / "mechanics.csv"),
         "summary": str(out / "mechanics_summary.json"),
         "figure": str(fig),
+        "curves": str(curves),
     }
+    figures = {"friction mobilisation (mean, min-max band over packings)": str(fig), "q, ε_v and φ against ε_a": str(curves)}
+    envelope = None
+    if env_jobs:
+        envelope = envelope_summary(keys, results, env_keys, env_results, names, seed)
+        files["envelope"] = figures["Mohr-Coulomb envelope of the peaks"] = str(
+            plot_envelopes(envelope.pop("_states"), envelope["populations"], out / "mohr_coulomb.png")
+        )
     rows = [
         {
             "population": name,
@@ -801,9 +968,12 @@ def compare_mechanics(
     )
     from grains.report.mechanics import triaxial_report_fields
 
+    if envelope:
+        text += " " + envelope_sentence(envelope)
     report = {
         **summary,
         "packings": packing_rows(keys, results),
+        **({"envelope": envelope, "envelope_packings": packing_rows(env_keys, env_results)} if envelope else {}),
         "equivalence": equivalence_table(summary, margins),
         "table": table,
         "files": files,
@@ -812,7 +982,7 @@ def compare_mechanics(
         "simulator": simulator.get_params(),
         **triaxial_report_fields(summary, text),
         "tables": {"mechanics": rows},
-        "figures": {"friction mobilisation (mean, min-max band over packings)": str(fig)},
+        "figures": figures,
     }
     (out / "mechanics.json").write_text(json.dumps(report, indent=1, default=float))
     import csv

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+import logging
 import os
 import re
 import shutil
 import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +16,8 @@ import numpy as np
 from shapeclone.errors import SimulationError
 
 SCRIPTS = Path(__file__).resolve().parent / "yade_scripts"
+PROGRESS_EVERY_S = 5.0  # how often a running scene's progress.log is relayed to the log
+logger = logging.getLogger(__name__)
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")
 #: Yade log lines that mean the scene is broken even though Yade carries on
 _FATAL_PATTERNS = ("ERROR",)
@@ -21,6 +25,23 @@ _FATAL_PATTERNS = ("ERROR",)
 #: (a ray crossing the surface several times, or missing a concavity). The Yade script itself
 #: fails a body with fewer than 90 % of the asked nodes, so these are recorded, not fatal.
 _RECORDED_PATTERNS = ("did not create a boundary node", "boundary nodes instead of")
+
+
+def relay_progress(workdir: Path, done: int) -> int:
+    """Log the lines the Yade script added to WORKDIR/progress.log past byte ``done`` (one per
+    health check: phase, pressure or strain), so a long run shows on the terminal; returns the new offset."""
+    path = Path(workdir) / "progress.log"
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(done)
+            chunk = fh.read()
+    except OSError:
+        return done
+    complete = chunk[: chunk.rfind(b"\n") + 1]
+    for line in complete.decode(errors="replace").splitlines():
+        if line.strip():
+            logger.info("yade %s: %s", Path(workdir).name, line.strip())
+    return done + len(complete)
 
 
 def yade_executable() -> str:
@@ -74,16 +95,24 @@ def run_yade_scene(
     if niceness:
         cmd = ["nice", "-n", str(int(niceness))] + cmd
     env = dict(os.environ, OMP_NUM_THREADS=str(int(threads)))
-    try:
-        proc = subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, timeout=timeout_s, env=env)
-    except subprocess.TimeoutExpired as exc:
-        log = (exc.stdout or "") + (exc.stderr or "") if isinstance(exc.stdout, str) else ""
-        (workdir / "yade.log").write_text(log)
-        raise SimulationError(
-            f"Yade ran past the {timeout_s:.0f} s timeout in {workdir}; raise timeout_s or make the scene smaller",
-            phase="timeout",
-        ) from None
-    log = proc.stdout + proc.stderr
+    proc = subprocess.Popen(cmd, cwd=workdir, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    deadline, relayed = time.monotonic() + timeout_s, 0
+    while True:
+        try:
+            stdout, stderr = proc.communicate(timeout=max(0.01, min(PROGRESS_EVERY_S, deadline - time.monotonic())))
+            break
+        except subprocess.TimeoutExpired:  # retrying communicate loses no output
+            relayed = relay_progress(workdir, relayed)
+            if time.monotonic() >= deadline:
+                proc.kill()
+                stdout, stderr = proc.communicate()
+                (workdir / "yade.log").write_text(stdout + stderr)
+                raise SimulationError(
+                    f"Yade ran past the {timeout_s:.0f} s timeout in {workdir}; raise timeout_s or make the scene smaller",
+                    phase="timeout",
+                ) from None
+    relay_progress(workdir, relayed)
+    log = stdout + stderr
     (workdir / "yade.log").write_text(log)
     result_file = workdir / "result.json"
     result = json.loads(result_file.read_text()) if result_file.exists() else None

@@ -20,6 +20,9 @@ TRIAXIAL_METRICS: dict[str, tuple[str, str, float]] = {
     "sigma1_at_peak_Pa": ("σ1 at peak", "kPa", 1e-3),
     "hydro_porosity": ("porosity after hydrostatic", "", 1.0),
     "hydro_coordination": ("coordination after hydrostatic", "", 1.0),
+    "hydro_mechanical_coordination": ("mechanical coordination after hydrostatic (rattlers excluded)", "", 1.0),
+    "critical_mechanical_coordination": ("mechanical coordination at critical state", "", 1.0),
+    "e50_Pa": ("E50 (secant modulus to half the peak deviator)", "MPa", 1e-6),
     "hydro_p_Pa": ("p after hydrostatic", "kPa", 1e-3),
     "hydro_J2_Pa2": ("J2 after hydrostatic", "kPa²", 1e-6),
 }
@@ -78,10 +81,25 @@ def equivalence_sentence(result: Mapping[str, Any]) -> str:
     return " ".join(parts)
 
 
+def thesis_sentence() -> str:
+    """The thesis's triaxial figures, for a reader to set beside ours."""
+    from .thesis import THESIS_TRIAXIAL as T
+
+    p, c = T["parents"], T["clones"]
+    return (
+        f"Thesis (GSC 2.0 §5, LS-DEM, 1000 grains, one packing each, 20 % strain): peak friction angle parents "
+        f"{p['peak_friction_angle_deg']:.2f}°, clones {c['peak_friction_angle_deg']:.2f}° ({T['error_pct']['peak_friction_angle_deg']:.1f} % apart); "
+        f"axial strain at peak {100 * p['axial_strain_at_peak']:.2f} / {100 * c['axial_strain_at_peak']:.2f} %; porosity after "
+        f"isotropic compression {p['hydro_porosity']:.3f} / {c['hydro_porosity']:.3f}."
+    )
+
+
 def triaxial_report_fields(summary: Mapping[str, Any], text: str) -> dict[str, Any]:
-    """ "title", "metrics" and "text" (``text`` and the headline) for a triaxial run_many result."""
+    """ "title", "metrics" and "text" (``text``, the headline and the thesis's figures) for a triaxial run_many result."""
     return {
         "title": TRIAXIAL_TITLE,
         "metrics": TRIAXIAL_METRICS,
-        "text": " ".join(t for t in (text, peak_difference_sentence(summary), equivalence_sentence(summary)) if t),
+        "text": " ".join(
+            t for t in (text, peak_difference_sentence(summary), equivalence_sentence(summary), thesis_sentence()) if t
+        ),
     }

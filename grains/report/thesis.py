@@ -23,3 +23,26 @@ THESIS_GRADATION = {
 }
 
 THESIS_SAMPLE_SIZES = {"parents": 2400, "clones": 2400}
+
+#: thesis §5 (LS-DEM, 1000 grains each, one packing, 20 % axial strain): Table 10's peak and Table 8's
+#: porosity after isotropic compression; stresses in the thesis's own units (F/L², 5.1 confining)
+THESIS_TRIAXIAL = {
+    "parents": {
+        "peak_friction_angle_deg": 35.36,
+        "axial_strain_at_peak": 0.0290,
+        "sigma1_at_peak": 13.28,
+        "hydro_porosity": 0.327,
+    },
+    "clones": {
+        "peak_friction_angle_deg": 31.05,
+        "axial_strain_at_peak": 0.0645,
+        "sigma1_at_peak": 14.81,
+        "hydro_porosity": 0.334,
+    },
+    "error_pct": {
+        "peak_friction_angle_deg": 12.11,
+        "axial_strain_at_peak": 122.41,
+        "sigma1_at_peak": 11.52,
+        "hydro_porosity": 2.14,
+    },
+}

@@ -262,6 +262,18 @@ def coordination(contacts):
     return 2.0 * len(pairs) / N
 
 
+def mechanical_coordination(contacts):
+    """Thornton's (2000) mechanical coordination, rattlers excluded: (2C - N1) / (N - N0 - N1) over
+    the grain-grain contacts C, with N0 and N1 the grains touching no grain or one."""
+    pairs = {(min(a, b), max(a, b)) for a, b, _f, _d in contacts}
+    count = np.zeros(N, int)
+    for a, b in pairs:
+        count[a] += 1
+        count[b] += 1
+    n0, n1 = int(np.sum(count == 0)), int(np.sum(count == 1))
+    return (2.0 * len(pairs) - n1) / (N - n0 - n1) if N - n0 - n1 > 0 else 0.0
+
+
 def love_stress(L):
     """Average stress of the sample, compression positive: -(1/V) sum over grains and their
     contacts (walls included) of f_on_grain (x) (contact point - grain centre); for grains in
@@ -672,6 +684,7 @@ hydro = {
     "hydro_height_m": float(L_h[2]),
     "hydro_width_m": float(0.5 * (L_h[0] + L_h[1])),
     "hydro_coordination": coordination(contacts_h),
+    "hydro_mechanical_coordination": mechanical_coordination(contacts_h),
     "hydro_unbalanced_force": float(utils.unbalancedForce()),
     "hydro_wall_stress_Pa": s_h.tolist(),
     "hydro_stress_tensor_Pa": love_h.tolist(),
@@ -721,6 +734,7 @@ series = {
         "sigma3_Pa",
         "friction_angle_deg",
         "coordination",
+        "mechanical_coordination",
         "porosity",
         "unbalanced_force",
     )
@@ -757,7 +771,9 @@ while True:
     series["friction_angle_deg"].append(
         math.degrees(math.asin(max(-1.0, min(1.0, (sig1 - sig3) / (sig1 + sig3))))) if sig1 + sig3 > 0 else float("nan")
     )
-    series["coordination"].append(coordination(grain_contacts()))
+    contacts = grain_contacts()
+    series["coordination"].append(coordination(contacts))
+    series["mechanical_coordination"].append(mechanical_coordination(contacts))
     series["porosity"].append(porosity(L))
     series["unbalanced_force"].append(float(utils.unbalancedForce()))
     PY_TIME["record_s"] += time.time() - t_record
