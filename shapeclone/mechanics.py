@@ -64,6 +64,28 @@ def equivalence_test(a: Sequence[float], b: Sequence[float], margin: float, alph
     return {**out, "ci_low": d - half, "ci_high": d + half, "p": p, "equivalent": bool(p < alpha)}
 
 
+def paired_equivalence_test(a: Sequence[float], b: Sequence[float], margin: float, alpha: float = 0.05) -> dict[str, Any]:
+    """TOST of |b - a| < ``margin`` on paired values (b[i] and a[i] of one seed): a one-sample t
+    interval (1 - 2 alpha) of the differences; ``equivalent`` when it lies inside ±margin. One pair:
+    the difference itself with no interval (undecided, ``equivalent`` False)."""
+    d = np.asarray(b, float) - np.asarray(a, float)
+    d = d[np.isfinite(d)]
+    out: dict[str, Any] = {"margin": float(margin), "alpha": alpha, "pairs": len(d), "equivalent": False}
+    if len(d) == 0:
+        return {**out, "difference": float("nan"), "ci_low": float("nan"), "ci_high": float("nan"), "p": float("nan")}
+    m = float(d.mean())
+    if len(d) < 2:
+        return {**out, "difference": m, "ci_low": float("nan"), "ci_high": float("nan"), "p": float("nan")}
+    se = float(d.std(ddof=1) / np.sqrt(len(d)))
+    if se == 0:
+        inside = abs(m) < margin
+        return {**out, "difference": m, "ci_low": m, "ci_high": m, "p": 0.0 if inside else 1.0, "equivalent": inside}
+    dof = len(d) - 1
+    half = float(stats.t.ppf(1 - alpha, dof) * se)
+    p = max(float(stats.t.sf((m + margin) / se, dof)), float(stats.t.cdf((m - margin) / se, dof)))
+    return {**out, "difference": m, "ci_low": m - half, "ci_high": m + half, "p": p, "equivalent": bool(p < alpha)}
+
+
 def summarize_runs(
     results: Mapping[str, Sequence[Any]], out_dir: str | None = None, margins: Mapping[str, float] | None = None
 ) -> dict[str, Any]:

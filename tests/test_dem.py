@@ -270,6 +270,21 @@ def test_progress_is_relayed_line_by_line(tmp_path, caplog):
     assert relay_progress(tmp_path / "nowhere", 7) == 7
 
 
+def test_auto_climbs_until_paired_pilots_show_the_change_inside_the_tolerance():
+    from grains.dem.triaxial import rung_change
+
+    spheres = [26.0, 29.5, 27.1]  # three packings' peaks, 1-3 deg apart as at 125 grains
+    record: dict = {}
+    ok, why = rung_change(spheres, [48.1, 51.0, 49.2], 1.0, record)
+    assert not ok and record["change_deg"] == pytest.approx(21.9) and "reaches beyond ±1.0 deg" in why
+    ok, why = rung_change([48.1, 51.0, 49.2], [48.4, 51.2, 49.3], 1.0, record)  # each packing moves by 0.1-0.3
+    assert ok and record["equivalence"]["ci_high"] < 1.0 and "lies inside ±1.0 deg" in why
+    ok, _ = rung_change([48.1, 51.0, 49.2], [49.6, 50.2, 48.9], 1.0, record)  # the same means' change, scattered
+    assert not ok and record["change_deg"] < 1.0  # a small mean change is not shown small by noisy pairs
+    ok, why = rung_change([48.1], [48.6], 1.0, record)
+    assert ok and "on one pilot" in why
+
+
 def test_log_check_rejects_errors_and_unknown_warnings():
     with pytest.raises(SimulationError, match="ERROR"):
         check_log("ok\n<\x1b[31mERROR\x1b[0m> LevelSet:348 0 voxels inside\n")
@@ -409,7 +424,7 @@ def test_auto_fidelity_climbs_ladder_and_reports_choice(spheres_pop, tmp_path):
     # A 27-grain pilot is chaotic (the same spheres built as 1-sphere clumps, radius 0.6 % smaller,
     # gave 22.9 vs 2.5 deg), so this checks the mechanism, not the physics: with a tolerance no
     # change can exceed, auto must stop after the first comparison and keep the cheaper level.
-    sim = YadeTriaxial(n_grains=27, fidelity="auto", auto_pilot_grains=27, auto_tolerance_deg=89.0, **FAST)
+    sim = YadeTriaxial(n_grains=27, fidelity="auto", auto_pilots=1, auto_pilot_grains=27, auto_tolerance_deg=89.0, **FAST)
     res = sim.run(spheres_pop, np.random.default_rng(5), str(tmp_path))
     assert res.scalars["auto_level_index"] == 0.0
     assert "chose spheres" in res.log

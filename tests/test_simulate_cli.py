@@ -125,3 +125,21 @@ def test_equivalence_test_is_two_one_sided_welch_tests():
     wide = equivalence_test(a, a + np.array([2.0, -2.0, 1.5, -1.5, 0.4]), margin=1.0)  # mean +0.08 but noisy
     assert not wide["equivalent"] and wide["ci_low"] < -1.0
     assert not equivalence_test([1.0], [1.0, 2.0], 1.0)["equivalent"]  # undecided with one run
+
+
+def test_paired_equivalence_test_is_two_one_sided_paired_t_tests():
+    from scipy import stats
+
+    from shapeclone.mechanics import paired_equivalence_test
+
+    a = np.array([30.0, 27.0, 33.0, 31.0])  # packings scatter by seed ...
+    b = a + np.array([0.3, 0.1, 0.2, 0.2])  # ... and the rung moves each by ~0.2: the pairing removes the scatter
+    eq = paired_equivalence_test(a, b, margin=1.0)
+    d = b - a  # mean 0.2, sd 0.0816, se 0.0408, t(0.95, 3) = 2.3534
+    assert eq["difference"] == pytest.approx(0.2) and eq["ci_high"] - 0.2 == pytest.approx(2.3534 * np.std(d, ddof=1) / 2, rel=1e-4)
+    p_low = stats.ttest_1samp(d, -1.0, alternative="greater").pvalue
+    p_high = stats.ttest_1samp(d, 1.0, alternative="less").pvalue
+    assert eq["p"] == pytest.approx(max(p_low, p_high), rel=1e-9) and eq["equivalent"]
+    assert not paired_equivalence_test(a, a + np.array([3.0, -2.0, 2.5, -3.1]), 1.0)["equivalent"]
+    one = paired_equivalence_test([30.0], [30.1], 1.0)
+    assert one["difference"] == pytest.approx(0.1) and not one["equivalent"]  # one pair decides nothing

@@ -266,6 +266,9 @@ class YadeTriaxial(Simulator):
         auto_tolerance_deg: float = Field(
             1.0, gt=0, description="auto: stop climbing when the peak friction angle changes by less [deg]"
         )
+        auto_pilots: int = Field(
+            3, ge=1, le=16, description="auto: pilot packings per rung, on the same seeds at every rung (paired)"
+        )
         auto_pilot_grains: int = Field(
             125, ge=8, description="auto: grains in the pilot scene (below ~100 packing noise dominates the peak)"
         )
@@ -308,34 +311,37 @@ class YadeTriaxial(Simulator):
         root.mkdir(parents=True, exist_ok=True)
         if P.fidelity != "auto":
             return self._run_level(population, P.fidelity, P.n_grains, rng, root)
-        seed = int(rng.integers(2**63))
+        seeds = [int(x) for x in rng.integers(2**63, size=P.auto_pilots)]
+        pilot = min(P.auto_pilot_grains, P.n_grains)
         ladder, chosen, why = [], None, ""
         for level in LADDER:
-            res = self._run_level(
-                population, level, min(P.auto_pilot_grains, P.n_grains), np.random.default_rng(seed), root / f"pilot_{level}"
-            )
-            ladder.append(
-                {
-                    "fidelity": level,
-                    "peak_friction_angle_deg": res.scalars["peak_friction_angle_deg"],
-                    "wall_time_s": res.scalars["wall_time_s"],
-                }
-            )
+            runs = [
+                self._run_level(
+                    population,
+                    level,
+                    pilot,
+                    np.random.default_rng(s),
+                    root / f"pilot_{level}" / (f"seed{k}" if len(seeds) > 1 else ""),
+                )
+                for k, s in enumerate(seeds)
+            ]
+            peaks = [r.scalars["peak_friction_angle_deg"] for r in runs]
+            step = {
+                "fidelity": level,
+                "peak_friction_angle_deg": float(np.mean(peaks)),
+                "peaks_deg": peaks,
+                "wall_time_s": float(sum(r.scalars["wall_time_s"] for r in runs)),
+            }
+            ladder.append(step)
             if len(ladder) >= 2:
-                change = abs(ladder[-1]["peak_friction_angle_deg"] - ladder[-2]["peak_friction_angle_deg"])
-                ladder[-1]["change_deg"] = change
-                if change < P.auto_tolerance_deg:
+                fine_enough, how = rung_change(ladder[-2]["peaks_deg"], peaks, P.auto_tolerance_deg, step)
+                if fine_enough:
                     chosen = ladder[-2]["fidelity"]
-                    why = (
-                        f"peak friction angle changed by {change:.2f} deg (< {P.auto_tolerance_deg} deg) from {chosen} to {level} "
-                        f"on a {min(P.auto_pilot_grains, P.n_grains)}-grain pilot, so {chosen} is fine enough"
-                    )
+                    why = f"{how} from {chosen} to {level} on {pilot}-grain pilots, so {chosen} is fine enough"
                     break
         if chosen is None:
             chosen = LADDER[-1]
-            why = (
-                f"peak friction angle still changed by more than {P.auto_tolerance_deg} deg at each step: using the finest level"
-            )
+            why = f"the peak friction angle was not shown to change by less than {P.auto_tolerance_deg} deg at any step: using the finest level"
         (root / "auto_ladder.json").write_text(json.dumps({"ladder": ladder, "chosen": chosen, "reason": why}, indent=1))
         result = self._run_level(population, chosen, P.n_grains, rng, root / f"run_{chosen}")
         result.scalars["auto_level_index"] = float(LADDER.index(chosen))
@@ -560,6 +566,25 @@ class YadeTriaxial(Simulator):
 
 
 CLUMP_MEASURES = ("coverage", "surface_error", "surface_rms", "union_surface_rms", "union_volume_ratio")
+
+
+def rung_change(before: list[float], after: list[float], tolerance: float, record: dict) -> tuple[bool, str]:
+    """Is the finer rung's peak within ``tolerance`` of the coarser one's? On paired pilots (one
+    seed each, both rungs) the TOST's 90 % interval of the change must lie inside ±tolerance; on
+    one pilot, the change itself must (that pilot's packing noise, 1-3 deg at 125 grains, is not
+    accounted). Records change_deg and the test in ``record``; returns (fine enough, why)."""
+    from shapeclone.mechanics import paired_equivalence_test
+
+    change = abs(float(np.mean(after)) - float(np.mean(before)))
+    record["change_deg"] = change
+    if len(after) < 2:
+        return change < tolerance, f"peak friction angle changed by {change:.2f} deg (< {tolerance} deg on one pilot)"
+    eq = paired_equivalence_test(before, after, tolerance)
+    record["equivalence"] = eq
+    return eq["equivalent"], (
+        f"the 90 % interval of the paired change over {len(after)} pilots, [{eq['ci_low']:+.2f}, {eq['ci_high']:+.2f}] deg, "
+        f"{'lies inside' if eq['equivalent'] else 'reaches beyond'} ±{tolerance} deg"
+    )
 
 
 def clump_geometry(shape, P, fidelity: str) -> dict:
