@@ -532,6 +532,31 @@ def test_envelope_curves_and_stiffness_of_a_twin_run(spheres_pop, tmp_path, capl
 
 @yade
 @pytest.mark.yade
+def test_periodic_cell_beside_the_walls(spheres_pop, tmp_path):
+    """The same 64 spheres consolidated and sheared in a periodic cell and between walls: the cell
+    holds the pressure (its servo), has no wall layers (denser, more contacts), and shears to the
+    target strain; a level-set grain is refused in the cell before Yade starts."""
+    runs = {
+        b: YadeTriaxial(n_grains=64, fidelity="spheres", boundary=b, **FAST).run(
+            spheres_pop, np.random.default_rng(3), str(tmp_path / b)
+        )
+        for b in ("periodic", "walls")
+    }
+    cell, walls = runs["periodic"].scalars, runs["walls"].scalars
+    assert cell["periodic_cell"] == 1.0 and walls["periodic_cell"] == 0.0
+    assert cell["hydro_pressure_walls_Pa"] == pytest.approx(100e3, rel=0.02)
+    assert cell["hydro_porosity"] < walls["hydro_porosity"] - 0.05  # measured 0.357 against 0.474
+    assert cell["hydro_coordination"] > walls["hydro_coordination"] + 1.0  # 5.9 against 2.8
+    assert runs["periodic"].series["axial_strain"][-1] >= 0.05 and 20.0 < cell["peak_friction_angle_deg"] < 50.0
+    assert cell["sigma3_mean_rel_error"] < 0.15
+    with pytest.raises(SimulationError, match="boundary 'periodic' takes spheres and clumps"):
+        YadeTriaxial(n_grains=8, fidelity="levelset", boundary="periodic").run(
+            spheres_pop, np.random.default_rng(0), str(tmp_path / "ls")
+        )
+
+
+@yade
+@pytest.mark.yade
 def test_lateral_servo_holds_sigma3_and_drift_fails_loudly(tmp_path):
     # 27 elongated clumps sheared to 5 %: a dilating sample. With the PI lateral servo (default)
     # the recorded sigma3 stayed within 5.7 % of 100 kPa (mean 2.2 %; a 27-grain box has 3-6

@@ -119,6 +119,10 @@ class YadeTriaxial(Simulator):
         )
         confining_pressure_Pa: float = Field(100e3, gt=0, description="hydrostatic and lateral confining pressure [Pa]")
         sample_aspect: float = Field(2.0, gt=0.2, le=5, description="initial sample height / width (thesis: 2.0-2.1)")
+        boundary: Literal["walls", "periodic"] = Field(
+            "walls",
+            description="six servo-controlled walls, or a periodic cell (Yade's PeriTriaxController; spheres and clumps)",
+        )
         packing: Literal["random", "lattice"] = Field(
             "random",
             description="initial placement: 'random' sequential addition or a jittered 'lattice' (docs/dem.md#how-a-run-goes)",
@@ -495,6 +499,12 @@ class YadeTriaxial(Simulator):
 
     def _run_level(self, population, fidelity: str, n_grains: int, rng: np.random.Generator, workdir: Path) -> SimulationResult:
         P = self.level_params(fidelity)
+        if P.boundary == "periodic" and fidelity == "levelset":
+            raise SimulationError(
+                "boundary 'periodic' takes spheres and clumps: Yade's level-set bodies do not cross a periodic cell's "
+                "faces; use boundary 'walls' for fidelity 'levelset'",
+                phase="setup",
+            )
         workdir.mkdir(parents=True, exist_ok=True)
         for stale in ("result.json", "series.npz", "failed_state.yade.gz", "progress.log", "servo_trace.npz"):
             (workdir / stale).unlink(missing_ok=True)
@@ -503,7 +513,10 @@ class YadeTriaxial(Simulator):
         (workdir / "scene.json").write_text(json.dumps(scene, indent=1))
         np.savez(workdir / "scene.npz", **arrays)
         t_build = time.perf_counter() - t0
-        result, series, log = run_yade_scene(workdir, P.timeout_s, tuple(P.allowed_warnings), P.niceness, threads=P.threads)
+        script = "peri_triaxial_scene.py" if P.boundary == "periodic" else "triaxial_scene.py"
+        result, series, log = run_yade_scene(
+            workdir, P.timeout_s, tuple(P.allowed_warnings), P.niceness, script=script, threads=P.threads
+        )
         series = {k: v for k, v in series.items()}
         series["friction_angle_deg"] = mechanics.mobilised_friction_angle(series["sigma1_Pa"], series["sigma3_Pa"])
         health_check_series(series, workdir)
@@ -524,6 +537,7 @@ class YadeTriaxial(Simulator):
                 "build_time_s": t_build,
                 "wall_time_s": time.perf_counter() - t0,
                 "fidelity_index": float(FIDELITIES.index(fidelity)),
+                "periodic_cell": float(P.boundary == "periodic"),
             }
         )
         for k in ("clump_mean_spheres", *(f"clump_mean_{m}" for m in CLUMP_MEASURES)):

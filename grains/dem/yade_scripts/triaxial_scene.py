@@ -25,6 +25,9 @@ from yade import utils
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(sys.argv[0]))))  # grains/dem: health.py (numpy only)
 import health  # noqa: E402
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(sys.argv[0])))  # yade_scripts: grain_bodies.py
+from grain_bodies import add_sphere_or_clump_grains, coordination_numbers  # noqa: E402
+
 WORKDIR = sys.argv[1]
 with open(os.path.join(WORKDIR, "scene.json")) as fh:
     P = json.load(fh)
@@ -89,37 +92,10 @@ body_to_grain = {}  # any body id (clump members included) -> grain index
 solid_volume = np.array(volumes, float)
 
 try:
-    if FIDELITY == "spheres":
-        for g in range(N):
-            bid = O.bodies.append(utils.sphere(tuple(positions[g]), float(diameters[g]) / 2.0, material=grain_mat))
-            grain_body.append(bid)
-            body_to_grain[bid] = g
-    elif FIDELITY in ("clumps", "clumps_inflated"):
-        offs = G["clump_offsets"]
-        for g in range(N):
-            c_local = G["clump_centers"][offs[g] : offs[g + 1]]
-            r = G["clump_radii"][offs[g] : offs[g + 1]]
-            q = Quaternion(*[float(v) for v in quats[g]])
-            spheres = [
-                utils.sphere(tuple(Vector3(*positions[g]) + q * Vector3(*[float(x) for x in c])), float(rr), material=grain_mat)
-                for c, rr in zip(c_local, r)
-            ]
-            if len(spheres) == 1:
-                bid = O.bodies.append(spheres[0])
-                members = [bid]
-            else:
-                bid, members = O.bodies.appendClumped(spheres, discretization=int(P["clump_discretization"]))
-            b = O.bodies[bid]
-            # The union's volume is not exactly the grain's; give the clump the grain's mass
-            # (inertia scaled alike) so the fidelity ladder compares geometry, not mass.
-            scale = RHO * float(volumes[g]) / b.state.mass
-            b.state.mass *= scale
-            b.state.inertia = b.state.inertia * scale
-            solid_volume[g] = float(G["clump_union_volumes"][g])
-            grain_body.append(bid)
-            body_to_grain[bid] = g
-            for m in members:
-                body_to_grain[m] = g
+    if FIDELITY in ("spheres", "clumps", "clumps_inflated"):
+        grain_body, body_to_grain, solid_volume = add_sphere_or_clump_grains(
+            FIDELITY, G, RHO, grain_mat, P["clump_discretization"]
+        )
     elif FIDELITY == "levelset":
         offs = G["ls_offsets"]
         for g in range(N):
@@ -258,20 +234,12 @@ def grain_contacts():
 
 
 def coordination(contacts):
-    pairs = {(min(a, b), max(a, b)) for a, b, _f, _d in contacts}
-    return 2.0 * len(pairs) / N
+    return coordination_numbers({(min(a, b), max(a, b)) for a, b, _f, _d in contacts}, N)[0]
 
 
 def mechanical_coordination(contacts):
-    """Thornton's (2000) mechanical coordination, rattlers excluded: (2C - N1) / (N - N0 - N1) over
-    the grain-grain contacts C, with N0 and N1 the grains touching no grain or one."""
-    pairs = {(min(a, b), max(a, b)) for a, b, _f, _d in contacts}
-    count = np.zeros(N, int)
-    for a, b in pairs:
-        count[a] += 1
-        count[b] += 1
-    n0, n1 = int(np.sum(count == 0)), int(np.sum(count == 1))
-    return (2.0 * len(pairs) - n1) / (N - n0 - n1) if N - n0 - n1 > 0 else 0.0
+    """Thornton's (2000) mechanical coordination, rattlers excluded (grain_bodies.coordination_numbers)."""
+    return coordination_numbers({(min(a, b), max(a, b)) for a, b, _f, _d in contacts}, N)[1]
 
 
 def love_stress(L):
