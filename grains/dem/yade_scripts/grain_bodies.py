@@ -1,7 +1,19 @@
 """Sphere and clump grains of a scene (Yade's Python; imported by the scene scripts)."""
 
+import json
+import os
+import sys
+
 import numpy as np
 from yade import O, Quaternion, Vector3, utils
+
+
+def read_scene():
+    """(WORKDIR, scene.json's parameters, scene.npz's arrays) of the scene named on the command line."""
+    workdir = sys.argv[1]
+    with open(os.path.join(workdir, "scene.json")) as fh:
+        params = json.load(fh)
+    return workdir, params, np.load(os.path.join(workdir, "scene.npz"))
 
 
 def add_sphere_or_clump_grains(fidelity, G, rho, material, clump_discretization, offset=(0.0, 0.0, 0.0)):

@@ -26,12 +26,9 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(sys.argv[0]))
 import health  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(sys.argv[0])))  # yade_scripts: grain_bodies.py
-from grain_bodies import add_sphere_or_clump_grains, coordination_numbers  # noqa: E402
+from grain_bodies import add_sphere_or_clump_grains, coordination_numbers, read_scene  # noqa: E402
 
-WORKDIR = sys.argv[1]
-with open(os.path.join(WORKDIR, "scene.json")) as fh:
-    P = json.load(fh)
-G = np.load(os.path.join(WORKDIR, "scene.npz"))
+WORKDIR, P, G = read_scene()
 
 FIDELITY = P["fidelity"]
 N = int(len(G["positions"]))
