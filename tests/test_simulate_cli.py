@@ -136,7 +136,9 @@ def test_paired_equivalence_test_is_two_one_sided_paired_t_tests():
     b = a + np.array([0.3, 0.1, 0.2, 0.2])  # ... and the rung moves each by ~0.2: the pairing removes the scatter
     eq = paired_equivalence_test(a, b, margin=1.0)
     d = b - a  # mean 0.2, sd 0.0816, se 0.0408, t(0.95, 3) = 2.3534
-    assert eq["difference"] == pytest.approx(0.2) and eq["ci_high"] - 0.2 == pytest.approx(2.3534 * np.std(d, ddof=1) / 2, rel=1e-4)
+    assert eq["difference"] == pytest.approx(0.2) and eq["ci_high"] - 0.2 == pytest.approx(
+        2.3534 * np.std(d, ddof=1) / 2, rel=1e-4
+    )
     p_low = stats.ttest_1samp(d, -1.0, alternative="greater").pvalue
     p_high = stats.ttest_1samp(d, 1.0, alternative="less").pvalue
     assert eq["p"] == pytest.approx(max(p_low, p_high), rel=1e-9) and eq["equivalent"]
