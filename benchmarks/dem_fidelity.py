@@ -113,12 +113,14 @@ def main(argv=None) -> dict:
         "--twin",
         default=None,
         help="folder with parents.h5 and clones.h5: run the parents-vs-clones comparison "
-        "(1000 grains at --twin-fidelity, --packings per population, --strain) and write results/dem_twin.{json,png}",
+        "(--twin-grains at --twin-fidelity and --clump-spheres, --packings per population, --strain) "
+        "and write results/{--twin-name}.{json,png}",
     )
     ap.add_argument("--packings", type=int, default=8, help="--twin: packings per population")
     ap.add_argument("--workers", type=int, default=2, help="--twin: Yade runs at a time")
     ap.add_argument("--twin-grains", type=int, default=1000, help="--twin: grains per packing")
     ap.add_argument("--twin-fidelity", default="clumps", choices=list(FIDELITIES), help="--twin: grain model")
+    ap.add_argument("--twin-name", default="dem_twin", help="--twin: results/NAME.{json,png}")
     ap.add_argument(
         "--levelset-125",
         action="store_true",
@@ -382,8 +384,9 @@ def twin(args) -> dict:
     for name in ("parents", "clones"):
         dna, shapes = read_population(str(Path(args.twin) / f"{name}.h5"))
         pops[name] = Population(shapes=shapes, dna=dna, name=name)
+    extra = {} if args.clump_spheres is None else {"clump_spheres": args.clump_spheres}
     sim = YadeTriaxial(
-        n_grains=args.twin_grains, fidelity=args.twin_fidelity, max_axial_strain=args.strain, niceness=10, threads=1
+        n_grains=args.twin_grains, fidelity=args.twin_fidelity, max_axial_strain=args.strain, niceness=10, threads=1, **extra
     )
     work = Path(args.workdir or tempfile.mkdtemp(prefix="dem_twin_"))
     load_before = os.getloadavg()[0]
@@ -428,8 +431,8 @@ def twin(args) -> dict:
     }
     out["machine"] = machine()
     RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "dem_twin.json").write_text(json.dumps(out, indent=1, default=float))
-    shutil.copy(rep["files"]["figure"], RESULTS / "dem_twin.png")
+    (RESULTS / f"{args.twin_name}.json").write_text(json.dumps(out, indent=1, default=float))
+    shutil.copy(rep["files"]["figure"], RESULTS / f"{args.twin_name}.png")
     print(f"{'metric':26s} {'parents':>28s} {'clones':>28s} {'clones - parents':>32s}")
     for m in (
         "peak_friction_angle_deg",
