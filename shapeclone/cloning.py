@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import socket
 import time
+import warnings
 from collections import Counter
 from collections.abc import Callable, Collection, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -456,7 +457,9 @@ class Cloner:
             client = Client(scheduler)
         try:
             # a task, not scattered data: Dask makes it again should every worker holding it die
-            remote_self = client.submit(_itself, self, pure=False)
+            with warnings.catch_warnings():  # sent once on purpose, so Dask's large-graph advice does not apply
+                warnings.filterwarnings("ignore", message="Sending large graph", category=UserWarning)
+                remote_self = client.submit(_itself, self, pure=False)
             batches = _batches(todo, batch_size)
 
             def submit(b: list[int]) -> Any:

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import json
+import pickle
 import subprocess
 import sys
+import warnings
 
+import dask
 import numpy as np
 import pytest
 
@@ -44,7 +47,15 @@ def _cloner(run) -> Cloner:
 def test_same_seed_same_clones_whatever_the_workers(parents):
     run, pop = parents
     one = _cloner(run).fit(pop).clone(3, seed=99, workers=1, progress=False)
-    two = _cloner(run).fit(pop).clone(3, seed=99, workers=2, progress=False)
+    chain = _cloner(run).fit(pop)
+    threshold = len(pickle.dumps(chain)) // 2  # the chain is over it, each batch of clone indices far under
+    with (
+        dask.config.set({"distributed.admin.large-graph-warning-threshold": threshold}),
+        warnings.catch_warnings(record=True) as seen,
+    ):
+        warnings.simplefilter("always")
+        two = chain.clone(3, seed=99, workers=2, progress=False)
+    assert not [w for w in seen if "large graph" in str(w.message)]  # the chain goes once, on purpose: no advice printed
     for a, b in zip(one.population.shapes, two.population.shapes):
         assert a.meta["id"] == b.meta["id"]
         assert np.array_equal(a.mesh.vertices, b.mesh.vertices)
