@@ -1,7 +1,7 @@
-# The accurate chain (docs/cloning.md, "Accurate chain"; 10 000 clones of 2000 synthetic parents): a 40 x (26 + 2)
+# The accurate chain (docs/cloning.md, "Accurate chain"; its record: --set clone.count=200): a 40 x (26 + 2)
 # embryo, 32 sharper polish siblings, a convexity check on each clone's own target, 200 attempts per target set with
 # patience 60 and the nearest attempt kept (docs/cloning.md, "Target-set policies").
-# In ranges: shapeclone run benchmarks/configs/synthetic-accurate.yaml --set clone.count=1000 --first-clone K --set output=rK,
+# 10 000 in ranges: shapeclone run benchmarks/configs/synthetic-accurate.yaml --set clone.count=1000 --first-clone K --set output=rK,
 # then shapeclone merge r0 r1000 ... -o all and benchmarks/clone_accuracy.py --from-run synthetic=all
 name: synthetic-accurate
 seed: 2018
