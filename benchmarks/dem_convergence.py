@@ -3,17 +3,19 @@
 Each rung (a fidelity and its resolution: spheres per clump, or level-set grid) runs the same
 packing seeds of the same grains at the simulator's defaults: peak and critical-state friction
 angle, porosity after consolidation, dilatancy angle and the wall time per run. ``--quasi-static``
-adds the default rung again at half the inertial number, at ``--low-damping`` and on two threads
-(the peak's shift for each). Prints a table, writes benchmarks/results/dem_convergence.json:
+adds paired checks of the default rung: per seed the simulator's settings and one change each (half
+the inertial number, ``--low-damping`` while shearing, two threads), the peak's shift per seed and a
+paired TOST of the shifts at ``--qs-margin``. Prints a table, writes benchmarks/results/dem_convergence.json:
 
     nice -n 10 .venv/bin/python benchmarks/dem_convergence.py --grains 125 --seeds 0 --rungs spheres:1 clumps_inflated:5 clumps:10 clumps:50
-    nice -n 10 .venv/bin/python benchmarks/dem_convergence.py --quasi-static-only --qs-strain 0.15   # merged in
+    nice -n 10 .venv/bin/python benchmarks/dem_convergence.py --quasi-static-only --default clumps:10 --grains 125 \\
+        --seeds 0 1 2 3 4 5 6 7 --qs-strain 0.2   # merged in
     nice -n 10 .venv/bin/python benchmarks/dem_convergence.py --fit   # clump fit of all 89 grains only, merged in
     nice -n 10 .venv/bin/python benchmarks/dem_convergence.py --rungs spheres:1 clumps:10 clumps:50 levelset:25
 
 A pilot: one or a few packings of a few hundred grains scatter by 1-3 deg in the peak, so rung
-differences below that are not resolved. The quasi-static runs shear the same packing as the
-default rung; --qs-strain past the base run's peak gives the same peak at a fraction of the cost.
+differences below that are not resolved; the quasi-static checks pair each change with its own seed's
+base run, so the packing noise cancels where the change keeps the packing.
 """
 
 from __future__ import annotations
@@ -80,10 +82,11 @@ def main(argv=None) -> dict:
     ap.add_argument(
         "--quasi-static-only",
         action="store_true",
-        help="only those three runs, against the default rung in the existing JSON (merged in)",
+        help="only the paired quasi-static runs (--default rung, --grains, --seeds, --qs-strain), merged into --out",
     )
     ap.add_argument("--low-damping", type=float, default=0.0)
     ap.add_argument("--qs-strain", type=float, default=None, help="axial strain of the quasi-static runs (default: --strain)")
+    ap.add_argument("--qs-margin", type=float, default=0.5, help="TOST margin of the quasi-static peak shifts [deg]")
     ap.add_argument("--workdir", default=None)
     ap.add_argument("--out", default=str(RESULTS / "dem_convergence.json"), help="the rungs' JSON")
     ap.add_argument(
@@ -109,7 +112,7 @@ def main(argv=None) -> dict:
         "finest_peak_phi_deg": rungs[-1]["peak_phi_deg"],
         "finest_rung": args.rungs[-1],
         "default_rung": args.default,
-        "quasi_static": quasi_static(pop, args, work, by_name.get(args.default)),
+        "quasi_static": quasi_static(pop, args, work),
     }
     out["config"] = {
         "grains": args.grains,
@@ -178,34 +181,45 @@ def clump_fit(args, pop) -> dict:
 
 
 def quasi_static_only(args, pop) -> dict:
-    """The quasi-static runs against the default rung already in dem_convergence.json (same grains, seeds, strain)."""
-    path = RESULTS / "dem_convergence.json"
-    out = json.loads(path.read_text())
-    base = next(r for r in out["rungs"] if f"{r['fidelity']}:{r['resolution']}" == args.default)
-    args.quasi_static, args.grains, args.seeds = True, out["config"]["grains"], out["config"]["seeds"]
-    args.strain = out["config"]["max_axial_strain"]
+    """The paired quasi-static checks alone (--default rung, --grains, --seeds, --qs-strain), merged into --out."""
+    path = Path(args.out)
+    out = json.loads(path.read_text()) if path.exists() else {}
+    args.quasi_static = True
     work = Path(args.workdir or tempfile.mkdtemp(prefix="dem_quasi_static_"))
-    out["quasi_static"] = quasi_static(pop, args, work, base)
+    out["quasi_static"] = quasi_static(pop, args, work)
+    path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=1, default=float))
-    for key, r in out["quasi_static"].items():
-        if isinstance(r, dict):
-            print(f"{key:16s} {r['change']}  peak {r['peak_phi_deg']:.2f} deg, shift {r['peak_shift_deg']:+.2f} deg")
+    qs = out["quasi_static"]
+    print(f"\n{'change':16s} {'mean shift':>10s} {'90 % CI':>18s} {'TOST':>6s}  per seed")
+    for key in QS_CHANGES:
+        t = qs[key]["tost"]
+        shifts = " ".join(f"{r['peak_shift_deg']:+.2f}" for r in qs[key]["per_seed"])
+        ci = f"[{t['ci_low']:+.2f}, {t['ci_high']:+.2f}]"
+        print(f"{key:16s} {t['difference']:+10.2f} {ci:>18s} {'yes' if t['equivalent'] else 'no':>6s}  {shifts}")
     return out
 
 
-def quasi_static(pop, args, work: Path, base: dict | None) -> dict:
-    """Peak shifts of the default rung at half the inertial number, at low shearing damping and on two
-    threads, each the same packing sheared to --qs-strain (past the base peak), three Yade runs at a time."""
+#: each change from the simulator's defaults; damping changes the shearing only, so each seed's packing is the base's
+QS_CHANGES = ("inertial_number", "damping", "threads")
+
+
+def quasi_static(pop, args, work: Path) -> dict:
+    """Paired checks of the --default rung: on each of --seeds the simulator's settings and one change
+    each (inertial number halved, --low-damping while shearing, two threads), sheared to --qs-strain;
+    per seed the peak's shift, and a paired TOST of the shifts at ±--qs-margin deg. Two runs at a time."""
     from concurrent.futures import ProcessPoolExecutor
 
-    if not args.quasi_static or base is None:
-        return {"inertial_number": None, "damping": None, "threads": None, "note": "not measured (run with --quasi-static)"}
+    from shapeclone.mechanics import paired_equivalence_test
+
+    if not args.quasi_static:
+        return {key: None for key in QS_CHANGES} | {"note": "not measured (run with --quasi-static)"}
     fidelity, _, extra = rung_params(args.default)
     default = YadeTriaxial().params
     strain = args.qs_strain or args.strain
     changes = {
+        "base": {},
         "inertial_number": {"inertial_number": 0.5 * default.inertial_number},
-        "damping": {"damping": args.low_damping, "compaction_damping": default.damping},  # the same packing, sheared undamped
+        "damping": {"damping": args.low_damping, "compaction_damping": default.damping},
         "threads": {"threads": 2},
     }
     jobs = [
@@ -213,19 +227,49 @@ def quasi_static(pop, args, work: Path, base: dict | None) -> dict:
         for key, change in changes.items()
         for seed in args.seeds
     ]
-    with ProcessPoolExecutor(max_workers=len(jobs)) as ex:
-        peaks = list(ex.map(_qs_run, jobs))
-    out = {"max_axial_strain": strain, "base_peak_phi_deg": base["peak_phi_deg"]}
-    for k, key in enumerate(changes):
-        p = float(np.median(peaks[k * len(args.seeds) : (k + 1) * len(args.seeds)]))
-        out[key] = {"change": changes[key], "peak_phi_deg": p, "peak_shift_deg": p - base["peak_phi_deg"]}
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=2) as ex:
+        runs = list(ex.map(_qs_run, jobs))
+    by = {key: runs[k * len(args.seeds) : (k + 1) * len(args.seeds)] for k, key in enumerate(changes)}
+    out = {
+        "rung": args.default,
+        "grains": args.grains,
+        "seeds": args.seeds,
+        "max_axial_strain": strain,
+        "margin_deg": args.qs_margin,
+        "wall_s": time.perf_counter() - t0,
+        "base_peak_phi_deg": float(np.mean([r["peak_phi_deg"] for r in by["base"]])),
+        "base_per_seed": by["base"],
+    }
+    for key in QS_CHANGES:
+        rows = [
+            {"seed": seed, **r, "peak_shift_deg": r["peak_phi_deg"] - b["peak_phi_deg"]}
+            for seed, r, b in zip(args.seeds, by[key], by["base"])
+        ]
+        tost = paired_equivalence_test(
+            [r["peak_phi_deg"] for r in by["base"]], [r["peak_phi_deg"] for r in by[key]], args.qs_margin
+        )
+        out[key] = {
+            "change": changes[key],
+            "peak_phi_deg": float(np.mean([r["peak_phi_deg"] for r in by[key]])),
+            "peak_shift_deg": tost["difference"],
+            "tost": tost,
+            "per_seed": rows,
+        }
     return out
 
 
-def _qs_run(job) -> float:
+def _qs_run(job) -> dict:
     pop, fidelity, params, grains, seed, workdir = job
     sim = YadeTriaxial(n_grains=grains, fidelity=fidelity, niceness=10, **params)
-    return sim.run(pop, np.random.default_rng(seed), workdir).scalars["peak_friction_angle_deg"]
+    t0 = time.perf_counter()
+    s = sim.run(pop, np.random.default_rng(seed), workdir).scalars
+    return {
+        "peak_phi_deg": s["peak_friction_angle_deg"],
+        "critical_phi_deg": s["critical_friction_angle_deg"],
+        "porosity": s["hydro_porosity"],
+        "s_per_run": time.perf_counter() - t0,
+    }
 
 
 if __name__ == "__main__":
