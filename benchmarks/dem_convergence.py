@@ -238,21 +238,25 @@ def quasi_static(pop, args, work: Path) -> dict:
         "max_axial_strain": strain,
         "margin_deg": args.qs_margin,
         "wall_s": time.perf_counter() - t0,
-        "base_peak_phi_deg": float(np.mean([r["peak_phi_deg"] for r in by["base"]])),
         "base_per_seed": by["base"],
     }
+    good = [b["peak_phi_deg"] for b in by["base"] if b["peak_phi_deg"] is not None]
+    out["base_peak_phi_deg"] = float(np.mean(good)) if good else None
     for key in QS_CHANGES:
-        rows = [
-            {"seed": seed, **r, "peak_shift_deg": r["peak_phi_deg"] - b["peak_phi_deg"]}
+        pairs = [
+            (seed, r, b)
             for seed, r, b in zip(args.seeds, by[key], by["base"])
+            if r["peak_phi_deg"] is not None and b["peak_phi_deg"] is not None
         ]
+        rows = [{"seed": seed, **r, "peak_shift_deg": r["peak_phi_deg"] - b["peak_phi_deg"]} for seed, r, b in pairs]
         tost = paired_equivalence_test(
-            [r["peak_phi_deg"] for r in by["base"]], [r["peak_phi_deg"] for r in by[key]], args.qs_margin
+            [b["peak_phi_deg"] for _, _, b in pairs], [r["peak_phi_deg"] for _, r, _ in pairs], args.qs_margin
         )
         out[key] = {
             "change": changes[key],
-            "peak_phi_deg": float(np.mean([r["peak_phi_deg"] for r in by[key]])),
-            "peak_shift_deg": tost["difference"],
+            "failed": [{"seed": seed, **r} for seed, r in zip(args.seeds, by[key]) if "failed" in r],
+            "peak_phi_deg": float(np.mean([r["peak_phi_deg"] for _, r, _ in pairs])) if pairs else None,
+            "peak_shift_deg": tost["difference"] if pairs else None,
             "tost": tost,
             "per_seed": rows,
         }
@@ -260,10 +264,16 @@ def quasi_static(pop, args, work: Path) -> dict:
 
 
 def _qs_run(job) -> dict:
+    """One run's figures; a failed run is kept as its sentence (its pair then drops out of the TOST)."""
+    from shapeclone.errors import SimulationError
+
     pop, fidelity, params, grains, seed, workdir = job
     sim = YadeTriaxial(n_grains=grains, fidelity=fidelity, niceness=10, **params)
     t0 = time.perf_counter()
-    s = sim.run(pop, np.random.default_rng(seed), workdir).scalars
+    try:
+        s = sim.run(pop, np.random.default_rng(seed), workdir).scalars
+    except SimulationError as e:
+        return {"peak_phi_deg": None, "failed": str(e), "s_per_run": time.perf_counter() - t0}
     return {
         "peak_phi_deg": s["peak_friction_angle_deg"],
         "critical_phi_deg": s["critical_friction_angle_deg"],
