@@ -412,6 +412,8 @@ def twin(args) -> dict:
     runs = {}
     for d in sorted(work.glob("*_packing*")):
         r = json.loads((d / "result.json").read_text())
+        if r.get("status") == "failed":  # in failed_packings
+            continue
         runs[d.name] = {
             k: r[k] for k in ("wall_time_s", "sigma3_max_rel_error", "sigma3_mean_rel_error", "hydro_porosity", "total_steps")
         }
@@ -420,6 +422,7 @@ def twin(args) -> dict:
     out["wall_s_per_run_median"] = float(np.median([r["wall_time_s"] for r in runs.values()]))
     out["runs"] = runs
     out["packings"] = rep["packings"]
+    out["failed_packings"] = rep["failed_packings"]
     out["equivalence"] = rep["equivalence"]["clones - parents"]
     out["config"] = {
         "simulator": sim.get_params(),

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -657,3 +659,45 @@ def test_levelset_servo_trace_and_hydrostatic_checkpoint(tmp_path):
     # the guard's trailing mean can never be further off than the worst single sample
     assert res1["sigma3_max_rel_error_windowed"] <= res1["sigma3_max_rel_error"] + 1e-12
     assert res1["sigma3_check_window_samples"] >= 2
+
+
+class _FailsInOneFolder(YadeTriaxial):
+    """The real simulator, except that the packing run in a folder named ``fail_in`` raises as a failed Yade check does."""
+
+    fail_in = "clones_packing1"
+
+    def run(self, population, rng, workdir=None):
+        if workdir is not None and Path(workdir).name == self.fail_in:
+            raise SimulationError("Yade triaxial phase failed at step 7: sigma3 is 19 % off", phase="triaxial", step=7)
+        return super().run(population, rng, workdir)
+
+
+@yade
+@pytest.mark.yade
+def test_one_failed_packing_is_left_out_and_named_not_the_campaign_lost(spheres_pop, tmp_path):
+    from grains.dem.triaxial import compare_mechanics
+
+    sim = _FailsInOneFolder(n_grains=27, fidelity="spheres", **FAST)
+    out = compare_mechanics({"parents": spheres_pop, "clones": spheres_pop}, sim, packings=3, seed=2, workers=1, out_dir=tmp_path)
+    assert [(f["population"], Path(f["workdir"]).name) for f in out["failed_packings"]] == [("clones", "clones_packing1")]
+    assert "sigma3 is 19 % off" in out["failed_packings"][0]["error"]
+    assert len(out["table"]["parents"]["peak_friction_angle_deg"]["values"]) == 3
+    assert len(out["table"]["clones"]["peak_friction_angle_deg"]["values"]) == 2
+    assert sorted(r["population"] for r in out["packings"]) == ["clones"] * 2 + ["parents"] * 3
+    assert "1 packing failed and is left out: clones seed" in out["text"]
+    assert json.loads((tmp_path / "mechanics.json").read_text())["failed_packings"][0]["population"] == "clones"
+
+
+def test_fewer_than_two_packings_left_is_an_error_naming_the_failures():
+    from grains.dem.triaxial import drop_failed
+
+    keys = [("parents", 1), ("clones", 2), ("parents", 3), ("clones", 4)]
+    jobs = [(None, None, s, f"/w/{n}_packing{s}") for n, s in keys]
+    ok, bad = ({"peak_friction_angle_deg": 30.0}, {}, None), ({}, {}, "servo lost sigma3")
+    with pytest.raises(SimulationError, match=r"fewer than two packings of clones ran.*/w/clones_packing4: servo lost sigma3"):
+        drop_failed(keys, jobs, [ok, ok, ok, bad], ["parents", "clones"])
+    kept_keys, kept, failed = drop_failed(
+        keys + [("clones", 6)], jobs + [(None, None, 6, "/w/clones_packing6")], [ok, ok, ok, bad, ok], ["parents", "clones"]
+    )
+    assert kept_keys == [("parents", 1), ("clones", 2), ("parents", 3), ("clones", 6)] and len(kept) == 4
+    assert failed == [{"population": "clones", "seed": 4, "workdir": "/w/clones_packing4", "error": "servo lost sigma3"}]

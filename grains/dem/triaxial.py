@@ -888,12 +888,33 @@ def envelope_sentence(envelope: dict) -> str:
 
 
 def _one_packing(args):
+    """(scalars, curves, None), or ({}, {}, the failure's sentence): one packing's failure does not end a campaign."""
     simulator, population, seed, workdir = args
     log.info("DEM packing %s started", Path(workdir).name)
     t0 = time.perf_counter()
-    res = simulator.run(population, np.random.default_rng(seed), workdir)
+    try:
+        res = simulator.run(population, np.random.default_rng(seed), workdir)
+    except SimulationError as e:
+        log.warning("DEM packing %s failed after %.0f s: %s", Path(workdir).name, time.perf_counter() - t0, e)
+        return {}, {}, str(e)
     log.info("DEM packing %s finished in %.0f s", Path(workdir).name, time.perf_counter() - t0)
-    return res.scalars, {k: res.series[k] for k in CURVES if k in res.series}
+    return res.scalars, {k: res.series[k] for k in CURVES if k in res.series}, None
+
+
+def drop_failed(keys: list, jobs: list, results: list, populations) -> tuple[list, list, list[dict]]:
+    """The packings that ran, and a row per failed one (population, seed, folder, sentence); fewer
+    than two packings of a population left is a SimulationError naming the failures."""
+    failed = [
+        {"population": name, "seed": s, "workdir": job[3], "error": r[2]}
+        for (name, s), job, r in zip(keys, jobs, results)
+        if r[2] is not None
+    ]
+    kept = [(k, r) for k, r in zip(keys, results) if r[2] is None]
+    for name in populations:
+        if sum(1 for (n, _s), _r in kept if n == name) < 2 and any(n == name for n, _s in keys):
+            lines = "; ".join(f"{f['workdir']}: {f['error']}" for f in failed if f["population"] == name)
+            raise SimulationError(f"fewer than two packings of {name} ran, so nothing can be compared: {lines}")
+    return [k for k, _r in kept], [r for _k, r in kept], failed
 
 
 def compare_mechanics(
@@ -933,6 +954,10 @@ def compare_mechanics(
     else:
         results = [_one_packing(j) for j in jobs + env_jobs]
     results, env_results = results[: len(jobs)], results[len(jobs) :]
+    keys, results, failed = drop_failed(keys, jobs, results, populations)
+    if env_jobs:
+        env_keys, env_results, env_failed = drop_failed(env_keys, env_jobs, env_results, populations)
+        failed += env_failed
     per_pop: dict[str, list] = {name: [] for name in populations}
     for (name, _s), r in zip(keys, results):
         per_pop[name].append(r)
@@ -1009,9 +1034,16 @@ def compare_mechanics(
 
     if envelope:
         text += " " + envelope_sentence(envelope)
+    if failed:
+        text += (
+            f" {len(failed)} packing{'s' if len(failed) != 1 else ''} failed and {'are' if len(failed) != 1 else 'is'} left out: "
+            + "; ".join(f"{f['population']} seed {f['seed']} ({f['error'].split(':')[0]})" for f in failed)
+            + "."
+        )
     report = {
         **summary,
         "packings": packing_rows(keys, results),
+        "failed_packings": failed,
         **({"envelope": envelope, "envelope_packings": packing_rows(env_keys, env_results)} if envelope else {}),
         "equivalence": equivalence_table(summary, margins),
         "table": table,
