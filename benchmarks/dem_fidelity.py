@@ -122,6 +122,10 @@ def main(argv=None) -> dict:
     ap.add_argument("--twin-fidelity", default="clumps", choices=list(FIDELITIES), help="--twin: grain model")
     ap.add_argument("--twin-name", default="dem_twin", help="--twin: results/NAME.{json,png}")
     ap.add_argument(
+        "--envelope-pressures", type=float, nargs="*", default=[], help="--twin: further confining pressures [Pa] (Mohr-Coulomb)"
+    )
+    ap.add_argument("--envelope-packings", type=int, default=2, help="--twin: packings per population at each further pressure")
+    ap.add_argument(
         "--levelset-125",
         action="store_true",
         help="the level-set target: --grains (125) level-set grains at the "
@@ -385,6 +389,8 @@ def twin(args) -> dict:
         dna, shapes = read_population(str(Path(args.twin) / f"{name}.h5"))
         pops[name] = Population(shapes=shapes, dna=dna, name=name)
     extra = {} if args.clump_spheres is None else {"clump_spheres": args.clump_spheres}
+    if args.envelope_pressures:
+        extra |= {"envelope_pressures_Pa": tuple(args.envelope_pressures), "envelope_packings": args.envelope_packings}
     sim = YadeTriaxial(
         n_grains=args.twin_grains, fidelity=args.twin_fidelity, max_axial_strain=args.strain, niceness=10, threads=1, **extra
     )
@@ -423,6 +429,10 @@ def twin(args) -> dict:
     out["runs"] = runs
     out["packings"] = rep["packings"]
     out["failed_packings"] = rep["failed_packings"]
+    if "envelope" in rep:
+        out["envelope"] = rep["envelope"]
+        out["envelope_packings"] = rep["envelope_packings"]
+        shutil.copy(rep["files"]["envelope"], RESULTS / f"{args.twin_name}_mohr_coulomb.png")
     out["equivalence"] = rep["equivalence"]["clones - parents"]
     out["config"] = {
         "simulator": sim.get_params(),
@@ -459,6 +469,7 @@ def twin(args) -> dict:
         print(
             f"TOST {m}: 90 % CI [{eq['ci_low']:+.4g}, {eq['ci_high']:+.4g}] vs ±{eq['margin']:.3g}, p = {eq['p']:.3g}: {verdict}"
         )
+    print(rep["text"])
     print(
         f"wall {wall:.0f} s for {2 * args.packings} runs; sigma3 max error over all runs {100 * out['sigma3_max_rel_error_all_runs']:.1f} %"
     )

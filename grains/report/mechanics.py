@@ -74,7 +74,7 @@ def equivalence_sentence(result: Mapping[str, Any]) -> str:
                 continue
             u = "°" if unit == "deg" else (f" {unit}" if unit else "")
             parts.append(
-                f"{label[0].upper() + label[1:]} {of}: {d['difference'] * factor:+.3g}{u}"
+                f"{label[0].upper() + label[1:] if label[0].isascii() else label} {of}: {d['difference'] * factor:+.3g}{u}"
                 + equivalence_clause(d["equivalence"], u, factor)
                 + "."
             )
