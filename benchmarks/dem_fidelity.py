@@ -471,7 +471,7 @@ def twin(args) -> dict:
         )
     print(rep["text"])
     print(
-        f"wall {wall:.0f} s for {2 * args.packings} runs; sigma3 max error over all runs {100 * out['sigma3_max_rel_error_all_runs']:.1f} %"
+        f"wall {wall:.0f} s for {len(rep['packings']) + len(rep.get('envelope_packings', [])) + len(rep['failed_packings'])} runs; sigma3 max error over all runs {100 * out['sigma3_max_rel_error_all_runs']:.1f} %"
     )
     return out
 
