@@ -104,6 +104,8 @@ def test_mechanics_section_rows_from_summarize_runs():
     assert "+1.00° (95 % CI [-5.08, +7.08]°)" in sec["text"] and "equivalent" not in sec["text"]  # no margin given
     with_margin = summarize_runs(runs, margins={"peak_friction_angle_deg": 1.0})
     text = mechanics_section({**with_margin, **triaxial_report_fields(with_margin, "")})["text"]
+    both = summarize_runs(runs, margins={"peak_friction_angle_deg": 1.0, "sigma1_at_peak_Pa": 2e4})
+    assert "σ1 at peak clones − parents: +30 kPa" in triaxial_report_fields(both, "")["text"]  # σ kept lower case
     # TOST at ±1°: t(0.95, 2) = 2.920 -> 90 % CI 1 ± 4.13; p = max(P(T > 2/1.414), P(T < 0)) = 0.5
     assert "not shown equivalent within ±1° (90 % CI [-3.13, +5.13]°, TOST p = 0.5 reaches beyond" in text
     assert "σ1 at peak +7.5 %" in sec["text"]
