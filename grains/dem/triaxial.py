@@ -902,8 +902,9 @@ def _one_packing(args):
 
 
 def drop_failed(keys: list, jobs: list, results: list, populations) -> tuple[list, list, list[dict]]:
-    """The packings that ran, and a row per failed one (population, seed, folder, sentence); fewer
-    than two packings of a population left is a SimulationError naming the failures."""
+    """The packings that ran, and a row per failed one (population, seed, folder, sentence); a
+    population left by its failures with fewer than two packings (or none, of one asked) is a
+    SimulationError naming them."""
     failed = [
         {"population": name, "seed": s, "workdir": job[3], "error": r[2]}
         for (name, s), job, r in zip(keys, jobs, results)
@@ -911,9 +912,11 @@ def drop_failed(keys: list, jobs: list, results: list, populations) -> tuple[lis
     ]
     kept = [(k, r) for k, r in zip(keys, results) if r[2] is None]
     for name in populations:
-        if sum(1 for (n, _s), _r in kept if n == name) < 2 and any(n == name for n, _s in keys):
-            lines = "; ".join(f"{f['workdir']}: {f['error']}" for f in failed if f["population"] == name)
-            raise SimulationError(f"fewer than two packings of {name} ran, so nothing can be compared: {lines}")
+        asked = sum(1 for n, _s in keys if n == name)
+        lost = [f for f in failed if f["population"] == name]
+        if lost and asked - len(lost) < min(2, asked):
+            lines = "; ".join(f"{f['workdir']}: {f['error']}" for f in lost)
+            raise SimulationError(f"{asked - len(lost)} of {asked} packings of {name} ran, too few to compare: {lines}")
     return [k for k, _r in kept], [r for _k, r in kept], failed
 
 
