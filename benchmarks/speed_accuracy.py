@@ -72,6 +72,11 @@ THESIS_CHAIN = {  # benchmarks/configs/snow-thesis.yaml's chain
     "polisher": {"match_volume_surface": False},
     "quality_control": [{"name": "volume_surface", "tolerance": 0.01, "mode": "conditional"}],
 }
+SDF_MODES_CHAIN = {  # examples/snow-any-shape.yaml's chain
+    "embryo": {"name": "sdf_modes"},
+    "polisher": {"name": "levelset_smoothing"},
+    "clone": {"attempts_per_target": 8, "exhausted_targets": "keep_nearest"},
+}
 SNOW = ("snow",)  # re-measuring the 2000 synthetic parents on another grid costs minutes of this machine per grid
 BOTH = ("snow", "synthetic")
 #: name -> (embryo family, patch or {population: patch}, slow, populations)
@@ -88,7 +93,7 @@ CHAINS: dict[str, tuple[str, dict, bool, tuple[str, ...]]] = {
     "qc_0.003": ("spherical_mesh", {"quality_control": [{"name": "volume_surface", "tolerance": 0.003}]}, False, BOTH),
     "histogram": ("spherical_mesh", {"sampler": {"name": "gsc_histogram", "columns": ["aspect_ratio", "c", "roundness", "volume_surface_ratio", "convexity"]}}, False, BOTH),
     "thesis": ("spherical_mesh", THESIS_CHAIN, True, BOTH),
-    "sdf_modes": ("sdf_modes", {"embryo": {"name": "sdf_modes"}, "polisher": {"name": "levelset_smoothing"}}, True, BOTH),
+    "sdf_modes": ("sdf_modes", SDF_MODES_CHAIN, False, BOTH),
     "accurate": ("spherical_mesh", {"snow": SNOW_ACCURATE, "synthetic": ACCURATE}, True, BOTH),
 }  # fmt: skip
 QUICK = ["default", "polish_tol_0.05"]

@@ -78,3 +78,50 @@ def test_refusals_name_the_problem():
     emb = SDFModesEmbryo(grid=20).fit(_population([torus(1.0, 0.4), torus(1.1, 0.4), torus(1.2, 0.4)]))
     with pytest.raises(Exception, match="principal lengths a, b, c"):
         emb.grow({"a": 1.0}, np.random.default_rng(0))
+
+
+def _tori_with_dna(pairs):
+    """Tori and their measured DNA (lengths, V/A, diameter) as the clone loop would see them."""
+    shapes = [torus(R, r) for R, r in pairs]
+    cols = {"a": [], "b": [], "c": [], "volume_surface_ratio": [], "equivalent_diameter": [], "roundness": []}
+    for s in shapes:
+        a, b, c = s.principal_extents
+        for k, v in zip("abc", (a, b, c)):
+            cols[k].append(v)
+        cols["volume_surface_ratio"].append(s.volume / s.area)
+        cols["equivalent_diameter"].append(float(np.cbrt(6 * s.volume / np.pi)))
+        cols["roundness"].append(0.5)
+    return shapes, Population(shapes=shapes, dna=DNA({k: np.array(v) for k, v in cols.items()}))
+
+
+def test_volume_surface_conditioning_is_size_free():
+    """A target at twice a parent's size with that parent's V/A fraction weights that parent most:
+    V/A is read as a fraction of the target-length ellipsoid's, so the draw does not depend on size."""
+    shapes, parents = _tori_with_dna([(1.0, 0.25), (1.0, 0.4), (1.0, 0.55)])
+    emb = SDFModesEmbryo(grid=20, bandwidth=0.3).fit(parents)
+    dna = parents.dna
+    for k in range(3):
+        t = {c: 2.0 * float(dna[c][k]) for c in ("a", "b", "c", "volume_surface_ratio", "equivalent_diameter")}
+        t["roundness"] = 0.5
+        assert int(np.argmax(emb.weights(t))) == k
+
+
+def test_candidates_bring_the_raw_clone_nearer_its_volume_surface_target():
+    shapes, parents = _tori_with_dna([(1.0, 0.3), (1.1, 0.45), (1.2, 0.35), (1.05, 0.5), (1.15, 0.4)])
+    dna = parents.dna
+    t = {c: float(np.median(dna[c])) for c in ("a", "b", "c", "volume_surface_ratio", "equivalent_diameter", "roundness")}
+    misses = {}
+    for n in (1, 16):
+        emb = SDFModesEmbryo(grid=24, jitter=1.0, candidates=n).fit(parents)
+        rng = np.random.default_rng(5)
+        clones = [emb.grow(t, rng) for _ in range(6)]
+        misses[n] = np.median([abs(s.volume / s.area / t["volume_surface_ratio"] - 1) for s in clones])
+        assert all(len(s.siblings) == n - 1 for s in clones)
+    assert misses[16] < 0.5 * misses[1]
+    import pickle
+
+    clone = SDFModesEmbryo(grid=20, candidates=4).fit(parents).grow(t, np.random.default_rng(0))
+    back = pickle.loads(pickle.dumps(clone))  # a shipped clone leaves the sibling makers (and the embryo) behind
+    assert back.siblings == () and len(pickle.dumps(clone)) < 2_000_000
+    sibling = clone.siblings[0]()
+    assert np.allclose(sibling.mesh.extents, [t["a"], t["b"], t["c"]], rtol=1e-6)

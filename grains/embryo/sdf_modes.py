@@ -21,7 +21,7 @@ every parent (large ``jitter``) can pinch or merge parts; the largest connected 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from functools import cached_property
+from functools import cached_property, partial
 
 import numpy as np
 from pydantic import Field
@@ -31,6 +31,8 @@ from shapeclone.errors import InputError, ShapeError
 from shapeclone.geometry.levelset import LevelSet, mesh_to_levelset
 from shapeclone.interfaces import Embryo, Params
 from shapeclone.shape import Shape
+
+from ..geometry.ellipsoid import SIZED_COLUMNS, shape_fractions
 
 ndimage = module("scipy.ndimage")
 measure = module("skimage.measure")
@@ -71,16 +73,31 @@ def aligned_field(shape: Shape, grid: int, truncation: float) -> np.ndarray:
     return np.clip(phi / half.mean(), -truncation, truncation)
 
 
-def field_mesh(field: np.ndarray, grid: int, half_lengths: np.ndarray) -> trimesh.Trimesh:
-    """The zero level of a canonical field, in the clone's frame (x along a), scaled so that its
-    canonical unit box maps to ``half_lengths``; the largest connected part."""
+def zero_level(field: np.ndarray, grid: int) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices, faces) of a canonical field's zero level in canonical units (the grid's border
+    set outside, so the surface is closed); every part."""
     values = field.reshape(grid, grid, grid).copy()
     values[[0, -1], :, :] = values[:, [0, -1], :] = values[:, :, [0, -1]] = np.abs(values).max() + 1.0  # closed
     if values.min() >= 0:
         raise ShapeError("the drawn field has no inside (no negative value)")
     step = 2 * SPAN / (grid - 1)
     verts, faces, _, _ = measure.marching_cubes(values, 0.0, spacing=(step, step, step))
-    mesh = trimesh.Trimesh((verts - SPAN) * half_lengths, faces, process=True)
+    return verts - SPAN, faces
+
+
+def volume_and_area(vertices: np.ndarray, faces: np.ndarray) -> tuple[float, float]:
+    """|volume| (divergence theorem) and area of a closed triangle mesh, without building one."""
+    v0, v1, v2 = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
+    volume = abs(float(np.einsum("ij,ij->", v0, np.cross(v1, v2)))) / 6.0
+    area = 0.5 * float(np.linalg.norm(np.cross(v1 - v0, v2 - v0), axis=1).sum())
+    return volume, area
+
+
+def field_mesh(field: np.ndarray, grid: int, half_lengths: np.ndarray) -> trimesh.Trimesh:
+    """The zero level of a canonical field, in the clone's frame (x along a), scaled so that its
+    canonical unit box maps to ``half_lengths``; the largest connected part."""
+    verts, faces = zero_level(field, grid)
+    mesh = trimesh.Trimesh(verts * half_lengths, faces, process=True)
     parts = mesh.split(only_watertight=True)
     if len(parts) == 0:
         raise ShapeError("the drawn field's zero level is not a closed surface")
@@ -89,11 +106,25 @@ def field_mesh(field: np.ndarray, grid: int, half_lengths: np.ndarray) -> trimes
 
 class BandedShape(Shape):
     """A clone whose level set uses the banded kernel, as the parents' do (``Population.on_grid``),
-    so that grid-dependent descriptors (roundness) measure both alike."""
+    so that grid-dependent descriptors (roundness) measure both alike.
+
+    ``siblings``, when set by the embryo (:meth:`with_siblings`), holds zero-argument callables
+    that grow the other candidates drawn for the same targets, best first; a polisher may pick
+    among them (they are built only when called)."""
+
+    siblings: tuple = ()
 
     @cached_property
     def levelset(self) -> LevelSet:
         return mesh_to_levelset(self.mesh, self.levelset_resolution, self.levelset_padding, method="banded")
+
+    def with_siblings(self, siblings) -> BandedShape:
+        """This clone with sibling makers (see the class docstring), sharing everything else."""
+        return self._derive(siblings=tuple(siblings))
+
+    def __getstate__(self) -> dict:
+        # the makers hold the fitted embryo: a shipped or stored clone leaves them behind
+        return {k: v for k, v in super().__getstate__().items() if k != "siblings"}
 
 
 class SDFModesEmbryo(Embryo):
@@ -105,13 +136,21 @@ class SDFModesEmbryo(Embryo):
         truncation: float = Field(0.25, gt=0.0, le=2.0, description="|distance| kept, in mean half-extents")
         variance: float = Field(0.98, gt=0.0, le=1.0, description="fraction of the fields' variance the modes keep")
         conditioning: tuple[str, ...] = Field(
-            ("roundness", "convexity", "star_shapedness"), description="target columns the parent draw is weighted on"
+            ("roundness", "convexity", "star_shapedness", "volume_surface_ratio", "equivalent_diameter"),
+            description="target columns the parent draw is weighted on; V/A and the equivalent diameter as "
+            "fractions of the target-length ellipsoid's",
         )
         bandwidth: float = Field(
             0.5, gt=0.0, description="kernel width on the conditioning targets, in parent standard deviations"
         )
         jitter: float = Field(
             0.5, ge=0.0, description="perturbation of the drawn parent's coefficients, in weighted standard deviations"
+        )
+        candidates: int = Field(
+            16,
+            ge=1,
+            le=256,
+            description="fields drawn per clone; the one whose V/A and diameter at the target lengths are nearest is grown",
         )
 
     def fit(self, parents) -> SDFModesEmbryo:
@@ -127,43 +166,97 @@ class SDFModesEmbryo(Embryo):
         self.modes_ = vt[:k]
         self.coefficients_ = (fields - self.mean_) @ self.modes_.T
         dna = parents.dna
+        if all(c in dna.columns for c in ("a", "b", "c")):
+            lengths = np.column_stack([np.asarray(dna[c], float) for c in ("a", "b", "c")])
+        else:
+            lengths = np.array([s.principal_extents for s in shapes], float)
         cols = [c for c in p.conditioning if c in dna.columns]
         self.conditioning_ = tuple(cols)
-        X = np.column_stack([np.asarray(dna[c], float) for c in cols]) if cols else np.zeros((len(shapes), 0))
+        X = (
+            np.column_stack([self._features(lengths, {c: np.asarray(dna[c], float)})[c] for c in cols])
+            if cols
+            else np.zeros((len(shapes), 0))
+        )
         self.cond_mean_, self.cond_std_ = X.mean(axis=0), np.where(X.std(axis=0) > 0, X.std(axis=0), 1.0)
         self.cond_ = (X - self.cond_mean_) / self.cond_std_
         self._fitted = True
         return self
 
+    @staticmethod
+    def _features(lengths: np.ndarray, values: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """V/A and the equivalent diameter as fractions of the ``lengths`` ellipsoid's (size-free:
+        a clone of any size draws parents of its roughness and fullness); other columns as they are."""
+        sized = {c: v for c, v in values.items() if c in SIZED_COLUMNS}
+        out = {c: np.asarray(v, float) for c, v in values.items() if c not in SIZED_COLUMNS}
+        out.update(shape_fractions(lengths, sized) if sized else {})
+        return out
+
     def weights(self, targets: Mapping[str, float]) -> np.ndarray:
-        """Gaussian kernel weights of the parents on the conditioning targets present."""
+        """Gaussian kernel weights of the parents on the conditioning targets present (V/A and the
+        diameter only with the target lengths a, b, c)."""
         n = len(self.coefficients_)
-        use = [i for i, c in enumerate(self.conditioning_) if c in targets and np.isfinite(targets[c])]
+        has_lengths = all(c in targets for c in ("a", "b", "c"))
+        use = [
+            i
+            for i, c in enumerate(self.conditioning_)
+            if c in targets and np.isfinite(targets[c]) and (has_lengths or c not in SIZED_COLUMNS)
+        ]
         if not use:
             return np.full(n, 1.0 / n)
-        t = (np.array([targets[self.conditioning_[i]] for i in use]) - self.cond_mean_[use]) / self.cond_std_[use]
+        lengths = np.array([targets[c] for c in ("a", "b", "c")], float) if has_lengths else np.ones(3)
+        feats = self._features(lengths, {self.conditioning_[i]: float(targets[self.conditioning_[i]]) for i in use})
+        t = (np.array([feats[self.conditioning_[i]] for i in use]) - self.cond_mean_[use]) / self.cond_std_[use]
         d2 = np.sum((self.cond_[:, use] - t) ** 2, axis=1)
         w = np.exp(-0.5 * (d2 - d2.min()) / self.params.bandwidth**2)
         return w / w.sum()
 
-    def draw_field(self, targets: Mapping[str, float], rng: np.random.Generator) -> np.ndarray:
+    def draw_field(self, targets: Mapping[str, float], rng: np.random.Generator, weights: np.ndarray | None = None) -> np.ndarray:
         """One canonical field for these targets: a parent drawn by weight, its coefficients jittered."""
         self._require_fitted()
-        w = self.weights(targets)
+        w = self.weights(targets) if weights is None else weights
         z = self.coefficients_[rng.choice(len(w), p=w)]
         centred = self.coefficients_ - w @ self.coefficients_
         spread = np.sqrt(np.maximum(w @ centred**2, 0.0))
         z = z + self.params.jitter * spread * rng.standard_normal(len(z))
         return self.mean_ + z @ self.modes_
 
+    def candidate_error(self, field: np.ndarray, lengths: np.ndarray, targets: Mapping[str, float]) -> float:
+        """Squared relative misses of V/A and equivalent diameter of this field's surface scaled to
+        ``lengths`` (every part of its zero level; inf where it has no inside)."""
+        try:
+            verts, faces = zero_level(field, self.params.grid)
+        except ShapeError:
+            return np.inf
+        extents = verts.max(axis=0) - verts.min(axis=0)
+        volume, area = volume_and_area(verts * (lengths / extents), faces)
+        err = 0.0
+        if "volume_surface_ratio" in targets:
+            err += (volume / area / float(targets["volume_surface_ratio"]) - 1.0) ** 2
+        if "equivalent_diameter" in targets:
+            err += (np.cbrt(6.0 * volume / np.pi) / float(targets["equivalent_diameter"]) - 1.0) ** 2
+        return err
+
     def grow(self, targets: Mapping[str, float], rng: np.random.Generator) -> Shape:
         self._require_fitted()
         missing = [c for c in ("a", "b", "c") if c not in targets]
         if missing:
             raise InputError(f"the sdf_modes embryo needs the principal lengths a, b, c among the targets; missing {missing}")
-        mesh = field_mesh(self.draw_field(targets, rng), self.params.grid, np.ones(3))
-        # the field's box maps to the parent's half-extents; scale so the clone's own extents are the targets
-        extents = mesh.vertices.max(axis=0) - mesh.vertices.min(axis=0)
         lengths = np.array([targets["a"], targets["b"], targets["c"]], float)
+        w = self.weights(targets)
+        fields = [self.draw_field(targets, rng, w)]
+        if self.params.candidates > 1 and ("volume_surface_ratio" in targets or "equivalent_diameter" in targets):
+            fields += [self.draw_field(targets, rng, w) for _ in range(self.params.candidates - 1)]
+            errors = np.array([self.candidate_error(f, lengths, targets) for f in fields])
+            fields = [fields[i] for i in np.argsort(errors, kind="stable") if np.isfinite(errors[i])] or fields[:1]
+        clone = self.field_shape(fields[0], lengths)
+        if len(fields) > 1:
+            clone = clone.with_siblings(partial(self.field_shape, f, lengths) for f in fields[1:])
+        return clone
+
+    def field_shape(self, field: np.ndarray, lengths: np.ndarray) -> BandedShape:
+        """The zero level of one canonical field scaled so that the clone's own extents are
+        ``lengths`` (the field's box maps to the parent's half-extents)."""
+        mesh = field_mesh(field, self.params.grid, np.ones(3))
+        extents = mesh.vertices.max(axis=0) - mesh.vertices.min(axis=0)
         vertices = (mesh.vertices - mesh.vertices.mean(axis=0)) * (lengths / extents)
         return BandedShape(mesh=trimesh.Trimesh(vertices, mesh.faces, process=False), meta={"embryo": "sdf_modes"})
