@@ -28,6 +28,7 @@ from pydantic import Field
 
 from shapeclone._lazy import module
 from shapeclone.errors import InputError, ShapeError
+from shapeclone.geometry.inertia import batch_volume_area
 from shapeclone.geometry.levelset import LevelSet, mesh_to_levelset
 from shapeclone.interfaces import Embryo, Params
 from shapeclone.shape import Shape
@@ -86,11 +87,9 @@ def zero_level(field: np.ndarray, grid: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def volume_and_area(vertices: np.ndarray, faces: np.ndarray) -> tuple[float, float]:
-    """|volume| (divergence theorem) and area of a closed triangle mesh, without building one."""
-    v0, v1, v2 = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
-    volume = abs(float(np.einsum("ij,ij->", v0, np.cross(v1, v2)))) / 6.0
-    area = 0.5 * float(np.linalg.norm(np.cross(v1 - v0, v2 - v0), axis=1).sum())
-    return volume, area
+    """|volume| and area of a closed triangle mesh, without building one."""
+    volumes, areas = batch_volume_area(vertices[None], faces)
+    return abs(float(volumes[0])), float(areas[0])
 
 
 def field_mesh(field: np.ndarray, grid: int, half_lengths: np.ndarray) -> trimesh.Trimesh:

@@ -32,19 +32,13 @@ from shapeclone.errors import ShapeError
 from shapeclone.interfaces import Params, Polisher, PolishResult
 from shapeclone.shape import Shape
 
+from ..embryo.sdf_modes import volume_and_area
 from .laplacian import measured_roundness
 from .roots import Illinois
 
 ndimage = module("scipy.ndimage")
 measure = module("skimage.measure")
 trimesh = module("trimesh")
-
-
-def _volume_area(vertices: np.ndarray, faces: np.ndarray) -> tuple[float, float]:
-    v0, v1, v2 = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
-    return abs(float(np.einsum("ij,ij->", v0, np.cross(v1, v2)))) / 6.0, 0.5 * float(
-        np.linalg.norm(np.cross(v1 - v0, v2 - v0), axis=1).sum()
-    )
 
 
 def zero_level(phi: np.ndarray, origin: np.ndarray, spacing: float, what: str) -> tuple[np.ndarray, np.ndarray]:
@@ -61,7 +55,7 @@ def zero_level(phi: np.ndarray, origin: np.ndarray, spacing: float, what: str) -
 def fitted(vertices: np.ndarray, faces: np.ndarray, volume: float, extents: np.ndarray | None) -> np.ndarray:
     """Vertices scaled about their centroid to ``volume``, then stretched per axis to ``extents``
     (None: not stretched)."""
-    v, _ = _volume_area(vertices, faces)
+    v, _ = volume_and_area(vertices, faces)
     c = vertices.mean(axis=0)
     out = (vertices - c) * (volume / v) ** (1.0 / 3.0) + c
     if extents is not None:
@@ -148,7 +142,7 @@ class LevelSetSmoothingPolisher(Polisher):
             return fitted(verts, faces, volume, extents), faces
 
         def va_error(verts_faces) -> float:
-            v, a = _volume_area(*verts_faces)
+            v, a = volume_and_area(*verts_faces)
             return v / a / va_target - 1.0
 
         def matched(sigma: float) -> tuple[np.ndarray, np.ndarray]:
