@@ -74,15 +74,27 @@ def aligned_field(shape: Shape, grid: int, truncation: float) -> np.ndarray:
     return np.clip(phi / half.mean(), -truncation, truncation)
 
 
-def zero_level(field: np.ndarray, grid: int) -> tuple[np.ndarray, np.ndarray]:
-    """(vertices, faces) of a canonical field's zero level in canonical units (the grid's border
-    set outside, so the surface is closed); every part."""
-    values = field.reshape(grid, grid, grid).copy()
-    values[[0, -1], :, :] = values[:, [0, -1], :] = values[:, :, [0, -1]] = np.abs(values).max() + 1.0  # closed
+def closed_zero_level(values: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices from the first node, faces) of a grid field's zero level, every part; the grid's
+    border is set outside, so the surface is closed."""
+    values = np.array(values, np.float64)
+    values[[0, -1], :, :] = values[:, [0, -1], :] = values[:, :, [0, -1]] = np.abs(values).max() + spacing
     if values.min() >= 0:
-        raise ShapeError("the drawn field has no inside (no negative value)")
-    step = 2 * SPAN / (grid - 1)
-    verts, faces, _, _ = measure.marching_cubes(values, 0.0, spacing=(step, step, step))
+        raise ShapeError("the field has no inside (no negative value)")
+    verts, faces, _, _ = measure.marching_cubes(values, 0.0, spacing=(spacing,) * 3)
+    return verts, faces
+
+
+def largest_closed_part(mesh: trimesh.Trimesh, what: str = "the drawn field's zero level") -> trimesh.Trimesh:
+    parts = mesh.split(only_watertight=True)
+    if len(parts) == 0:
+        raise ShapeError(f"{what} is not a closed surface")
+    return max(parts, key=lambda m: abs(m.volume))
+
+
+def zero_level(field: np.ndarray, grid: int) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices, faces) of a canonical field's zero level in canonical units; every part."""
+    verts, faces = closed_zero_level(field.reshape(grid, grid, grid), 2 * SPAN / (grid - 1))
     return verts - SPAN, faces
 
 
@@ -96,11 +108,7 @@ def field_mesh(field: np.ndarray, grid: int, half_lengths: np.ndarray) -> trimes
     """The zero level of a canonical field, in the clone's frame (x along a), scaled so that its
     canonical unit box maps to ``half_lengths``; the largest connected part."""
     verts, faces = zero_level(field, grid)
-    mesh = trimesh.Trimesh(verts * half_lengths, faces, process=True)
-    parts = mesh.split(only_watertight=True)
-    if len(parts) == 0:
-        raise ShapeError("the drawn field's zero level is not a closed surface")
-    return max(parts, key=lambda m: abs(m.volume))
+    return largest_closed_part(trimesh.Trimesh(verts * half_lengths, faces, process=True))
 
 
 class BandedShape(Shape):

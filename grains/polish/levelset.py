@@ -32,7 +32,7 @@ from shapeclone.errors import ShapeError
 from shapeclone.interfaces import Params, Polisher, PolishResult
 from shapeclone.shape import Shape
 
-from ..embryo.sdf_modes import volume_and_area
+from ..embryo.sdf_modes import closed_zero_level, largest_closed_part, volume_and_area
 from .laplacian import measured_roundness
 from .roots import Illinois
 
@@ -42,13 +42,11 @@ trimesh = module("trimesh")
 
 
 def zero_level(phi: np.ndarray, origin: np.ndarray, spacing: float, what: str) -> tuple[np.ndarray, np.ndarray]:
-    """(vertices, faces) of the zero level of ``phi`` (every part; the grid's border counts as
-    outside, so the surface is closed)."""
-    phi = np.array(phi, np.float64)
-    phi[[0, -1], :, :] = phi[:, [0, -1], :] = phi[:, :, [0, -1]] = np.maximum(phi.max(), spacing)
-    if phi.min() >= 0:
-        raise ShapeError(f"{what} leaves no inside")
-    verts, faces, _, _ = measure.marching_cubes(phi, 0.0, spacing=(spacing,) * 3)
+    """(vertices, faces) of the zero level of ``phi`` (every part, closed at the grid's border)."""
+    try:
+        verts, faces = closed_zero_level(phi, spacing)
+    except ShapeError:
+        raise ShapeError(f"{what} leaves no inside") from None
     return verts + origin, faces
 
 
@@ -64,11 +62,7 @@ def fitted(vertices: np.ndarray, faces: np.ndarray, volume: float, extents: np.n
 
 
 def largest_part(vertices: np.ndarray, faces: np.ndarray, what: str) -> trimesh.Trimesh:
-    mesh = trimesh.Trimesh(vertices, faces, process=True)
-    parts = mesh.split(only_watertight=True)
-    if len(parts) == 0:
-        raise ShapeError(f"{what} has no closed surface")
-    return max(parts, key=lambda m: abs(m.volume))
+    return largest_closed_part(trimesh.Trimesh(vertices, faces, process=True), what)
 
 
 def smoothed_surface(values: np.ndarray, origin: np.ndarray, spacing: float, sigma: float, volume: float) -> trimesh.Trimesh:
