@@ -57,7 +57,7 @@ ACCURATE = {  # benchmarks/configs/synthetic-accurate.yaml's chain
     "sampler": {"bandwidth": 0.3, "columns": ["c", "elongation", "flatness", "roundness", "volume_surface_ratio", "equivalent_diameter", "convexity"]},
     "polisher": {"tolerance": 0.005, "max_evaluations": 10, "sharper_siblings": 32, "sharpen_above": 0},
     "quality_control": [{"name": "volume_surface", "tolerance": 0.01}, {"name": "descriptor", "descriptor": "convexity", "tolerance": 0.001}],
-    "clone": {"attempts_per_target": 200, "max_attempts_per_clone": 2000, "require_polish_target": True, "unreached_patience": 60, "exhausted_targets": "keep_nearest"},
+    "clone": {"attempts_per_target": 200, "max_attempts_per_clone": 2000, "require_polish_target": True, "unreached_patience": 60, "exhausted_targets": "keep_nearest", "levelset_resolution": 45},
 }  # fmt: skip
 SNOW_ACCURATE = {  # examples/snow-accurate.yaml's chain
     **ACCURATE,
@@ -69,34 +69,35 @@ SNOW_ACCURATE = {  # examples/snow-accurate.yaml's chain
 THESIS_CHAIN = {  # benchmarks/configs/snow-thesis.yaml's chain
     "sampler": {"name": "gsc_histogram", "columns": ["aspect_ratio", "c", "roundness", "volume_surface_ratio"]},
     "embryo": {"radii_mode": "thesis", "candidates": 1, "radius_frame": "radial"},
-    "polisher": {"match_volume_surface": False},
+    "polisher": {"match_volume_surface": False, "tolerance": 0.02},
     "quality_control": [{"name": "volume_surface", "tolerance": 0.01, "mode": "conditional"}],
+    "clone": {"levelset_resolution": 45},
 }
 SDF_MODES_CHAIN = {  # examples/snow-any-shape.yaml's chain
     "embryo": {"name": "sdf_modes"},
     "polisher": {"name": "levelset_smoothing"},
-    "clone": {"attempts_per_target": 8, "exhausted_targets": "keep_nearest"},
+    "clone": {"attempts_per_target": 8, "exhausted_targets": "keep_nearest", "levelset_resolution": 45},
 }
 SNOW = ("snow",)  # re-measuring the 2000 synthetic parents on another grid costs minutes of this machine per grid
 BOTH = ("snow", "synthetic")
-#: name -> (embryo family, patch or {population: patch}, slow, populations)
-CHAINS: dict[str, tuple[str, dict, bool, tuple[str, ...]]] = {
+#: name -> (embryo family, patch or {population: patch}, slow (or the populations where it is), populations)
+CHAINS: dict[str, tuple[str, dict, bool | tuple[str, ...], tuple[str, ...]]] = {
     "default": ("spherical_mesh", {}, False, BOTH),
     "mesh_20x12": ("spherical_mesh", mesh(20, 12), False, BOTH),
     "mesh_40x26": ("spherical_mesh", mesh(40, 26), False, BOTH),
-    "levelset_32": ("spherical_mesh", {"clone": {"levelset_resolution": 32}}, False, SNOW),
+    "levelset_45": ("spherical_mesh", {"clone": {"levelset_resolution": 45}}, False, SNOW),
     "levelset_64": ("spherical_mesh", {"clone": {"levelset_resolution": 64}}, False, SNOW),
-    "polish_tol_0.05": ("spherical_mesh", {"polisher": {"tolerance": 0.05}}, False, BOTH),
+    "polish_tol_0.02": ("spherical_mesh", {"polisher": {"tolerance": 0.02}}, False, BOTH),
     "polish_tol_0.005": ("spherical_mesh", {"polisher": {"tolerance": 0.005, "max_evaluations": 10}}, False, BOTH),
     "siblings_16": ("spherical_mesh", {"polisher": {"sharper_siblings": 16, "sharpen_above": 0}}, False, BOTH),
     "qc_0.03": ("spherical_mesh", {"quality_control": [{"name": "volume_surface", "tolerance": 0.03}]}, False, BOTH),
     "qc_0.003": ("spherical_mesh", {"quality_control": [{"name": "volume_surface", "tolerance": 0.003}]}, False, BOTH),
     "histogram": ("spherical_mesh", {"sampler": {"name": "gsc_histogram", "columns": ["aspect_ratio", "c", "roundness", "volume_surface_ratio", "convexity"]}}, False, BOTH),
     "thesis": ("spherical_mesh", THESIS_CHAIN, True, BOTH),
-    "sdf_modes": ("sdf_modes", SDF_MODES_CHAIN, False, BOTH),
+    "sdf_modes": ("sdf_modes", SDF_MODES_CHAIN, ("synthetic",), BOTH),  # ~6 s per clone on the synthetic parents
     "accurate": ("spherical_mesh", {"snow": SNOW_ACCURATE, "synthetic": ACCURATE}, True, BOTH),
 }  # fmt: skip
-QUICK = ["default", "polish_tol_0.05"]
+QUICK = ["default", "polish_tol_0.02"]
 
 
 def base_configs() -> dict[str, dict]:
@@ -363,6 +364,7 @@ def sweep_population(pop: str, base: dict, args, scheduler: str | None, result: 
         t0 = time.perf_counter()
         measured = measured_parents(parents, run, cache)
         slow = CHAINS[chain][2]
+        slow = pop in slow if isinstance(slow, tuple) else slow
         n = args.slow_clones if slow else args.clones
         two = scheduler if (args.slow_two_workers or not slow) else None
         try:
@@ -431,7 +433,9 @@ def main(argv=None) -> None:
         "config_slow_clones": args.slow_clones,
         "config_slow_two_workers": args.slow_two_workers,
         "config_synthetic_parents": args.synthetic_parents,
-        "config_slow_chains": [c for c in args.chains if CHAINS[c][2]],
+        "config_slow_chains": [
+            c if CHAINS[c][2] is True else f"{c} ({', '.join(CHAINS[c][2])} only)" for c in args.chains if CHAINS[c][2]
+        ],
         "config_snow_only_chains": [c for c in args.chains if CHAINS[c][3] == SNOW],
         "config_resamples": args.resamples,
         "config_seed": args.seed,

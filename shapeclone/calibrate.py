@@ -211,7 +211,7 @@ def calibrate_run(ctx: RunContext) -> None:
     ctx.log(f"calibrate: {reason}")
     if not met and section.strict:
         raise ConfigError(f"calibrate.budget: {reason}; loosen the budget or pass strict: false")
-    _use(ctx, runs[chosen], measured.get(_measure_key(runs[chosen])))
+    _use(ctx, runs[chosen], measured.get(_measure_key(ctx.parents, runs[chosen])))
 
 
 def _chart(cand: Candidate) -> dict[str, Any]:
@@ -232,9 +232,13 @@ def _validated(raw: dict[str, Any], cand: Candidate) -> Any:
         raise ConfigError(f"calibrate: candidate {cand.name!r} does not fit this run: {exc}") from None
 
 
-def _measure_key(run: Any) -> str:
+def _measure_grid(parents: Any, run: Any) -> tuple[int, int] | None:
     c = run.config.clone
-    return repr((c.levelset_resolution if c.measure_parents_on_clone_grid else None, c.levelset_padding, run.config.descriptors))
+    return (c.resolved(parents).levelset_resolution, c.levelset_padding) if c.measure_parents_on_clone_grid else None
+
+
+def _measure_key(parents: Any, run: Any) -> str:
+    return repr((_measure_grid(parents, run), run.config.descriptors))
 
 
 def measured_parents(parents: Any, run: Any, cache: dict[Any, Any], progress: bool = False) -> Any:
@@ -242,11 +246,10 @@ def measured_parents(parents: Any, run: Any, cache: dict[Any, Any], progress: bo
     descriptor's columns are measured once per distinct setting and kept in ``cache``."""
     from .population import DNA
 
-    key = _measure_key(run)
+    key = _measure_key(parents, run)
+    grid = _measure_grid(parents, run)
     if key in cache:
         return cache[key]
-    c = run.config.clone
-    grid = (c.levelset_resolution, c.levelset_padding) if c.measure_parents_on_clone_grid else None
     if ("grid", grid) not in cache:
         cache["grid", grid] = parents.on_grid(*grid) if grid else parents
     pop = cache["grid", grid]

@@ -19,7 +19,7 @@ from itertools import islice
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from . import interrupts
 from .errors import ClusterError, ConfigError, InputError, SamplingError, ShapeError, format_pydantic_error
@@ -28,6 +28,9 @@ from .population import DNA, Population
 from .shape import Shape
 
 EXHAUSTED_TARGETS = ("redraw", "keep_nearest")
+RESOLUTION_BOUNDS = (8, 512)
+PARENTS_RESOLUTION_BOUNDS = (16, 64)  # 'parents': coarse enough to stay fast, fine enough for a closed surface
+UNSCANNED_RESOLUTION = 45
 NO_WORKER_TIMEOUT_S = 120.0  # a run whose cluster has had no worker this long stops with a sentence
 
 
@@ -58,9 +61,26 @@ class CloneSettings(BaseModel):
         description="when every attempt on one target set was rejected: 'redraw' targets, or 'keep_nearest' "
         "attempt (needs attempts_per_target >= 2; docs/cloning.md)",
     )
-    levelset_resolution: int = Field(45, ge=8, le=512, description="grid points per axis of each clone's level set")
+    levelset_resolution: int | Literal["parents"] = Field(
+        45,
+        description="grid points per axis of each clone's level set, or 'parents': the parents' scan voxel across "
+        "their median extent (parents_resolution; 45 for parents that were not scanned)",
+    )
     levelset_padding: int = Field(2, ge=1, le=16, description="empty cells between the clone and the grid border")
     measure_vectors: bool = Field(False, description="also measure vector descriptors (node radii) of clones")
+
+    @field_validator("levelset_resolution")
+    @classmethod
+    def _resolution_in_range(cls, value: int | str) -> int | str:
+        if isinstance(value, int) and not RESOLUTION_BOUNDS[0] <= value <= RESOLUTION_BOUNDS[1]:
+            raise ValueError(f"must be between {RESOLUTION_BOUNDS[0]} and {RESOLUTION_BOUNDS[1]}, or 'parents'")
+        return value
+
+    def resolved(self, parents: Population) -> CloneSettings:
+        """These settings with ``levelset_resolution`` a number (``'parents'`` worked out from ``parents``)."""
+        if self.levelset_resolution != "parents":
+            return self
+        return self.model_copy(update={"levelset_resolution": parents_resolution(parents, self.levelset_padding)})
 
     def __init__(self, **data: Any) -> None:
         try:
@@ -79,6 +99,21 @@ class CloneSettings(BaseModel):
         if problem:
             raise ValueError(problem)
         return self
+
+
+def parents_resolution(parents: Population, padding: int = 2) -> int:
+    """Grid points per axis that space a clone of the parents' median extent at their scan voxel.
+
+    Parents that were scanned record their voxel edge as ``meta['voxel_size']``; finer than it, a
+    grid resolves marching-cubes facets, not the object. Parents without it (meshes, analytic shapes)
+    get the default 45. Bounded to 16–64 points.
+    """
+    voxel = [s.meta.get("voxel_size") for s in parents]
+    if not voxel or any(v is None or not float(v) > 0 for v in voxel):
+        return UNSCANNED_RESOLUTION
+    extent = np.median([float(np.ptp(s.mesh.vertices, axis=0).max()) / float(v) for s, v in zip(parents, voxel)])
+    lo, hi = PARENTS_RESOLUTION_BOUNDS
+    return int(np.clip(np.ceil(extent) + 1 + 2 * padding, lo, hi))
 
 
 def _settings_problem(err: dict) -> str:
@@ -304,6 +339,7 @@ class Cloner:
             raise SamplingError("cannot fit a cloner on an empty population of parents")
         if parents.dna is None:
             parents.measure(self.descriptors)
+        self.levelset_resolution_ = self.settings.resolved(parents).levelset_resolution
         self.sampler.fit(parents.dna)
         self.embryo.fit(parents)
         if self.polisher is not None:
@@ -349,7 +385,7 @@ class Cloner:
         targets = log.targets
         try:
             # the clone's output grid from the start: the polisher measures on the grid the clone is measured on
-            shape = self.embryo.grow(targets, rng).on_grid(self.settings.levelset_resolution, self.settings.levelset_padding)
+            shape = self.embryo.grow(targets, rng).on_grid(self.levelset_resolution_, self.settings.levelset_padding)
             cand = Candidate(shape)
             if self.polisher is not None:
                 res = self.polisher.polish(shape, targets, rng)
@@ -377,7 +413,7 @@ class Cloner:
     def _accepted(self, index: int, seed: np.random.SeedSequence, cand: Candidate, log: AttemptLog, attempt: int) -> CloneOutcome:
         """The accepted clone on the output grid, its descriptors measured here (in the worker),
         its record in ``meta``."""
-        shape = cand.shape.on_grid(self.settings.levelset_resolution, self.settings.levelset_padding)
+        shape = cand.shape.on_grid(self.levelset_resolution_, self.settings.levelset_padding)
         shape.levelset  # noqa: B018 - compute the output level set now, in the worker
         measured: dict[str, float] = {}
         vectors: dict[str, np.ndarray] = {}

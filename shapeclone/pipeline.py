@@ -73,6 +73,18 @@ def load_parents(ctx: RunContext) -> None:
     )
 
 
+def resolve_clone_grid(ctx: RunContext) -> None:
+    """``clone.levelset_resolution: parents`` becomes the number these parents give, in the run's config from here on."""
+    pipe, pop = ctx.pipeline, ctx.parents
+    c = pipe.config.clone
+    if c.levelset_resolution != "parents" or pop is None or len(pop) == 0:
+        return
+    n = c.resolved(pop).levelset_resolution
+    pipe.config = pipe.config.model_copy(update={"clone": c.model_copy(update={"levelset_resolution": n})})
+    pop.report["clone_levelset_resolution"] = n
+    ctx.log(f"clone grid: {n} points per axis (clone.levelset_resolution: parents)")
+
+
 def _source_outputs(ctx: RunContext) -> dict[str, str]:
     """The source's files about its last load in the run folder; failing to write them only warns."""
     try:
@@ -349,6 +361,7 @@ def simulate_stage(ctx: RunContext) -> None:
 
 STAGES: list[Stage] = [
     Stage("load parents", "extract", load_parents),
+    Stage("clone grid", "extract", resolve_clone_grid),
     Stage("calibrate", "clone", calibrate),
     Stage("measure parents", "extract", measure_parents),
     Stage("store parents", "extract", store_parents),
@@ -432,8 +445,8 @@ class Pipeline:
     )
 
     @property
-    def measure_grid(self) -> int | None:
-        """The grid the parents are measured on (the clones' resolution), None: their native grid."""
+    def measure_grid(self) -> int | str | None:
+        """The grid the parents are measured on (the clones' resolution; "parents" until they are loaded), None: their native grid."""
         c = self.config.clone
         return c.levelset_resolution if c.measure_parents_on_clone_grid else None
 

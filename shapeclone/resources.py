@@ -118,14 +118,22 @@ def parents_memory_bytes(count: int, resolution: int) -> int:
     return int(count * PARENT_BYTES_PER_POINT * resolution**3)
 
 
+def bounded_resolution(resolution: int | str) -> int:
+    """A clone grid's resolution, or the largest that ``'parents'`` can become (before the parents are read)."""
+    from .cloning import PARENTS_RESOLUTION_BOUNDS
+
+    return PARENTS_RESOLUTION_BOUNDS[1] if resolution == "parents" else int(resolution)
+
+
 def estimate_run(config: Any, steps: Sequence[str]) -> Estimate:
     """The memory and disk a run of ``config`` (a RunConfig) needs for ``steps``. The clone store is
     counted twice: closing it copies the shards into one file before they are removed."""
     c = config.clone
     cloning = "clone" in steps
+    res = bounded_resolution(c.levelset_resolution)
     local = c.scheduler is None  # a remote cluster's workers have their own memory
-    memory = clone_memory_bytes(c.levelset_resolution, c.workers if local else 0) + WORKER_BASE_BYTES if cloning else 0
-    disk = 2 * c.count * clone_store_bytes(c.levelset_resolution, c.store_meshes) if cloning else 0
+    memory = clone_memory_bytes(res, c.workers if local else 0) + WORKER_BASE_BYTES if cloning else 0
+    disk = 2 * c.count * clone_store_bytes(res, c.store_meshes) if cloning else 0
     out = Path(config.output)
     return Estimate(memory, disk, available_memory() if cloning else None, free_disk(out) if cloning else None, out)
 

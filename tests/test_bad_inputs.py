@@ -226,7 +226,16 @@ def test_an_unexpected_error_is_one_line_and_debug_shows_the_traceback(monkeypat
 
 # -- resources -------------------------------------------------------------------------------
 def test_a_count_needing_petabytes_is_refused_at_once(tmp_path, capsys):
-    status, err = run_cli(capsys, "run", "--set", "clone.count=1000000000000", "--set", f"output={tmp_path / 'out'}")
+    status, err = run_cli(
+        capsys,
+        "run",
+        "--set",
+        "clone.count=1000000000000",
+        "--set",
+        "clone.levelset_resolution=45",
+        "--set",
+        f"output={tmp_path / 'out'}",
+    )
     assert status == EXIT_ENVIRONMENT
     assert "not enough resources: disk: the clones need about" in err and "PiB" in err and "lower clone.count" in err
     assert not (tmp_path / "out").exists()

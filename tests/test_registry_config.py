@@ -167,7 +167,9 @@ def test_every_subcommand_help_has_an_example():
 def test_benchmark_configs_validate():
     for path in sorted((Path(__file__).resolve().parents[1] / "benchmarks" / "configs").glob("*.yaml")):
         run = validate(yaml.safe_load(path.read_text()))
-        assert run.stages["sampler"] is not None and run.config.clone.levelset_resolution == 45, path
+        # the default chain's configs follow the default run (the parents' scan voxel); the others pin 45³
+        grid = "parents" if path.stem.endswith("-default") else 45
+        assert run.stages["sampler"] is not None and run.config.clone.levelset_resolution == grid, path
 
 
 def test_the_clone_settings_are_declared_once_and_the_config_section_extends_them():
@@ -189,7 +191,7 @@ def test_pipeline_takes_the_validated_config_and_python_keywords_go_through_the_
     run = validate(apply_overrides(_default(), ["clone.first_clone=7", "seed=11"]))
     pipe = Pipeline.from_config(run, progress=False)
     assert pipe.config is run.config and pipe.clone_settings is run.config.clone
-    assert (pipe.seed, pipe.first_clone, pipe.workers, pipe.measure_grid, pipe.report_gallery) == (11, 7, 2, 45, 5)
+    assert (pipe.seed, pipe.first_clone, pipe.workers, pipe.measure_grid, pipe.report_gallery) == (11, 7, 2, "parents", 5)
     s = run.stages
     kw = dict(
         source=s["source"],

@@ -14,13 +14,13 @@ descriptors:
   - {name: node_radii, azimuthal_zones: 28, polar_zones: 18}   # on the embryo's mesh
 sampler: {name: gaussian_copula, bandwidth: 0.5}
 embryo: {name: spherical_mesh, azimuthal_zones: 28, polar_zones: 18}
-polisher: {name: laplacian}
+polisher: {name: laplacian, tolerance: 0.05}
 quality_control:
   - {name: volume_surface, tolerance: 0.01, mode: target}
 clone:
   count: 10000
   workers: 1
   max_attempts_per_clone: 1000
-  levelset_resolution: 45
+  levelset_resolution: parents
   levelset_padding: 2
 report: {gallery: 0}

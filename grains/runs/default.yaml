@@ -32,15 +32,17 @@ embryo:
 
 polisher:
   name: laplacian
+  tolerance: 0.05     # roundness within 0.05 of its target: as accurate as 0.02 on both populations of the
+                      # speed-accuracy chart and faster (docs/cloning.md, "The speed-accuracy chart")
 
 quality_control:
   - name: volume_surface
     tolerance: 0.01
 
 clone:
-  count: 300           # ~72 ms per accepted clone with 2 workers once started (benchmarks/clone_throughput.py)
+  count: 300
   workers: 2
-  levelset_resolution: 45
+  levelset_resolution: parents   # the scan's voxel across the parents' median extent (29 points here)
   levelset_padding: 2
 
 report:
