@@ -18,6 +18,7 @@ Run: nice .venv/bin/python benchmarks/speed_accuracy.py [--quick] [--write-front
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import sys
@@ -149,6 +150,7 @@ def measure_point(run, parents, n: int, seed: int, scheduler: str | None, resamp
         out["ms_per_clone_2w"] = None
     out |= figures(parents.dna, one.population.dna, resamples, rng)
     out["polish_target_unreached"] = one.polish_unreached
+    out["clones_sha256"] = hashlib.sha256(np.ascontiguousarray(one.population.dna.matrix()).tobytes()).hexdigest()[:16]
     return out
 
 
@@ -180,19 +182,38 @@ def thesis_point(parents_dna, resamples: int, rng) -> dict:
 
 
 def pareto(points: list[dict], key: str) -> set[str]:
-    """Chains no other point beats on both ms (``key``) and worst_band_ratio."""
+    """Chains no other point beats on both ms (``key``) and worst_band_ratio. Chains that made the same
+    clones (``clones_sha256``: a setting that changed nothing on this population) are one point, at
+    their median ms: their ms differ by timing noise only, so none beats another."""
     ok = [p for p in points if p.get(key) is not None and math.isfinite(p["worst_band_ratio"])]
-    front = set()
+    groups: dict[str, list[dict]] = {}
     for p in ok:
+        groups.setdefault(p.get("clones_sha256") or p["chain"], []).append(p)
+    merged = [
+        {"chains": [p["chain"] for p in g], key: float(np.median([p[key] for p in g])), "worst_band_ratio": max(p["worst_band_ratio"] for p in g)}
+        for g in groups.values()
+    ]  # fmt: skip
+    front = set()
+    for p in merged:
         beaten = any(
             q[key] <= p[key]
             and q["worst_band_ratio"] <= p["worst_band_ratio"]
             and (q[key] < p[key] or q["worst_band_ratio"] < p["worst_band_ratio"])
-            for q in ok
+            for q in merged
         )
         if not beaten:
-            front.add(p["chain"])
+            front.update(p["chains"])
     return front
+
+
+def same_clones(points: list[dict]) -> None:
+    """Each point's ``same_clones_as``: the other chains of its population that made identical clones."""
+    for p in points:
+        p["same_clones_as"] = [
+            q["chain"]
+            for q in points
+            if q is not p and q["population"] == p["population"] and q.get("clones_sha256") and q.get("clones_sha256") == p.get("clones_sha256")
+        ]  # fmt: skip
 
 
 # -- output -------------------------------------------------------------------------------------
@@ -368,7 +389,9 @@ def sweep_population(pop: str, base: dict, args, scheduler: str | None, result: 
         n = args.slow_clones if slow else args.clones
         two = scheduler if (args.slow_two_workers or not slow) else None
         try:
-            point = measure_point(run, measured, n, args.seed, two, args.resamples, rng.spawn(1)[0])
+            # one band seed per population: the same clones get the same bands, and chains are compared on the same resamples
+            bands = np.random.default_rng([args.seed, zlib.crc32(pop.encode()), 1])
+            point = measure_point(run, measured, n, args.seed, two, args.resamples, bands)
         except Exception as exc:  # e.g. a chain whose clones hit the attempt bound: the sweep goes on, and says so
             print(f"{pop} {chain}: failed: {type(exc).__name__}: {exc}", file=sys.stderr)
             result["failed"][f"{pop}/{chain}"] = f"{type(exc).__name__}: {exc}"
@@ -388,6 +411,7 @@ def patch_of(chain: str, pop: str) -> dict:
 
 
 def finish(result: dict, args) -> None:
+    same_clones(result["points"])
     for pop in {p["population"] for p in result["points"]}:
         pts = [p for p in result["points"] if p["population"] == pop]
         for w in ("1w", "2w"):
@@ -440,7 +464,8 @@ def main(argv=None) -> None:
         "config_resamples": args.resamples,
         "config_seed": args.seed,
         "config_two_workers": "a Dask local cluster of 2 single-threaded processes started once for the sweep (its start not counted)",
-        "config_bands": "two-sample 95 % bands of shapeclone.report.compare (the verdict's), parents against this many clones",
+        "config_bands": "two-sample 95 % bands of shapeclone.report.compare (the verdict's), parents against this many clones; one resampling seed per population for every chain",
+        "config_front": "Pareto front per worker count; chains with identical clones (clones_sha256) count as one point at their median ms",
         "config_thesis": "300 s per clone (GSC 2.0 4.2); its |errors| (Tables 4-5) over the 95 % bands of two samples of 2400 from these parents",
         **{f"machine_{k}": v for k, v in (provenance.machine() | provenance.load()).items()},
         **{f"version_{k}": v for k, v in provenance.versions().items()},
