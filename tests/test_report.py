@@ -180,6 +180,7 @@ def report(tmp_path_factory):
         extra_sections=[
             {"title": "Mechanical test", "text": "peak friction angle", "tables": {"triaxial": [{"phi_peak_deg": 38.2}]}}
         ],
+        formats=("png", "svg"),
     )
     return comp, index
 

@@ -23,7 +23,7 @@ MAX_HISTOGRAM_BINS = 40
 MAX_SCATTER_PAIRS = 12
 
 
-def save_figure(fig: Figure, stem: Path, formats: Sequence[str] = ("png", "svg")) -> dict[str, Path]:
+def save_figure(fig: Figure, stem: Path, formats: Sequence[str] = ("png",)) -> dict[str, Path]:
     """Write ``fig`` as ``stem.<fmt>`` for each format at ``DPI``; returns format -> path."""
     stem.parent.mkdir(parents=True, exist_ok=True)
     out = {}

@@ -442,7 +442,7 @@ def write_report(
     seed: int | None = None,
     timings: Mapping[str, float] | None = None,
     extra_sections: Any = None,
-    formats: Sequence[str] = ("png", "svg"),
+    formats: Sequence[str] = ("png",),
     title: str = "shapeclone: proof of likeness",
     correlation_threshold: float = 0.3,
     gallery_size: int = 5,
