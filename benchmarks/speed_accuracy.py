@@ -21,6 +21,7 @@ import argparse
 import hashlib
 import json
 import math
+import os
 import sys
 import tempfile
 import time
@@ -181,10 +182,12 @@ def thesis_point(parents_dna, resamples: int, rng) -> dict:
     return {"ms_per_clone": THESIS_MS, "worst_band_ratio": ratios[worst], "worst_figure": worst, "ratios": ratios}
 
 
-def pareto(points: list[dict], key: str) -> set[str]:
-    """Chains no other point beats on both ms (``key``) and worst_band_ratio. Chains that made the same
-    clones (``clones_sha256``: a setting that changed nothing on this population) are one point, at
-    their median ms: their ms differ by timing noise only, so none beats another."""
+def pareto(points: list[dict], key: str, noise: dict | None = None) -> set[str]:
+    """Chains no other point beats: q beats p when it is at least as fast and as accurate and, with
+    ``noise`` (seed_noise), faster by more than ``ms_resolution_rel`` of p's ms or more accurate by more
+    than ``worst_band_ratio_resolution`` (differences below what another clone seed moves are ties).
+    Chains that made the same clones (``clones_sha256``: a setting that changed nothing on this
+    population) are one point, at their median ms."""
     ok = [p for p in points if p.get(key) is not None and math.isfinite(p["worst_band_ratio"])]
     groups: dict[str, list[dict]] = {}
     for p in ok:
@@ -193,17 +196,44 @@ def pareto(points: list[dict], key: str) -> set[str]:
         {"chains": [p["chain"] for p in g], key: float(np.median([p[key] for p in g])), "worst_band_ratio": max(p["worst_band_ratio"] for p in g)}
         for g in groups.values()
     ]  # fmt: skip
+    rel = noise["ms_resolution_rel"] if noise else 0.0
+    dw = noise["worst_band_ratio_resolution"] if noise else 0.0
     front = set()
     for p in merged:
         beaten = any(
             q[key] <= p[key]
             and q["worst_band_ratio"] <= p["worst_band_ratio"]
+            and (p[key] - q[key] > rel * p[key] or p["worst_band_ratio"] - q["worst_band_ratio"] > dw)
             and (q[key] < p[key] or q["worst_band_ratio"] < p["worst_band_ratio"])
             for q in merged
         )
         if not beaten:
             front.update(p["chains"])
     return front
+
+
+def seed_noise(run, parents, args, pop: str) -> dict:
+    """The default chain again from ``--seed-repeats`` other clone seeds (one worker): how far ms per
+    clone and the worst band ratio move with the seed alone. A difference between two chains is
+    resolved when it exceeds twice the standard deviation of such a difference (2·sqrt(2)·sd)."""
+    bands = np.random.default_rng([args.seed, zlib.crc32(pop.encode()), 1])
+    rows = [
+        measure_point(run, parents, args.clones, args.seed + k, None, args.resamples, bands)
+        for k in range(1, args.seed_repeats + 1)
+    ]
+    ms = np.array([r["ms_per_clone_1w"] for r in rows])
+    w = np.array([r["worst_band_ratio"] for r in rows])
+    return {
+        "seeds": [args.seed + k for k in range(1, args.seed_repeats + 1)],
+        "clones": args.clones,
+        "ms_per_clone_1w": ms.tolist(),
+        "worst_band_ratio": w.tolist(),
+        "worst_figure": [r["worst_figure"] for r in rows],
+        "ms_rel_sd": float(np.std(ms, ddof=1) / np.mean(ms)),
+        "worst_band_ratio_sd": float(np.std(w, ddof=1)),
+        "ms_resolution_rel": float(2 * math.sqrt(2) * np.std(ms, ddof=1) / np.mean(ms)),
+        "worst_band_ratio_resolution": float(2 * math.sqrt(2) * np.std(w, ddof=1)),
+    }  # fmt: skip
 
 
 def same_clones(points: list[dict]) -> None:
@@ -354,6 +384,12 @@ def parse_args(argv=None) -> argparse.Namespace:
         "--merge", nargs="+", type=Path, default=None, help="join these sweeps' JSON files (other populations) into --output"
     )
     ap.add_argument("--limits-only", action="store_true", help="only the noise limit and the thesis's point (no chain)")
+    ap.add_argument(
+        "--seed-repeats", type=int, default=3, help="other clone seeds of the default chain, for the front's resolution"
+    )
+    ap.add_argument(
+        "--seed-noise-only", action="store_true", help="only the default chain's seed repeats, merged into --output's sweep"
+    )
     ap.add_argument("--plot-only", action="store_true", help="redraw the PNG (and the front) from --output")
     ap.add_argument("--write-front", type=Path, default=None, help="write the snow front's chains as calibrate candidates here")
     args = ap.parse_args(argv)
@@ -403,6 +439,16 @@ def sweep_population(pop: str, base: dict, args, scheduler: str | None, result: 
             flush=True,
         )
         args.output.write_text(json.dumps(result, indent=1, default=float))  # what is done survives a stop
+    if args.seed_repeats > 1 and not args.limits_only:
+        run = chain_run(base, "default", pop)
+        t0 = time.perf_counter()
+        result.setdefault("seed_noise", {})[pop] = noise = seed_noise(run, measured_parents(parents, run, cache), args, pop)
+        print(
+            f"{pop} default, seeds {noise['seeds']}: ms/clone {', '.join(f'{v:.1f}' for v in noise['ms_per_clone_1w'])}, worst/band "
+            f"{', '.join(f'{v:.2f}' for v in noise['worst_band_ratio'])} ({time.perf_counter() - t0:.0f} s)",
+            flush=True,
+        )
+        args.output.write_text(json.dumps(result, indent=1, default=float))
 
 
 def patch_of(chain: str, pop: str) -> dict:
@@ -415,9 +461,11 @@ def finish(result: dict, args) -> None:
     for pop in {p["population"] for p in result["points"]}:
         pts = [p for p in result["points"] if p["population"] == pop]
         for w in ("1w", "2w"):
-            front = pareto(pts, f"ms_per_clone_{w}")
+            strict = pareto(pts, f"ms_per_clone_{w}")
+            front = pareto(pts, f"ms_per_clone_{w}", result.get("seed_noise", {}).get(pop))
             for p in pts:
                 p[f"on_front_{w}"] = p["chain"] in front
+                p[f"on_strict_front_{w}"] = p["chain"] in strict
     result["default_on_front"] = {
         p["population"]: {w: p[f"on_front_{w}"] for w in ("1w", "2w")}
         for p in result["points"]
@@ -445,6 +493,15 @@ def main(argv=None) -> None:
     if args.merge:
         finish(merged([json.loads(p.read_text()) for p in args.merge]), args)
         return
+    if args.seed_noise_only:  # the sweep's own points stay; its noise limits are recomputed from the same seeds
+        result = json.loads(args.output.read_text())
+        result["config_seed_noise"] = f"measured by --seed-noise-only after the sweep (load {os.getloadavg()[0]:.2f})"
+        args.chains = []
+        bases = base_configs()
+        for pop in args.populations:
+            sweep_population(pop, bases[pop], args, None, result)
+        finish(result, args)
+        return
     result: dict = {
         "default": "default",
         "points": [],
@@ -465,7 +522,8 @@ def main(argv=None) -> None:
         "config_seed": args.seed,
         "config_two_workers": "a Dask local cluster of 2 single-threaded processes started once for the sweep (its start not counted)",
         "config_bands": "two-sample 95 % bands of shapeclone.report.compare (the verdict's), parents against this many clones; one resampling seed per population for every chain",
-        "config_front": "Pareto front per worker count; chains with identical clones (clones_sha256) count as one point at their median ms",
+        "config_front": "Pareto front per worker count (on_front_*): q beats p when at least as fast and accurate and faster or more accurate by more than seed_noise's resolution; on_strict_front_*: by any amount. Chains with identical clones (clones_sha256) count as one point at their median ms",
+        "config_seed_repeats": args.seed_repeats,
         "config_thesis": "300 s per clone (GSC 2.0 4.2); its |errors| (Tables 4-5) over the 95 % bands of two samples of 2400 from these parents",
         **{f"machine_{k}": v for k, v in (provenance.machine() | provenance.load()).items()},
         **{f"version_{k}": v for k, v in provenance.versions().items()},
