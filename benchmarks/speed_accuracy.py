@@ -337,15 +337,17 @@ def plot(result: dict, path: Path) -> None:
 
 
 def write_front(result: dict, path: Path) -> None:
-    """The chains on the bundled scan's one-worker front, cheapest first, as calibrate candidates (NamedRun.calibration)."""
+    """The chains on the bundled scan's strict one-worker front, cheapest first, as calibrate candidates
+    (NamedRun.calibration): the cheapest chain at each accuracy, so a pilot is not spent on a tie."""
     pts = sorted(
-        (p for p in result["points"] if p["population"] == "snow" and p.get("on_front_1w")), key=lambda p: p["ms_per_clone_1w"]
+        (p for p in result["points"] if p["population"] == "snow" and p.get("on_strict_front_1w")),
+        key=lambda p: p["ms_per_clone_1w"],
     )
     cands = [
         {"name": p["chain"], "ms_per_clone": round(p["ms_per_clone_1w"], 1), "worst_band_ratio": round(p["worst_band_ratio"], 3), "patch": result["chains"][p["chain"]]["snow"]}
         for p in pts
     ]  # fmt: skip
-    head = "# The bundled scan's speed-accuracy front (one worker), cheapest first: the chains `calibrate:` tries.\n# Written by: nice .venv/bin/python benchmarks/speed_accuracy.py --write-front grains/runs/calibration.yaml\n"
+    head = "# The bundled scan's strict speed-accuracy front (one worker), cheapest first: the chains `calibrate:` tries.\n# Written by: nice .venv/bin/python benchmarks/speed_accuracy.py --write-front grains/runs/calibration.yaml\n"
     path.write_text(head + yaml.safe_dump({"candidates": cands}, sort_keys=False))
 
 

@@ -1,33 +1,16 @@
-# The bundled scan's speed-accuracy front (one worker), cheapest first: the chains `calibrate:` tries.
+# The bundled scan's strict speed-accuracy front (one worker), cheapest first: the chains `calibrate:` tries.
 # Written by: nice .venv/bin/python benchmarks/speed_accuracy.py --write-front grains/runs/calibration.yaml
 candidates:
-- name: levelset_32
-  ms_per_clone: 88.9
-  worst_band_ratio: 1.83
+- name: qc_0.03
+  ms_per_clone: 37.7
+  worst_band_ratio: 1.826
   patch:
-    clone:
-      levelset_resolution: 32
-- name: mesh_40x26
-  ms_per_clone: 151.5
-  worst_band_ratio: 1.744
-  patch:
-    embryo:
-      azimuthal_zones: 40
-      polar_zones: 26
-    descriptors:
-      node_radii:
-        azimuthal_zones: 40
-        polar_zones: 26
-- name: siblings_16
-  ms_per_clone: 373.2
-  worst_band_ratio: 1.728
-  patch:
-    polisher:
-      sharper_siblings: 16
-      sharpen_above: 0
+    quality_control:
+    - name: volume_surface
+      tolerance: 0.03
 - name: sdf_modes
-  ms_per_clone: 1584.4
-  worst_band_ratio: 1.036
+  ms_per_clone: 1079.6
+  worst_band_ratio: 1.005
   patch:
     embryo:
       name: sdf_modes
@@ -36,3 +19,43 @@ candidates:
     clone:
       attempts_per_target: 8
       exhausted_targets: keep_nearest
+      levelset_resolution: 45
+- name: accurate
+  ms_per_clone: 5627.1
+  worst_band_ratio: 0.888
+  patch:
+    embryo:
+      azimuthal_zones: 40
+      polar_zones: 26
+    descriptors:
+      node_radii:
+        azimuthal_zones: 40
+        polar_zones: 26
+    sampler:
+      bandwidth: 0.5
+      columns:
+      - c
+      - elongation
+      - flatness
+      - roundness
+      - volume_surface_ratio
+      - equivalent_diameter
+      - convexity
+    polisher:
+      tolerance: 0.005
+      max_evaluations: 10
+      sharper_siblings: 8
+      sharpen_above: 0
+    quality_control:
+    - name: volume_surface
+      tolerance: 0.01
+    - name: descriptor
+      descriptor: convexity
+      tolerance: 0.01
+    clone:
+      attempts_per_target: 200
+      max_attempts_per_clone: 2000
+      require_polish_target: true
+      unreached_patience: 20
+      exhausted_targets: keep_nearest
+      levelset_resolution: 45
