@@ -108,9 +108,13 @@ def test_yaml_run_writes_store_tables_and_report(tmp_path):
     assert "results:" in proc.stdout and str(out / "report" / "index.html") in proc.stdout
     clones = read_shapes(out / "clones.h5")
     assert len(clones) == 6
+    # clone.levelset_resolution: parents, resolved once the parents are read: the bundled scan's median
+    # grain spans 23.9 voxels, so 24 cells + 1 node + 2 x 2 padding
+    grid = json.loads((out / "run.json").read_text())["config"]["clone"]["levelset_resolution"]
+    assert grid == 29 and "clone grid: 29 points per axis" in proc.stdout
     matched = 0
     for c in clones:
-        assert c.levelset.shape == (45, 45, 45)
+        assert c.levelset.shape == (grid,) * 3
         assert np.median(c.levelset.gradient_norm_near_surface()) == pytest.approx(1.0, abs=0.05)
         assert {"aspect_ratio", "roundness", "volume_surface_ratio"} <= set(c.meta["descriptors"])
         # the volume-surface QC (3 % here) held for every stored clone
@@ -132,7 +136,7 @@ def test_yaml_run_writes_store_tables_and_report(tmp_path):
     assert "volume_surface_ratio [voxel]" in header and "aspect_ratio [-]" in header
     summary = json.loads((out / "parents_summary.json").read_text())
     assert summary["count"] == len(parents)
-    assert summary["source_report"]["measured_on_grid"] == 45  # parents measured like the clones
+    assert summary["source_report"]["measured_on_grid"] == grid  # parents measured like the clones
     assert (out / "parents_correlation_spearman.csv").exists()
     run = json.loads((out / "run.json").read_text())
     assert set(run["steps"]) == {"extract", "clone", "compare"}
@@ -164,7 +168,7 @@ def test_python_pipeline_equals_yaml_pipeline(parents, tmp_path):
         embryo=s["embryo"],
         polisher=s["polisher"],
         quality_controls=s["quality_controls"],
-        clone=CloneSettings(count=2),
+        clone=CloneSettings(count=2, levelset_resolution="parents"),  # as the default run
         seed=5,
         output=tmp_path / "py",
         progress=False,
