@@ -22,7 +22,7 @@ import numpy as np
 
 from shapeclone import config, provenance
 from shapeclone.cloning import Cloner
-from shapeclone.pipeline import Pipeline, RunContext, fit_cloner, load_parents, measure_parents
+from shapeclone.pipeline import Pipeline, RunContext, fit_cloner, load_parents, measure_parents, resolve_clone_grid
 
 HERE = Path(__file__).parent / "configs"
 CHAINS = {  # name -> (run config, overrides)
@@ -43,8 +43,8 @@ def stage_breakdown(cl: Cloner, n_accept: int, seed: int) -> dict[str, float]:
         t0 = time.perf_counter()
         t = {k: float(v[0]) for k, v in cl.sampler.sample(1, rng).items()}
         t1 = time.perf_counter()
-        try:
-            shape = cl.embryo.grow(t, rng)
+        try:  # as Cloner._attempt: the grown shape on the clone's output grid, which the polisher measures on
+            shape = cl.embryo.grow(t, rng).on_grid(cl.levelset_resolution_, s.levelset_padding)
         except Exception:
             continue
         t2 = time.perf_counter()
@@ -57,7 +57,7 @@ def stage_breakdown(cl: Cloner, n_accept: int, seed: int) -> dict[str, float]:
         if ok:
             accepted += 1
             t5 = time.perf_counter()
-            shape = shape.on_grid(s.levelset_resolution, s.levelset_padding)  # the clone loop's own grid step
+            shape = shape.on_grid(cl.levelset_resolution_, s.levelset_padding)  # the clone loop's own grid step
             shape.levelset  # noqa: B018
             t6 = time.perf_counter()
             for d in cl.descriptors:
@@ -98,6 +98,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="clone_throughput-") as tmp:
         ctx = RunContext(Pipeline.from_config(runs[args.chains[0]], progress=False), Path(tmp))
         load_parents(ctx)
+        resolve_clone_grid(ctx)
         measure_parents(ctx)
         fit_cloner(ctx)  # the measured parents, with their DNA, for every chain's fit
     parents = ctx.measured_parents

@@ -47,7 +47,9 @@ class CloneSection(CloneSettings):
 
 class ReportSection(_Strict):
     enabled: bool = True
-    formats: list[Literal["png", "svg"]] = Field(["png"], description="figure files; add svg for vector copies (about a third more report time)")
+    formats: list[Literal["png", "svg"]] = Field(
+        ["png"], description="figure files; add svg for vector copies (about a third more report time)"
+    )
     gallery: int = Field(5, ge=0, le=50, description="parents and clones shown side by side")
     bootstrap: int = Field(2000, ge=100, description="bootstrap resamples for the parents' 95 % intervals")
     sections: list[str | dict[str, Any]] | None = Field(
