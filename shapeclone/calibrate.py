@@ -211,7 +211,7 @@ def calibrate_run(ctx: RunContext) -> None:
     ctx.log(f"calibrate: {reason}")
     if not met and section.strict:
         raise ConfigError(f"calibrate.budget: {reason}; loosen the budget or pass strict: false")
-    _use(ctx, runs[chosen], measured.get(_measure_key(ctx.parents, runs[chosen])))
+    _use(ctx, runs[chosen], measured.get(_measure_key(_measure_grid(ctx.parents, runs[chosen]), runs[chosen])))
 
 
 def _chart(cand: Candidate) -> dict[str, Any]:
@@ -237,8 +237,8 @@ def _measure_grid(parents: Any, run: Any) -> tuple[int, int] | None:
     return (c.resolved(parents).levelset_resolution, c.levelset_padding) if c.measure_parents_on_clone_grid else None
 
 
-def _measure_key(parents: Any, run: Any) -> str:
-    return repr((_measure_grid(parents, run), run.config.descriptors))
+def _measure_key(grid: tuple[int, int] | None, run: Any) -> str:
+    return repr((grid, run.config.descriptors))
 
 
 def measured_parents(parents: Any, run: Any, cache: dict[Any, Any], progress: bool = False) -> Any:
@@ -246,8 +246,8 @@ def measured_parents(parents: Any, run: Any, cache: dict[Any, Any], progress: bo
     descriptor's columns are measured once per distinct setting and kept in ``cache``."""
     from .population import DNA
 
-    key = _measure_key(parents, run)
     grid = _measure_grid(parents, run)
+    key = _measure_key(grid, run)
     if key in cache:
         return cache[key]
     if ("grid", grid) not in cache:

@@ -99,7 +99,6 @@ def measure_parents(ctx: RunContext) -> None:
     that parents and clones are measured the same way; the stored parents keep their native grid."""
     assert ctx.parents is not None
     pipe = ctx.pipeline
-    resolve_clone_grid(ctx)  # a no-op after the stage of that name; here for callers that drive the stages themselves
     if ctx.measured_parents is not None and ctx.measured_parents.dna is not None:  # measured already by calibrate's pilot
         measured, dna = ctx.measured_parents, ctx.measured_parents.dna
     else:
