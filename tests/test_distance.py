@@ -95,6 +95,21 @@ def test_ray_hits_equal_trimesh_ray_queries():
     np.testing.assert_allclose(ray_hits(V, F, origins, directions, True), t, rtol=1e-9, atol=1e-12)
 
 
+def test_ray_hits_along_grid_axes_equal_trimesh():
+    """Rays with zero direction components (the hierarchy's slab test divides by them) on a
+    5120-triangle sphere, from inside and outside, counted and first hits against trimesh."""
+    mesh = trimesh.creation.icosphere(4)
+    rng = np.random.default_rng(2)
+    origins = rng.uniform(-1.3, 1.3, (240, 3))
+    directions = np.repeat(np.vstack([np.eye(3), -np.eye(3)]), 40, axis=0)
+    V, F = np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)
+    loc, idx, _tri = mesh.ray.intersects_location(origins, directions, multiple_hits=True)
+    np.testing.assert_array_equal(ray_hits(V, F, origins, directions, False), np.bincount(idx, minlength=240))
+    t = np.full(240, np.inf)
+    np.minimum.at(t, idx, np.einsum("ij,ij->i", loc - origins[idx], directions[idx]))
+    np.testing.assert_allclose(ray_hits(V, F, origins, directions, True), t, rtol=1e-9, atol=1e-12)
+
+
 @pytest.mark.slow
 def test_real_snow_grains_at_45_equal_trimesh(shared_data):
     """Ten segmented snow grains on their 45³ grids: the exact field against trimesh at 2 000 nodes each

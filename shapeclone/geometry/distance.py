@@ -250,40 +250,93 @@ def signed_distance(
     return phi
 
 
+@njit(cache=True, inline="always")
+def _slab(o, inv, d, lo, hi, t0, t1):
+    """The ray's parameter interval [t0, t1] clipped to one axis' slab lo..hi (t0 > t1: missed)."""
+    if d == 0.0:
+        return (t0, t1) if lo <= o <= hi else (1.0, 0.0)
+    a, b = (lo - o) * inv, (hi - o) * inv
+    if a > b:
+        a, b = b, a
+    return max(t0, a), min(t1, b)
+
+
+@njit(cache=True, inline="always")
+def _ray_triangle(ox, oy, oz, dx, dy, dz, V, F, f, tol):
+    """Moller-Trumbore: t > 0 where the ray meets triangle f (grown by ``tol`` in u, v), else -1."""
+    ax, ay, az = V[F[f, 0], 0], V[F[f, 0], 1], V[F[f, 0], 2]
+    e1x, e1y, e1z = V[F[f, 1], 0] - ax, V[F[f, 1], 1] - ay, V[F[f, 1], 2] - az
+    e2x, e2y, e2z = V[F[f, 2], 0] - ax, V[F[f, 2], 1] - ay, V[F[f, 2], 2] - az
+    px, py, pz = dy * e2z - dz * e2y, dz * e2x - dx * e2z, dx * e2y - dy * e2x
+    det = e1x * px + e1y * py + e1z * pz
+    if det == 0.0:
+        return -1.0
+    inv = 1.0 / det
+    tx, ty, tz = ox - ax, oy - ay, oz - az
+    u = (tx * px + ty * py + tz * pz) * inv
+    if u < -tol or u > 1.0 + tol:
+        return -1.0
+    qx, qy, qz = ty * e1z - tz * e1y, tz * e1x - tx * e1z, tx * e1y - ty * e1x
+    v = (dx * qx + dy * qy + dz * qz) * inv
+    if v < -tol or u + v > 1.0 + tol:
+        return -1.0
+    t = (e2x * qx + e2y * qy + e2z * qz) * inv
+    return t if t > 0.0 else -1.0
+
+
 @njit(cache=True)
 def ray_hits(V, F, O, D, first):
     """Per ray origin O[r] + t D[r], t > 0 (Moller-Trumbore, float64): the number of triangles
     crossed, or with ``first`` the smallest t (inf where it misses). For ``first`` the triangles
     grow by 1e-9 of their size, so that a ray through a shared edge or vertex never slips between
-    its triangles by rounding (a count would count such a ray twice instead)."""
+    its triangles by rounding (a count would count such a ray twice instead).
+
+    Through the bounding-volume hierarchy of :func:`build_bvh`, its boxes grown by 1e-7 of the
+    mesh's extent so that rounding in the slab test never drops a triangle the test would meet;
+    with ``first``, a box beyond the nearest hit so far is skipped."""
     out = np.zeros(O.shape[0]) if not first else np.full(O.shape[0], np.inf)
+    if F.shape[0] == 0:
+        return out
     tol = 1e-9 if first else 0.0
+    lo, hi, child, start, count, order = build_bvh(V, F)
+    ext = max(hi[0, 0] - lo[0, 0], hi[0, 1] - lo[0, 1], hi[0, 2] - lo[0, 2])
+    pad = 1e-7 * ext + 1e-300
+    stack = np.empty(2 * lo.shape[0] + 2, np.int64)
     for r in range(O.shape[0]):
         ox, oy, oz = O[r, 0], O[r, 1], O[r, 2]
         dx, dy, dz = D[r, 0], D[r, 1], D[r, 2]
-        for f in range(F.shape[0]):
-            ax, ay, az = V[F[f, 0], 0], V[F[f, 0], 1], V[F[f, 0], 2]
-            e1x, e1y, e1z = V[F[f, 1], 0] - ax, V[F[f, 1], 1] - ay, V[F[f, 1], 2] - az
-            e2x, e2y, e2z = V[F[f, 2], 0] - ax, V[F[f, 2], 1] - ay, V[F[f, 2], 2] - az
-            px, py, pz = dy * e2z - dz * e2y, dz * e2x - dx * e2z, dx * e2y - dy * e2x
-            det = e1x * px + e1y * py + e1z * pz
-            if det == 0.0:
+        ix = 1.0 / dx if dx != 0.0 else 0.0
+        iy = 1.0 / dy if dy != 0.0 else 0.0
+        iz = 1.0 / dz if dz != 0.0 else 0.0
+        best = out[r]  # inf with first; unused for a count
+        stack[0] = 0
+        top = 1
+        while top > 0:
+            top -= 1
+            n = stack[top]
+            t0, t1 = _slab(ox, ix, dx, lo[n, 0] - pad, hi[n, 0] + pad, 0.0, best if first else np.inf)
+            if t0 > t1:
                 continue
-            inv = 1.0 / det
-            tx, ty, tz = ox - ax, oy - ay, oz - az
-            u = (tx * px + ty * py + tz * pz) * inv
-            if u < -tol or u > 1.0 + tol:
+            t0, t1 = _slab(oy, iy, dy, lo[n, 1] - pad, hi[n, 1] + pad, t0, t1)
+            if t0 > t1:
                 continue
-            qx, qy, qz = ty * e1z - tz * e1y, tz * e1x - tx * e1z, tx * e1y - ty * e1x
-            v = (dx * qx + dy * qy + dz * qz) * inv
-            if v < -tol or u + v > 1.0 + tol:
+            t0, t1 = _slab(oz, iz, dz, lo[n, 2] - pad, hi[n, 2] + pad, t0, t1)
+            if t0 > t1:
                 continue
-            t = (e2x * qx + e2y * qy + e2z * qz) * inv
-            if t <= 0.0:
+            if child[n] >= 0:
+                stack[top] = child[n]
+                stack[top + 1] = child[n] + 1
+                top += 2
                 continue
-            if first:
-                if t < out[r]:
-                    out[r] = t
-            else:
-                out[r] += 1.0
+            for k in range(start[n], start[n] + count[n]):
+                t = _ray_triangle(ox, oy, oz, dx, dy, dz, V, F, order[k], tol)
+                if t < 0.0:
+                    continue
+                if first:
+                    if t < best:
+                        best = t
+                else:
+                    out[r] += 1.0
+        if first:
+            out[r] = best
     return out
