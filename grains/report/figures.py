@@ -6,7 +6,7 @@ from typing import Any
 
 from matplotlib.figure import Figure
 
-from shapeclone.report.figures import COLORS, axis_label
+from shapeclone.report.figures import COLORS, axis_label, set_margins
 
 from .gradation import PERCENTS, Gradation
 
@@ -17,8 +17,9 @@ def gradation_figure(
     curves: tuple[Gradation, Gradation], labels: tuple[str, str], unit: str, errors_pct: dict[str, Any]
 ) -> Figure:
     """Percentage passing against log diameter with D10/D30/D60 marked, a and b overlaid."""
-    fig = Figure(figsize=GRADATION_SIZE, layout="constrained")
+    fig = Figure(figsize=GRADATION_SIZE)
     ax = fig.add_subplot()
+    set_margins(fig, left=0.7, right=0.15, bottom=0.55, top=0.3)
     for gr, label, color in zip(curves, labels, COLORS):
         ax.step(gr.diameters, gr.percent_passing, where="post", color=color, label=f"{label}: Cu={gr.cu:.3f}, Cc={gr.cc:.3f}")
         for p in PERCENTS:

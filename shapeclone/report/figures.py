@@ -2,6 +2,8 @@
 
 Each function returns a ``matplotlib.figure.Figure`` of a fixed size (inches) so that the saved
 PNG is exactly ``size * DPI`` pixels; ``save_figure`` writes it in every requested format.
+Margins are fixed in inches (:func:`set_margins`) rather than found by constrained layout, which
+draws each figure once more: it was a third of a histogram's time.
 """
 
 from __future__ import annotations
@@ -35,6 +37,19 @@ def save_figure(fig: Figure, stem: Path, formats: Sequence[str] = ("png",)) -> d
     return out
 
 
+def set_margins(fig: Figure, left: float, right: float, bottom: float, top: float, wspace: float = 0.0) -> None:
+    """The subplots' margins in inches (``wspace``: between panels, in inches too)."""
+    w, h = fig.get_size_inches()
+    ncol = max(ax.get_subplotspec().get_gridspec().ncols for ax in fig.axes if ax.get_subplotspec() is not None)
+    panel = (w - left - right - wspace * (ncol - 1)) / ncol
+    fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h, wspace=wspace / panel)
+
+
+def label_inches(labels: Sequence[str], fontsize: float) -> float:
+    """Room a column of tick labels takes (inches): ~0.55 em per character."""
+    return 0.55 * fontsize / 72.0 * max((len(t) for t in labels), default=0) + 0.1
+
+
 def axis_label(name: str, unit: str) -> str:
     return name.replace("_", " ") + ("" if unit in ("-", "") else f" [{unit}]")
 
@@ -43,15 +58,17 @@ def histogram_figure(comp: Comparison, column: str) -> Figure:
     """Overlaid density histograms and Gaussian KDEs of one descriptor, with mean lines."""
     x, y = comp.values[column]
     row = comp.descriptors[column]
-    fig = Figure(figsize=HISTOGRAM_SIZE, layout="constrained")
+    fig = Figure(figsize=HISTOGRAM_SIZE)
     ax = fig.add_subplot()
+    set_margins(fig, left=0.75, right=0.15, bottom=0.55, top=0.3)
     both = np.concatenate([x, y])
     edges = np.histogram_bin_edges(both, bins="auto")
     if len(edges) - 1 > MAX_HISTOGRAM_BINS:
         edges = np.histogram_bin_edges(both, bins=MAX_HISTOGRAM_BINS)
     grid = np.linspace(edges[0], edges[-1], 256)
     for data, label, color in ((x, comp.labels[0], COLORS[0]), (y, comp.labels[1], COLORS[1])):
-        ax.hist(data, bins=edges, density=True, alpha=0.35, color=color, label=f"{label} (n={data.size})")
+        kw = {"density": True, "alpha": 0.35, "color": color, "histtype": "stepfilled"}  # one patch, not one per bin
+        ax.hist(data, bins=edges, label=f"{label} (n={data.size})", **kw)
         if data.size > 2 and np.ptp(data) > 0:
             try:
                 ax.plot(grid, stats.gaussian_kde(data)(grid), color=color, lw=1.8)
@@ -75,9 +92,10 @@ def correlation_figure(comp: Comparison, method: str = "pearson") -> Figure:
     cols = comp.correlation_columns
     k = len(cols)
     side = max(3.2, 0.32 * k + 1.6)
-    fig = Figure(figsize=(3 * side, side + 0.6), layout="constrained")
-    axes = fig.subplots(1, 3)
     names = [c.replace("_", " ") for c in cols]
+    room = label_inches(names, 7)
+    fig = Figure(figsize=(3 * side, side + 0.6))
+    axes = fig.subplots(1, 3)
     diff_max = max(0.1, float(np.nanmax(np.abs(mats["difference"]))))
     panels = (
         (mats["a"], comp.labels[0], 1.0),
@@ -94,7 +112,8 @@ def correlation_figure(comp: Comparison, method: str = "pearson") -> Figure:
                 for j in range(k):
                     if np.isfinite(m[i, j]):
                         ax.text(j, i, f"{m[i, j]:.2f}", ha="center", va="center", fontsize=6)
-        fig.colorbar(im, ax=ax, shrink=0.7)
+        fig.colorbar(im, ax=ax, shrink=0.7, fraction=0.05, pad=0.03)
+    set_margins(fig, left=room + 0.1, right=0.55, bottom=room + 0.1, top=0.3, wspace=0.8)
     return fig
 
 
@@ -105,8 +124,12 @@ def scatter_figure(comp: Comparison, threshold: float = 0.3, method: str = "pear
         return None
     ncol = min(4, len(pairs))
     nrow = math.ceil(len(pairs) / ncol)
-    fig = Figure(figsize=(3.2 * ncol, 3.0 * nrow), layout="constrained")
+    fig = Figure(figsize=(3.2 * ncol, 3.0 * nrow))
     axes = np.atleast_1d(fig.subplots(nrow, ncol)).ravel()
+    fig.subplots_adjust(
+        left=0.55 / (3.2 * ncol), right=1 - 0.1 / (3.2 * ncol), bottom=0.5 / (3.0 * nrow), top=1 - 0.3 / (3.0 * nrow)
+    )
+    fig.subplots_adjust(wspace=0.75 / (3.2 - 0.65 / ncol), hspace=0.8 / (3.0 - 0.8 / nrow))
     Xa, Xb = comp.correlated_values
     cols = comp.correlation_columns
     rb = comp.correlation[method]["b"]
