@@ -46,6 +46,7 @@ COMPARED = [
 ]  # fmt: skip
 THESIS_MS = 300_000.0  # GSC 2.0 section 4.2: "the average time taken to generate each cloned grain was 5 minutes"
 THESIS_SIZES = (2400, 2400)  # its Tables 4-5: 2400 clones against 2400 sampled parents
+WARM_CLONES_2W = 2 * 8 * 2  # the two-worker warm-up: two 8-clone batches for each of the 2 workers
 
 
 def mesh(az: int, pol: int) -> dict:
@@ -411,7 +412,8 @@ def sweep_population(pop: str, base: dict, args, scheduler: str | None, result: 
     warm = chain_run(base, "default", pop)  # this process (and the workers) import and compile once, before any timed run
     cloner(warm, measured_parents(parents, warm, cache)).clone(2, seed=0, progress=False)
     if scheduler and not result["points"]:
-        cloner(warm, measured_parents(parents, warm, cache)).clone(4, seed=0, scheduler=scheduler, progress=False)
+        # two batches of clones for each worker (a batch is 8 clones), so that no worker is cold for the first timed chain
+        cloner(warm, measured_parents(parents, warm, cache)).clone(WARM_CLONES_2W, seed=0, scheduler=scheduler, progress=False)
     dna = measured_parents(parents, warm, cache).dna
     result["noise_limit"][pop] = noise_limit(dna, args.clones, args.noise_draws, args.resamples, rng.spawn(1)[0])
     result["thesis"][pop] = thesis_point(dna, args.resamples, rng.spawn(1)[0])
@@ -522,7 +524,7 @@ def main(argv=None) -> None:
         "config_snow_only_chains": [c for c in args.chains if CHAINS[c][3] == SNOW],
         "config_resamples": args.resamples,
         "config_seed": args.seed,
-        "config_two_workers": "a Dask local cluster of 2 single-threaded processes started once for the sweep (its start not counted)",
+        "config_two_workers": f"a Dask local cluster of 2 single-threaded processes started once for the sweep (its start and a warm-up of {WARM_CLONES_2W} clones, two batches per worker, not counted)",
         "config_bands": "two-sample 95 % bands of shapeclone.report.compare (the verdict's), parents against this many clones; one resampling seed per population for every chain",
         "config_front": "Pareto front per worker count (on_front_*): q beats p when at least as fast and accurate and faster or more accurate by more than seed_noise's resolution; on_strict_front_*: by any amount. Chains with identical clones (clones_sha256) count as one point at their median ms",
         "config_seed_repeats": args.seed_repeats,

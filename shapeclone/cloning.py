@@ -656,8 +656,13 @@ def local_cluster(workers: int):
 
     # Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in its workers, which pins glibc's mmap
     # threshold: every 45³ grid is then a fresh mmap; None unsets it for the workers spawned here.
+    # NUMBA_NUM_THREADS=1: a worker is one core; the compiled kernels' parallel loops stay in it.
     # the workers ignore SIGINT: a Ctrl-C reaches the whole process group, and this process stops them
-    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}), interrupts.ignored_by_children():
+    environ = {"MALLOC_TRIM_THRESHOLD_": None, "NUMBA_NUM_THREADS": "1"}
+    with (
+        dask.config.set({f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in environ.items()}),
+        interrupts.ignored_by_children(),
+    ):
         return LocalCluster(
             n_workers=workers,
             threads_per_worker=1,

@@ -369,6 +369,19 @@ def test_correlation_noise_band_has_the_analytic_width(rng):
         assert band[0, 0] == pytest.approx(0.0, abs=1e-9)  # r(x, x) is 1 in every sample
 
 
+def test_resampled_ranks_equal_scipy_rankdata_with_ties(rng):
+    """The Spearman band's ranks by counting equal scipy's average ranks of each resample, ties
+    from drawing a row twice and ties in the sample itself (a rounded column) included."""
+    from scipy import stats
+
+    from shapeclone.report.stats import _dense_ranks, resampled_ranks
+
+    X = rng.normal(size=(89, 6))
+    X[:, 2] = np.round(X[:, 2])  # a handful of distinct values
+    idx = rng.integers(0, 89, (40, 300))
+    np.testing.assert_array_equal(resampled_ranks(_dense_ranks(X), idx), stats.rankdata(X[idx], axis=1))
+
+
 @pytest.mark.slow
 def test_verdict_names_what_falls_outside_in_the_box_and_the_json(report):
     comp, index = report

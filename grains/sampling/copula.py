@@ -16,7 +16,7 @@ from ..geometry.ellipsoid import SIZED_COLUMNS, from_shape_fractions, shape_frac
 from ._common import add_derived_ratios, constant_drawn_columns, require_columns, validated_given
 from .pdf import cdf_function, normal_scores, quantile_function
 
-stats = module("scipy.stats")
+special = module("scipy.special")  # ndtr and ndtri: scipy.stats.norm's cdf and ppf, without importing scipy.stats
 
 # the lengths as c and the two ratios b/a, c/b (within (0, 1]): a >= b >= c holds for every draw
 # without sorting, which would move the marginals (see _common.add_derived_ratios)
@@ -132,7 +132,7 @@ class GaussianCopulaSampler(Sampler):
         return self
 
     def _to_values(self, Z: np.ndarray, idx: list[int]) -> dict[str, np.ndarray]:
-        U = stats.norm.cdf(Z)
+        U = special.ndtr(Z)
         return {self.columns_[j]: self.quantiles_[j](U[:, k]) for k, j in enumerate(idx)}
 
     def sample(self, n: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
@@ -183,7 +183,7 @@ class GaussianCopulaSampler(Sampler):
             )
         gidx = [self.columns_.index(k) for k in given]
         n = len(next(iter(given.values())))
-        zg = np.column_stack([stats.norm.ppf(np.clip(self.cdfs_[j](given[self.columns_[j]]), 1e-9, 1 - 1e-9)) for j in gidx])
+        zg = np.column_stack([special.ndtri(np.clip(self.cdfs_[j](given[self.columns_[j]]), 1e-9, 1 - 1e-9)) for j in gidx])
         out = dict(given)
         h = float(self.params.bandwidth)
         if h >= 1.0:

@@ -9,7 +9,7 @@ tests/test_distance.py.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ._compiled import _point_triangle_sq_distance, scanline_parity
 
@@ -122,16 +122,18 @@ def _nearest_sq(px, py, pz, best, V, F, lo, hi, child, start, count, order, stac
     return best
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def exact_beyond_band(V, F, phi, in_band, origin, spacing):
     """``phi`` (float64, exact in the band, signed everywhere, beyond the band an upper bound of
     |distance|, as ``_compiled.extend_beyond_band`` leaves it) with the exact distance beyond
-    the band: a nearest-triangle query of the hierarchy under that bound at each point."""
+    the band: a nearest-triangle query of the hierarchy under that bound at each point, the
+    grid's x slices shared among numba's threads (each point's answer is its own: the result
+    does not depend on the thread count)."""
     lo, hi, child, start, count, order = build_bvh(V, F)
-    stack = np.empty(2 * lo.shape[0] + 2, np.int64)
     out = phi.copy()
     nx, ny, nz = phi.shape
-    for i in range(nx):
+    for i in prange(nx):
+        stack = np.empty(2 * lo.shape[0] + 2, np.int64)
         px = origin[0] + spacing * i
         for j in range(ny):
             py = origin[1] + spacing * j

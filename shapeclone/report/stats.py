@@ -183,13 +183,37 @@ def correlation_matrix(X: np.ndarray, method: str) -> np.ndarray:
 
 
 def _batch_correlation(X: np.ndarray, method: str) -> np.ndarray:
-    """(B, k, k) correlation matrices of a (B, n, k) stack of samples."""
+    """(B, k, k) correlation matrices of a (B, n, k) stack of samples (for Spearman: of their ranks)."""
     if method == "spearman":
         X = stats.rankdata(X, axis=1)
+    return _batch_pearson(X)
+
+
+def _batch_pearson(X: np.ndarray) -> np.ndarray:
     Z = X - X.mean(axis=1, keepdims=True)
     with np.errstate(divide="ignore", invalid="ignore"):
         Z = Z / np.sqrt((Z * Z).sum(axis=1, keepdims=True))
     return np.matmul(Z.transpose(0, 2, 1), Z)
+
+
+def resampled_ranks(dense: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """(B, m, k) average ranks (1-based, ties averaged: ``scipy.stats.rankdata(X[idx], axis=1)``)
+    of the resamples ``X[idx]`` (``idx``: (B, m) row indices) of a sample whose dense ranks per
+    column are ``dense`` ((n, k) integers 0..n-1). By counting: a resample's values are the
+    sample's, so each takes its dense rank's count and the counts below it, with no sort."""
+    n, k = dense.shape
+    B, m = idx.shape
+    # one segment of n counters per (resample, column)
+    keys = dense[idx] + (np.arange(B)[:, None, None] * k + np.arange(k)[None, None, :]) * n
+    counts = np.bincount(keys.ravel(), minlength=B * k * n).reshape(B * k, n)
+    below = np.cumsum(counts, axis=1) - counts
+    average = (below + 0.5 * (counts + 1)).ravel()
+    return average[keys]
+
+
+def _dense_ranks(X: np.ndarray) -> np.ndarray:
+    """(n, k) dense ranks 0.. of each column (equal values equal ranks)."""
+    return np.column_stack([np.unique(X[:, j], return_inverse=True)[1].ravel() for j in range(X.shape[1])])
 
 
 def correlation_noise(
@@ -199,11 +223,19 @@ def correlation_noise(
     both drawn (rows, with replacement) from X: each pair's two-sample sampling-noise band."""
     n, k = X.shape
     batch = max(1, _RESAMPLE_CHUNK_VALUES // max(max(n, n_new) * k, 1))
+    # Spearman: the resamples' ranks by counting on the sample's dense ranks (NaN has no rank: scipy's way then)
+    dense = _dense_ranks(X) if method == "spearman" and np.isfinite(X).all() else None
+
+    def corr(idx: np.ndarray) -> np.ndarray:
+        if dense is not None:
+            return _batch_pearson(resampled_ranks(dense, idx))
+        return _batch_correlation(X[idx], method)
+
     diffs, done = [], 0
     while done < n_resamples:
         m = min(batch, n_resamples - done)
-        ra = _batch_correlation(X[rng.integers(0, n, (m, n))], method)
-        rb = _batch_correlation(X[rng.integers(0, n, (m, n_new))], method)
+        ra = corr(rng.integers(0, n, (m, n)))
+        rb = corr(rng.integers(0, n, (m, n_new)))
         diffs.append(np.abs(rb - ra))
         done += m
     d = np.concatenate(diffs)
