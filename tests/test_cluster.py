@@ -28,3 +28,26 @@ def test_local_cluster_warns_nothing_when_port_8787_is_taken():
     finally:
         holder.close()
     assert not [w for w in caught if "8787" in str(w.message) or "dashboard" in str(w.message).lower()]
+
+
+def _worker_environment():
+    import os
+
+    import numba
+
+    return os.environ.get("MALLOC_TRIM_THRESHOLD_"), numba.config.NUMBA_NUM_THREADS
+
+
+@pytest.mark.slow
+def test_local_cluster_workers_run_one_numba_thread_and_leave_the_mmap_threshold_alone():
+    """A worker is one core: the compiled kernels' parallel loops (e.g. the exact distance beyond
+    the band) stay in it; Dask's MALLOC_TRIM_THRESHOLD_ is unset there (docs/architecture.md)."""
+    from dask.distributed import Client
+
+    cluster = local_cluster(2)
+    try:
+        with Client(cluster) as client:
+            seen = client.run(_worker_environment)
+    finally:
+        cluster.close()
+    assert len(seen) == 2 and set(seen.values()) == {(None, 1)}
