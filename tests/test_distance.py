@@ -81,33 +81,31 @@ def test_winding_number_inside_test_equals_trimesh_contains():
     assert np.array_equal(points_inside(mesh.vertices, mesh.faces, pts), mesh.contains(pts))
 
 
+def _assert_ray_hits_equal_trimesh(mesh, origins, directions):
+    """Crossing counts and first-hit distances of ``ray_hits`` against trimesh's ray queries."""
+    n = len(origins)
+    V, F = np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)
+    loc, idx, _tri = mesh.ray.intersects_location(origins, directions, multiple_hits=True)
+    np.testing.assert_array_equal(ray_hits(V, F, origins, directions, False), np.bincount(idx, minlength=n))
+    t = np.full(n, np.inf)
+    np.minimum.at(t, idx, np.einsum("ij,ij->i", loc - origins[idx], directions[idx]))
+    np.testing.assert_allclose(ray_hits(V, F, origins, directions, True), t, rtol=1e-9, atol=1e-12)
+
+
 def test_ray_hits_equal_trimesh_ray_queries():
-    mesh = MESHES["torus"]()
     rng = np.random.default_rng(1)
     origins = rng.uniform(-1.5, 1.5, (300, 3))
     directions = rng.normal(size=(300, 3))
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
-    V, F = np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)
-    loc, idx, _tri = mesh.ray.intersects_location(origins, directions, multiple_hits=True)
-    np.testing.assert_array_equal(ray_hits(V, F, origins, directions, False), np.bincount(idx, minlength=300))
-    t = np.full(300, np.inf)
-    np.minimum.at(t, idx, np.einsum("ij,ij->i", loc - origins[idx], directions[idx]))
-    np.testing.assert_allclose(ray_hits(V, F, origins, directions, True), t, rtol=1e-9, atol=1e-12)
+    _assert_ray_hits_equal_trimesh(MESHES["torus"](), origins, directions)
 
 
 def test_ray_hits_along_grid_axes_equal_trimesh():
     """Rays with zero direction components (the hierarchy's slab test divides by them) on a
     5120-triangle sphere, from inside and outside, counted and first hits against trimesh."""
-    mesh = trimesh.creation.icosphere(4)
-    rng = np.random.default_rng(2)
-    origins = rng.uniform(-1.3, 1.3, (240, 3))
+    origins = np.random.default_rng(2).uniform(-1.3, 1.3, (240, 3))
     directions = np.repeat(np.vstack([np.eye(3), -np.eye(3)]), 40, axis=0)
-    V, F = np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)
-    loc, idx, _tri = mesh.ray.intersects_location(origins, directions, multiple_hits=True)
-    np.testing.assert_array_equal(ray_hits(V, F, origins, directions, False), np.bincount(idx, minlength=240))
-    t = np.full(240, np.inf)
-    np.minimum.at(t, idx, np.einsum("ij,ij->i", loc - origins[idx], directions[idx]))
-    np.testing.assert_allclose(ray_hits(V, F, origins, directions, True), t, rtol=1e-9, atol=1e-12)
+    _assert_ray_hits_equal_trimesh(trimesh.creation.icosphere(4), origins, directions)
 
 
 @pytest.mark.slow
