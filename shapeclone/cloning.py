@@ -14,6 +14,7 @@ import time
 import warnings
 from collections import Counter
 from collections.abc import Callable, Collection, Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from itertools import islice
 from typing import Any, Literal
@@ -453,7 +454,7 @@ class Cloner:
         # bit-for-bit equality of clones across worker counts.
         from threadpoolctl import threadpool_limits
 
-        with threadpool_limits(limits=1):
+        with threadpool_limits(limits=1), one_numba_thread():
             return [self.clone_one(i, s) for i, s in zip(indices, seeds)]
 
     # -- many clones ------------------------------------------------------------------------
@@ -647,6 +648,21 @@ def _attempt_bound_error(out: CloneOutcome, rate: float, rejections: Counter) ->
     )
 
 
+@contextmanager
+def one_numba_thread() -> Iterator[None]:
+    """The compiled kernels' parallel loops on one thread in this block (this thread's setting):
+    a Dask worker is one core. Not NUMBA_NUM_THREADS in the workers' environment: Dask's nanny
+    sets those variables in the calling process too, where numba then refuses to compile."""
+    import numba
+
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
+
+
 def local_cluster(workers: int):
     """A Dask local cluster of ``workers`` single-threaded processes, with no dashboard, its
     scheduler's HTTP routes on a free port (no "port 8787 in use" warning beside another cluster)
@@ -656,13 +672,8 @@ def local_cluster(workers: int):
 
     # Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536 in its workers, which pins glibc's mmap
     # threshold: every 45³ grid is then a fresh mmap; None unsets it for the workers spawned here.
-    # NUMBA_NUM_THREADS=1: a worker is one core; the compiled kernels' parallel loops stay in it.
     # the workers ignore SIGINT: a Ctrl-C reaches the whole process group, and this process stops them
-    environ = {"MALLOC_TRIM_THRESHOLD_": None, "NUMBA_NUM_THREADS": "1"}
-    with (
-        dask.config.set({f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in environ.items()}),
-        interrupts.ignored_by_children(),
-    ):
+    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}), interrupts.ignored_by_children():
         return LocalCluster(
             n_workers=workers,
             threads_per_worker=1,

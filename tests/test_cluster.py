@@ -33,21 +33,35 @@ def test_local_cluster_warns_nothing_when_port_8787_is_taken():
 def _worker_environment():
     import os
 
-    import numba
-
-    return os.environ.get("MALLOC_TRIM_THRESHOLD_"), numba.config.NUMBA_NUM_THREADS
+    return os.environ.get("MALLOC_TRIM_THRESHOLD_")
 
 
 @pytest.mark.slow
-def test_local_cluster_workers_run_one_numba_thread_and_leave_the_mmap_threshold_alone():
-    """A worker is one core: the compiled kernels' parallel loops (e.g. the exact distance beyond
-    the band) stay in it; Dask's MALLOC_TRIM_THRESHOLD_ is unset there (docs/architecture.md)."""
+def test_local_cluster_leaves_the_mmap_threshold_alone_and_this_process_numba_as_it_was():
+    """The workers have Dask's MALLOC_TRIM_THRESHOLD_ unset (docs/architecture.md); the nanny
+    writes its workers' variables into this process's environment too, so numba's thread count
+    is not one of them: numba would then refuse to compile here after the cluster started."""
+    import os
+
     from dask.distributed import Client
 
+    before = os.environ.get("NUMBA_NUM_THREADS")
     cluster = local_cluster(2)
     try:
         with Client(cluster) as client:
             seen = client.run(_worker_environment)
     finally:
         cluster.close()
-    assert len(seen) == 2 and set(seen.values()) == {(None, 1)}
+    assert len(seen) == 2 and set(seen.values()) == {None}
+    assert os.environ.get("NUMBA_NUM_THREADS") == before
+
+
+def test_one_numba_thread_in_the_block_and_the_count_restored_after():
+    import numba
+
+    from shapeclone.cloning import one_numba_thread
+
+    before = numba.get_num_threads()
+    with one_numba_thread():
+        assert numba.get_num_threads() == 1
+    assert numba.get_num_threads() == before
