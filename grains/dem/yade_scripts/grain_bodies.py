@@ -3,6 +3,7 @@
 import json
 import os
 import sys
+import time
 
 import numpy as np
 from yade import O, Quaternion, Vector3, utils
@@ -65,3 +66,18 @@ def coordination_numbers(pairs, n):
     n0, n1 = int(np.sum(count == 0)), int(np.sum(count == 1))
     zm = (2.0 * len(pairs) - n1) / (n - n0 - n1) if n - n0 - n1 > 0 else 0.0
     return 2.0 * len(pairs) / n, zm
+
+
+def run_counts(step0, t_start, t_triax, solid_volume, n_scaled, record_every):
+    """The cost and size figures every scene's result.json carries (steps, wall times, bodies, threads)."""
+    return {
+        "triaxial_steps": O.iter - step0,
+        "total_steps": O.iter,
+        "wall_time_s": time.time() - t_start,
+        "triaxial_wall_time_s": time.time() - t_triax,
+        "solid_volume_m3": float(np.sum(solid_volume)),
+        "n_bodies": len(O.bodies),
+        "mass_scaled_grains": n_scaled,
+        "record_every_steps": record_every,
+        "threads": O.numThreads,
+    }

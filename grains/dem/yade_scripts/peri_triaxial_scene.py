@@ -23,7 +23,7 @@ from yade import *  # noqa: F401,F403  (O, FrictMat, engines, ...)
 from yade import utils
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(sys.argv[0])))  # yade_scripts: grain_bodies.py
-from grain_bodies import add_sphere_or_clump_grains, coordination_numbers, read_scene  # noqa: E402
+from grain_bodies import add_sphere_or_clump_grains, coordination_numbers, read_scene, run_counts  # noqa: E402
 
 WORKDIR, P, G = read_scene()
 FIDELITY = P["fidelity"]
@@ -253,15 +253,7 @@ out = {
     "dt_s": O.dt,
     "dt_critical_s": O.dt / SAFETY,
     "timestep_safety": SAFETY,
-    "triaxial_steps": O.iter - step0,
-    "total_steps": O.iter,
-    "wall_time_s": time.time() - T_START,
-    "triaxial_wall_time_s": time.time() - T_TRIAX,
-    "solid_volume_m3": float(solid_volume.sum()),
-    "n_bodies": len(O.bodies),
-    "mass_scaled_grains": n_scaled,
-    "record_every_steps": record_every,
-    "threads": O.numThreads,
+    **run_counts(step0, T_START, T_TRIAX, solid_volume, n_scaled, record_every),
     "sigma3_max_rel_error": float(sig3_rel.max()),
     "sigma3_mean_rel_error": float(sig3_rel.mean()),
     "sigma3_mean_Pa": float(np.mean(series["sigma3_Pa"])),

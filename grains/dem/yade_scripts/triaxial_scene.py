@@ -26,7 +26,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(sys.argv[0]))
 import health  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(sys.argv[0])))  # yade_scripts: grain_bodies.py
-from grain_bodies import add_sphere_or_clump_grains, coordination_numbers, read_scene  # noqa: E402
+from grain_bodies import add_sphere_or_clump_grains, coordination_numbers, read_scene, run_counts  # noqa: E402
 
 WORKDIR, P, G = read_scene()
 
@@ -768,15 +768,7 @@ out = {
     "dt_s": O.dt,
     "dt_critical_s": DT_STABLE[0],
     "timestep_safety": SAFETY,
-    "triaxial_steps": O.iter - step0,
-    "total_steps": O.iter,
-    "wall_time_s": time.time() - T_START,
-    "solid_volume_m3": float(solid_volume.sum()),
-    "n_bodies": len(O.bodies),
-    "mass_scaled_grains": n_scaled,
-    "record_every_steps": record_every,
-    "threads": O.numThreads,
-    "triaxial_wall_time_s": time.time() - T_TRIAX,
+    **run_counts(step0, T_START, T_TRIAX, solid_volume, n_scaled, record_every),
 }
 sig3_rel = np.abs(np.asarray(series["sigma3_Pa"]) - PRESSURE) / PRESSURE
 after = np.asarray(series["axial_strain"]) >= SIGMA3_FROM_STRAIN
