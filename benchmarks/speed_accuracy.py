@@ -33,7 +33,7 @@ import yaml
 
 from shapeclone import config, provenance
 from shapeclone.calibrate import accuracy, measured_parents, patch_config
-from shapeclone.cloning import Cloner, local_cluster
+from shapeclone.cloning import CLONE_BATCH, Cloner, local_cluster
 from shapeclone.errors import ShapeCloneError
 from shapeclone.report import compare
 from shapeclone.report.stats import noise_band, noise_errors
@@ -46,7 +46,7 @@ COMPARED = [
 ]  # fmt: skip
 THESIS_MS = 300_000.0  # GSC 2.0 section 4.2: "the average time taken to generate each cloned grain was 5 minutes"
 THESIS_SIZES = (2400, 2400)  # its Tables 4-5: 2400 clones against 2400 sampled parents
-WARM_CLONES_2W = 2 * 8 * 2  # the two-worker warm-up: two 8-clone batches for each of the 2 workers
+WARM_CLONES_2W = 2 * CLONE_BATCH * 2  # the two-worker warm-up: two batches for each of the 2 workers
 
 
 def mesh(az: int, pol: int) -> dict:
@@ -412,7 +412,7 @@ def sweep_population(pop: str, base: dict, args, scheduler: str | None, result: 
     warm = chain_run(base, "default", pop)  # this process (and the workers) import and compile once, before any timed run
     cloner(warm, measured_parents(parents, warm, cache)).clone(2, seed=0, progress=False)
     if scheduler and not result["points"]:
-        # two batches of clones for each worker (a batch is 8 clones), so that no worker is cold for the first timed chain
+        # two batches for each worker, so that no worker is cold for the first timed chain
         cloner(warm, measured_parents(parents, warm, cache)).clone(WARM_CLONES_2W, seed=0, scheduler=scheduler, progress=False)
     dna = measured_parents(parents, warm, cache).dna
     result["noise_limit"][pop] = noise_limit(dna, args.clones, args.noise_draws, args.resamples, rng.spawn(1)[0])

@@ -32,6 +32,7 @@ EXHAUSTED_TARGETS = ("redraw", "keep_nearest")
 RESOLUTION_BOUNDS = (8, 512)
 PARENTS_RESOLUTION_BOUNDS = (16, 64)  # 'parents': coarse enough to stay fast, fine enough for a closed surface
 UNSCANNED_RESOLUTION = 45
+CLONE_BATCH = 8  # clones per Dask task
 NO_WORKER_TIMEOUT_S = 120.0  # a run whose cluster has had no worker this long stops with a sentence
 
 
@@ -464,7 +465,7 @@ class Cloner:
         seed: int | np.random.SeedSequence = 0,
         workers: int = 1,
         scheduler: str | None = None,
-        batch_size: int = 8,
+        batch_size: int = CLONE_BATCH,
         start: int = 0,
         no_worker_timeout: float = NO_WORKER_TIMEOUT_S,
         skip: Collection[int] = (),

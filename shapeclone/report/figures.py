@@ -3,7 +3,7 @@
 Each function returns a ``matplotlib.figure.Figure`` of a fixed size (inches) so that the saved
 PNG is exactly ``size * DPI`` pixels; ``save_figure`` writes it in every requested format.
 Margins are fixed in inches (:func:`set_margins`) rather than found by constrained layout, which
-draws each figure once more: it was a third of a histogram's time.
+draws each figure once more (a third of a histogram's time).
 """
 
 from __future__ import annotations
@@ -37,12 +37,17 @@ def save_figure(fig: Figure, stem: Path, formats: Sequence[str] = ("png",)) -> d
     return out
 
 
-def set_margins(fig: Figure, left: float, right: float, bottom: float, top: float, wspace: float = 0.0) -> None:
-    """The subplots' margins in inches (``wspace``: between panels, in inches too)."""
+def set_margins(
+    fig: Figure, left: float, right: float, bottom: float, top: float, wspace: float = 0.0, hspace: float = 0.0
+) -> None:
+    """The subplots' margins in inches (``wspace``, ``hspace``: between panels, in inches too)."""
     w, h = fig.get_size_inches()
-    ncol = max(ax.get_subplotspec().get_gridspec().ncols for ax in fig.axes if ax.get_subplotspec() is not None)
-    panel = (w - left - right - wspace * (ncol - 1)) / ncol
-    fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h, wspace=wspace / panel)
+    grid = next(ax.get_subplotspec().get_gridspec() for ax in fig.axes if ax.get_subplotspec() is not None)
+    panel_w = (w - left - right - wspace * (grid.ncols - 1)) / grid.ncols
+    panel_h = (h - bottom - top - hspace * (grid.nrows - 1)) / grid.nrows
+    fig.subplots_adjust(
+        left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h, wspace=wspace / panel_w, hspace=hspace / panel_h
+    )
 
 
 def label_inches(labels: Sequence[str], fontsize: float) -> float:
@@ -126,10 +131,7 @@ def scatter_figure(comp: Comparison, threshold: float = 0.3, method: str = "pear
     nrow = math.ceil(len(pairs) / ncol)
     fig = Figure(figsize=(3.2 * ncol, 3.0 * nrow))
     axes = np.atleast_1d(fig.subplots(nrow, ncol)).ravel()
-    fig.subplots_adjust(
-        left=0.55 / (3.2 * ncol), right=1 - 0.1 / (3.2 * ncol), bottom=0.5 / (3.0 * nrow), top=1 - 0.3 / (3.0 * nrow)
-    )
-    fig.subplots_adjust(wspace=0.75 / (3.2 - 0.65 / ncol), hspace=0.8 / (3.0 - 0.8 / nrow))
+    set_margins(fig, left=0.55, right=0.1, bottom=0.5, top=0.3, wspace=0.75, hspace=0.8)
     Xa, Xb = comp.correlated_values
     cols = comp.correlation_columns
     rb = comp.correlation[method]["b"]
